@@ -1,0 +1,315 @@
+"""``DualRetrieval-v0``: the Gymnasium environment (one allocation per turn)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dual_retrieval_env import observations, tgraph
+from dual_retrieval_env.clock import Stopwatch, WallClock
+from dual_retrieval_env.execution import PlannedExecutor, TGraphExecutor
+from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, DEFAULT_ROBOTS, Scene, Shelf
+from dual_retrieval_env.sequencing import Schedule
+
+MOTIONS = ("planned", "tgraph")
+REWARDS = ("makespan", "turn_taking")
+INVALID_ACTIONS = ("penalty", "raise")
+SEQUENCINGS = ("synchronized",)
+
+
+class DualRetrievalEnv(gym.Env):
+    """Two Franka Panda arms retrieve a target cylinder from a cluttered shelf.
+
+    ## Description
+    The paper's (Ahn, Kim, Nam, ICRA 2022) retrieval problem as a turn-based
+    allocation game. Each step the agent chooses one relocation task, an
+    (object, robot) pair; the T-graph (ORP) tells which objects each robot can
+    pick, the motion layer plans the arm motions (``motion="planned"``) or a
+    distance-based time model prices them (``motion="tgraph"``), and the MMAS
+    sequencer overlaps one robot's pick with the other's place. Maximising
+    turn-taking (the paper's objective) or minimising makespan are both rewards.
+
+    ## Action Space
+    ``Discrete(max_objects * num_robots)``; ``a = robot * max_objects + obj``
+    (:meth:`encode` / :meth:`decode`). :meth:`action_masks` (also
+    ``info["action_mask"]``) is True exactly for accessible (object, robot) pairs.
+
+    ## Observation Space
+    A ``Dict`` of float32 ``Box`` es with fixed shapes (M = ``max_objects``,
+    R = ``num_robots``): ``positions`` (M, 2), ``radii`` (M,), ``heights`` (M,),
+    ``in_shelf`` (M,), ``target`` (M,) one-hot, ``valid`` (M,) real object slots,
+    ``access`` (R, M), ``plan_next`` (R, M) one-hot first object of each robot's
+    relocation plan, ``plan_member`` (R, M), ``plan_length`` (R,), ``last_robot``
+    (R,) one-hot (zeros before the first task), ``ee_positions`` (R, 3),
+    ``failed`` (R, M) pairs whose motion failed.
+
+    ## Rewards
+    ``reward="makespan"`` (default): minus this task's makespan increment (s), so
+    the return is minus the makespan. ``reward="turn_taking"``: +1 when the robot
+    differs from the previous task's robot. An invalid (masked) action gives
+    ``-invalid_penalty`` (default 10 for makespan, 1 for turn-taking) and changes
+    nothing; a motion failure gives 0.
+
+    ## Starting State
+    A scene sampled from ``self.np_random`` with ``n_objects`` cylinders (neither
+    trivial nor infeasible), or ``options={"scene": Scene | dict | path}``.
+
+    ## Episode End
+    Terminated when the target has left the shelf (success), or when no
+    accessible pair remains after motion failures (failure). Truncation only via
+    ``max_episode_steps`` at registration (default ``4 * max_objects``).
+    ``info["metrics"]`` is added on the last step.
+
+    ## Arguments
+    ``n_objects`` (12), ``max_objects`` (= n_objects), ``num_robots`` (2),
+    ``shelf`` (dict or :class:`Shelf`), ``radius_range``, ``height_range``,
+    ``min_gap``, ``motion`` ("planned" | "tgraph"), ``sequencing``
+    ("synchronized"), ``reward`` ("makespan" | "turn_taking"), ``invalid_action``
+    ("penalty" | "raise"), ``invalid_penalty``, ``speed`` (joint-velocity scale,
+    > 0), ``rrt_checks`` (RRTConnect budget in collision checks),
+    ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)).
+
+    ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it
+    never changes a decision or a reward. It is a
+    :class:`~dual_retrieval_env.clock.WallClock` float, equal to any other, so
+    same-seed comparisons of infos are exact everywhere else.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
+
+    def __init__(
+        self,
+        n_objects: int = 12,
+        max_objects: int | None = None,
+        num_robots: int = 2,
+        shelf: Shelf | dict | None = None,
+        radius_range: tuple[float, float] = DEFAULT_RADIUS_RANGE,
+        height_range: tuple[float, float] = DEFAULT_HEIGHT_RANGE,
+        min_gap: float = DEFAULT_MIN_GAP,
+        motion: str = "planned",
+        sequencing: str = "synchronized",
+        reward: str = "makespan",
+        invalid_action: str = "penalty",
+        invalid_penalty: float | None = None,
+        speed: float = 1.0,
+        rrt_checks: int = 20000,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (640, 480),
+    ) -> None:
+        _check_int("n_objects", n_objects, 2)
+        max_objects = n_objects if max_objects is None else max_objects
+        _check_int("max_objects", max_objects, n_objects)
+        if num_robots != 2:
+            raise ValueError(f"num_robots must be 2 for now, got {num_robots!r}")
+        _check_choice("motion", motion, MOTIONS)
+        _check_choice("sequencing", sequencing, SEQUENCINGS)
+        _check_choice("reward", reward, REWARDS)
+        _check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if not (isinstance(speed, (int, float)) and np.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be a positive number, got {speed!r}")
+        self.shelf = Shelf(**shelf) if isinstance(shelf, dict) else (shelf or Shelf())
+        if not isinstance(self.shelf, Shelf):
+            raise ValueError(f"shelf must be a Shelf or a dict, got {type(shelf).__name__}")
+        self.n_objects, self.max_objects, self.num_robots = n_objects, max_objects, num_robots
+        self.sample_kwargs = dict(radius_range=tuple(radius_range), height_range=tuple(height_range), min_gap=min_gap)
+        # Fail now, not at the first reset, when the sampling arguments are impossible.
+        from dual_retrieval_env.sampling import _check_args
+
+        _check_args(n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1, self.shelf)
+        self.motion, self.reward_mode, self.invalid_action = motion, reward, invalid_action
+        self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else (10.0 if reward == "makespan" else 1.0))
+        self.speed, self.rrt_checks = float(speed), int(rrt_checks)
+        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self.action_space = gym.spaces.Discrete(max_objects * num_robots)
+        self.observation_space = observations.space(max_objects, num_robots)
+        self._executor: TGraphExecutor | PlannedExecutor | None = None
+        self.scene: Scene | None = None
+
+    # -- action encoding -----------------------------------------------------------
+    def encode(self, obj: int, robot: int) -> int:
+        """The action relocating ``obj`` by ``robot``."""
+        if not 0 <= obj < self.max_objects or not 0 <= robot < self.num_robots:
+            raise ValueError(f"(obj={obj}, robot={robot}) outside [0, {self.max_objects}) x [0, {self.num_robots})")
+        return int(robot * self.max_objects + obj)
+
+    def decode(self, action: int) -> tuple[int, int]:
+        """(obj, robot) of an action."""
+        if not self.action_space.contains(_as_int(action)):
+            raise ValueError(f"action {action!r} outside Discrete({self.action_space.n})")
+        robot, obj = divmod(_as_int(action), self.max_objects)
+        return obj, robot
+
+    def action_masks(self) -> np.ndarray:
+        """Flat bool mask over actions: True for accessible (object, robot) pairs."""
+        if self.scene is None:
+            raise RuntimeError("call reset() before action_masks()")
+        return self._mask.copy()
+
+    # -- gym API -------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode on a sampled scene or ``options["scene"]``."""
+        super().reset(seed=seed)
+        scene = _scene_from_options(options) if options and options.get("scene") is not None else None
+        if scene is None:
+            scene = Scene.sample(self.n_objects, self.np_random, shelf=self.shelf, **self.sample_kwargs)
+        elif scene.n_objects > self.max_objects or scene.num_robots != self.num_robots:
+            raise ValueError(
+                f"scene has {scene.n_objects} objects and {scene.num_robots} robots; this env holds at most "
+                f"{self.max_objects} objects and exactly {self.num_robots} robots"
+            )
+        self._start_episode(scene)
+        return self._observe(), self._info()
+
+    def step(self, action):
+        """Carry out one relocation task; see the class docs."""
+        if self.scene is None:
+            raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode has ended; call reset()")
+        obj, robot = self.decode(action)
+        flags = {"turn_taking": False, "motion_failed": False, "invalid_action": False}
+        if not self._mask[_as_int(action)]:
+            if self.invalid_action == "raise":
+                raise ValueError(f"action {action} = (object {obj}, robot {robot}) is masked out (not accessible)")
+            flags["invalid_action"] = True
+            return self._observe(), -self.invalid_penalty, False, False, self._info(**flags)
+        with self._clock:
+            outcome = self._executor.plan(self.scene, obj, robot)
+        reward = 0.0
+        if not outcome.ok:
+            flags["motion_failed"] = True
+            self._replans += 1
+            self.scene = self.scene.with_failed(robot, obj)
+        else:
+            increment = self._schedule.add_task(obj, robot, outcome.durations, outcome.motions)
+            self._executor.execute(self.scene, obj, robot, outcome)
+            flags["turn_taking"] = self._last_robot not in (-1, robot)
+            self._turn_takings += flags["turn_taking"]
+            self._last_robot = robot
+            self.scene = self.scene.without(obj)
+            reward = -increment if self.reward_mode == "makespan" else float(flags["turn_taking"])
+        with self._clock:
+            self._refresh()
+        terminated = not self.scene.target_present or not self._mask.any()
+        self._done = terminated
+        info = self._info(**flags)
+        if terminated:
+            info["metrics"] = self.metrics()
+        return self._observe(), float(reward), terminated, False, info
+
+    def render(self):
+        """An RGB frame (``rgb_array``); the GUI updates itself in ``human``."""
+        if self.render_mode is None or self.scene is None:
+            return None
+        if self.render_mode == "rgb_array":
+            return self._executor.render(self.scene)
+        return None
+
+    def close(self) -> None:
+        """Release the simulator; safe to call twice."""
+        if self._executor is not None:
+            self._executor.close()
+            self._executor = None
+
+    # -- episode bookkeeping -------------------------------------------------------
+    def _start_episode(self, scene: Scene) -> None:
+        if self._executor is None:
+            self._executor = self._make_executor(scene)
+        self._executor.reset(scene)
+        self.scene = scene
+        conflict = self._executor.conflict
+        self._schedule = Schedule(self.num_robots, conflict)
+        self._last_robot, self._turn_takings, self._replans = -1, 0, 0
+        self._clock, self._done = Stopwatch(), False
+        with self._clock:
+            self._refresh()
+
+    def _make_executor(self, scene: Scene):
+        if self.motion == "tgraph" and self.render_mode != "human":
+            return TGraphExecutor(self.speed, render_size=self.render_size)
+        return PlannedExecutor(scene, self.speed, gui=self.render_mode == "human", render_size=self.render_size, rrt_checks=self.rrt_checks)
+
+    def _refresh(self) -> None:
+        """Recompute plans and access after every change (the paper's replanning)."""
+        s = self.scene
+        self._plans = tgraph.plans(s) if s.target_present else [[] for _ in range(self.num_robots)]
+        self._access = [tgraph.accessible(s, r) if s.target_present else set() for r in range(self.num_robots)]
+        mask = np.zeros(self.action_space.n, dtype=bool)
+        for r, acc in enumerate(self._access):
+            for o in acc:
+                mask[r * self.max_objects + o] = True
+        self._mask = mask
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        return observations.encode(
+            self.scene, self.max_objects, self._plans, self._access, self._last_robot, self._executor.ee_positions(self.scene)
+        )
+
+    def _info(self, turn_taking: bool = False, motion_failed: bool = False, invalid_action: bool = False) -> dict[str, Any]:
+        return {
+            "action_mask": self._mask.copy(),
+            "scene": self.scene,
+            "plans": [list(p) for p in self._plans],
+            "last_robot": self._last_robot,
+            "turn_taking": turn_taking,
+            "motion_failed": motion_failed,
+            "invalid_action": invalid_action,
+            "makespan": self._schedule.makespan,
+            "planning_time": self._clock.seconds,
+        }
+
+    def metrics(self) -> dict[str, Any]:
+        """Episode metrics (the paper's measures) so far."""
+        tasks = len(self._schedule.tasks)
+        return {
+            "turn_takings": self._turn_takings,
+            "turn_taking_rate": self._turn_takings / (tasks - 1) if tasks > 1 else 0.0,
+            "relocated": tasks,
+            "replans": self._replans,
+            "success": not self.scene.target_present,
+            "planning_time": self._clock.seconds,
+            "planning_time_per_task": WallClock(self._clock.total / tasks if tasks else 0.0),
+            "makespan": self._schedule.makespan,
+            "allocation": list(self._schedule.tasks),
+        }
+
+    @property
+    def schedule(self) -> Schedule:
+        """The MMAS schedule of the current episode (for Gantt charts)."""
+        return self._schedule
+
+
+def _as_int(action) -> int:
+    try:
+        a = int(action)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be an integer, got {action!r}") from None
+    if a != action:
+        raise ValueError(f"action must be an integer, got {action!r}")
+    return a
+
+
+def _check_int(name: str, value, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+
+
+def _scene_from_options(options: dict[str, Any]) -> Scene:
+    s = options["scene"]
+    if isinstance(s, Scene):
+        return s
+    if isinstance(s, dict):
+        return Scene.from_dict(s)
+    if isinstance(s, (str, Path)):
+        return Scene.load(s)
+    raise ValueError(f"options['scene'] must be a Scene, a dict or a path, got {type(s).__name__}")

@@ -1,0 +1,143 @@
+"""The two ways a relocation task is carried out: geometry only, or planned arms.
+
+``TGraphExecutor`` (``motion="tgraph"``) takes durations from the distance-based
+:class:`~dual_retrieval_env.timing.TimeModel`; nothing moves and no simulator is
+started until a frame is rendered. ``PlannedExecutor`` (``motion="planned"``)
+plans the pick / standby / place / standby joint trajectories with the motion
+layer, moves the PyBullet bodies along them, and supplies the arm-against-arm
+conflict predicate to the sequencer. Both share one interface, so the env and the
+policies see the same spaces in both modes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.sequencing import Action
+from dual_retrieval_env.timing import TimeModel
+
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What planning one task produced.
+
+    Attributes:
+        ok: Whether motions were found (always True in tgraph mode).
+        reason: Why planning failed, else None.
+        durations: Durations of pick, standby, place, standby (s).
+        motions: Per-action motion payloads for the conflict predicate, or None.
+        collision_checks: Collision queries spent.
+        used_rrt: Whether RRTConnect was needed.
+        task_motion: The motion layer's full result (planned mode), for execution.
+    """
+
+    ok: bool
+    reason: str | None
+    durations: tuple[float, ...] = ()
+    motions: tuple[Any, ...] | None = None
+    collision_checks: int = 0
+    used_rrt: bool = False
+    task_motion: Any = None
+
+
+class TGraphExecutor:
+    """Geometry-only execution with the distance-based time model."""
+
+    def __init__(self, speed: float, time_model: TimeModel | None = None, render_size=(640, 480)) -> None:
+        self.speed = speed
+        self.time_model = time_model or TimeModel()
+        self._render_size = render_size
+        self._sim_view: PlannedExecutor | None = None  # built lazily, only to render
+        self._slots: list[int] = []
+
+    def reset(self, scene: Scene) -> None:
+        """Start a new episode on ``scene``."""
+        self._slots = [0] * scene.num_robots
+        if self._sim_view is not None:
+            self._sim_view.reset(scene)
+
+    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
+        """Durations of task (obj, robot) from the time model."""
+        d = self.time_model.task_durations(scene, obj, robot, self._slots[robot], self.speed)
+        return TaskOutcome(True, None, d)
+
+    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+        """Nothing moves; only the robot's next place slot advances."""
+        self._slots[robot] += 1
+        if self._sim_view is not None:
+            self._sim_view.sim.set_scene(scene.without(obj))
+
+    conflict = None  # no arm motions, hence no arm-against-arm conflicts
+
+    def ee_positions(self, scene: Scene) -> np.ndarray:
+        """Every robot is at its standby point when a decision is made."""
+        return np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
+
+    def render(self, scene: Scene) -> np.ndarray:
+        """A frame of the current scene, arms at standby (starts a DIRECT sim once)."""
+        if self._sim_view is None:
+            self._sim_view = PlannedExecutor(scene, self.speed, gui=False, render_size=self._render_size)
+            self._sim_view.reset(scene)
+        self._sim_view.sim.set_scene(scene)
+        return self._sim_view.render(scene)
+
+    def close(self) -> None:
+        """Release the render sim if one was started."""
+        if self._sim_view is not None:
+            self._sim_view.close()
+            self._sim_view = None
+
+
+class PlannedExecutor:
+    """PyBullet execution: planned, collision-checked arm motions."""
+
+    def __init__(self, scene: Scene, speed: float, *, gui: bool = False, render_size=(640, 480), rrt_checks: int = 20000, seed: int = 0) -> None:
+        from dual_retrieval_env.motion import MotionPlanner
+        from dual_retrieval_env.robots import Panda
+        from dual_retrieval_env.sim import Sim
+
+        self.sim = Sim(scene.shelf, gui=gui)
+        self.robots = [Panda(self.sim, r, scene.robots[r]) for r in range(scene.num_robots)]
+        self.planner = MotionPlanner(self.sim, self.robots, speed=speed, rrt_checks=rrt_checks, seed=seed)
+        self._render_size = render_size
+
+    def reset(self, scene: Scene) -> None:
+        """Re-pose bodies for a new episode (URDFs are not reloaded)."""
+        self.planner.reset(scene)
+
+    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
+        """Plan the four motions of task (obj, robot) along its access path."""
+        path = tgraph.access_path(scene, robot, obj)
+        approach = tuple(path[-2]) if path is not None and len(path) >= 2 else None
+        tm = self.planner.plan_task(scene, obj, robot, approach_from=approach)
+        if not tm.ok:
+            return TaskOutcome(False, tm.reason, collision_checks=tm.collision_checks, used_rrt=tm.used_rrt)
+        return TaskOutcome(True, None, tuple(a.duration for a in tm.actions), tuple(tm.actions), tm.collision_checks, tm.used_rrt, tm)
+
+    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+        """Move the bodies along the planned trajectories."""
+        self.planner.execute(scene, outcome.task_motion)
+
+    def conflict(self, a: Action, b: Action) -> bool:
+        """Arm-against-arm collision of two actions started together."""
+        if a.motion is None or b.motion is None:
+            return False
+        return self.planner.conflict(a.motion, b.motion)
+
+    def ee_positions(self, scene: Scene) -> np.ndarray:
+        """Current end-effector positions."""
+        return np.array([r.ee_position() for r in self.robots])
+
+    def render(self, scene: Scene) -> np.ndarray:
+        """An RGB frame from the fixed camera."""
+        w, h = self._render_size
+        return self.sim.render_rgb(w, h)
+
+    def close(self) -> None:
+        """Disconnect the simulator (idempotent)."""
+        self.sim.close()

@@ -1,0 +1,135 @@
+"""Sampling of random retrieval instances (used by :meth:`Scene.sample`).
+
+Objects are drawn uniformly inside the shelf without overlap; the target is drawn
+first, where every robot's workspace reaches it and the hand fits beside the walls.
+An instance is rejected and redrawn when it is trivial (some robot can pick the
+target with no relocation) or infeasible (no robot can pick any object, or no robot
+has a relocation plan) -- the paper's assumption (iii).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+
+#: Densest packing of equal discs in the plane; beyond it no placement exists.
+_HEX_DENSITY = math.pi / (2 * math.sqrt(3))
+#: Draws per object before an instance attempt is given up.
+_TRIES_PER_OBJECT = 400
+
+
+def _check_args(n_objects: int, radius_range, height_range, min_gap: float, max_attempts: int, shelf: Shelf) -> None:
+    if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) or n_objects < 2:
+        raise ValueError(f"n_objects must be an integer >= 2, got {n_objects!r}")
+    lo, hi = radius_range
+    if not 0 < lo <= hi:
+        raise ValueError(f"radius_range must satisfy 0 < low <= high, got {radius_range}")
+    hlo, hhi = height_range
+    if not 0 < hlo <= hhi <= shelf.height:
+        raise ValueError(f"height_range must satisfy 0 < low <= high <= shelf height, got {height_range}")
+    if min_gap < 0:
+        raise ValueError(f"min_gap must be >= 0, got {min_gap}")
+    if max_attempts < 1:
+        raise ValueError(f"max_attempts must be >= 1, got {max_attempts}")
+    if 2 * hi > min(shelf.width, shelf.depth):
+        raise ValueError(f"radius_range high {hi} does not fit in the shelf")
+    need = n_objects * math.pi * (lo + min_gap / 2) ** 2
+    if need > _HEX_DENSITY * shelf.width * shelf.depth:
+        raise ValueError(
+            f"cannot place {n_objects} objects of radius >= {lo} m with gap {min_gap} m "
+            f"in a {shelf.width} x {shelf.depth} m shelf"
+        )
+
+
+def _draw_position(rng: np.random.Generator, shelf: Shelf, r: float, lo_x: float | None = None) -> np.ndarray:
+    hw = shelf.width / 2 if lo_x is None else lo_x
+    return np.array([rng.uniform(-hw + r, hw - r), rng.uniform(r, shelf.depth - r)])
+
+
+def _draw_target(rng, shelf, robots, r, geometry) -> np.ndarray | None:
+    base = np.asarray(robots, dtype=float)
+    # The hand must fit between the target and a side wall, or nobody could pick it.
+    half = shelf.width / 2 - geometry.hand_half_width - geometry.margin
+    for _ in range(_TRIES_PER_OBJECT):
+        p = _draw_position(rng, shelf, r, half + r)
+        if np.all(np.linalg.norm(base - p, axis=1) <= geometry.reach - r):
+            return p
+    return None
+
+
+def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry):
+    radii = rng.uniform(*radius_range, size=n)
+    target_pos = _draw_target(rng, shelf, robots, radii[0], geometry)
+    if target_pos is None:
+        return None
+    pos = [target_pos]
+    for k in range(1, n):
+        for _ in range(_TRIES_PER_OBJECT):
+            p = _draw_position(rng, shelf, radii[k])
+            d = np.linalg.norm(np.asarray(pos) - p, axis=1)
+            if np.all(d >= radii[:k] + radii[k] + min_gap):
+                pos.append(p)
+                break
+        else:
+            return None
+    return np.asarray(pos), radii
+
+
+def _acceptable(scene: Scene) -> bool:
+    """Paper assumption (iii): neither trivial nor infeasible."""
+    robots = range(scene.num_robots)
+    access = [tgraph.accessible(scene, r) for r in robots]
+    if any(scene.target in a for a in access):
+        return False  # trivial
+    if not any(access):
+        return False  # infeasible: nothing can be grasped
+    return any(tgraph.relocation_plan(scene, r) for r in robots)
+
+
+def sample_scene_with_attempts(
+    n_objects: int,
+    rng: np.random.Generator,
+    *,
+    shelf: Shelf,
+    robots: tuple[tuple[float, float], ...],
+    radius_range: tuple[float, float],
+    height_range: tuple[float, float],
+    min_gap: float,
+    max_attempts: int,
+    geometry: tgraph.ArmGeometry = tgraph.DEFAULT_GEOMETRY,
+) -> tuple[Scene, int]:
+    """Sample a valid instance; also return how many draws it took.
+
+    Raises:
+        ValueError: If the arguments are impossible or ``max_attempts`` draws all
+            failed (too dense, or every draw trivial or infeasible).
+    """
+    _check_args(n_objects, radius_range, height_range, min_gap, max_attempts, shelf)
+    for attempt in range(1, max_attempts + 1):
+        layout = _draw_layout(rng, n_objects, shelf, robots, radius_range, min_gap, geometry)
+        if layout is None:
+            continue
+        pos, radii = layout
+        heights = rng.uniform(*height_range, size=n_objects)
+        # The target was drawn first; shuffle so its index carries no information.
+        order = rng.permutation(n_objects)
+        objects = tuple(
+            SceneObject(float(pos[k, 0]), float(pos[k, 1]), float(radii[k]), float(heights[k])) for k in order
+        )
+        scene = Scene(shelf, robots, objects, int(np.flatnonzero(order == 0)[0]))
+        if _acceptable(scene):
+            return scene, attempt
+    raise ValueError(
+        f"no valid instance with n_objects={n_objects} in {max_attempts} attempts "
+        "(too dense, or every draw was trivial or infeasible)"
+    )
+
+
+def sample_scene(cls: type[Scene], n_objects: int, rng: np.random.Generator, **kw) -> Scene:
+    """:meth:`Scene.sample` without the attempt count."""
+    scene, _ = sample_scene_with_attempts(n_objects, rng, **kw)
+    return scene if cls is Scene else cls.from_dict(scene.to_dict())

@@ -1,0 +1,342 @@
+"""The world model of one retrieval instance: shelf, robots, objects, target.
+
+A :class:`Scene` is immutable and hashable, so planners can keep it as a snapshot
+and cache derived data (the T-graph) on it. Frames follow ``DESIGN.md``: z up, the
+shelf opening lies along x at y = 0 and y points into the shelf; the interior spans
+x in [-width/2, width/2] and y in [0, depth].
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+#: Default robot bases (x, y) in front of the opening, robot 0 on the left.
+DEFAULT_ROBOTS: tuple[tuple[float, float], ...] = ((-0.30, -0.30), (0.30, -0.30))
+DEFAULT_RADIUS_RANGE = (0.025, 0.040)
+DEFAULT_HEIGHT_RANGE = (0.12, 0.20)
+#: Minimum free gap between two sampled cylinders (m): room for a finger.
+DEFAULT_MIN_GAP = 0.02
+#: Minimum gap between a sampled cylinder and a wall (m).
+DEFAULT_WALL_GAP = 0.01
+
+
+@dataclass(frozen=True)
+class Shelf:
+    """The confined space: interior width (x), depth (y) and height (z) in metres."""
+
+    width: float = 1.10
+    depth: float = 0.50
+    height: float = 0.85
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """An upright cylinder standing on the shelf floor."""
+
+    x: float
+    y: float
+    radius: float
+    height: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    """An immutable retrieval instance.
+
+    Attributes:
+        shelf: Interior dimensions of the shelf.
+        robots: Base position (x, y) of every robot, robot 0 first.
+        objects: Every object ever in the shelf; indices are stable for the episode.
+        target: Index of the target object in ``objects``.
+        removed: Indices of objects already relocated out of the shelf. Their spots
+            stay in the T-graph as free waypoints.
+        failed: (robot, object) pairs whose motion planning failed; the T-graph
+            drops the robot-object edge for them (the paper's replanning).
+    """
+
+    shelf: Shelf
+    robots: tuple[tuple[float, float], ...]
+    objects: tuple[SceneObject, ...]
+    target: int
+    removed: frozenset[int] = field(default_factory=frozenset)
+    failed: frozenset[tuple[int, int]] = field(default_factory=frozenset)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    # -- derived views -------------------------------------------------------------
+    @property
+    def n_objects(self) -> int:
+        """Number of objects, relocated ones included."""
+        return len(self.objects)
+
+    @property
+    def num_robots(self) -> int:
+        """Number of robots."""
+        return len(self.robots)
+
+    @property
+    def present(self) -> frozenset[int]:
+        """Indices of the objects still in the shelf."""
+        return frozenset(range(self.n_objects)) - self.removed
+
+    @property
+    def target_present(self) -> bool:
+        """Whether the target is still in the shelf."""
+        return self.target not in self.removed
+
+    @cached_property
+    def positions(self) -> np.ndarray:
+        """(N, 2) array of object centres (x, y)."""
+        return np.array([[o.x, o.y] for o in self.objects], dtype=float).reshape(-1, 2)
+
+    @cached_property
+    def radii(self) -> np.ndarray:
+        """(N,) array of object radii."""
+        return np.array([o.radius for o in self.objects], dtype=float)
+
+    @cached_property
+    def heights(self) -> np.ndarray:
+        """(N,) array of object heights."""
+        return np.array([o.height for o in self.objects], dtype=float)
+
+    @cached_property
+    def present_mask(self) -> np.ndarray:
+        """(N,) bool array, True for objects still in the shelf."""
+        mask = np.ones(self.n_objects, dtype=bool)
+        mask[list(self.removed)] = False
+        return mask
+
+    # -- transitions ---------------------------------------------------------------
+    def without(self, i: int) -> Scene:
+        """The scene after object ``i`` has been relocated out of the shelf."""
+        if not 0 <= i < self.n_objects:
+            raise ValueError(f"object index {i} out of range [0, {self.n_objects})")
+        if i in self.removed:
+            raise ValueError(f"object {i} has already been relocated")
+        return replace(self, removed=self.removed | {i})
+
+    def with_failed(self, robot: int, obj: int) -> Scene:
+        """The scene after motion planning failed for ``robot`` relocating ``obj``."""
+        if not 0 <= robot < self.num_robots:
+            raise ValueError(f"robot index {robot} out of range [0, {self.num_robots})")
+        if not 0 <= obj < self.n_objects:
+            raise ValueError(f"object index {obj} out of range [0, {self.n_objects})")
+        return replace(self, failed=self.failed | {(robot, obj)})
+
+    # -- sampling ------------------------------------------------------------------
+    @classmethod
+    def sample(
+        cls,
+        n_objects: int,
+        rng: np.random.Generator,
+        *,
+        shelf: Shelf | None = None,
+        robots: Iterable[tuple[float, float]] = DEFAULT_ROBOTS,
+        radius_range: tuple[float, float] = DEFAULT_RADIUS_RANGE,
+        height_range: tuple[float, float] = DEFAULT_HEIGHT_RANGE,
+        min_gap: float = DEFAULT_MIN_GAP,
+        max_attempts: int = 200,
+    ) -> Scene:
+        """Sample a non-trivial, feasible instance (paper assumption iii).
+
+        Objects are placed uniformly without overlap, keeping ``min_gap`` between
+        cylinders; the target is placed inside every robot's workspace. Instances
+        where some robot reaches the target directly (trivial) or where no robot can
+        reach any object (infeasible) are rejected and resampled.
+
+        Args:
+            n_objects: Number of objects, the target included (>= 2).
+            rng: The only source of randomness (pass the env's ``np_random``).
+            shelf: Shelf dimensions; the default shelf if None.
+            robots: Robot base positions.
+            radius_range: (low, high) radius of the cylinders in metres.
+            height_range: (low, high) height of the cylinders in metres.
+            min_gap: Minimum free gap between two cylinders in metres.
+            max_attempts: Instances drawn before giving up.
+
+        Returns:
+            The sampled scene. ``sample.attempts`` on the class records how many
+            draws the last call needed (used for the resample rate).
+
+        Raises:
+            ValueError: If the arguments are impossible or no valid instance was
+                found within ``max_attempts`` draws.
+        """
+        from dual_retrieval_env import sampling  # local: sampling imports tgraph
+
+        return sampling.sample_scene(
+            cls,
+            n_objects,
+            rng,
+            shelf=shelf or Shelf(),
+            robots=tuple((float(x), float(y)) for x, y in robots),
+            radius_range=radius_range,
+            height_range=height_range,
+            min_gap=min_gap,
+            max_attempts=max_attempts,
+        )
+
+    # -- JSON ----------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The scene as the JSON-ready dict of the public contract."""
+        d: dict[str, Any] = {
+            "shelf": {"width": self.shelf.width, "depth": self.shelf.depth, "height": self.shelf.height},
+            "robots": [{"x": x, "y": y} for x, y in self.robots],
+            "objects": [
+                {"x": o.x, "y": o.y, "radius": o.radius, "height": o.height} for o in self.objects
+            ],
+            "target": self.target,
+        }
+        if self.removed:
+            d["removed"] = sorted(self.removed)
+        if self.failed:
+            d["failed"] = [list(p) for p in sorted(self.failed)]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Scene:
+        """Build a scene from a dict, validating every field.
+
+        Raises:
+            ValueError: Naming the field that is missing, malformed or impossible.
+        """
+        if not isinstance(d, Mapping):
+            raise ValueError(f"scene must be a dict, got {type(d).__name__}")
+        for key in ("shelf", "robots", "objects", "target"):
+            if key not in d:
+                raise ValueError(f"scene is missing the key '{key}'")
+        sh = _mapping(d["shelf"], "shelf")
+        shelf = Shelf(*(_number(_get(sh, k, "shelf"), f"shelf.{k}") for k in ("width", "depth", "height")))
+        robots = tuple(
+            (
+                _number(_get(_mapping(r, f"robots[{i}]"), "x", f"robots[{i}]"), f"robots[{i}].x"),
+                _number(_get(_mapping(r, f"robots[{i}]"), "y", f"robots[{i}]"), f"robots[{i}].y"),
+            )
+            for i, r in enumerate(_sequence(d["robots"], "robots"))
+        )
+        objects = []
+        for i, o in enumerate(_sequence(d["objects"], "objects")):
+            o = _mapping(o, f"objects[{i}]")
+            objects.append(
+                SceneObject(*(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in ("x", "y", "radius", "height")))
+            )
+        target = _integer(d["target"], "target")
+        removed = frozenset(_integer(v, "removed[]") for v in _sequence(d.get("removed", []), "removed"))
+        failed = set()
+        for p in _sequence(d.get("failed", []), "failed"):
+            p = _sequence(p, "failed[]")
+            if len(p) != 2:
+                raise ValueError("failed entries must be [robot, object] pairs")
+            failed.add((_integer(p[0], "failed[].robot"), _integer(p[1], "failed[].object")))
+        return cls(shelf, robots, tuple(objects), target, removed, frozenset(failed))
+
+    def save(self, path: str | Path) -> None:
+        """Write the scene as JSON (exact round trip through :meth:`load`)."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2))
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scene:
+        """Read a scene saved by :meth:`save`.
+
+        Raises:
+            ValueError: If the file is not valid JSON or not a valid scene.
+        """
+        try:
+            d = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"scene file {path} is not valid JSON: {e}") from None
+        except OSError as e:
+            raise ValueError(f"cannot read scene file {path}: {e.strerror}") from None
+        return cls.from_dict(d)
+
+
+# -- validation helpers ----------------------------------------------------------------
+def _get(m: Mapping[str, Any], key: str, where: str) -> Any:
+    if key not in m:
+        raise ValueError(f"{where} is missing the key '{key}'")
+    return m[key]
+
+
+def _mapping(v: Any, name: str) -> Mapping[str, Any]:
+    if not isinstance(v, Mapping):
+        raise ValueError(f"{name} must be an object/dict, got {type(v).__name__}")
+    return v
+
+
+def _sequence(v: Any, name: str) -> list[Any]:
+    if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, Iterable):
+        raise ValueError(f"{name} must be a list, got {type(v).__name__}")
+    return list(v)
+
+
+def _number(v: Any, name: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ValueError(f"{name} must be finite, got {v!r}")
+    return f
+
+
+def _integer(v: Any, name: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {v!r}")
+    return int(v)
+
+
+def _validate(s: Scene) -> None:
+    """Check a scene's invariants; raise ValueError naming the offending field."""
+    if not isinstance(s.shelf, Shelf):
+        raise ValueError("shelf must be a Shelf")
+    for k in ("width", "depth", "height"):
+        v = _number(getattr(s.shelf, k), f"shelf.{k}")
+        if v <= 0:
+            raise ValueError(f"shelf.{k} must be positive, got {v}")
+    if len(s.robots) == 0:
+        raise ValueError("robots must not be empty")
+    for i, r in enumerate(s.robots):
+        if len(r) != 2:
+            raise ValueError(f"robots[{i}] must be an (x, y) pair")
+        x, y = _number(r[0], f"robots[{i}].x"), _number(r[1], f"robots[{i}].y")
+        if y >= 0 and abs(x) <= s.shelf.width / 2:
+            raise ValueError(f"robots[{i}] stands inside the shelf (y={y} must be < 0)")
+    if len(s.objects) == 0:
+        raise ValueError("objects must not be empty")
+    hw, depth = s.shelf.width / 2, s.shelf.depth
+    for i, o in enumerate(s.objects):
+        x, y = _number(o.x, f"objects[{i}].x"), _number(o.y, f"objects[{i}].y")
+        r, h = _number(o.radius, f"objects[{i}].radius"), _number(o.height, f"objects[{i}].height")
+        if r <= 0:
+            raise ValueError(f"objects[{i}].radius must be positive, got {r}")
+        if h <= 0:
+            raise ValueError(f"objects[{i}].height must be positive, got {h}")
+        if h > s.shelf.height:
+            raise ValueError(f"objects[{i}].height {h} exceeds shelf.height {s.shelf.height}")
+        if x - r < -hw or x + r > hw or y - r < 0 or y + r > depth:
+            raise ValueError(f"objects[{i}] at ({x}, {y}) with radius {r} lies outside the shelf")
+    pos = np.array([[o.x, o.y] for o in s.objects], dtype=float)
+    rad = np.array([o.radius for o in s.objects], dtype=float)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    overlap = d < (rad[:, None] + rad[None]) - 1e-9
+    np.fill_diagonal(overlap, False)
+    if overlap.any():
+        i, j = np.argwhere(overlap)[0]
+        raise ValueError(f"objects[{i}] and objects[{j}] overlap")
+    if isinstance(s.target, bool) or not isinstance(s.target, (int, np.integer)):
+        raise ValueError(f"target must be an integer, got {s.target!r}")
+    if not 0 <= s.target < len(s.objects):
+        raise ValueError(f"target index {s.target} out of range [0, {len(s.objects)})")
+    for i in s.removed:
+        if not 0 <= i < len(s.objects):
+            raise ValueError(f"removed index {i} out of range [0, {len(s.objects)})")
+    for r, o in s.failed:
+        if not 0 <= r < len(s.robots) or not 0 <= o < len(s.objects):
+            raise ValueError(f"failed pair ({r}, {o}) out of range")

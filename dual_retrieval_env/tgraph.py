@@ -1,0 +1,325 @@
+"""Traversability graph (T-graph) and object rearrangement planning (ORP).
+
+Pure geometry: numpy and networkx, no simulator. The T-graph (Nam et al.) has one
+node per object, relocated objects included (their spots become free waypoints),
+plus one node per robot at its entry point in front of the opening. An edge (i, j)
+means the end-effector, carrying an object, can move along the segment i-j without
+touching any other present object or the shelf walls. A robot's relocation plan is
+the path from its node to the target through the fewest present objects (ties to the
+shortest Euclidean length); access means a path whose inner nodes are all vacated.
+
+The corridor surrogate
+----------------------
+The corridor stands in for the real arm, so its width depends on what sweeps at each
+height. The numbers in :class:`ArmGeometry` were measured from the collision meshes
+of ``franka_panda`` in ``pybullet_data`` (vertex bounds of ``meshes/collision/*.obj``,
+in each link's frame):
+
+* ``hand.obj`` spans y in [-0.104, 0.100] along the finger axis, x in +-0.032 and
+  z in [-0.026, 0.066]. With a horizontal side grasp the finger axis is horizontal,
+  so the hand sweeps a band 2 x 0.104 m wide and 0.063 m tall at the grasp height.
+* The hand's lowest point is 0.032 m below the grasp axis (hand.obj x). The wrist
+  (``link7.obj``, radius 0.044 about the approach axis) hangs 12 mm lower but sits
+  0.21 m behind the grasp point, beyond the hop between neighbouring objects, so
+  the surrogate uses the hand's value; the motion layer checks the wrist exactly.
+* The grasp point (``panda_grasptarget``) is 0.105 m ahead of the hand frame and the
+  fingertips 0.112 m, so the fingers end 7 mm past the object's axis: no clearance
+  to the back wall is needed beyond the object's own radius.
+
+An obstacle taller than the hand's lowest point must clear the hand
+(half-width 0.104 m + margin); a shorter one passes under the hand and only has to
+clear the carried cylinder (its radius + margin). The carried object on edge (i, j)
+is one of its endpoints, so the edge takes the larger endpoint radius and the lower
+endpoint grasp height (conservative, and it keeps the graph independent of which
+object is carried, so it is built once per scene). Vacated nodes keep their former
+object's size for this rule, which makes relocating an object never remove an edge.
+Side and back walls bound the hand band on the part of the segment inside the shelf.
+A robot picks only objects within ``reach`` of its base (horizontal distance).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import networkx as nx
+import numpy as np
+
+from dual_retrieval_env.scene import Scene
+
+#: Path cost of one present object; lengths (m) only break ties between equal counts.
+OBJECT_COST = 1000.0
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """Panda dimensions used by the corridor surrogate (metres, see module docs).
+
+    Attributes:
+        hand_half_width: Half the hand's extent along the finger axis (hand.obj y).
+        finger_width: A finger's thickness beside the grasped object (finger.obj y).
+        finger_reach: Distance from the grasp point back to the hand body
+            (0.105 grasp target - 0.066 hand.obj z max); only fingers sweep there.
+        wrist_drop: Lowest point of the hand below the grasp axis (hand.obj x).
+        grasp_below_top: The grasp axis sits this far below an object's top.
+        margin: Safety margin added to every clearance.
+        entry_offset: The robot node lies this far in front of the opening (y < 0).
+        reach: Largest horizontal distance from a base at which a side grasp works.
+        max_yaw: Largest angle (deg) between the approach direction and the
+            base-to-object bearing that the arm's wrist can take.
+        max_approach: Largest angle (deg) of an entry direction from +y.
+        fan_step: Angular step (deg) of the entry-direction fan.
+    """
+
+    hand_half_width: float = 0.104
+    finger_width: float = 0.021
+    finger_reach: float = 0.039
+    wrist_drop: float = 0.032
+    grasp_below_top: float = 0.015
+    margin: float = 0.005
+    entry_offset: float = 0.10
+    reach: float = 0.80
+    max_yaw: float = 45.0
+    max_approach: float = 60.0
+    fan_step: float = 7.5
+
+    def grasp_height(self, height: np.ndarray | float) -> np.ndarray | float:
+        """Height of the grasp axis for an object of the given height."""
+        return np.maximum(np.asarray(height) - self.grasp_below_top, 0.5 * np.asarray(height))
+
+
+DEFAULT_GEOMETRY = ArmGeometry()
+
+
+def robot_node(scene: Scene, robot: int) -> int:
+    """Node id of a robot: robots come after the objects."""
+    return scene.n_objects + robot
+
+
+def entry_points(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+    """(R, 2) entry points of the robots in front of the opening."""
+    return np.array([[x, -geometry.entry_offset] for x, _ in scene.robots], dtype=float)
+
+
+def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+    """(N,) bool: objects whose centre lies within the robot's reach."""
+    base = np.asarray(scene.robots[robot], dtype=float)
+    return np.linalg.norm(scene.positions - base, axis=1) <= geometry.reach
+
+
+def _segment_distances(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(E, K) distance from each point c[k] to each segment p[e]-q[e]."""
+    d = q - p
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    w = c[None, :, :] - p[:, None, :]
+    t = np.clip(np.einsum("ekj,ej->ek", w, d) / dd[:, None], 0.0, 1.0)
+    closest = p[:, None, :] + t[..., None] * d[:, None, :]
+    return np.linalg.norm(c[None, :, :] - closest, axis=-1)
+
+
+def _wall_clear(scene: Scene, p: np.ndarray, q: np.ndarray, half: np.ndarray | float) -> np.ndarray:
+    """(E,) bool: a band of half-width ``half`` along p-q stays off the walls."""
+    d = q - p
+    norm = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    half_x, half_y = half * np.abs(d[:, 1]) / norm, half * np.abs(d[:, 0]) / norm
+    # Only the part inside the shelf (y >= 0) meets the walls; clip the segment there.
+    dy = np.where(np.abs(d[:, 1]) > 1e-12, d[:, 1], 1e-12)
+    t0 = np.clip(-p[:, 1] / dy, 0.0, 1.0)
+    p_in = np.where((p[:, 1] < 0)[:, None], p + t0[:, None] * d, p)
+    q_in = np.where((q[:, 1] < 0)[:, None], p + t0[:, None] * d, q)
+    hw, depth = scene.shelf.width / 2, scene.shelf.depth
+    ok = np.ones(len(p), dtype=bool)
+    for pt in (p_in, q_in):
+        ok &= (pt[:, 0] - half_x >= -hw) & (pt[:, 0] + half_x <= hw) & (pt[:, 1] + half_y <= depth)
+    return ok
+
+
+def _trimmed(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Segment p-q shortened by trim_p and trim_q at its ends (a point if too short)."""
+    length = np.maximum(np.linalg.norm(q - p, axis=1), 1e-12)
+    a, b = trim_p / length, 1.0 - trim_q / length
+    mid = 0.5 * (a + b)
+    a, b = np.where(a < b, a, mid), np.where(a < b, b, mid)
+    d = q - p
+    return p + a[:, None] * d, p + b[:, None] * d
+
+
+def _arm_clear(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q) -> np.ndarray:
+    """(E,) bool: the arm sweeping p-q touches no present obstacle and no wall."""
+    hp, hq = _trimmed(p, q, trim_p, trim_q)
+    blocked = _hits(scene, g, p, q, hp, hq, skip, carried_r, grasp_z)
+    walls = _wall_clear(scene, p, q, carried_r + g.finger_width + g.margin)
+    walls &= _wall_clear(scene, hp, hq, g.hand_half_width + g.margin)
+    return ~blocked & walls
+
+
+def _hits(scene: Scene, g: ArmGeometry, p, q, hp, hq, skip, carried_r, grasp_z) -> np.ndarray:
+    """(E,) bool: some present obstacle touches the arm sweeping segment p-q.
+
+    Two bands: the fingers and the carried cylinder sweep the whole segment p-q;
+    the hand body, which starts ``finger_reach`` behind the grasp point, sweeps the
+    trimmed segment hp-hq, and only where an obstacle is taller than the hand's
+    lowest point.
+    """
+    present = np.flatnonzero(scene.present_mask)
+    c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
+    tall = hk[None, :] >= (grasp_z - g.wrist_drop - g.margin)[:, None]
+    fingers = carried_r[:, None] + np.where(tall, g.finger_width, 0.0) + g.margin + rk[None, :]
+    hit = _segment_distances(p, q, c) < fingers
+    hit |= tall & (_segment_distances(hp, hq, c) < g.hand_half_width + g.margin + rk[None, :])
+    for col in skip:  # the endpoints themselves are not obstacles
+        hit &= present[None, :] != col[:, None]
+    return hit.any(axis=1)
+
+
+def _object_edges(scene: Scene, g: ArmGeometry):
+    """Valid object-object edges (i, j) and their lengths."""
+    n = scene.n_objects
+    i, j = np.triu_indices(n, k=1)
+    pos, r = scene.positions, scene.radii
+    gz = g.grasp_height(scene.heights)
+    p, q = pos[i], pos[j]
+    reach = np.full(len(i), g.finger_reach)
+    ok = _arm_clear(scene, g, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach)
+    return i[ok], j[ok], np.linalg.norm(q - p, axis=1)[ok]
+
+
+def _robot_edges(scene: Scene, g: ArmGeometry):
+    """Valid robot-object edges with the entry point of the chosen approach.
+
+    The hand may enter the opening along any direction of a fan (VFH-like) whose
+    yaw lies within ``max_yaw`` of the base-to-object bearing; the clear direction
+    closest to that bearing is kept.
+    """
+    n = scene.n_objects
+    fan = np.deg2rad(np.arange(-g.max_approach, g.max_approach + 1e-9, g.fan_step))
+    out_i, out_j, out_len, out_entry = [], [], [], []
+    pos, gz = scene.positions, g.grasp_height(scene.heights)
+    objs = np.arange(n)
+    for r, base in enumerate(np.asarray(scene.robots, dtype=float)):
+        bearing = np.arctan2(pos[:, 0] - base[0], pos[:, 1] - base[1])
+        oi, th = np.repeat(objs, len(fan)), np.tile(fan, n)
+        dirv = np.stack([np.sin(th), np.cos(th)], axis=1)
+        back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
+        entry = pos[oi] - back[:, None] * dirv
+        trim = (np.zeros(len(oi)), np.full(len(oi), g.finger_reach))
+        clear = _arm_clear(scene, g, entry, pos[oi], (oi,), scene.radii[oi], gz[oi], *trim)
+        dev = np.abs(np.angle(np.exp(1j * (th - bearing[oi]))))
+        ok = (clear & (dev <= np.deg2rad(g.max_yaw))).reshape(n, -1)
+        best = np.where(ok, dev.reshape(n, -1), np.inf).argmin(axis=1)
+        for o in np.flatnonzero(ok.any(axis=1)):
+            k = o * len(fan) + best[o]
+            out_i.append(o)
+            out_j.append(n + r)
+            out_len.append(float(back[k]))
+            out_entry.append(entry[k])
+    return out_i, out_j, out_len, out_entry
+
+
+@lru_cache(maxsize=512)
+def _build_cached(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
+    present = scene.present_mask
+    cost = np.concatenate([present.astype(float), np.zeros(scene.num_robots)])
+    graph = nx.Graph()
+    for k in range(scene.n_objects):
+        graph.add_node(k, kind="object", present=bool(present[k]))
+    for r in range(scene.num_robots):
+        graph.add_node(robot_node(scene, r), kind="robot", robot=r)
+    # Splitting each node's cost over its two incident edges makes an undirected
+    # path's weight = OBJECT_COST * (inner present objects + 1/2 target) + length.
+    i, j, length = _object_edges(scene, geometry)
+    w = OBJECT_COST * 0.5 * (cost[i] + cost[j]) + length
+    graph.add_edges_from(
+        (int(a), int(b), {"length": float(ln), "weight": float(wt)}) for a, b, ln, wt in zip(i, j, length, w)
+    )
+    for a, b, ln, entry in zip(*_robot_edges(scene, geometry)):
+        graph.add_edge(int(a), int(b), length=ln, weight=OBJECT_COST * 0.5 * cost[a] + ln, entry=entry)
+    return graph
+
+
+def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
+    """Build the T-graph of a scene (cached per scene and geometry).
+
+    Returns:
+        An undirected graph: object nodes ``0..N-1`` (attribute ``present``), robot
+        nodes ``N + r`` (attribute ``robot``); edges carry ``length`` (m) and
+        ``weight`` (the ORP cost). Do not mutate it: it is shared through the cache.
+    """
+    return _build_cached(scene, geometry)
+
+
+def _robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.Graph:
+    """The T-graph as robot ``robot`` sees it: its own node, pickable objects only."""
+    graph = build(scene, geometry)
+    reach = in_reach(scene, robot, geometry)
+    drop = {robot_node(scene, r) for r in range(scene.num_robots) if r != robot}
+    # Present objects out of reach cannot be picked, so they cannot be on its path.
+    drop |= {k for k in scene.present if not reach[k]}
+    view = nx.restricted_view(graph, drop, [])
+    failed = [(robot_node(scene, robot), o) for r, o in scene.failed if r == robot]
+    if failed:  # the paper invalidates the robot-object edge of a failed motion
+        view = nx.restricted_view(view, [], [e for e in failed if view.has_edge(*e)])
+    return view
+
+
+def relocation_plan(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[int]:
+    """The robot's relocation plan O_R: present objects to relocate, target last.
+
+    Returns:
+        Object indices in path order, ending with the target; ``[]`` when the target
+        is already out or the robot has no path to it.
+    """
+    if not scene.target_present:
+        return []
+    view = _robot_view(scene, robot, geometry)
+    src = robot_node(scene, robot)
+    if scene.target not in view:
+        return []
+    try:
+        path = nx.dijkstra_path(view, src, scene.target, weight="weight")
+    except nx.NetworkXNoPath:
+        return []
+    present = scene.present
+    return [k for k in path[1:] if k in present]
+
+
+def plans(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[list[int]]:
+    """Every robot's relocation plan, robot 0 first."""
+    return [relocation_plan(scene, r, geometry) for r in range(scene.num_robots)]
+
+
+def _vacated_component(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[nx.Graph, set[int]]:
+    view = _robot_view(scene, robot, geometry)
+    src = robot_node(scene, robot)
+    free = nx.subgraph_view(view, filter_node=lambda k: k == src or k in scene.removed)
+    return view, nx.node_connected_component(free, src)
+
+
+def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
+    """Present objects the robot can pick now.
+
+    An object is accessible when a path from the robot's node reaches it whose inner
+    nodes are all vacated waypoints, it is within reach, and (robot, object) has not
+    failed in motion planning.
+    """
+    view, reached = _vacated_component(scene, robot, geometry)
+    present = scene.present
+    out = {k for u in reached for k in view.neighbors(u) if k in present}
+    return {k for k in out if (robot, k) not in scene.failed}
+
+
+def access_path(
+    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> np.ndarray | None:
+    """Waypoints (K, 2) from the robot's entry point to ``obj`` through vacated spots.
+
+    The shortest such path; the motion layer approaches along its last segment.
+    None when ``obj`` is not accessible to ``robot``.
+    """
+    if obj not in accessible(scene, robot, geometry):
+        return None
+    view, reached = _vacated_component(scene, robot, geometry)
+    sub = view.subgraph(reached | {obj})
+    path = nx.dijkstra_path(sub, robot_node(scene, robot), obj, weight="length")
+    entry = view.edges[path[0], path[1]]["entry"]
+    return np.vstack([entry, scene.positions[path[1:]]])

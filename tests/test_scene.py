@@ -1,0 +1,96 @@
+"""Scene: validation, JSON round trip, sampling."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.sampling import sample_scene_with_attempts
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, Shelf
+
+GOOD = {
+    "shelf": {"width": 1.1, "depth": 0.5, "height": 0.85},
+    "robots": [{"x": -0.3, "y": -0.3}, {"x": 0.3, "y": -0.3}],
+    "objects": [{"x": 0.0, "y": 0.1, "radius": 0.03, "height": 0.15}, {"x": 0.0, "y": 0.3, "radius": 0.03, "height": 0.15}],
+    "target": 1,
+}
+
+
+def test_round_trip(tmp_path):
+    s = Scene.sample(12, np.random.default_rng(3)).without(0).with_failed(1, 2)
+    path = tmp_path / "s.json"
+    s.save(path)
+    assert Scene.load(path) == s
+    assert Scene.from_dict(json.loads(json.dumps(s.to_dict()))) == s
+
+
+@pytest.mark.parametrize(
+    "mutate, field",
+    [
+        (lambda d: d["objects"][0].update(radius=-0.01), "objects[0].radius"),
+        (lambda d: d["objects"][0].update(radius=0.0), "objects[0].radius"),
+        (lambda d: d["objects"][1].update(height=0), "objects[1].height"),
+        (lambda d: d["objects"][0].update(x=float("nan")), "objects[0].x"),
+        (lambda d: d["objects"][0].update(y="a"), "objects[0].y"),
+        (lambda d: d["objects"][0].update(x=0.6), "objects[0]"),
+        (lambda d: d["objects"][1].update(y=0.12), "overlap"),
+        (lambda d: d.update(target=5), "target"),
+        (lambda d: d.update(target=1.5), "target"),
+        (lambda d: d.pop("robots"), "robots"),
+        (lambda d: d["objects"][0].pop("height"), "height"),
+        (lambda d: d.update(objects=[]), "objects"),
+        (lambda d: d["shelf"].update(depth=-1), "shelf.depth"),
+        (lambda d: d.update(robots=[{"x": 0.0, "y": 0.2}]), "robots[0]"),
+    ],
+)
+def test_validation_names_the_field(mutate, field):
+    d = copy.deepcopy(GOOD)
+    mutate(d)
+    with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        Scene.from_dict(d)
+
+
+def test_load_corrupt_file(tmp_path):
+    p = tmp_path / "bad.json"
+    p.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        Scene.load(p)
+
+
+def test_without_and_failed():
+    s = Scene.from_dict(GOOD)
+    s1 = s.without(0)
+    assert s1.present == {1} and s.present == {0, 1}
+    with pytest.raises(ValueError, match="already"):
+        s1.without(0)
+    assert s.with_failed(1, 0).failed == {(1, 0)}
+
+
+def test_sample_is_seeded_and_valid():
+    a = Scene.sample(16, np.random.default_rng(7))
+    b = Scene.sample(16, np.random.default_rng(7))
+    assert a == b and a.n_objects == 16
+    access = [tgraph.accessible(a, r) for r in range(2)]
+    assert all(a.target not in acc for acc in access), "trivial instances are rejected"
+    assert any(access), "infeasible instances are rejected"
+    d = np.linalg.norm(a.positions[:, None] - a.positions[None], axis=-1) + np.eye(16)
+    assert (d >= a.radii[:, None] + a.radii[None] + 0.02 - 1e-9).all(), "minimum gap"
+
+
+def test_sample_rejects_impossible_configuration():
+    with pytest.raises(ValueError, match="cannot place 200 objects"):
+        Scene.sample(200, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="n_objects"):
+        Scene.sample(1, np.random.default_rng(0))
+
+
+def test_sample_reports_attempts():
+    _, attempts = sample_scene_with_attempts(
+        12, np.random.default_rng(0), shelf=Shelf(), robots=DEFAULT_ROBOTS,
+        radius_range=(0.025, 0.04), height_range=(0.12, 0.2), min_gap=0.02, max_attempts=200,
+    )
+    assert attempts >= 1

@@ -1,0 +1,148 @@
+"""T-graph tests on hand-built scenes whose answers are derived by hand.
+
+Geometry used in the derivations (tgraph.ArmGeometry defaults): a tall obstacle
+(taller than the hand's lowest point) blocks a corridor when its centre is within
+hand_half_width + margin + radius = 0.104 + 0.005 + 0.03 = 0.139 m of the segment.
+All objects here are 0.18 m tall with radius 0.03, so none passes under the hand.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+
+R, H = 0.03, 0.18
+# Radial approach only (the fan reduced to the base-to-object bearing), so each
+# robot's corridors are the straight lines from its base and derivable by hand.
+RADIAL = dataclasses.replace(tgraph.DEFAULT_GEOMETRY, max_yaw=0.6, fan_step=1.0)
+
+
+def make(points, target, removed=(), failed=()):
+    objs = tuple(SceneObject(x, y, R, H) for x, y in points)
+    return Scene(Shelf(), DEFAULT_ROBOTS, objs, target, frozenset(removed), frozenset(failed))
+
+
+def on_line(robot, y):
+    """The x where robot's base-to-(0, 0.40) line crosses depth y."""
+    bx, by = DEFAULT_ROBOTS[robot]
+    return bx + (0.0 - bx) * (y - by) / (0.40 - by)
+
+
+def test_column_is_taken_front_to_back():
+    # A column at x = 0, 0.12 m apart: every approach within 60 deg of +y to a deeper
+    # object passes the one in front within 0.12 * sin(60) = 0.104 < 0.139 m.
+    s = make([(0.0, 0.08), (0.0, 0.20), (0.0, 0.32)], target=2)
+    for r in (0, 1):
+        assert tgraph.relocation_plan(s, r) == [0, 1, 2]
+        assert tgraph.accessible(s, r) == {0}
+    s1 = s.without(0)
+    assert tgraph.relocation_plan(s1, 0) == [1, 2]
+    assert tgraph.accessible(s1, 1) == {1}
+
+
+def test_wall_blocks_one_robot_only():
+    # W sits on robot 0's line to the target, B on robot 1's. W is
+    # (0.171 m apart in x) * cos(23.2 deg) = 0.157 m > 0.139 m from robot 1's line,
+    # and B is 0.22 m from robot 0's, so each blocks one robot only.
+    w = (on_line(0, 0.20), 0.20)
+    b = (on_line(1, 0.12), 0.12)
+    s = make([w, b, (0.0, 0.40)], target=2)
+    assert tgraph.relocation_plan(s, 0, RADIAL) == [0, 2]
+    assert tgraph.relocation_plan(s, 1, RADIAL) == [1, 2]
+    assert tgraph.accessible(s, 0, RADIAL) == {0, 1}
+    assert 2 not in tgraph.accessible(s, 1, RADIAL)
+
+
+def test_bent_path_through_vacated_spot():
+    # C blocks robot 0's straight line to T. A's vacated spot at (-0.30, 0.30) is
+    # reached straight up x = -0.30 (C is 0.21 m away) and A->T passes C at 0.163 m.
+    c = (on_line(0, 0.20), 0.20)
+    s = make([c, (-0.30, 0.30), (0.0, 0.40)], target=2, removed={1})
+    assert 2 in tgraph.accessible(s, 0, RADIAL)
+    assert tgraph.relocation_plan(s, 0, RADIAL) == [2]
+    path = tgraph.access_path(s, 0, 2, RADIAL)
+    np.testing.assert_allclose(path[-2], (-0.30, 0.30))
+
+
+def test_tie_broken_by_length():
+    # With A present both r0 -> A -> T and r0 -> C -> T relocate one object; via C
+    # is 0.33 + 0.22 = 0.54 m, via A 0.40 + 0.32 = 0.72 m, so C wins.
+    c = (on_line(0, 0.20), 0.20)
+    s = make([c, (-0.30, 0.30), (0.0, 0.40)], target=2)
+    assert tgraph.relocation_plan(s, 0, RADIAL) == [0, 2]
+    g = tgraph.build(s, RADIAL)
+    assert g.has_edge(3, 1) and g.has_edge(1, 2)  # the longer route exists
+
+
+def test_failed_pair_removes_robot_edge():
+    s = make([(0.0, 0.08), (0.0, 0.20), (0.0, 0.32)], target=2).with_failed(0, 0)
+    assert tgraph.accessible(s, 0) == set()
+    assert tgraph.accessible(s, 1) == {0}
+    # Robot 0's own view loses the edge; its plan cannot start with object 0.
+    assert tgraph.relocation_plan(s, 0)[:1] != [0]
+    assert tgraph.relocation_plan(s, 1) == [0, 1, 2]
+
+
+def test_short_obstacle_passes_under_hand():
+    # Robot 0's line to (0, 0.30) passes (0, 0.12) at 0.09 * cos(26.6 deg) = 0.080 m:
+    # inside the hand band (0.139 m) but outside carried cylinder + margin (0.065 m).
+    # A 0.06 m object lies below the hand's lowest point when carrying a 0.20 m one
+    # (grasp at 0.185, hand down to 0.153), so only the cylinder band applies to it.
+    objs = (SceneObject(0.0, 0.12, R, 0.06), SceneObject(0.0, 0.30, R, 0.20))
+    s = Scene(Shelf(), DEFAULT_ROBOTS, objs, 1)
+    assert 1 in tgraph.accessible(s, 0, RADIAL)
+    tall = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.12, R, 0.20), objs[1]), 1)
+    assert tgraph.relocation_plan(tall, 0, RADIAL) == [0, 1]
+
+
+def test_object_near_side_wall_is_not_accessible():
+    # Approaching along the bearing from (0.30, -0.30), 26.6 deg off +y, the hand body
+    # ends 0.039 m before the object at x = 0.483 and spans 0.109 * cos(26.6) = 0.097 m
+    # in x: 0.58 > 0.55, through the wall. A steeper entry (the default fan) fits.
+    s = make([(0.50, 0.10), (0.0, 0.30)], target=1)
+    assert 0 not in tgraph.accessible(s, 1, RADIAL)
+    assert 0 in tgraph.accessible(s, 1)
+
+
+def test_build_nodes_and_edge_attributes():
+    scene = Scene.sample(20, np.random.default_rng(0))
+    g = tgraph.build(scene)
+    assert isinstance(g, nx.Graph) and g.number_of_nodes() == 22
+    for u, v, data in g.edges(data=True):
+        assert data["length"] > 0 and data["weight"] >= data["length"]
+        if max(u, v) >= scene.n_objects:
+            assert "entry" in data and data["entry"][1] < 0  # entry point outside the opening
+
+
+@st.composite
+def scenes(draw):
+    n = draw(st.integers(3, 14))
+    seed = draw(st.integers(0, 2**31 - 1))
+    scene = Scene.sample(n, np.random.default_rng(seed), max_attempts=400)
+    k = draw(st.integers(0, n - 1))
+    removable = sorted(scene.present - {scene.target})
+    return scene.without(removable[k % len(removable)]) if draw(st.booleans()) and removable else scene
+
+
+@settings(max_examples=40, deadline=None)
+@given(scenes())
+def test_plan_properties(scene):
+    for r in range(scene.num_robots):
+        plan = tgraph.relocation_plan(scene, r)
+        if not plan:
+            continue
+        assert plan[-1] == scene.target
+        s = scene
+        for o in plan:
+            assert o in tgraph.accessible(s, r), "each planned object is accessible once the earlier ones are gone"
+            s = s.without(o)
+        for o in sorted(scene.present - {scene.target}):
+            after = tgraph.relocation_plan(scene.without(o), r)
+            assert after and len(after) <= len(plan), "relocating an object never lengthens a plan"
