@@ -2,6 +2,8 @@
 
 Objects are drawn uniformly inside the shelf without overlap; the target is drawn
 first, where every robot's workspace reaches it and the hand fits beside the walls.
+With fewer than ``SMALL_N`` objects the first obstacle stands straight in front of
+the target, since uniform draws of so few objects are almost always trivial.
 An instance is rejected and redrawn when it is trivial (some robot can pick the
 target with no relocation) or infeasible (no robot can pick any object, or no robot
 has a relocation plan) -- the paper's assumption (iii).
@@ -20,6 +22,10 @@ from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 _HEX_DENSITY = math.pi / (2 * math.sqrt(3))
 #: Draws per object before an instance attempt is given up.
 _TRIES_PER_OBJECT = 400
+#: Below this many objects a uniform draw is almost never non-trivial (one or two
+#: obstacles rarely hide the target from every approach), so the first obstacle is
+#: placed straight in front of the target; from SMALL_N on, placement is uniform.
+SMALL_N = 6
 
 
 def _check_args(n_objects: int, radius_range, height_range, min_gap: float, max_attempts: int, shelf: Shelf) -> None:
@@ -61,6 +67,12 @@ def _draw_target(rng, shelf, robots, r, geometry) -> np.ndarray | None:
     return None
 
 
+def _draw_occluder(rng, target: np.ndarray, r_t: float, r: float, min_gap: float) -> np.ndarray:
+    """A spot straight in front of the target (towards the opening)."""
+    gap = r_t + r + min_gap + rng.uniform(0.0, 0.03)
+    return target + np.array([rng.uniform(-0.01, 0.01), -gap])
+
+
 def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry):
     radii = rng.uniform(*radius_range, size=n)
     target_pos = _draw_target(rng, shelf, robots, radii[0], geometry)
@@ -69,7 +81,12 @@ def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry):
     pos = [target_pos]
     for k in range(1, n):
         for _ in range(_TRIES_PER_OBJECT):
-            p = _draw_position(rng, shelf, radii[k])
+            if k == 1 and n < SMALL_N:
+                p = _draw_occluder(rng, target_pos, radii[0], radii[1], min_gap)
+                if p[1] - radii[1] < 0:
+                    return None
+            else:
+                p = _draw_position(rng, shelf, radii[k])
             d = np.linalg.norm(np.asarray(pos) - p, axis=1)
             if np.all(d >= radii[:k] + radii[k] + min_gap):
                 pos.append(p)

@@ -21,8 +21,10 @@ import numpy as np
 DEFAULT_ROBOTS: tuple[tuple[float, float], ...] = ((-0.30, -0.30), (0.30, -0.30))
 DEFAULT_RADIUS_RANGE = (0.025, 0.040)
 DEFAULT_HEIGHT_RANGE = (0.12, 0.20)
-#: Minimum free gap between two sampled cylinders (m): room for a finger.
-DEFAULT_MIN_GAP = 0.02
+#: Minimum free gap between two sampled cylinders (m): room for a finger beside
+#: each (finger.obj is 0.021 m thick, plus the 5 mm margin), so every object can
+#: be grasped from some side.
+DEFAULT_MIN_GAP = 0.03
 #: Minimum gap between a sampled cylinder and a wall (m).
 DEFAULT_WALL_GAP = 0.01
 

@@ -81,7 +81,7 @@ class ArmGeometry:
     reach: float = 0.80
     max_yaw: float = 45.0
     max_approach: float = 60.0
-    fan_step: float = 7.5
+    fan_step: float = 10.0
 
     def grasp_height(self, height: np.ndarray | float) -> np.ndarray | float:
         """Height of the grasp axis for an object of the given height."""
@@ -109,12 +109,27 @@ def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY)
 
 def _segment_distances(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> np.ndarray:
     """(E, K) distance from each point c[k] to each segment p[e]-q[e]."""
+    lo, hi = np.zeros(len(p)), np.ones(len(p))
+    return np.sqrt(_clamped_sq_distances(p, q, c, [(lo, hi)])[0])
+
+
+def _clamped_sq_distances(p, q, c, ranges) -> list[np.ndarray]:
+    """Squared (E, K) distances from c[k] to sub-segments of the lines p[e]-q[e].
+
+    Each (lo, hi) in ``ranges`` gives per-edge parameter bounds (0 = p, 1 = q);
+    the projection is computed once and clamped per range.
+    """
     d = q - p
-    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)[:, None]
     w = c[None, :, :] - p[:, None, :]
-    t = np.clip(np.einsum("ekj,ej->ek", w, d) / dd[:, None], 0.0, 1.0)
-    closest = p[:, None, :] + t[..., None] * d[:, None, :]
-    return np.linalg.norm(c[None, :, :] - closest, axis=-1)
+    wd = np.einsum("ekj,ej->ek", w, d)
+    ww = np.einsum("ekj,ekj->ek", w, w)
+    t = wd / dd
+    out = []
+    for lo, hi in ranges:
+        tc = np.clip(t, lo[:, None], hi[:, None])
+        out.append(ww - 2.0 * tc * wd + tc * tc * dd)
+    return out
 
 
 def _wall_clear(scene: Scene, p: np.ndarray, q: np.ndarray, half: np.ndarray | float) -> np.ndarray:
@@ -134,42 +149,40 @@ def _wall_clear(scene: Scene, p: np.ndarray, q: np.ndarray, half: np.ndarray | f
     return ok
 
 
-def _trimmed(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Segment p-q shortened by trim_p and trim_q at its ends (a point if too short)."""
+def _trim_params(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters (lo, hi) of segment p-q shortened by trim_p and trim_q at its ends.
+
+    A segment shorter than both trims shrinks to its middle point.
+    """
     length = np.maximum(np.linalg.norm(q - p, axis=1), 1e-12)
     a, b = trim_p / length, 1.0 - trim_q / length
     mid = 0.5 * (a + b)
-    a, b = np.where(a < b, a, mid), np.where(a < b, b, mid)
-    d = q - p
-    return p + a[:, None] * d, p + b[:, None] * d
+    return np.where(a < b, a, mid), np.where(a < b, b, mid)
 
 
 def _arm_clear(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q) -> np.ndarray:
-    """(E,) bool: the arm sweeping p-q touches no present obstacle and no wall."""
-    hp, hq = _trimmed(p, q, trim_p, trim_q)
-    blocked = _hits(scene, g, p, q, hp, hq, skip, carried_r, grasp_z)
+    """(E,) bool: the arm sweeping p-q touches no present obstacle and no wall.
+
+    Two bands: the fingers and the carried cylinder sweep the whole segment; the
+    hand body, which starts ``finger_reach`` behind the grasp point, sweeps the
+    trimmed segment, and only where an obstacle is taller than the hand's lowest
+    point.
+    """
+    lo, hi = _trim_params(p, q, trim_p, trim_q)
+    d = q - p
+    hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
     walls = _wall_clear(scene, p, q, carried_r + g.finger_width + g.margin)
     walls &= _wall_clear(scene, hp, hq, g.hand_half_width + g.margin)
-    return ~blocked & walls
-
-
-def _hits(scene: Scene, g: ArmGeometry, p, q, hp, hq, skip, carried_r, grasp_z) -> np.ndarray:
-    """(E,) bool: some present obstacle touches the arm sweeping segment p-q.
-
-    Two bands: the fingers and the carried cylinder sweep the whole segment p-q;
-    the hand body, which starts ``finger_reach`` behind the grasp point, sweeps the
-    trimmed segment hp-hq, and only where an obstacle is taller than the hand's
-    lowest point.
-    """
     present = np.flatnonzero(scene.present_mask)
     c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
+    full, hand = _clamped_sq_distances(p, q, c, [(np.zeros(len(p)), np.ones(len(p))), (lo, hi)])
     tall = hk[None, :] >= (grasp_z - g.wrist_drop - g.margin)[:, None]
     fingers = carried_r[:, None] + np.where(tall, g.finger_width, 0.0) + g.margin + rk[None, :]
-    hit = _segment_distances(p, q, c) < fingers
-    hit |= tall & (_segment_distances(hp, hq, c) < g.hand_half_width + g.margin + rk[None, :])
+    hit = full < fingers * fingers
+    hit |= tall & (hand < (g.hand_half_width + g.margin + rk[None, :]) ** 2)
     for col in skip:  # the endpoints themselves are not obstacles
         hit &= present[None, :] != col[:, None]
-    return hit.any(axis=1)
+    return ~hit.any(axis=1) & walls
 
 
 def _object_edges(scene: Scene, g: ArmGeometry):
@@ -187,32 +200,31 @@ def _object_edges(scene: Scene, g: ArmGeometry):
 def _robot_edges(scene: Scene, g: ArmGeometry):
     """Valid robot-object edges with the entry point of the chosen approach.
 
-    The hand may enter the opening along any direction of a fan (VFH-like) whose
-    yaw lies within ``max_yaw`` of the base-to-object bearing; the clear direction
-    closest to that bearing is kept.
+    The hand may enter the opening along any direction of a fan (VFH-like); a
+    robot may use a direction within ``max_yaw`` of its base-to-object bearing,
+    and keeps the clear one closest to that bearing. The corridors depend only on
+    the object and the direction, so they are tested once for all robots.
     """
     n = scene.n_objects
     fan = np.deg2rad(np.arange(-g.max_approach, g.max_approach + 1e-9, g.fan_step))
+    pos = scene.positions
+    oi, th = np.repeat(np.arange(n), len(fan)), np.tile(fan, n)
+    back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
+    entry = pos[oi] - back[:, None] * np.stack([np.sin(th), np.cos(th)], axis=1)
+    trim = (np.zeros(len(oi)), np.full(len(oi), g.finger_reach))
+    gz = g.grasp_height(scene.heights)
+    clear = _arm_clear(scene, g, entry, pos[oi], (oi,), scene.radii[oi], gz[oi], *trim).reshape(n, -1)
     out_i, out_j, out_len, out_entry = [], [], [], []
-    pos, gz = scene.positions, g.grasp_height(scene.heights)
-    objs = np.arange(n)
     for r, base in enumerate(np.asarray(scene.robots, dtype=float)):
         bearing = np.arctan2(pos[:, 0] - base[0], pos[:, 1] - base[1])
-        oi, th = np.repeat(objs, len(fan)), np.tile(fan, n)
-        dirv = np.stack([np.sin(th), np.cos(th)], axis=1)
-        back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
-        entry = pos[oi] - back[:, None] * dirv
-        trim = (np.zeros(len(oi)), np.full(len(oi), g.finger_reach))
-        clear = _arm_clear(scene, g, entry, pos[oi], (oi,), scene.radii[oi], gz[oi], *trim)
-        dev = np.abs(np.angle(np.exp(1j * (th - bearing[oi]))))
-        ok = (clear & (dev <= np.deg2rad(g.max_yaw))).reshape(n, -1)
-        best = np.where(ok, dev.reshape(n, -1), np.inf).argmin(axis=1)
-        for o in np.flatnonzero(ok.any(axis=1)):
-            k = o * len(fan) + best[o]
-            out_i.append(o)
-            out_j.append(n + r)
-            out_len.append(float(back[k]))
-            out_entry.append(entry[k])
+        dev = np.abs(np.angle(np.exp(1j * (fan[None, :] - bearing[:, None]))))
+        ok = clear & (dev <= np.deg2rad(g.max_yaw))
+        objs = np.flatnonzero(ok.any(axis=1))
+        k = objs * len(fan) + np.where(ok, dev, np.inf).argmin(axis=1)[objs]
+        out_i.extend(objs.tolist())
+        out_j.extend([n + r] * len(objs))
+        out_len.extend(back[k].tolist())
+        out_entry.extend(entry[k])
     return out_i, out_j, out_len, out_entry
 
 

@@ -78,7 +78,7 @@ def test_sample_is_seeded_and_valid():
     assert all(a.target not in acc for acc in access), "trivial instances are rejected"
     assert any(access), "infeasible instances are rejected"
     d = np.linalg.norm(a.positions[:, None] - a.positions[None], axis=-1) + np.eye(16)
-    assert (d >= a.radii[:, None] + a.radii[None] + 0.02 - 1e-9).all(), "minimum gap"
+    assert (d >= a.radii[:, None] + a.radii[None] + 0.03 - 1e-9).all(), "minimum gap"
 
 
 def test_sample_rejects_impossible_configuration():
