@@ -20,7 +20,7 @@ import numpy as np
 #: Default robot bases (x, y) in front of the opening, robot 0 on the left.
 DEFAULT_ROBOTS: tuple[tuple[float, float], ...] = ((-0.30, -0.30), (0.30, -0.30))
 DEFAULT_RADIUS_RANGE = (0.025, 0.040)
-DEFAULT_HEIGHT_RANGE = (0.12, 0.20)
+DEFAULT_HEIGHT_RANGE = (0.18, 0.25)
 #: Minimum free gap between two sampled cylinders (m): room for a finger beside
 #: each (finger.obj is 0.021 m thick, plus the 5 mm margin), so every object can
 #: be grasped from some side.

@@ -18,23 +18,38 @@ in each link's frame):
 * ``hand.obj`` spans y in [-0.104, 0.100] along the finger axis, x in +-0.032 and
   z in [-0.026, 0.066]. With a horizontal side grasp the finger axis is horizontal,
   so the hand sweeps a band 2 x 0.104 m wide and 0.063 m tall at the grasp height.
-* The hand's lowest point is 0.032 m below the grasp axis (hand.obj x). The wrist
-  (``link7.obj``, radius 0.044 about the approach axis) hangs 12 mm lower but sits
-  0.21 m behind the grasp point, beyond the hop between neighbouring objects, so
-  the surrogate uses the hand's value; the motion layer checks the wrist exactly.
+* The hand's lowest point is 0.032 m below the grasp axis (hand.obj x) and its back
+  end 0.131 m behind the grasp point (0.105 - (-0.026)).
 * The grasp point (``panda_grasptarget``) is 0.105 m ahead of the hand frame and the
   fingertips 0.112 m, so the fingers end 7 mm past the object's axis: no clearance
   to the back wall is needed beyond the object's own radius.
 
-An obstacle taller than the hand's lowest point must clear the hand
-(half-width 0.104 m + margin); a shorter one passes under the hand and only has to
-clear the carried cylinder (its radius + margin). The carried object on edge (i, j)
-is one of its endpoints, so the edge takes the larger endpoint radius and the lower
-endpoint grasp height (conservative, and it keeps the graph independent of which
-object is carried, so it is built once per scene). Vacated nodes keep their former
-object's size for this rule, which makes relocating an object never remove an edge.
-Side and back walls bound the hand band on the part of the segment inside the shelf.
-A robot picks only objects within ``reach`` of its base (horizontal distance).
+Facts measured with the motion layer (``robots.py``; bases at z = -0.5): joint 6's
+limit makes the wrist and forearm (links 5-6, about 0.13 m across) hang up to
+0.15 m below a horizontal hand, behind it; grasps deeper than ~0.15 m into the shelf
+need a grasp height of at least 0.15 m (else the wrist meets the floor); a side
+grasp works from 0.40 to about 0.86 m from the base, and success falls with the
+angle between the approach and the base-to-object bearing (92 % at 15 deg, 82 % at
+30 deg, 54 % at 45 deg), so the surrogate allows 30 deg.
+
+Three bands sweep each segment:
+
+* the fingers and the carried cylinder, the whole segment: half-width carried
+  radius + finger thickness (only the radius for an obstacle below the hand);
+* the hand body, from ``finger_reach`` behind the grasp point back to the start:
+  half-width 0.104 m, for obstacles taller than the hand's lowest point (shorter
+  ones pass under the hand);
+* the hanging wrist, from ``wrist_setback`` behind the grasp point back: half-width
+  ``wrist_half_width``, for every obstacle (it hangs lower than any object top).
+
+The carried object on edge (i, j) is one of its endpoints, so the edge takes the
+larger endpoint radius and the lower endpoint grasp height (conservative, and it
+keeps the graph independent of which object is carried, so it is built once per
+scene). Vacated nodes keep their former object's size for this rule, which makes
+relocating an object never remove an edge. Side and back walls bound the bands on
+the part of the segment inside the shelf. A robot picks only objects between
+``reach_min`` and ``reach`` from its base, and an object whose grasp height is
+below ``min_grasp_z`` only within ``low_grasp_depth`` of the opening.
 """
 
 from __future__ import annotations
@@ -61,9 +76,15 @@ class ArmGeometry:
         finger_reach: Distance from the grasp point back to the hand body
             (0.105 grasp target - 0.066 hand.obj z max); only fingers sweep there.
         wrist_drop: Lowest point of the hand below the grasp axis (hand.obj x).
+        wrist_setback: Distance behind the grasp point where the hanging wrist and
+            forearm begin (the hand's back end).
+        wrist_half_width: Half-width of the wrist and forearm (links 5-6).
         grasp_below_top: The grasp axis sits this far below an object's top.
+        min_grasp_z: Lowest grasp height that works deep in the shelf.
+        low_grasp_depth: Lower grasps work only this close to the opening (m).
         margin: Safety margin added to every clearance.
         entry_offset: The robot node lies this far in front of the opening (y < 0).
+        reach_min: Smallest horizontal distance from a base for a side grasp.
         reach: Largest horizontal distance from a base at which a side grasp works.
         max_yaw: Largest angle (deg) between the approach direction and the
             base-to-object bearing that the arm's wrist can take.
@@ -75,11 +96,16 @@ class ArmGeometry:
     finger_width: float = 0.021
     finger_reach: float = 0.039
     wrist_drop: float = 0.032
-    grasp_below_top: float = 0.015
+    wrist_setback: float = 0.131
+    wrist_half_width: float = 0.065
+    grasp_below_top: float = 0.025
+    min_grasp_z: float = 0.15
+    low_grasp_depth: float = 0.15
     margin: float = 0.005
     entry_offset: float = 0.10
-    reach: float = 0.80
-    max_yaw: float = 45.0
+    reach_min: float = 0.40
+    reach: float = 0.86
+    max_yaw: float = 30.0
     max_approach: float = 60.0
     fan_step: float = 10.0
 
@@ -102,9 +128,12 @@ def entry_points(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.n
 
 
 def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
-    """(N,) bool: objects whose centre lies within the robot's reach."""
+    """(N,) bool: objects the robot's side grasp can reach (distance and height)."""
     base = np.asarray(scene.robots[robot], dtype=float)
-    return np.linalg.norm(scene.positions - base, axis=1) <= geometry.reach
+    d = np.linalg.norm(scene.positions - base, axis=1)
+    low = geometry.grasp_height(scene.heights) < geometry.min_grasp_z
+    shallow = scene.positions[:, 1] <= geometry.low_grasp_depth
+    return (d >= geometry.reach_min) & (d <= geometry.reach) & (~low | shallow)
 
 
 def _segment_distances(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -169,17 +198,21 @@ def _arm_clear(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, tri
     point.
     """
     lo, hi = _trim_params(p, q, trim_p, trim_q)
+    # The wrist trails the grasp point by wrist_setback at whichever end is grasped.
+    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, g.wrist_setback, 0.0), np.where(trim_q > 0, g.wrist_setback, 0.0))
     d = q - p
     hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
     walls = _wall_clear(scene, p, q, carried_r + g.finger_width + g.margin)
     walls &= _wall_clear(scene, hp, hq, g.hand_half_width + g.margin)
     present = np.flatnonzero(scene.present_mask)
     c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
-    full, hand = _clamped_sq_distances(p, q, c, [(np.zeros(len(p)), np.ones(len(p))), (lo, hi)])
+    ones = np.ones(len(p))
+    full, hand, wrist = _clamped_sq_distances(p, q, c, [(0 * ones, ones), (lo, hi), (wlo, whi)])
     tall = hk[None, :] >= (grasp_z - g.wrist_drop - g.margin)[:, None]
     fingers = carried_r[:, None] + np.where(tall, g.finger_width, 0.0) + g.margin + rk[None, :]
     hit = full < fingers * fingers
     hit |= tall & (hand < (g.hand_half_width + g.margin + rk[None, :]) ** 2)
+    hit |= wrist < (g.wrist_half_width + g.margin + rk[None, :]) ** 2
     for col in skip:  # the endpoints themselves are not obstacles
         hit &= present[None, :] != col[:, None]
     return ~hit.any(axis=1) & walls

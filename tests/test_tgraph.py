@@ -90,16 +90,40 @@ def test_failed_pair_removes_robot_edge():
     assert tgraph.relocation_plan(s, 1) == [0, 1, 2]
 
 
-def test_short_obstacle_passes_under_hand():
-    # Robot 0's line to (0, 0.30) passes (0, 0.12) at 0.09 * cos(26.6 deg) = 0.080 m:
-    # inside the hand band (0.139 m) but outside carried cylinder + margin (0.065 m).
-    # A 0.06 m object lies below the hand's lowest point when carrying a 0.20 m one
-    # (grasp at 0.185, hand down to 0.153), so only the cylinder band applies to it.
-    objs = (SceneObject(0.0, 0.12, R, 0.06), SceneObject(0.0, 0.30, R, 0.20))
-    s = Scene(Shelf(), DEFAULT_ROBOTS, objs, 1)
-    assert 1 in tgraph.accessible(s, 0, RADIAL)
-    tall = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.12, R, 0.20), objs[1]), 1)
-    assert tgraph.relocation_plan(tall, 0, RADIAL) == [0, 1]
+def _beside_approach(behind: float, lateral: float) -> tuple[float, float]:
+    """A point ``behind`` m back along robot 0's bearing to T = (0, 0.40), offset sideways."""
+    u = np.array([0.3, 0.7]) / np.hypot(0.3, 0.7)
+    n = np.array([u[1], -u[0]])
+    return tuple(np.array([0.0, 0.40]) - behind * u + lateral * n)
+
+
+def test_short_obstacle_passes_under_hand_not_under_wrist():
+    # Carrying a 0.25 m target (grasp at 0.225, hand down to 0.193) a 0.06 m object
+    # 0.05 m behind the grasp point and 0.09 m aside is under the hand: it only has to
+    # clear carried cylinder + margin (0.065 m), and the wrist band, which starts
+    # 0.131 m back, is sqrt(0.081^2 + 0.09^2) = 0.121 > 0.065 + 0.005 + 0.03 m away.
+    target = SceneObject(0.0, 0.40, R, 0.25)
+    near = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.06), target), 1)
+    assert 1 in tgraph.accessible(near, 0, RADIAL)
+    # The same object 0.20 m back lies in the hanging wrist's band (0.09 < 0.10 m); it
+    # is too low to be grasped that deep (grasp 0.03 < 0.15 m), so there is no plan.
+    far = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(*_beside_approach(0.20, 0.09), R, 0.06), target), 1)
+    assert tgraph.accessible(far, 0, RADIAL) == set()
+    assert tgraph.relocation_plan(far, 0, RADIAL) == []
+    # A tall object at the near spot meets the hand band (0.09 < 0.139 m).
+    tall = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.20), target), 1)
+    assert 1 not in tgraph.accessible(tall, 0, RADIAL)
+
+
+def test_reach_band_and_low_grasps():
+    # 0.35 m from robot 1's base is inside its 0.40 m blind spot; robot 0 is 0.65 m away.
+    s = make([(0.30, 0.05), (0.0, 0.30)], target=1)
+    assert 0 not in tgraph.accessible(s, 1) and 0 in tgraph.accessible(s, 0)
+    # A 0.12 m cylinder (grasp at 0.095 < 0.15 m) is pickable near the opening only.
+    low = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.35, R, 0.12), SceneObject(0.3, 0.3, R, 0.2)), 1)
+    assert not tgraph.in_reach(low, 0)[0]
+    shallow = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.12, R, 0.12), SceneObject(0.3, 0.3, R, 0.2)), 1)
+    assert tgraph.in_reach(shallow, 0)[0]
 
 
 def test_object_near_side_wall_is_not_accessible():

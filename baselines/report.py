@@ -1,0 +1,162 @@
+"""Benchmark reports: per-episode CSV, summary JSON, the paper's tables, plots.
+
+``summary.md`` follows the layout of the paper's Tables I and II: one row per
+measure, one column per (N, policy), each cell ``mean (std)``. Standard deviations
+are population standard deviations (``ddof=0``) over the episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from baselines.evaluate import COLUMNS, EXTRA_KEYS, METRIC_KEYS
+
+#: Summarised columns: every numeric metric of the env, then the runner's extras.
+SUMMARY_KEYS: tuple[str, ...] = METRIC_KEYS + EXTRA_KEYS
+
+#: Rows of the paper's Tables I/II: (label, summary key, scale, show std).
+TABLE_ROWS: tuple[tuple[str, str, float, bool], ...] = (
+    ("#turn-taking", "turn_takings", 1.0, True),
+    ("Turn-taking rate (%)", "turn_taking_rate", 100.0, True),
+    ("#objects relocated", "relocated", 1.0, True),
+    ("Success rate (%)", "success_in_time", 100.0, False),
+    ("#replanning", "replans", 1.0, False),
+    ("TAMP time (s)", "tamp_time", 1.0, True),
+    ("TAMP time per task (s)", "tamp_time_per_task", 1.0, True),
+    ("Execution time (makespan, s)", "makespan", 1.0, True),
+)
+
+#: Plots of the paper's Figs. 6 and 7: (file stem, summary key, scale, y label).
+PLOTS: tuple[tuple[str, str, float, str], ...] = (
+    ("turn_taking_rate", "turn_taking_rate", 100.0, "Turn-taking rate (%)"),
+    ("makespan", "makespan", 1.0, "Execution time / makespan (s)"),
+    ("tamp_time", "tamp_time", 1.0, "TAMP time (s)"),
+)
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
+    """Write the per-episode rows with the columns of :data:`COLUMNS`."""
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(COLUMNS), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mean and std of every numeric column per (policy, N), in row order.
+
+    Returns:
+        Rows with ``policy``, ``n_objects``, ``episodes`` and ``<key>_mean`` /
+        ``<key>_std`` for every key of :data:`SUMMARY_KEYS`.
+    """
+    groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row["policy"], row["n_objects"]), []).append(row)
+    out = []
+    for (policy, n), group in groups.items():
+        entry: dict[str, Any] = {"policy": policy, "n_objects": n, "episodes": len(group)}
+        for key in SUMMARY_KEYS:
+            values = np.array([float(r[key]) for r in group])
+            entry[f"{key}_mean"] = float(values.mean())
+            entry[f"{key}_std"] = float(values.std())
+        out.append(entry)
+    return out
+
+
+def write_summary_json(summary: Sequence[dict[str, Any]], path: str | Path) -> None:
+    """Write the summary rows as a JSON list."""
+    Path(path).write_text(json.dumps(list(summary), indent=2))
+
+
+def _cell(entry: dict[str, Any] | None, key: str, scale: float, with_std: bool) -> str:
+    if entry is None:
+        return "-"
+    mean = f"{entry[key + '_mean'] * scale:.3g}"
+    return f"{mean} ({entry[key + '_std'] * scale:.3g})" if with_std else mean
+
+
+def markdown_table(summary: Sequence[dict[str, Any]], title: str = "") -> str:
+    """The paper's Table I/II layout: measures x (N, policy), ``mean (std)``."""
+    policies = list(dict.fromkeys(e["policy"] for e in summary))
+    ns = sorted({e["n_objects"] for e in summary})
+    index = {(e["policy"], e["n_objects"]): e for e in summary}
+    episodes = sorted({e["episodes"] for e in summary})
+    header = ["Measure"] + [f"N={n} {p}" for n in ns for p in policies]
+    lines = []
+    if title:
+        lines += [f"## {title}", ""]
+    lines.append(f"Episodes per cell: {', '.join(map(str, episodes))}. Cells are mean (std).")
+    lines += ["", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for label, key, scale, with_std in TABLE_ROWS:
+        cells = [_cell(index.get((p, n)), key, scale, with_std) for n in ns for p in policies]
+        lines.append("| " + " | ".join([label] + cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_summary(summary: Sequence[dict[str, Any]], out_dir: str | Path) -> list[Path]:
+    """Grouped bar charts with std error bars per policy and N (paper Figs. 6/7).
+
+    Returns:
+        The PNG files written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policies = list(dict.fromkeys(e["policy"] for e in summary))
+    ns = sorted({e["n_objects"] for e in summary})
+    index = {(e["policy"], e["n_objects"]): e for e in summary}
+    width = 0.8 / max(len(policies), 1)
+    written = []
+    for stem, key, scale, ylabel in PLOTS:
+        fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(ns) * max(len(policies), 1) / 2, 3.6))
+        for k, policy in enumerate(policies):
+            entries = [index.get((policy, n)) for n in ns]
+            mean = [e[f"{key}_mean"] * scale if e else np.nan for e in entries]
+            std = [e[f"{key}_std"] * scale if e else 0.0 for e in entries]
+            x = np.arange(len(ns)) + (k - (len(policies) - 1) / 2) * width
+            ax.bar(x, mean, width, yerr=std, capsize=3, label=policy)
+        ax.set_xticks(np.arange(len(ns)), [f"N = {n}" for n in ns])
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize="small", ncols=min(len(policies), 4), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+        ax.grid(axis="y", alpha=0.3)
+        fig.tight_layout()
+        path = Path(out_dir) / f"{stem}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def write_reports(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: str = "") -> str:
+    """Write episodes.csv, summary.json, summary.md and the plots; return the table."""
+    out_dir = Path(out_dir)
+    summary = summarize(rows)
+    write_csv(rows, out_dir / "episodes.csv")
+    write_summary_json(summary, out_dir / "summary.json")
+    table = markdown_table(summary, title)
+    (out_dir / "summary.md").write_text(table)
+    plot_summary(summary, out_dir)
+    return table
+
+
+def read_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Read an episodes CSV back (numbers parsed) for re-reporting."""
+    with open(path, newline="") as f:
+        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _parse(v: str) -> Any:
+    for cast in (int, float):
+        try:
+            return cast(v)
+        except ValueError:
+            pass
+    return v
+

@@ -1,0 +1,450 @@
+"""Collision-checked joint trajectories for one relocation task (pick/standby/place/standby).
+
+Why: the T-graph only promises that the hand fits through a 2-D corridor; whether
+the whole 7-DoF arm (and the cylinder it carries) gets there is decided here, with
+pybullet contact queries. Each segment is tried as a straight joint-space line first
+and falls back to OMPL RRTConnect (the planner the paper used through MoveIt) with
+the same validity checker, then shortcut-simplified.
+
+Validity of a configuration: no contact closer than ``MARGIN`` between the arm (or
+the carried cylinder) and the shelf, slot pedestals, present objects (except the one
+being grasped) and the other arms (held at standby while planning); no self-contact
+except between links that always touch (link7-hand, finger-finger). Segments are
+sampled so that no point of the arm moves more than ``STEP`` = 2 * MARGIN between
+samples (``LEVER`` bounds each joint's lever arm), so a segment whose samples are
+all valid is valid in between as well.
+
+Determinism: no wall clock enters any result. OMPL is reseeded with a seed derived
+from (seed, robot, object, segment) right before each fresh ``SimpleSetup``, and it
+terminates on a budget of validity checks, not on time. ``planning_time`` is reported
+but never used. Durations follow the URDF velocity limits times ``speed``.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from dual_retrieval_env import robots as rb
+from dual_retrieval_env.robots import Panda
+from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.sim import TABLE_Z, Sim
+
+ou.setLogLevel(ou.LogLevel.LOG_NONE)
+
+MARGIN = 0.004  #: clearance (m) required at every sample
+STEP = 2 * MARGIN  #: max Cartesian displacement (m) of any arm point between samples
+LEVER = np.array([1.15, 1.15, 0.9, 0.8, 0.6, 0.45, 0.3])  #: lever arm bound per joint (m)
+PRE = 0.12  #: pre-grasp / pre-place stand-off along the approach (m)
+LIFT = 0.02  #: lift height after grasping (m)
+SELF_SKIP = frozenset({(6, 8), (8, 6), (9, 10), (10, 9), (8, 9), (9, 8), (8, 10), (10, 8)})
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One action primitive of one robot.
+
+    Attributes:
+        robot, action, obj: Who, which primitive ("pick"|"standby"|"place"), what.
+        q: (K, 7) dense joint waypoints. t: (K,) time stamps from 0.
+        hold: Time spent at the last pose (gripper closing/opening).
+        carry: Index of the object carried during this action, or None.
+        carry_drop: Depth of the carried cylinder's centre below the grasp frame.
+    """
+
+    robot: int
+    action: str
+    obj: int
+    q: np.ndarray = field(repr=False)
+    t: np.ndarray = field(repr=False)
+    hold: float = 0.0
+    carry: int | None = None
+    carry_drop: float = 0.0
+
+    @property
+    def duration(self) -> float:
+        """Motion time plus grasp/release time."""
+        return float(self.t[-1]) + self.hold
+
+    def at(self, time_s: float) -> np.ndarray:
+        """Configuration at ``time_s`` (linear interpolation, last pose held)."""
+        return np.array([np.interp(time_s, self.t, self.q[:, j]) for j in range(self.q.shape[1])])
+
+
+@dataclass(frozen=True)
+class TaskMotion:
+    """The four actions of a relocation task, or why they could not be planned."""
+
+    robot: int
+    obj: int
+    ok: bool
+    reason: str | None
+    actions: tuple[Trajectory, ...]
+    collision_checks: int
+    ik_calls: int
+    used_rrt: bool
+    planning_time: float
+    slot: int = -1
+
+    @property
+    def duration(self) -> float:
+        """Sum of the action durations (executed alone)."""
+        return sum(a.duration for a in self.actions)
+
+
+class _DenseValidator(ob.MotionValidator):
+    """OMPL motion validator that samples edges exactly like :meth:`MotionPlanner.densify`."""
+
+    def __init__(self, si: ob.SpaceInformation, segment_ok: Callable[[np.ndarray, np.ndarray], bool]) -> None:
+        super().__init__(si)
+        self._segment_ok = segment_ok
+
+    def checkMotion(self, s1, s2, *args) -> bool:  # noqa: N802 - OMPL API
+        return self._segment_ok(_vec(s1), _vec(s2))
+
+
+def _vec(s) -> np.ndarray:
+    return np.array([s[j] for j in range(7)])
+
+
+class _Fail(Exception):
+    """Internal: planning failed with a reason."""
+
+
+class MotionPlanner:
+    """Plans and executes relocation tasks for the arms of one :class:`Sim`."""
+
+    def __init__(
+        self, sim: Sim, robots: list[Panda], *, speed: float = 1.0, grasp_time: float = 0.5,
+        rrt_checks: int = 20000, seed: int = 0,
+    ) -> None:
+        """Args: speed scales the URDF velocity limits; grasp_time is added to pick
+        (close) and place (open); rrt_checks bounds the validity checks of one
+        RRTConnect query; seed feeds the per-query OMPL seeds."""
+        self.sim, self.robots = sim, robots
+        self.speed, self.grasp_time, self.rrt_checks, self.seed = speed, grasp_time, rrt_checks, seed
+        self.slots: list[list[int | None]] = [[None] * rb.N_SLOTS for _ in robots]
+        self.placed = [0] * len(robots)
+        self._rrt = False
+
+    def reset(self, scene: Scene | None = None) -> None:
+        """New episode: forget slot occupancy; with ``scene``, show it in the Sim.
+
+        With a scene, ``Sim.set_scene`` re-poses everything (bodies left in slots by
+        the previous episode are deleted) and the arms are re-based and sent to standby.
+        """
+        self.slots = [[None] * rb.N_SLOTS for _ in self.robots]
+        self.placed = [0] * len(self.robots)
+        if scene is not None:
+            self.sim.set_scene(scene)
+            for r, arm in enumerate(self.robots):
+                arm.set_base(scene.robots[r])
+                arm.reset()
+
+    # -- validity ------------------------------------------------------------------
+    def _in_slots(self) -> set[int]:
+        return {o for row in self.slots for o in row if o is not None}
+
+    def _prepare(self, scene: Scene) -> None:
+        """Sync the world with ``scene``: objects posed, every arm at standby."""
+        self.sim.sync_objects(scene, keep=self._in_slots())
+        for r in self.robots:
+            r.reset()
+        self._skip = {b for i in self._in_slots() if (b := self.sim.object_body(i)) is not None}
+
+    def valid(self, arm: Panda, q: np.ndarray, ignore: int | None = None, carry_free: int | None = None) -> bool:
+        """Whether ``arm`` at ``q`` (with its carried object) is collision-free.
+
+        Args:
+            ignore: Body excluded entirely (the object being grasped).
+            carry_free: Body the carried object may touch (the floor it is lifted
+                from / the pedestal it is lowered on).
+        """
+        arm.set_q(q)
+        carried = arm.attached
+        bodies = [arm.body] if carried is None else [arm.body, carried]
+        for a, la, b, lb, d in self.sim.contacts_fast(bodies, margin=MARGIN):
+            if b in self._skip or b == ignore or (carried is not None and {a, b} == {arm.body, carried}):
+                continue
+            if a == arm.body and b == arm.body:
+                if (la, lb) not in SELF_SKIP and d < 0:
+                    return False
+                continue
+            if a == carried and b == carry_free:
+                continue
+            return False
+        return True
+
+    def densify(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """Samples of the straight segment q0 -> q1 (q0 excluded) at ``STEP``."""
+        n = max(1, int(np.ceil(float(np.abs(q1 - q0) @ LEVER) / STEP)))
+        s = np.arange(1, n + 1)[:, None] / n
+        return q0 + s * (q1 - q0)
+
+    def _straight(self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray) -> np.ndarray | None:
+        pts = self.densify(q0, q1)
+        return pts if all(check(q) for q in pts) else None
+
+    def _path(self, waypoints: list[np.ndarray]) -> np.ndarray:
+        """Dense (K, 7) path through ``waypoints`` (first included)."""
+        return np.concatenate([waypoints[0][None]] + [self.densify(a, b) for a, b in zip(waypoints, waypoints[1:])])
+
+    def _connect(self, arm: Panda, check, q0: np.ndarray, q1: np.ndarray, key: str) -> np.ndarray:
+        """Straight line if valid, else RRTConnect + simplify; dense path incl. q0."""
+        seg = self._straight(check, q0, q1)
+        if seg is not None:
+            return np.concatenate([q0[None], seg])
+        for via in self._vias(q0, q1):  # cheap deterministic detours before RRT
+            a = self._straight(check, q0, via)
+            b = None if a is None else self._straight(check, via, q1)
+            if b is not None:
+                return np.concatenate([q0[None], a, b])
+        self._rrt = True
+        path = self._rrt_connect(arm, check, q0, q1, key)
+        if path is None:
+            raise _Fail(f"collision: straight and rrt failed ({key})")
+        dense = self._path(path)
+        if not all(check(q) for q in dense[1:-1]):
+            raise _Fail(f"collision: rrt path invalid when densified ({key})")
+        return dense
+
+    @staticmethod
+    def _vias(q0: np.ndarray, q1: np.ndarray) -> list[np.ndarray]:
+        """Turn-then-reach and reach-then-turn waypoints (joint 1 moved alone)."""
+        a, b = q0.copy(), q1.copy()
+        a[0], b[0] = q1[0], q0[0]
+        return [a, b]
+
+    def _rrt_connect(self, arm: Panda, check, q0, q1, key: str) -> list[np.ndarray] | None:
+        ou.RNG.setSeed(int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode())) % (2**31 - 1) + 1)
+        space = ob.RealVectorStateSpace(7)
+        bounds = ob.RealVectorBounds(7)
+        for j in range(7):
+            bounds.setLow(j, float(arm.lower[j]))
+            bounds.setHigh(j, float(arm.upper[j]))
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        ss.setStateValidityChecker(lambda s: check(_vec(s)))
+        si = ss.getSpaceInformation()
+        si.setMotionValidator(_DenseValidator(si, lambda a, b: self._straight(check, a, b) is not None))
+        start, goal = space.allocState(), space.allocState()
+        for j in range(7):
+            start[j], goal[j] = float(q0[j]), float(q1[j])
+        ss.setStartAndGoalStates(start, goal)
+        ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+        c0 = self.sim.counters["collision"]
+        solved = ss.solve(ob.PlannerTerminationCondition(lambda: self.sim.counters["collision"] - c0 > self.rrt_checks))
+        if not solved or not ss.haveExactSolutionPath():
+            return None
+        c1 = self.sim.counters["collision"]
+        ss.simplifySolution(ob.PlannerTerminationCondition(lambda: self.sim.counters["collision"] - c1 > 3000))
+        p = ss.getSolutionPath()
+        return [_vec(p.getState(i)) for i in range(p.getStateCount())]
+
+    # -- timing --------------------------------------------------------------------
+    def _traj(
+        self, robot: int, action: str, obj: int, q: np.ndarray, hold: float, carry: int | None, drop: float = 0.0
+    ) -> Trajectory:
+        vmax = self.robots[robot].vmax * self.speed
+        dt = np.max(np.abs(np.diff(q, axis=0)) / vmax, axis=1) if len(q) > 1 else np.zeros(0)
+        t = np.concatenate([[0.0], np.cumsum(dt)])
+        return Trajectory(robot, action, obj, q, t, hold, carry, drop)
+
+    # -- planning ------------------------------------------------------------------
+    def _ik(self, arm: Panda, pos, quat, what: str, check, seed=None) -> np.ndarray:
+        """First valid IK solution over the seeds (``seed`` first, if given)."""
+        seeds = ([np.asarray(seed)] if seed is not None else []) + arm.ik_seeds(np.asarray(pos), np.asarray(quat))
+        found = False
+        for s in seeds:
+            q = arm.ik(pos, quat, seed=s)
+            if q is not None:
+                found = True
+                if check(q):
+                    return q
+        raise _Fail(f"collision: {what} pose" if found else f"ik_failed: {what}")
+
+    def plan_task(
+        self, scene: Scene, obj: int, robot: int, approach_from: tuple[float, float] | None = None
+    ) -> TaskMotion:
+        """Plan pick, standby, place, standby of ``obj`` by ``robot``.
+
+        Args:
+            scene: The current scene (``obj`` must be present).
+            obj: Object index.
+            robot: Robot index.
+            approach_from: Previous (x, y) waypoint of the access path; the hand
+                approaches along the segment from there. None: from the robot base.
+
+        Returns:
+            A TaskMotion; ``ok`` False with a ``reason`` if no motion was found.
+        """
+        if obj not in scene.present:
+            raise ValueError(f"object {obj} is not in the shelf")
+        wall0, c0, ik0 = time.perf_counter(), self.sim.counters["collision"], self.sim.counters["ik"]
+        self._rrt, actions, reason, slot = False, (), None, -1
+        try:
+            actions, slot = self._plan(scene, obj, robot, approach_from)
+        except _Fail as e:
+            reason = str(e)
+        finally:
+            for r in self.robots:
+                r.reset()
+        self.sim.sync_objects(scene, keep=self._in_slots())
+        return TaskMotion(
+            robot, obj, reason is None, reason, tuple(actions), self.sim.counters["collision"] - c0,
+            self.sim.counters["ik"] - ik0, self._rrt, time.perf_counter() - wall0, slot,
+        )
+
+    def _plan(self, scene: Scene, obj: int, robot: int, approach_from) -> tuple[list[Trajectory], int]:
+        self._prepare(scene)
+        arm, o = self.robots[robot], scene.objects[obj]
+        body = self.sim.object_body(obj)
+        src = np.array(approach_from if approach_from is not None else arm.base[:2], dtype=float)
+        a = np.array([o.x, o.y]) - src
+        if np.linalg.norm(a) < 1e-6:
+            a = np.array([o.x, o.y]) - arm.base[:2]
+        a /= np.linalg.norm(a)
+        free = lambda q: self.valid(arm, q)  # noqa: E731
+        near = lambda q: self.valid(arm, q, ignore=body)  # noqa: E731
+        arm.set_fingers(min(0.04, o.radius + 0.006))
+        gpos, gquat = arm.grasp_pose(o, a)
+        q_grasp = self._ik(arm, gpos, gquat, "grasp", near)
+        q_pre, pre = self._pre(arm, gpos, gquat, a, free, q_grasp)
+        q_lift = self._ik(arm, gpos + [0, 0, LIFT], gquat, "lift", near, seed=q_grasp)
+        q_back = self._ik(arm, gpos - pre * np.r_[a, 0] + [0, 0, LIFT], gquat, "retreat", free, seed=q_pre)
+        sb = arm.standby_q
+        pick = np.concatenate([self._connect(arm, free, sb, q_pre, f"{obj}:pick"), self.densify(q_pre, q_grasp)])
+        if not all(near(q) for q in self.densify(q_pre, q_grasp)):
+            raise _Fail("collision: grasp approach")
+        # carry out: attach at the grasp pose
+        arm.set_q(q_grasp)
+        arm.set_fingers(min(0.04, o.radius))
+        drop = rb.grasp_height(o.height) - o.height / 2
+        arm.attach(body, drop)
+        shelf = self.sim.bodies["shelf"]
+        lifting = lambda q: self.valid(arm, q, carry_free=shelf)  # noqa: E731
+        out1 = self._checked(lifting, q_grasp, q_lift, "collision: lift")
+        out2 = self._checked(free, q_lift, q_back, "collision: retreat")
+        out3 = self._connect(arm, free, q_back, sb, f"{obj}:out")[1:]
+        carry_out = np.concatenate([q_grasp[None], out1, out2, out3])
+        place, back, slot = self._plan_place(scene, arm, obj, free)
+        arm.release()
+        tr = [
+            self._traj(robot, "pick", obj, pick, self.grasp_time, None),
+            self._traj(robot, "standby", obj, carry_out, 0.0, obj, drop),
+            self._traj(robot, "place", obj, place, self.grasp_time, obj, drop),
+            self._traj(robot, "standby", obj, back, 0.0, None),
+        ]
+        return tr, slot
+
+    def _pre(self, arm: Panda, gpos, gquat, a, check, q_grasp) -> tuple[np.ndarray, float]:
+        """Pre-grasp stand-off: PRE, or shorter where the arm cannot back off that far."""
+        for pre in (PRE, 0.08, 0.05):
+            try:
+                return self._ik(arm, gpos - pre * np.r_[a, 0], gquat, "pregrasp", check, seed=q_grasp), pre
+            except _Fail as e:
+                err = e
+        raise err
+
+    def _checked(self, check, q0, q1, reason: str) -> np.ndarray:
+        """Straight segment (q0 excluded) or failure with ``reason``."""
+        if (seg := self._straight(check, q0, q1)) is None:
+            raise _Fail(reason)
+        return seg
+
+    def _plan_place(self, scene: Scene, arm: Panda, obj: int, free) -> tuple[np.ndarray, np.ndarray, int]:
+        """Standby -> slot (carrying) and slot -> standby (empty)."""
+        slot = self.placed[arm.index] % rb.N_SLOTS
+        sx, sy = rb.slot_positions(scene, arm.index)[slot]
+        o = scene.objects[obj]
+        a = np.array([sx, sy]) - arm.base[:2]
+        a /= np.linalg.norm(a)
+        ppos, pquat = arm.grasp_pose(o.__class__(sx, sy, o.radius, o.height), a)
+        ppos[2] += TABLE_Z
+        pedestal = self.sim.bodies[f"table_{arm.index}"]
+        lowering = lambda q: self.valid(arm, q, carry_free=pedestal)  # noqa: E731
+        arm.set_q(arm.standby_q)
+        q_above = self._ik(arm, ppos + [0, 0, LIFT], pquat, "place", free)
+        q_pre = self._ik(arm, ppos - PRE * np.r_[a, 0] + [0, 0, LIFT], pquat, "preplace", free, seed=q_above)
+        q_put = self._ik(arm, ppos, pquat, "place down", lowering, seed=q_above)
+        go = self._connect(arm, free, arm.standby_q, q_pre, f"{obj}:place:{slot}")
+        place = np.concatenate([go, self._checked(free, q_pre, q_above, "collision: place approach"),
+                                self._checked(lowering, q_above, q_put, "collision: place down")])
+        arm.release()
+        ignore = self.sim.object_body(obj)
+        empty = lambda q: self.valid(arm, q, ignore=ignore)  # noqa: E731
+        back = np.concatenate([q_put[None], self._checked(empty, q_put, q_pre, "collision: place retreat"),
+                               self._connect(arm, empty, q_pre, arm.standby_q, f"{obj}:home:{slot}")[1:]])
+        return place, back, slot
+
+    # -- execution -----------------------------------------------------------------
+    def execute(self, scene: Scene, task: TaskMotion, on_sample: Callable[[], None] | None = None) -> None:
+        """Move the bodies along the task's trajectories.
+
+        The object ends upright in its place slot (a previous occupant of that slot
+        is cleared away), the arm at standby. ``on_sample`` is called after every
+        sample (for rendering); without it only the action end poses are applied.
+        """
+        if not task.ok:
+            raise ValueError(f"cannot execute a failed task: {task.reason}")
+        arm, body = self.robots[task.robot], self.sim.object_body(task.obj)
+        for tr in task.actions:
+            if tr.carry is not None and arm.attached is None:
+                arm.set_q(tr.q[0])
+                arm.attach(body, tr.carry_drop)
+            samples = tr.q if on_sample is not None or self.sim.gui else tr.q[-1:]
+            for q in samples:
+                arm.set_q(q)
+                if on_sample is not None:
+                    on_sample()
+            if tr.action == "place":
+                arm.release()
+        old = self.slots[task.robot][task.slot]
+        if old is not None and old != task.obj:
+            self.sim.remove_object(old)
+        self.slots[task.robot][task.slot] = task.obj
+        self.placed[task.robot] += 1
+        sx, sy = rb.slot_positions(scene, task.robot)[task.slot]
+        self.sim.set_pose(body, (sx, sy, TABLE_Z + scene.objects[task.obj].height / 2))
+        arm.reset()
+
+    def conflict(self, a: Trajectory, b: Trajectory) -> bool:
+        """Whether two robots' actions started together collide (arm vs arm).
+
+        Both are sampled at the union of their time stamps; the shorter holds its
+        last pose. Carried objects count as part of their arm.
+        """
+        if a.robot == b.robot:
+            raise ValueError("conflict() compares two different robots")
+        ra, rb_ = self.robots[a.robot], self.robots[b.robot]
+        carried = {i: body for i in (a.carry, b.carry) if i is not None and (body := self.sim.object_body(i)) is not None}
+        saved = {i: self.sim.get_pose(body) for i, body in carried.items()}
+        try:
+            for tr, arm in ((a, ra), (b, rb_)):
+                arm.set_q(tr.q[0])
+                if tr.carry in carried:
+                    arm.attach(carried[tr.carry], tr.carry_drop)
+            for t in np.union1d(a.t, b.t):
+                ra.set_q(a.at(t))
+                rb_.set_q(b.at(t))
+                if self._arms_touch(ra, rb_):
+                    return True
+            return False
+        finally:
+            for arm in (ra, rb_):
+                arm.reset()
+            for i, (p, q) in saved.items():
+                self.sim.set_pose(carried[i], p, q)
+
+    def _arms_touch(self, ra: Panda, rb_: Panda) -> bool:
+        self.sim.counters["collision"] += 1
+        parts_a = [ra.body] + ([ra.attached] if ra.attached is not None else [])
+        parts_b = [rb_.body] + ([rb_.attached] if rb_.attached is not None else [])
+        return any(d < 0 for x in parts_a for y in parts_b if x != y for _, _, d in self.sim.closest(x, y, 0.0))

@@ -1,0 +1,55 @@
+"""Saving rendered frames: PNG stills and episode GIFs (matplotlib / Pillow).
+
+Works with any ``rgb_array`` frame of the env, and beside
+``gymnasium.wrappers.RecordVideo`` (which needs moviepy) for users who want MP4.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+
+def save_png(frame: np.ndarray, path: str | Path) -> None:
+    """Write one (H, W, 3) uint8 frame as PNG."""
+    import matplotlib.image
+
+    if frame is None:
+        raise ValueError("no frame: make the env with render_mode='rgb_array'")
+    matplotlib.image.imsave(path, np.asarray(frame, dtype=np.uint8))
+
+
+def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 2) -> None:
+    """Write frames as an animated GIF (Pillow ships with matplotlib)."""
+    from PIL import Image
+
+    if not frames:
+        raise ValueError("no frames to save")
+    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+
+
+def record_episode_gif(env, policy: Callable, path: str | Path, seed: int | None = None, fps: int = 2) -> dict:
+    """Run one episode with ``policy(obs, info) -> action`` and save it as a GIF.
+
+    Args:
+        env: A ``DualRetrieval-v0`` env made with ``render_mode="rgb_array"``.
+        policy: A callable policy (e.g. from ``baselines.make_policy``).
+        path: Where to write the GIF.
+        seed: Reset seed.
+        fps: Frames per second of the GIF.
+
+    Returns:
+        The episode's ``info["metrics"]``.
+    """
+    obs, info = env.reset(seed=seed)
+    frames = [env.render()]
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        frames.append(env.render())
+        if terminated or truncated:
+            break
+    save_gif(frames, path, fps)
+    return info.get("metrics", {})

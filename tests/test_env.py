@@ -1,0 +1,174 @@
+"""DualRetrieval-v0: the contract of DESIGN.md, in both motion modes."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import dual_retrieval_env  # noqa: F401  (registers the id)
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.env import DualRetrievalEnv
+from dual_retrieval_env.scene import Scene
+
+MODES = ["tgraph", pytest.param("planned", marks=pytest.mark.planned)]
+
+
+def random_episode(env, seed, rng_seed=0, max_steps=200):
+    rng = np.random.default_rng(rng_seed)
+    obs, info = env.reset(seed=seed)
+    trace = [(obs, info)]
+    for _ in range(max_steps):
+        a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+        obs, r, term, trunc, info = env.step(a)
+        trace.append((obs, r, term, trunc, info))
+        if term or trunc:
+            return trace
+    raise AssertionError("episode did not end")
+
+
+def same(a, b):
+    return gym.utils.env_checker.data_equivalence(a, b)
+
+
+def test_check_env_tgraph():
+    check_env(gym.make("DualRetrieval-v0", n_objects=8, motion="tgraph").unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("motion", MODES)
+def test_same_seed_same_episode(motion):
+    n = 12 if motion == "tgraph" else 6
+    e1 = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
+    e2 = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
+    try:
+        t1, t2 = random_episode(e1, seed=3), random_episode(e2, seed=3)
+        assert len(t1) == len(t2)
+        for x, y in zip(t1, t2):
+            assert same(x, y)
+    finally:
+        e1.close(), e2.close()
+
+
+def test_encode_decode_and_mask_match_tgraph():
+    env = gym.make("DualRetrieval-v0", n_objects=10, max_objects=14, motion="tgraph").unwrapped
+    obs, info = env.reset(seed=1)
+    assert env.action_space.n == 28 and len(info["action_mask"]) == 28
+    for a in range(env.action_space.n):
+        o, r = env.decode(a)
+        assert env.encode(o, r) == a == r * 14 + o
+        expect = o < 10 and o in tgraph.accessible(info["scene"], r)
+        assert bool(env.action_masks()[a]) == expect
+    assert obs["valid"].sum() == 10 and obs["target"].sum() == 1
+    assert env.observation_space.contains(obs)
+
+
+def test_every_unmasked_accepted_every_masked_noop():
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph").unwrapped
+    obs, info = env.reset(seed=5)
+    scene = info["scene"]
+    for a in np.flatnonzero(~info["action_mask"]):
+        obs2, r, term, trunc, info2 = env.step(int(a))
+        assert info2["invalid_action"] and r == -env.invalid_penalty and not term
+        assert info2["scene"] == scene and same(obs2, obs)
+    for a in np.flatnonzero(info["action_mask"]):
+        env.reset(seed=5)
+        _, r, _, _, info3 = env.step(int(a))
+        assert not info3["invalid_action"] and info3["scene"].removed == {env.decode(a)[0]}
+        assert r < 0 and np.isclose(-r, info3["makespan"])
+
+
+def test_invalid_action_raise_mode():
+    env = gym.make("DualRetrieval-v0", n_objects=8, motion="tgraph", invalid_action="raise").unwrapped
+    _, info = env.reset(seed=0)
+    bad = int(np.flatnonzero(~info["action_mask"])[0])
+    with pytest.raises(ValueError, match="masked"):
+        env.step(bad)
+    with pytest.raises(ValueError, match="outside"):
+        env.step(env.action_space.n)
+
+
+@pytest.mark.parametrize("n", [2, 5, 12, 20])
+def test_random_masked_episodes_end(n):
+    env = gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph")
+    for seed in range(3):
+        trace = random_episode(env, seed=seed, rng_seed=seed)
+        info = trace[-1][-1]
+        m = info["metrics"]
+        assert m["success"] and m["relocated"] == len(m["allocation"])
+        assert m["turn_takings"] <= m["relocated"] - 1 and m["makespan"] > 0
+        assert np.isclose(-sum(t[1] for t in trace[1:]), m["makespan"])  # return = -makespan
+
+
+def test_turn_taking_reward():
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph", reward="turn_taking")
+    trace = random_episode(env, seed=2)
+    m = trace[-1][-1]["metrics"]
+    assert sum(t[1] for t in trace[1:]) == m["turn_takings"]
+
+
+def test_reset_with_scene_dict_scene_and_path(tmp_path):
+    scene = Scene.sample(9, np.random.default_rng(4))
+    path = tmp_path / "scene.json"
+    scene.save(path)
+    env = gym.make("DualRetrieval-v0", n_objects=9, motion="tgraph").unwrapped
+    for spec in (scene, scene.to_dict(), str(path), path):
+        _, info = env.reset(options={"scene": spec})
+        assert info["scene"] == scene
+    bad = scene.to_dict()
+    bad["objects"][0]["radius"] = -1
+    with pytest.raises(ValueError, match="radius"):
+        env.reset(options={"scene": bad})
+    path.write_text(json.dumps({"objects": []}))
+    with pytest.raises(ValueError, match="missing"):
+        env.reset(options={"scene": path})
+    with pytest.raises(ValueError, match="at most 5 objects"):
+        gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph").unwrapped.reset(options={"scene": scene})
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"num_robots": 3}, "num_robots"),
+        ({"motion": "fast"}, "motion"),
+        ({"reward": "x"}, "reward"),
+        ({"n_objects": 1}, "n_objects"),
+        ({"n_objects": 12, "max_objects": 4}, "max_objects"),
+        ({"speed": 0}, "speed"),
+        ({"invalid_action": "ignore"}, "invalid_action"),
+        ({"render_mode": "ascii"}, "render_mode"),
+        ({"sequencing": "async"}, "sequencing"),
+        ({"n_objects": 200}, "cannot place 200"),
+    ],
+)
+def test_bad_arguments_name_the_argument(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        DualRetrievalEnv(**{"motion": "tgraph", **kwargs})
+
+
+def test_close_twice_is_fine():
+    env = gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph")
+    env.reset(seed=0)
+    env.close()
+    env.close()
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_vector_env_runs_whole_episodes(mode):
+    envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode=mode, n_objects=8, motion="tgraph")
+    try:
+        obs, info = envs.reset(seed=0)
+        finished, rng = 0, np.random.default_rng(0)
+        for _ in range(200):
+            masks = np.stack(envs.call("action_masks"))
+            # After an episode ends the next step only resets (autoreset): any action.
+            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks])
+            obs, r, term, trunc, info = envs.step(actions)
+            finished += int(np.sum(term | trunc))
+            if finished >= 4:
+                break
+        assert finished >= 4
+    finally:
+        envs.close()

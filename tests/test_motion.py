@@ -1,0 +1,196 @@
+"""Tests of the motion layer: validity, failures with reasons, determinism, execution."""
+
+import numpy as np
+import pytest
+
+from dual_retrieval_env import robots as R
+from dual_retrieval_env.motion import MotionPlanner, Trajectory
+from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.sim import Sim
+
+ROBOTS = ((-0.3, -0.35), (0.3, -0.35))
+
+
+def _close(a, b, atol=1e-9):
+    np.testing.assert_allclose(a, b, atol=atol)
+OBJS = (
+    SceneObject(-0.2, 0.30, 0.03, 0.20),  # 0: reachable by robot 0 from the front
+    SceneObject(0.25, 0.25, 0.035, 0.22),  # 1
+    SceneObject(0.05, 0.10, 0.03, 0.19),  # 2
+)
+
+
+@pytest.fixture(scope="module")
+def world():
+    scene = Scene(Shelf(), ROBOTS, OBJS, 1)
+    sim = Sim(scene.shelf)
+    arms = [R.Panda(sim, r, scene.robots[r]) for r in range(2)]
+    planner = MotionPlanner(sim, arms)
+    planner.reset(scene)
+    yield sim, arms, planner, scene
+    sim.close()
+
+
+def _fine_collisions(sim, arms, tm, scene, sub=4):
+    """Re-check every trajectory at ``sub`` x finer resolution, zero margin (penetration only)."""
+    arm = arms[tm.robot]
+    body = sim.object_body(tm.obj)
+    bad = []
+    for tr in tm.actions:
+        arm.release()
+        if tr.carry is not None:
+            arm.set_q(tr.q[0])
+            arm.attach(body, tr.carry_drop)
+        for a, b in zip(tr.q[:-1], tr.q[1:]):
+            for s in np.linspace(0, 1, sub, endpoint=False):
+                arm.set_q(a + s * (b - a))
+                for ba, la, bb, lb, d in sim.contacts_fast([arm.body, body], margin=-1e-4):
+                    if bb == body or ba == body and bb == arm.body or ba == bb == arm.body:
+                        continue  # the handled object itself, and self contacts (checked by pybullet pairs)
+                    bad.append((tr.action, ba, la, bb, d))
+    arm.release()
+    arm.reset()
+    sim.sync_objects(scene)
+    return bad
+
+
+def test_task_is_complete_and_continuous(world):
+    sim, arms, planner, scene = world
+    tm = planner.plan_task(scene, 0, 0)
+    assert tm.ok, tm.reason
+    assert [a.action for a in tm.actions] == ["pick", "standby", "place", "standby"]
+    arm = arms[0]
+    _close(tm.actions[0].q[0], arm.standby_q)
+    _close(tm.actions[-1].q[-1], arm.standby_q)
+    for a, b in zip(tm.actions[:-1], tm.actions[1:]):
+        _close(a.q[-1], b.q[0])
+    for tr in tm.actions:
+        assert tr.q.shape[1] == 7 and len(tr.t) == len(tr.q) and tr.t[0] == 0
+        assert np.all(np.diff(tr.t) >= 0)
+        # no joint faster than its URDF limit
+        v = np.abs(np.diff(tr.q, axis=0)) / np.maximum(np.diff(tr.t), 1e-12)[:, None]
+        assert np.all(v <= arm.vmax * planner.speed + 1e-6)
+    assert tm.actions[0].duration == pytest.approx(tm.actions[0].t[-1] + planner.grasp_time)
+    assert tm.actions[2].duration == pytest.approx(tm.actions[2].t[-1] + planner.grasp_time)
+    assert tm.actions[1].carry == 0 and tm.actions[2].carry == 0 and tm.actions[0].carry is None
+    assert tm.collision_checks > 0 and tm.ik_calls > 0
+    # the grasp puts the grasp frame on the object's axis at the grasp height
+    arm.set_q(tm.actions[0].q[-1])
+    _close(arm.ee_position(), [OBJS[0].x, OBJS[0].y, R.grasp_height(OBJS[0].height)], atol=5e-3)
+    arm.reset()
+
+
+def test_trajectories_are_collision_free_at_finer_resolution(world):
+    sim, arms, planner, scene = world
+    for obj, robot in ((0, 0), (1, 1), (2, 1)):
+        tm = planner.plan_task(scene, obj, robot)
+        assert tm.ok, (obj, robot, tm.reason)
+        assert _fine_collisions(sim, arms, tm, scene) == []
+
+
+def test_speed_scales_durations(world):
+    sim, arms, planner, scene = world
+    fast = MotionPlanner(sim, arms, speed=2.0)
+    a, b = planner.plan_task(scene, 0, 0), fast.plan_task(scene, 0, 0)
+    for x, y in zip(a.actions, b.actions):
+        np.testing.assert_array_equal(x.q, y.q)
+        assert y.t[-1] == pytest.approx(x.t[-1] / 2)
+
+
+def test_same_task_twice_is_identical(world):
+    sim, arms, planner, scene = world
+    first = planner.plan_task(scene, 2, 1, approach_from=(0.2, -0.1))
+    planner.plan_task(scene, 0, 0)  # other queries in between
+    second = planner.plan_task(scene, 2, 1, approach_from=(0.2, -0.1))
+    assert first.ok and second.ok
+    for a, b in zip(first.actions, second.actions):
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(a.t, b.t)
+        assert a.duration == b.duration
+    assert first.collision_checks == second.collision_checks
+
+
+def test_rrt_is_deterministic_and_valid(world):
+    """A joint-space wall forces RRTConnect; same query, same path."""
+    sim, arms, planner, scene = world
+    arm = arms[0]
+    planner._prepare(scene)
+    q0 = arm.standby_q.copy()
+    q1 = q0.copy()
+    q1[0] -= 0.8
+
+    def check(q):  # forbid a slab across joint 1 unless joint 2 is raised
+        return planner.valid(arm, q) and not (abs(q[0] - (q0[0] - 0.4)) < 0.1 and q[1] > -1.0)
+
+    p1 = planner._connect(arm, check, q0, q1, "test:rrt")
+    planner._connect(arm, check, q1, q0, "test:other")
+    p2 = planner._connect(arm, check, q0, q1, "test:rrt")
+    assert planner._rrt
+    np.testing.assert_array_equal(p1, p2)
+    assert all(check(q) for q in p1)
+    _close(p1[0], q0)
+    _close(p1[-1], q1)
+    arm.reset()
+
+
+def test_motion_into_wall_fails_with_reason(world):
+    sim, arms, planner, _ = world
+    scene = Scene(Shelf(), ROBOTS, (SceneObject(-0.49, 0.25, 0.03, 0.2),), 0)
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0, approach_from=(-0.80, 0.25))  # through the side wall
+    assert not tm.ok and tm.actions == ()
+    assert tm.reason.startswith(("collision", "ik_failed")) and "grasp" in tm.reason
+    planner.reset(world[3])
+
+
+def test_motion_through_another_object_fails(world):
+    sim, arms, planner, _ = world
+    target = SceneObject(-0.2, 0.30, 0.03, 0.20)
+    free = Scene(Shelf(), ROBOTS, (target,), 0)
+    # a tall cylinder on the approach line from the robot base, 0.15 m before the target
+    u = np.array([target.x - ROBOTS[0][0], target.y - ROBOTS[0][1]])
+    bx, by = np.array([target.x, target.y]) - 0.15 * u / np.linalg.norm(u)
+    blocked = Scene(Shelf(), ROBOTS, (target, SceneObject(float(bx), float(by), 0.035, 0.24)), 0)
+    planner.reset(free)
+    assert planner.plan_task(free, 0, 0).ok  # control: same task without the blocker
+    planner.reset(blocked)
+    tm = planner.plan_task(blocked, 0, 0)
+    assert not tm.ok and tm.reason.startswith("collision")
+    planner.reset(world[3])
+
+
+def test_execute_places_object_upright_in_slot(world):
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0)
+    planner.execute(scene, tm)
+    pos, quat = sim.get_pose(sim.object_body(0))
+    slot = R.slot_positions(scene, 0)[tm.slot]
+    _close(pos[:2], slot, atol=1e-9)
+    assert Sim.matrix_from_quat(quat)[2, 2] == pytest.approx(1.0)
+    _close(arms[0].q(), arms[0].standby_q)
+    after = scene.without(0)
+    tm2 = planner.plan_task(after, 2, 0)  # the world still works; object 0 stays in its slot
+    assert sim.object_body(0) is not None
+    _close(sim.get_pose(sim.object_body(0))[0][:2], slot, atol=1e-9)
+    assert tm2.ok or tm2.reason
+    planner.reset(scene)
+
+
+def test_conflict_detects_arm_against_arm(world):
+    sim, arms, planner, scene = world
+    a0, a1 = arms
+    hold0 = Trajectory(0, "standby", 0, a0.standby_q[None].repeat(2, 0), np.array([0.0, 0.1]))
+    hold1 = Trajectory(1, "standby", 1, a1.standby_q[None].repeat(2, 0), np.array([0.0, 0.1]))
+    assert not planner.conflict(hold0, hold1)
+    # robot 1 reaching to where robot 0's hand is at the end of its pick
+    tm = planner.plan_task(scene, 0, 0)
+    a0.set_q(tm.actions[0].q[-1])
+    target = a0.ee_position()
+    a0.reset()
+    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
+    assert q1 is not None
+    reach1 = Trajectory(1, "pick", 1, np.stack([a1.standby_q, q1]), np.array([0.0, 1.0]))
+    assert planner.conflict(tm.actions[0], reach1)
+    assert not planner.conflict(tm.actions[0], hold1)
+    _close(a0.q(), a0.standby_q)  # state restored

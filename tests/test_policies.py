@@ -1,0 +1,297 @@
+"""Tests of the built-in allocation policies (Search, Greedy, Distance, Random)."""
+
+from __future__ import annotations
+
+import itertools
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import baselines
+import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
+from baselines import make_policy, search_allocation
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+
+TALL = 0.18  # taller than the hand's lowest point: blocks the 0.23 m hand corridor
+R = 0.03
+
+
+def hand_scene(objects: list[tuple[float, float]], target: int = 0) -> Scene:
+    """A scene of tall cylinders of radius 3 cm at the given (x, y) positions."""
+    return Scene(Shelf(), DEFAULT_ROBOTS, tuple(SceneObject(x, y, R, TALL) for x, y in objects), target)
+
+
+def fig3a() -> Scene:
+    """Paper Fig. 3a: O_R = (o1, o3, ot) in a column both robots reach.
+
+    Index 0 is the target at the back, 1 (o1) in front, 2 (o3) between them; four
+    tall flankers close the column's sides.
+    """
+    return hand_scene([(0, 0.42), (0, 0.10), (0, 0.26), (-0.17, 0.30), (0.17, 0.30), (-0.17, 0.46), (0.17, 0.46)])
+
+
+def fig3b() -> Scene:
+    """Paper Fig. 3b: robot 0 (r1) cannot reach o3 nor the target (beyond its reach).
+
+    The column sits on the right; o2/o5 (indices 3, 4) occlude it from the left.
+    """
+    return hand_scene([(0.40, 0.42), (0.40, 0.12), (0.40, 0.27), (0.22, 0.30), (0.22, 0.44)])
+
+
+def contract(scene: Scene, last_robot: int = -1, ee: np.ndarray | None = None, max_objects: int | None = None):
+    """(obs, info) as DualRetrieval-v0 would give them, built from Scene + tgraph."""
+    m = max_objects or scene.n_objects
+    nr = scene.num_robots
+    access = [tgraph.accessible(scene, r) if scene.target_present else set() for r in range(nr)]
+    mask = np.zeros(m * nr, dtype=bool)
+    for r, acc in enumerate(access):
+        mask[[r * m + o for o in acc]] = True
+    if ee is None:  # end-effectors at standby in front of their own side of the opening
+        ee = np.array([[x, -0.15, 0.30] for x, _ in scene.robots])
+    last = np.zeros(nr, dtype=np.float32)
+    if last_robot >= 0:
+        last[last_robot] = 1
+    obs = {"ee_positions": np.asarray(ee, dtype=np.float32), "last_robot": last}
+    info = {"action_mask": mask, "scene": scene, "plans": tgraph.plans(scene), "last_robot": last_robot}
+    return obs, info
+
+
+def play(policy, scene: Scene, fail: set[tuple[int, int]] = frozenset(), seed: int | None = 0) -> list[tuple[int, int]]:
+    """Run a policy against the contract helper; ``fail`` pairs fail once in motion."""
+    policy.reset(seed=seed)
+    tasks, last, fail = [], -1, set(fail)
+    for _ in range(4 * scene.n_objects):
+        if not scene.target_present:
+            break
+        obs, info = contract(scene, last)
+        a = policy(obs, info)
+        assert info["action_mask"][a], "policy returned a masked action"
+        robot, obj = divmod(a, scene.n_objects)
+        if (robot, obj) in fail:
+            fail.discard((robot, obj))
+            scene = scene.with_failed(robot, obj)
+            continue
+        tasks.append((obj, robot))
+        scene, last = scene.without(obj), robot
+    assert not scene.target_present
+    return tasks
+
+
+def turn_takings(robots) -> int:
+    return sum(a != b for a, b in zip(robots, robots[1:]))
+
+
+# -- registry ---------------------------------------------------------------------------
+def test_make_policy_names():
+    for name in baselines.POLICY_NAMES:
+        p = make_policy(name)
+        assert callable(p) and hasattr(p, "reset")
+    assert isinstance(make_policy("SEARCH", max_nodes=10), baselines.SearchPolicy)
+    with pytest.raises(ValueError, match="search, greedy, distance, random"):
+        make_policy("ppo")
+
+
+# -- the paper's Fig. 3 -------------------------------------------------------------------
+def test_fig3a_scene_is_a_column():
+    s = fig3a()
+    assert tgraph.plans(s) == [[1, 2, 0], [1, 2, 0]]
+    # The front object o1 is accessible to both; each robot also reaches the flanker
+    # on its own side (the far one is more than the 30 deg yaw limit off its bearing).
+    assert tgraph.accessible(s, 0) == {1, 3} and tgraph.accessible(s, 1) == {1, 4}
+
+
+def test_fig3a_search_and_greedy_alternate():
+    for name in ("search", "greedy"):
+        assert play(make_policy(name), fig3a()) == [(1, 0), (2, 1), (0, 0)], name
+
+
+def test_fig3a_distance_keeps_the_closer_robot():
+    ee = np.array([[-0.05, 0.0, 0.2], [0.3, -0.15, 0.3]])  # robot 0 hovers at the opening
+    policy = make_policy("distance")
+    obs, info = contract(fig3a(), ee=ee)
+    assert policy(obs, info) == 0 * 7 + 1
+    assert play(make_policy("distance"), fig3a()) == [(1, 0), (2, 0), (0, 0)]  # ties -> robot 0
+
+
+def test_fig3b_final_task_by_r2():
+    s = fig3b()
+    assert tgraph.plans(s)[1] == [1, 2, 0]
+    assert tgraph.plans(s)[0] == []  # the target is out of robot 0's reach
+    tasks = play(make_policy("search"), s)
+    assert tasks == [(1, 0), (2, 1), (0, 1)]  # X_R = (r1, r2, r2)
+    greedy = play(make_policy("greedy"), s)
+    assert greedy[-1] == (0, 1)
+    assert turn_takings([r for _, r in greedy]) <= turn_takings([r for _, r in tasks])
+
+
+# -- Search optimality by brute force ------------------------------------------------------
+def chain(scene: Scene, root: int) -> list[int]:
+    """The object sequence of the subtree of initial robot ``root``."""
+    seq = []
+    while scene.target_present:
+        plan = tgraph.relocation_plan(scene, root)
+        if not plan:
+            return []
+        seq.append(plan[0])
+        scene = scene.without(plan[0])
+    return seq
+
+
+def best_assignment(scene: Scene, seq: list[int]) -> int | None:
+    """Max turn-takings over every feasible robot assignment of ``seq``."""
+    best = None
+    for robots in itertools.product(range(scene.num_robots), repeat=len(seq)):
+        state, ok = scene, True
+        for obj, r in zip(seq, robots):
+            if obj not in tgraph.accessible(state, r):
+                ok = False
+                break
+            state = state.without(obj)
+        if ok:
+            best = max(best or 0, turn_takings(robots))
+    return best
+
+
+def brute_force_scenes():
+    scenes = [fig3a(), fig3b()]
+    for n, seed in itertools.product((8, 12, 16), range(4)):
+        scenes.append(Scene.sample(n, np.random.default_rng(seed)))
+    return scenes
+
+
+@pytest.mark.parametrize("k", range(14))
+def test_search_maximises_turn_taking(k):
+    scene = brute_force_scenes()[k]
+    alloc, generated, expanded = search_allocation(scene)
+    assert alloc is not None and alloc.objects[-1] == scene.target
+    seq = list(alloc.objects)
+    assert seq == chain(scene, alloc.plan_robot)
+    assert alloc.turn_takings == best_assignment(scene, seq)
+    # g counts the tasks that did not take turns, minimal over both subtrees
+    costs = []
+    for root in range(scene.num_robots):
+        s = chain(scene, root)
+        tt = best_assignment(scene, s) if s else None
+        if tt is not None:
+            costs.append(len(s) - 1 - tt)
+    assert alloc.cost == min(costs)
+    assert generated >= expanded >= len(seq) + 1
+
+
+def test_search_ties_go_to_the_older_node():
+    # Fig. 3a: both subtrees are identical; the goal comes from robot 0's (generated first)
+    alloc, _, _ = search_allocation(fig3a())
+    assert alloc.plan_robot == 0 and alloc.robots == (0, 1, 0)
+
+
+def test_search_replans_after_motion_failure():
+    policy = make_policy("search")
+    tasks = play(policy, fig3a(), fail={(1, 2)})  # r2 fails on o3
+    assert policy.stats["replans"] == 1 and policy.stats["searches"] == 2
+    assert tasks[0] == (1, 0) and (2, 1) not in tasks
+    assert policy.stats["nodes_expanded"] > 0
+
+
+def test_search_falls_back_to_greedy():
+    policy = make_policy("search", max_nodes=1)
+    tasks = play(policy, fig3a())
+    assert tasks == play(make_policy("greedy"), fig3a())
+    assert policy.stats["greedy_turns"] == 3
+
+
+def test_search_continues_turn_taking_on_replan():
+    s = fig3a().without(1)
+    alloc, _, _ = search_allocation(s, last_robot=1)
+    assert alloc.robots[0] == 0
+
+
+# -- online rules -------------------------------------------------------------------------
+def test_online_rules_fall_back_to_the_nearest_pair():
+    s = fig3a()
+    obs, info = contract(s)
+    info["plans"] = [[], []]  # nobody has a plan: the nearest accessible pair
+    for name in ("greedy", "distance", "random"):
+        a = make_policy(name)(obs, info)
+        assert info["action_mask"][a]
+        assert a == baselines.Turn.read(obs, info).nearest_pair()
+
+
+def test_random_repeats_under_the_same_seed():
+    scenes = [Scene.sample(12, np.random.default_rng(s)) for s in range(6)] + [fig3a()]
+    runs = [[play(make_policy("random"), s, seed=seed) for s in scenes] for seed in (3, 3, 4)]
+    assert runs[0] == runs[1]
+    many = {tuple(play(make_policy("random"), fig3a(), seed=k)) for k in range(12)}
+    assert len(many) > 1
+
+
+def test_policies_read_last_robot_from_obs_when_info_lacks_it():
+    obs, info = contract(fig3a().without(1), last_robot=0)
+    del info["last_robot"]
+    assert make_policy("greedy")(obs, info) == 1 * 7 + 2
+
+
+# -- the real env --------------------------------------------------------------------------
+@pytest.mark.parametrize("name", baselines.POLICY_NAMES)
+def test_policies_finish_tgraph_episodes(name):
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph")
+    policy = make_policy(name)
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        policy.reset(seed=seed)
+        for _ in range(100):
+            a = policy(obs, info)
+            assert info["action_mask"][a]
+            obs, _, terminated, truncated, info = env.step(a)
+            assert not info["invalid_action"]
+            if terminated or truncated:
+                break
+        assert info["metrics"]["success"]
+    env.close()
+
+
+def test_policies_finish_planned_episode():
+    pytest.importorskip("dual_retrieval_env.motion")
+    env = gym.make("DualRetrieval-v0", n_objects=6, motion="planned")
+    scene = Scene.sample(6, np.random.default_rng(1))
+    for name in baselines.POLICY_NAMES:
+        policy = make_policy(name)
+        obs, info = env.reset(seed=0, options={"scene": scene})
+        policy.reset(seed=0)
+        done = False
+        while not done:
+            a = policy(obs, info)
+            assert info["action_mask"][a]
+            obs, _, terminated, truncated, info = env.step(a)
+            done = terminated or truncated
+        assert "metrics" in info and not info["invalid_action"]
+    env.close()
+
+
+def test_policies_in_a_sync_vector_env():
+    n_envs = 3
+    envs = gym.make_vec("DualRetrieval-v0", num_envs=n_envs, vectorization_mode="sync", n_objects=8, motion="tgraph")
+    policies = [make_policy(name) for name in ("search", "greedy", "random")]
+    obs, info = envs.reset(seed=0)
+    for k, p in enumerate(policies):
+        p.reset(seed=k)
+    finished, just_done = [0] * n_envs, [False] * n_envs
+    for _ in range(200):
+        actions = []
+        for i, p in enumerate(policies):
+            if just_done[i]:  # next-step autoreset: this step resets env i
+                p.reset(seed=100 + finished[i])
+            obs_i = {k: v[i] for k, v in obs.items()}
+            info_i = {k: v[i] for k, v in info.items() if not k.startswith("_") and not isinstance(v, dict)}
+            actions.append(p(obs_i, info_i))
+        obs, _, terminated, truncated, info = envs.step(np.array(actions))
+        just_done = list(terminated | truncated)
+        for i, d in enumerate(just_done):
+            if d:
+                assert info["metrics"]["success"][i]
+                finished[i] += 1
+        if min(finished) >= 2:
+            break
+    assert min(finished) >= 2
+    envs.close()
