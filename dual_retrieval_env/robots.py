@@ -40,6 +40,17 @@ from typing import Sequence
 import numpy as np
 
 from dual_retrieval_env import tgraph
+from dual_retrieval_env.places import (  # noqa: F401  (re-exported for the motion layer)
+    N_SLOTS,
+    SLOT_ANGLES,
+    SLOT_RADIUS,
+    STANDBY_BEARING,
+    STANDBY_DIST,
+    STANDBY_Z,
+    bearing_dir,
+    outer_side,
+    slot_positions,
+)
 from dual_retrieval_env.scene import Scene, SceneObject
 from dual_retrieval_env.sim import Sim
 
@@ -60,32 +71,6 @@ MIN_GRASP_Z = 0.15
 #: Joint 6's upper limit (3.82) then bounds how steeply the forearm may point down,
 #: which is why horizontal grasps need the shoulder well below the grasp height.
 REST_Q = np.array([0.0, 0.0, 0.0, -1.6, 0.0, 1.6 + math.pi / 2, math.pi / 4])
-#: Standby: hand this far in front of the base, at this height, pointing +y.
-#: Standby: grasp frame at this distance from the base axis, this bearing (deg from
-#: +y towards the robot's outer side) and this world height, hand pointing along the
-#: bearing. Default: high (0.6 m) just in front of the opening (y = -0.04), pointing +y.
-STANDBY_DIST, STANDBY_BEARING, STANDBY_Z = 0.26, 0.0, 0.60
-N_SLOTS = 4
-SLOT_RADIUS = 0.55
-SLOT_ANGLES = (80.0, 105.0, 130.0, 155.0)  # deg from +y towards the robot's outer side
-
-
-def outer_side(scene: Scene, robot: int) -> float:
-    """-1 if the robot's outer side is -x (left of centre), +1 otherwise."""
-    x = scene.robots[robot][0]
-    if abs(x) > 1e-9:
-        return math.copysign(1.0, x)
-    return -1.0 if robot % 2 == 0 else 1.0
-
-
-def slot_positions(scene: Scene, robot: int) -> np.ndarray:
-    """(N_SLOTS, 2) place slot centres (x, y) of ``robot`` (outside the shelf)."""
-    bx, by = scene.robots[robot]
-    s = outer_side(scene, robot)
-    a = np.radians(SLOT_ANGLES)
-    return np.stack([bx + s * SLOT_RADIUS * np.sin(a), by + SLOT_RADIUS * np.cos(a)], axis=1)
-
-
 def grasp_height(height: float) -> float:
     """World z of the grasp frame for a cylinder of ``height`` standing at z = 0.
 
@@ -94,12 +79,6 @@ def grasp_height(height: float) -> float:
     which is only reachable near the opening (the wrist would hit the floor deeper in).
     """
     return float(tgraph.DEFAULT_GEOMETRY.grasp_height(height))
-
-
-def bearing_dir(scene_or_side: float, bearing_deg: float) -> np.ndarray:
-    """Unit (x, y) direction at ``bearing_deg`` from +y towards the outer side."""
-    a = math.radians(bearing_deg)
-    return np.array([scene_or_side * math.sin(a), math.cos(a)])
 
 
 def side_grasp_quat(approach_xy: Sequence[float]) -> np.ndarray:
@@ -178,7 +157,7 @@ class Panda:
         """Grasp-frame pose (pos, quat) of the standby configuration."""
         d = bearing_dir(self.side, STANDBY_BEARING)
         pos = np.array([self.base[0] + STANDBY_DIST * d[0], self.base[1] + STANDBY_DIST * d[1], STANDBY_Z])
-        return pos, side_grasp_quat(d)
+        return pos, side_grasp_quat(d)  # same point as places.standby_point
 
     def _compute_standby(self) -> np.ndarray:
         self.release()

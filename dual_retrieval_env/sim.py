@@ -30,6 +30,7 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
+from dual_retrieval_env.places import SLOT_TOP_Z, slot_positions
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 
 #: Shelf wall / floor / ceiling thickness (m).
@@ -37,7 +38,7 @@ WALL_THICKNESS = 0.02
 #: Height of the arms' pedestal top (robot base) in world z (shelf floor is z = 0).
 ROBOT_BASE_Z = -0.50
 #: Height of the side tables' top (place slots) in world z.
-TABLE_Z = 0.08
+TABLE_Z = SLOT_TOP_Z
 #: Half width of a place-slot pedestal (m).
 PEDESTAL_HALF = 0.045
 #: Colours (RGBA).
@@ -225,7 +226,6 @@ class Sim:
         Pedestals instead of a whole table: the Panda's wrist hangs ~0.15 m below a
         horizontal hand, and slim columns leave it room behind each slot.
         """
-        from dual_retrieval_env.robots import slot_positions  # geometry lives with the robot
 
         for name in [n for n in self.bodies if n.startswith("table_")]:
             self._p.removeBody(self.bodies.pop(name))
