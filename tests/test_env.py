@@ -172,3 +172,32 @@ def test_vector_env_runs_whole_episodes(mode):
         assert finished >= 4
     finally:
         envs.close()
+
+
+def column_scene() -> Scene:
+    from dual_retrieval_env.scene import DEFAULT_ROBOTS, SceneObject, Shelf
+
+    ys = (0.10, 0.23, 0.36)
+    return Scene(Shelf(), DEFAULT_ROBOTS, tuple(SceneObject(0.0, y, 0.03, 0.22) for y in ys), target=2)
+
+
+def run_allocation(env, scene, robots):
+    obs, info = env.reset(options={"scene": scene})
+    for k, r in enumerate(robots):
+        obs, _, term, _, info = env.step(env.unwrapped.encode(k, r))
+        assert not info["motion_failed"] and not info["invalid_action"]
+    assert term
+    return info["metrics"]
+
+
+@pytest.mark.parametrize("motion", MODES)
+def test_alternating_beats_one_robot_on_a_column(motion):
+    env = gym.make("DualRetrieval-v0", n_objects=4, motion=motion)
+    try:
+        alt = run_allocation(env, column_scene(), [0, 1, 0])
+        one = run_allocation(env, column_scene(), [0, 0, 0])
+    finally:
+        env.close()
+    assert alt["turn_takings"] == 2 and one["turn_takings"] == 0
+    # Two of the three picks overlap a place: well over 15 % faster.
+    assert alt["makespan"] < 0.85 * one["makespan"]
