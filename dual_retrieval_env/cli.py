@@ -7,6 +7,7 @@ Subcommands:
   With no arguments: N = 12, 10 episodes, the four built-in policies, motion
   ``planned``, output in ``results/``.
 * ``run`` -- one episode of one policy, metrics printed as JSON.
+* ``train`` -- train a MaskablePPO allocator (``agents``, the ``rl`` extra).
 
 Bad input (unknown policy, non-positive counts, an unwritable output directory, a
 corrupt scene file, a missing ``agents`` package for ``ppo:PATH``) exits with
@@ -19,7 +20,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 PROG = "dual-retrieval"
 DEFAULT_POLICIES = ("search", "greedy", "distance", "random")
@@ -36,14 +37,23 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``low`` (shared with ``agents.train``)."""
+    what = "a positive integer" if low == 1 else f"an integer >= {low}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
+        return value
+
+    return parse
+
+
+_count = int_at_least(1)
 
 
 def _seconds(text: str) -> float:
@@ -80,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--scene", type=Path, default=None, help="scene JSON (default: sampled from --seed)")
     run.add_argument("--motion", choices=("planned", "tgraph"), default="planned")
+    from agents.train import add_train_parser  # light: no torch/sb3 import
+
+    add_train_parser(sub)
     return parser
 
 
@@ -107,6 +120,8 @@ def _check_agent(spec: str) -> None:
         raise UsageError(f"policy {spec!r} needs the 'agents' package, which cannot be imported ({e})") from None
     if not hasattr(agents, "load_policy"):
         raise UsageError("the 'agents' package has no load_policy(path)")
+    if not agents.rl_available():
+        raise UsageError(f"policy {spec!r} needs the rl extra: {agents.RL_INSTALL_HINT}")
     if not Path(path).exists():
         raise UsageError(f"model file {path} does not exist")
 
@@ -163,7 +178,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"bench": cmd_bench, "run": cmd_run}
+def cmd_train(args: argparse.Namespace) -> int:
+    """``dual-retrieval train``: a MaskablePPO allocator (needs the rl extra)."""
+    from agents.train import train_main
+
+    return train_main(args)
+
+
+COMMANDS = {"bench": cmd_bench, "run": cmd_run, "train": cmd_train}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -22,13 +22,38 @@ against the shelf); with mass 0 Bullet skips static-static pairs.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import weakref
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
-import pybullet
-import pybullet_data
-from pybullet_utils import bullet_client
+
+
+@contextlib.contextmanager
+def _quiet_native_output() -> Iterator[None]:
+    """Silence C-level stdout/stderr (pybullet prints its build time and argv[0])."""
+    try:
+        sys.stdout.flush(), sys.stderr.flush()
+        saved = [os.dup(1), os.dup(2)]
+    except (OSError, ValueError):  # no real file descriptors (e.g. captured streams)
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1), os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1), os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
+with _quiet_native_output():
+    import pybullet
+    import pybullet_data
+    from pybullet_utils import bullet_client
 
 from dual_retrieval_env.places import SLOT_TOP_Z, slot_positions
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
@@ -88,7 +113,8 @@ class Sim:
             if _gui_owner is not None and _gui_owner() is not None and _gui_owner().is_open:
                 raise RuntimeError("pybullet allows one GUI per process: close the other GUI Sim first")
         mode = pybullet.GUI if self.gui else pybullet.DIRECT
-        self._client = bullet_client.BulletClient(connection_mode=mode)
+        with _quiet_native_output():
+            self._client = bullet_client.BulletClient(connection_mode=mode)
         if self.gui:
             _gui_owner = weakref.ref(self)
         self._client.setAdditionalSearchPath(pybullet_data.getDataPath())

@@ -1,0 +1,183 @@
+"""Evaluating allocators on held-out scenes: a trained model against the baselines.
+
+Every policy plays the same scenes: episode k is ``env.reset(seed=seeds_start + k)``
+(held out from training, whose envs are seeded 0, 1, ... and from the evaluation
+during training, seeds 10_000...). Reported per policy: mean and std of the
+makespan (s), the turn-taking rate, the success rate, tasks per episode and the
+policy's own compute per decision. ``random-masked`` picks uniformly among the
+unmasked (object, robot) pairs, the floor any learner must beat; the built-in
+``random`` baseline is stronger (it follows the T-graph plans and only draws the
+robot at random).
+
+``python -m agents.evaluate runs/x/model.zip --episodes 100`` prints a Markdown
+table (and writes JSON with ``--json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+#: First reset seed of the held-out test scenes.
+TEST_SEED = 20_000
+BASELINE_NAMES: tuple[str, ...] = ("search", "greedy", "distance", "random")
+
+
+class RandomMaskedPolicy:
+    """Uniform choice among the unmasked actions (seeded by :meth:`reset`)."""
+
+    name = "random-masked"
+
+    def __init__(self) -> None:
+        self.rng = np.random.default_rng()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reseed the generator."""
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> int:
+        """A uniformly random unmasked action (0 when all are masked)."""
+        valid = np.flatnonzero(info["action_mask"])
+        return int(self.rng.choice(valid)) if valid.size else 0
+
+
+def make_env(n_objects: int = 12, motion: str = "tgraph", max_objects: int | None = None, **kwargs: Any) -> gym.Env:
+    """A ``DualRetrieval-v0`` env for evaluation."""
+    import dual_retrieval_env  # noqa: F401 - registers the id
+
+    return gym.make("DualRetrieval-v0", n_objects=n_objects, max_objects=max_objects, motion=motion, **kwargs)
+
+
+def run_episodes(policy: Callable, env: gym.Env, seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """Play one episode per seed; one row of metrics per episode.
+
+    ``policy.reset(seed)`` (if present) is called with the episode's seed.
+    """
+    rows = []
+    for seed in seeds:
+        if hasattr(policy, "reset"):
+            policy.reset(seed=int(seed))
+        obs, info = env.reset(seed=int(seed))
+        steps = invalid = 0
+        decide = 0.0
+        done = False
+        while not done and np.any(info["action_mask"]):
+            t = time.perf_counter()
+            action = policy(obs, info)
+            decide += time.perf_counter() - t
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            invalid += bool(info["invalid_action"])
+            done = terminated or truncated
+        m = info.get("metrics") or env.unwrapped.metrics()
+        rows.append({
+            "seed": int(seed), "makespan": float(m["makespan"]), "turn_taking_rate": float(m["turn_taking_rate"]),
+            "success": bool(m["success"]), "relocated": int(m["relocated"]), "steps": steps,
+            "invalid_actions": invalid, "decision_time": decide / max(steps, 1),
+        })
+    return rows
+
+
+def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Means (and the makespan's std) over episode rows."""
+    col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
+    return {
+        "episodes": len(rows), "makespan": float(col["makespan"].mean()), "makespan_std": float(col["makespan"].std()),
+        "turn_taking_rate": float(col["turn_taking_rate"].mean()), "success_rate": float(col["success"].mean()),
+        "relocated": float(col["relocated"].mean()), "invalid_actions": int(col["invalid_actions"].sum()),
+        "decision_ms": 1e3 * float(col["decision_time"].mean()),
+    }
+
+
+def compare(
+    policies: Mapping[str, Callable], seeds: Sequence[int], n_objects: int = 12, motion: str = "tgraph",
+    max_objects: int | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Every policy on the same seeds: ``{name: {"summary": ..., "rows": [...]}}``."""
+    env = make_env(n_objects, motion, max_objects)
+    try:
+        out = {}
+        for name, policy in policies.items():
+            rows = run_episodes(policy, env, seeds)
+            out[name] = {"summary": summarize(rows), "rows": rows}
+        return out
+    finally:
+        env.close()
+
+
+def default_policies(model: str | Path | None, baselines: Sequence[str] = BASELINE_NAMES) -> dict[str, Callable]:
+    """The trained model (if given), ``random-masked`` and the available built-in baselines."""
+    policies: dict[str, Callable] = {}
+    if model is not None:
+        from agents.policy import load_policy
+
+        policies["ppo"] = load_policy(model)
+    policies["random-masked"] = RandomMaskedPolicy()
+    if baselines:
+        try:
+            from baselines import make_policy
+        except ImportError:
+            return policies
+        for name in baselines:
+            policies[name] = make_policy(name)
+    return policies
+
+
+def markdown_table(results: Mapping[str, Mapping[str, Any]], reference: str | None = "ppo") -> str:
+    """A Markdown table of :func:`compare`'s results; with a paired win rate against ``reference``."""
+    ref = results.get(reference, {}).get("rows") if reference else None
+    head = "| policy | makespan (s) | turn-taking rate | success | tasks | decision (ms) |"
+    lines = [head + (f" {reference} better / tied |" if ref else ""), "|" + "---|" * (6 + bool(ref))]
+    for name, res in results.items():
+        s = res["summary"]
+        line = (f"| {name} | {s['makespan']:.2f} ± {s['makespan_std']:.2f} | {s['turn_taking_rate']:.3f} "
+                f"| {s['success_rate']:.2f} | {s['relocated']:.2f} | {s['decision_ms']:.2f} |")
+        if ref:
+            if name == reference:
+                line += " — |"
+            else:
+                a = np.array([r["makespan"] for r in ref])
+                b = np.array([r["makespan"] for r in res["rows"]])
+                line += f" {np.mean(a < b - 1e-9):.2f} / {np.mean(np.abs(a - b) <= 1e-9):.2f} |"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.evaluate MODEL``: the comparison table on held-out seeds."""
+    p = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.splitlines()[0])
+    p.add_argument("model", nargs="?", default=None, help="model.zip or training directory (omit: baselines only)")
+    p.add_argument("--n-objects", type=int, default=12)
+    p.add_argument("--max-objects", type=int, default=None)
+    p.add_argument("--motion", choices=("tgraph", "planned"), default="tgraph")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seeds-start", type=int, default=TEST_SEED)
+    p.add_argument("--baselines", nargs="*", default=list(BASELINE_NAMES), help="built-in policies to compare")
+    p.add_argument("--json", type=Path, default=None, help="write summaries and rows here")
+    args = p.parse_args(argv)
+    from agents.extra import MissingExtraError
+
+    try:
+        policies = default_policies(args.model, args.baselines)
+    except (MissingExtraError, FileNotFoundError, ValueError) as e:
+        print(f"{p.prog}: error: {e}", file=sys.stderr)
+        return 2
+    seeds = range(args.seeds_start, args.seeds_start + args.episodes)
+    results = compare(policies, seeds, args.n_objects, args.motion, args.max_objects)
+    print(f"N = {args.n_objects}, motion {args.motion}, seeds {seeds.start}..{seeds.stop - 1}\n")
+    print(markdown_table(results, "ppo" if args.model else None))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,174 @@
+"""The learned allocators: training, loading, masked play, the missing-extra message."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dual_retrieval_env  # noqa: F401 - registers the id
+
+ROOT = Path(__file__).resolve().parents[1]
+pytest.importorskip("sb3_contrib")
+
+from agents import load_policy, train  # noqa: E402
+from agents.evaluate import RandomMaskedPolicy, compare, markdown_table, run_episodes  # noqa: E402
+
+N = 5
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    """A few hundred steps on two SubprocVecEnv workers, with eval and checkpoints."""
+    out = tmp_path_factory.mktemp("run")
+    path = train(n_objects=N, timesteps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=2, seed=0, out=out,
+                 eval_freq=128, eval_episodes=2, checkpoint_freq=128, vec_env="subproc", progress_bar=False)
+    return path
+
+
+def test_training_writes_model_checkpoints_logs(trained: Path) -> None:
+    out = trained.parent
+    assert trained == out / "model.zip" and trained.is_file()
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.zip"))
+    assert (out / "best_model.zip").is_file() and (out / "eval" / "evaluations.npz").is_file()
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["env_kwargs"]["n_objects"] == N and cfg["trained_timesteps"] >= 256 and cfg["vec_env"] == "subproc"
+
+
+def test_loaded_policy_plays_only_unmasked_actions(trained: Path) -> None:
+    policy = load_policy(trained)
+    env = gym.make("DualRetrieval-v0", n_objects=N, motion="tgraph")
+    for seed in range(30_000, 30_005):
+        policy.reset(seed=seed)
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            action = policy(obs, info)
+            assert isinstance(action, int) and info["action_mask"][action]
+            obs, _, terminated, truncated, info = env.step(action)
+            assert not info["invalid_action"]
+            done = terminated or truncated
+        assert terminated and info["metrics"]["success"]
+        assert policy.stats["repaired"] == 0 and policy.stats["decisions"] > 0
+    env.close()
+
+
+def test_load_policy_accepts_directory_and_rejects_missing(trained: Path, tmp_path: Path) -> None:
+    assert load_policy(trained.parent).path == trained
+    with pytest.raises(FileNotFoundError):
+        load_policy(tmp_path / "nope.zip")
+
+
+def test_policy_falls_back_to_a_valid_action(trained: Path) -> None:
+    policy = load_policy(trained)
+    env = gym.make("DualRetrieval-v0", n_objects=N, motion="tgraph")
+    obs, info = env.reset(seed=1)
+
+    class Wrong:  # a model that always predicts a masked action
+        observation_space, action_space = policy.model.observation_space, policy.model.action_space
+
+        def predict(self, obs, action_masks, deterministic):
+            return np.array(int(np.flatnonzero(~action_masks)[0])), None
+
+    policy.model = Wrong()
+    action = policy(obs, info)
+    assert action == int(np.flatnonzero(info["action_mask"])[0]) and policy.stats["repaired"] == 1
+
+
+def test_policy_rejects_an_env_of_another_size(trained: Path) -> None:
+    env = gym.make("DualRetrieval-v0", n_objects=N + 1, motion="tgraph")
+    obs, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match="max_objects"):
+        load_policy(trained)(obs, info)
+
+
+def test_masks_reach_subprocess_workers() -> None:
+    from sb3_contrib.common.maskable.utils import get_action_masks
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from agents.train import make_env_fn
+
+    venv = SubprocVecEnv([make_env_fn({"n_objects": N, "motion": "tgraph"}, 0.1) for _ in range(2)])
+    try:
+        venv.seed(3)
+        venv.reset()
+        masks = get_action_masks(venv)
+        assert masks.shape == (2, 2 * N) and masks.dtype == bool and masks.any(axis=1).all()
+    finally:
+        venv.close()
+
+
+def test_evaluation_helpers() -> None:
+    res = compare({"random-masked": RandomMaskedPolicy()}, range(20_000, 20_003), n_objects=N)
+    s = res["random-masked"]["summary"]
+    assert s["episodes"] == 3 and s["success_rate"] == 1.0 and s["invalid_actions"] == 0
+    assert "random-masked" in markdown_table(res, None)
+    env = gym.make("DualRetrieval-v0", n_objects=N, motion="tgraph")
+    a = run_episodes(RandomMaskedPolicy(), env, [7, 8])
+    b = run_episodes(RandomMaskedPolicy(), env, [7, 8])
+    assert [r["makespan"] for r in a] == [r["makespan"] for r in b]  # seeded per episode
+
+
+def test_train_parser_and_bad_arguments(tmp_path: Path) -> None:
+    from agents.train import add_train_parser, main
+
+    parser = argparse.ArgumentParser()
+    add_train_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["train", "--algo", "maskable-ppo", "--n-objects", "12", "--timesteps", "200000",
+                              "--n-envs", "2", "--motion", "tgraph", "--seed", "0", "--out", "runs/x"])
+    assert (args.n_objects, args.timesteps, args.n_envs, args.out) == (12, 200_000, 2, Path("runs/x"))
+    assert callable(args.func)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["train", "--timesteps", "0"])
+    assert main(["--n-objects", "1", "--timesteps", "10", "--out", str(tmp_path / "bad"), "--no-progress"]) == 2
+    assert not (tmp_path / "bad").exists()
+
+
+def _run(code: str, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, *(("-c", code) if code else ()), *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, env=env)
+
+
+def test_missing_extra_message_and_exit_status() -> None:
+    code = textwrap.dedent("""
+        import sys
+        for m in ("torch", "stable_baselines3", "sb3_contrib"):
+            sys.modules[m] = None
+        import dual_retrieval_env, baselines, agents
+        from baselines import make_policy
+        make_policy("greedy")
+        assert not agents.rl_available()
+        try:
+            agents.load_policy("model.zip")
+        except agents.MissingExtraError as e:
+            assert 'pip install -e ".[rl]"' in str(e), e
+        else:
+            raise SystemExit("load_policy did not fail")
+        from agents.train import main
+        rc = main(["--timesteps", "10", "--out", "runs/never"])
+        from dual_retrieval_env import cli
+        cli_rc = cli.main(["train", "--timesteps", "10", "--out", "runs/never"]) if "train" in cli.COMMANDS else rc
+        sys.exit(10 * rc + cli_rc)
+    """)
+    r = _run(code)
+    assert r.returncode == 22, r.stderr
+    assert 'pip install -e ".[rl]"' in r.stderr and "torch==2.13.0" in r.stderr
+    assert not (ROOT / "runs" / "never").exists()
+
+
+def test_example_runs_with_tiny_budget(tmp_path: Path) -> None:
+    r = _run("", str(ROOT / "examples" / "train_allocator.py"), "--n-objects", str(N), "--timesteps", "64",
+             "--n-envs", "1", "--n-steps", "64", "--episodes", "2", "--out", str(tmp_path / "ex"), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "| ppo |" in r.stdout and "| random-masked |" in r.stdout
+    assert (tmp_path / "ex" / "model.zip").is_file()
