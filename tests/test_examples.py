@@ -1,0 +1,37 @@
+"""The examples run, so they never rot (train_allocator runs in test_agents.py)."""
+
+from __future__ import annotations
+
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def run_example(name: str, argv: list[str]):
+    old = sys.argv
+    sys.argv = [name, *argv]
+    try:
+        return runpy.run_path(str(EXAMPLES / name), run_name="__main__")
+    finally:
+        sys.argv = old
+
+
+def test_plan_scene(tmp_path, capsys):
+    run_example("plan_scene.py", ["--seed", "0", "--n-objects", "20", "--out", str(tmp_path / "scene.png")])
+    out = capsys.readouterr().out
+    assert "robot 0: plan" in out and "robot 1: plan" in out
+    assert "first task: object" in out and "collision checks:" in out
+    assert (tmp_path / "scene.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("motion", ["tgraph", "planned"])
+def test_quickstart(tmp_path, capsys, motion):
+    run_example("quickstart.py", ["--motion", motion, "--n-objects", "8" if motion == "planned" else "12", "--out-dir", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "makespan" in out and "success: True" in out
+    for png in ("frame_start.png", "frame_end.png", "gantt.png"):
+        assert (tmp_path / png).stat().st_size > 5_000
