@@ -28,16 +28,12 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from ompl import base as ob
-from ompl import geometric as og
-from ompl import util as ou
 
 from dual_retrieval_env import robots as rb
 from dual_retrieval_env.robots import Panda
+from dual_retrieval_env.rrt import rrt_connect
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.sim import TABLE_Z, Sim
-
-ou.setLogLevel(ou.LogLevel.LOG_NONE)
 
 MARGIN = 0.004  #: clearance (m) required at every sample
 STEP = 2 * MARGIN  #: max Cartesian displacement (m) of any arm point between samples
@@ -97,21 +93,6 @@ class TaskMotion:
     def duration(self) -> float:
         """Sum of the action durations (executed alone)."""
         return sum(a.duration for a in self.actions)
-
-
-class _DenseValidator(ob.MotionValidator):
-    """OMPL motion validator that samples edges exactly like :meth:`MotionPlanner.densify`."""
-
-    def __init__(self, si: ob.SpaceInformation, segment_ok: Callable[[np.ndarray, np.ndarray], bool]) -> None:
-        super().__init__(si)
-        self._segment_ok = segment_ok
-
-    def checkMotion(self, s1, s2, *args) -> bool:  # noqa: N802 - OMPL API
-        return self._segment_ok(_vec(s1), _vec(s2))
-
-
-def _vec(s) -> np.ndarray:
-    return np.array([s[j] for j in range(7)])
 
 
 class _Fail(Exception):
@@ -223,30 +204,12 @@ class MotionPlanner:
         return [a, b]
 
     def _rrt_connect(self, arm: Panda, check, q0, q1, key: str) -> list[np.ndarray] | None:
-        ou.RNG.setSeed(int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode())) % (2**31 - 1) + 1)
-        space = ob.RealVectorStateSpace(7)
-        bounds = ob.RealVectorBounds(7)
-        for j in range(7):
-            bounds.setLow(j, float(arm.lower[j]))
-            bounds.setHigh(j, float(arm.upper[j]))
-        space.setBounds(bounds)
-        ss = og.SimpleSetup(space)
-        ss.setStateValidityChecker(lambda s: check(_vec(s)))
-        si = ss.getSpaceInformation()
-        si.setMotionValidator(_DenseValidator(si, lambda a, b: self._straight(check, a, b) is not None))
-        start, goal = space.allocState(), space.allocState()
-        for j in range(7):
-            start[j], goal[j] = float(q0[j]), float(q1[j])
-        ss.setStartAndGoalStates(start, goal)
-        ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
-        c0 = self.sim.counters["collision"]
-        solved = ss.solve(ob.PlannerTerminationCondition(lambda: self.sim.counters["collision"] - c0 > self.rrt_checks))
-        if not solved or not ss.haveExactSolutionPath():
-            return None
-        c1 = self.sim.counters["collision"]
-        ss.simplifySolution(ob.PlannerTerminationCondition(lambda: self.sim.counters["collision"] - c1 > 3000))
-        p = ss.getSolutionPath()
-        return [_vec(p.getState(i)) for i in range(p.getStateCount())]
+        seed = int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode()))
+        counter = lambda: self.sim.counters["collision"]  # noqa: E731 - the budget counts checks
+        return rrt_connect(
+            arm.lower, arm.upper, check, lambda a, b: self._straight(check, a, b) is not None,
+            q0, q1, seed=seed, checks=counter, budget=self.rrt_checks,
+        )
 
     # -- timing --------------------------------------------------------------------
     def _traj(

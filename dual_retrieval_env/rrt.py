@@ -1,0 +1,98 @@
+"""OMPL RRTConnect in joint space, deterministic and budgeted by collision checks.
+
+The planner the paper used (through MoveIt), here through OMPL's Python bindings
+(ompl 2.x, nanobind). Two things make it fit a reproducible benchmark:
+
+* Determinism: ``ompl.util.RNG.setSeed`` is called with a per-query seed right
+  before a fresh ``SimpleSetup`` is built, so the same query gives the same path
+  even after other queries in between.
+* No wall clock: planning and simplification stop on a budget of validity checks
+  (a ``PlannerTerminationCondition`` over a check counter), never on time.
+
+Edges are validated by the caller's own segment check, so OMPL samples motions
+exactly like the straight-line checks of :mod:`dual_retrieval_env.motion`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+ou.setLogLevel(ou.LogLevel.LOG_NONE)
+
+#: Validity checks allowed for shortcutting a found path.
+SIMPLIFY_CHECKS = 3000
+
+
+class _SegmentValidator(ob.MotionValidator):
+    """An OMPL motion validator delegating to ``segment_ok(q0, q1)``."""
+
+    def __init__(self, si: ob.SpaceInformation, segment_ok: Callable[[np.ndarray, np.ndarray], bool], dim: int) -> None:
+        super().__init__(si)
+        self._segment_ok, self._dim = segment_ok, dim
+
+    def checkMotion(self, s1, s2, *args) -> bool:  # noqa: N802 - OMPL API
+        return self._segment_ok(_vec(s1, self._dim), _vec(s2, self._dim))
+
+
+def _vec(s, dim: int) -> np.ndarray:
+    return np.array([s[j] for j in range(dim)])
+
+
+def rrt_connect(
+    lower: Sequence[float],
+    upper: Sequence[float],
+    state_ok: Callable[[np.ndarray], bool],
+    segment_ok: Callable[[np.ndarray, np.ndarray], bool],
+    q0: np.ndarray,
+    q1: np.ndarray,
+    *,
+    seed: int,
+    checks: Callable[[], int],
+    budget: int,
+) -> list[np.ndarray] | None:
+    """Plan q0 -> q1 with RRTConnect, then simplify.
+
+    Args:
+        lower: Joint lower limits.
+        upper: Joint upper limits.
+        state_ok: Validity of one configuration.
+        segment_ok: Validity of the straight segment between two configurations.
+        q0: Start configuration.
+        q1: Goal configuration.
+        seed: Per-query seed (any non-negative int).
+        checks: Returns the running count of validity checks.
+        budget: Checks allowed for planning before giving up.
+
+    Returns:
+        Waypoints from q0 to q1 (simplified), or None if the budget ran out.
+    """
+    dim = len(q0)
+    ou.RNG.setSeed(seed % (2**31 - 1) + 1)  # OMPL rejects seed 0
+    space = ob.RealVectorStateSpace(dim)
+    bounds = ob.RealVectorBounds(dim)
+    for j in range(dim):
+        bounds.setLow(j, float(lower[j]))
+        bounds.setHigh(j, float(upper[j]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(lambda s: state_ok(_vec(s, dim)))
+    si = ss.getSpaceInformation()
+    si.setMotionValidator(_SegmentValidator(si, segment_ok, dim))
+    start, goal = space.allocState(), space.allocState()
+    for j in range(dim):
+        start[j], goal[j] = float(q0[j]), float(q1[j])
+    ss.setStartAndGoalStates(start, goal)
+    ss.setPlanner(og.RRTConnect(si))
+    c0 = checks()
+    solved = ss.solve(ob.PlannerTerminationCondition(lambda: checks() - c0 > budget))
+    if not solved or not ss.haveExactSolutionPath():
+        return None
+    c1 = checks()
+    ss.simplifySolution(ob.PlannerTerminationCondition(lambda: checks() - c1 > SIMPLIFY_CHECKS))
+    path = ss.getSolutionPath()
+    return [_vec(path.getState(i), dim) for i in range(path.getStateCount())]
