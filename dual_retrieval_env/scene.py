@@ -253,7 +253,7 @@ class Scene:
         """
         try:
             d = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as e:
+        except (ValueError, RecursionError) as e:  # JSON, UTF-8, NUL in path, deep nesting
             raise ValueError(f"scene file {path} is not valid JSON: {e}") from None
         except OSError as e:
             raise ValueError(f"cannot read scene file {path}: {e.strerror}") from None

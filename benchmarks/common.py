@@ -1,0 +1,136 @@
+"""Shared helpers of the benchmarks: tables, statistics, machine facts, RSS, quiet pybullet."""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import os
+import platform
+import sys
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+NA = "n/a"
+
+
+def rss_mb() -> float:
+    """Resident set size of this process in MiB (``VmRSS`` of /proc/self/status)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    raise RuntimeError("VmRSS not found in /proc/self/status")
+
+
+def cpu_model() -> str:
+    """The CPU model name from /proc/cpuinfo (or platform.processor())."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine() -> dict[str, str]:
+    """Facts printed above the tables."""
+    import gymnasium
+    import pybullet  # noqa: F401  (version only)
+
+    try:
+        from importlib.metadata import version
+
+        pb = version("pybullet")
+        ompl = version("ompl")
+    except Exception:  # pragma: no cover - metadata missing
+        pb = ompl = "?"
+    return {
+        "date": _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"),
+        "nproc": str(os.cpu_count()),
+        "cpu": cpu_model(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "packages": f"gymnasium {gymnasium.__version__}, pybullet {pb}, ompl {ompl}, numpy {np.__version__}",
+    }
+
+
+def fmt(v: Any, digits: int = 3) -> str:
+    """A table cell: floats to ``digits`` significant figures, None as n/a."""
+    if v is None:
+        return NA
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (bool, np.bool_)):
+        return str(bool(v))
+    if isinstance(v, (int, np.integer)):
+        return f"{int(v):,}"
+    v = float(v)
+    if not np.isfinite(v):
+        return NA
+    if v == 0:
+        return "0"
+    if abs(v) >= 10 ** digits:
+        return f"{v:,.0f}"
+    return f"{v:.{digits}g}"
+
+
+def ms(seconds: float | None) -> str:
+    """Seconds shown as milliseconds."""
+    return NA if seconds is None else fmt(1000.0 * seconds)
+
+
+def us(seconds: float | None) -> str:
+    """Seconds shown as microseconds."""
+    return NA if seconds is None else fmt(1e6 * seconds)
+
+
+def table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """A Markdown table; cells that are not strings go through :func:`fmt`."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    for row in rows:
+        lines.append("| " + " | ".join(c if isinstance(c, str) else fmt(c) for c in row) + " |")
+    return "\n".join(lines)
+
+
+def mean(xs: Sequence[float]) -> float | None:
+    return float(np.mean(xs)) if len(xs) else None
+
+
+def p95(xs: Sequence[float]) -> float | None:
+    return float(np.percentile(xs, 95)) if len(xs) else None
+
+
+@contextlib.contextmanager
+def quiet_stdout():
+    """Silence C-level stdout (pybullet prints ``argv[0]=`` on every connect)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            try:
+                yield
+            finally:
+                sys.stdout.flush()
+                os.dup2(saved, 1)
+    finally:
+        os.close(saved)
+
+
+def sample_scene(n: int, seed: int, tries: int = 3):
+    """A sampled scene of ``n`` objects, or (None, reason) when sampling gives up.
+
+    Tries seeds ``seed, seed + 1000, ...`` so one unlucky draw does not hide N.
+    """
+    from dual_retrieval_env.scene import Scene
+
+    reason = None
+    for k in range(tries):
+        try:
+            return Scene.sample(n, np.random.default_rng(seed + 1000 * k)), None
+        except ValueError as e:
+            reason = str(e)
+    return None, reason

@@ -1,0 +1,85 @@
+"""Scene, T-graph and motion figures over sampled instances (issue #2's report).
+
+Over ``--scenes`` sampled scenes: the mean relocation-plan length per robot, the
+resample rate of the instance sampler, the share of first tasks whose arm motion
+was found, and the time per T-graph build and per task motion.
+
+    python benchmarks/foundation_report.py --scenes 100 --n-objects 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.execution import PlannedExecutor
+from dual_retrieval_env.sampling import sample_scene_with_attempts
+from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, DEFAULT_ROBOTS, Shelf
+
+
+def first_task(scene) -> tuple[int, int] | None:
+    """The first object of the shorter plan, by a robot that can access it."""
+    plans = [p for p in tgraph.plans(scene)]
+    order = sorted((r for r in range(scene.num_robots) if plans[r]), key=lambda r: len(plans[r]))
+    for r in order:
+        obj = plans[r][0]
+        for robot in [r] + [k for k in range(scene.num_robots) if k != r]:
+            if obj in tgraph.accessible(scene, robot):
+                return obj, robot
+    return None
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=100)
+    parser.add_argument("--n-objects", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-motion", action="store_true")
+    args = parser.parse_args(argv)
+    lengths, attempts, builds, motions, found, rrt = [], [], [], [], [], []
+    executor = None
+    try:
+        for k in tqdm(range(args.scenes), desc="scenes"):
+            scene, a = sample_scene_with_attempts(
+                args.n_objects, np.random.default_rng(args.seed + k), shelf=Shelf(), robots=DEFAULT_ROBOTS,
+                radius_range=DEFAULT_RADIUS_RANGE, height_range=DEFAULT_HEIGHT_RANGE, min_gap=DEFAULT_MIN_GAP,
+                max_attempts=1000,
+            )
+            attempts.append(a)
+            t0 = time.perf_counter()
+            tgraph._build_cached.__wrapped__(scene, tgraph.DEFAULT_GEOMETRY)
+            builds.append(time.perf_counter() - t0)
+            lengths.append([len(p) or np.nan for p in tgraph.plans(scene)])
+            task = first_task(scene)
+            if args.no_motion or task is None:
+                continue
+            executor = executor or PlannedExecutor(scene, 1.0)
+            executor.reset(scene)
+            t0 = time.perf_counter()
+            out = executor.plan(scene, *task)
+            motions.append(time.perf_counter() - t0)
+            found.append(out.ok)
+            rrt.append(out.used_rrt)
+    finally:
+        if executor is not None:
+            executor.close()
+    L = np.array(lengths, dtype=float)
+    att = np.array(attempts)
+    print(f"N = {args.n_objects}, {args.scenes} scenes")
+    print("| measure | value |\n|---|---|")
+    for r in range(L.shape[1]):
+        print(f"| mean plan length, robot {r} (target incl.; robots with a plan) | {np.nanmean(L[:, r]):.2f} ({np.isnan(L[:, r]).mean():.0%} without a plan) |")
+    print(f"| mean of the shorter plan | {np.nanmean(np.nanmin(L, axis=1)):.2f} |")
+    print(f"| resample rate (rejected draws / draws) | {1 - len(att) / att.sum():.1%} (mean {att.mean():.2f} draws per scene) |")
+    print(f"| T-graph build (cold) | mean {1e3 * np.mean(builds):.2f} ms, p95 {1e3 * np.percentile(builds, 95):.2f} ms |")
+    if motions:
+        print(f"| first task's motion found | {np.mean(found):.0%} ({np.mean(rrt):.0%} needed RRTConnect) |")
+        print(f"| motion planning per task | mean {np.mean(motions):.2f} s, p95 {np.percentile(motions, 95):.2f} s |")
+
+
+if __name__ == "__main__":
+    main()

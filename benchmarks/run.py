@@ -1,0 +1,149 @@
+"""Benchmarks of dual-retrieval-env: planning speed against N, the floor, throughput, memory.
+
+    python benchmarks/run.py            # full run (~15 min on 2 cores)
+    python benchmarks/run.py --quick    # fewer N and episodes (< 2 min)
+
+Prints Markdown tables and writes them, with a description of the machine, to
+``benchmarks/RESULTS.md`` (a full run; ``--out`` to choose, ``--no-write`` to skip). Timings
+are wall clock on a possibly shared machine: read them as orders of magnitude.
+What is measured is described in ``benchmarks/planning.py`` (T-graph, Search,
+motion, TAMP, floor), ``benchmarks/throughput.py`` (steps/s, episodes/s, RSS) and
+``benchmarks/profile_task.py`` (cProfile split of a planned task).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from anywhere
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks import planning, profile_task, throughput  # noqa: E402
+from benchmarks.common import machine, table  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "RESULTS.md"
+FULL_N = (8, 12, 16, 20, 30, 40)
+QUICK_N = (8, 12, 20)
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def parse(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer N values and episodes (< 2 min)")
+    ap.add_argument("--n-objects", type=int, nargs="+", default=None, help=f"N values (default {FULL_N})")
+    ap.add_argument("--scenes", type=int, default=None, help="scenes per N for T-graph and Search (10; quick 3)")
+    ap.add_argument("--episodes", type=int, default=None, help="planned episodes per N (3; quick 1)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=None,
+                    help="Markdown output (default benchmarks/RESULTS.md for a full run; --quick writes only with --out)")
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--skip", nargs="*", default=[], choices=["planning", "profile", "throughput", "memory"])
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
+    ns = args.n_objects or (QUICK_N if args.quick else FULL_N)
+    n_scenes = args.scenes or (3 if args.quick else 10)
+    n_eps = args.episodes or (1 if args.quick else 3)
+    t_start = time.perf_counter()
+    info = machine()
+    sections = [
+        "# Benchmark results\n",
+        f"`python benchmarks/run.py{' --quick' if args.quick else ''}` on {info['date']}.\n",
+        f"- Machine: {info['nproc']} cores ({info['cpu']}), {info['platform']}, shared and noisy",
+        f"- Python {info['python']}; {info['packages']}",
+        f"- N = {', '.join(map(str, ns))}; {n_scenes} scenes per N for T-graph and Search; "
+        f"{n_eps} planned-mode Search episode(s) per N (seed {args.seed})\n",
+    ]
+
+    if "planning" not in args.skip:
+        log("planning speed ...")
+        results = [planning.bench_n(n, n_scenes, n_eps, args.seed, log=log) for n in ns]
+        sections += [
+            "## Planning speed against N\n",
+            "T-graph build: cold build (no cache), mean over scenes. Search: "
+            "`search_allocation` on the initial scene with an empty T-graph cache. Motion: every "
+            "`MotionPlanner.plan_task` call of the planned episodes (failed pairs included; RRT calls = "
+            "calls that needed RRTConnect). TAMP / task: `info[\"metrics\"][\"planning_time_per_task\"]` "
+            "of a Search episode in planned mode (motion planning + T-graph replanning; the policy's "
+            "own compute is the next column). Paper: Table II, Search.\n",
+            table(*planning.speed_table(results)),
+            *(["", *planning.notes(results)] if planning.notes(results) else []),
+            "\n## The floor: pybullet queries and their unit cost\n",
+            "Counts are the `Sim.counters` deltas inside `plan_task` (the last column: whole episodes, "
+            "arm-against-arm conflict checks of the sequencer included). Unit costs are one "
+            "`Sim.inverse_kinematics` call and one `Sim.contacts_fast` query timed alone in a tight loop on "
+            "the same Sim. Floor = IK calls x IK unit + collision queries x collision unit; "
+            "overhead = motion time / floor (what the posing, Python and OMPL around the queries cost). Collision unit: configurations of the episodes' planned trajectories, so a unit varies with N and the scene.\n",
+            table(*planning.floor_table(results)),
+            "",
+        ]
+        print("\n".join(sections[sections.index("## Planning speed against N\n"):]), flush=True)
+
+    if "profile" not in args.skip:
+        log("profile ...")
+        shares, total, motions, _ = profile_task.profile(12, args.seed, tasks=1)
+        tm = motions[0]
+        sec = [
+            "## Where a planned task's time goes (cProfile)\n",
+            f"First task of a Search episode, N = 12, seed {args.seed}: object {tm.obj} by robot {tm.robot}, "
+            f"ok={tm.ok}, RRT={tm.used_rrt}, {tm.ik_calls} IK calls, {tm.collision_checks} collision queries. "
+            "Own time per part; pybullet C time is the own time of the thin `sim.py` wrapper calling it "
+            "(cProfile cannot see calls through `BulletClient`).\n",
+            table(*profile_task.profile_table(shares, total)),
+        ]
+        shares_ep, total_ep, motions_ep, _ = profile_task.profile(12, args.seed, tasks=1000)
+        rrt = sum(m.used_rrt for m in motions_ep)
+        sec += [
+            f"\nAll {len(motions_ep)} `plan_task` calls of the same episode ({rrt} with RRT):\n",
+            table(*profile_task.profile_table(shares_ep, total_ep)),
+            "",
+        ]
+        sections += sec
+        print("\n".join(sec), flush=True)
+
+    if "throughput" not in args.skip:
+        log("throughput ...")
+        rows = throughput.throughput(args.quick, log=log)
+        sec = [
+            "## Env throughput\n",
+            "Random masked actions, whole episodes, N = 12. Vector: `gym.make_vec(..., num_envs=2, "
+            "vectorization_mode=\"async\")`, masks via `envs.call(\"action_masks\")`, steps summed over "
+            "workers (autoreset steps not counted).\n",
+            table(*throughput.throughput_table(rows)),
+            "",
+        ]
+        sections += sec
+        print("\n".join(sec), flush=True)
+
+    if "memory" not in args.skip:
+        log("memory ...")
+        rows = throughput.memory(args.quick, log=log)
+        sec = [
+            "## Memory (resident set size)\n",
+            "`VmRSS` from /proc/self/status in a fresh process, N = 12, `env.reset(seed=i)` repeatedly. "
+            "The T-graph cache holds up to 512 graphs, so tgraph-mode RSS grows until it is full.\n",
+            table(*throughput.memory_table(rows)),
+            "",
+        ]
+        sections += sec
+        print("\n".join(sec), flush=True)
+
+    sections.append(f"Total benchmark wall time: {time.perf_counter() - t_start:.0f} s.\n")
+    out = args.out or (None if args.quick else RESULTS)
+    if out is not None and not args.no_write:
+        out.write_text("\n".join(sections))
+        log(f"written to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
