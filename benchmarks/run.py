@@ -110,32 +110,31 @@ def main(argv=None) -> int:
         sections += sec
         print("\n".join(sec), flush=True)
 
+    def emit(title: str, intro: str, rows_table: tuple) -> None:
+        sec = [f"## {title}\n", intro + "\n", table(*rows_table), ""]
+        sections.extend(sec)
+        print("\n".join(sec), flush=True)
+
     if "throughput" not in args.skip:
         log("throughput ...")
         rows = throughput.throughput(args.quick, log=log)
-        sec = [
-            "## Env throughput\n",
+        emit(
+            "Env throughput",
             "Random masked actions, whole episodes, N = 12. Vector: `gym.make_vec(..., num_envs=2, "
             "vectorization_mode=\"async\")`, masks via `envs.call(\"action_masks\")`, steps summed over "
-            "workers (autoreset steps not counted).\n",
-            table(*throughput.throughput_table(rows)),
-            "",
-        ]
-        sections += sec
-        print("\n".join(sec), flush=True)
+            "workers (autoreset steps not counted).",
+            throughput.throughput_table(rows),
+        )
 
     if "memory" not in args.skip:
         log("memory ...")
         rows = throughput.memory(args.quick, log=log)
-        sec = [
-            "## Memory (resident set size)\n",
+        emit(
+            "Memory (resident set size)",
             "`VmRSS` from /proc/self/status in a fresh process, N = 12, `env.reset(seed=i)` repeatedly. "
-            "The T-graph cache holds up to 512 graphs, so tgraph-mode RSS grows until it is full.\n",
-            table(*throughput.memory_table(rows)),
-            "",
-        ]
-        sections += sec
-        print("\n".join(sec), flush=True)
+            "The T-graph cache holds up to 512 graphs, so tgraph-mode RSS grows until it is full.",
+            throughput.memory_table(rows),
+        )
 
     sections.append(f"Total benchmark wall time: {time.perf_counter() - t_start:.0f} s.\n")
     out = args.out or (None if args.quick else RESULTS)
