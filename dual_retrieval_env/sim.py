@@ -23,6 +23,7 @@ against the shelf); with mass 0 Bullet skips static-static pairs.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sys
 import weakref
@@ -118,6 +119,7 @@ class Sim:
         if self.gui:
             _gui_owner = weakref.ref(self)
         self._client.setAdditionalSearchPath(pybullet_data.getDataPath())
+        self._hot_fns: dict[str, Any] = {}
         self.bodies: dict[str, int] = {}
         self.counters: dict[str, int] = {"ik": 0, "collision": 0}
         self._shelf: Shelf | None = None
@@ -144,6 +146,16 @@ class Sim:
             raise RuntimeError("this Sim has been closed")
         return self._client
 
+    def _hot(self, name: str):
+        """A pybullet function bound to this client, skipping BulletClient's per-call
+        ``__getattr__`` (it inspects the function on every call: ~7 % of planning)."""
+        if self._client is None:  # a cached binding must never outlive the client
+            raise RuntimeError("this Sim has been closed")
+        fn = self._hot_fns.get(name)
+        if fn is None:
+            fn = self._hot_fns[name] = functools.partial(getattr(pybullet, name), physicsClientId=self._client._client)
+        return fn
+
     def close(self) -> None:
         """Disconnect the client; safe to call more than once."""
         client, self._client = self._client, None
@@ -155,6 +167,7 @@ class Sim:
             # BulletClient.__del__ would try to disconnect again otherwise.
             client._client = -1
         self.bodies = {}
+        self._hot_fns = {}
 
     def __del__(self) -> None:
         try:
@@ -312,9 +325,13 @@ class Sim:
         return out
 
     def set_joints(self, body: int, joints: Sequence[int], values: Iterable[float]) -> None:
-        """Reset joint positions (zero velocity), no dynamics."""
-        for j, v in zip(joints, values):
-            self._p.resetJointState(body, j, float(v))
+        """Reset joint positions (zero velocity), no dynamics, in one pybullet call.
+
+        The motion layer resets the arm once per configuration it checks, so one
+        batched call instead of one per joint is a hot-path saving.
+        """
+        targets = [[float(v)] for v in values]
+        self._hot("resetJointStatesMultiDof")(body, list(joints), targets, [[0.0]] * len(targets))
 
     def get_joints(self, body: int, joints: Sequence[int]) -> np.ndarray:
         """Current joint positions."""
@@ -392,11 +409,11 @@ class Sim:
     def contacts_fast(self, bodies: Sequence[int], margin: float = 0.0) -> list[tuple[int, int, int, int, float]]:
         """Contacts of several bodies after one broadphase: (bodyA, linkA, bodyB, linkB, d)."""
         self.counters["collision"] += 1
-        p = self._p
-        p.performCollisionDetection()
+        self._hot("performCollisionDetection")()
+        contacts = self._hot("getContactPoints")
         out = []
         for b in bodies:
-            out.extend((b, c[3], c[2], c[4], c[8]) for c in p.getContactPoints(bodyA=b) if c[8] < margin)
+            out.extend((b, c[3], c[2], c[4], c[8]) for c in contacts(bodyA=b) if c[8] < margin)
         return out
 
     def closest(self, a: int, b: int, distance: float, link_a: int | None = None) -> list[tuple[int, int, float]]:
