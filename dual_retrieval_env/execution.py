@@ -96,7 +96,17 @@ class TGraphExecutor:
 class PlannedExecutor:
     """PyBullet execution: planned, collision-checked arm motions."""
 
-    def __init__(self, scene: Scene, speed: float, *, gui: bool = False, render_size=(640, 480), rrt_checks: int = 20000, seed: int = 0) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        speed: float,
+        *,
+        gui: bool = False,
+        render_size=(640, 480),
+        rrt_checks: int = 20000,
+        seed: int = 0,
+        max_approaches: int = 3,
+    ) -> None:
         from dual_retrieval_env.motion import MotionPlanner
         from dual_retrieval_env.robots import Panda
         from dual_retrieval_env.sim import Sim
@@ -105,19 +115,32 @@ class PlannedExecutor:
         self.robots = [Panda(self.sim, r, scene.robots[r]) for r in range(scene.num_robots)]
         self.planner = MotionPlanner(self.sim, self.robots, speed=speed, rrt_checks=rrt_checks, seed=seed)
         self._render_size = render_size
+        self.max_approaches = max_approaches
 
     def reset(self, scene: Scene) -> None:
         """Re-pose bodies for a new episode (URDFs are not reloaded)."""
         self.planner.reset(scene)
 
     def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
-        """Plan the four motions of task (obj, robot) along its access path."""
-        path = tgraph.access_path(scene, robot, obj)
-        approach = tuple(path[-2]) if path is not None and len(path) >= 2 else None
-        tm = self.planner.plan_task(scene, obj, robot, approach_from=approach)
-        if not tm.ok:
-            return TaskOutcome(False, tm.reason, collision_checks=tm.collision_checks, used_rrt=tm.used_rrt)
-        return TaskOutcome(True, None, tuple(a.duration for a in tm.actions), tuple(tm.actions), tm.collision_checks, tm.used_rrt, tm)
+        """Plan the four motions of task (obj, robot), trying clear approaches in turn.
+
+        The approaches come from :func:`tgraph.approach_points` (the access path's
+        last segment first, then the other clear entry directions); at most
+        ``max_approaches`` are tried, and the failure reason is the first one's.
+        A pair the T-graph blocks is tried once, straight from the robot's side.
+        """
+        points = tgraph.approach_points(scene, robot, obj)[: self.max_approaches] or [None]
+        checks, used_rrt, first = 0, False, None
+        for point in points:
+            approach = None if point is None else (float(point[0]), float(point[1]))
+            tm = self.planner.plan_task(scene, obj, robot, approach_from=approach)
+            checks += tm.collision_checks
+            used_rrt |= tm.used_rrt
+            if tm.ok:
+                durations = tuple(a.duration for a in tm.actions)
+                return TaskOutcome(True, None, durations, tuple(tm.actions), checks, used_rrt, tm)
+            first = first or tm.reason
+        return TaskOutcome(False, first, collision_checks=checks, used_rrt=used_rrt)
 
     def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
         """Move the bodies along the planned trajectories."""

@@ -247,18 +247,20 @@ def _robot_edges(scene: Scene, g: ArmGeometry):
     trim = (np.zeros(len(oi)), np.full(len(oi), g.finger_reach))
     gz = g.grasp_height(scene.heights)
     clear = _arm_clear(scene, g, entry, pos[oi], (oi,), scene.radii[oi], gz[oi], *trim).reshape(n, -1)
-    out_i, out_j, out_len, out_entry = [], [], [], []
+    out_i, out_j, out_len, out_entry, out_entries = [], [], [], [], []
     for r, base in enumerate(np.asarray(scene.robots, dtype=float)):
         bearing = np.arctan2(pos[:, 0] - base[0], pos[:, 1] - base[1])
         dev = np.abs(np.angle(np.exp(1j * (fan[None, :] - bearing[:, None]))))
         ok = clear & (dev <= np.deg2rad(g.max_yaw))
-        objs = np.flatnonzero(ok.any(axis=1))
-        k = objs * len(fan) + np.where(ok, dev, np.inf).argmin(axis=1)[objs]
-        out_i.extend(objs.tolist())
-        out_j.extend([n + r] * len(objs))
-        out_len.extend(back[k].tolist())
-        out_entry.extend(entry[k])
-    return out_i, out_j, out_len, out_entry
+        order = np.argsort(np.where(ok, dev, np.inf), axis=1, kind="stable")
+        for o in np.flatnonzero(ok.any(axis=1)):
+            ks = [o * len(fan) + f for f in order[o] if ok[o, f]]
+            out_i.append(int(o))
+            out_j.append(n + r)
+            out_len.append(float(back[ks[0]]))
+            out_entry.append(entry[ks[0]])
+            out_entries.append(entry[ks])
+    return out_i, out_j, out_len, out_entry, out_entries
 
 
 @lru_cache(maxsize=512)
@@ -277,8 +279,10 @@ def _build_cached(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
     graph.add_edges_from(
         (int(a), int(b), {"length": float(ln), "weight": float(wt)}) for a, b, ln, wt in zip(i, j, length, w)
     )
-    for a, b, ln, entry in zip(*_robot_edges(scene, geometry)):
-        graph.add_edge(int(a), int(b), length=ln, weight=OBJECT_COST * 0.5 * cost[a] + ln, entry=entry)
+    for a, b, ln, entry, entries in zip(*_robot_edges(scene, geometry)):
+        graph.add_edge(
+            int(a), int(b), length=ln, weight=OBJECT_COST * 0.5 * cost[a] + ln, entry=entry, entries=entries
+        )
     return graph
 
 
@@ -288,7 +292,9 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
     Returns:
         An undirected graph: object nodes ``0..N-1`` (attribute ``present``), robot
         nodes ``N + r`` (attribute ``robot``); edges carry ``length`` (m) and
-        ``weight`` (the ORP cost). Do not mutate it: it is shared through the cache.
+        ``weight`` (the ORP cost); robot edges also ``entry`` (the chosen entry
+        point outside the opening) and ``entries`` (every clear one, best first).
+        Do not mutate it: it is shared through the cache.
     """
     return _build_cached(scene, geometry)
 
@@ -368,3 +374,25 @@ def access_path(
     path = nx.dijkstra_path(sub, robot_node(scene, robot), obj, weight="length")
     entry = view.edges[path[0], path[1]]["entry"]
     return np.vstack([entry, scene.positions[path[1:]]])
+
+
+def approach_points(
+    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> list[np.ndarray]:
+    """Points the hand may approach ``obj`` from, best first (empty if not accessible).
+
+    The last waypoint of :func:`access_path` first; when the object is reached
+    straight from the robot's node, the other clear entry directions of the fan
+    follow, closest to the base-to-object bearing first. The motion layer tries
+    them in order, so a grasp that fails along one clear corridor can succeed
+    along another.
+    """
+    path = access_path(scene, robot, obj, geometry)
+    if path is None:
+        return []
+    points = [path[-2]]
+    view = _robot_view(scene, robot, geometry)
+    src = robot_node(scene, robot)
+    if len(path) == 2 and view.has_edge(src, obj):
+        points += [e for e in view.edges[src, obj]["entries"] if not np.allclose(e, path[-2])]
+    return points

@@ -170,3 +170,18 @@ def test_plan_properties(scene):
         for o in sorted(scene.present - {scene.target}):
             after = tgraph.relocation_plan(scene.without(o), r)
             assert after and len(after) <= len(plan), "relocating an object never lengthens a plan"
+
+
+def test_approach_points_are_clear_entries_best_first():
+    scene = Scene.sample(12, np.random.default_rng(2))
+    for r in range(scene.num_robots):
+        for o in tgraph.accessible(scene, r):
+            points = tgraph.approach_points(scene, r, o)
+            np.testing.assert_allclose(points[0], tgraph.access_path(scene, r, o)[-2])
+            if len(tgraph.access_path(scene, r, o)) == 2:  # straight from the robot node
+                base = np.asarray(scene.robots[r])
+                bearing = np.arctan2(*(scene.positions[o] - base))
+                devs = [abs(np.angle(np.exp(1j * (np.arctan2(*(scene.positions[o] - p)) - bearing)))) for p in points]
+                assert devs == sorted(devs) and all(p[1] < 0 for p in points)
+    blocked = next(o for o in scene.present if o not in tgraph.accessible(scene, 0))
+    assert tgraph.approach_points(scene, 0, blocked) == []
