@@ -1,4 +1,6 @@
-"""Built-in allocation policies (MMTA) of the paper: Search, Greedy, Distance, Random.
+"""Built-in allocation policies (MMTA): the paper's Search, Greedy, Distance, Random,
+plus "makespan" (:class:`MakespanSearchPolicy`: Search's tree, minimising the
+time-model makespan instead of the missed turn-takings).
 
 Every policy is a callable object::
 
@@ -16,16 +18,18 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from baselines.base import AllocationPolicy
+from baselines.makespan import MakespanSearchPolicy, makespan_allocation
 from baselines.online import DistancePolicy, GreedyPolicy, RandomPolicy
-from baselines.search import Allocation, SearchPolicy, search_allocation
+from baselines.search import Allocation, SearchPolicy, search_allocation, uniform_cost_search
 from baselines.turn import Turn
 
-#: Registry of the built-in policies, in the paper's order.
+#: Registry of the built-in policies: the paper's four in its order, then "makespan".
 POLICIES: dict[str, Callable[..., AllocationPolicy]] = {
     "search": SearchPolicy,
     "greedy": GreedyPolicy,
     "distance": DistancePolicy,
     "random": RandomPolicy,
+    "makespan": MakespanSearchPolicy,
 }
 POLICY_NAMES: tuple[str, ...] = tuple(POLICIES)
 
@@ -51,11 +55,14 @@ __all__ = [
     "AllocationPolicy",
     "DistancePolicy",
     "GreedyPolicy",
+    "MakespanSearchPolicy",
     "POLICIES",
     "POLICY_NAMES",
     "RandomPolicy",
     "SearchPolicy",
     "Turn",
     "make_policy",
+    "makespan_allocation",
     "search_allocation",
+    "uniform_cost_search",
 ]

@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     bench = sub.add_parser("bench", help="run the paper's benchmark (Tables I/II, Figs. 6/7)")
     bench.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES), metavar="POLICY",
-                       help="built-in names (search greedy distance random) or ppo:PATH")
+                       help="built-in names (search greedy distance random makespan) or ppo:PATH")
     bench.add_argument("--n-objects", nargs="+", type=_count, default=[12], metavar="N")
     bench.add_argument("--episodes", type=_count, default=10, help="instances per N")
     bench.add_argument("--seed", type=int, default=0, help="benchmark seed (instances derive from it)")

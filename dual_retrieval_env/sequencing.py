@@ -80,6 +80,19 @@ class Schedule:
         self._robot_free = [0] * num_robots  # first step a robot is free from
         self._shelf_free = 0  # first step at which the next pick may start
 
+    def copy(self) -> "Schedule":
+        """An independent copy that can be extended without touching this one.
+
+        Actions are immutable, so only the steps' action dicts and the counters are
+        copied (planners fork schedules once per search node).
+        """
+        new = Schedule(self.num_robots, self.conflict)
+        new.steps = [Step(dict(s.actions)) for s in self.steps]
+        new.tasks = list(self.tasks)
+        new._robot_free = list(self._robot_free)
+        new._shelf_free = self._shelf_free
+        return new
+
     @property
     def makespan(self) -> float:
         """Total execution time so far (s)."""

@@ -79,3 +79,13 @@ def test_alternating_never_slower_than_single(k, durations):
     b, _ = build(single, tuple(durations))
     assert a.makespan <= b.makespan + 1e-9
     assert abs(sum(incs) - a.makespan) < 1e-9
+
+
+def test_copy_is_independent():
+    s, _ = build([(1, 0), (3, 1)])
+    c = s.copy()
+    c.add_task(9, 0, UNIT)
+    assert len(s.tasks) == 2 and len(c.tasks) == 3 and c.makespan > s.makespan
+    d = s.copy()
+    d.add_task(9, 0, UNIT)
+    assert layout(d) == layout(c), "a copy continues exactly like the original would"
