@@ -59,7 +59,9 @@ class DualRetrievalEnv(gym.Env):
 
     ## Episode End
     Terminated when the target has left the shelf (success), or when no
-    accessible pair remains after motion failures (failure). Truncation only via
+    accessible pair remains after motion failures (failure). A failed pair stays
+    failed (masked) until the next successful relocation changes the clutter;
+    then it may be tried again. Truncation only via
     ``max_episode_steps`` at registration (default ``4 * max_objects``).
     ``info["metrics"]`` is added on the last step.
 
@@ -191,7 +193,9 @@ class DualRetrievalEnv(gym.Env):
             flags["turn_taking"] = self._last_robot not in (-1, robot)
             self._turn_takings += flags["turn_taking"]
             self._last_robot = robot
-            self.scene = self.scene.without(obj)
+            # A relocation changes the clutter, so earlier motion failures no longer
+            # hold: the failed pairs are retried on the new scene.
+            self.scene = self.scene.without(obj).clear_failed()
             reward = -increment if self.reward_mode == "makespan" else float(flags["turn_taking"])
         with self._clock:
             self._refresh()

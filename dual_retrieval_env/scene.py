@@ -133,6 +133,10 @@ class Scene:
             raise ValueError(f"object index {obj} out of range [0, {self.n_objects})")
         return replace(self, failed=self.failed | {(robot, obj)})
 
+    def clear_failed(self) -> Scene:
+        """The scene with no failed (robot, object) pairs."""
+        return replace(self, failed=frozenset()) if self.failed else self
+
     # -- sampling ------------------------------------------------------------------
     @classmethod
     def sample(

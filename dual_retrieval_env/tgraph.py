@@ -381,18 +381,32 @@ def approach_points(
 ) -> list[np.ndarray]:
     """Points the hand may approach ``obj`` from, best first (empty if not accessible).
 
-    The last waypoint of :func:`access_path` first; when the object is reached
-    straight from the robot's node, the other clear entry directions of the fan
-    follow, closest to the base-to-object bearing first. The motion layer tries
-    them in order, so a grasp that fails along one clear corridor can succeed
-    along another.
+    Every clear last hop: the entry directions straight from the robot's node and
+    the vacated spots it can be approached from, ordered by how far the approach
+    turns the wrist from the base-to-object bearing (the arm's success rate falls
+    with that angle). The motion layer tries them in order, so a grasp that fails
+    along one clear corridor can succeed along another.
     """
     path = access_path(scene, robot, obj, geometry)
     if path is None:
         return []
-    points = [path[-2]]
-    view = _robot_view(scene, robot, geometry)
+    view, reached = _vacated_component(scene, robot, geometry)
     src = robot_node(scene, robot)
-    if len(path) == 2 and view.has_edge(src, obj):
-        points += [e for e in view.edges[src, obj]["entries"] if not np.allclose(e, path[-2])]
-    return points
+    candidates = [path[-2]]
+    if view.has_edge(src, obj):
+        candidates += list(view.edges[src, obj]["entries"])
+    candidates += [scene.positions[u] for u in sorted(view.neighbors(obj)) if u != src and u in reached]
+    points: list[np.ndarray] = []
+    for c in candidates:
+        if not any(np.allclose(c, p) for p in points):
+            points.append(np.asarray(c, dtype=float))
+    # The wrist copes worst with approaches far off the base-to-object bearing.
+    base, target = np.asarray(scene.robots[robot], dtype=float), scene.positions[obj]
+    return sorted(points, key=lambda p: _yaw_deviation(p, target, base))
+
+
+def _yaw_deviation(frm: np.ndarray, obj: np.ndarray, base: np.ndarray) -> float:
+    """Angle (rad) between approaching ``obj`` from ``frm`` and the base's bearing."""
+    d, b = obj - frm, obj - base
+    cos = float(d @ b) / max(float(np.linalg.norm(d) * np.linalg.norm(b)), 1e-12)
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))

@@ -201,3 +201,24 @@ def test_alternating_beats_one_robot_on_a_column(motion):
     assert alt["turn_takings"] == 2 and one["turn_takings"] == 0
     # Two of the three picks overlap a place: well over 15 % faster.
     assert alt["makespan"] < 0.85 * one["makespan"]
+
+
+def test_motion_failure_masks_the_pair_until_the_next_relocation(monkeypatch):
+    from dual_retrieval_env.execution import TaskOutcome
+
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph").unwrapped
+    obs, info = env.reset(seed=4)
+    valid = np.flatnonzero(info["action_mask"])
+    assert len(valid) >= 2, "this seed offers two accessible pairs"
+    bad, good = int(valid[0]), int(valid[-1])
+    real_plan = env._executor.plan
+    monkeypatch.setattr(env._executor, "plan", lambda s, o, r: TaskOutcome(False, "forced") if env.encode(o, r) == bad else real_plan(s, o, r))
+    _, reward, term, _, info = env.step(bad)
+    assert info["motion_failed"] and reward == 0.0 and not term
+    assert not info["action_mask"][bad] and info["scene"].failed == {env.decode(bad)[::-1]}
+    assert info["scene"].removed == frozenset()  # nothing moved
+    monkeypatch.setattr(env._executor, "plan", real_plan)
+    _, _, _, _, info = env.step(good)
+    assert info["scene"].failed == frozenset(), "a relocation clears earlier failures"
+    obj_bad, robot_bad = env.decode(bad)
+    assert info["action_mask"][bad] == (obj_bad in tgraph.accessible(info["scene"], robot_bad))

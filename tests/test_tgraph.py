@@ -177,11 +177,10 @@ def test_approach_points_are_clear_entries_best_first():
     for r in range(scene.num_robots):
         for o in tgraph.accessible(scene, r):
             points = tgraph.approach_points(scene, r, o)
-            np.testing.assert_allclose(points[0], tgraph.access_path(scene, r, o)[-2])
-            if len(tgraph.access_path(scene, r, o)) == 2:  # straight from the robot node
-                base = np.asarray(scene.robots[r])
-                bearing = np.arctan2(*(scene.positions[o] - base))
-                devs = [abs(np.angle(np.exp(1j * (np.arctan2(*(scene.positions[o] - p)) - bearing)))) for p in points]
-                assert devs == sorted(devs) and all(p[1] < 0 for p in points)
+            assert any(np.allclose(p, tgraph.access_path(scene, r, o)[-2]) for p in points)
+            base = np.asarray(scene.robots[r])
+            bearing = np.arctan2(*(scene.positions[o] - base))
+            devs = [abs(np.angle(np.exp(1j * (np.arctan2(*(scene.positions[o] - p)) - bearing)))) for p in points]
+            assert devs == sorted(devs), "the most arm-friendly approach first"
     blocked = next(o for o in scene.present if o not in tgraph.accessible(scene, 0))
     assert tgraph.approach_points(scene, 0, blocked) == []
