@@ -156,7 +156,7 @@ def _clamped_sq_distances(p, q, c, ranges) -> list[np.ndarray]:
     t = wd / dd
     out = []
     for lo, hi in ranges:
-        tc = np.clip(t, lo[:, None], hi[:, None])
+        tc = np.minimum(np.maximum(t, lo[:, None]), hi[:, None])  # np.clip is slower here
         out.append(ww - 2.0 * tc * wd + tc * tc * dd)
     return out
 
@@ -202,8 +202,11 @@ def _arm_clear(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, tri
     wlo, whi = _trim_params(p, q, np.where(trim_p > 0, g.wrist_setback, 0.0), np.where(trim_q > 0, g.wrist_setback, 0.0))
     d = q - p
     hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
-    walls = _wall_clear(scene, p, q, carried_r + g.finger_width + g.margin)
-    walls &= _wall_clear(scene, hp, hq, g.hand_half_width + g.margin)
+    # Both bands against the walls in one vectorised call.
+    e = len(p)
+    half = np.concatenate([carried_r + g.finger_width + g.margin, np.full(e, g.hand_half_width + g.margin)])
+    clear = _wall_clear(scene, np.vstack([p, hp]), np.vstack([q, hq]), half)
+    walls = clear[:e] & clear[e:]
     present = np.flatnonzero(scene.present_mask)
     c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
     ones = np.ones(len(p))
@@ -230,37 +233,62 @@ def _object_edges(scene: Scene, g: ArmGeometry):
     return i[ok], j[ok], np.linalg.norm(q - p, axis=1)[ok]
 
 
+def _fan(scene: Scene, g: ArmGeometry, objs: np.ndarray):
+    """Entry corridors of the fan into each of ``objs``: (angles, entries, back, clear).
+
+    The corridors depend only on the object and the direction, so they are tested
+    once for all robots. Shapes: angles (F,), entries (len(objs), F, 2), back and
+    clear (len(objs), F).
+    """
+    fan = np.deg2rad(np.arange(-g.max_approach, g.max_approach + 1e-9, g.fan_step))
+    pos = scene.positions
+    oi, th = np.repeat(objs, len(fan)), np.tile(fan, len(objs))
+    back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
+    entry = pos[oi] - back[:, None] * np.stack([np.sin(th), np.cos(th)], axis=1)
+    # Only directions some robot's wrist can take are worth a corridor test.
+    usable = np.zeros(len(oi), dtype=bool)
+    for r in range(scene.num_robots):
+        usable |= (_yaw_dev(scene, r, fan, objs) <= np.deg2rad(g.max_yaw)).ravel()
+    k = np.flatnonzero(usable)
+    clear = np.zeros(len(oi), dtype=bool)
+    if len(k):
+        trim = (np.zeros(len(k)), np.full(len(k), g.finger_reach))
+        gz = g.grasp_height(scene.heights)
+        o = oi[k]
+        clear[k] = _arm_clear(scene, g, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
+    shape = (len(objs), len(fan))
+    return fan, entry.reshape(*shape, 2), back.reshape(shape), clear.reshape(shape)
+
+
+def _yaw_dev(scene: Scene, robot: int, fan: np.ndarray, objs: np.ndarray) -> np.ndarray:
+    """(len(objs), F) angle between each fan direction and the robot's bearing."""
+    base = np.asarray(scene.robots[robot], dtype=float)
+    pos = scene.positions[objs]
+    bearing = np.arctan2(pos[:, 0] - base[0], pos[:, 1] - base[1])
+    return np.abs(np.angle(np.exp(1j * (fan[None, :] - bearing[:, None]))))
+
+
 def _robot_edges(scene: Scene, g: ArmGeometry):
     """Valid robot-object edges with the entry point of the chosen approach.
 
     The hand may enter the opening along any direction of a fan (VFH-like); a
     robot may use a direction within ``max_yaw`` of its base-to-object bearing,
-    and keeps the clear one closest to that bearing. The corridors depend only on
-    the object and the direction, so they are tested once for all robots.
+    and keeps the clear one closest to that bearing.
     """
     n = scene.n_objects
-    fan = np.deg2rad(np.arange(-g.max_approach, g.max_approach + 1e-9, g.fan_step))
-    pos = scene.positions
-    oi, th = np.repeat(np.arange(n), len(fan)), np.tile(fan, n)
-    back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
-    entry = pos[oi] - back[:, None] * np.stack([np.sin(th), np.cos(th)], axis=1)
-    trim = (np.zeros(len(oi)), np.full(len(oi), g.finger_reach))
-    gz = g.grasp_height(scene.heights)
-    clear = _arm_clear(scene, g, entry, pos[oi], (oi,), scene.radii[oi], gz[oi], *trim).reshape(n, -1)
-    out_i, out_j, out_len, out_entry, out_entries = [], [], [], [], []
-    for r, base in enumerate(np.asarray(scene.robots, dtype=float)):
-        bearing = np.arctan2(pos[:, 0] - base[0], pos[:, 1] - base[1])
-        dev = np.abs(np.angle(np.exp(1j * (fan[None, :] - bearing[:, None]))))
+    objs = np.arange(n)
+    fan, entry, back, clear = _fan(scene, g, objs)
+    out_i, out_j, out_len, out_entry = [], [], [], []
+    for r in range(scene.num_robots):
+        dev = _yaw_dev(scene, r, fan, objs)
         ok = clear & (dev <= np.deg2rad(g.max_yaw))
-        order = np.argsort(np.where(ok, dev, np.inf), axis=1, kind="stable")
-        for o in np.flatnonzero(ok.any(axis=1)):
-            ks = [o * len(fan) + f for f in order[o] if ok[o, f]]
-            out_i.append(int(o))
-            out_j.append(n + r)
-            out_len.append(float(back[ks[0]]))
-            out_entry.append(entry[ks[0]])
-            out_entries.append(entry[ks])
-    return out_i, out_j, out_len, out_entry, out_entries
+        hit = np.flatnonzero(ok.any(axis=1))
+        best = np.where(ok, dev, np.inf).argmin(axis=1)[hit]
+        out_i.extend(hit.tolist())
+        out_j.extend([n + r] * len(hit))
+        out_len.extend(back[hit, best].tolist())
+        out_entry.extend(entry[hit, best])
+    return out_i, out_j, out_len, out_entry
 
 
 @lru_cache(maxsize=512)
@@ -279,10 +307,8 @@ def _build_cached(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
     graph.add_edges_from(
         (int(a), int(b), {"length": float(ln), "weight": float(wt)}) for a, b, ln, wt in zip(i, j, length, w)
     )
-    for a, b, ln, entry, entries in zip(*_robot_edges(scene, geometry)):
-        graph.add_edge(
-            int(a), int(b), length=ln, weight=OBJECT_COST * 0.5 * cost[a] + ln, entry=entry, entries=entries
-        )
+    for a, b, ln, entry in zip(*_robot_edges(scene, geometry)):
+        graph.add_edge(int(a), int(b), length=ln, weight=OBJECT_COST * 0.5 * cost[a] + ln, entry=entry)
     return graph
 
 
@@ -293,7 +319,7 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
         An undirected graph: object nodes ``0..N-1`` (attribute ``present``), robot
         nodes ``N + r`` (attribute ``robot``); edges carry ``length`` (m) and
         ``weight`` (the ORP cost); robot edges also ``entry`` (the chosen entry
-        point outside the opening) and ``entries`` (every clear one, best first).
+        point outside the opening).
         Do not mutate it: it is shared through the cache.
     """
     return _build_cached(scene, geometry)
@@ -393,8 +419,10 @@ def approach_points(
     view, reached = _vacated_component(scene, robot, geometry)
     src = robot_node(scene, robot)
     candidates = [path[-2]]
-    if view.has_edge(src, obj):
-        candidates += list(view.edges[src, obj]["entries"])
+    if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
+        fan, entry, _, clear = _fan(scene, geometry, np.array([obj]))
+        ok = clear[0] & (_yaw_dev(scene, robot, fan, np.array([obj]))[0] <= np.deg2rad(geometry.max_yaw))
+        candidates += list(entry[0][ok])
     candidates += [scene.positions[u] for u in sorted(view.neighbors(obj)) if u != src and u in reached]
     points: list[np.ndarray] = []
     for c in candidates:
