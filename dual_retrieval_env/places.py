@@ -45,11 +45,15 @@ def bearing_dir(side: float, bearing_deg: float) -> np.ndarray:
     return np.array([side * math.sin(a), math.cos(a)])
 
 
+def standby_position(base_xy, side: float) -> np.ndarray:
+    """World position (x, y, z) of the grasp frame at standby for a base and side."""
+    d = bearing_dir(side, STANDBY_BEARING)
+    return np.array([base_xy[0] + STANDBY_DIST * d[0], base_xy[1] + STANDBY_DIST * d[1], STANDBY_Z])
+
+
 def standby_point(scene: Scene, robot: int) -> np.ndarray:
     """World position (x, y, z) of the robot's grasp frame at standby."""
-    bx, by = scene.robots[robot]
-    d = bearing_dir(outer_side(scene, robot), STANDBY_BEARING)
-    return np.array([bx + STANDBY_DIST * d[0], by + STANDBY_DIST * d[1], STANDBY_Z])
+    return standby_position(scene.robots[robot], outer_side(scene, robot))
 
 
 def slot_positions(scene: Scene, robot: int) -> np.ndarray:

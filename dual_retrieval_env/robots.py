@@ -50,6 +50,7 @@ from dual_retrieval_env.places import (  # noqa: F401  (re-exported for the moti
     bearing_dir,
     outer_side,
     slot_positions,
+    standby_position,
 )
 from dual_retrieval_env.scene import Scene, SceneObject
 from dual_retrieval_env.sim import Sim
@@ -155,9 +156,8 @@ class Panda:
 
     def standby_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Grasp-frame pose (pos, quat) of the standby configuration."""
-        d = bearing_dir(self.side, STANDBY_BEARING)
-        pos = np.array([self.base[0] + STANDBY_DIST * d[0], self.base[1] + STANDBY_DIST * d[1], STANDBY_Z])
-        return pos, side_grasp_quat(d)  # same point as places.standby_point
+        pos = standby_position(self.base[:2], self.side)
+        return pos, side_grasp_quat(bearing_dir(self.side, STANDBY_BEARING))
 
     def _compute_standby(self) -> np.ndarray:
         self.release()

@@ -136,12 +136,6 @@ def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY)
     return (d >= geometry.reach_min) & (d <= geometry.reach) & (~low | shallow)
 
 
-def _segment_distances(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """(E, K) distance from each point c[k] to each segment p[e]-q[e]."""
-    lo, hi = np.zeros(len(p)), np.ones(len(p))
-    return np.sqrt(_clamped_sq_distances(p, q, c, [(lo, hi)])[0])
-
-
 def _clamped_sq_distances(p, q, c, ranges) -> list[np.ndarray]:
     """Squared (E, K) distances from c[k] to sub-segments of the lines p[e]-q[e].
 
