@@ -206,9 +206,7 @@ def _cold_start() -> None:
     Otherwise the policy run first on an instance would pay for building the graphs
     the next ones reuse, and TAMP times would depend on the job order.
     """
-    clear = getattr(getattr(tgraph, "_build_cached", None), "cache_clear", None)
-    if clear is not None:
-        clear()
+    tgraph.clear_caches()
 
 
 def _row(policy, instance, metrics, allocation_time, time_limit, timed_out, steps, invalid, failures) -> dict[str, Any]:

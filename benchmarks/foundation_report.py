@@ -50,8 +50,9 @@ def main(argv: list[str] | None = None) -> None:
                 max_attempts=1000,
             )
             attempts.append(a)
+            tgraph.clear_caches()
             t0 = time.perf_counter()
-            tgraph._build_cached.__wrapped__(scene, tgraph.DEFAULT_GEOMETRY)
+            tgraph.build(scene)
             builds.append(time.perf_counter() - t0)
             lengths.append([len(p) or np.nan for p in tgraph.plans(scene)])
             task = first_task(scene)

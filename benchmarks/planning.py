@@ -2,7 +2,7 @@
 
 Per N, a few scenes are sampled (seeded). On each:
 
-* the T-graph is built cold (``tgraph._build_cached.__wrapped__``, no cache);
+* the T-graph is built cold (``tgraph.clear_caches()`` first);
 * Search (:func:`baselines.search_allocation`) runs on the initial scene with an
   empty T-graph cache, so its time includes the T-graphs of the states it visits;
 * one env episode of the search policy runs in planned mode. Every
@@ -65,18 +65,18 @@ class NResult:
 
 def time_build(scene, reps: int = 3) -> float:
     """Median cold T-graph build time of ``scene``."""
-    raw = tgraph._build_cached.__wrapped__
     ts = []
     for _ in range(reps):
+        tgraph.clear_caches()
         t0 = time.perf_counter()
-        raw(scene, tgraph.DEFAULT_GEOMETRY)
+        tgraph.build(scene)
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts))
 
 
 def time_search(scene) -> tuple[float, Any, int, int]:
     """Search from the initial scene with a cold T-graph cache."""
-    tgraph._build_cached.cache_clear()
+    tgraph.clear_caches()
     t0 = time.perf_counter()
     alloc, generated, expanded = search_allocation(scene)
     return time.perf_counter() - t0, alloc, generated, expanded

@@ -85,9 +85,13 @@ def test_failed_pair_removes_robot_edge():
     s = make([(0.0, 0.08), (0.0, 0.20), (0.0, 0.32)], target=2).with_failed(0, 0)
     assert tgraph.accessible(s, 0) == set()
     assert tgraph.accessible(s, 1) == {0}
-    # Robot 0's own view loses the edge; its plan cannot start with object 0.
-    assert tgraph.relocation_plan(s, 0)[:1] != [0]
+    # Robot 0's own view loses the edge, but plans are executed by the team: robot 1
+    # can still take object 0 first, so both plans keep the column order.
+    assert tgraph.relocation_plan(s, 0) == [0, 1, 2]
     assert tgraph.relocation_plan(s, 1) == [0, 1, 2]
+    # With both pairs failed nobody can start the column: no plan at all.
+    stuck = s.with_failed(1, 0)
+    assert tgraph.relocation_plan(stuck, 0) == [] and tgraph.relocation_plan(stuck, 1) == []
 
 
 def _beside_approach(behind: float, lateral: float) -> tuple[float, float]:
@@ -162,14 +166,39 @@ def test_plan_properties(scene):
         plan = tgraph.relocation_plan(scene, r)
         if not plan:
             continue
-        assert plan[-1] == scene.target
+        assert plan[-1] == scene.target and len(set(plan)) == len(plan)
+        assert set(plan) <= scene.present
         s = scene
         for o in plan:
-            assert o in tgraph.accessible(s, r), "each planned object is accessible once the earlier ones are gone"
+            pickers = [q for q in range(scene.num_robots) if o in tgraph.accessible(s, q)]
+            assert pickers, "each planned object is accessible to some robot once the earlier ones are gone"
             s = s.without(o)
-        for o in sorted(scene.present - {scene.target}):
-            after = tgraph.relocation_plan(scene.without(o), r)
-            assert after and len(after) <= len(plan), "relocating an object never lengthens a plan"
+        strict = tgraph._strict_plan(scene, r, tgraph.DEFAULT_GEOMETRY)
+        if strict:  # the strict path is a blocker path with no blockers
+            assert len(tgraph._blocker_order(scene, r, tgraph.DEFAULT_GEOMETRY)) <= len(strict)
+
+
+def test_blockers_count_where_the_strict_graph_has_no_path():
+    # T at the back; A right in front of it, B beside A, C far left. Every entry
+    # corridor into T meets A, and the hop from A's spot to T meets B (0.08 m from
+    # it, under 0.139 m), so the strict T-graph (every hop clear) has no path for
+    # either robot. Counting blockers, robot 0's straight corridor into T is blocked
+    # by A alone (robot 1's by B alone): one relocation, then T is accessible.
+    s = make([(0.0, 0.40), (-0.05, 0.23), (-0.25, 0.40), (0.08, 0.20)], target=0)
+    g = tgraph.DEFAULT_GEOMETRY
+    assert tgraph._strict_plan(s, 0, g) == [] and tgraph._strict_plan(s, 1, g) == []
+    assert tgraph.plans(s) == [[1, 0], [3, 0]]
+    assert 0 in tgraph.accessible(s.without(1), 0)
+    assert 0 in tgraph.accessible(s.without(3), 1)
+
+
+def test_plans_lengthen_with_clutter():
+    # The paper's plans hold 2.4 / 3.3 / 4.0 objects at N = 12 / 16 / 20; counting
+    # blockers makes ours grow with N too (the strict graph's stayed at ~2.4).
+    rng = np.random.default_rng(0)
+    mean = {n: np.mean([min(len(p) for p in tgraph.plans(Scene.sample(n, rng)) if p) for _ in range(12)])
+            for n in (8, 20)}
+    assert mean[20] > mean[8] + 0.5
 
 
 def test_approach_points_are_clear_entries_best_first():

@@ -1,0 +1,274 @@
+"""The arm's corridor surrogate: which present objects a moving arm would touch.
+
+Pure geometry (numpy, no simulator), used by :mod:`dual_retrieval_env.tgraph`.
+A corridor is the 2-D band the arm sweeps while the end-effector moves along a
+segment; :func:`arm_hits` says which present objects and whether the walls it meets.
+
+The corridor stands in for the real arm, so its width depends on what sweeps at each
+height. The numbers in :class:`ArmGeometry` were measured from the collision meshes
+of ``franka_panda`` in ``pybullet_data`` (vertex bounds of ``meshes/collision/*.obj``,
+in each link's frame):
+
+* ``hand.obj`` spans y in [-0.104, 0.100] along the finger axis, x in +-0.032 and
+  z in [-0.026, 0.066]. With a horizontal side grasp the finger axis is horizontal,
+  so the hand sweeps a band 2 x 0.104 m wide and 0.063 m tall at the grasp height.
+* The hand's lowest point is 0.032 m below the grasp axis (hand.obj x) and its back
+  end 0.131 m behind the grasp point (0.105 - (-0.026)).
+* The grasp point (``panda_grasptarget``) is 0.105 m ahead of the hand frame and the
+  fingertips 0.112 m, so the fingers end 7 mm past the object's axis: no clearance
+  to the back wall is needed beyond the object's own radius.
+
+Facts measured with the motion layer (``robots.py``; bases at z = -0.5): joint 6's
+limit makes the wrist and forearm (links 5-6, about 0.13 m across) hang up to
+0.15 m below a horizontal hand, behind it; grasps deeper than ~0.15 m into the shelf
+need a grasp height of at least 0.15 m (else the wrist meets the floor); a side
+grasp works from 0.40 to about 0.86 m from the base, and success falls with the
+angle between the approach and the base-to-object bearing (92 % at 15 deg, 82 % at
+30 deg, 54 % at 45 deg), so the surrogate allows 30 deg.
+
+Three bands sweep each segment:
+
+* the fingers and the carried cylinder, the whole segment: half-width carried
+  radius + finger thickness (only the radius for an obstacle below the hand);
+* the hand body, from ``finger_reach`` behind the grasp point back to the start:
+  half-width 0.104 m, for obstacles taller than the hand's lowest point (shorter
+  ones pass under the hand);
+* the hanging wrist, from ``wrist_setback`` behind the grasp point back: half-width
+  ``wrist_half_width``, for every obstacle (it hangs lower than any object top).
+
+The carried object on edge (i, j) is one of its endpoints, so the edge takes the
+larger endpoint radius and the lower endpoint grasp height (conservative, and it
+keeps the graph independent of which object is carried, so it is built once per
+scene). Vacated nodes keep their former object's size for this rule, which makes
+relocating an object never remove an edge. Side and back walls bound the bands on
+the part of the segment inside the shelf. A robot picks only objects between
+``reach_min`` and ``reach`` from its base, and an object whose grasp height is
+below ``min_grasp_z`` only within ``low_grasp_depth`` of the opening.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dual_retrieval_env.scene import Scene
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """Panda dimensions used by the corridor surrogate (metres, see module docs).
+
+    Attributes:
+        hand_half_width: Half the hand's extent along the finger axis (hand.obj y).
+        finger_width: A finger's thickness beside the grasped object (finger.obj y).
+        finger_reach: Distance from the grasp point back to the hand body
+            (0.105 grasp target - 0.066 hand.obj z max); only fingers sweep there.
+        wrist_drop: Lowest point of the hand below the grasp axis (hand.obj x).
+        wrist_setback: Distance behind the grasp point where the hanging wrist and
+            forearm begin (the hand's back end).
+        wrist_half_width: Half-width of the wrist and forearm (links 5-6).
+        grasp_below_top: The grasp axis sits this far below an object's top.
+        min_grasp_z: Lowest grasp height that works deep in the shelf.
+        low_grasp_depth: Lower grasps work only this close to the opening (m).
+        margin: Safety margin added to every clearance.
+        entry_offset: The robot node lies this far in front of the opening (y < 0).
+        reach_min: Smallest horizontal distance from a base for a side grasp.
+        reach: Largest horizontal distance from a base at which a side grasp works.
+        max_yaw: Largest angle (deg) between the approach direction and the
+            base-to-object bearing that the arm's wrist can take.
+        max_approach: Largest angle (deg) of an entry direction from +y.
+        fan_step: Angular step (deg) of the entry-direction fan.
+    """
+
+    hand_half_width: float = 0.104
+    finger_width: float = 0.021
+    finger_reach: float = 0.039
+    wrist_drop: float = 0.032
+    wrist_setback: float = 0.131
+    wrist_half_width: float = 0.065
+    grasp_below_top: float = 0.025
+    min_grasp_z: float = 0.15
+    low_grasp_depth: float = 0.15
+    margin: float = 0.005
+    entry_offset: float = 0.10
+    reach_min: float = 0.40
+    reach: float = 0.86
+    max_yaw: float = 30.0
+    max_approach: float = 60.0
+    fan_step: float = 10.0
+
+    def grasp_height(self, height: np.ndarray | float) -> np.ndarray | float:
+        """Height of the grasp axis for an object of the given height."""
+        return np.maximum(np.asarray(height) - self.grasp_below_top, 0.5 * np.asarray(height))
+
+
+DEFAULT_GEOMETRY = ArmGeometry()
+
+
+def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+    """(N,) bool: objects the robot's side grasp can reach (distance and height)."""
+    base = np.asarray(scene.robots[robot], dtype=float)
+    d = np.linalg.norm(scene.positions - base, axis=1)
+    low = geometry.grasp_height(scene.heights) < geometry.min_grasp_z
+    shallow = scene.positions[:, 1] <= geometry.low_grasp_depth
+    return (d >= geometry.reach_min) & (d <= geometry.reach) & (~low | shallow)
+
+
+def _clamped_sq_distances(p, q, c, ranges) -> list[np.ndarray]:
+    """Squared (E, K) distances from c[k] to sub-segments of the lines p[e]-q[e].
+
+    Each (lo, hi) in ``ranges`` gives per-edge parameter bounds (0 = p, 1 = q);
+    the projection is computed once and clamped per range.
+    """
+    d = q - p
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)[:, None]
+    w = c[None, :, :] - p[:, None, :]
+    wd = np.einsum("ekj,ej->ek", w, d)
+    ww = np.einsum("ekj,ekj->ek", w, w)
+    t = wd / dd
+    out = []
+    for lo, hi in ranges:
+        tc = np.minimum(np.maximum(t, lo[:, None]), hi[:, None])  # np.clip is slower here
+        out.append(ww - 2.0 * tc * wd + tc * tc * dd)
+    return out
+
+
+def _wall_clear(scene: Scene, p: np.ndarray, q: np.ndarray, half: np.ndarray | float) -> np.ndarray:
+    """(E,) bool: a band of half-width ``half`` along p-q stays off the walls."""
+    d = q - p
+    norm = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    half_x, half_y = half * np.abs(d[:, 1]) / norm, half * np.abs(d[:, 0]) / norm
+    # Only the part inside the shelf (y >= 0) meets the walls; clip the segment there.
+    dy = np.where(np.abs(d[:, 1]) > 1e-12, d[:, 1], 1e-12)
+    t0 = np.clip(-p[:, 1] / dy, 0.0, 1.0)
+    p_in = np.where((p[:, 1] < 0)[:, None], p + t0[:, None] * d, p)
+    q_in = np.where((q[:, 1] < 0)[:, None], p + t0[:, None] * d, q)
+    hw, depth = scene.shelf.width / 2, scene.shelf.depth
+    ok = np.ones(len(p), dtype=bool)
+    for pt in (p_in, q_in):
+        ok &= (pt[:, 0] - half_x >= -hw) & (pt[:, 0] + half_x <= hw) & (pt[:, 1] + half_y <= depth)
+    return ok
+
+
+def _trim_params(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters (lo, hi) of segment p-q shortened by trim_p and trim_q at its ends.
+
+    A segment shorter than both trims shrinks to its middle point.
+    """
+    length = np.maximum(np.linalg.norm(q - p, axis=1), 1e-12)
+    a, b = trim_p / length, 1.0 - trim_q / length
+    mid = 0.5 * (a + b)
+    return np.where(a < b, a, mid), np.where(a < b, b, mid)
+
+
+def arm_hits(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q) -> tuple[np.ndarray, np.ndarray]:
+    """Which present objects the arm touches sweeping each segment p[e]-q[e].
+
+    Three bands (module docs): the fingers and the carried cylinder sweep the whole
+    segment; the hand body, which starts ``finger_reach`` behind the grasp point,
+    sweeps the trimmed segment, and only where an obstacle is taller than the hand's
+    lowest point; the hanging wrist trails ``wrist_setback`` behind it.
+
+    Args:
+        scene: The scene (its present objects are the obstacles).
+        g: Arm geometry.
+        p, q: (E, 2) segment ends.
+        skip: Arrays of (E,) object indices that are not obstacles of their edge
+            (the endpoints themselves).
+        carried_r: (E,) radius of the carried cylinder.
+        grasp_z: (E,) grasp height.
+        trim_p, trim_q: (E,) how far the grasp point stops short of p and of q
+            (non-zero at the grasped end).
+
+    Returns:
+        ``(hits, walls)``: hits (E, N) bool over all object indices (absent objects
+        never hit), walls (E,) bool, True when the bands stay off the walls.
+    """
+    lo, hi = _trim_params(p, q, trim_p, trim_q)
+    # The wrist trails the grasp point by wrist_setback at whichever end is grasped.
+    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, g.wrist_setback, 0.0), np.where(trim_q > 0, g.wrist_setback, 0.0))
+    d = q - p
+    hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
+    # Both bands against the walls in one vectorised call.
+    e = len(p)
+    half = np.concatenate([carried_r + g.finger_width + g.margin, np.full(e, g.hand_half_width + g.margin)])
+    clear = _wall_clear(scene, np.vstack([p, hp]), np.vstack([q, hq]), half)
+    walls = clear[:e] & clear[e:]
+    present = np.flatnonzero(scene.present_mask)
+    c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
+    ones = np.ones(len(p))
+    full, hand, wrist = _clamped_sq_distances(p, q, c, [(0 * ones, ones), (lo, hi), (wlo, whi)])
+    tall = hk[None, :] >= (grasp_z - g.wrist_drop - g.margin)[:, None]
+    fingers = carried_r[:, None] + np.where(tall, g.finger_width, 0.0) + g.margin + rk[None, :]
+    hit = full < fingers * fingers
+    hit |= tall & (hand < (g.hand_half_width + g.margin + rk[None, :]) ** 2)
+    hit |= wrist < (g.wrist_half_width + g.margin + rk[None, :]) ** 2
+    for col in skip:  # the endpoints themselves are not obstacles
+        hit &= present[None, :] != col[:, None]
+    hits = np.zeros((e, scene.n_objects), dtype=bool)
+    hits[:, present] = hit
+    return hits, walls
+
+
+@dataclass(frozen=True)
+class Fan:
+    """Entry corridors into objects along a fan of directions (see :func:`fan`).
+
+    Attributes:
+        angles: (F,) directions (rad from +y).
+        entries: (O, F, 2) entry points in front of the opening.
+        back: (O, F) length of each corridor (m).
+        usable: (O, F) some robot's wrist can take the direction.
+        walls: (O, F) the corridor stays off the walls (False where not usable).
+        hits: (O, F, N) objects the corridor touches.
+    """
+
+    angles: np.ndarray
+    entries: np.ndarray
+    back: np.ndarray
+    usable: np.ndarray
+    walls: np.ndarray
+    hits: np.ndarray
+
+    @property
+    def clear(self) -> np.ndarray:
+        """(O, F) usable corridors that touch neither walls nor objects."""
+        return self.usable & self.walls & ~self.hits.any(axis=-1)
+
+
+def fan(scene: Scene, g: ArmGeometry, objs: np.ndarray) -> Fan:
+    """Entry corridors of the fan of directions into each of ``objs``.
+
+    The hand may enter the opening along any direction within ``max_approach`` of
+    +y (VFH-like). The corridors depend only on the object and the direction, so
+    they are tested once for all robots; only directions some robot's wrist can
+    take are tested.
+    """
+    angles = np.deg2rad(np.arange(-g.max_approach, g.max_approach + 1e-9, g.fan_step))
+    pos = scene.positions
+    oi, th = np.repeat(objs, len(angles)), np.tile(angles, len(objs))
+    back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
+    entry = pos[oi] - back[:, None] * np.stack([np.sin(th), np.cos(th)], axis=1)
+    usable = np.zeros(len(oi), dtype=bool)
+    for r in range(scene.num_robots):
+        usable |= (yaw_dev(scene, r, angles, objs) <= np.deg2rad(g.max_yaw)).ravel()
+    k = np.flatnonzero(usable)
+    walls = np.zeros(len(oi), dtype=bool)
+    hits = np.zeros((len(oi), scene.n_objects), dtype=bool)
+    if len(k):
+        trim = (np.zeros(len(k)), np.full(len(k), g.finger_reach))
+        gz = g.grasp_height(scene.heights)
+        o = oi[k]
+        hits[k], walls[k] = arm_hits(scene, g, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
+    shape = (len(objs), len(angles))
+    return Fan(angles, entry.reshape(*shape, 2), back.reshape(shape), usable.reshape(shape),
+               walls.reshape(shape), hits.reshape(*shape, scene.n_objects))
+
+
+def yaw_dev(scene: Scene, robot: int, angles: np.ndarray, objs: np.ndarray) -> np.ndarray:
+    """(len(objs), F) angle between each direction and the robot's base-to-object bearing."""
+    base = np.asarray(scene.robots[robot], dtype=float)
+    pos = scene.positions[objs]
+    bearing = np.arctan2(pos[:, 0] - base[0], pos[:, 1] - base[1])
+    return np.abs(np.angle(np.exp(1j * (angles[None, :] - bearing[:, None]))))
