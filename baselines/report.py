@@ -15,6 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from baselines.evaluate import COLUMNS, EXTRA_KEYS, METRIC_KEYS
+from baselines.paired import paired_comparison, paired_markdown
 
 #: Summarised columns: every numeric metric of the env, then the runner's extras.
 SUMMARY_KEYS: tuple[str, ...] = METRIC_KEYS + EXTRA_KEYS
@@ -135,12 +136,21 @@ def plot_summary(summary: Sequence[dict[str, Any]], out_dir: str | Path) -> list
 
 
 def write_reports(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: str = "") -> str:
-    """Write episodes.csv, summary.json, summary.md and the plots; return the table."""
+    """Write episodes.csv, summary.json, paired.json, summary.md and the plots.
+
+    Returns:
+        The Markdown of summary.md: the paper's table, then the paired makespan
+        comparison of :mod:`baselines.paired`.
+    """
     out_dir = Path(out_dir)
     summary = summarize(rows)
     write_csv(rows, out_dir / "episodes.csv")
     write_summary_json(summary, out_dir / "summary.json")
+    paired = paired_comparison(rows)
+    (out_dir / "paired.json").write_text(json.dumps(paired, indent=2))
     table = markdown_table(summary, title)
+    if paired:
+        table += "\n" + paired_markdown(paired)
     (out_dir / "summary.md").write_text(table)
     plot_summary(summary, out_dir)
     return table

@@ -9,6 +9,11 @@ Prints the two error rates of issue #2:
 * false block: the T-graph blocks the pair but the planner finds a motion.
 
     python benchmarks/validate_tgraph.py --scenes 10 --n-objects 20
+    python benchmarks/validate_tgraph.py --scenes 10 --n-objects 20 --relocated 2
+
+``--relocated K`` first takes out the first K objects of the shorter relocation plan
+(never the target), so the pairs are classified mid-episode, with vacated spots the
+access paths may pass through.
 """
 
 from __future__ import annotations
@@ -24,14 +29,22 @@ from dual_retrieval_env.execution import PlannedExecutor
 from dual_retrieval_env.scene import Scene
 
 
-def classify(n_scenes: int, n_objects: int, seed: int) -> tuple[collections.Counter, collections.Counter]:
+def mid_episode(scene: Scene, relocated: int) -> Scene:
+    """``scene`` after the first ``relocated`` objects of its shorter plan are out."""
+    plan = min((p for p in tgraph.plans(scene) if p), key=len, default=[])
+    for o in [k for k in plan if k != scene.target][:relocated]:
+        scene = scene.without(o)
+    return scene
+
+
+def classify(n_scenes: int, n_objects: int, seed: int, relocated: int = 0) -> tuple[collections.Counter, collections.Counter]:
     """Counts of (tgraph says accessible, motion ok) and of failure reasons."""
     counts: collections.Counter = collections.Counter()
     reasons: collections.Counter = collections.Counter()
     executor = None
     try:
         for k in tqdm(range(n_scenes), desc="scenes"):
-            scene = Scene.sample(n_objects, np.random.default_rng(seed + k))
+            scene = mid_episode(Scene.sample(n_objects, np.random.default_rng(seed + k)), relocated)
             if executor is None:
                 executor = PlannedExecutor(scene, speed=1.0)
             executor.reset(scene)
@@ -53,8 +66,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenes", type=int, default=10)
     parser.add_argument("--n-objects", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--relocated", type=int, default=0, help="objects of the plan taken out first")
     args = parser.parse_args(argv)
-    c, reasons = classify(args.scenes, args.n_objects, args.seed)
+    c, reasons = classify(args.scenes, args.n_objects, args.seed, args.relocated)
     acc, blk = c[(True, True)] + c[(True, False)], c[(False, True)] + c[(False, False)]
     print(f"| pairs | accessible | motion ok when accessible | false access | blocked | false block |")
     print(f"|---|---|---|---|---|---|")

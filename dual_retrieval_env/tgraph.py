@@ -166,22 +166,67 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
 
 def clear_caches() -> None:
     """Forget every cached sweep and graph (benchmarks time cold builds)."""
-    for cached in (_sweeps, _build_cached, _blocked_graph):
+    for cached in (_sweeps, _build_cached, _blocked_graph, _robot_view_cached):
         cached.cache_clear()
 
 
-def _robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.Graph:
-    """The T-graph as robot ``robot`` sees it: its own node, pickable objects only."""
+def _robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
+    """The T-graph as robot ``robot`` travels it (cached): directed, outward from its node.
+
+    Only its own robot node and the objects it can pick; a hop u -> v only where
+    the wrist can hold the hop's direction (:func:`_hop_ok`); no edge to an object
+    whose motion failed for this robot (the paper invalidates that robot-object edge).
+    """
+    return _robot_view_cached(scene, robot, geometry)
+
+
+@lru_cache(maxsize=512)
+def _robot_view_cached(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
     graph = build(scene, geometry)
     reach = in_reach(scene, robot, geometry)
-    drop = {robot_node(scene, r) for r in range(scene.num_robots) if r != robot}
+    src, n = robot_node(scene, robot), scene.n_objects
     # Present objects out of reach cannot be picked, so they cannot be on its path.
-    drop |= {k for k in scene.present if not reach[k]}
-    view = nx.restricted_view(graph, drop, [])
-    failed = [(robot_node(scene, robot), o) for r, o in scene.failed if r == robot]
-    if failed:  # the paper invalidates the robot-object edge of a failed motion
-        view = nx.restricted_view(view, [], [e for e in failed if view.has_edge(*e)])
+    keep = [k for k in range(n) if reach[k] or k not in scene.present]
+    failed = {o for r, o in scene.failed if r == robot}
+    hop_ok = _hop_ok(scene, robot, geometry)
+    view = nx.DiGraph()
+    view.add_nodes_from([src] + keep)
+    for o in graph.neighbors(src):
+        if o in view and o not in failed:
+            view.add_edge(src, o, **graph.edges[src, o])
+    sub = graph.subgraph(keep)
+    for a, b, d in sub.edges(data=True):
+        if hop_ok(a, b):
+            view.add_edge(a, b, **d)
+        if hop_ok(b, a):
+            view.add_edge(b, a, **d)
     return view
+
+
+def _hop_ok(scene: Scene, robot: int, geometry: ArmGeometry):
+    """``ok(u, v)``: the robot's wrist can move the hand straight from object u's spot to v's.
+
+    A side grasp holds the hand's yaw along the direction of travel, and the wrist
+    takes at most ``max_yaw`` off the base's bearing (the robot edges' fan obeys the
+    same limit). The bearing turns monotonically along a straight hop, so checking
+    both ends bounds the whole hop. Without this, a bent access path through a
+    vacated spot could approach an object sideways or from behind, which the arm
+    cannot do (it showed as grasp-pose collisions in motion planning).
+    """
+    base = np.asarray(scene.robots[robot], dtype=float)
+    pos, limit = scene.positions, np.deg2rad(geometry.max_yaw)
+
+    def ok(u: int, v: int) -> bool:
+        d = pos[v] - pos[u]
+        return _angle(d, pos[v] - base) <= limit and _angle(d, pos[u] - base) <= limit
+
+    return ok
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) between two 2-D vectors."""
+    cos = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def _strict_plan(scene: Scene, robot: int, geometry: ArmGeometry) -> list[int]:
@@ -208,9 +253,13 @@ def _blocker_order(scene: Scene, robot: int, geometry: ArmGeometry, goal: int | 
     own = present & in_reach(scene, robot, geometry)
     removable = present & np.any([in_reach(scene, r, geometry) for r in range(scene.num_robots)], axis=0)
     failed = {o for r, o in scene.failed if r == robot}
+    hop_ok = _hop_ok(scene, robot, geometry)
 
     def weight(u: int, v: int, d: dict) -> float | None:
+        # networkx calls weight(current, neighbour): the hop is travelled u -> v.
         ends = (u, v)
+        if u < n and v < n and not hop_ok(u, v):
+            return None
         if any(k >= n and k != src for k in ends):  # another robot's node
             return None
         if any(k < n and present[k] and not own[k] for k in ends):
@@ -296,11 +345,12 @@ def plans(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[list[i
     return [relocation_plan(scene, r, geometry) for r in range(scene.num_robots)]
 
 
-def _vacated_component(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[nx.Graph, set[int]]:
+def _vacated_component(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[nx.DiGraph, set[int]]:
+    """The robot's view and the nodes it reaches through vacated spots only."""
     view = _robot_view(scene, robot, geometry)
     src = robot_node(scene, robot)
     free = nx.subgraph_view(view, filter_node=lambda k: k == src or k in scene.removed)
-    return view, nx.node_connected_component(free, src)
+    return view, nx.descendants(free, src) | {src}
 
 
 def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
@@ -312,7 +362,7 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     """
     view, reached = _vacated_component(scene, robot, geometry)
     present = scene.present
-    out = {k for u in reached for k in view.neighbors(u) if k in present}
+    out = {k for u in reached for k in view.successors(u) if k in present}
     return {k for k in out if (robot, k) not in scene.failed}
 
 
@@ -354,18 +404,11 @@ def approach_points(
         f = corridor.fan(scene, geometry, np.array([obj]))
         ok = f.clear[0] & (corridor.yaw_dev(scene, robot, f.angles, np.array([obj]))[0] <= np.deg2rad(geometry.max_yaw))
         candidates += list(f.entries[0][ok])
-    candidates += [scene.positions[u] for u in sorted(view.neighbors(obj)) if u != src and u in reached]
+    candidates += [scene.positions[u] for u in sorted(view.predecessors(obj)) if u != src and u in reached]
     points: list[np.ndarray] = []
     for c in candidates:
         if not any(np.allclose(c, p) for p in points):
             points.append(np.asarray(c, dtype=float))
     # The wrist copes worst with approaches far off the base-to-object bearing.
     base, target = np.asarray(scene.robots[robot], dtype=float), scene.positions[obj]
-    return sorted(points, key=lambda p: _yaw_deviation(p, target, base))
-
-
-def _yaw_deviation(frm: np.ndarray, obj: np.ndarray, base: np.ndarray) -> float:
-    """Angle (rad) between approaching ``obj`` from ``frm`` and the base's bearing."""
-    d, b = obj - frm, obj - base
-    cos = float(d @ b) / max(float(np.linalg.norm(d) * np.linalg.norm(b)), 1e-12)
-    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return sorted(points, key=lambda p: _angle(target - p, target - base))

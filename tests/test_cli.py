@@ -34,7 +34,7 @@ def tiny_bench(tmp_path_factory):
 
 def test_bench_writes_every_report(tiny_bench, capsys):
     out = tiny_bench
-    for name in ("episodes.csv", "summary.json", "summary.md", "turn_taking_rate.png", "makespan.png", "tamp_time.png"):
+    for name in ("episodes.csv", "summary.json", "paired.json", "summary.md", "turn_taking_rate.png", "makespan.png", "tamp_time.png"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert sorted(p.name for p in (out / "scenes").iterdir()) == ["n05_ep000.json", "n05_ep001.json"]
     rows = read_rows(out / "episodes.csv")

@@ -60,15 +60,34 @@ def test_wall_blocks_one_robot_only():
     assert 2 not in tgraph.accessible(s, 1, RADIAL)
 
 
-def test_bent_path_through_vacated_spot():
+def test_bent_path_must_suit_the_wrist():
     # C blocks robot 0's straight line to T. A's vacated spot at (-0.30, 0.30) is
-    # reached straight up x = -0.30 (C is 0.21 m away) and A->T passes C at 0.163 m.
+    # reached straight up x = -0.30 (C is 0.21 m away) and A->T passes C at 0.163 m,
+    # so the corridors are clear; but the hop A->T heads 71.6 deg off +y while robot
+    # 0's bearing to T is 23.2 deg: 48 deg of wrist yaw, beyond max_yaw, so T is not
+    # accessible that way (the motion layer found such sideways grasps collide).
     c = (on_line(0, 0.20), 0.20)
     s = make([c, (-0.30, 0.30), (0.0, 0.40)], target=2, removed={1})
-    assert 2 in tgraph.accessible(s, 0, RADIAL)
-    assert tgraph.relocation_plan(s, 0, RADIAL) == [2]
-    path = tgraph.access_path(s, 0, 2, RADIAL)
+    g = tgraph.build(s, RADIAL)
+    assert g.has_edge(3, 1) and g.has_edge(1, 2)
+    assert 2 not in tgraph.accessible(s, 0, RADIAL)
+    assert tgraph.access_path(s, 0, 2, RADIAL) is None
+    # A wrist allowed 75 deg takes the bend: the hop is 71.6 deg off the bearing at
+    # A and 48 deg off it at T. Entries stay within 0.6 deg of +y, and the straight
+    # one into T passes C at 0.086 m < 0.139 m.
+    wide = dataclasses.replace(RADIAL, max_yaw=75.0, max_approach=0.6)
+    path = tgraph.access_path(s, 0, 2, wide)
+    assert path is not None
     np.testing.assert_allclose(path[-2], (-0.30, 0.30))
+
+
+def test_hop_directions_are_one_way():
+    # A hop straight away from robot 0's base suits its wrist; the reverse heads
+    # back towards the base (180 deg off its bearing) and does not.
+    a, b = (on_line(0, 0.10), 0.10), (on_line(0, 0.30), 0.30)
+    s = make([a, b, (0.45, 0.45)], target=2)
+    ok = tgraph._hop_ok(s, 0, tgraph.DEFAULT_GEOMETRY)
+    assert ok(0, 1) and not ok(1, 0)
 
 
 def test_tie_broken_by_length():
