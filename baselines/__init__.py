@@ -1,6 +1,8 @@
 """Built-in allocation policies (MMTA): the paper's Search, Greedy, Distance, Random,
 plus "makespan" (:class:`MakespanSearchPolicy`: Search's tree, minimising the
-time-model makespan instead of the missed turn-takings).
+time-model makespan instead of the missed turn-takings) and "search-tt" (Search
+maximising turn-taking alone, which may relocate more objects; see
+:mod:`baselines.search`).
 
 Every policy is a callable object::
 
@@ -15,6 +17,7 @@ the action mask, the last robot and the end-effector positions); they are pure
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, Callable
 
 from baselines.base import AllocationPolicy
@@ -23,13 +26,14 @@ from baselines.online import DistancePolicy, GreedyPolicy, RandomPolicy
 from baselines.search import Allocation, SearchPolicy, search_allocation, uniform_cost_search
 from baselines.turn import Turn
 
-#: Registry of the built-in policies: the paper's four in its order, then "makespan".
+#: Registry of the built-in policies: the paper's four in its order, then ours.
 POLICIES: dict[str, Callable[..., AllocationPolicy]] = {
     "search": SearchPolicy,
     "greedy": GreedyPolicy,
     "distance": DistancePolicy,
     "random": RandomPolicy,
     "makespan": MakespanSearchPolicy,
+    "search-tt": partial(SearchPolicy, fewest_objects=False),
 }
 POLICY_NAMES: tuple[str, ...] = tuple(POLICIES)
 

@@ -110,6 +110,10 @@ class MakespanCost:
         slots = slots[:robot] + (slots[robot] + 1,) + slots[robot + 1 :]
         return schedule.makespan, (schedule, slots)
 
+    def value(self, g: float) -> float:
+        """The makespan itself."""
+        return g
+
 
 def makespan_allocation(
     scene: Scene,

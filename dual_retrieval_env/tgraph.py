@@ -5,8 +5,12 @@ node per object, relocated objects included (their spots become free waypoints),
 plus one node per robot at its entry point in front of the opening. An edge (i, j)
 means the end-effector, carrying an object, can move along the segment i-j without
 touching any other present object or the shelf walls (the corridor surrogate of
-:mod:`dual_retrieval_env.corridor`). Access means a path whose inner nodes are all
-vacated.
+:mod:`dual_retrieval_env.corridor`). Robot r can pick object o (access) when a path
+from r's node reaches o whose inner nodes are all vacated spots, o is within r's
+reach, (r, o) has not failed in motion planning, and the wrist can hold every hop's
+direction: a side grasp keeps the hand's yaw along the direction of travel, which may
+be at most ``max_yaw`` off the base's bearing (:func:`_hop_ok`). So a robot travels
+its view of the graph outward, as a directed graph.
 
 Relocation plans (minimum constraint removal)
 ---------------------------------------------

@@ -86,15 +86,43 @@ def test_search_maximises_turn_taking(k):
     seq = list(alloc.objects)
     assert seq == chain(scene, alloc.plan_robot)
     assert alloc.turn_takings == best_assignment(scene, seq)
-    # g counts the tasks that did not take turns, minimal over both subtrees
+    # fewest objects first, then the fewest tasks that did not take turns, over both
+    # subtrees; the paper-literal variant minimises the missed turn-takings alone
     costs = []
     for root in range(scene.num_robots):
         s = chain(scene, root)
         tt = best_assignment(scene, s) if s else None
         if tt is not None:
-            costs.append(len(s) - 1 - tt)
-    assert alloc.cost == min(costs)
+            costs.append((len(s), len(s) - 1 - tt))
+    assert (len(seq), alloc.cost) == min(costs)
     assert generated >= expanded >= len(seq) + 1
+    literal, _, _ = search_allocation(scene, fewest_objects=False)
+    assert literal.cost == min(c for _, c in costs)
+    assert literal.turn_takings == best_assignment(scene, list(literal.objects))
+
+
+def test_search_prefers_the_shorter_plan_over_more_turn_taking():
+    # In this sampled scene robot 1's plan relocates 2 objects, both only robot 1 can
+    # take (one missed turn-taking); robot 0's relocates 3 and alternates fully.
+    # Fewest objects wins by default; the paper-literal cost takes the longer plan.
+    scene = Scene.sample(6, np.random.default_rng(35))
+    alloc, _, _ = search_allocation(scene)
+    literal, _, _ = search_allocation(scene, fewest_objects=False)
+    assert (len(alloc.objects), alloc.cost, alloc.turn_takings) == (2, 1, 0)
+    assert (len(literal.objects), literal.cost, literal.turn_takings) == (3, 0, 2)
+    assert make_policy("search-tt").fewest_objects is False
+
+
+def test_search_chain_keeps_the_previous_plan_when_replanning_comes_up_empty():
+    # Robot 1 has no plan here, and robot 0's plan recomputed after its first object
+    # is empty; the chain continues with the rest of the previous plan.
+    scene = Scene.sample(10, np.random.default_rng(10))
+    plans = tgraph.plans(scene)
+    assert plans[1] == [] and plans[0]
+    assert tgraph.relocation_plan(scene.without(plans[0][0]), 0) == []
+    alloc, _, _ = search_allocation(scene)
+    assert alloc is not None and alloc.objects[-1] == scene.target
+    assert alloc.objects[:2] == tuple(plans[0][:2])
 
 
 def test_search_ties_go_to_the_older_node():
