@@ -4,8 +4,10 @@ Every policy of a bench runs on the same instances, so the fair test of "policy 
 is faster than B" is paired: per instance, compare A's makespan with B's. This
 module reports, per N and per other policy, the reduction of the reference
 policy's mean makespan relative to the other's (the paper's "27.3 % below
-Distance"), a 95 % bootstrap confidence interval for it, and wins/ties/losses.
-Only instances where both policies succeeded are paired.
+Distance"), a 95 % bootstrap confidence interval for it, wins/ties/losses, and
+the two-sided sign test's p-value on the wins and losses (robust to the few long
+episodes that dominate a mean). Only instances where both policies succeeded are
+paired.
 
 The bootstrap resamples instances with a fixed seed, so reports are reproducible.
 """
@@ -13,6 +15,8 @@ The bootstrap resamples instances with a fixed seed, so reports are reproducible
 from __future__ import annotations
 
 from typing import Any, Sequence
+
+import math
 
 import numpy as np
 
@@ -39,7 +43,7 @@ def paired_comparison(
         ``pairs``, ``reference_mean``, ``other_mean``, ``reduction_pct`` (100 * (1 -
         reference mean / other mean)), ``ci_low_pct``, ``ci_high_pct``, ``wins``,
         ``ties``, ``losses`` (instances where the reference is lower / equal /
-        higher).
+        higher), ``sign_p`` (two-sided sign test on wins against losses).
     """
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     if not policies:
@@ -67,13 +71,24 @@ def _compare(pairs: np.ndarray, n: int, ref: str, other: str) -> dict[str, Any]:
     idx = rng.integers(0, len(a), size=(RESAMPLES, len(a)))
     boot = 100.0 * (1.0 - a[idx].mean(axis=1) / b[idx].mean(axis=1))
     diff = b - a
+    wins, losses = int((diff > TIE).sum()), int((diff < -TIE).sum())
     return {
         "n_objects": n, "reference": ref, "other": other, "pairs": len(a),
         "reference_mean": float(a.mean()), "other_mean": float(b.mean()),
         "reduction_pct": float(100.0 * (1.0 - a.mean() / b.mean())),
         "ci_low_pct": float(np.percentile(boot, 2.5)), "ci_high_pct": float(np.percentile(boot, 97.5)),
-        "wins": int((diff > TIE).sum()), "ties": int((np.abs(diff) <= TIE).sum()), "losses": int((diff < -TIE).sum()),
+        "wins": wins, "ties": int((np.abs(diff) <= TIE).sum()), "losses": losses,
+        "sign_p": sign_test(wins, losses),
     }
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """Two-sided exact sign test: P(a split at least this uneven | no difference)."""
+    n = wins + losses
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, k) for k in range(min(wins, losses) + 1)) / 2**n
+    return min(1.0, 2 * tail)
 
 
 def paired_markdown(comparison: Sequence[dict[str, Any]], key: str = "makespan") -> str:
@@ -86,15 +101,15 @@ def paired_markdown(comparison: Sequence[dict[str, Any]], key: str = "makespan")
         "",
         f"Reduction = 1 - mean({ref}) / mean(other) over instances both solved; 95 % CI by "
         "paired bootstrap; wins/ties/losses count instances where "
-        f"{ref} is faster / equal / slower.",
+        f"{ref} is faster / equal / slower; p: two-sided sign test on wins against losses.",
         "",
-        "| N | other | pairs | " + f"{ref} (s) | other (s) | reduction (%) | 95 % CI (%) | wins/ties/losses |",
-        "|---|---|---|---|---|---|---|---|",
+        "| N | other | pairs | " + f"{ref} (s) | other (s) | reduction (%) | 95 % CI (%) | wins/ties/losses | p |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for c in comparison:
         lines.append(
             f"| {c['n_objects']} | {c['other']} | {c['pairs']} | {c['reference_mean']:.2f} | {c['other_mean']:.2f} | "
             f"{c['reduction_pct']:.1f} | [{c['ci_low_pct']:.1f}, {c['ci_high_pct']:.1f}] | "
-            f"{c['wins']}/{c['ties']}/{c['losses']} |"
+            f"{c['wins']}/{c['ties']}/{c['losses']} | {c['sign_p']:.3g} |"
         )
     return "\n".join(lines) + "\n"

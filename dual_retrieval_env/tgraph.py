@@ -256,6 +256,11 @@ def _blocker_order(scene: Scene, robot: int, geometry: ArmGeometry, goal: int | 
     # The path's own nodes are the robot's to pick; any robot may clear a blocker.
     own = present & in_reach(scene, robot, geometry)
     removable = present & np.any([in_reach(scene, r, geometry) for r in range(scene.num_robots)], axis=0)
+    # An object whose motion failed for every robot stays put until failures are
+    # retried, so the path must go around it rather than through it.
+    for k in range(n):
+        if all((r, k) in scene.failed for r in range(scene.num_robots)):
+            removable[k] = own[k] = False
     failed = {o for r, o in scene.failed if r == robot}
     hop_ok = _hop_ok(scene, robot, geometry)
 

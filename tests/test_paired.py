@@ -24,6 +24,15 @@ def test_reduction_ci_and_wins_on_identical_instances():
     assert c["reduction_pct"] == pytest.approx(100 * (1 - 40 / 58))
     assert c["ci_low_pct"] <= c["reduction_pct"] <= c["ci_high_pct"]
     assert (c["wins"], c["ties"], c["losses"]) == (2, 2, 0)
+    assert c["sign_p"] == pytest.approx(0.5)  # 2 wins, 0 losses: 2 * (1/4)
+
+
+def test_sign_test_matches_the_binomial_tail():
+    from baselines.paired import sign_test
+
+    assert sign_test(10, 2) == pytest.approx(2 * (1 + 12 + 66) / 4096)
+    assert sign_test(3, 3) == 1.0 and sign_test(0, 0) == 1.0
+    assert sign_test(2, 10) == sign_test(10, 2)
 
 
 def test_constant_gap_has_a_degenerate_interval():
