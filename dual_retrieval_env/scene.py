@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -123,7 +123,7 @@ class Scene:
             raise ValueError(f"object index {i} out of range [0, {self.n_objects})")
         if i in self.removed:
             raise ValueError(f"object {i} has already been relocated")
-        return replace(self, removed=self.removed | {i})
+        return self._with_state(removed=self.removed | {i})
 
     def with_failed(self, robot: int, obj: int) -> Scene:
         """The scene after motion planning failed for ``robot`` relocating ``obj``."""
@@ -131,11 +131,22 @@ class Scene:
             raise ValueError(f"robot index {robot} out of range [0, {self.num_robots})")
         if not 0 <= obj < self.n_objects:
             raise ValueError(f"object index {obj} out of range [0, {self.n_objects})")
-        return replace(self, failed=self.failed | {(robot, obj)})
+        return self._with_state(failed=self.failed | {(robot, obj)})
 
     def clear_failed(self) -> Scene:
         """The scene with no failed (robot, object) pairs."""
-        return replace(self, failed=frozenset()) if self.failed else self
+        return self._with_state(failed=frozenset()) if self.failed else self
+
+    def _with_state(self, **changes: frozenset) -> Scene:
+        """A copy with a new ``removed`` or ``failed`` set, checked by the caller.
+
+        The geometry was validated when this scene was built and is shared, so it is
+        not validated again: planners derive thousands of states per episode.
+        """
+        new = object.__new__(Scene)
+        for f in fields(self):
+            object.__setattr__(new, f.name, changes.get(f.name, getattr(self, f.name)))
+        return new
 
     # -- sampling ------------------------------------------------------------------
     @classmethod

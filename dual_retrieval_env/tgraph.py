@@ -93,12 +93,14 @@ def _sweeps(scene: Scene, g: ArmGeometry) -> _Sweeps:
 
 
 def _robot_edges(scene: Scene, g: ArmGeometry, sw: _Sweeps, blocked: bool):
-    """Robot-object edges: (object, robot node, length, entry point, blockers).
+    """Robot-object edges: (object, robot node, length, entry point, options).
 
     The hand may enter the opening along any direction of the fan (VFH-like); a
     robot may use a direction within ``max_yaw`` of its base-to-object bearing.
-    Strict edges keep the clear direction closest to that bearing; blocked edges
-    the direction with the fewest blockers, then the closest.
+    Strict edges keep the clear direction closest to that bearing (options empty).
+    Blocked edges keep every usable direction as an option ``(blockers, entry,
+    length, yaw deviation)``, fewest blockers first, then closest; the edge's own
+    entry and length are the first option's.
     """
     f, objs = sw.fan, np.arange(scene.n_objects)
     count = f.hits.sum(axis=-1)
@@ -109,12 +111,21 @@ def _robot_edges(scene: Scene, g: ArmGeometry, sw: _Sweeps, blocked: bool):
         if not blocked:
             ok &= count == 0
         key = np.where(ok, count * 10.0 + dev, np.inf)  # dev < pi, so counts come first
+        hit = np.flatnonzero(ok.any(axis=1))
         best = key.argmin(axis=1)
-        for o in np.flatnonzero(ok.any(axis=1)):
-            k = best[o]
-            out.append((int(o), robot_node(scene, r), float(f.back[o, k]), f.entries[o, k],
-                        tuple(np.flatnonzero(f.hits[o, k]).tolist())))
+        for o in hit.tolist():
+            k = int(best[o])
+            options = _options(f, dev, ok, key, o) if blocked else ()
+            out.append((o, robot_node(scene, r), float(f.back[o, k]), f.entries[o, k], options))
     return out
+
+
+def _options(f: corridor.Fan, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, o: int) -> tuple:
+    """Every usable entry into object ``o``, best first: (blockers, entry, length, dev)."""
+    ks = [k for k in np.argsort(key[o], kind="stable").tolist() if ok[o, k]]
+    return tuple(
+        (tuple(np.flatnonzero(f.hits[o, k]).tolist()), f.entries[o, k], float(f.back[o, k]), float(dev[o, k])) for k in ks
+    )
 
 
 @lru_cache(maxsize=512)
@@ -137,21 +148,32 @@ def _graph(scene: Scene, g: ArmGeometry, blocked: bool) -> nx.Graph:
         graph.add_node(k, kind="object", present=bool(present[k]))
     for r in range(scene.num_robots):
         graph.add_node(robot_node(scene, r), kind="robot", robot=r)
-    ok = sw.walls if blocked else sw.walls & ~sw.hits.any(axis=1)
+    ok = np.flatnonzero(sw.walls if blocked else sw.walls & ~sw.hits.any(axis=1))
     # Splitting each node's cost over its two incident edges makes an undirected
     # path's weight = OBJECT_COST * (inner present objects + 1/2 target) + length.
-    for e in np.flatnonzero(ok):
-        a, b, ln = int(sw.i[e]), int(sw.j[e]), float(sw.length[e])
-        attrs = {"length": ln, "weight": OBJECT_COST * 0.5 * (cost[a] + cost[b]) + ln}
+    a, b, ln = sw.i[ok], sw.j[ok], sw.length[ok]
+    w = OBJECT_COST * 0.5 * (cost[a] + cost[b]) + ln
+    blockers = _rows_to_tuples(sw.hits[ok]) if blocked else [()] * len(ok)
+    edges = [
+        (int(u), int(v), {"length": float(le), "weight": float(we), **({"blockers": bl} if blocked else {})})
+        for u, v, le, we, bl in zip(a, b, ln, w, blockers)
+    ]
+    for u, v, le, entry, options in _robot_edges(scene, g, sw, blocked):
+        attrs = {"length": le, "weight": OBJECT_COST * 0.5 * cost[u] + le, "entry": entry}
         if blocked:
-            attrs["blockers"] = tuple(np.flatnonzero(sw.hits[e]).tolist())
-        graph.add_edge(a, b, **attrs)
-    for a, b, ln, entry, blockers in _robot_edges(scene, g, sw, blocked):
-        attrs = {"length": ln, "weight": OBJECT_COST * 0.5 * cost[a] + ln, "entry": entry}
-        if blocked:
-            attrs["blockers"] = blockers
-        graph.add_edge(a, b, **attrs)
+            attrs["blockers"], attrs["options"] = options[0][0], options
+        edges.append((u, v, attrs))
+    graph.add_edges_from(edges)
     return graph
+
+
+def _rows_to_tuples(mask: np.ndarray) -> list[tuple[int, ...]]:
+    """The column indices of the True entries of each row, as tuples."""
+    rows, cols = np.nonzero(mask)
+    out: list[list[int]] = [[] for _ in range(len(mask))]
+    for r, c in zip(rows.tolist(), cols.tolist()):
+        out[r].append(c)
+    return [tuple(x) for x in out]
 
 
 def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
@@ -170,7 +192,7 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
 
 def clear_caches() -> None:
     """Forget every cached sweep and graph (benchmarks time cold builds)."""
-    for cached in (_sweeps, _build_cached, _blocked_graph, _robot_view_cached):
+    for cached in (_sweeps, _build_cached, _blocked_graph, _robot_view_cached, _hop_table, _relocation_plan_cached):
         cached.cache_clear()
 
 
@@ -217,14 +239,25 @@ def _hop_ok(scene: Scene, robot: int, geometry: ArmGeometry):
     vacated spot could approach an object sideways or from behind, which the arm
     cannot do (it showed as grasp-pose collisions in motion planning).
     """
-    base = np.asarray(scene.robots[robot], dtype=float)
-    pos, limit = scene.positions, np.deg2rad(geometry.max_yaw)
+    table = _hop_table(scene.positions.tobytes(), tuple(scene.robots[robot]), geometry.max_yaw)
+    return lambda u, v: bool(table[u, v])
 
-    def ok(u: int, v: int) -> bool:
-        d = pos[v] - pos[u]
-        return _angle(d, pos[v] - base) <= limit and _angle(d, pos[u] - base) <= limit
 
-    return ok
+@lru_cache(maxsize=256)
+def _hop_table(positions: bytes, base: tuple[float, float], max_yaw: float) -> np.ndarray:
+    """(N, N) bool: hop u -> v within ``max_yaw`` of the bearing at both ends.
+
+    Keyed by the positions, not the scene, so every state of an episode shares it.
+    """
+    pos = np.frombuffer(positions).reshape(-1, 2)
+    d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
+    bearing = pos - np.asarray(base, dtype=float)
+    d_norm = np.linalg.norm(d, axis=-1)
+    b_norm = np.linalg.norm(bearing, axis=-1)
+    cos_lim = np.cos(np.deg2rad(max_yaw))
+    at_v = np.einsum("uvk,vk->uv", d, bearing) >= cos_lim * np.maximum(d_norm * b_norm[None, :], 1e-12)
+    at_u = np.einsum("uvk,uk->uv", d, bearing) >= cos_lim * np.maximum(d_norm * b_norm[:, None], 1e-12)
+    return at_v & at_u
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -246,13 +279,23 @@ def _strict_plan(scene: Scene, robot: int, geometry: ArmGeometry) -> list[int]:
     return [k for k in path[1:] if k in present]
 
 
-def _blocker_order(scene: Scene, robot: int, geometry: ArmGeometry, goal: int | None = None) -> list[int]:
+def _blocker_order(
+    scene: Scene, robot: int, geometry: ArmGeometry, goal: int | None = None, gone: frozenset[int] = frozenset()
+) -> list[int]:
     """Objects a minimum-blocker path to ``goal`` (default: the target) touches, in the
-    order met, ``goal`` last ([] if there is no such path)."""
+    order met, ``goal`` last ([] if there is no such path).
+
+    ``gone`` objects are treated as relocated without building the graph of that
+    scene: removing an object only zeroes its node cost and drops it from the
+    blocker sets (edges and their walls do not change), and every entry direction
+    of a robot edge is kept, so the answer is the same as for the scene without them.
+    """
     goal = scene.target if goal is None else goal
     graph = _blocked_graph(scene, geometry)
     n, src = scene.n_objects, robot_node(scene, robot)
-    present = scene.present_mask
+    present = scene.present_mask.copy()
+    present[sorted(gone)] = False
+    cost = present.astype(float)  # numpy bools would add as logical or
     # The path's own nodes are the robot's to pick; any robot may clear a blocker.
     own = present & in_reach(scene, robot, geometry)
     removable = present & np.any([in_reach(scene, r, geometry) for r in range(scene.num_robots)], axis=0)
@@ -264,23 +307,43 @@ def _blocker_order(scene: Scene, robot: int, geometry: ArmGeometry, goal: int | 
     failed = {o for r, o in scene.failed if r == robot}
     hop_ok = _hop_ok(scene, robot, geometry)
 
+    def clearable(blockers: tuple[int, ...]) -> list[int] | None:
+        """The blockers still present, or None if the corridor cannot be cleared."""
+        left = [k for k in blockers if present[k]]
+        if not all(removable[k] for k in left):
+            return None  # nobody can clear this corridor
+        if goal in left or scene.target in left:
+            return None  # the goal comes last, and the target leaves the shelf last
+        return left
+
+    def entry_option(o: int, d: dict):
+        """The robot edge's entry with the fewest blockers left, then the closest to
+        the bearing: (blockers left, entry, length), or None if it cannot be cleared
+        (as the edge of the scene without ``gone`` would be)."""
+        blockers, entry, length, _ = min(d["options"], key=lambda t: (sum(present[k] for k in t[0]), t[3]))
+        left = clearable(blockers)
+        return None if left is None else (left, entry, length)
+
     def weight(u: int, v: int, d: dict) -> float | None:
         # networkx calls weight(current, neighbour): the hop is travelled u -> v.
-        ends = (u, v)
         if u < n and v < n and not hop_ok(u, v):
             return None
+        ends = (u, v)
         if any(k >= n and k != src for k in ends):  # another robot's node
             return None
         if any(k < n and present[k] and not own[k] for k in ends):
             return None
-        if src in ends and (v if u == src else u) in failed:
+        if src in ends:
+            o = v if u == src else u
+            option = None if o in failed else entry_option(o, d)
+            if option is None:
+                return None
+            left, _, length = option
+            return length + OBJECT_COST * (0.5 * cost[o] + len(left))
+        left = clearable(d["blockers"])
+        if left is None:
             return None
-        blockers = d["blockers"]
-        if not all(removable[k] for k in blockers):
-            return None  # the robot cannot clear this corridor itself
-        if goal in blockers or scene.target in blockers:
-            return None  # the goal comes last, and the target leaves the shelf last
-        return d["weight"] + OBJECT_COST * len(blockers)
+        return d["length"] + OBJECT_COST * (0.5 * (cost[u] + cost[v]) + len(left))
 
     try:
         path = nx.dijkstra_path(graph, src, goal, weight=weight)
@@ -289,10 +352,13 @@ def _blocker_order(scene: Scene, robot: int, geometry: ArmGeometry, goal: int | 
     order: list[int] = []
     for a, b in zip(path, path[1:]):
         d = graph.edges[a, b]
-        start = d["entry"] if a == src else scene.positions[a]
+        if a == src:
+            left, start, _ = entry_option(b, d)
+        else:
+            left, start = clearable(d["blockers"]), scene.positions[a]
         end = scene.positions[b]
         # Along the hop from a to b, nearest a first.
-        along = sorted(d["blockers"], key=lambda k: float((scene.positions[k] - start) @ (end - start)))
+        along = sorted(left, key=lambda k: float((scene.positions[k] - start) @ (end - start)))
         for k in along + ([b] if present[b] else []):
             if k not in order:
                 order.append(k)
@@ -317,7 +383,7 @@ def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -
         acc = set().union(*(accessible(s, r, geometry) for r in range(s.num_robots)))
         nxt = next((k for k in remaining if k in acc), None)
         if nxt is None:
-            options = [(len(o), a, o) for a in sorted(acc) if (o := _blocker_order(s.without(a), robot, geometry))]
+            options = [(len(o), a, o) for a in sorted(acc) if (o := _blocker_order(s, robot, geometry, gone=frozenset({a})))]
             if not options:
                 return None
             _, nxt, remaining = min(options, key=lambda t: t[:2])
@@ -340,13 +406,17 @@ def relocation_plan(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GE
         Object indices in relocation order, ending with the target; ``[]`` when the
         target is already out or the robot has no executable plan.
     """
+    return list(_relocation_plan_cached(scene, robot, geometry))
+
+
+@lru_cache(maxsize=2048)
+def _relocation_plan_cached(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[int, ...]:
+    # The env, the sampler and every policy ask for the same states' plans.
     if not scene.target_present:
-        return []
+        return ()
     order = _blocker_order(scene, robot, geometry)
     plan = _replay(scene, robot, order, geometry) if order else None
-    if plan is None:
-        return _strict_plan(scene, robot, geometry)
-    return plan
+    return tuple(_strict_plan(scene, robot, geometry) if plan is None else plan)
 
 
 def plans(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[list[int]]:
