@@ -167,9 +167,23 @@ def _load_agent(path: str) -> Callable:
     return agents.load_policy(path)
 
 
+#: Model file stems that say nothing on their own; their run directory names them.
+GENERIC_MODEL_STEMS = ("model", "best_model")
+
+
 def policy_label(spec: str) -> str:
-    """The name a policy spec gets in tables and plots."""
-    return f"ppo:{Path(spec[4:]).stem}" if spec.startswith("ppo:") else spec
+    """The name a policy spec gets in tables and plots.
+
+    ``ppo:runs/a/model.zip`` becomes ``ppo:a/model`` (a generic file name keeps its
+    run directory, so two runs' models do not share a label); ``ppo:m/ppo12.zip``
+    becomes ``ppo:ppo12``.
+    """
+    if not spec.startswith("ppo:"):
+        return spec
+    path = Path(spec[4:])
+    if path.stem in GENERIC_MODEL_STEMS and path.parent.name:
+        return f"ppo:{path.parent.name}/{path.stem}"
+    return f"ppo:{path.stem}"
 
 
 # -- episodes ------------------------------------------------------------------------------

@@ -107,7 +107,20 @@ def _check_policies(specs: Sequence[str]) -> list[str]:
             raise UsageError(f"unknown policy {spec!r}; valid: {', '.join(POLICY_NAMES)} or ppo:PATH")
         if spec.lower() not in out:
             out.append(spec if spec.startswith("ppo:") else spec.lower())
-    return out
+    return _check_labels(out)
+
+
+def _check_labels(specs: list[str]) -> list[str]:
+    """Refuse two policies that would share one label (their rows would merge)."""
+    from baselines.evaluate import policy_label
+
+    seen: dict[str, str] = {}
+    for spec in specs:
+        label = policy_label(spec)
+        if label in seen:
+            raise UsageError(f"policies {seen[label]!r} and {spec!r} would share the label {label!r}; rename a model file")
+        seen[label] = spec
+    return specs
 
 
 def _check_agent(spec: str) -> None:

@@ -112,6 +112,17 @@ def test_bad_input_exits_2(tmp_path, capsys, extra, message):
     assert message in err or (message == "ppo:" and ("agents" in err or "model" in err))
 
 
+def test_policy_labels_name_the_run_and_must_be_unique(tmp_path, capsys):
+    assert evaluate.policy_label("ppo:runs/a/model.zip") == "ppo:a/model"
+    assert evaluate.policy_label("ppo:models/ppo12.zip") == "ppo:ppo12"
+    assert evaluate.policy_label("search") == "search"
+    from dual_retrieval_env.cli import UsageError, _check_labels
+
+    assert _check_labels(["ppo:a/model.zip", "ppo:b/model.zip", "search"]) == ["ppo:a/model.zip", "ppo:b/model.zip", "search"]
+    with pytest.raises(UsageError, match="would share the label 'ppo:m'"):
+        _check_labels(["ppo:x/m.zip", "ppo:y/m.zip"])
+
+
 def test_unwritable_out_exits_2(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
