@@ -192,10 +192,11 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
 
 def clear_caches() -> None:
     """Forget every cached sweep and graph (benchmarks time cold builds)."""
-    for cached in (_sweeps, _build_cached, _blocked_graph, _robot_view_cached, _hop_table, _relocation_plan_cached):
+    for cached in (_sweeps, _build_cached, _blocked_graph, _robot_view, _hop_table, _relocation_plan_cached):
         cached.cache_clear()
 
 
+@lru_cache(maxsize=512)
 def _robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
     """The T-graph as robot ``robot`` travels it (cached): directed, outward from its node.
 
@@ -203,11 +204,6 @@ def _robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
     the wrist can hold the hop's direction (:func:`_hop_ok`); no edge to an object
     whose motion failed for this robot (the paper invalidates that robot-object edge).
     """
-    return _robot_view_cached(scene, robot, geometry)
-
-
-@lru_cache(maxsize=512)
-def _robot_view_cached(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
     graph = build(scene, geometry)
     reach = in_reach(scene, robot, geometry)
     src, n = robot_node(scene, robot), scene.n_objects
@@ -480,9 +476,9 @@ def approach_points(
     src = robot_node(scene, robot)
     candidates = [path[-2]]
     if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
-        f = corridor.fan(scene, geometry, np.array([obj]))
-        ok = f.clear[0] & (corridor.yaw_dev(scene, robot, f.angles, np.array([obj]))[0] <= np.deg2rad(geometry.max_yaw))
-        candidates += list(f.entries[0][ok])
+        f = _sweeps(scene, geometry).fan  # swept once per scene for the T-graph
+        ok = f.clear[obj] & (corridor.yaw_dev(scene, robot, f.angles, np.array([obj]))[0] <= np.deg2rad(geometry.max_yaw))
+        candidates += list(f.entries[obj][ok])
     candidates += [scene.positions[u] for u in sorted(view.predecessors(obj)) if u != src and u in reached]
     points: list[np.ndarray] = []
     for c in candidates:
