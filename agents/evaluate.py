@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -60,27 +59,16 @@ def run_episodes(policy: Callable, env: gym.Env, seeds: Sequence[int]) -> list[d
 
     ``policy.reset(seed)`` (if present) is called with the episode's seed.
     """
+    from baselines.evaluate import play_episode
+
     rows = []
     for seed in seeds:
-        if hasattr(policy, "reset"):
-            policy.reset(seed=int(seed))
-        obs, info = env.reset(seed=int(seed))
-        steps = invalid = 0
-        decide = 0.0
-        done = False
-        while not done and np.any(info["action_mask"]):
-            t = time.perf_counter()
-            action = policy(obs, info)
-            decide += time.perf_counter() - t
-            obs, _, terminated, truncated, info = env.step(action)
-            steps += 1
-            invalid += bool(info["invalid_action"])
-            done = terminated or truncated
-        m = info.get("metrics") or env.unwrapped.metrics()
+        log = play_episode(env, policy, int(seed))
+        m = log.metrics
         rows.append({
             "seed": int(seed), "makespan": float(m["makespan"]), "turn_taking_rate": float(m["turn_taking_rate"]),
-            "success": bool(m["success"]), "relocated": int(m["relocated"]), "steps": steps,
-            "invalid_actions": invalid, "decision_time": decide / max(steps, 1),
+            "success": bool(m["success"]), "relocated": int(m["relocated"]), "steps": log.steps,
+            "invalid_actions": log.invalid, "decision_time": log.decision_time / max(log.steps, 1),
         })
     return rows
 

@@ -187,31 +187,65 @@ def policy_label(spec: str) -> str:
 
 
 # -- episodes ------------------------------------------------------------------------------
-def run_episode(env, policy: Callable, instance: Instance, time_limit: float = float("inf")) -> dict[str, Any]:
-    """Run one episode of ``policy`` on ``instance`` and return its row.
+@dataclass(frozen=True)
+class EpisodeLog:
+    """What :func:`play_episode` saw: the env's final metrics and the loop's counts.
+
+    Attributes:
+        metrics: ``info["metrics"]`` at the end (or ``env.unwrapped.metrics()``).
+        steps: Env steps taken.
+        invalid: Steps whose action was invalid.
+        failures: Steps whose motion failed.
+        decision_time: Wall-clock seconds spent inside the policy.
+        timed_out: Whether the episode was cut by the TAMP time limit.
+    """
+
+    metrics: dict[str, Any]
+    steps: int
+    invalid: int
+    failures: int
+    decision_time: float
+    timed_out: bool
+
+
+def play_episode(
+    env, policy: Callable, seed: int, options: dict[str, Any] | None = None, time_limit: float = float("inf")
+) -> EpisodeLog:
+    """Reset ``policy`` and ``env`` with ``seed`` (and ``options``) and play one episode.
 
     The episode ends when the env terminates or truncates, when no action is
-    unmasked, or when the TAMP time exceeds ``time_limit``.
+    unmasked, or when the TAMP time plus the policy's time exceeds ``time_limit``.
     """
-    _cold_start()
     if hasattr(policy, "reset"):
-        policy.reset(seed=instance.seed)
-    obs, info = env.reset(seed=instance.seed, options={"scene": instance.scene})
+        policy.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=options)
     steps = invalid = failures = 0
-    allocation_time, timed_out, done = 0.0, False, False
+    decision_time, timed_out, done = 0.0, False, False
     while not done and np.any(info["action_mask"]):
         start = time.perf_counter()
         action = policy(obs, info)
-        allocation_time += time.perf_counter() - start
+        decision_time += time.perf_counter() - start
         obs, _, terminated, truncated, info = env.step(action)
         steps += 1
         invalid += bool(info.get("invalid_action"))
         failures += bool(info.get("motion_failed"))
         done = terminated or truncated
-        timed_out = not done and info["planning_time"] + allocation_time > time_limit
+        timed_out = not done and info["planning_time"] + decision_time > time_limit
         done = done or timed_out
     metrics = info.get("metrics") or env.unwrapped.metrics()
-    return _row(policy, instance, metrics, allocation_time, time_limit, timed_out, steps, invalid, failures)
+    return EpisodeLog(metrics, steps, invalid, failures, decision_time, timed_out)
+
+
+def run_episode(env, policy: Callable, instance: Instance, time_limit: float = float("inf")) -> dict[str, Any]:
+    """Run one episode of ``policy`` on ``instance`` and return its row.
+
+    The episode ends when the env terminates or truncates, when no action is
+    unmasked, or when the TAMP time exceeds ``time_limit`` (:func:`play_episode`).
+    """
+    _cold_start()
+    log = play_episode(env, policy, instance.seed, {"scene": instance.scene}, time_limit)
+    return _row(policy, instance, log.metrics, log.decision_time, time_limit, log.timed_out,
+                log.steps, log.invalid, log.failures)
 
 
 def _cold_start() -> None:
