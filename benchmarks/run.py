@@ -132,7 +132,7 @@ def main(argv=None) -> int:
         emit(
             "Memory (resident set size)",
             "`VmRSS` from /proc/self/status in a fresh process, N = 12, `env.reset(seed=i)` repeatedly. "
-            "The T-graph cache holds up to 512 graphs, so tgraph-mode RSS grows until it is full.",
+            "The T-graph caches (sweeps, graphs, robot views and plans, each a bounded LRU) hold up to a few thousand entries, so tgraph-mode RSS grows until they are full.",
             throughput.memory_table(rows),
         )
 
