@@ -13,6 +13,7 @@ from dual_retrieval_env.clock import Stopwatch, WallClock
 from dual_retrieval_env.execution import PlannedExecutor, TGraphExecutor
 from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, DEFAULT_ROBOTS, Scene, Shelf
 from dual_retrieval_env.sequencing import Schedule
+from dual_retrieval_env.timeparam import check_scaling
 
 MOTIONS = ("planned", "tgraph")
 REWARDS = ("makespan", "turn_taking")
@@ -70,8 +71,12 @@ class DualRetrievalEnv(gym.Env):
     ``shelf`` (dict or :class:`Shelf`), ``radius_range``, ``height_range``,
     ``min_gap``, ``motion`` ("planned" | "tgraph"), ``sequencing``
     ("synchronized"), ``reward`` ("makespan" | "turn_taking"), ``invalid_action``
-    ("penalty" | "raise"), ``invalid_penalty``, ``speed`` (joint-velocity scale,
-    > 0), ``rrt_checks`` (RRTConnect budget in collision checks),
+    ("penalty" | "raise"), ``invalid_penalty``, ``speed`` (velocity scaling
+    factor in (0, 1] over the Panda datasheet joint velocity limits, as MoveIt's
+    ``max_velocity_scaling_factor``; in tgraph mode it scales the time model's
+    end-effector speed), ``accel_scaling`` (acceleration and jerk scaling factor in
+    (0, 1] over the datasheet limits, as MoveIt's ``max_acceleration_scaling_factor``;
+    planned mode only; default 1.0), ``rrt_checks`` (RRTConnect budget in collision checks),
     ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)).
 
     ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it
@@ -97,6 +102,7 @@ class DualRetrievalEnv(gym.Env):
         invalid_action: str = "penalty",
         invalid_penalty: float | None = None,
         speed: float = 1.0,
+        accel_scaling: float = 1.0,
         rrt_checks: int = 20000,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 480),
@@ -112,8 +118,8 @@ class DualRetrievalEnv(gym.Env):
         _check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if not (isinstance(speed, (int, float)) and np.isfinite(speed) and speed > 0):
-            raise ValueError(f"speed must be a positive number, got {speed!r}")
+        speed = check_scaling("speed", speed)
+        accel_scaling = check_scaling("accel_scaling", accel_scaling)
         self.shelf = Shelf(**shelf) if isinstance(shelf, dict) else (shelf or Shelf())
         if not isinstance(self.shelf, Shelf):
             raise ValueError(f"shelf must be a Shelf or a dict, got {type(shelf).__name__}")
@@ -125,7 +131,7 @@ class DualRetrievalEnv(gym.Env):
         _check_args(n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1, self.shelf)
         self.motion, self.reward_mode, self.invalid_action = motion, reward, invalid_action
         self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else (10.0 if reward == "makespan" else 1.0))
-        self.speed, self.rrt_checks = float(speed), int(rrt_checks)
+        self.speed, self.accel_scaling, self.rrt_checks = speed, accel_scaling, int(rrt_checks)
         self.render_mode, self.render_size = render_mode, tuple(render_size)
         self.action_space = gym.spaces.Discrete(max_objects * num_robots)
         self.observation_space = observations.space(max_objects, num_robots)
@@ -236,7 +242,10 @@ class DualRetrievalEnv(gym.Env):
     def _make_executor(self, scene: Scene):
         if self.motion == "tgraph" and self.render_mode != "human":
             return TGraphExecutor(self.speed, render_size=self.render_size)
-        return PlannedExecutor(scene, self.speed, gui=self.render_mode == "human", render_size=self.render_size, rrt_checks=self.rrt_checks)
+        return PlannedExecutor(
+            scene, self.speed, accel_scaling=self.accel_scaling, gui=self.render_mode == "human",
+            render_size=self.render_size, rrt_checks=self.rrt_checks,
+        )
 
     def _refresh(self) -> None:
         """Recompute plans and access after every change (the paper's replanning)."""

@@ -94,13 +94,18 @@ class TGraphExecutor:
 
 
 class PlannedExecutor:
-    """PyBullet execution: planned, collision-checked arm motions."""
+    """PyBullet execution: planned, collision-checked arm motions.
+
+    ``speed`` and ``accel_scaling`` are the velocity and acceleration scaling
+    factors in (0, 1] over the Panda datasheet limits (see :mod:`timeparam`).
+    """
 
     def __init__(
         self,
         scene: Scene,
         speed: float,
         *,
+        accel_scaling: float = 1.0,
         gui: bool = False,
         render_size=(640, 480),
         rrt_checks: int = 20000,
@@ -113,7 +118,9 @@ class PlannedExecutor:
 
         self.sim = Sim(scene.shelf, gui=gui)
         self.robots = [Panda(self.sim, r, scene.robots[r]) for r in range(scene.num_robots)]
-        self.planner = MotionPlanner(self.sim, self.robots, speed=speed, rrt_checks=rrt_checks, seed=seed)
+        self.planner = MotionPlanner(
+            self.sim, self.robots, speed=speed, accel_scaling=accel_scaling, rrt_checks=rrt_checks, seed=seed
+        )
         self._render_size = render_size
         self.max_approaches = max_approaches
 

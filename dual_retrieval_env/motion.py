@@ -17,7 +17,14 @@ all valid is valid in between as well.
 Determinism: no wall clock enters any result. OMPL is reseeded with a seed derived
 from (seed, robot, object, segment) right before each fresh ``SimpleSetup``, and it
 terminates on a budget of validity checks, not on time. ``planning_time`` is reported
-but never used. Durations follow the URDF velocity limits times ``speed``.
+but never used.
+
+Durations are a real Panda's (:mod:`dual_retrieval_env.timeparam`): each dense path is
+timed rest to rest under the datasheet velocity, acceleration and jerk limits, with
+``speed`` and ``accel_scaling`` as MoveIt's velocity and acceleration scaling factors,
+stopping at every corner of the collision-checked polyline so the executed path is
+exactly the checked one. Gripper closing and opening take the finger travel over the
+Franka Hand's finger speed.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from typing import Callable
 import numpy as np
 
 from dual_retrieval_env import robots as rb
+from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.rrt import rrt_connect
 from dual_retrieval_env.scene import Scene
@@ -49,10 +57,13 @@ class Trajectory:
 
     Attributes:
         robot, action, obj: Who, which primitive ("pick"|"standby"|"place"), what.
-        q: (K, 7) dense joint waypoints. t: (K,) time stamps from 0.
+        q: (K, 7) dense joint waypoints (rad), rest to rest.
+        t: (K,) strictly increasing time stamps from 0 (s).
         hold: Time spent at the last pose (gripper closing/opening).
         carry: Index of the object carried during this action, or None.
         carry_drop: Depth of the carried cylinder's centre below the grasp frame.
+        qd: (K, 7) joint velocities at the stamps (rad/s), zero at both ends; when
+            not given (hand-made trajectories), central finite differences.
     """
 
     robot: int
@@ -63,6 +74,14 @@ class Trajectory:
     hold: float = 0.0
     carry: int | None = None
     carry_drop: float = 0.0
+    qd: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.qd is None:
+            qd = np.zeros_like(self.q, dtype=float)
+            if len(self.t) > 2:
+                qd[1:-1] = np.gradient(self.q, self.t, axis=0)[1:-1]
+            object.__setattr__(self, "qd", qd)
 
     @property
     def duration(self) -> float:
@@ -103,14 +122,32 @@ class MotionPlanner:
     """Plans and executes relocation tasks for the arms of one :class:`Sim`."""
 
     def __init__(
-        self, sim: Sim, robots: list[Panda], *, speed: float = 1.0, grasp_time: float = 0.5,
-        rrt_checks: int = 20000, seed: int = 0,
+        self, sim: Sim, robots: list[Panda], *, speed: float = 1.0, accel_scaling: float = 1.0,
+        grasp_time: float | None = None, rrt_checks: int = 20000, seed: int = 0,
     ) -> None:
-        """Args: speed scales the URDF velocity limits; grasp_time is added to pick
-        (close) and place (open); rrt_checks bounds the validity checks of one
-        RRTConnect query; seed feeds the per-query OMPL seeds."""
+        """Build a planner over the arms of ``sim``.
+
+        Args:
+            sim: The simulator.
+            robots: Its arms.
+            speed: Velocity scaling factor in (0, 1] over the Panda datasheet joint
+                velocity limits (MoveIt's ``max_velocity_scaling_factor``).
+            accel_scaling: Acceleration (and jerk) scaling factor in (0, 1] over the
+                datasheet limits (MoveIt's ``max_acceleration_scaling_factor``).
+            grasp_time: Fixed gripper close (pick) and open (place) time in seconds;
+                None: finger travel / Franka Hand finger speed (:mod:`timeparam`).
+            rrt_checks: Bound on the validity checks of one RRTConnect query.
+            seed: Feeds the per-query OMPL seeds.
+
+        Raises:
+            ValueError: If a scaling factor is outside (0, 1] or grasp_time < 0.
+        """
         self.sim, self.robots = sim, robots
-        self.speed, self.grasp_time, self.rrt_checks, self.seed = speed, grasp_time, rrt_checks, seed
+        self.speed = tp.check_scaling("speed", speed)
+        self.accel_scaling = tp.check_scaling("accel_scaling", accel_scaling)
+        if grasp_time is not None and not (np.isfinite(grasp_time) and grasp_time >= 0):
+            raise ValueError(f"grasp_time must be None or a non-negative number, got {grasp_time!r}")
+        self.grasp_time, self.rrt_checks, self.seed = grasp_time, rrt_checks, seed
         self.slots: list[list[int | None]] = [[None] * rb.N_SLOTS for _ in robots]
         self.placed = [0] * len(robots)
         self._rrt = False
@@ -215,10 +252,17 @@ class MotionPlanner:
     def _traj(
         self, robot: int, action: str, obj: int, q: np.ndarray, hold: float, carry: int | None, drop: float = 0.0
     ) -> Trajectory:
-        vmax = self.robots[robot].vmax * self.speed
-        dt = np.max(np.abs(np.diff(q, axis=0)) / vmax, axis=1) if len(q) > 1 else np.zeros(0)
-        t = np.concatenate([[0.0], np.cumsum(dt)])
-        return Trajectory(robot, action, obj, q, t, hold, carry, drop)
+        q = tp.drop_repeats(q)  # a zero-length step would need zero time
+        timed = tp.time_path(
+            q, max_velocity_scaling_factor=self.speed, max_acceleration_scaling_factor=self.accel_scaling
+        )
+        return Trajectory(robot, action, obj, q, timed.t, hold, carry, drop, timed.qd)
+
+    def gripper_times(self, radius: float) -> tuple[float, float]:
+        """Close (after pick) and open (after place) times for a cylinder of ``radius``."""
+        if self.grasp_time is not None:
+            return self.grasp_time, self.grasp_time
+        return tp.close_time(radius), tp.open_time(radius)
 
     # -- planning ------------------------------------------------------------------
     def _ik(self, arm: Panda, pos, quat, what: str, check, seed=None) -> np.ndarray:
@@ -276,7 +320,7 @@ class MotionPlanner:
         a /= np.linalg.norm(a)
         free = lambda q: self.valid(arm, q)  # noqa: E731
         near = lambda q: self.valid(arm, q, ignore=body)  # noqa: E731
-        arm.set_fingers(min(0.04, o.radius + 0.006))
+        arm.set_fingers(tp.pregrasp_opening(o.radius))
         gpos, gquat = arm.grasp_pose(o, a)
         q_grasp = self._ik(arm, gpos, gquat, "grasp", near)
         q_pre, pre = self._pre(arm, gpos, gquat, a, free, q_grasp)
@@ -288,7 +332,7 @@ class MotionPlanner:
             raise _Fail("collision: grasp approach")
         # carry out: attach at the grasp pose
         arm.set_q(q_grasp)
-        arm.set_fingers(min(0.04, o.radius))
+        arm.set_fingers(tp.contact_opening(o.radius))
         drop = rb.grasp_height(o.height) - o.height / 2
         arm.attach(body, drop)
         shelf = self.sim.bodies["shelf"]
@@ -299,10 +343,11 @@ class MotionPlanner:
         carry_out = np.concatenate([q_grasp[None], out1, out2, out3])
         place, back, slot = self._plan_place(scene, arm, obj, free)
         arm.release()
+        close, open_ = self.gripper_times(o.radius)
         tr = [
-            self._traj(robot, "pick", obj, pick, self.grasp_time, None),
+            self._traj(robot, "pick", obj, pick, close, None),
             self._traj(robot, "standby", obj, carry_out, 0.0, obj, drop),
-            self._traj(robot, "place", obj, place, self.grasp_time, obj, drop),
+            self._traj(robot, "place", obj, place, open_, obj, drop),
             self._traj(robot, "standby", obj, back, 0.0, None),
         ]
         return tr, slot

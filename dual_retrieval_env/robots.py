@@ -102,7 +102,8 @@ class Panda:
         index: Robot index in the scene.
         name: Body name in ``sim.bodies`` (``"panda_<index>"``).
         body: pybullet body id.
-        lower, upper, vmax: (7,) arm joint limits and velocity limits (URDF).
+        lower, upper, vmax: (7,) arm joint limits and velocity limits (URDF; timing
+            uses the datasheet limits of :mod:`dual_retrieval_env.timeparam` instead).
         standby_q: (7,) predefined standby configuration.
     """
 

@@ -2,7 +2,9 @@
 
 In the geometry-only mode no arm moves, so each action's duration comes from the
 end-effector's path length at a constant Cartesian speed, plus a fixed grasp or
-release time:
+release time (by default the motion layer's gripper time for any radius up to
+0.034 m: the finger travel ``timeparam.GRASP_CLEARANCE`` over the Franka Hand's
+finger speed ``timeparam.FINGER_SPEED``, 0.12 s):
 
 * ``pick``: standby point -> entry point of the access path -> along the T-graph
   access path through vacated spots -> the object; plus ``grasp_time``.
@@ -23,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dual_retrieval_env import places, tgraph
+from dual_retrieval_env.timeparam import DEFAULT_GRIPPER_TIME
 from dual_retrieval_env.scene import Scene
 
 
@@ -33,11 +36,12 @@ class TimeModel:
     Attributes:
         ee_speed: Mean end-effector speed at ``speed=1`` (m/s), calibrated against
             the planned trajectories (see the module docs).
-        grasp_time: Time to close or open the gripper (s), as in the motion layer.
+        grasp_time: Time to close or open the gripper (s), from the same gripper
+            constants as the motion layer (:mod:`dual_retrieval_env.timeparam`).
     """
 
     ee_speed: float = 0.6
-    grasp_time: float = 0.5
+    grasp_time: float = DEFAULT_GRIPPER_TIME
 
     def standby_point(self, scene: Scene, robot: int) -> np.ndarray:
         """End-effector position of the robot at standby (the motion layer's)."""

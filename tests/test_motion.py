@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from dual_retrieval_env import robots as R
+from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.motion import MotionPlanner, Trajectory
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 from dual_retrieval_env.sim import Sim
@@ -66,12 +67,11 @@ def test_task_is_complete_and_continuous(world):
         _close(a.q[-1], b.q[0])
     for tr in tm.actions:
         assert tr.q.shape[1] == 7 and len(tr.t) == len(tr.q) and tr.t[0] == 0
-        assert np.all(np.diff(tr.t) >= 0)
-        # no joint faster than its URDF limit
-        v = np.abs(np.diff(tr.q, axis=0)) / np.maximum(np.diff(tr.t), 1e-12)[:, None]
-        assert np.all(v <= arm.vmax * planner.speed + 1e-6)
-    assert tm.actions[0].duration == pytest.approx(tm.actions[0].t[-1] + planner.grasp_time)
-    assert tm.actions[2].duration == pytest.approx(tm.actions[2].t[-1] + planner.grasp_time)
+        assert np.all(np.diff(tr.t) > 0)
+    # gripper times from the finger travel (radius 0.03: 6 mm at 0.05 m/s)
+    assert tm.actions[0].duration == pytest.approx(tm.actions[0].t[-1] + tp.close_time(OBJS[0].radius))
+    assert tm.actions[2].duration == pytest.approx(tm.actions[2].t[-1] + tp.open_time(OBJS[0].radius))
+    assert tm.actions[0].hold == pytest.approx(0.12) and tm.actions[1].hold == 0.0
     assert tm.actions[1].carry == 0 and tm.actions[2].carry == 0 and tm.actions[0].carry is None
     assert tm.collision_checks > 0 and tm.ik_calls > 0
     # the grasp puts the grasp frame on the object's axis at the grasp height
@@ -88,13 +88,55 @@ def test_trajectories_are_collision_free_at_finer_resolution(world):
         assert _fine_collisions(sim, arms, tm, scene) == []
 
 
+def _assert_within_limits(tr, vs, acs):
+    """Rest to rest, finite-difference velocities and accelerations within the scaled datasheet limits."""
+    q, t = tr.q, tr.t
+    assert t[0] == 0 and np.all(np.diff(t) > 0)
+    np.testing.assert_array_equal(tr.qd[0], 0.0)
+    np.testing.assert_array_equal(tr.qd[-1], 0.0)
+    v = np.diff(q, axis=0) / np.diff(t)[:, None]
+    assert np.all(np.abs(v) <= tp.PANDA_VMAX * vs * (1 + 1e-9))
+    if len(q) > 2:
+        a = 2 * np.diff(v, axis=0) / (t[2:] - t[:-2])[:, None]
+        assert np.all(np.abs(a) <= tp.PANDA_AMAX * acs * 1.01)
+
+
+@pytest.mark.parametrize("vs, acs", [(1.0, 1.0), (0.3, 0.1)])
+def test_planned_task_respects_datasheet_limits(world, vs, acs):
+    sim, arms, planner, scene = world
+    scaled = MotionPlanner(sim, arms, speed=vs, accel_scaling=acs)
+    tm = scaled.plan_task(scene, 1, 1)
+    assert tm.ok, tm.reason
+    assert len(tm.actions) == 4
+    for tr in tm.actions:
+        _assert_within_limits(tr, vs, acs)
+
+
 def test_speed_scales_durations(world):
     sim, arms, planner, scene = world
-    fast = MotionPlanner(sim, arms, speed=2.0)
-    a, b = planner.plan_task(scene, 0, 0), fast.plan_task(scene, 0, 0)
+    slow = MotionPlanner(sim, arms, speed=0.5)
+    a, b = planner.plan_task(scene, 0, 0), slow.plan_task(scene, 0, 0)
     for x, y in zip(a.actions, b.actions):
         np.testing.assert_array_equal(x.q, y.q)
-        assert y.t[-1] == pytest.approx(x.t[-1] / 2)
+        # half the velocity, same acceleration: longer, at most twice as long
+        assert x.t[-1] < y.t[-1] <= 2 * x.t[-1] + 1e-9
+        assert y.hold == x.hold  # the gripper is not scaled
+
+
+@pytest.mark.parametrize("kwargs, name", [({"speed": 0.0}, "speed"), ({"speed": 1.5}, "speed"),
+                                          ({"accel_scaling": -1.0}, "accel_scaling"),
+                                          ({"accel_scaling": 2.0}, "accel_scaling")])
+def test_scaling_factors_are_validated(world, kwargs, name):
+    sim, arms, _, _ = world
+    with pytest.raises(ValueError, match=name):
+        MotionPlanner(sim, arms, **kwargs)
+
+
+def test_grasp_time_override(world):
+    sim, arms, planner, scene = world
+    fixed = MotionPlanner(sim, arms, grasp_time=0.5)
+    tm = fixed.plan_task(scene, 0, 0)
+    assert tm.actions[0].hold == 0.5 and tm.actions[2].hold == 0.5
 
 
 def test_same_task_twice_is_identical(world):
