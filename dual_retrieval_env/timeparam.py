@@ -48,6 +48,7 @@ scaling factors (MoveIt's scaling applies to the arm's joint trajectory only).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig
@@ -78,7 +79,7 @@ def check_scaling(name: str, value: float) -> float:
         ValueError: Naming ``name`` if ``value`` is not a finite number in (0, 1].
     """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a number in (0, 1], got {value!r}")
+        raise ValueError(f"{name} must be a number in (0, 1], got {value!r}")  # noqa: TRY004 - one error type for callers
     if not (np.isfinite(value) and 0.0 < value <= 1.0):
         raise ValueError(f"{name} must be in (0, 1], got {value!r}")
     return float(value)
@@ -274,7 +275,7 @@ def time_path(
     vmax, amax, jmax = np.asarray(vmax) * vs, np.asarray(amax) * acs, np.asarray(jmax) * acs
     t, qd, segments, start = np.zeros(len(path)), np.zeros_like(path), [], 0.0
     idx = corners(path, corner_tol)
-    for a, b in zip(idx[:-1], idx[1:]):
+    for a, b in pairwise(idx):
         seg = path[a : b + 1]
         traj = _profile(seg[-1] - seg[0], vmax, amax, jmax)
         ts, vs_ = _stamps(seg, traj)

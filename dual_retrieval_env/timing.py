@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dual_retrieval_env import places, tgraph
-from dual_retrieval_env.timeparam import DEFAULT_GRIPPER_TIME
 from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.timeparam import DEFAULT_GRIPPER_TIME
 
 
 @dataclass(frozen=True)

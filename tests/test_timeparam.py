@@ -1,5 +1,7 @@
 """Tests of the time parameterisation (pure, no simulator): exact polyline, limits, rest."""
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ TOL = 1.01  # 1 % on finite-difference accelerations
 def _densify(waypoints, n=40):
     """Dense samples along straight segments, as MotionPlanner.densify (first included)."""
     out = [waypoints[0][None]]
-    for a, b in zip(waypoints, waypoints[1:]):
+    for a, b in pairwise(waypoints):
         s = np.arange(1, n + 1)[:, None] / n
         out.append(a + s * (b - a))
     return np.concatenate(out)
@@ -41,7 +43,7 @@ def _fd(path, t):
 
 def _on_polyline(q, waypoints, atol=1e-9):
     """Whether q lies on some straight segment between consecutive waypoints."""
-    for a, b in zip(waypoints, waypoints[1:]):
+    for a, b in pairwise(waypoints):
         d = b - a
         s = np.clip((q - a) @ d / (d @ d), 0, 1)
         if np.linalg.norm(a + s * d - q) < atol:
