@@ -49,9 +49,11 @@ below ``min_grasp_z`` only within ``low_grasp_depth`` of the opening.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
+from dual_retrieval_env import capability
 from dual_retrieval_env.scene import Scene
 
 
@@ -69,14 +71,12 @@ class ArmGeometry:
             forearm begin (the hand's back end).
         wrist_half_width: Half-width of the wrist and forearm (links 5-6).
         grasp_below_top: The grasp axis sits this far below an object's top.
-        min_grasp_z: Lowest grasp height that works deep in the shelf.
-        low_grasp_depth: Lower grasps work only this close to the opening (m).
         margin: Safety margin added to every clearance.
         entry_offset: The robot node lies this far in front of the opening (y < 0).
-        reach_min: Smallest horizontal distance from a base for a side grasp.
-        reach: Largest horizontal distance from a base at which a side grasp works.
-        max_yaw: Largest angle (deg) between the approach direction and the
-            base-to-object bearing that the arm's wrist can take.
+        finger_tip: How far the fingertips reach past the grasp point (m).
+        max_yaw: Optional extra wrist limit (deg): approaches and hops at most this
+            far off the base-to-object bearing. None (default) leaves it to the
+            capability map; hand-derived tests use it to allow radial approaches only.
         max_approach: Largest angle (deg) of an entry direction from +y.
         fan_step: Angular step (deg) of the entry-direction fan.
     """
@@ -88,14 +88,11 @@ class ArmGeometry:
     wrist_setback: float = 0.131
     wrist_half_width: float = 0.065
     grasp_below_top: float = 0.025
-    min_grasp_z: float = 0.15
-    low_grasp_depth: float = 0.15
     margin: float = 0.005
     entry_offset: float = 0.10
-    reach_min: float = 0.40
-    reach: float = 0.86
-    max_yaw: float = 30.0
-    max_approach: float = 60.0
+    finger_tip: float = 0.007
+    max_yaw: float | None = None
+    max_approach: float = 80.0
     fan_step: float = 10.0
 
     def grasp_height(self, height: np.ndarray | float) -> np.ndarray | float:
@@ -107,31 +104,55 @@ DEFAULT_GEOMETRY = ArmGeometry()
 
 
 def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
-    """(N,) bool: objects the robot's side grasp can reach (distance and height)."""
-    base = np.asarray(scene.robots[robot], dtype=float)
-    d = np.linalg.norm(scene.positions - base, axis=1)
-    low = geometry.grasp_height(scene.heights) < geometry.min_grasp_z
-    shallow = scene.positions[:, 1] <= geometry.low_grasp_depth
-    return (d >= geometry.reach_min) & (d <= geometry.reach) & (~low | shallow)
+    """(N,) bool: objects the robot's side grasp can reach from some direction.
 
-
-def _clamped_sq_distances(p, q, c, ranges) -> list[np.ndarray]:
-    """Squared (E, K) distances from c[k] to sub-segments of the lines p[e]-q[e].
-
-    Each (lo, hi) in ``ranges`` gives per-edge parameter bounds (0 = p, 1 = q);
-    the projection is computed once and clamped per range.
+    From the robot's measured capability map (:mod:`dual_retrieval_env.capability`):
+    some yaw of the map approaches the object's grasp point straight from the opening.
     """
-    d = q - p
-    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)[:, None]
-    w = c[None, :, :] - p[:, None, :]
-    wd = np.einsum("ekj,ej->ek", w, d)
-    ww = np.einsum("ekj,ekj->ek", w, w)
-    t = wd / dd
-    out = []
-    for lo, hi in ranges:
-        tc = np.minimum(np.maximum(t, lo[:, None]), hi[:, None])  # np.clip is slower here
-        out.append(ww - 2.0 * tc * wd + tc * tc * dd)
+    gz = geometry.grasp_height(scene.heights)
+    return _in_reach(scene.positions.tobytes(), gz.tobytes(), scene.robots[robot][0], capability.mount(scene, robot))
+
+
+@lru_cache(maxsize=1024)
+def _in_reach(positions: bytes, grasp_z: bytes, base_x: float, mount: capability.MountKey) -> np.ndarray:
+    # Keyed by the geometry, not the scene, so every state of an episode shares it.
+    pos = np.frombuffer(positions).reshape(-1, 2)
+    out = capability.for_mount(mount).reachable(pos[:, 0] - base_x, pos[:, 1], np.frombuffer(grasp_z))
+    out.flags.writeable = False
     return out
+
+
+def approach_ok(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+    """(len(objs), F) bool: the robot can come straight in along each direction (rad from +y)."""
+    cmap = capability.for_robot(scene, robot)
+    pos = scene.positions[objs]
+    gz = geometry.grasp_height(scene.heights[objs])
+    return cmap.can_approach(
+        (pos[:, 0] - scene.robots[robot][0])[:, None], pos[:, 1][:, None], gz[:, None], np.rad2deg(angles)[None, :]
+    )
+
+
+def _segment_frames(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each point c[k] in each segment's frame: (along (E, K) m from p, |across| (E, K) m, length (E,))."""
+    d = q - p
+    length = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    unit = d / length[:, None]
+    w = c[None, :, :] - p[:, None, :]
+    along = np.einsum("ekj,ej->ek", w, unit)
+    across = np.abs(w[..., 0] * unit[:, None, 1] - w[..., 1] * unit[:, None, 0])
+    return along, across, length
+
+
+def _box_hits(along, across, start, end, half, rad) -> np.ndarray:
+    """(E, K) bool: circles of radius ``rad`` meet the flat-ended band [start, end] x [-half, half].
+
+    ``start``/``end`` (E,) are distances along the segment, ``half`` the band's
+    half-width (scalar or (E, 1)), ``rad`` (1, K) or (E, K) the circles' radii.
+    The band is a swept box, so its ends are flat (a hand's face, not a round cap).
+    """
+    ex = np.maximum(np.maximum(start[:, None] - along, along - end[:, None]), 0.0)
+    ey = np.maximum(across - half, 0.0)
+    return ex * ex + ey * ey < rad * rad
 
 
 def _wall_clear(scene: Scene, p: np.ndarray, q: np.ndarray, half: np.ndarray | float) -> np.ndarray:
@@ -197,13 +218,16 @@ def arm_hits(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_
     walls = clear[:e] & clear[e:]
     present = np.flatnonzero(scene.present_mask)
     c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
-    ones = np.ones(len(p))
-    full, hand, wrist = _clamped_sq_distances(p, q, c, [(0 * ones, ones), (lo, hi), (wlo, whi)])
+    along, across, length = _segment_frames(p, q, c)
     tall = hk[None, :] >= (grasp_z - g.wrist_drop - g.margin)[:, None]
-    fingers = carried_r[:, None] + np.where(tall, g.finger_width, 0.0) + g.margin + rk[None, :]
-    hit = full < fingers * fingers
-    hit |= tall & (hand < (g.hand_half_width + g.margin + rk[None, :]) ** 2)
-    hit |= wrist < (g.wrist_half_width + g.margin + rk[None, :]) ** 2
+    # Fingers (and the carried cylinder between them): the whole segment, ending
+    # finger_tip past the grasp point; only the cylinder for obstacles below the hand.
+    tip = np.where(trim_q > 0, g.finger_tip, 0.0)
+    tip_p = np.where(trim_p > 0, g.finger_tip, 0.0)
+    fingers = carried_r[:, None] + np.where(tall, g.finger_width, 0.0)
+    hit = _box_hits(along, across, -tip_p, length + tip, fingers, g.margin + rk[None, :])
+    hit |= tall & _box_hits(along, across, lo * length, hi * length, g.hand_half_width, g.margin + rk[None, :])
+    hit |= _box_hits(along, across, wlo * length, whi * length, g.wrist_half_width, g.margin + rk[None, :])
     for col in skip:  # the endpoints themselves are not obstacles
         hit &= present[None, :] != col[:, None]
     hits = np.zeros((e, scene.n_objects), dtype=bool)
@@ -219,7 +243,8 @@ class Fan:
         angles: (F,) directions (rad from +y).
         entries: (O, F, 2) entry points in front of the opening.
         back: (O, F) length of each corridor (m).
-        usable: (O, F) some robot's wrist can take the direction.
+        usable: (O, F) some robot can come in along the direction.
+        by_robot: (R, O, F) which robots can (their capability maps).
         walls: (O, F) the corridor stays off the walls (False where not usable).
         hits: (O, F, N) objects the corridor touches.
     """
@@ -228,6 +253,7 @@ class Fan:
     entries: np.ndarray
     back: np.ndarray
     usable: np.ndarray
+    by_robot: np.ndarray
     walls: np.ndarray
     hits: np.ndarray
 
@@ -242,17 +268,18 @@ def fan(scene: Scene, g: ArmGeometry, objs: np.ndarray) -> Fan:
 
     The hand may enter the opening along any direction within ``max_approach`` of
     +y (VFH-like). The corridors depend only on the object and the direction, so
-    they are tested once for all robots; only directions some robot's wrist can
-    take are tested.
+    they are tested once for all robots; only directions some robot can come in
+    along (its capability map) are tested.
     """
     angles = np.deg2rad(np.arange(-g.max_approach, g.max_approach + 1e-9, g.fan_step))
     pos = scene.positions
     oi, th = np.repeat(objs, len(angles)), np.tile(angles, len(objs))
     back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
     entry = pos[oi] - back[:, None] * np.stack([np.sin(th), np.cos(th)], axis=1)
-    usable = np.zeros(len(oi), dtype=bool)
-    for r in range(scene.num_robots):
-        usable |= (yaw_dev(scene, r, angles, objs) <= np.deg2rad(g.max_yaw)).ravel()
+    by_robot = np.array([approach_ok(scene, r, objs, angles, g) for r in range(scene.num_robots)])
+    if g.max_yaw is not None:
+        by_robot &= np.array([yaw_dev(scene, r, angles, objs) <= np.deg2rad(g.max_yaw) for r in range(scene.num_robots)])
+    usable = by_robot.any(axis=0).ravel()
     k = np.flatnonzero(usable)
     walls = np.zeros(len(oi), dtype=bool)
     hits = np.zeros((len(oi), scene.n_objects), dtype=bool)
@@ -262,7 +289,7 @@ def fan(scene: Scene, g: ArmGeometry, objs: np.ndarray) -> Fan:
         o = oi[k]
         hits[k], walls[k] = arm_hits(scene, g, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
     shape = (len(objs), len(angles))
-    return Fan(angles, entry.reshape(*shape, 2), back.reshape(shape), usable.reshape(shape),
+    return Fan(angles, entry.reshape(*shape, 2), back.reshape(shape), usable.reshape(shape), by_robot,
                walls.reshape(shape), hits.reshape(*shape, scene.n_objects))
 
 

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from dual_retrieval_env import tgraph
+from dual_retrieval_env import capability, tgraph
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 
 #: Densest packing of equal discs in the plane; beyond it no placement exists.
@@ -56,13 +56,19 @@ def _draw_position(rng: np.random.Generator, shelf: Shelf, r: float, lo_x: float
     return np.array([rng.uniform(-hw + r, hw - r), rng.uniform(r, shelf.depth - r)])
 
 
-def _draw_target(rng, shelf, robots, r, geometry) -> np.ndarray | None:
-    base = np.asarray(robots, dtype=float)
+def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float) -> np.ndarray | None:
+    """A target spot inside every robot's workspace (the paper's W = W_1 ^ ... ^ W_M).
+
+    Workspace: the robot's capability map reaches the spot from some direction at
+    ``grasp_z`` (the lowest grasp height the sampled heights allow).
+    """
     # The hand must fit between the target and a side wall, or nobody could pick it.
     half = shelf.width / 2 - geometry.hand_half_width - geometry.margin
+    maps = [capability.for_mount(capability.MountKey(float(y), capability.BASE_Z, shelf.depth, shelf.height))
+            for _, y in robots]
     for _ in range(_TRIES_PER_OBJECT):
         p = _draw_position(rng, shelf, r, half + r)
-        if np.all(np.linalg.norm(base - p, axis=1) <= geometry.reach - r):
+        if all(m.reachable(p[0] - base[0], p[1], grasp_z) for m, base in zip(maps, robots)):
             return p
     return None
 
@@ -73,9 +79,9 @@ def _draw_occluder(rng, target: np.ndarray, r_t: float, r: float, min_gap: float
     return target + np.array([rng.uniform(-0.01, 0.01), -gap])
 
 
-def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry):
+def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z):
     radii = rng.uniform(*radius_range, size=n)
-    target_pos = _draw_target(rng, shelf, robots, radii[0], geometry)
+    target_pos = _draw_target(rng, shelf, robots, radii[0], geometry, grasp_z)
     if target_pos is None:
         return None
     pos = [target_pos]
@@ -126,8 +132,9 @@ def sample_scene_with_attempts(
             failed (too dense, or every draw trivial or infeasible).
     """
     _check_args(n_objects, radius_range, height_range, min_gap, max_attempts, shelf)
+    grasp_z = float(geometry.grasp_height(height_range[0]))
     for attempt in range(1, max_attempts + 1):
-        layout = _draw_layout(rng, n_objects, shelf, robots, radius_range, min_gap, geometry)
+        layout = _draw_layout(rng, n_objects, shelf, robots, radius_range, min_gap, geometry, grasp_z)
         if layout is None:
             continue
         pos, radii = layout

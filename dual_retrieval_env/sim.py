@@ -56,13 +56,14 @@ with _quiet_native_output():
     import pybullet_data
     from pybullet_utils import bullet_client
 
+from dual_retrieval_env.capability import BASE_Z
 from dual_retrieval_env.places import SLOT_TOP_Z, slot_positions
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 
 #: Shelf wall / floor / ceiling thickness (m).
 WALL_THICKNESS = 0.02
 #: Height of the arms' pedestal top (robot base) in world z (shelf floor is z = 0).
-ROBOT_BASE_Z = -0.50
+ROBOT_BASE_Z = BASE_Z
 #: Height of the side tables' top (place slots) in world z.
 TABLE_Z = SLOT_TOP_Z
 #: Half width of a place-slot pedestal (m).

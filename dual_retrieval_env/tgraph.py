@@ -7,9 +7,10 @@ means the end-effector, carrying an object, can move along the segment i-j witho
 touching any other present object or the shelf walls (the corridor surrogate of
 :mod:`dual_retrieval_env.corridor`). Robot r can pick object o (access) when a path
 from r's node reaches o whose inner nodes are all vacated spots, o is within r's
-reach, (r, o) has not failed in motion planning, and the wrist can hold every hop's
-direction: a side grasp keeps the hand's yaw along the direction of travel, which may
-be at most ``max_yaw`` off the base's bearing (:func:`_hop_ok`). So a robot travels
+reach, (r, o) has not failed in motion planning, and the arm can hold every hop's
+direction: a side grasp keeps the hand's yaw along the direction of travel, and the
+robot's measured capability map (:mod:`dual_retrieval_env.capability`) says where it
+can hold which yaw (:func:`_hop_ok`). So a robot travels
 its view of the graph outward, as a directed graph.
 
 Relocation plans (minimum constraint removal)
@@ -45,7 +46,7 @@ from functools import lru_cache
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env import corridor
+from dual_retrieval_env import capability, corridor
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.scene import Scene
 
@@ -96,7 +97,7 @@ def _robot_edges(scene: Scene, g: ArmGeometry, sw: _Sweeps, blocked: bool):
     """Robot-object edges: (object, robot node, length, entry point, options).
 
     The hand may enter the opening along any direction of the fan (VFH-like); a
-    robot may use a direction within ``max_yaw`` of its base-to-object bearing.
+    robot may use a direction its capability map approaches along.
     Strict edges keep the clear direction closest to that bearing (options empty).
     Blocked edges keep every usable direction as an option ``(blockers, entry,
     length, yaw deviation)``, fewest blockers first, then closest; the edge's own
@@ -107,7 +108,7 @@ def _robot_edges(scene: Scene, g: ArmGeometry, sw: _Sweeps, blocked: bool):
     out = []
     for r in range(scene.num_robots):
         dev = corridor.yaw_dev(scene, r, f.angles, objs)
-        ok = f.usable & f.walls & (dev <= np.deg2rad(g.max_yaw))
+        ok = f.by_robot[r] & f.walls
         if not blocked:
             ok &= count == 0
         key = np.where(ok, count * 10.0 + dev, np.inf)  # dev < pi, so counts come first
@@ -192,7 +193,8 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
 
 def clear_caches() -> None:
     """Forget every cached sweep and graph (benchmarks time cold builds)."""
-    for cached in (_sweeps, _build_cached, _blocked_graph, _robot_view, _hop_table, _relocation_plan_cached):
+    for cached in (_sweeps, _build_cached, _blocked_graph, _robot_view, _hop_table, _relocation_plan_cached,
+                   corridor._in_reach):
         cached.cache_clear()
 
 
@@ -226,34 +228,48 @@ def _robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
 
 
 def _hop_ok(scene: Scene, robot: int, geometry: ArmGeometry):
-    """``ok(u, v)``: the robot's wrist can move the hand straight from object u's spot to v's.
+    """``ok(u, v)``: the robot can move the hand straight from object u's spot to v's.
 
-    A side grasp holds the hand's yaw along the direction of travel, and the wrist
-    takes at most ``max_yaw`` off the base's bearing (the robot edges' fan obeys the
-    same limit). The bearing turns monotonically along a straight hop, so checking
-    both ends bounds the whole hop. Without this, a bent access path through a
-    vacated spot could approach an object sideways or from behind, which the arm
-    cannot do (it showed as grasp-pose collisions in motion planning).
+    A side grasp holds the hand's yaw along the direction of travel, so the hand
+    must be able to hold that yaw at u, half-way and at v (the robot's capability
+    map, at v's grasp height). Without this, a bent access path through a vacated
+    spot could approach an object sideways or from behind, which the arm cannot do
+    (it showed as grasp-pose collisions in motion planning).
     """
-    table = _hop_table(scene.positions.tobytes(), tuple(scene.robots[robot]), geometry.max_yaw)
+    base = tuple(scene.robots[robot])
+    table = _hop_table(
+        scene.positions.tobytes(), geometry.grasp_height(scene.heights).tobytes(), base,
+        capability.mount(scene, robot), geometry.max_yaw,
+    )
     return lambda u, v: bool(table[u, v])
 
 
 @lru_cache(maxsize=256)
-def _hop_table(positions: bytes, base: tuple[float, float], max_yaw: float) -> np.ndarray:
-    """(N, N) bool: hop u -> v within ``max_yaw`` of the bearing at both ends.
+def _hop_table(
+    positions: bytes, grasp_z: bytes, base: tuple[float, float], mount: capability.MountKey, max_yaw: float | None
+) -> np.ndarray:
+    """(N, N) bool: the hand can hold hop u -> v's yaw at u, half-way and at v
+    (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
 
     Keyed by the positions, not the scene, so every state of an episode shares it.
     """
     pos = np.frombuffer(positions).reshape(-1, 2)
+    gz = np.frombuffer(grasp_z)
+    cmap = capability.for_mount(mount)
     d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
-    bearing = pos - np.asarray(base, dtype=float)
-    d_norm = np.linalg.norm(d, axis=-1)
-    b_norm = np.linalg.norm(bearing, axis=-1)
-    cos_lim = np.cos(np.deg2rad(max_yaw))
-    at_v = np.einsum("uvk,vk->uv", d, bearing) >= cos_lim * np.maximum(d_norm * b_norm[None, :], 1e-12)
-    at_u = np.einsum("uvk,uk->uv", d, bearing) >= cos_lim * np.maximum(d_norm * b_norm[:, None], 1e-12)
-    return at_v & at_u
+    yaw = np.rad2deg(np.arctan2(d[..., 0], d[..., 1]))
+    z = np.broadcast_to(gz[None, :], yaw.shape)
+    ok = np.ones(yaw.shape, dtype=bool)
+    for s in (0.0, 0.5, 1.0):
+        pt = pos[:, None, :] + s * d
+        ok &= cmap.can_pose(pt[..., 0] - base[0], pt[..., 1], z, yaw)
+    if max_yaw is not None:
+        bearing = pos - np.asarray(base, dtype=float)
+        d_norm, b_norm = np.linalg.norm(d, axis=-1), np.linalg.norm(bearing, axis=-1)
+        cos_lim = np.cos(np.deg2rad(max_yaw))
+        ok &= np.einsum("uvk,vk->uv", d, bearing) >= cos_lim * np.maximum(d_norm * b_norm[None, :], 1e-12)
+        ok &= np.einsum("uvk,uk->uv", d, bearing) >= cos_lim * np.maximum(d_norm * b_norm[:, None], 1e-12)
+    return ok
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -477,7 +493,7 @@ def approach_points(
     candidates = [path[-2]]
     if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
         f = _sweeps(scene, geometry).fan  # swept once per scene for the T-graph
-        ok = f.clear[obj] & (corridor.yaw_dev(scene, robot, f.angles, np.array([obj]))[0] <= np.deg2rad(geometry.max_yaw))
+        ok = f.clear[obj] & f.by_robot[robot, obj]
         candidates += list(f.entries[obj][ok])
     candidates += [scene.positions[u] for u in sorted(view.predecessors(obj)) if u != src and u in reached]
     points: list[np.ndarray] = []

@@ -1,0 +1,211 @@
+"""Where an arm can really make a side grasp: the capability map (pure lookup).
+
+The T-graph needs to know, for a robot, a grasp point (x, y, z) and an approach
+yaw, whether the Panda can hold its hand there, horizontal and pointing along that
+yaw, and whether it can bring the hand in along that straight line from outside the
+opening (and carry the object back out the same way). Hand-set limits (a reach band,
+a fixed yaw limit) got this wrong in both directions, so the answer is measured with
+the motion layer (:mod:`dual_retrieval_env.capability_build`: multi-seed null-space
+IK, joint limits, collision against the empty shelf and the arm itself) and kept as
+a small grid, shipped for the default layout and cached on disk for others.
+
+Frame: the map is relative to the base in x (an empty shelf's floor is the same
+under every base x, so one map serves every base x, and a mirrored map serves an arm
+on the other side); y and z are shelf coordinates (the floor's front edge at y = 0
+matters to the forearm). Side walls are left to the corridor surrogate
+(:mod:`dual_retrieval_env.corridor`), which tests the hand bands against them; the
+map is measured in a shelf wide enough that they never touch the arm.
+
+Two grids per height and yaw:
+
+* ``pose[x, y, z, yaw]``: the hand can hold the grasp pose (IK within limits, arm
+  collision-free against the empty shelf and itself);
+* ``approach[x, y, z, yaw]``: ``pose`` holds at every point of the straight line
+  from the grasp point back to ``ENTRY_Y`` in front of the opening, at that yaw.
+
+Lookups take the nearest grid cell in x, y and yaw, and the nearest measured height
+(clamped at the ends). Points outside the grid are not capable.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+from pathlib import Path
+
+import numpy as np
+
+#: Format version of the map; bump it when the measurement changes.
+VERSION = 1
+#: The approach line starts this far in front of the opening (m, y < 0).
+ENTRY_Y = -0.05
+#: Grid spacing in x and y (m) and in yaw (deg) of a measured map.
+GRID_STEP = 0.05
+YAW_STEP = 10.0
+#: Measured grid: base-relative x, shelf y, grasp heights above the floor, yaws (deg
+#: from +y, positive towards +x).
+DEFAULT_DX = tuple(np.round(np.arange(-1.0, 1.0 + 1e-9, GRID_STEP), 3))
+DEFAULT_Y = tuple(np.round(np.arange(-0.075, 0.5 + 1e-9, GRID_STEP), 3))
+DEFAULT_Z = (0.155, 0.19, 0.225)
+DEFAULT_YAW = tuple(np.arange(-80.0, 80.0 + 1e-9, YAW_STEP))
+#: Default height of the arms' bases (m, the shelf floor is z = 0): their pedestal tops.
+BASE_Z = -0.50
+#: Where the shipped maps live, and where maps built on demand are cached.
+DATA_DIR = Path(__file__).with_name("data")
+
+
+def cache_dir() -> Path:
+    """Directory of maps built on demand (``$DUAL_RETRIEVAL_CACHE`` or ~/.cache)."""
+    return Path(os.environ.get("DUAL_RETRIEVAL_CACHE", Path.home() / ".cache" / "dual-retrieval-env"))
+
+
+@dataclass(frozen=True)
+class MountKey:
+    """What a map depends on: the base's distance from the opening and height.
+
+    Attributes:
+        base_y: Base y (m, the opening is y = 0).
+        base_z: Base height (m, the shelf floor is z = 0).
+        depth: Shelf depth (m); the back wall bounds the measured grid.
+        height: Shelf height (m); the ceiling can meet the elbow.
+    """
+
+    base_y: float
+    base_z: float
+    depth: float
+    height: float
+
+    def digest(self) -> str:
+        """A short stable hash naming the map's file."""
+        text = json.dumps({"v": VERSION, **{k: round(v, 4) for k, v in self.__dict__.items()}}, sort_keys=True)
+        return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+    def filename(self) -> str:
+        """File name of the map for this mount."""
+        return f"capability-{self.digest()}.npz"
+
+
+@dataclass(frozen=True, eq=False)
+class CapabilityMap:
+    """Measured side-grasp capability of one arm mount (module docs).
+
+    Attributes:
+        key: The mount it was measured for.
+        dx, y, z, yaw: Grid axes (m, m, m, deg).
+        pose: (X, Y, Z, T) bool, the hand can hold the pose.
+        approach: (X, Y, Z, T) bool, and come in along the straight line.
+    """
+
+    key: MountKey
+    dx: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    yaw: np.ndarray
+    pose: np.ndarray
+    approach: np.ndarray
+
+    def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""
+        i = np.rint((v - axis[0]) / (axis[1] - axis[0])).astype(int)
+        return np.clip(i, 0, len(axis) - 1), (i >= 0) & (i < len(axis))
+
+    def _z_index(self, z: np.ndarray) -> np.ndarray:
+        return np.abs(np.asarray(z, dtype=float)[..., None] - self.z).argmin(axis=-1)
+
+    def _lookup(self, grid: np.ndarray, dx, y, z, yaw_deg) -> np.ndarray:
+        dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
+        i, in_x = self._index(self.dx, dx)
+        j, in_y = self._index(self.y, y)
+        t, in_t = self._index(self.yaw, (yaw + 180.0) % 360.0 - 180.0)
+        return in_x & in_y & in_t & grid[i, j, self._z_index(z), t]
+
+    def can_pose(self, dx, y, z, yaw_deg) -> np.ndarray:
+        """Bool array: the hand can hold a grasp pose at base-relative (dx, y, z) and yaw."""
+        return self._lookup(self.pose, dx, y, z, yaw_deg)
+
+    def can_approach(self, dx, y, z, yaw_deg) -> np.ndarray:
+        """Bool array: as :meth:`can_pose`, and the hand comes in straight along the yaw."""
+        return self._lookup(self.approach, dx, y, z, yaw_deg)
+
+    def reachable(self, dx, y, z) -> np.ndarray:
+        """Bool array: some yaw of the grid approaches (dx, y, z)."""
+        dx, y, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z)))
+        i, in_x = self._index(self.dx, dx)
+        j, in_y = self._index(self.y, y)
+        return in_x & in_y & self._any_yaw[i, j, self._z_index(z)]
+
+    @cached_property
+    def _any_yaw(self) -> np.ndarray:
+        return self.approach.any(axis=-1)
+
+    def save(self, path: str | Path) -> None:
+        """Write the map as a compressed ``.npz``."""
+        np.savez_compressed(
+            path, key=np.array(json.dumps(self.key.__dict__)), dx=self.dx, y=self.y, z=self.z, yaw=self.yaw,
+            pose=self.pose, approach=self.approach,
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> CapabilityMap:
+        """Read a map written by :meth:`save`."""
+        with np.load(path) as f:
+            key = MountKey(**json.loads(str(f["key"])))
+            return cls(key, f["dx"], f["y"], f["z"], f["yaw"], f["pose"], f["approach"])
+
+
+def approach_from_pose(pose: np.ndarray, dx: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """``approach`` from ``pose``: every point of the line back to ``ENTRY_Y`` holds.
+
+    The line from a grasp point along ``-yaw`` is sampled at half the grid step and
+    each sample takes its nearest cell; a sample beyond the grid in x fails.
+    """
+    out = np.zeros_like(pose)
+    step = (dx[1] - dx[0]) / 2
+    for t, a in enumerate(np.deg2rad(yaw)):
+        d = np.array([np.sin(a), np.cos(a)])
+        for j, y0 in enumerate(y):
+            if y0 < 0:
+                out[:, j, :, t] = pose[:, j, :, t]
+                continue
+            s = np.arange(0.0, (y0 - ENTRY_Y) / max(d[1], 1e-6) + 1e-9, step)
+            sx, sy = -s * d[0], y0 - s * d[1]
+            jj = np.clip(np.rint((sy - y[0]) / (y[1] - y[0])).astype(int), 0, len(y) - 1)
+            for i, x0 in enumerate(dx):
+                ii = np.rint((x0 + sx - dx[0]) / (dx[1] - dx[0])).astype(int)
+                if ii.min() < 0 or ii.max() >= len(dx):
+                    continue
+                out[i, j, :, t] = pose[ii, jj, :, t].all(axis=0)
+    return out
+
+
+@lru_cache(maxsize=16)
+def for_mount(key: MountKey) -> CapabilityMap:
+    """The map of a mount: shipped, cached, or measured now (and cached).
+
+    Measuring needs the simulator and takes about a minute per height on 2 cores;
+    the default layout's map ships with the package.
+    """
+    for folder in (DATA_DIR, cache_dir()):
+        path = folder / key.filename()
+        if path.exists():
+            return CapabilityMap.load(path)
+    from dual_retrieval_env.capability_build import build_map  # needs pybullet
+
+    cmap = build_map(key)
+    path = cache_dir() / key.filename()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cmap.save(path)
+    return cmap
+
+
+def mount(scene, robot: int) -> MountKey:
+    """The mount of a scene's robot (its base y, the base height, the shelf's size)."""
+    return MountKey(float(scene.robots[robot][1]), BASE_Z, float(scene.shelf.depth), float(scene.shelf.height))
+
+
+def for_robot(scene, robot: int) -> CapabilityMap:
+    """The capability map of a scene's robot (see :func:`for_mount`)."""
+    return for_mount(mount(scene, robot))

@@ -1,0 +1,106 @@
+"""Measuring a capability map with the motion layer (needs pybullet).
+
+``python -m dual_retrieval_env.capability_build`` rebuilds the default layout's map
+shipped in ``dual_retrieval_env/data`` (deterministic: the same IK seeds in the same
+order give the same grid). :func:`build_map` is what
+:func:`dual_retrieval_env.capability.for_mount` calls for a layout it has no map for.
+
+Per grid cell (base-relative x, shelf y, grasp height, yaw) one question: does the
+Panda reach the horizontal side-grasp pose there, within its joint limits, without
+touching the empty shelf or itself? IK (:meth:`Panda.ik`: null-space arrays over
+every movable joint, rest pose = seed, then plain refinement) starts from the
+previous cell's solution along y, then from the arm's planar-table seeds, so a cell
+fails only when every seed fails. Cells farther than ``MAX_REACH`` from the base
+axis are skipped (the Panda's reach is 0.855 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from dual_retrieval_env import capability
+from dual_retrieval_env.capability import CapabilityMap, MountKey
+
+#: Horizontal distance from the base axis beyond which no cell is tried (m).
+MAX_REACH = 0.95
+#: Width of the measuring shelf: wide enough that its side walls never meet the arm.
+WIDE = 3.0
+
+
+def _measure(key: MountKey, dx, y, z, yaws) -> np.ndarray:
+    """pose[x, y, z, t] for the given yaws, in a fresh Sim of this process."""
+    from dual_retrieval_env import robots as rb
+    from dual_retrieval_env.motion import MotionPlanner
+    from dual_retrieval_env.robots import Panda
+    from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+    from dual_retrieval_env.sim import Sim
+
+    shelf = Shelf(WIDE, key.depth, key.height)
+    # One object far beyond reach: a scene needs one, the map measures an empty shelf.
+    dummy = SceneObject(WIDE / 2 - 0.05, key.depth - 0.05, 0.02, 0.1)
+    scene = Scene(shelf, ((0.0, key.base_y),), (dummy,), 0)
+    sim = Sim(shelf)
+    try:
+        sim.set_scene(scene)
+        arm = Panda(sim, 0, (0.0, key.base_y), base_z=key.base_z)
+        planner = MotionPlanner(sim, [arm])
+        planner._prepare(scene)
+        out = np.zeros((len(dx), len(y), len(z), len(yaws)), dtype=bool)
+        for t, a in enumerate(np.deg2rad(yaws)):
+            quat = rb.side_grasp_quat((math.sin(a), math.cos(a)))
+            for k, zk in enumerate(z):
+                for i, xi in enumerate(dx):
+                    prev = None
+                    for j, yj in enumerate(y):
+                        if math.hypot(xi, yj - key.base_y) > MAX_REACH:
+                            continue
+                        pos = np.array([xi, yj, zk])
+                        seeds = ([prev] if prev is not None else []) + arm.ik_seeds(pos, quat)
+                        for s in seeds:
+                            q = arm.ik(pos, quat, seed=s)
+                            if q is not None and planner.valid(arm, q):
+                                out[i, j, k, t], prev = True, q
+                                break
+        return out
+    finally:
+        sim.close()
+
+
+def build_map(
+    key: MountKey, dx=capability.DEFAULT_DX, y=capability.DEFAULT_Y, z=capability.DEFAULT_Z,
+    yaw=capability.DEFAULT_YAW, workers: int = 2,
+) -> CapabilityMap:
+    """Measure the map of a mount (see the module docs); yaws are split over workers."""
+    dx, y, z, yaw = (np.asarray(a, dtype=float) for a in (dx, y, z, yaw))
+    chunks = [c for c in np.array_split(np.arange(len(yaw)), max(1, workers)) if len(c)]
+    if workers > 1:
+        with ProcessPoolExecutor(len(chunks)) as pool:
+            parts = list(pool.map(_measure, [key] * len(chunks), [dx] * len(chunks), [y] * len(chunks),
+                                  [z] * len(chunks), [yaw[c] for c in chunks]))
+    else:
+        parts = [_measure(key, dx, y, z, yaw[c]) for c in chunks]
+    pose = np.concatenate(parts, axis=3)
+    return CapabilityMap(key, dx, y, z, yaw, pose, capability.approach_from_pose(pose, dx, y, yaw))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Rebuild the shipped map of the default layout."""
+    from dual_retrieval_env.layout import default_mount
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    key = default_mount()
+    cmap = build_map(key, workers=args.workers)
+    capability.DATA_DIR.mkdir(exist_ok=True)
+    path = capability.DATA_DIR / key.filename()
+    cmap.save(path)
+    print(f"{path}: pose {cmap.pose.mean():.1%} of cells, approach {cmap.approach.mean():.1%}")
+
+
+if __name__ == "__main__":
+    main()
