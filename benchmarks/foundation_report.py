@@ -5,6 +5,11 @@ resample rate of the instance sampler, the share of first tasks whose arm motion
 was found, and the time per T-graph build and per task motion.
 
     python benchmarks/foundation_report.py --scenes 100 --n-objects 20
+    python benchmarks/foundation_report.py --forced 30 --n-objects 20 --no-motion
+
+``--forced K`` also plays K tgraph-mode episodes of the Distance policy and prints
+the share of its decisions where only one arm could take the object it chose (a
+forced allocation, whatever the policy) and its turn-taking rate.
 """
 
 from __future__ import annotations
@@ -33,13 +38,47 @@ def first_task(scene) -> tuple[int, int] | None:
     return None
 
 
+def forced_decisions(episodes: int, n_objects: int, seed: int) -> tuple[float, int, float]:
+    """(share of forced decisions, decisions, mean turn-taking rate) of Distance in tgraph mode."""
+    import gymnasium as gym
+
+    import dual_retrieval_env  # noqa: F401  (registers the id)
+    from baselines import make_policy
+
+    env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="tgraph")
+    policy = make_policy("distance")
+    forced, decisions, rates = 0, 0, []
+    try:
+        for k in tqdm(range(episodes), desc="distance episodes"):
+            obs, info = env.reset(seed=seed + k)
+            policy.reset(seed=seed + k)
+            done = False
+            while not done:
+                action = policy(obs, info)
+                obj, _ = env.unwrapped.decode(action)
+                mask = np.asarray(info["action_mask"]).reshape(env.unwrapped.num_robots, -1)
+                forced += int(mask[:, obj].sum() == 1)
+                decisions += 1
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            rates.append(info["metrics"]["turn_taking_rate"])
+    finally:
+        env.close()
+    return forced / max(decisions, 1), decisions, float(np.nanmean(rates))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=100)
     parser.add_argument("--n-objects", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-motion", action="store_true")
+    parser.add_argument("--forced", type=int, default=0, metavar="K", help="also play K Distance episodes")
     args = parser.parse_args(argv)
+    if args.forced:
+        share, n, rate = forced_decisions(args.forced, args.n_objects, args.seed)
+        print(f"| Distance: forced decisions (one arm only) | {share:.1%} of {n} |")
+        print(f"| Distance: turn-taking rate | {rate:.1%} |")
     lengths, attempts, builds, motions, found, rrt = [], [], [], [], [], []
     executor = None
     try:
@@ -68,6 +107,8 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         if executor is not None:
             executor.close()
+    if not lengths:
+        return
     L = np.array(lengths, dtype=float)
     att = np.array(attempts)
     print(f"N = {args.n_objects}, {args.scenes} scenes")

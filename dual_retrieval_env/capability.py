@@ -181,13 +181,24 @@ def approach_from_pose(pose: np.ndarray, dx: np.ndarray, y: np.ndarray, yaw: np.
     return out
 
 
+_REGISTERED: dict[MountKey, CapabilityMap] = {}
+
+
+def register(cmap: CapabilityMap) -> None:
+    """Use ``cmap`` for its mount from now on in this process (e.g. a study's maps)."""
+    _REGISTERED[cmap.key] = cmap
+    for_mount.cache_clear()
+
+
 @lru_cache(maxsize=16)
 def for_mount(key: MountKey) -> CapabilityMap:
-    """The map of a mount: shipped, cached, or measured now (and cached).
+    """The map of a mount: registered, shipped, cached, or measured now (and cached).
 
-    Measuring needs the simulator and takes about a minute per height on 2 cores;
+    Measuring needs the simulator and takes a few minutes per height on 2 cores;
     the default layout's map ships with the package.
     """
+    if key in _REGISTERED:
+        return _REGISTERED[key]
     for folder in (DATA_DIR, cache_dir()):
         path = folder / key.filename()
         if path.exists():
@@ -201,9 +212,10 @@ def for_mount(key: MountKey) -> CapabilityMap:
     return cmap
 
 
-def mount(scene, robot: int) -> MountKey:
+def mount(scene, robot: int, base_z: float | None = None) -> MountKey:
     """The mount of a scene's robot (its base y, the base height, the shelf's size)."""
-    return MountKey(float(scene.robots[robot][1]), BASE_Z, float(scene.shelf.depth), float(scene.shelf.height))
+    z = BASE_Z if base_z is None else base_z
+    return MountKey(float(scene.robots[robot][1]), z, float(scene.shelf.depth), float(scene.shelf.height))
 
 
 def for_robot(scene, robot: int) -> CapabilityMap:

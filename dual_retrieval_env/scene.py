@@ -27,6 +27,9 @@ DEFAULT_HEIGHT_RANGE = (0.18, 0.25)
 DEFAULT_MIN_GAP = 0.03
 #: Minimum gap between a sampled cylinder and a wall (m).
 DEFAULT_WALL_GAP = 0.01
+#: Smallest distance between two robot bases (m): two Panda bases (link0 is about
+#: 0.23 m across) and their arms at standby need this much room.
+MIN_BASE_SEPARATION = 0.30
 
 
 @dataclass(frozen=True)
@@ -325,6 +328,12 @@ def _validate(s: Scene) -> None:
         x, y = _number(r[0], f"robots[{i}].x"), _number(r[1], f"robots[{i}].y")
         if y >= 0 and abs(x) <= s.shelf.width / 2:
             raise ValueError(f"robots[{i}] stands inside the shelf (y={y} must be < 0)")
+        for k in range(i):
+            gap = math.dist(s.robots[k], r)
+            if gap < MIN_BASE_SEPARATION:
+                raise ValueError(
+                    f"robots[{i}] stands {gap:.3f} m from robots[{k}]; bases need at least {MIN_BASE_SEPARATION} m"
+                )
     if len(s.objects) == 0:
         raise ValueError("objects must not be empty")
     hw, depth = s.shelf.width / 2, s.shelf.depth

@@ -9,7 +9,8 @@ costs a few milliseconds instead of reloading URDFs.
 
 Mounting (a documented choice): the shelf floor is the world plane z = 0, so scene
 coordinates are world coordinates. The arms stand on pedestals whose top is at
-``ROBOT_BASE_Z`` (below the shelf floor), which puts the shoulder at a height from
+``ROBOT_BASE_Z`` (below the shelf floor; the stands, and the cabinet under the shelf,
+reach down to the room floor at ``GROUND_Z`` and are visual only), which puts the shoulder at a height from
 which horizontal side grasps 0.05-0.2 m above the shelf floor are comfortable over the
 whole shelf depth. Each robot has a side table (top at ``TABLE_Z`` = 0.08 m) holding its place
 slots, outside the shelf on the robot's own side.
@@ -68,11 +69,16 @@ ROBOT_BASE_Z = BASE_Z
 TABLE_Z = SLOT_TOP_Z
 #: Half width of a place-slot pedestal (m).
 PEDESTAL_HALF = 0.045
+#: The room floor (m): the arms' stands and the shelf's cabinet reach down to it (render only).
+GROUND_Z = -0.85
+#: Half width of a robot's stand (m).
+STAND_HALF = 0.12
 #: Colours (RGBA).
 TARGET_RGBA = (0.85, 0.1, 0.1, 1.0)
 OBJECT_RGBA = (0.25, 0.45, 0.85, 1.0)
 SHELF_RGBA = (0.75, 0.6, 0.45, 1.0)
 TABLE_RGBA = (0.55, 0.55, 0.55, 1.0)
+STAND_RGBA = (0.35, 0.35, 0.38, 1.0)
 
 _gui_owner: "weakref.ref[Sim] | None" = None
 
@@ -235,12 +241,15 @@ class Sim:
         if force_tables or self._tables_for != scene.robots:
             self._build_tables(scene)
 
-    def _box_body(self, boxes: Sequence[tuple[Sequence[float], Sequence[float]]], rgba: Sequence[float]) -> int:
-        """A static body made of boxes given as (centre, half extents)."""
+    def _box_body(
+        self, boxes: Sequence[tuple[Sequence[float], Sequence[float]]], rgba: Sequence[float], collide: bool = True
+    ) -> int:
+        """A static body made of boxes given as (centre, half extents); ``collide=False``: seen only."""
         p = self._p
         half = [list(h) for _, h in boxes]
         pos = [list(c) for c, _ in boxes]
-        col = p.createCollisionShapeArray([p.GEOM_BOX] * len(boxes), halfExtents=half, collisionFramePositions=pos)
+        col = (p.createCollisionShapeArray([p.GEOM_BOX] * len(boxes), halfExtents=half, collisionFramePositions=pos)
+               if collide else -1)
         vis = p.createVisualShapeArray(
             [p.GEOM_BOX] * len(boxes), halfExtents=half, visualFramePositions=pos, rgbaColors=[list(rgba)] * len(boxes)
         )
@@ -258,6 +267,11 @@ class Sim:
             ((0, d / 2, h + t / 2), (w + t, d / 2, t / 2)),  # ceiling
         ]
         self.bodies["shelf"] = self._box_body(boxes, SHELF_RGBA)
+        # The cabinet the shelf stands on, down to the room floor: seen, never in the way.
+        if "cabinet" in self.bodies:
+            self._p.removeBody(self.bodies.pop("cabinet"))
+        cabinet = ((0, d / 2, (GROUND_Z - t) / 2), (w + t, d / 2, (-t - GROUND_Z) / 2))
+        self.bodies["cabinet"] = self._box_body([cabinet], SHELF_RGBA, collide=False)
         self._shelf = shelf
 
     def _build_tables(self, scene: Scene) -> None:
@@ -267,13 +281,16 @@ class Sim:
         horizontal hand, and slim columns leave it room behind each slot.
         """
 
-        for name in [n for n in self.bodies if n.startswith("table_")]:
+        for name in [n for n in self.bodies if n.startswith(("table_", "stand_"))]:
             self._p.removeBody(self.bodies.pop(name))
         self._tables_for = scene.robots
         half_h = (TABLE_Z - ROBOT_BASE_Z) / 2
         for r in range(scene.num_robots):
             boxes = [((x, y, TABLE_Z - half_h), (PEDESTAL_HALF, PEDESTAL_HALF, half_h)) for x, y in slot_positions(scene, r)]
             self.bodies[f"table_{r}"] = self._box_body(boxes, TABLE_RGBA)
+            bx, by = scene.robots[r]
+            stand = ((bx, by, (GROUND_Z + ROBOT_BASE_Z) / 2), (STAND_HALF, STAND_HALF, (ROBOT_BASE_Z - GROUND_Z) / 2))
+            self.bodies[f"stand_{r}"] = self._box_body([stand], STAND_RGBA, collide=False)
 
     def _add_cylinder(self, i: int, o: SceneObject) -> None:
         p = self._p

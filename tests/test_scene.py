@@ -45,6 +45,8 @@ def test_round_trip(tmp_path):
         (lambda d: d.update(objects=[]), "objects"),
         (lambda d: d["shelf"].update(depth=-1), "shelf.depth"),
         (lambda d: d.update(robots=[{"x": 0.0, "y": 0.2}]), "robots[0]"),
+        (lambda d: d.update(robots=[{"x": 0.1, "y": -0.3}, {"x": 0.1, "y": -0.3}]), "robots[1]"),
+        (lambda d: d.update(robots=[{"x": -0.1, "y": -0.3}, {"x": 0.1, "y": -0.3}]), "robots[1]"),
     ],
 )
 def test_validation_names_the_field(mutate, field):

@@ -1,0 +1,102 @@
+"""The corridor bands of ``ArmGeometry``, re-derived from the Panda's collision meshes.
+
+Puts one Panda in side-grasp poses (hand horizontal, approaching +y, fingers
+closing along x) at a few points of the shelf, and reads each link's collision
+bounds (pybullet's world AABBs, exact for the hand and fingers, which are axis-aligned
+in these poses) relative to the grasp point, from the mesh vertices themselves. Prints them beside the values
+:class:`dual_retrieval_env.corridor.ArmGeometry` uses.
+
+    python benchmarks/arm_bands.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from dual_retrieval_env import robots as rb
+from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
+from dual_retrieval_env.robots import Panda
+from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.sim import Sim
+
+POINTS = ((0.0, 0.15, 0.19), (0.0, 0.30, 0.19), (0.0, 0.45, 0.19), (0.0, 0.30, 0.155), (0.0, 0.30, 0.225))
+
+
+#: pybullet link index (= its joint index) -> collision mesh.
+MESHES = {8: "hand", 9: "finger", 10: "finger", 4: "link5", 5: "link6", 6: "link7"}
+
+
+def mesh_vertices(name: str) -> np.ndarray:
+    """(V, 3) vertices of a collision mesh of ``franka_panda`` in its link frame."""
+    import pybullet_data
+
+    path = Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes" / "collision" / f"{name}.obj"
+    return np.array([[float(v) for v in line.split()[1:4]] for line in path.read_text().splitlines() if line.startswith("v ")])
+
+
+def link_points(sim: Sim, body: int, link: int) -> np.ndarray:
+    """World positions of a link's collision-mesh vertices (the right finger's mesh is turned 180 deg)."""
+    pos, quat = sim._p.getLinkState(body, link, computeForwardKinematics=True)[4:6]
+    rot = np.asarray(sim._p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    v = mesh_vertices(MESHES[link])
+    if link == 10:
+        v = v * np.array([-1.0, -1.0, 1.0])
+    return v @ rot.T + np.asarray(pos)
+
+
+def link_bounds(sim: Sim, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
+    pts = link_points(sim, body, link)
+    return pts.min(axis=0), pts.max(axis=0)
+
+
+def main() -> None:
+    shelf = Shelf()
+    scene = Scene(shelf, ((0.0, -0.30),), (SceneObject(0.5, 0.45, 0.02, 0.1),), 0)
+    rows = []
+    with Sim(shelf) as sim:
+        sim.set_scene(scene)
+        arm = Panda(sim, 0, (0.0, -0.30))
+        arm.set_fingers(0.04)
+        for x, y, z in POINTS:
+            pos, quat = np.array([x, y, z]), rb.side_grasp_quat((0.0, 1.0))
+            q = arm.ik(pos, quat)
+            if q is None:
+                continue
+            arm.set_q(q)
+            g = arm.ee_position()
+            hand_lo, hand_hi = link_bounds(sim, arm.body, rb.HAND_LINK)
+            fing = [link_bounds(sim, arm.body, j) for j in rb.FINGER_JOINTS]
+            # The forearm and wrist (links 5-7) where they hang below the grasp axis, where
+            # they can meet any obstacle taller than that.
+            wp = np.vstack([link_points(sim, arm.body, j) for j in (4, 5, 6)])
+            wp = wp[wp[:, 2] < g[2]]
+            w_lo, w_hi = wp.min(axis=0), wp.max(axis=0)
+            rows.append({
+                "hand_half_width": max(g[0] - hand_lo[0], hand_hi[0] - g[0]),
+                "finger_reach (hand face behind grasp)": g[1] - hand_hi[1],
+                "finger_tip (past grasp)": max(f[1][1] for f in fing) - g[1],
+                "finger_width (open, one finger)": fing[0][1][0] - fing[0][0][0],
+                "wrist_drop (hand below grasp)": g[2] - hand_lo[2],
+                "wrist_setback (hand back end behind grasp)": g[1] - hand_lo[1],
+                "wrist front below grasp axis (links 5-7, behind grasp)": g[1] - w_hi[1],
+                "wrist_half_width below grasp axis (links 5-7)": max(w_hi[0] - g[0], g[0] - w_lo[0]),
+                "wrist lowest below grasp": g[2] - w_lo[2],
+            })
+    used = {
+        "hand_half_width": G.hand_half_width, "finger_reach (hand face behind grasp)": G.finger_reach,
+        "finger_tip (past grasp)": G.finger_tip, "finger_width (open, one finger)": G.finger_width,
+        "wrist_drop (hand below grasp)": G.wrist_drop, "wrist_setback (hand back end behind grasp)": G.wrist_setback,
+        "wrist_half_width below grasp axis (links 5-7)": G.wrist_half_width,
+        "wrist front below grasp axis (links 5-7, behind grasp)": G.wrist_setback,
+    }
+    print(f"{len(rows)} side-grasp poses, approach +y; metres")
+    print("| quantity | measured (min .. max) | ArmGeometry |\n|---|---|---|")
+    for k in rows[0]:
+        v = [r[k] for r in rows]
+        print(f"| {k} | {min(v):.3f} .. {max(v):.3f} | {used.get(k, '-')} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""Where should the two Pandas stand? The layout study behind the default bases.
+
+For every candidate mount (base distance from the opening, base height) it measures
+the arm's capability map at one grasp height (the middle of the sampled objects'),
+then for every base spacing it prints the criterion of :mod:`dual_retrieval_env.layout`:
+the share of the shelf floor both arms can pick, the share one arm can, the share none
+can, and whether the arms clear each other at standby (simulator). It looks at no
+policy's result.
+
+    python benchmarks/layout_study.py                     # the default candidates
+    python benchmarks/layout_study.py --mounts 0.3:0.5 --spacings 0.4 0.6
+
+Maps already measured are read from ``--maps`` (default ``results/layout_maps``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from dual_retrieval_env import capability, tgraph
+from dual_retrieval_env.capability import CapabilityMap, MountKey
+from dual_retrieval_env.layout import floor_coverage
+from dual_retrieval_env.scene import Shelf
+
+STUDY_Z = (0.19,)
+DEFAULT_MOUNTS = ("0.2:0.5", "0.3:0.5", "0.4:0.5", "0.3:0.4", "0.4:0.4")
+DEFAULT_SPACINGS = (0.40, 0.50, 0.60, 0.70, 0.80)
+
+
+@contextlib.contextmanager
+def base_height(z: float):
+    """Evaluate the T-graph as if the bases stood at height ``z`` (the study only)."""
+    saved = capability.BASE_Z
+    capability.BASE_Z = z
+    tgraph.clear_caches()
+    try:
+        yield
+    finally:
+        capability.BASE_Z = saved
+        tgraph.clear_caches()
+
+
+def standby_clearance(robots, base_z: float) -> float:
+    """Smallest distance (m) between the two arms at standby, from the simulator."""
+    from dual_retrieval_env.robots import Panda
+    from dual_retrieval_env.scene import Scene, SceneObject
+    from dual_retrieval_env.sim import Sim
+
+    shelf = Shelf()
+    scene = Scene(shelf, robots, (SceneObject(0.0, 0.45, 0.03, 0.2),), 0)
+    with Sim(shelf) as sim:
+        sim.set_scene(scene)
+        arms = [Panda(sim, r, robots[r], base_z=base_z) for r in range(len(robots))]
+        pts = sim.closest(arms[0].body, arms[1].body, 1.0)
+        return min((d for _, _, d in pts), default=1.0)
+
+
+def load_or_measure(key: MountKey, folder: Path) -> CapabilityMap:
+    """The study map of a mount, measured once and kept in ``folder``."""
+    from dual_retrieval_env.capability_build import build_map
+
+    path = folder / key.filename().replace("capability", "study")
+    if path.exists():
+        return CapabilityMap.load(path)
+    cmap = build_map(key, z=STUDY_Z)
+    folder.mkdir(parents=True, exist_ok=True)
+    cmap.save(path)
+    return cmap
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mounts", nargs="+", default=list(DEFAULT_MOUNTS),
+                    help="FRONT:BELOW pairs: bases FRONT m in front of the opening, BELOW m under the shelf floor")
+    ap.add_argument("--spacings", nargs="+", type=float, default=list(DEFAULT_SPACINGS), help="distance between bases")
+    ap.add_argument("--maps", type=Path, default=Path("results/layout_maps"))
+    args = ap.parse_args(argv)
+    shelf = Shelf()
+    rows = []
+    for m in tqdm(args.mounts, desc="mounts"):
+        front, below = (float(v) for v in m.split(":"))
+        by, bz = -front, -below
+        key = MountKey(by, bz, shelf.depth, shelf.height)
+        capability.register(load_or_measure(key, args.maps))
+        with base_height(bz):
+            for s in args.spacings:
+                robots = ((-s / 2, by), (s / 2, by))
+                cov = floor_coverage(robots, shelf)
+                rows.append((by, bz, s, cov, standby_clearance(robots, bz)))
+    print(f"Floor spots: centres of a 0.0325 m cylinder on a {0.025} m grid; grasp height {STUDY_Z[0]} m")
+    print("| base y | base z | spacing | both arms | one arm | none | standby clearance |")
+    print("|---|---|---|---|---|---|---|")
+    for by, bz, s, cov, clear in rows:
+        print(f"| {by:+.2f} | {bz:+.2f} | {s:.2f} | {cov.both:.1%} | {cov.one:.1%} | {cov.none:.1%} | {clear * 100:.1f} cm |")
+    ok = [r for r in rows if r[4] > 0.05]
+    least_none = min(r[3].none for r in ok)
+    best = max((r for r in ok if r[3].none <= least_none + 1e-9), key=lambda r: r[3].both)
+    by, bz, s, cov, clear = best
+    print(f"\nchosen: bases at x = +-{s / 2:.2f}, y = {by:+.2f}, z = {bz:+.2f}: both {cov.both:.1%}, none {cov.none:.1%} "
+          f"(the fewest unreachable spots of any candidate: {least_none:.1%}), standby clearance {clear * 100:.1f} cm")
+    spots = np.argwhere(best[3].grid == 0)
+    if len(spots):
+        print(f"unreachable spots (grid indices x, y): {spots.tolist()[:12]}{' ...' if len(spots) > 12 else ''}")
+
+
+if __name__ == "__main__":
+    main()
