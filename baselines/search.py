@@ -9,7 +9,9 @@ the first object of the initial robot's relocation plan recomputed on the node's
 state, :func:`dual_retrieval_env.tgraph.relocation_plan` -- one child per robot that
 can access that object in the node's state, robot 0's first. Access is decided by
 :func:`dual_retrieval_env.tgraph.accessible` on the node's scene, failed motion
-pairs included. A node whose next object nobody can access has no children: the
+pairs included; a node's scene follows the env's transition
+(:meth:`~dual_retrieval_env.scene.Scene.after_relocation`), so the failed pairs of
+the root are retried below the first relocation, as the env retries them. A node whose next object nobody can access has no children: the
 branch dies (the paper replans when execution reaches such a state).
 
 Recomputing the plan per node (a documented choice) mirrors the env, which
@@ -153,7 +155,7 @@ class PlanChain:
         while len(states) <= depth:
             obj = self.next_object(root, len(states) - 1)
             objects.append(obj)
-            states.append(states[-1].without(obj))
+            states.append(states[-1].after_relocation(obj))  # the env's rule: failed pairs retried
         return states[depth]
 
     def _plan(self, root: int, depth: int) -> tuple[int, ...]:
@@ -328,7 +330,8 @@ class PlannedPolicy(AllocationPolicy):
             self._expected = None
             return self._greedy.choose(turn)
         obj, robot = self._queue.pop(0)
-        self._expected = (turn.scene.removed | {obj}, turn.scene.failed)
+        after = turn.scene.after_relocation(obj)  # the scene the env will report if it succeeds
+        self._expected = (after.removed, after.failed)
         return turn.encode(obj, robot)
 
     def _on_track(self, turn: Turn) -> bool:

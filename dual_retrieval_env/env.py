@@ -193,9 +193,8 @@ class DualRetrievalEnv(gym.Env):
             flags["turn_taking"] = self._last_robot not in (-1, robot)
             self._turn_takings += flags["turn_taking"]
             self._last_robot = robot
-            # A relocation changes the clutter, so earlier motion failures no longer
-            # hold: the failed pairs are retried on the new scene.
-            self.scene = self.scene.without(obj).clear_failed()
+            # The shared transition (planners simulate the same): failed pairs are retried.
+            self.scene = self.scene.after_relocation(obj)
             reward = -increment if self.reward_mode == "makespan" else float(flags["turn_taking"])
         with self._clock:
             self._refresh()

@@ -137,6 +137,15 @@ class Scene:
         """The scene with no failed (robot, object) pairs."""
         return self._with_state(failed=frozenset()) if self.failed else self
 
+    def after_relocation(self, i: int) -> Scene:
+        """The scene after object ``i`` has been relocated successfully.
+
+        The one transition rule the env and every planner share: the object leaves
+        the shelf and the failed (robot, object) pairs are cleared, because the
+        clutter changed and earlier motion failures no longer hold (they are retried).
+        """
+        return self.without(i).clear_failed()
+
     def _with_state(self, **changes: frozenset) -> Scene:
         """A copy with a new ``removed`` or ``failed`` set, checked by the caller.
 

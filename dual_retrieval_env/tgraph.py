@@ -387,7 +387,7 @@ def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -
         else:
             remaining.remove(nxt)
         plan.append(nxt)
-        s = s.without(nxt)
+        s = s.after_relocation(nxt)  # the env's rule: failed pairs are retried
     return plan
 
 

@@ -74,7 +74,7 @@ def play(policy, scene: Scene, fail: set[tuple[int, int]] = frozenset(), seed: i
             scene = scene.with_failed(robot, obj)
             continue
         tasks.append((obj, robot))
-        scene, last = scene.without(obj), robot
+        scene, last = scene.after_relocation(obj), robot  # as the env does
     assert not scene.target_present
     return tasks
 
@@ -87,7 +87,7 @@ def chain(scene: Scene, root: int) -> list[int]:
         if not plan:
             return []
         seq.append(plan[0])
-        scene = scene.without(plan[0])
+        scene = scene.after_relocation(plan[0])
     return seq
 
 

@@ -31,7 +31,7 @@ def model_makespan(scene: Scene, tasks, prefix=()) -> float | None:
             return None
         timed.append((obj, r, MODEL.task_durations(scene, obj, r, slots[r], 1.0)))
         slots[r] += 1
-        scene = scene.without(obj)
+        scene = scene.after_relocation(obj)
     return replay(scene.num_robots, timed).makespan
 
 

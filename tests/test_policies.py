@@ -72,7 +72,7 @@ def best_assignment(scene: Scene, seq: list[int]) -> int | None:
             if obj not in tgraph.accessible(state, r):
                 ok = False
                 break
-            state = state.without(obj)
+            state = state.after_relocation(obj)
         if ok:
             best = max(best or 0, turn_takings(robots))
     return best
