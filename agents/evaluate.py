@@ -4,7 +4,10 @@ Every policy plays the same scenes: episode k is ``env.reset(seed=seeds_start + 
 (held out from training, whose envs are seeded 0, 1, ... and from the evaluation
 during training, seeds 10_000...). Reported per policy: mean and std of the
 makespan (s), the turn-taking rate, the success rate, tasks per episode and the
-policy's own compute per decision. ``random-masked`` picks uniformly among the
+policy's own compute per decision. The makespan, turn-taking and task means are
+over the solved episodes only (a failed episode stops early, so its makespan would
+flatter the policy that failed); the paired win rate compares the seeds both
+policies solved. ``random-masked`` picks uniformly among the
 unmasked (object, robot) pairs, the floor any learner must beat; the built-in
 ``random`` baseline is stronger (it follows the T-graph plans and only draws the
 robot at random).
@@ -73,13 +76,28 @@ def run_episodes(policy: Callable, env: gym.Env, seeds: Sequence[int]) -> list[d
     return rows
 
 
-def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
-    """Means (and the makespan's std) over episode rows."""
+def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
+    """Means over episode rows: outcome measures over the solved ones (module docs).
+
+    Returns:
+        ``episodes``, ``solved``, ``success_rate``, ``invalid_actions`` and
+        ``decision_ms`` over all episodes; ``makespan`` (and ``makespan_std``),
+        ``turn_taking_rate`` and ``relocated`` over the solved episodes (None when
+        none was solved); ``makespan_all``, the makespan mean over all episodes.
+    """
     col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
+    ok = col["success"] > 0
+    solved = {k: v[ok] for k, v in col.items()}
+
+    def mean(v: np.ndarray) -> float | None:
+        return float(v.mean()) if v.size else None
+
     return {
-        "episodes": len(rows), "makespan": float(col["makespan"].mean()), "makespan_std": float(col["makespan"].std()),
-        "turn_taking_rate": float(col["turn_taking_rate"].mean()), "success_rate": float(col["success"].mean()),
-        "relocated": float(col["relocated"].mean()), "invalid_actions": int(col["invalid_actions"].sum()),
+        "episodes": len(rows), "solved": int(ok.sum()), "makespan": mean(solved["makespan"]),
+        "makespan_std": float(solved["makespan"].std()) if ok.any() else None,
+        "makespan_all": float(col["makespan"].mean()),
+        "turn_taking_rate": mean(solved["turn_taking_rate"]), "success_rate": float(col["success"].mean()),
+        "relocated": mean(solved["relocated"]), "invalid_actions": int(col["invalid_actions"].sum()),
         "decision_ms": 1e3 * float(col["decision_time"].mean()),
     }
 
@@ -121,21 +139,33 @@ def default_policies(model: str | Path | None, baselines: Sequence[str] = BASELI
 def markdown_table(results: Mapping[str, Mapping[str, Any]], reference: str | None = "ppo") -> str:
     """A Markdown table of :func:`compare`'s results; with a paired win rate against ``reference``."""
     ref = results.get(reference, {}).get("rows") if reference else None
-    head = "| policy | makespan (s) | turn-taking rate | success | tasks | decision (ms) |"
-    lines = [head + (f" {reference} better / tied |" if ref else ""), "|" + "---|" * (6 + bool(ref))]
+    head = ("| policy | makespan (s), mean over solved | turn-taking rate, solved | success | tasks, solved "
+            "| decision (ms) |")
+    lines = [head + (f" {reference} better / tied (both solved) |" if ref else ""), "|" + "---|" * (6 + bool(ref))]
     for name, res in results.items():
         s = res["summary"]
-        line = (f"| {name} | {s['makespan']:.2f} ± {s['makespan_std']:.2f} | {s['turn_taking_rate']:.3f} "
-                f"| {s['success_rate']:.2f} | {s['relocated']:.2f} | {s['decision_ms']:.2f} |")
+        line = (f"| {name} | {_num(s['makespan'])} ± {_num(s['makespan_std'])} | {_num(s['turn_taking_rate'], 3)} "
+                f"| {s['success_rate']:.2f} | {_num(s['relocated'])} | {s['decision_ms']:.2f} |")
         if ref:
-            if name == reference:
-                line += " — |"
-            else:
-                a = np.array([r["makespan"] for r in ref])
-                b = np.array([r["makespan"] for r in res["rows"]])
-                line += f" {np.mean(a < b - 1e-9):.2f} / {np.mean(np.abs(a - b) <= 1e-9):.2f} |"
+            line += " — |" if name == reference else f" {_paired_rates(ref, res['rows'])} |"
         lines.append(line)
     return "\n".join(lines)
+
+
+def _num(v: float | None, digits: int = 2) -> str:
+    """A table number, "-" when there is none (no solved episode)."""
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def _paired_rates(ref: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]]) -> str:
+    """"better / tied" rates of ``ref`` over the seeds both solved (as :mod:`baselines.paired`)."""
+    other = {r["seed"]: r for r in rows}
+    pairs = [(r["makespan"], other[r["seed"]]["makespan"]) for r in ref
+             if r["success"] and r["seed"] in other and other[r["seed"]]["success"]]
+    if not pairs:
+        return "- / -"
+    a, b = np.array(pairs).T
+    return f"{np.mean(a < b - 1e-9):.2f} / {np.mean(np.abs(a - b) <= 1e-9):.2f}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,6 +3,14 @@
 ``summary.md`` follows the layout of the paper's Tables I and II: one row per
 measure, one column per (N, policy), each cell ``mean (std)``. Standard deviations
 are population standard deviations (``ddof=0``) over the episodes.
+
+Solved instances. A failed episode stops early, so its makespan, turn-takings and
+relocations are those of a partial run; averaged in, they would make a policy that
+fails look faster, and the means could disagree in sign with the paired comparison
+(:mod:`baselines.paired`), which uses instances both policies solved. The rows of
+:data:`SOLVED_ROWS` are therefore means over the solved episodes (``success`` = 1)
+and say so in their label; ``summary.json`` carries both, ``<key>_mean`` over all
+episodes and ``<key>_solved_mean`` over the ``solved`` ones (None when none was).
 """
 
 from __future__ import annotations
@@ -20,22 +28,26 @@ from baselines.paired import paired_comparison, paired_markdown
 #: Summarised columns: every numeric metric of the env, then the runner's extras.
 SUMMARY_KEYS: tuple[str, ...] = METRIC_KEYS + EXTRA_KEYS
 
-#: Rows of the paper's Tables I/II: (label, summary key, scale, show std).
+#: Label suffix of the rows averaged over solved episodes only.
+SOLVED_LABEL = ", mean over solved"
+
+#: Rows of the paper's Tables I/II: (label, summary key, scale, show std). Keys
+#: ending in ``_solved`` are means over the solved episodes (module docs).
 TABLE_ROWS: tuple[tuple[str, str, float, bool], ...] = (
-    ("#turn-taking", "turn_takings", 1.0, True),
-    ("Turn-taking rate (%)", "turn_taking_rate", 100.0, True),
-    ("#objects relocated", "relocated", 1.0, True),
+    ("#turn-taking" + SOLVED_LABEL, "turn_takings_solved", 1.0, True),
+    ("Turn-taking rate (%)" + SOLVED_LABEL, "turn_taking_rate_solved", 100.0, True),
+    ("#objects relocated" + SOLVED_LABEL, "relocated_solved", 1.0, True),
     ("Success rate (%)", "success_in_time", 100.0, False),
     ("#replanning", "replans", 1.0, False),
     ("TAMP time (s)", "tamp_time", 1.0, True),
     ("TAMP time per task (s)", "tamp_time_per_task", 1.0, True),
-    ("Execution time (makespan, s)", "makespan", 1.0, True),
+    ("Execution time (makespan, s)" + SOLVED_LABEL, "makespan_solved", 1.0, True),
 )
 
 #: Plots of the paper's Figs. 6 and 7: (file stem, summary key, scale, y label).
 PLOTS: tuple[tuple[str, str, float, str], ...] = (
-    ("turn_taking_rate", "turn_taking_rate", 100.0, "Turn-taking rate (%)"),
-    ("makespan", "makespan", 1.0, "Execution time / makespan (s)"),
+    ("turn_taking_rate", "turn_taking_rate_solved", 100.0, "Turn-taking rate (%), solved"),
+    ("makespan", "makespan_solved", 1.0, "Makespan (s), solved"),
     ("tamp_time", "tamp_time", 1.0, "TAMP time (s)"),
 )
 
@@ -52,21 +64,36 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Mean and std of every numeric column per (policy, N), in row order.
 
     Returns:
-        Rows with ``policy``, ``n_objects``, ``episodes`` and ``<key>_mean`` /
-        ``<key>_std`` for every key of :data:`SUMMARY_KEYS`.
+        Rows with ``policy``, ``n_objects``, ``episodes``, ``solved`` and, for every
+        key of :data:`SUMMARY_KEYS`, ``<key>_mean`` / ``<key>_std`` over all episodes
+        and ``<key>_solved_mean`` / ``<key>_solved_std`` over the solved ones (None
+        when no episode of the group was solved).
     """
     groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["policy"], row["n_objects"]), []).append(row)
     out = []
     for (policy, n), group in groups.items():
-        entry: dict[str, Any] = {"policy": policy, "n_objects": n, "episodes": len(group)}
+        solved = [r for r in group if is_solved(r)]
+        entry: dict[str, Any] = {"policy": policy, "n_objects": n, "episodes": len(group), "solved": len(solved)}
         for key in SUMMARY_KEYS:
-            values = np.array([float(r[key]) for r in group])
-            entry[f"{key}_mean"] = float(values.mean())
-            entry[f"{key}_std"] = float(values.std())
+            entry.update(_mean_std(group, key, key))
+            entry.update(_mean_std(solved, key, f"{key}_solved"))
         out.append(entry)
     return out
+
+
+def is_solved(row: dict[str, Any]) -> bool:
+    """Whether an episode row took the target out (the rule :mod:`baselines.paired` pairs on)."""
+    return bool(int(row["success"]))
+
+
+def _mean_std(rows: Sequence[dict[str, Any]], key: str, name: str) -> dict[str, float | None]:
+    """``{name_mean, name_std}`` of column ``key`` (None for no rows)."""
+    if not rows:
+        return {f"{name}_mean": None, f"{name}_std": None}
+    values = np.array([float(r[key]) for r in rows])
+    return {f"{name}_mean": float(values.mean()), f"{name}_std": float(values.std())}
 
 
 def write_summary_json(summary: Sequence[dict[str, Any]], path: str | Path) -> None:
@@ -75,7 +102,7 @@ def write_summary_json(summary: Sequence[dict[str, Any]], path: str | Path) -> N
 
 
 def _cell(entry: dict[str, Any] | None, key: str, scale: float, with_std: bool) -> str:
-    if entry is None:
+    if entry is None or entry[key + "_mean"] is None:
         return "-"
     mean = f"{entry[key + '_mean'] * scale:.3g}"
     return f"{mean} ({entry[key + '_std'] * scale:.3g})" if with_std else mean
@@ -87,11 +114,15 @@ def markdown_table(summary: Sequence[dict[str, Any]], title: str = "") -> str:
     ns = sorted({e["n_objects"] for e in summary})
     index = {(e["policy"], e["n_objects"]): e for e in summary}
     episodes = sorted({e["episodes"] for e in summary})
+    solved = ", ".join(f"{e['solved']}/{e['episodes']}" for n in ns for p in policies if (e := index.get((p, n))))
     header = ["Measure"] + [f"N={n} {p}" for n in ns for p in policies]
     lines = []
     if title:
         lines += [f"## {title}", ""]
-    lines.append(f"Episodes per cell: {', '.join(map(str, episodes))}. Cells are mean (std).")
+    lines.append(
+        f"Episodes per cell: {', '.join(map(str, episodes))}. Cells are mean (std); rows marked "
+        f"'{SOLVED_LABEL[2:]}' average the solved episodes only (solved per cell: {solved})."
+    )
     lines += ["", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for label, key, scale, with_std in TABLE_ROWS:
         cells = [_cell(index.get((p, n)), key, scale, with_std) for n in ns for p in policies]
@@ -119,8 +150,8 @@ def plot_summary(summary: Sequence[dict[str, Any]], out_dir: str | Path) -> list
         fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(ns) * max(len(policies), 1) / 2, 3.6))
         for k, policy in enumerate(policies):
             entries = [index.get((policy, n)) for n in ns]
-            mean = [e[f"{key}_mean"] * scale if e else np.nan for e in entries]
-            std = [e[f"{key}_std"] * scale if e else 0.0 for e in entries]
+            mean = [e[f"{key}_mean"] * scale if e and e[f"{key}_mean"] is not None else np.nan for e in entries]
+            std = [e[f"{key}_std"] * scale if e and e[f"{key}_std"] is not None else 0.0 for e in entries]
             x = np.arange(len(ns)) + (k - (len(policies) - 1) / 2) * width
             ax.bar(x, mean, width, yerr=std, capsize=3, label=policy)
         ax.set_xticks(np.arange(len(ns)), [f"N = {n}" for n in ns])

@@ -69,7 +69,7 @@ def test_summary_md_is_laid_out_like_table_1(tiny_bench):
 def test_bench_prints_the_table(tmp_path, capsys):
     assert main(TINY + ["--policies", "greedy", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out
-    assert "| Turn-taking rate (%) |" in printed
+    assert "| Turn-taking rate (%), mean over solved |" in printed
     assert (tmp_path / "summary.md").read_text() in printed
 
 
