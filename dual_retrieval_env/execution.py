@@ -11,14 +11,14 @@ policies see the same spaces in both modes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.sequencing import Action
+from dual_retrieval_env.sequencing import Action, Hold
 from dual_retrieval_env.timing import TimeModel
 
 
@@ -147,10 +147,11 @@ class PlannedExecutor:
         self.planner.execute(scene, outcome.task_motion)
 
     def conflict(self, a: Action, b: Action) -> bool:
-        """Arm-against-arm collision of two actions started together."""
-        if a.motion is None or b.motion is None:
+        """Arm-against-arm collision of two actions started together (a wait: its held pose)."""
+        ta, tb = _trajectory(a.motion), _trajectory(b.motion)
+        if ta is None or tb is None:
             return False
-        return self.planner.conflict(a.motion, b.motion)
+        return self.planner.conflict(ta, tb)
 
     def ee_positions(self, scene: Scene) -> np.ndarray:
         """Current end-effector positions."""
@@ -164,3 +165,20 @@ class PlannedExecutor:
     def close(self) -> None:
         """Disconnect the simulator (idempotent)."""
         self.sim.close()
+
+
+def _trajectory(payload: Any):
+    """The trajectory the conflict check samples: a :class:`Hold` becomes its held pose.
+
+    A held pose is a trajectory of one sample, the last configuration of the action
+    before the wait, carrying what the action after it carries at its start (the
+    object stays in the hand between the pick and the carry-out standby).
+    """
+    if not isinstance(payload, Hold):
+        return payload
+    before, after = payload.before, payload.after
+    if before is None or after is None:
+        return None
+    return replace(
+        before, action="wait", q=before.q[-1:], t=np.zeros(1), hold=0.0, carry=after.carry, carry_drop=after.carry_drop
+    )

@@ -13,6 +13,17 @@ their motions collide, in which case the later one is pushed to a later step
 
 Each task is placed at the earliest steps these rules allow, so a robot's pick
 overlaps the other robot's place, as in the paper's Fig. 4.
+
+Waiting arms. When one of a task's actions is pushed back, its robot waits between
+two of its actions, e.g. at the grasp pose inside the shelf, holding the object,
+when the carry-out standby is pushed. Such a wait is an action of kind ``"wait"``
+(duration 0) whose payload is a :class:`Hold`; the ``conflict`` predicate checks it
+like any other action, as the robot's pose held through the step. A task is only
+placed where its waits clear the other robots' actions, and an action is only put
+in a step where it clears the other robots' waits; a wait that conflicts pushes the
+whole task one step later (serialised, as other conflicts are). A robot idle
+between tasks stands at its standby pose, which the sequencer assumes clear of the
+other arms (the paper's rule); it is not checked.
 """
 
 from __future__ import annotations
@@ -56,6 +67,22 @@ class Step:
     def duration(self) -> float:
         """The step lasts as long as its longest action."""
         return max((a.duration for a in self.actions.values()), default=0.0)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Motion payload of a ``"wait"`` action: the robot stands still between two actions.
+
+    The held pose is the last configuration of ``before`` (the first of ``after``);
+    the robot carries what ``after`` carries at its start.
+
+    Attributes:
+        before: Payload of the action the robot has finished.
+        after: Payload of the action the robot waits to start.
+    """
+
+    before: Any
+    after: Any
 
 
 ConflictFn = Callable[[Action, Action], bool]
@@ -117,28 +144,68 @@ class Schedule:
         motions = motions if motions is not None else [None] * len(TASK_ACTIONS)
         before = self.makespan
         task = len(self.tasks)
-        step = max(self._robot_free[robot], self._shelf_free)
-        for k, (kind, dur, mot) in enumerate(zip(TASK_ACTIONS, durations, motions)):
-            action = Action(robot, kind, obj, float(dur), task, mot)
-            step = self._first_fit(action, step)
+        actions = [Action(robot, kind, obj, float(d), task, m) for kind, d, m in zip(TASK_ACTIONS, durations, motions)]
+        steps = self._fit_task(actions, max(self._robot_free[robot], self._shelf_free))
+        for step, action in zip(steps, actions):
             self._put(step, action)
-            if k == 1:  # the object has left the shelf after the standby that follows its pick
-                self._shelf_free = step + 1
-            step += 1
-        self._robot_free[robot] = step
+        self._shelf_free = steps[1] + 1  # the object has left the shelf after the standby that follows its pick
+        self._robot_free[robot] = steps[-1] + 1
         self.tasks.append((obj, robot))
         return self.makespan - before
+
+    def _fit_task(self, actions: Sequence[Action], start: int) -> list[int]:
+        """The earliest steps of a task's actions from ``start`` whose waits are clear.
+
+        Each action takes its first fitting step after the previous one; if the robot
+        would wait in a step where its held pose conflicts, the task starts a step
+        later. This ends: past the last step nothing else moves.
+        """
+        while True:
+            steps, step = [], start
+            for action in actions:
+                step = self._first_fit(action, step)
+                steps.append(step)
+                step += 1
+            if self._waits_clear(actions, steps):
+                return steps
+            start = steps[0] + 1
+
+    def _waits_clear(self, actions: Sequence[Action], steps: Sequence[int]) -> bool:
+        """Whether the robot's waits between the task's actions clear the other robots."""
+        if self.conflict is None:
+            return True
+        for k in range(1, len(actions)):
+            wait = _wait(actions[k - 1], actions[k])
+            for step in range(steps[k - 1] + 1, steps[k]):
+                if any(self.conflict(wait, b) for b in self._others(step, wait.robot)):
+                    return False
+        return True
 
     def _first_fit(self, action: Action, step: int) -> int:
         """Earliest step >= ``step`` where the robot is idle and nothing conflicts."""
         while step < len(self.steps):
-            others = self.steps[step].actions
-            if action.robot not in others and not any(
-                self.conflict is not None and self.conflict(action, b) for b in others.values()
+            if action.robot not in self.steps[step].actions and not any(
+                self.conflict is not None and self.conflict(action, b) for b in self._others(step, action.robot)
             ):
                 return step
             step += 1
         return step
+
+    def _others(self, step: int, robot: int) -> list[Action]:
+        """What the other robots do in ``step``: their actions, or their mid-task waits."""
+        acts = self.steps[step].actions
+        out = [a for r, a in acts.items() if r != robot]
+        if self.conflict is not None:
+            out += [w for r in range(self.num_robots) if r != robot and r not in acts and (w := self._wait_at(step, r))]
+        return out
+
+    def _wait_at(self, step: int, robot: int) -> Action | None:
+        """The wait of ``robot`` in ``step`` if it is idle there between two actions of one task."""
+        before = next((s.actions[robot] for s in reversed(self.steps[:step]) if robot in s.actions), None)
+        after = next((s.actions[robot] for s in self.steps[step + 1 :] if robot in s.actions), None)
+        if before is None or after is None or before.task != after.task:
+            return None
+        return _wait(before, after)
 
     def _put(self, step: int, action: Action) -> None:
         while len(self.steps) <= step:
@@ -157,3 +224,8 @@ class Schedule:
     def parallel_steps(self) -> int:
         """Number of steps in which more than one robot acts."""
         return sum(len(s.actions) > 1 for s in self.steps)
+
+
+def _wait(before: Action, after: Action) -> Action:
+    """The wait of a robot between two of its actions (module docs)."""
+    return Action(before.robot, "wait", before.obj, 0.0, before.task, Hold(before.motion, after.motion))

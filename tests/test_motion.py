@@ -194,3 +194,26 @@ def test_conflict_detects_arm_against_arm(world):
     assert planner.conflict(tm.actions[0], reach1)
     assert not planner.conflict(tm.actions[0], hold1)
     _close(a0.q(), a0.standby_q)  # state restored
+
+
+def test_held_grasp_pose_conflicts_like_a_motion(world):
+    """A wait's held pose (sequencing.Hold) is checked as a one-sample trajectory."""
+    from dual_retrieval_env.execution import _trajectory
+    from dual_retrieval_env.sequencing import Hold
+
+    sim, arms, planner, scene = world
+    a0, a1 = arms
+    tm = planner.plan_task(scene, 0, 0)
+    pick, carry_out = tm.actions[:2]
+    held = _trajectory(Hold(pick, carry_out))
+    _close(held.q, pick.q[-1:])
+    assert held.t.tolist() == [0.0] and held.carry == 0 and held.carry_drop == carry_out.carry_drop
+    a0.set_q(pick.q[-1])
+    target = a0.ee_position()
+    a0.reset()
+    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
+    reach1 = Trajectory(1, "pick", 1, np.stack([a1.standby_q, q1]), np.array([0.0, 1.0]))
+    hold1 = Trajectory(1, "standby", 1, a1.standby_q[None].repeat(2, 0), np.array([0.0, 0.1]))
+    assert planner.conflict(held, reach1)
+    assert not planner.conflict(held, hold1)
+    _close(a0.q(), a0.standby_q)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dual_retrieval_env.sequencing import Schedule
+from dual_retrieval_env.sequencing import Hold, Schedule
 
 UNIT = (1.0, 1.0, 1.0, 1.0)
 
@@ -89,3 +89,66 @@ def test_copy_is_independent():
     d = s.copy()
     d.add_task(9, 0, UNIT)
     assert layout(d) == layout(c), "a copy continues exactly like the original would"
+
+
+# -- the waiting arm ---------------------------------------------------------------------
+# Motion payloads name the actions: (robot, name), so a fake predicate can tell them apart.
+def _motions(robot):
+    return [(robot, name) for name in ("pick", "carry_out", "place", "back")]
+
+
+def _name(action):
+    """The payload name of an action; a wait is named by the two actions around it."""
+    m = action.motion
+    return ("wait", m.before[1], m.after[1]) if isinstance(m, Hold) else m[1]
+
+
+class RecordingConflict:
+    """A fake ``conflict`` that records every pair it is asked about."""
+
+    def __init__(self, clashes):
+        self.clashes = {frozenset(c) for c in clashes}
+        self.asked = []
+
+    def __call__(self, a, b):
+        pair = (_name(a), _name(b))
+        self.asked.append(pair)
+        return frozenset(pair) in self.clashes
+
+
+def _two_tasks(conflict):
+    # Robot 0 relocates o1 (steps 0-3); robot 1 picks o2 at step 2, beside robot 0's place.
+    s = Schedule(2, conflict)
+    s.add_task(1, 0, UNIT, _motions(0))
+    s.add_task(2, 1, UNIT, _motions(1))
+    return s
+
+
+def _steps_of(s, robot):
+    return [k for k, step in enumerate(s.steps) if robot in step.actions]
+
+
+def test_waiting_arm_is_checked_against_the_other_arm():
+    # Robot 1's carry-out collides with robot 0's return to standby, so it is pushed
+    # from step 3 to 4: robot 1 waits at its grasp pose through step 3, holding o2.
+    fake = RecordingConflict([("carry_out", "back")])
+    s = _two_tasks(fake)
+    assert _steps_of(s, 1) == [2, 4, 5, 6]
+    # The held pose was checked against what robot 0 does in that step.
+    assert (("wait", "pick", "carry_out"), "back") in fake.asked
+
+
+def test_conflicting_wait_serialises_the_task():
+    # The held grasp pose itself collides with robot 0's return: robot 1 must not pick
+    # before robot 0 is back, so the task starts a step later and never waits inside.
+    fake = RecordingConflict([("carry_out", "back"), (("wait", "pick", "carry_out"), "back")])
+    s = _two_tasks(fake)
+    assert _steps_of(s, 1) == [3, 4, 5, 6]
+    assert s.steps[3].actions[1].kind == "pick" and s.steps[3].actions[0].kind == "standby"
+
+
+def test_wait_carries_the_actions_around_it():
+    fake = RecordingConflict([("carry_out", "back")])
+    _two_tasks(fake)
+    waits = [a for a, _ in fake.asked if isinstance(a, tuple)]
+    assert waits == [("wait", "pick", "carry_out")]  # only the real gap is a wait
