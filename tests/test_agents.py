@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 import dual_retrieval_env  # noqa: F401 - registers the id
+from extras import require
 
 ROOT = Path(__file__).resolve().parents[1]
-pytest.importorskip("sb3_contrib")
+require("sb3_contrib", "rl", module_level=True)  # the RL extra: skip, saying how to install it
 
 from agents import load_policy, train  # noqa: E402
 from agents.evaluate import RandomMaskedPolicy, compare, markdown_table, run_episodes  # noqa: E402

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from extras import require
 
 import dual_retrieval_env  # noqa: F401
 from dual_retrieval_env.render import record_episode_gif, save_png
@@ -51,7 +52,7 @@ def test_episode_gif(tmp_path):
 
 
 def test_record_video_wrapper(tmp_path):
-    pytest.importorskip("moviepy")
+    require("moviepy", "test")
     from gymnasium.wrappers import RecordVideo
 
     base = gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph", render_mode="rgb_array", render_size=(160, 120))
