@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from baselines import evaluate, report
@@ -52,9 +53,14 @@ def test_summary_json_has_mean_and_std_of_every_metric(tiny_bench):
     assert [s["policy"] for s in summary] == ["search", "greedy", "distance", "random"]
     for s in summary:
         assert s["n_objects"] == 5 and s["episodes"] == 2
+        assert s["success_mean"] == 1.0 and s["solved"] == 2
+    rows = read_rows(tiny_bench / "episodes.csv")
+    for s in summary:
+        mine = [r for r in rows if r["policy"] == s["policy"]]
         for key in evaluate.METRIC_KEYS:
-            assert isinstance(s[f"{key}_mean"], float) and isinstance(s[f"{key}_std"], float)
-        assert s["success_mean"] == 1.0
+            values = np.array([float(r[key]) for r in mine])
+            assert s[f"{key}_mean"] == pytest.approx(values.mean()), key
+            assert s[f"{key}_std"] == pytest.approx(values.std()), key
 
 
 def test_summary_md_is_laid_out_like_table_1(tiny_bench):

@@ -9,12 +9,12 @@ that the planners' simulated states equal the env's real ones.
 from __future__ import annotations
 
 import gymnasium as gym
+from hand_scenes import fig3a
 
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import search_allocation
 from baselines.search import PlanChain
 from dual_retrieval_env import tgraph
-from hand_scenes import fig3a
 
 
 def test_after_relocation_clears_failed_pairs():

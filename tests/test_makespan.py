@@ -150,10 +150,13 @@ def test_tgraph_makespan_never_worse_than_search():
 
 
 def test_planned_episode():
-    pytest.importorskip("dual_retrieval_env.motion")
     env = gym.make("DualRetrieval-v0", n_objects=5, motion="planned")
     metrics = run(env, make_policy("makespan"), Scene.sample(5, np.random.default_rng(2)))
-    assert metrics["relocated"] >= 1 and metrics["makespan"] > 0
+    assert metrics["success"] and metrics["relocated"] == len(metrics["allocation"])
+    # The reported makespan is the executed schedule's, planned trajectories included.
+    schedule = env.unwrapped.schedule
+    assert metrics["makespan"] == pytest.approx(schedule.makespan) and schedule.tasks == metrics["allocation"]
+    assert all(a.motion is not None for step in schedule.steps for a in step.actions.values())
     env.close()
 
 

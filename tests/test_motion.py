@@ -173,7 +173,11 @@ def test_execute_places_object_upright_in_slot(world):
     tm2 = planner.plan_task(after, 2, 0)  # the world still works; object 0 stays in its slot
     assert sim.object_body(0) is not None
     _close(sim.get_pose(sim.object_body(0))[0][:2], slot, atol=1e-9)
-    assert tm2.ok or tm2.reason
+    # Object 2 stands in front, clear of object 0's slot: a full task, rest to rest.
+    assert tm2.ok and tm2.reason is None
+    assert [a.action for a in tm2.actions] == ["pick", "standby", "place", "standby"]
+    _close(tm2.actions[-1].q[-1], arms[0].standby_q)
+    assert tm2.slot == tm.slot + 1  # the next free slot: object 0 still holds its own
     planner.reset(scene)
 
 

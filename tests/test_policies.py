@@ -197,20 +197,25 @@ def test_policies_finish_tgraph_episodes(name):
 
 
 def test_policies_finish_planned_episode():
-    pytest.importorskip("dual_retrieval_env.motion")
     env = gym.make("DualRetrieval-v0", n_objects=6, motion="planned")
     scene = Scene.sample(6, np.random.default_rng(1))
     for name in baselines.POLICY_NAMES:
         policy = make_policy(name)
         obs, info = env.reset(seed=0, options={"scene": scene})
         policy.reset(seed=0)
-        done = False
+        done, failures = False, 0
         while not done:
             a = policy(obs, info)
             assert info["action_mask"][a]
             obs, _, terminated, truncated, info = env.step(a)
+            failures += info["motion_failed"]
             done = terminated or truncated
-        assert "metrics" in info and not info["invalid_action"]
+        assert not info["invalid_action"] and terminated, name
+        m = info["metrics"]
+        # Success means the target is out. (On this scene every policy ends with the
+        # target masked after motion failures; the metrics must say so, not hide it.)
+        assert m["success"] == (not info["scene"].target_present), name
+        assert m["relocated"] == len(m["allocation"]) and m["replans"] == failures, name
     env.close()
 
 

@@ -89,8 +89,18 @@ def test_sample_rejects_impossible_configuration():
 
 
 def test_sample_reports_attempts():
-    _, attempts = sample_scene_with_attempts(
-        12, np.random.default_rng(0), shelf=Shelf(), robots=DEFAULT_ROBOTS,
-        radius_range=(0.025, 0.04), height_range=(0.12, 0.2), min_gap=0.02, max_attempts=200,
-    )
-    assert attempts >= 1
+    """The count is exactly the draws needed: one fewer allowed and the same seed fails."""
+
+    def sample(seed: int, max_attempts: int):
+        return sample_scene_with_attempts(
+            12, np.random.default_rng(seed), shelf=Shelf(), robots=DEFAULT_ROBOTS,
+            radius_range=(0.025, 0.04), height_range=(0.12, 0.2), min_gap=0.02, max_attempts=max_attempts,
+        )
+
+    scene, attempts = sample(7, 200)
+    assert attempts == 2  # seed 7 rejects its first draw
+    assert sample(7, 200) == (scene, attempts)  # reproducible for the seed
+    assert sample(7, attempts) == (scene, attempts)
+    with pytest.raises(ValueError, match="in 1 attempts"):
+        sample(7, attempts - 1)
+    assert sample(0, 200)[1] == 15
