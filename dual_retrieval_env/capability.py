@@ -23,8 +23,9 @@ Two grids per height and yaw:
 * ``approach[x, y, z, yaw]``: ``pose`` holds at every point of the straight line
   from the grasp point back to ``ENTRY_Y`` in front of the opening, at that yaw.
 
-Lookups take the nearest grid cell in x, y and yaw, and the nearest measured height
-(clamped at the ends). Points outside the grid are not capable.
+Lookups take the nearest grid cell in x, y and yaw, and the nearest measured height.
+Points outside the grid, and heights more than ``Z_TOLERANCE`` from every measured
+one, are not capable.
 """
 
 from __future__ import annotations
@@ -49,7 +50,10 @@ YAW_STEP = 10.0
 #: from +y, positive towards +x).
 DEFAULT_DX = tuple(np.round(np.arange(-1.0, 1.0 + 1e-9, GRID_STEP), 3))
 DEFAULT_Y = tuple(np.round(np.arange(-0.075, 0.5 + 1e-9, GRID_STEP), 3))
-DEFAULT_Z = (0.155, 0.19, 0.225)
+DEFAULT_Z = (0.13, 0.155, 0.19, 0.225, 0.26)
+#: A grasp height farther than this from every measured one is not capable: the map
+#: says nothing about it (objects 0.155-0.285 m tall are covered).
+Z_TOLERANCE = 0.02
 DEFAULT_YAW = tuple(np.arange(-80.0, 80.0 + 1e-9, YAW_STEP))
 #: Default height of the arms' bases (m, the shelf floor is z = 0): their pedestal tops.
 BASE_Z = -0.50
@@ -112,15 +116,18 @@ class CapabilityMap:
         i = np.rint((v - axis[0]) / (axis[1] - axis[0])).astype(int)
         return np.clip(i, 0, len(axis) - 1), (i >= 0) & (i < len(axis))
 
-    def _z_index(self, z: np.ndarray) -> np.ndarray:
-        return np.abs(np.asarray(z, dtype=float)[..., None] - self.z).argmin(axis=-1)
+    def _z_index(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest measured height, and whether ``z`` lies within ``Z_TOLERANCE`` of one."""
+        gap = np.abs(np.asarray(z, dtype=float)[..., None] - self.z)
+        return gap.argmin(axis=-1), gap.min(axis=-1) <= Z_TOLERANCE
 
     def _lookup(self, grid: np.ndarray, dx, y, z, yaw_deg) -> np.ndarray:
         dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
         i, in_x = self._index(self.dx, dx)
         j, in_y = self._index(self.y, y)
         t, in_t = self._index(self.yaw, (yaw + 180.0) % 360.0 - 180.0)
-        return in_x & in_y & in_t & grid[i, j, self._z_index(z), t]
+        k, in_z = self._z_index(z)
+        return in_x & in_y & in_t & in_z & grid[i, j, k, t]
 
     def can_pose(self, dx, y, z, yaw_deg) -> np.ndarray:
         """Bool array: the hand can hold a grasp pose at base-relative (dx, y, z) and yaw."""
@@ -135,7 +142,8 @@ class CapabilityMap:
         dx, y, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z)))
         i, in_x = self._index(self.dx, dx)
         j, in_y = self._index(self.y, y)
-        return in_x & in_y & self._any_yaw[i, j, self._z_index(z)]
+        k, in_z = self._z_index(z)
+        return in_x & in_y & in_z & self._any_yaw[i, j, k]
 
     @cached_property
     def _any_yaw(self) -> np.ndarray:

@@ -5,34 +5,31 @@ A corridor is the 2-D band the arm sweeps while the end-effector moves along a
 segment; :func:`arm_hits` says which present objects and whether the walls it meets.
 
 The corridor stands in for the real arm, so its width depends on what sweeps at each
-height. The numbers in :class:`ArmGeometry` were measured from the collision meshes
-of ``franka_panda`` in ``pybullet_data`` (vertex bounds of ``meshes/collision/*.obj``,
-in each link's frame):
+height. The numbers in :class:`ArmGeometry` come from the collision meshes of
+``franka_panda`` in ``pybullet_data``: ``python benchmarks/arm_bands.py`` poses the
+arm in side grasps and prints every one from the mesh vertices, beside the value used.
 
-* ``hand.obj`` spans y in [-0.104, 0.100] along the finger axis, x in +-0.032 and
-  z in [-0.026, 0.066]. With a horizontal side grasp the finger axis is horizontal,
-  so the hand sweeps a band 2 x 0.104 m wide and 0.063 m tall at the grasp height.
-* The hand's lowest point is 0.032 m below the grasp axis (hand.obj x) and its back
-  end 0.131 m behind the grasp point (0.105 - (-0.026)).
-* The grasp point (``panda_grasptarget``) is 0.105 m ahead of the hand frame and the
-  fingertips 0.112 m, so the fingers end 7 mm past the object's axis: no clearance
-  to the back wall is needed beyond the object's own radius.
+* The hand (``hand.obj``) spans 0.104 m either side of the grasp point along the
+  finger axis and 0.032 m below the grasp axis; its front face is 0.039 m behind the
+  grasp point (``finger_reach``) and its back end 0.131 m behind.
+* Only the fingers go further: their tips end 7 mm past the grasp point
+  (``finger_tip``), each finger 0.026 m thick along the closing axis.
+* The wrist (link 6) begins 0.161 m behind the grasp point and hangs to 0.138 m below
+  the grasp axis, 0.05-0.08 m to either side; the forearm (link 5) behind it swings
+  0.11-0.15 m to one side, depending on the pose. ``wrist_half_width`` = 0.10 m covers
+  link 6 and the forearm's narrowest poses; the T-graph's precision and recall against
+  the motion layer (``benchmarks/validate_tgraph.py``) are the check of that choice.
 
-Facts measured with the motion layer (``robots.py``; bases at z = -0.5): joint 6's
-limit makes the wrist and forearm (links 5-6, about 0.13 m across) hang up to
-0.15 m below a horizontal hand, behind it; grasps deeper than ~0.15 m into the shelf
-need a grasp height of at least 0.15 m (else the wrist meets the floor); a side
-grasp works from 0.40 to about 0.86 m from the base, and success falls with the
-angle between the approach and the base-to-object bearing (92 % at 15 deg, 82 % at
-30 deg, 54 % at 45 deg), so the surrogate allows 30 deg.
+Three bands sweep each segment. Each is a swept box with flat ends (a hand's face,
+not a round cap: a cap would reach 0.07 m past the hand's face and block the object
+behind the one being picked):
 
-Three bands sweep each segment:
-
-* the fingers and the carried cylinder, the whole segment: half-width carried
-  radius + finger thickness (only the radius for an obstacle below the hand);
-* the hand body, from ``finger_reach`` behind the grasp point back to the start:
-  half-width 0.104 m, for obstacles taller than the hand's lowest point (shorter
-  ones pass under the hand);
+* the fingers and the carried cylinder, the whole segment up to ``finger_tip`` past
+  the grasp point: half-width carried radius + finger thickness (only the radius for
+  an obstacle below the hand);
+* the hand body, from its face (``finger_reach`` behind the grasp point) back to the
+  start: half-width 0.104 m, for obstacles taller than the hand's lowest point
+  (shorter ones pass under the hand);
 * the hanging wrist, from ``wrist_setback`` behind the grasp point back: half-width
   ``wrist_half_width``, for every obstacle (it hangs lower than any object top).
 
@@ -41,9 +38,11 @@ larger endpoint radius and the lower endpoint grasp height (conservative, and it
 keeps the graph independent of which object is carried, so it is built once per
 scene). Vacated nodes keep their former object's size for this rule, which makes
 relocating an object never remove an edge. Side and back walls bound the bands on
-the part of the segment inside the shelf. A robot picks only objects between
-``reach_min`` and ``reach`` from its base, and an object whose grasp height is
-below ``min_grasp_z`` only within ``low_grasp_depth`` of the opening.
+the part of the segment inside the shelf.
+
+Where an arm can grasp at all, and from which directions, is not a hand-set limit
+here: it is the robot's measured capability map (:mod:`dual_retrieval_env.capability`),
+read by :func:`in_reach` and :func:`approach_ok`.
 """
 
 from __future__ import annotations
@@ -63,13 +62,13 @@ class ArmGeometry:
 
     Attributes:
         hand_half_width: Half the hand's extent along the finger axis (hand.obj y).
-        finger_width: A finger's thickness beside the grasped object (finger.obj y).
+        finger_width: A finger's thickness along the closing axis (finger.obj y).
         finger_reach: Distance from the grasp point back to the hand body
             (0.105 grasp target - 0.066 hand.obj z max); only fingers sweep there.
         wrist_drop: Lowest point of the hand below the grasp axis (hand.obj x).
         wrist_setback: Distance behind the grasp point where the hanging wrist and
-            forearm begin (the hand's back end).
-        wrist_half_width: Half-width of the wrist and forearm (links 5-6).
+            forearm begin (link 6's front).
+        wrist_half_width: Half-width of the wrist and forearm (links 6 and 5).
         grasp_below_top: The grasp axis sits this far below an object's top.
         margin: Safety margin added to every clearance.
         entry_offset: The robot node lies this far in front of the opening (y < 0).
@@ -82,11 +81,11 @@ class ArmGeometry:
     """
 
     hand_half_width: float = 0.104
-    finger_width: float = 0.021
+    finger_width: float = 0.026
     finger_reach: float = 0.039
     wrist_drop: float = 0.032
-    wrist_setback: float = 0.131
-    wrist_half_width: float = 0.065
+    wrist_setback: float = 0.160
+    wrist_half_width: float = 0.10
     grasp_below_top: float = 0.025
     margin: float = 0.005
     entry_offset: float = 0.10

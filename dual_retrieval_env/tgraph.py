@@ -395,7 +395,10 @@ def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -
         acc = set().union(*(accessible(s, r, geometry) for r in range(s.num_robots)))
         nxt = next((k for k in remaining if k in acc), None)
         if nxt is None:
-            options = [(len(o), a, o) for a in sorted(acc) if (o := _blocker_order(s, robot, geometry, gone=frozenset({a})))]
+            # Scored on the state after the relocation, failed pairs retried as the env does.
+            retried = s.clear_failed()
+            options = [(len(o), a, o) for a in sorted(acc)
+                       if (o := _blocker_order(retried, robot, geometry, gone=frozenset({a})))]
             if not options:
                 return None
             _, nxt, remaining = min(options, key=lambda t: t[:2])
