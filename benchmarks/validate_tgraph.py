@@ -1,82 +1,243 @@
-"""Validate the T-graph corridor surrogate against the motion planner.
+"""Validate the T-graph against the motion layer, like for like (precision and recall).
 
-For sampled scenes, every (robot, present object) pair is classified by the T-graph
-(accessible or blocked) and planned by the PyBullet motion layer (approaching along
-the access path's last segment, or straight from the robot's side when blocked).
-Prints the two error rates of issue #2:
+For every (robot, present object) pair of sampled scenes, two verdicts are compared:
 
-* false access: the T-graph calls the pair accessible but no motion is found;
-* false block: the T-graph blocks the pair but the planner finds a motion.
+* T: the T-graph calls the pair accessible (``tgraph.accessible``);
+* M: the motion layer can relocate it from some approach
+  (``dual_retrieval_env.validation.motion_feasible``: the same fan of entry
+  directions, vacated spots and the straight base approach for *every* pair,
+  whatever the T-graph says).
 
-    python benchmarks/validate_tgraph.py --scenes 10 --n-objects 20
-    python benchmarks/validate_tgraph.py --scenes 10 --n-objects 20 --relocated 2
+Precision = |T & M| / |T| (how often an accessible pair really is pickable; its
+complement is the false-access rate), recall = |T & M| / |M| (how many pickable
+pairs the T-graph lets through; its complement is the false-block rate over the
+pairs that matter, not over every blocked pair). False blocks are split by what
+blocked them in the T-graph: ``reach`` (outside the reach/height rule), ``yaw``
+(the motion layer only succeeded from further off the base bearing than the
+T-graph's ``max_yaw``), ``corridor`` (a within-yaw approach works, but the
+corridors were hit).
 
-``--relocated K`` first takes out the first K objects of the shorter relocation plan
-(never the target), so the pairs are classified mid-episode, with vacated spots the
-access paths may pass through.
+    python benchmarks/validate_tgraph.py --scenes 10 --n-objects 12 20 --relocated 0 2 --workers 2
+
+``--relocated R`` (0 = the initial state) first relocates R objects by following
+the relocation plan as an episode would: at each step the shorter plan's first
+object that is not the target is taken out, and the plans are recomputed. Every
+pair is written to ``--out`` (CSV) with both verdicts, the approach that worked
+and the last failure's reason, for later analysis.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import csv
+import math
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 from tqdm import tqdm
 
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.execution import PlannedExecutor
 from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.validation import motion_feasibility
+
+
+@dataclass(frozen=True)
+class State:
+    """One scene state to validate: a sampled scene after some relocations."""
+
+    n_objects: int
+    relocated: int  # requested
+    seed: int
+    scene: Scene
+
+    @property
+    def actual(self) -> int:
+        """Relocations actually made (fewer when the plan ran out before the target)."""
+        return len(self.scene.removed)
 
 
 def mid_episode(scene: Scene, relocated: int) -> Scene:
-    """``scene`` after the first ``relocated`` objects of its shorter plan are out."""
-    plan = min((p for p in tgraph.plans(scene) if p), key=len, default=[])
-    for o in [k for k in plan if k != scene.target][:relocated]:
-        scene = scene.without(o)
+    """``scene`` after ``relocated`` steps of its shorter relocation plan.
+
+    The plans are recomputed after every step, as in an episode; the target is
+    never taken out, so fewer steps are made when only the target is left to pick.
+    """
+    for _ in range(relocated):
+        plans = [p for p in (tgraph.relocation_plan(scene, r) for r in range(scene.num_robots)) if p]
+        firsts = [next((o for o in p if o != scene.target), None) for p in sorted(plans, key=len)]
+        nxt = next((o for o in firsts if o is not None), None)
+        if nxt is None:
+            break
+        scene = scene.without(nxt)
     return scene
 
 
-def classify(n_scenes: int, n_objects: int, seed: int, relocated: int = 0) -> tuple[collections.Counter, collections.Counter]:
-    """Counts of (tgraph says accessible, motion ok) and of failure reasons."""
-    counts: collections.Counter = collections.Counter()
-    reasons: collections.Counter = collections.Counter()
-    executor = None
-    try:
-        for k in tqdm(range(n_scenes), desc="scenes"):
-            scene = mid_episode(Scene.sample(n_objects, np.random.default_rng(seed + k)), relocated)
-            if executor is None:
-                executor = PlannedExecutor(scene, speed=1.0)
-            executor.reset(scene)
-            for r in range(scene.num_robots):
-                access = tgraph.accessible(scene, r)
-                for o in sorted(scene.present):
-                    out = executor.plan(scene, o, r)
-                    counts[(o in access, out.ok)] += 1
-                    if o in access and not out.ok:
-                        reasons[out.reason.split(":")[0] + ": " + out.reason.split(":")[-1].strip()] += 1
-    finally:
-        if executor is not None:
-            executor.close()
-    return counts, reasons
+def states(n_scenes: int, ns: Iterable[int], relocated: Iterable[int], seed: int) -> list[State]:
+    """Every (N, relocated, scene) state, scene k drawn with ``seed + k``."""
+    out = []
+    for n in ns:
+        for k in range(n_scenes):
+            base = Scene.sample(n, np.random.default_rng(seed + k))
+            out += [State(n, r, seed + k, mid_episode(base, r)) for r in relocated]
+    return out
+
+
+# -- workers: one Sim per process ---------------------------------------------------
+_EXECUTOR = None
+
+
+def _planner(scene: Scene):
+    """This process's motion planner, built once and reset with ``scene``."""
+    global _EXECUTOR
+    if _EXECUTOR is None:
+        from dual_retrieval_env.execution import PlannedExecutor
+
+        _EXECUTOR = PlannedExecutor(scene, speed=1.0)
+    _EXECUTOR.reset(scene)
+    return _EXECUTOR.planner
+
+
+def _close() -> None:
+    global _EXECUTOR
+    if _EXECUTOR is not None:
+        _EXECUTOR.close()
+        _EXECUTOR = None
+
+
+def classify(job: tuple[State, int]) -> tuple[list[dict], float]:
+    """Both verdicts for every present object of one (state, robot); CPU seconds spent."""
+    state, robot = job
+    t0 = time.process_time()
+    scene = state.scene
+    planner = _planner(scene)
+    access = tgraph.accessible(scene, robot)
+    reach = tgraph.in_reach(scene, robot)
+    base = np.asarray(scene.robots[robot], dtype=float)
+    rows = []
+    for o in sorted(scene.present):
+        f = motion_feasibility(scene, robot, o, planner=planner, reset=False)
+        x, y = scene.positions[o]
+        rows.append({
+            "n_objects": state.n_objects, "relocated": state.relocated, "relocated_actual": state.actual,
+            "seed": state.seed, "robot": robot, "obj": o, "is_target": o == scene.target,
+            "x": round(float(x), 4), "y": round(float(y), 4),
+            "radius": round(scene.objects[o].radius, 4), "height": round(scene.objects[o].height, 4),
+            "dist": round(float(np.hypot(x - base[0], y - base[1])), 4),
+            "in_reach": bool(reach[o]), "T": o in access, "M": f.feasible, "kind": f.kind,
+            "angle": None if f.angle is None else round(f.angle, 1),
+            "deviation": None if f.deviation is None else round(f.deviation, 1),
+            "attempts": f.attempts, "reason": f.reason, "collision_checks": f.collision_checks,
+            "removed": " ".join(map(str, sorted(scene.removed))),
+        })
+    return rows, time.process_time() - t0
+
+
+def block_cause(row: dict, max_yaw: float) -> str:
+    """What made the T-graph block a pair the motion layer can do (see module docs)."""
+    if not row["in_reach"]:
+        return "reach"
+    return "yaw" if row["deviation"] > max_yaw + 1e-6 else "corridor"
+
+
+def failure_kind(reason: str | None) -> str:
+    """A failure reason without its object/segment details."""
+    if not reason:
+        return "?"
+    return reason.split("(")[0].strip()
+
+
+# -- report ------------------------------------------------------------------------
+def _pct(a: int, b: int) -> str:
+    return f"{a / b:.1%} ({a}/{b})" if b else f"n/a (0/0)"
+
+
+def summary(rows: list[dict], max_yaw: float) -> dict:
+    """Counts and rates of one (N, state) group."""
+    t = sum(r["T"] for r in rows)
+    m = sum(r["M"] for r in rows)
+    tm = sum(r["T"] and r["M"] for r in rows)
+    fb = collections.Counter(block_cause(r, max_yaw) for r in rows if r["M"] and not r["T"])
+    fa = collections.Counter(failure_kind(r["reason"]) for r in rows if r["T"] and not r["M"])
+    return {"pairs": len(rows), "T": t, "M": m, "TM": tm, "precision": _pct(tm, t), "recall": _pct(tm, m),
+            "false_block": fb, "false_access": fa}
+
+
+def report(rows: list[dict], max_yaw: float) -> str:
+    """Markdown table per (N, state) and the confusion of the false verdicts."""
+    groups = collections.defaultdict(list)
+    for r in rows:
+        groups[(r["n_objects"], r["relocated"])].append(r)
+    lines = ["| N | state | pairs | T | M | T&M | precision T&M/T | recall T&M/M |", "|---|---|---|---|---|---|---|---|"]
+    details = []
+    for (n, rel), g in sorted(groups.items()):
+        s = summary(g, max_yaw)
+        actual = sorted({r["relocated_actual"] for r in g})
+        state = "initial" if rel == 0 else f"{rel} relocated" + ("" if actual == [rel] else f" (actual {actual})")
+        lines.append(f"| {n} | {state} | {s['pairs']} | {s['T']} | {s['M']} | {s['TM']} | {s['precision']} | {s['recall']} |")
+        details.append(f"N={n} {state}: false blocks (M, not T) {sum(s['false_block'].values())} "
+                       f"{dict(sorted(s['false_block'].items()))}; false access (T, not M) "
+                       f"{sum(s['false_access'].values())} {dict(s['false_access'].most_common())}")
+    return "\n".join(lines + [""] + details)
+
+
+def write_csv(rows: list[dict], path: str) -> None:
+    """Every pair with its verdicts, one row each."""
+    if os.path.dirname(path):
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def run(jobs: list[tuple[State, int]], workers: int) -> tuple[list[dict], float]:
+    """Classify every job (serially or on a Pool with one Sim per worker)."""
+    rows, cpu = [], 0.0
+    bar = tqdm(total=sum(len(s.scene.present) for s, _ in jobs), desc="pairs", unit="pair")
+    if workers <= 1:
+        try:
+            results = map(classify, jobs)
+            for r, c in results:
+                rows += r
+                cpu += c
+                bar.update(len(r))
+        finally:
+            _close()
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:  # spawn: no pybullet state is forked
+            for r, c in pool.imap_unordered(classify, jobs):
+                rows += r
+                cpu += c
+                bar.update(len(r))
+    bar.close()
+    rows.sort(key=lambda r: (r["n_objects"], r["relocated"], r["seed"], r["robot"], r["obj"]))
+    return rows, cpu
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenes", type=int, default=10)
-    parser.add_argument("--n-objects", type=int, default=20)
+    parser.add_argument("--scenes", type=int, default=10, help="scenes per N (seeds seed..seed+K-1)")
+    parser.add_argument("--n-objects", type=int, nargs="+", default=[12, 20])
+    parser.add_argument("--relocated", type=int, nargs="+", default=[0, 2], help="0: initial state")
+    parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--relocated", type=int, default=0, help="objects of the plan taken out first")
+    parser.add_argument("--out", default="results/validate_tgraph.csv")
     args = parser.parse_args(argv)
-    c, reasons = classify(args.scenes, args.n_objects, args.seed, args.relocated)
-    acc, blk = c[(True, True)] + c[(True, False)], c[(False, True)] + c[(False, False)]
-    print(f"| pairs | accessible | motion ok when accessible | false access | blocked | false block |")
-    print(f"|---|---|---|---|---|---|")
-    print(
-        f"| {acc + blk} | {acc} | {c[(True, True)]} | {c[(True, False)] / max(acc, 1):.1%} "
-        f"| {blk} | {c[(False, True)] / max(blk, 1):.1%} |"
-    )
-    print("false-access reasons:", dict(reasons.most_common()))
+    wall = time.perf_counter()
+    todo = states(args.scenes, args.n_objects, args.relocated, args.seed)
+    jobs = [(s, r) for s in todo for r in range(s.scene.num_robots)]
+    rows, cpu = run(jobs, args.workers)
+    wall = time.perf_counter() - wall
+    max_yaw = getattr(tgraph.DEFAULT_GEOMETRY, "max_yaw", math.inf)
+    print(report(rows, max_yaw))
+    write_csv(rows, args.out)
+    print(f"\n{len(rows)} pairs in {wall:.0f} s wall ({args.workers} workers): "
+          f"{cpu / max(len(rows), 1):.2f} CPU s per pair; CSV: {args.out}")
 
 
 if __name__ == "__main__":
