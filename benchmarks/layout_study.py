@@ -4,8 +4,10 @@ For every candidate mount (base distance from the opening, base height) it measu
 the arm's capability map at one grasp height (the middle of the sampled objects'),
 then for every base spacing it prints the criterion of :mod:`dual_retrieval_env.layout`:
 the share of the shelf floor both arms can pick, the share one arm can, the share none
-can, and whether the arms clear each other at standby (simulator). It looks at no
-policy's result.
+can, and how far apart the arms are at standby (simulator). It looks at no policy's
+result. The chosen layout has the largest share both arms pick among those that leave
+at most ``MAX_NONE`` of the floor to no arm (the back corners by the side walls, where
+the hand does not fit whatever the layout) and keep ``MIN_CLEARANCE`` at standby.
 
     python benchmarks/layout_study.py                     # the default candidates
     python benchmarks/layout_study.py --mounts 0.3:0.5 --spacings 0.4 0.6
@@ -28,8 +30,13 @@ from dual_retrieval_env.layout import floor_coverage
 from dual_retrieval_env.scene import Shelf
 
 STUDY_Z = (0.19,)
-DEFAULT_MOUNTS = ("0.2:0.5", "0.3:0.5", "0.4:0.5", "0.3:0.4", "0.4:0.4")
-DEFAULT_SPACINGS = (0.40, 0.50, 0.60, 0.70, 0.80)
+DEFAULT_MOUNTS = ("0.2:0.5", "0.3:0.5", "0.4:0.5", "0.2:0.4", "0.3:0.4", "0.4:0.4", "0.2:0.3", "0.3:0.3")
+DEFAULT_SPACINGS = (0.40, 0.50, 0.60, 0.70)
+#: Spots no arm can pick may be at most this share: the back corners, where the
+#: 0.21 m hand cannot fit beside the side wall whatever the layout.
+MAX_NONE = 0.01
+#: The arms must be at least this far apart at standby (m).
+MIN_CLEARANCE = 0.10
 
 
 @contextlib.contextmanager
@@ -97,12 +104,15 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|---|---|---|")
     for by, bz, s, cov, clear in rows:
         print(f"| {by:+.2f} | {bz:+.2f} | {s:.2f} | {cov.both:.1%} | {cov.one:.1%} | {cov.none:.1%} | {clear * 100:.1f} cm |")
-    ok = [r for r in rows if r[4] > 0.05]
-    least_none = min(r[3].none for r in ok)
-    best = max((r for r in ok if r[3].none <= least_none + 1e-9), key=lambda r: r[3].both)
+    ok = [r for r in rows if r[4] >= MIN_CLEARANCE and r[3].none <= MAX_NONE]
+    if not ok:
+        print(f"\nno candidate leaves at most {MAX_NONE:.0%} unreachable with {MIN_CLEARANCE * 100:.0f} cm at standby")
+        return
+    best = max(ok, key=lambda r: r[3].both)
     by, bz, s, cov, clear = best
-    print(f"\nchosen: bases at x = +-{s / 2:.2f}, y = {by:+.2f}, z = {bz:+.2f}: both {cov.both:.1%}, none {cov.none:.1%} "
-          f"(the fewest unreachable spots of any candidate: {least_none:.1%}), standby clearance {clear * 100:.1f} cm")
+    print(f"\nchosen (most floor both arms pick, at most {MAX_NONE:.0%} unreachable, arms {MIN_CLEARANCE * 100:.0f} cm "
+          f"apart at standby): bases at x = +-{s / 2:.2f}, y = {by:+.2f}, z = {bz:+.2f}: both {cov.both:.1%}, "
+          f"one {cov.one:.1%}, none {cov.none:.1%}, standby clearance {clear * 100:.1f} cm")
     spots = np.argwhere(best[3].grid == 0)
     if len(spots):
         print(f"unreachable spots (grid indices x, y): {spots.tolist()[:12]}{' ...' if len(spots) > 12 else ''}")

@@ -12,9 +12,9 @@ Precision = |T & M| / |T| (how often an accessible pair really is pickable; its
 complement is the false-access rate), recall = |T & M| / |M| (how many pickable
 pairs the T-graph lets through; its complement is the false-block rate over the
 pairs that matter, not over every blocked pair). False blocks are split by what
-blocked them in the T-graph: ``reach`` (outside the reach/height rule), ``yaw``
-(the motion layer only succeeded from further off the base bearing than the
-T-graph's ``max_yaw``), ``corridor`` (a within-yaw approach works, but the
+blocked them in the T-graph: ``reach`` (the capability map reaches the spot from no
+direction), ``direction`` (the motion layer succeeded along a direction the
+capability map refuses there), ``corridor`` (the map allows the direction, but the
 corridors were hit).
 
     python benchmarks/validate_tgraph.py --scenes 10 --n-objects 12 20 --relocated 0 2 --workers 2
@@ -31,17 +31,16 @@ from __future__ import annotations
 import argparse
 import collections
 import csv
-import math
 import multiprocessing as mp
 import os
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 import numpy as np
 from tqdm import tqdm
 
-from dual_retrieval_env import tgraph
+from dual_retrieval_env import corridor, tgraph
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.validation import motion_feasibility
 
@@ -129,6 +128,8 @@ def classify(job: tuple[State, int]) -> tuple[list[dict], float]:
             "radius": round(scene.objects[o].radius, 4), "height": round(scene.objects[o].height, 4),
             "dist": round(float(np.hypot(x - base[0], y - base[1])), 4),
             "in_reach": bool(reach[o]), "T": o in access, "M": f.feasible, "kind": f.kind,
+            "map_ok": None if f.angle is None else bool(
+                corridor.approach_ok(scene, robot, np.array([o]), np.deg2rad(np.array([f.angle])))[0, 0]),
             "angle": None if f.angle is None else round(f.angle, 1),
             "deviation": None if f.deviation is None else round(f.deviation, 1),
             "attempts": f.attempts, "reason": f.reason, "collision_checks": f.collision_checks,
@@ -137,11 +138,11 @@ def classify(job: tuple[State, int]) -> tuple[list[dict], float]:
     return rows, time.process_time() - t0
 
 
-def block_cause(row: dict, max_yaw: float) -> str:
+def block_cause(row: dict) -> str:
     """What made the T-graph block a pair the motion layer can do (see module docs)."""
     if not row["in_reach"]:
         return "reach"
-    return "yaw" if row["deviation"] > max_yaw + 1e-6 else "corridor"
+    return "corridor" if row["map_ok"] else "direction"
 
 
 def failure_kind(reason: str | None) -> str:
@@ -153,21 +154,21 @@ def failure_kind(reason: str | None) -> str:
 
 # -- report ------------------------------------------------------------------------
 def _pct(a: int, b: int) -> str:
-    return f"{a / b:.1%} ({a}/{b})" if b else f"n/a (0/0)"
+    return f"{a / b:.1%} ({a}/{b})" if b else "n/a (0/0)"
 
 
-def summary(rows: list[dict], max_yaw: float) -> dict:
+def summary(rows: list[dict]) -> dict:
     """Counts and rates of one (N, state) group."""
     t = sum(r["T"] for r in rows)
     m = sum(r["M"] for r in rows)
     tm = sum(r["T"] and r["M"] for r in rows)
-    fb = collections.Counter(block_cause(r, max_yaw) for r in rows if r["M"] and not r["T"])
+    fb = collections.Counter(block_cause(r) for r in rows if r["M"] and not r["T"])
     fa = collections.Counter(failure_kind(r["reason"]) for r in rows if r["T"] and not r["M"])
     return {"pairs": len(rows), "T": t, "M": m, "TM": tm, "precision": _pct(tm, t), "recall": _pct(tm, m),
             "false_block": fb, "false_access": fa}
 
 
-def report(rows: list[dict], max_yaw: float) -> str:
+def report(rows: list[dict]) -> str:
     """Markdown table per (N, state) and the confusion of the false verdicts."""
     groups = collections.defaultdict(list)
     for r in rows:
@@ -175,7 +176,7 @@ def report(rows: list[dict], max_yaw: float) -> str:
     lines = ["| N | state | pairs | T | M | T&M | precision T&M/T | recall T&M/M |", "|---|---|---|---|---|---|---|---|"]
     details = []
     for (n, rel), g in sorted(groups.items()):
-        s = summary(g, max_yaw)
+        s = summary(g)
         actual = sorted({r["relocated_actual"] for r in g})
         state = "initial" if rel == 0 else f"{rel} relocated" + ("" if actual == [rel] else f" (actual {actual})")
         lines.append(f"| {n} | {state} | {s['pairs']} | {s['T']} | {s['M']} | {s['TM']} | {s['precision']} | {s['recall']} |")
@@ -233,8 +234,7 @@ def main(argv: list[str] | None = None) -> None:
     jobs = [(s, r) for s in todo for r in range(s.scene.num_robots)]
     rows, cpu = run(jobs, args.workers)
     wall = time.perf_counter() - wall
-    max_yaw = getattr(tgraph.DEFAULT_GEOMETRY, "max_yaw", math.inf)
-    print(report(rows, max_yaw))
+    print(report(rows))
     write_csv(rows, args.out)
     print(f"\n{len(rows)} pairs in {wall:.0f} s wall ({args.workers} workers): "
           f"{cpu / max(len(rows), 1):.2f} CPU s per pair; CSV: {args.out}")

@@ -41,8 +41,9 @@ import numpy as np
 
 #: Format version of the map; bump it when the measurement changes.
 VERSION = 1
-#: The approach line starts this far in front of the opening (m, y < 0).
-ENTRY_Y = -0.05
+#: The approach line starts this far in front of the opening (m, y < 0): a grid row,
+#: with the fingertips (7 mm past the grasp point) just outside the shelf.
+ENTRY_Y = -0.025
 #: Grid spacing in x and y (m) and in yaw (deg) of a measured map.
 GRID_STEP = 0.05
 YAW_STEP = 10.0
@@ -55,8 +56,9 @@ DEFAULT_Z = (0.13, 0.155, 0.19, 0.225, 0.26)
 #: says nothing about it (objects 0.155-0.285 m tall are covered).
 Z_TOLERANCE = 0.02
 DEFAULT_YAW = tuple(np.arange(-80.0, 80.0 + 1e-9, YAW_STEP))
-#: Default height of the arms' bases (m, the shelf floor is z = 0): their pedestal tops.
-BASE_Z = -0.50
+#: Default height of the arms' bases (m, the shelf floor is z = 0): their stands' tops.
+#: Chosen by ``python benchmarks/layout_study.py`` (see :mod:`dual_retrieval_env.layout`).
+BASE_Z = -0.40
 #: Where the shipped maps live, and where maps built on demand are cached.
 DATA_DIR = Path(__file__).with_name("data")
 

@@ -131,16 +131,15 @@ class PlannedExecutor:
     def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
         """Plan the four motions of task (obj, robot), trying clear approaches in turn.
 
-        The approaches come from :func:`tgraph.approach_points` (the access path's
-        last segment first, then the other clear entry directions); at most
-        ``max_approaches`` are tried, and the failure reason is the first one's.
-        A pair the T-graph blocks is tried once, straight from the robot's side.
+        The approaches come from :func:`tgraph.approach_paths` (the hand follows each
+        at the grasp height, most arm-friendly first); at most ``max_approaches`` are
+        tried, and the failure reason is the first one's. A pair the T-graph blocks
+        is tried once, straight in along the robot's bearing.
         """
-        points = tgraph.approach_points(scene, robot, obj)[: self.max_approaches] or [None]
+        paths = tgraph.approach_paths(scene, robot, obj)[: self.max_approaches] or [None]
         checks, used_rrt, first = 0, False, None
-        for point in points:
-            approach = None if point is None else (float(point[0]), float(point[1]))
-            tm = self.planner.plan_task(scene, obj, robot, approach_from=approach)
+        for path in paths:
+            tm = self.planner.plan_task(scene, obj, robot, approach_path=path)
             checks += tm.collision_checks
             used_rrt |= tm.used_rrt
             if tm.ok:

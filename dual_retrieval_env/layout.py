@@ -16,8 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dual_retrieval_env import tgraph
-from dual_retrieval_env.scene import DEFAULT_RADIUS_RANGE, DEFAULT_WALL_GAP, Scene, SceneObject, Shelf
+from dual_retrieval_env import capability, tgraph
+from dual_retrieval_env.scene import (
+    DEFAULT_RADIUS_RANGE,
+    DEFAULT_ROBOTS,
+    DEFAULT_WALL_GAP,
+    Scene,
+    SceneObject,
+    Shelf,
+)
 
 #: Grid spacing (m) of the floor spots the coverage is measured on.
 COVERAGE_STEP = 0.025
@@ -76,3 +83,12 @@ def floor_coverage(
     both = float(np.mean(grid == len(robots)))
     none = float(np.mean(grid == 0))
     return Coverage(both, 1.0 - both - none, none, n, grid)
+
+
+def default_mount() -> capability.MountKey:
+    """The mount of the default layout (``DEFAULT_ROBOTS``, ``capability.BASE_Z``, default shelf)."""
+    shelf = Shelf()
+    ys = {y for _, y in DEFAULT_ROBOTS}
+    if len(ys) != 1:
+        raise ValueError("the default robots must share one base y (one mount)")
+    return capability.MountKey(float(ys.pop()), capability.BASE_Z, shelf.depth, shelf.height)

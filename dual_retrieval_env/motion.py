@@ -31,11 +31,12 @@ from __future__ import annotations
 
 import time
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
+from dual_retrieval_env import capability
 from dual_retrieval_env import robots as rb
 from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.robots import Panda
@@ -47,6 +48,9 @@ MARGIN = 0.004  #: clearance (m) required at every sample
 STEP = 2 * MARGIN  #: max Cartesian displacement (m) of any arm point between samples
 LEVER = np.array([1.15, 1.15, 0.9, 0.8, 0.6, 0.45, 0.3])  #: lever arm bound per joint (m)
 PRE = 0.12  #: pre-grasp / pre-place stand-off along the approach (m)
+ENTRY_Y = capability.ENTRY_Y  #: the approach starts here, just in front of the opening (as the capability map's)
+MIN_ENTRY_COS = 0.15  #: an approach must head at most ~81 deg off +y to come in through the opening
+LINE_TOL = 0.015  #: largest distance (m) of the grasp frame from the Cartesian approach line
 LIFT = 0.02  #: lift height after grasping (m)
 SELF_SKIP = frozenset({(6, 8), (8, 6), (9, 10), (10, 9), (8, 9), (9, 8), (8, 10), (10, 8)})
 
@@ -242,7 +246,7 @@ class MotionPlanner:
 
     def _rrt_connect(self, arm: Panda, check, q0, q1, key: str) -> list[np.ndarray] | None:
         seed = int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode()))
-        counter = lambda: self.sim.counters["collision"]  # noqa: E731 - the budget counts checks
+        counter = lambda: self.sim.counters["collision"]
         return rrt_connect(
             arm.lower, arm.upper, check, lambda a, b: self._straight(check, a, b) is not None,
             q0, q1, seed=seed, checks=counter, budget=self.rrt_checks,
@@ -278,16 +282,25 @@ class MotionPlanner:
         raise _Fail(f"collision: {what} pose" if found else f"ik_failed: {what}")
 
     def plan_task(
-        self, scene: Scene, obj: int, robot: int, approach_from: tuple[float, float] | None = None
+        self, scene: Scene, obj: int, robot: int, approach_from: tuple[float, float] | None = None,
+        approach_path: np.ndarray | None = None,
     ) -> TaskMotion:
         """Plan pick, standby, place, standby of ``obj`` by ``robot``.
+
+        The hand enters the shelf horizontally at the grasp height along the approach
+        path, from its first point in front of the opening to the object, and carries
+        the object back out along it, lifted by ``LIFT`` (see :meth:`approach_waypoints`):
+        the arm may not reach over the clutter.
 
         Args:
             scene: The current scene (``obj`` must be present).
             obj: Object index.
             robot: Robot index.
-            approach_from: Previous (x, y) waypoint of the access path; the hand
-                approaches along the segment from there. None: from the robot base.
+            approach_from: A point the hand approaches from: the hand comes straight
+                in from the opening along the direction from this point to the object.
+                None: along the robot's base-to-object bearing.
+            approach_path: (K, 2) waypoints from in front of the opening to the object
+                (the T-graph's access path); overrides ``approach_from``.
 
         Returns:
             A TaskMotion; ``ok`` False with a ``reason`` if no motion was found.
@@ -297,7 +310,8 @@ class MotionPlanner:
         wall0, c0, ik0 = time.perf_counter(), self.sim.counters["collision"], self.sim.counters["ik"]
         self._rrt, actions, reason, slot = False, (), None, -1
         try:
-            actions, slot = self._plan(scene, obj, robot, approach_from)
+            path = self.approach_waypoints(scene, obj, robot, approach_from, approach_path)
+            actions, slot = self._plan(scene, obj, robot, path)
         except _Fail as e:
             reason = str(e)
         finally:
@@ -309,38 +323,110 @@ class MotionPlanner:
             self.sim.counters["ik"] - ik0, self._rrt, time.perf_counter() - wall0, slot,
         )
 
-    def _plan(self, scene: Scene, obj: int, robot: int, approach_from) -> tuple[list[Trajectory], int]:
+    def approach_waypoints(
+        self, scene: Scene, obj: int, robot: int, approach_from=None, approach_path=None
+    ) -> np.ndarray:
+        """(K, 2) approach waypoints ending at the object, starting at ``y = ENTRY_Y``.
+
+        Raises:
+            _Fail: When the direction does not come in through the opening.
+        """
+        target = scene.positions[obj]
+        if approach_path is not None:
+            path = np.asarray(approach_path, dtype=float).reshape(-1, 2)
+            if len(path) < 2 or not np.allclose(path[-1], target) or path[0, 1] >= 0:
+                raise ValueError("approach_path must run from in front of the opening (y < 0) to the object")
+            # Start where the hand has just left the shelf, on the first segment.
+            d = path[1] - path[0]
+            if path[1, 1] > ENTRY_Y > path[0, 1] and abs(d[1]) > 1e-9:
+                path = path.copy()
+                path[0] = path[0] + (ENTRY_Y - path[0, 1]) / d[1] * d
+            return path
+        src = np.asarray(approach_from if approach_from is not None else self.robots[robot].base[:2], dtype=float)
+        a = target - src
+        if np.linalg.norm(a) < 1e-6:
+            a = target - self.robots[robot].base[:2]
+        a = a / np.linalg.norm(a)
+        if a[1] < MIN_ENTRY_COS:
+            raise _Fail("approach: direction does not come in through the opening")
+        return np.vstack([target - (target[1] - ENTRY_Y) / a[1] * a, target])
+
+    def _line(self, arm: Panda, p0, p1, quat, q0: np.ndarray, check, what: str, depth: int = 0) -> list[np.ndarray]:
+        """Joint waypoints (q0 excluded) moving the grasp frame straight from p0 to p1.
+
+        IK at p1 seeded with q0; where the joint-space segment strays more than
+        ``LINE_TOL`` from the Cartesian line, it is split at the midpoint. Every dense
+        sample is collision-checked.
+        """
+        q1 = arm.ik(p1, quat, seed=q0, iters=4, null_space=False)  # near the seed: plain IK converges
+        if q1 is None or not check(q1):
+            q1 = self._ik(arm, p1, quat, what, check, seed=q0)
+        pts = self.densify(q0, q1)
+        d = np.asarray(p1, float) - np.asarray(p0, float)
+        dd = max(float(d @ d), 1e-12)
+        worst = 0.0
+        for q in pts:
+            if not check(q):
+                raise _Fail(f"collision: {what}")
+            e = arm.ee_position() - p0
+            worst = max(worst, float(np.linalg.norm(e - np.clip(e @ d / dd, 0.0, 1.0) * d)))
+        if worst <= LINE_TOL or depth >= 3:
+            return [q1]
+        mid = 0.5 * (np.asarray(p0, float) + np.asarray(p1, float))
+        first = self._line(arm, p0, mid, quat, q0, check, what, depth + 1)
+        return first + self._line(arm, mid, p1, quat, first[-1], check, what, depth + 1)
+
+    def _polyline(self, arm: Panda, pts3: np.ndarray, quats: list, q0: np.ndarray, check, what: str) -> list[np.ndarray]:
+        """Joint waypoints along a Cartesian polyline; ``quats[k]`` is segment k's hand pose."""
+        out = [q0]
+        for k in range(len(pts3) - 1):
+            if k > 0 and not np.allclose(quats[k], quats[k - 1]):  # turn the hand at the waypoint
+                out.append(self._ik(arm, pts3[k], quats[k], what, check, seed=out[-1]))
+                if not all(check(q) for q in self.densify(out[-2], out[-1])):
+                    raise _Fail(f"collision: {what} turn")
+            out += self._line(arm, pts3[k], pts3[k + 1], quats[k], out[-1], check, what)
+        return out
+
+    def _plan(self, scene: Scene, obj: int, robot: int, path: np.ndarray) -> tuple[list[Trajectory], int]:
         self._prepare(scene)
         arm, o = self.robots[robot], scene.objects[obj]
         body = self.sim.object_body(obj)
-        src = np.array(approach_from if approach_from is not None else arm.base[:2], dtype=float)
-        a = np.array([o.x, o.y]) - src
-        if np.linalg.norm(a) < 1e-6:
-            a = np.array([o.x, o.y]) - arm.base[:2]
-        a /= np.linalg.norm(a)
-        free = lambda q: self.valid(arm, q)  # noqa: E731
-        near = lambda q: self.valid(arm, q, ignore=body)  # noqa: E731
+        free = lambda q: self.valid(arm, q)
+        near = lambda q: self.valid(arm, q, ignore=body)
         arm.set_fingers(tp.pregrasp_opening(o.radius))
-        gpos, gquat = arm.grasp_pose(o, a)
+        z = rb.grasp_height(o.height)
+        dirs = np.diff(path, axis=0)
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        quats = [rb.side_grasp_quat(d) for d in dirs]
+        a = dirs[-1]
+        gpos, gquat = np.array([o.x, o.y, z]), quats[-1]
         q_grasp = self._ik(arm, gpos, gquat, "grasp", near)
-        q_pre, pre = self._pre(arm, gpos, gquat, a, free, q_grasp)
-        q_lift = self._ik(arm, gpos + [0, 0, LIFT], gquat, "lift", near, seed=q_grasp)
-        q_back = self._ik(arm, gpos - pre * np.r_[a, 0] + [0, 0, LIFT], gquat, "retreat", free, seed=q_pre)
-        sb = arm.standby_q
-        pick = np.concatenate([self._connect(arm, free, sb, q_pre, f"{obj}:pick"), self.densify(q_pre, q_grasp)])
+        # The hand comes in along the path at the grasp height up to the stand-off,
+        # then onto the object; it goes out the same way, lifted.
+        pre = min(PRE, float(np.linalg.norm(path[-1] - path[-2])) - 1e-3)
+        inner = np.vstack([path[:-1], path[-1] - pre * a])
+        pts3 = np.column_stack([inner, np.full(len(inner), z)])
+        q_entry = self._ik(arm, pts3[0], quats[0], "entry", free, seed=q_grasp)
+        way_in = self._polyline(arm, pts3, quats, q_entry, free, "approach")
+        q_pre = way_in[-1]
         if not all(near(q) for q in self.densify(q_pre, q_grasp)):
             raise _Fail("collision: grasp approach")
-        # carry out: attach at the grasp pose
+        sb = arm.standby_q
+        pick = np.concatenate([self._connect(arm, free, sb, q_entry, f"{obj}:pick"), self._path(way_in)[1:],
+                               self.densify(q_pre, q_grasp)])
+        # carry out: attach at the grasp pose, lift, retrace the approach lifted
         arm.set_q(q_grasp)
         arm.set_fingers(tp.contact_opening(o.radius))
-        drop = rb.grasp_height(o.height) - o.height / 2
+        drop = z - o.height / 2
         arm.attach(body, drop)
         shelf = self.sim.bodies["shelf"]
-        lifting = lambda q: self.valid(arm, q, carry_free=shelf)  # noqa: E731
+        lifting = lambda q: self.valid(arm, q, carry_free=shelf)
+        q_lift = self._ik(arm, gpos + [0, 0, LIFT], gquat, "lift", near, seed=q_grasp)
         out1 = self._checked(lifting, q_grasp, q_lift, "collision: lift")
-        out2 = self._checked(free, q_lift, q_back, "collision: retreat")
-        out3 = self._connect(arm, free, q_back, sb, f"{obj}:out")[1:]
-        carry_out = np.concatenate([q_grasp[None], out1, out2, out3])
+        back3 = np.vstack([gpos + [0, 0, LIFT], pts3[::-1] + [0, 0, LIFT]])
+        way_out = self._polyline(arm, back3, [gquat] + quats[::-1], q_lift, free, "retreat")
+        out3 = self._connect(arm, free, way_out[-1], sb, f"{obj}:out")[1:]
+        carry_out = np.concatenate([q_grasp[None], out1, self._path(way_out)[1:], out3])
         place, back, slot = self._plan_place(scene, arm, obj, free)
         arm.release()
         close, open_ = self.gripper_times(o.radius)
@@ -351,15 +437,6 @@ class MotionPlanner:
             self._traj(robot, "standby", obj, back, 0.0, None),
         ]
         return tr, slot
-
-    def _pre(self, arm: Panda, gpos, gquat, a, check, q_grasp) -> tuple[np.ndarray, float]:
-        """Pre-grasp stand-off: PRE, or shorter where the arm cannot back off that far."""
-        for pre in (PRE, 0.08, 0.05):
-            try:
-                return self._ik(arm, gpos - pre * np.r_[a, 0], gquat, "pregrasp", check, seed=q_grasp), pre
-            except _Fail as e:
-                err = e
-        raise err
 
     def _checked(self, check, q0, q1, reason: str) -> np.ndarray:
         """Straight segment (q0 excluded) or failure with ``reason``."""
@@ -377,7 +454,7 @@ class MotionPlanner:
         ppos, pquat = arm.grasp_pose(o.__class__(sx, sy, o.radius, o.height), a)
         ppos[2] += TABLE_Z
         pedestal = self.sim.bodies[f"table_{arm.index}"]
-        lowering = lambda q: self.valid(arm, q, carry_free=pedestal)  # noqa: E731
+        lowering = lambda q: self.valid(arm, q, carry_free=pedestal)
         arm.set_q(arm.standby_q)
         q_above = self._ik(arm, ppos + [0, 0, LIFT], pquat, "place", free)
         q_pre = self._ik(arm, ppos - PRE * np.r_[a, 0] + [0, 0, LIFT], pquat, "preplace", free, seed=q_above)
@@ -387,7 +464,7 @@ class MotionPlanner:
                                 self._checked(lowering, q_above, q_put, "collision: place down")])
         arm.release()
         ignore = self.sim.object_body(obj)
-        empty = lambda q: self.valid(arm, q, ignore=ignore)  # noqa: E731
+        empty = lambda q: self.valid(arm, q, ignore=ignore)
         back = np.concatenate([q_put[None], self._checked(empty, q_put, q_pre, "collision: place retreat"),
                                self._connect(arm, empty, q_pre, arm.standby_q, f"{obj}:home:{slot}")[1:]])
         return place, back, slot

@@ -240,7 +240,7 @@ class Panda:
     # -- inverse kinematics --------------------------------------------------------
     def ik(
         self, pos: Sequence[float], quat: Sequence[float], seed: Sequence[float] | None = None,
-        pos_tol: float = 1e-3, ang_tol: float = 0.02, iters: int = 12,
+        pos_tol: float = 1e-3, ang_tol: float = 0.02, iters: int = 12, null_space: bool = True,
     ) -> np.ndarray | None:
         """A joint configuration putting the grasp frame at (pos, quat), or None.
 
@@ -252,11 +252,15 @@ class Panda:
         (``resetJointState``) until the position residual is below ``pos_tol`` and
         the orientation error below ``ang_tol``. Solutions outside the joint limits
         are rejected. The arm is left at the last configuration tried.
+
+        ``null_space=False`` skips the null-space rounds: from a seed close to the
+        answer (the previous point of a Cartesian line) plain IK converges in a round
+        or two and stays on the seed's branch anyway.
         """
         pos, quat = np.asarray(pos, float), np.asarray(quat, float)
         seeds = [np.asarray(seed, dtype=float)] if seed is not None else self.ik_seeds(pos, quat)
         for s in seeds:
-            q = self._ik_from(pos, quat, s, pos_tol, ang_tol, iters)
+            q = self._ik_from(pos, quat, s, pos_tol, ang_tol, iters, iters // 2 if null_space else 0)
             if q is not None:
                 return q
         return None
@@ -304,14 +308,14 @@ class Panda:
     def _forward(self, rel: np.ndarray) -> float:
         return float(rel[1])  # the base faces +y
 
-    def _ik_from(self, pos, quat, seed, pos_tol, ang_tol, iters) -> np.ndarray | None:
+    def _ik_from(self, pos, quat, seed, pos_tol, ang_tol, iters, null_rounds) -> np.ndarray | None:
         fingers = self.sim.get_joints(self.body, FINGER_JOINTS)
         rest = np.concatenate([seed, fingers])
         ranges = self._hi_all - self._lo_all
         self.set_q(seed)
         for it in range(iters):
             # null-space IK keeps the solution near the seed; the last rounds refine without it
-            r = rest if it < iters // 2 else None
+            r = rest if it < null_rounds else None
             sol = self.sim.inverse_kinematics(self.body, EE_LINK, pos, quat, self._lo_all, self._hi_all, ranges, r)
             q = np.asarray(sol[:7])
             self.set_q(q)

@@ -51,7 +51,7 @@ from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.scene import Scene
 
 __all__ = [
-    "ArmGeometry", "DEFAULT_GEOMETRY", "OBJECT_COST", "access_path", "accessible", "approach_points",
+    "ArmGeometry", "DEFAULT_GEOMETRY", "OBJECT_COST", "access_path", "accessible", "approach_paths", "approach_points",
     "build", "clear_caches", "entry_points", "in_reach", "plans", "relocation_plan", "robot_node",
 ]
 
@@ -477,32 +477,49 @@ def access_path(
     return np.vstack([entry, scene.positions[path[1:]]])
 
 
-def approach_points(
+def approach_paths(
     scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
 ) -> list[np.ndarray]:
-    """Points the hand may approach ``obj`` from, best first (empty if not accessible).
+    """Every clear approach into ``obj``, best first (empty if not accessible).
 
-    Every clear last hop: the entry directions straight from the robot's node and
-    the vacated spots it can be approached from, ordered by how far the approach
-    turns the wrist from the base-to-object bearing (the arm's success rate falls
-    with that angle). The motion layer tries them in order, so a grasp that fails
-    along one clear corridor can succeed along another.
+    Each is a (K, 2) polyline from an entry point in front of the opening to the
+    object, through vacated spots only: the shortest access path, the other clear
+    entry directions straight from the robot's node, and the paths through the other
+    vacated spots the object can be approached from. They are ordered by how far the
+    last hop turns the wrist from the base-to-object bearing (the arm copes worst with
+    approaches far off it). The motion layer tries them in order, so a grasp that
+    fails along one clear corridor can succeed along another.
     """
     path = access_path(scene, robot, obj, geometry)
     if path is None:
         return []
     view, reached = _vacated_component(scene, robot, geometry)
-    src = robot_node(scene, robot)
-    candidates = [path[-2]]
+    src, target = robot_node(scene, robot), scene.positions[obj]
+    candidates = [path]
     if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
         f = _sweeps(scene, geometry).fan  # swept once per scene for the T-graph
         ok = f.clear[obj] & f.by_robot[robot, obj]
-        candidates += list(f.entries[obj][ok])
-    candidates += [scene.positions[u] for u in sorted(view.predecessors(obj)) if u != src and u in reached]
-    points: list[np.ndarray] = []
+        candidates += [np.vstack([e, target]) for e in f.entries[obj][ok]]
+    sub = view.subgraph(reached)
+    for u in sorted(view.predecessors(obj)):
+        if u != src and u in reached:
+            hops = nx.dijkstra_path(sub, src, u, weight="length")
+            entry = view.edges[hops[0], hops[1]]["entry"]
+            candidates.append(np.vstack([entry, scene.positions[hops[1:]], target]))
+    paths: list[np.ndarray] = []
     for c in candidates:
-        if not any(np.allclose(c, p) for p in points):
-            points.append(np.asarray(c, dtype=float))
-    # The wrist copes worst with approaches far off the base-to-object bearing.
-    base, target = np.asarray(scene.robots[robot], dtype=float), scene.positions[obj]
-    return sorted(points, key=lambda p: _angle(target - p, target - base))
+        if not any(len(c) == len(p) and np.allclose(c, p) for p in paths):
+            paths.append(np.asarray(c, dtype=float))
+    base = np.asarray(scene.robots[robot], dtype=float)
+    return sorted(paths, key=lambda p: _angle(target - p[-2], target - base))
+
+
+def approach_points(
+    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> list[np.ndarray]:
+    """The point each of :func:`approach_paths` comes into ``obj`` from, best first."""
+    points: list[np.ndarray] = []
+    for p in approach_paths(scene, robot, obj, geometry):
+        if not any(np.allclose(p[-2], q) for q in points):
+            points.append(p[-2])
+    return points

@@ -16,9 +16,10 @@ with that angle, so successes come early and the search stops there):
   (the shelf's depth axis) every ``FAN_STEP`` deg;
 * the vacated spots of relocated objects (``scene.removed``), approached from.
 
-``plan_task`` only uses the *direction* from ``approach_from`` to the object (the
-hand stands off ``motion.PRE`` along it), so a fan direction is passed as a point
-``FAN_LENGTH`` behind the object along it.
+``plan_task`` brings the hand straight in from the opening along the direction from
+``approach_from`` to the object, so a fan direction is passed as a point
+``FAN_LENGTH`` behind the object along it; a vacated spot is approached straight in
+from the opening in front of it, then on to the object (``approach_path``).
 
 Determinism: the motion planner is seeded per query and budgets RRTConnect by
 collision checks, so the verdict depends only on the scene and the planner's seed;
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dual_retrieval_env.capability import ENTRY_Y
 from dual_retrieval_env.scene import Scene
 
 __all__ = [
@@ -182,7 +184,12 @@ def _try_all(scene: Scene, robot: int, obj: int, planner, trials) -> Feasibility
     """First success over ``trials``; otherwise the last failure's reason."""
     reason, checks = None, 0
     for n, (kind, approach, angle, dev) in enumerate(trials, start=1):
-        tm = planner.plan_task(scene, obj, robot, approach_from=approach)
+        if kind == "vacated":  # straight in to the vacated spot, then on to the object
+            spot = np.asarray(approach, dtype=float)
+            path = np.vstack([(spot[0], ENTRY_Y), spot, scene.positions[obj]])
+            tm = planner.plan_task(scene, obj, robot, approach_path=path)
+        else:
+            tm = planner.plan_task(scene, obj, robot, approach_from=approach)
         checks += tm.collision_checks
         if tm.ok:
             return Feasibility(True, approach, kind, angle, dev, n, reason, checks)

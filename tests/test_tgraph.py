@@ -2,8 +2,11 @@
 
 Geometry used in the derivations (tgraph.ArmGeometry defaults): a tall obstacle
 (taller than the hand's lowest point) blocks a corridor when its centre is within
-hand_half_width + margin + radius = 0.104 + 0.005 + 0.03 = 0.139 m of the segment.
-All objects here are 0.18 m tall with radius 0.03, so none passes under the hand.
+hand_half_width + margin + radius = 0.104 + 0.005 + 0.03 = 0.139 m of the segment,
+beside the hand: the hand band is a box whose flat front is the hand's face, 0.039 m
+behind the grasp point, and only the fingers (0.026 m thick, 7 mm past the grasp
+point) go further. All objects here are 0.18 m tall with radius 0.03 unless said
+otherwise, so none passes under the hand.
 """
 
 from __future__ import annotations
@@ -15,10 +18,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dual_retrieval_env import tgraph
+from dual_retrieval_env import capability, tgraph
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 R, H = 0.03, 0.18
+#: The hand derivations below were made for bases at x = +-0.30 (the default before
+#: the layout study); the capability map depends only on the base's y, so it is the
+#: default layout's map.
+BASES = ((-0.30, -0.30), (0.30, -0.30))
 # Radial approach only (the fan reduced to the base-to-object bearing), so each
 # robot's corridors are the straight lines from its base and derivable by hand.
 RADIAL = dataclasses.replace(tgraph.DEFAULT_GEOMETRY, max_yaw=0.6, fan_step=1.0)
@@ -26,13 +33,25 @@ RADIAL = dataclasses.replace(tgraph.DEFAULT_GEOMETRY, max_yaw=0.6, fan_step=1.0)
 
 def make(points, target, removed=(), failed=()):
     objs = tuple(SceneObject(x, y, R, H) for x, y in points)
-    return Scene(Shelf(), DEFAULT_ROBOTS, objs, target, frozenset(removed), frozenset(failed))
+    return Scene(Shelf(), BASES, objs, target, frozenset(removed), frozenset(failed))
 
 
 def on_line(robot, y):
     """The x where robot's base-to-(0, 0.40) line crosses depth y."""
-    bx, by = DEFAULT_ROBOTS[robot]
+    bx, by = BASES[robot]
     return bx + (0.0 - bx) * (y - by) / (0.40 - by)
+
+
+def test_column_with_a_hand_gap_behind_each_object():
+    # The issue's column: 4 cm free behind each cylinder. A round-capped hand band
+    # reached ~0.07 m + r past the grasp point and blocked even the front object;
+    # the hand's flat face stops 0.039 m short of it, so the front one is pickable
+    # by both arms, as the motion layer confirms (tests/test_motion.py).
+    objs = tuple(SceneObject(0.0, y, 0.03, 0.20) for y in (0.06, 0.16, 0.26, 0.36))
+    s = Scene(Shelf(), DEFAULT_ROBOTS, objs, 3)
+    for r in (0, 1):
+        assert tgraph.accessible(s, r) == {0}
+        assert tgraph.relocation_plan(s, r) == [0, 1, 2, 3]
 
 
 def test_column_is_taken_front_to_back():
@@ -72,13 +91,27 @@ def test_bent_path_must_suit_the_wrist():
     assert g.has_edge(3, 1) and g.has_edge(1, 2)
     assert 2 not in tgraph.accessible(s, 0, RADIAL)
     assert tgraph.access_path(s, 0, 2, RADIAL) is None
-    # A wrist allowed 75 deg takes the bend: the hop is 71.6 deg off the bearing at
-    # A and 48 deg off it at T. Entries stay within 0.6 deg of +y, and the straight
-    # one into T passes C at 0.086 m < 0.139 m.
-    wide = dataclasses.replace(RADIAL, max_yaw=75.0, max_approach=0.6)
-    path = tgraph.access_path(s, 0, 2, wide)
-    assert path is not None
-    np.testing.assert_allclose(path[-2], (-0.30, 0.30))
+
+
+def test_hops_follow_the_capability_map():
+    # Without a hand-set wrist limit, a hop u -> v is allowed exactly where robot 0's
+    # measured map lets the hand hold the hop's yaw at u, half-way and at v.
+    scene = Scene.sample(12, np.random.default_rng(3))
+    cmap = capability.for_robot(scene, 0)
+    ok = tgraph._hop_ok(scene, 0, tgraph.DEFAULT_GEOMETRY)
+    pos, bx = scene.positions, scene.robots[0][0]
+    gz = tgraph.DEFAULT_GEOMETRY.grasp_height(scene.heights)
+    seen = set()
+    for u in range(scene.n_objects):
+        for v in range(scene.n_objects):
+            if u == v:
+                continue
+            d = pos[v] - pos[u]
+            yaw = np.degrees(np.arctan2(d[0], d[1]))
+            want = all(cmap.can_pose(p[0] - bx, p[1], gz[v], yaw) for p in (pos[u], pos[u] + d / 2, pos[v]))
+            assert ok(u, v) == want
+            seen.add(want)
+    assert seen == {True, False}
 
 
 def test_hop_directions_are_one_way():
@@ -123,30 +156,29 @@ def _beside_approach(behind: float, lateral: float) -> tuple[float, float]:
 def test_short_obstacle_passes_under_hand_not_under_wrist():
     # Carrying a 0.25 m target (grasp at 0.225, hand down to 0.193) a 0.06 m object
     # 0.05 m behind the grasp point and 0.09 m aside is under the hand: it only has to
-    # clear carried cylinder + margin (0.065 m), and the wrist band, which starts
-    # 0.131 m back, is sqrt(0.081^2 + 0.09^2) = 0.121 > 0.065 + 0.005 + 0.03 m away.
+    # clear carried cylinder + margin (0.065 m), and the wrist band starts 0.16 m back.
     target = SceneObject(0.0, 0.40, R, 0.25)
-    near = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.06), target), 1)
+    near = Scene(Shelf(), BASES, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.06), target), 1)
     assert 1 in tgraph.accessible(near, 0, RADIAL)
-    # The same object 0.20 m back lies in the hanging wrist's band (0.09 < 0.10 m); it
-    # is too low to be grasped that deep (grasp 0.03 < 0.15 m), so there is no plan.
-    far = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(*_beside_approach(0.20, 0.09), R, 0.06), target), 1)
+    # The same object 0.20 m back lies in the hanging wrist's band (0.09 < 0.135 m); it
+    # is too low to be grasped at all (grasp 0.035 m, below every measured height), so
+    # there is no plan.
+    far = Scene(Shelf(), BASES, (SceneObject(*_beside_approach(0.20, 0.09), R, 0.06), target), 1)
     assert tgraph.accessible(far, 0, RADIAL) == set()
     assert tgraph.relocation_plan(far, 0, RADIAL) == []
     # A tall object at the near spot meets the hand band (0.09 < 0.139 m).
-    tall = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.20), target), 1)
+    tall = Scene(Shelf(), BASES, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.20), target), 1)
     assert 1 not in tgraph.accessible(tall, 0, RADIAL)
 
 
-def test_reach_band_and_low_grasps():
-    # 0.35 m from robot 1's base is inside its 0.40 m blind spot; robot 0 is 0.65 m away.
-    s = make([(0.30, 0.05), (0.0, 0.30)], target=1)
-    assert 0 not in tgraph.accessible(s, 1) and 0 in tgraph.accessible(s, 0)
-    # A 0.12 m cylinder (grasp at 0.095 < 0.15 m) is pickable near the opening only.
-    low = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.35, R, 0.12), SceneObject(0.3, 0.3, R, 0.2)), 1)
-    assert not tgraph.in_reach(low, 0)[0]
-    shallow = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.12, R, 0.12), SceneObject(0.3, 0.3, R, 0.2)), 1)
-    assert tgraph.in_reach(shallow, 0)[0]
+def test_reach_and_heights_come_from_the_capability_map():
+    # A spot 1.03 m from robot 0's base is beyond its map; robot 1 (0.81 m) reaches it.
+    s = make([(0.50, 0.45), (0.0, 0.30)], target=1)
+    assert not tgraph.in_reach(s, 0)[0] and tgraph.in_reach(s, 1)[0]
+    # A 0.12 m cylinder (grasp at 0.095 m) lies below every measured grasp height:
+    # the map says nothing there, so nobody may pick it.
+    low = Scene(Shelf(), BASES, (SceneObject(0.0, 0.12, R, 0.12), SceneObject(0.3, 0.3, R, 0.2)), 1)
+    assert not tgraph.in_reach(low, 0)[0] and not tgraph.in_reach(low, 1)[0]
 
 
 def test_object_near_side_wall_is_not_accessible():
@@ -198,17 +230,18 @@ def test_plan_properties(scene):
 
 
 def test_blockers_count_where_the_strict_graph_has_no_path():
-    # T at the back; A right in front of it, B beside A, C far left. Every entry
-    # corridor into T meets A, and the hop from A's spot to T meets B (0.08 m from
-    # it, under 0.139 m), so the strict T-graph (every hop clear) has no path for
-    # either robot. Counting blockers, robot 0's straight corridor into T is blocked
-    # by A alone (robot 1's by B alone): one relocation, then T is accessible.
-    s = make([(0.0, 0.40), (-0.05, 0.23), (-0.25, 0.40), (0.08, 0.20)], target=0)
+    # T at the back; A and B side by side in front of it, 0.12 m apart. Every entry
+    # corridor into T meets A or B, and the hop from either's spot to T passes the
+    # other within the hand band (0.139 m), so the strict T-graph (every hop clear)
+    # has no path for either robot. Counting blockers, robot 0's corridor into T is
+    # blocked by A alone and robot 1's by B alone: one relocation, then T is
+    # accessible to that robot.
+    s = make([(0.0, 0.42), (-0.08, 0.23), (0.04, 0.21)], target=0)
     g = tgraph.DEFAULT_GEOMETRY
     assert tgraph._strict_plan(s, 0, g) == [] and tgraph._strict_plan(s, 1, g) == []
-    assert tgraph.plans(s) == [[1, 0], [3, 0]]
+    assert tgraph.plans(s) == [[1, 0], [2, 0]]
     assert 0 in tgraph.accessible(s.without(1), 0)
-    assert 0 in tgraph.accessible(s.without(3), 1)
+    assert 0 in tgraph.accessible(s.without(2), 1)
 
 
 def test_plans_lengthen_with_clutter():
