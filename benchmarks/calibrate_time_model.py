@@ -1,57 +1,215 @@
-"""Calibrate the tgraph-mode time model against planned joint trajectories.
+"""Calibrate the tgraph-mode time model per action kind against planned motions.
 
-Plans every accessible task of a few sampled scenes with the motion layer and
-prices the same tasks with :class:`~dual_retrieval_env.timing.TimeModel`; prints
-mean durations per action, their ratio, and the end-effector speed that makes the
-model's mean task duration equal the planned one.
+Runs planned-mode episodes (``motion="planned"``) with the ``distance`` and
+``random`` policies, records every executed task's four planned action durations
+(pick, standby after pick, place, standby after place) next to the scene it was
+planned on, fits :func:`dual_retrieval_env.timing.task_features` -> duration per
+kind by least squares on one half of the instances (an instance is one
+(n_objects, seed) scene; both policies' episodes of it fall in the same half) and
+reports on the other half: n, Pearson r, mean error (model - planned), mean
+absolute error, mean planned and mean model duration. The fitted coefficients are
+printed as a ``DEFAULT_COEFFICIENTS`` literal for ``timing.py`` and saved as JSON.
 
-    python benchmarks/calibrate_time_model.py --scenes 6 --n-objects 12
+    python benchmarks/calibrate_time_model.py --episodes 40 --n-objects 12 20 --workers 2
+
+``--data FILE`` caches the collected tasks (re-runs only fit); ``--ranking`` adds
+the assignment-ranking check of :mod:`benchmarks.time_model_ranking`.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+import time
+from multiprocessing import Pool
+from pathlib import Path
 
 import numpy as np
 
-from dual_retrieval_env import tgraph
-from dual_retrieval_env.execution import PlannedExecutor, TGraphExecutor
+from dual_retrieval_env import timing
 from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.sequencing import TASK_ACTIONS
+from dual_retrieval_env.timeparam import close_time, open_time
+
+POLICIES = ("distance", "random")
+KIND_NAMES = timing.KINDS  # pick, standby_pick, place, standby_place
+
+
+# -- data --------------------------------------------------------------------------------
+def record_episode(job: tuple[str, int, int]) -> list[dict]:
+    """Every executed task of one planned-mode episode, with its planned durations.
+
+    The scene each task was planned on is the ``info["scene"]`` before the step; the
+    durations are the schedule's actions of that task; the place slot is the robot's
+    count of earlier tasks (the motion layer's round robin); the approach point the
+    motion layer actually used (it may fall back to a later one) is logged by
+    wrapping the env's planner (diagnostic only).
+    """
+    import gymnasium as gym
+
+    import dual_retrieval_env  # noqa: F401 - registers the env
+    from baselines import make_policy
+    from benchmarks.common import quiet_stdout
+
+    policy_name, n_objects, seed = job
+    with quiet_stdout():
+        env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="planned")
+        try:
+            base = env.unwrapped
+            obs, info = env.reset(seed=seed)
+            planner = base._executor.planner
+            used: list = []
+            plan_task = planner.plan_task
+
+            def logged(scene, obj, robot, approach_from=None):
+                out = plan_task(scene, obj, robot, approach_from=approach_from)
+                if out.ok:
+                    used.append(None if approach_from is None else [float(v) for v in approach_from])
+                return out
+
+            planner.plan_task = logged
+            policy = make_policy(policy_name)
+            policy.reset(seed=seed)
+            rows, slots, done = [], [0] * base.num_robots, False
+            while not done:
+                action = policy(obs, info)
+                scene = info["scene"]
+                obj, robot = base.decode(action)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+                if info["motion_failed"] or info["invalid_action"]:
+                    continue
+                task = len(base.schedule.tasks) - 1
+                durations = _task_durations(base.schedule, task)
+                rows.append({
+                    "policy": policy_name, "n_objects": n_objects, "seed": seed, "scene": scene.to_dict(),
+                    "obj": obj, "robot": robot, "slot": slots[robot], "approach": used[-1] if used else None,
+                    "durations": durations,
+                })
+                slots[robot] += 1
+            return rows
+        finally:
+            env.close()
+
+
+def _task_durations(schedule, task: int) -> list[float]:
+    """The four action durations of ``task`` in execution order (steps are in time order)."""
+    acts = [a for s in schedule.steps for a in s.actions.values() if a.task == task]
+    assert [a.kind for a in acts] == list(TASK_ACTIONS), [a.kind for a in acts]
+    return [float(a.duration) for a in acts]
+
+
+def collect(n_objects: list[int], episodes: int, seed: int, workers: int) -> list[dict]:
+    """Tasks of ``episodes`` seeds per (policy, n_objects), in a deterministic order."""
+    from tqdm import tqdm
+
+    jobs = [(p, n, seed + k) for n in n_objects for k in range(episodes) for p in POLICIES]
+    out: list[list[dict]] = []
+    if workers > 1:
+        with Pool(workers) as pool:
+            out = list(tqdm(pool.imap(record_episode, jobs), total=len(jobs), desc="planned episodes"))
+    else:
+        out = [record_episode(j) for j in tqdm(jobs, desc="planned episodes")]
+    return [r for rows in out for r in rows]
+
+
+def features(rows: list[dict], names=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Per kind, the (n, F) matrix of :func:`timing.task_features`; and the (n, 4) gripper times."""
+    feats, grip = [], []
+    for r in rows:
+        scene = Scene.from_dict(r["scene"])
+        feats.append(timing.task_features(scene, r["obj"], r["robot"], r["slot"], names))
+        rad = float(scene.radii[r["obj"]])
+        grip.append((close_time(rad), 0.0, open_time(rad), 0.0))
+    return {k: np.array([f[k] for f in feats]) for k in (names or timing.FEATURES)}, np.array(grip)
+
+
+def fit_model(rows: list[dict], train: np.ndarray, names=None) -> dict[str, dict[str, float]]:
+    """Per kind, least-squares coefficients of the movement time (duration - gripper time)."""
+    names = names or timing.FEATURES
+    X, grip = features(rows, names)
+    Y = np.array([r["durations"] for r in rows]) - grip
+    return {k: dict(zip(names[k], (float(v) for v in fit(X[k][train], Y[train, i])))) for i, k in enumerate(KIND_NAMES)}
+
+
+def predict(model: timing.TimeModel, rows: list[dict]) -> np.ndarray:
+    """(n, 4) model durations of the recorded tasks at speed 1."""
+    return np.array([model.task_durations(Scene.from_dict(r["scene"]), r["obj"], r["robot"], r["slot"], 1.0) for r in rows])
+
+
+# -- fit ---------------------------------------------------------------------------------
+def fit(X: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least-squares coefficients of ``y ~ X`` (X already holds the constant column)."""
+    coef, *_ = np.linalg.lstsq(np.asarray(X, float), np.asarray(y, float), rcond=None)
+    return coef
+
+
+def split(rows: list[dict], seed: int) -> np.ndarray:
+    """Boolean mask of the fitting half; instances are (n_objects, seed) scenes."""
+    keys = sorted({(r["n_objects"], r["seed"]) for r in rows})
+    perm = np.random.default_rng(seed).permutation(len(keys))
+    train_keys = {keys[i] for i in perm[: len(keys) // 2]}
+    return np.array([(r["n_objects"], r["seed"]) in train_keys for r in rows])
+
+
+def report(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
+    """n, Pearson r, mean error, MAE, mean planned, mean model."""
+    err = pred - true
+    r = float(np.corrcoef(pred, true)[0, 1]) if len(true) > 2 and np.std(pred) > 0 else float("nan")
+    return {"n": len(true), "r": r, "me": float(err.mean()), "mae": float(np.abs(err).mean()),
+            "planned": float(true.mean()), "model": float(pred.mean())}
+
+
+def table(stats: dict[str, dict[str, float]], title: str) -> str:
+    lines = [title, "| kind | n | r | mean err (s) | MAE (s) | mean planned (s) | mean model (s) |", "|---|---|---|---|---|---|---|"]
+    for k, s in stats.items():
+        lines.append(f"| {k} | {s['n']} | {s['r']:.3f} | {s['me']:+.3f} | {s['mae']:.3f} | {s['planned']:.3f} | {s['model']:.3f} |")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenes", type=int, default=6)
-    parser.add_argument("--n-objects", type=int, default=12)
-    parser.add_argument("--seed", type=int, default=100)
+    parser.add_argument("--episodes", type=int, default=40, help="seeds per (policy, n_objects)")
+    parser.add_argument("--n-objects", type=int, nargs="+", default=[12, 20])
+    parser.add_argument("--seed", type=int, default=0, help="first scene seed; also seeds the split")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--data", type=Path, default=None, help="cache of the collected tasks (JSON)")
+    parser.add_argument("--out", type=Path, default=Path("results/time_model_coefficients.json"))
+    parser.add_argument("--ranking", action="store_true", help="also run the assignment-ranking check")
     args = parser.parse_args(argv)
-    planned, model = [], []
-    executor = None
-    try:
-        for k in range(args.scenes):
-            scene = Scene.sample(args.n_objects, np.random.default_rng(args.seed + k))
-            executor = executor or PlannedExecutor(scene, 1.0)
-            executor.reset(scene)
-            timing = TGraphExecutor(1.0)
-            timing.reset(scene)
-            for r in range(scene.num_robots):
-                for o in sorted(tgraph.accessible(scene, r)):
-                    out = executor.plan(scene, o, r)
-                    if out.ok:
-                        planned.append(out.durations)
-                        model.append(timing.plan(scene, o, r).durations)
-    finally:
-        if executor is not None:
-            executor.close()
-    p, m = np.array(planned), np.array(model)
-    tm = TGraphExecutor(1.0).time_model
-    grasp = np.array([tm.grasp_time, 0.0, tm.grasp_time, 0.0])
-    moving_p, moving_m = (p - grasp).sum(1).mean(), (m - grasp).sum(1).mean()
-    print(f"tasks: {len(p)}")
-    print("mean durations (pick, standby, place, standby):")
-    print("  planned:", p.mean(0).round(2), " model:", m.mean(0).round(2), " ratio:", (p.mean(0) / m.mean(0)).round(2))
-    print(f"correlation of task totals: {np.corrcoef(p.sum(1), m.sum(1))[0, 1]:.2f}")
-    print(f"ee_speed matching the planned mean: {tm.ee_speed * moving_m / moving_p:.3f} m/s (now {tm.ee_speed})")
+    t0 = time.perf_counter()
+    if args.data is not None and args.data.exists():
+        rows = json.loads(args.data.read_text())
+    else:
+        rows = collect(args.n_objects, args.episodes, args.seed, args.workers)
+        if args.data is not None:
+            args.data.parent.mkdir(parents=True, exist_ok=True)
+            args.data.write_text(json.dumps(rows))
+    print(f"tasks: {len(rows)} from {len({(r['n_objects'], r['seed']) for r in rows})} instances "
+          f"({time.perf_counter() - t0:.0f} s)")
+    Y = np.array([r["durations"] for r in rows])
+    train = split(rows, args.seed)
+    coefs = fit_model(rows, train)
+    legacy = timing.TimeModel(coefficients=None)
+    P_new, P_old = predict(timing.TimeModel(coefficients=coefs), rows), predict(legacy, rows)
+    old = {k: report(P_old[~train, i], Y[~train, i]) for i, k in enumerate(KIND_NAMES)}
+    fitted = {k: report(P_new[train, i], Y[train, i]) for i, k in enumerate(KIND_NAMES)}
+    held = {k: report(P_new[~train, i], Y[~train, i]) for i, k in enumerate(KIND_NAMES)}
+    print(table(old, f"\nold distance model (ee_speed {legacy.ee_speed} m/s), held-out half:"))
+    print(table(fitted, "\nrefit, fitting half:"))
+    print(table(held, "\nrefit, held-out half:"))
+    print("\nDEFAULT_COEFFICIENTS = {")
+    for k, c in coefs.items():
+        print(f"    {k!r}: {{" + ", ".join(f"{n!r}: {v:.4f}" for n, v in c.items()) + "},")
+    print("}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"coefficients": coefs, "held_out": held, "fitting": fitted, "argv": sys.argv[1:]}, indent=2))
+    print(f"saved {args.out}")
+    if args.ranking:
+        from benchmarks import time_model_ranking
+
+        time_model_ranking.main(["--seed", str(args.seed + 10_000), "--workers", str(args.workers)])
 
 
 if __name__ == "__main__":

@@ -1,45 +1,168 @@
-"""The distance-based time model of ``motion="tgraph"`` (pure, no simulator).
+"""The time model of ``motion="tgraph"`` (pure, no simulator): per-kind linear fits.
 
-In the geometry-only mode no arm moves, so each action's duration comes from the
-end-effector's path length at a constant Cartesian speed, plus a fixed grasp or
-release time (by default the motion layer's gripper time for any radius up to
-0.034 m: the finger travel ``timeparam.GRASP_CLEARANCE`` over the Franka Hand's
-finger speed ``timeparam.FINGER_SPEED``, 0.12 s):
+In the geometry-only mode no arm moves, so each action's duration is predicted
+from the scene. The planned motions (``motion="planned"``, :mod:`motion`) are
+rest-to-rest jerk-limited joint moves that stop at every corner, so every kind has
+a large constant part (the stops, the pre-grasp / lift / retreat legs) plus a part
+that grows with how far the joints travel. The joints are not known here, so the
+model uses joint-free proxies measured from the T-graph's geometry
+(:func:`geometry`):
 
-* ``pick``: standby point -> entry point of the access path -> along the T-graph
-  access path through vacated spots -> the object; plus ``grasp_time``.
-* ``standby`` after a pick: the same path back (the object is carried out).
-* ``place``: standby point -> the robot's next place slot; plus ``grasp_time``.
-* ``standby`` after a place: the slot back to the standby point.
+* ``reach``: the straight Cartesian distance (m) from the standby point to the
+  pre-grasp point (``motion.PRE`` = 0.12 m before the object along the approach);
+  the planner connects standby and pre-grasp directly in joint space.
+* ``bearing``: |angle| (rad) between the base-to-object direction and +y (the
+  standby hand points along +y): how far joint 1 turns.
+* ``yaw``: |angle| (rad) between the approach direction (the access path's last
+  hop, the first approach the motion layer tries) and the base-to-object direction:
+  how far the wrist turns the hand off the bearing.
+* ``drop``: standby height minus grasp height (m): how far the hand descends.
+* ``slot``: angle (rad) of the place slot on its arc around the base, from +y
+  towards the outer side (``places.SLOT_ANGLES``): the joint-1 turn of a place.
+* ``path``: the old model's end-effector path length (m): standby -> entry point ->
+  T-graph access path through vacated spots -> object.
 
-The standby point and the place slots are the motion layer's own
-(:mod:`dual_retrieval_env.places`). ``ee_speed`` is calibrated so that the model's
-mean task duration matches the planned joint trajectories' at ``speed=1`` (see
-``benchmarks/calibrate_time_model.py``).
+* ``slot0`` .. ``slot3``: 1 for the place slot used (round robin), else 0: the
+  place and the return from it are nearly the same joint motion every time, and
+  not monotone in the slot angle, so every slot has its own constant.
+
+Each action's duration at ``speed=1`` is ``gripper + sum_f c[kind][f] * x_f``
+(``x_const`` = 1) with the gripper close (pick) / open (place) time of the motion
+layer (:func:`timeparam.close_time`, finger travel over finger speed) and 0 for
+the standbys; the movement part is divided by ``speed`` (exact in the
+velocity-limited regime). ``FEATURES`` names the features of each kind and
+``DEFAULT_COEFFICIENTS`` holds the least-squares fit (s per unit) printed by
+
+    python benchmarks/calibrate_time_model.py --episodes 20 --n-objects 12 20 --workers 2
+
+(291 executed tasks of 80 planned-mode episodes of the ``distance`` and ``random``
+policies, seeds 0-19, fitted on half of the 40 instances):
+
+    pick          | const 0.9608  reach 1.1221  bearing -0.2121  yaw -0.1795
+    standby_pick  | const 0.8633  reach 1.5673  bearing -0.1932  yaw -0.1993
+    place         | slot0 0.6117  slot1 0.4538  slot2 0.3051  slot3 0.5085  drop 3.6407
+    standby_place | slot0 1.5466  slot1 1.0173  slot2 1.2220  slot3 1.4232  drop 1.0121
+
+Held out (the other 20 instances, 153 tasks) the Pearson r between model and
+planned durations is 0.41 (pick), 0.51 (standby after pick), 0.50 (place) and
+1.00 (standby after place), mean errors within 0.02 s, MAE 0.18 / 0.19 / 0.14 /
+0.01 s. The pick legs are joint-space moves whose time is set by the slowest
+joint; Cartesian proxies explain only part of it. Place into slot 1 is bimodal
+(1.69 s or about 2.4 s, by the carried cylinder's radius and height: the wide,
+not-tall ones need a detour), which no linear term here captures. The previous
+model (one end-effector speed for every kind, calibrated on the mean only) is kept
+as ``TimeModel(coefficients=None)``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
 
 import numpy as np
 
 from dual_retrieval_env import places, tgraph
 from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.timeparam import DEFAULT_GRIPPER_TIME
+from dual_retrieval_env.timeparam import DEFAULT_GRIPPER_TIME, close_time, open_time
+
+#: The four actions of a task: pick, standby after the pick, place, standby after the place.
+KINDS = ("pick", "standby_pick", "place", "standby_place")
+
+#: Pre-grasp stand-off of the motion layer (``motion.PRE``; motion imports pybullet).
+PRE_GRASP = 0.12
+
+#: Features of each kind's linear model, in coefficient order (``const`` is 1).
+FEATURES: dict[str, tuple[str, ...]] = {
+    "pick": ("const", "reach", "bearing", "yaw"),
+    "standby_pick": ("const", "reach", "bearing", "yaw"),
+    "place": ("slot0", "slot1", "slot2", "slot3", "drop"),
+    "standby_place": ("slot0", "slot1", "slot2", "slot3", "drop"),
+}
+
+#: Fitted coefficients (s per unit of each feature); see the module docs for the command.
+DEFAULT_COEFFICIENTS: dict[str, dict[str, float]] = {
+    "pick": {"const": 0.9608, "reach": 1.1221, "bearing": -0.2121, "yaw": -0.1795},
+    "standby_pick": {"const": 0.8633, "reach": 1.5673, "bearing": -0.1932, "yaw": -0.1993},
+    "place": {"slot0": 0.6117, "slot1": 0.4538, "slot2": 0.3051, "slot3": 0.5085, "drop": 3.6407},
+    "standby_place": {"slot0": 1.5466, "slot1": 1.0173, "slot2": 1.2220, "slot3": 1.4232, "drop": 1.0121},
+}
 
 
-@dataclass(frozen=True)
+def _angle(u: np.ndarray, v: np.ndarray) -> float:
+    """Unsigned angle (rad) between two 2-D vectors."""
+    cross = u[0] * v[1] - u[1] * v[0]
+    return abs(math.atan2(cross, float(u @ v)))
+
+
+def slot_point(scene: Scene, robot: int, k: int, obj: int) -> np.ndarray:
+    """End-effector position when ``obj`` stands in place slot ``k`` of the robot."""
+    x, y = places.slot_positions(scene, robot)[k % places.N_SLOTS]
+    z = places.SLOT_TOP_Z + float(tgraph.DEFAULT_GEOMETRY.grasp_height(scene.heights[obj]))
+    return np.array([x, y, z])
+
+
+def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
+    """Every joint-free quantity of task (obj, robot) placing in ``slot`` (module docs).
+
+    Raises:
+        ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
+    """
+    path = tgraph.access_path(scene, robot, obj)
+    if path is None:
+        raise ValueError(f"object {obj} is not accessible to robot {robot}")
+    z = float(tgraph.DEFAULT_GEOMETRY.grasp_height(scene.heights[obj]))
+    standby = places.standby_point(scene, robot)
+    pts = np.column_stack([path, np.full(len(path), z)])
+    base = np.asarray(scene.robots[robot], dtype=float)
+    target = pts[-1, :2]
+    radial = target - base
+    approach = target - pts[-2, :2]
+    approach = approach / max(float(np.linalg.norm(approach)), 1e-9)
+    pre = np.r_[target - PRE_GRASP * approach, z]
+    side = places.outer_side(scene, robot)
+    slot_pt = slot_point(scene, robot, slot, obj)
+    return {
+        "const": 1.0,
+        "path": float(np.linalg.norm(pts[0] - standby) + np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
+        "reach": float(np.linalg.norm(pre - standby)),
+        "bearing": _angle(radial, np.array([0.0, 1.0])),
+        "outward": math.atan2(side * radial[0], radial[1]),  # signed bearing, + towards the outer side
+        "yaw": _angle(approach, radial),
+        "drop": float(standby[2] - z),
+        "depth": float(target[1]),
+        "lateral": float(abs(target[0] - base[0])),
+        "radius_xy": float(np.linalg.norm(radial)),
+        "hops": float(len(path) - 1),
+        "slot": math.radians(places.SLOT_ANGLES[slot % places.N_SLOTS]),
+        "place_dist": float(np.linalg.norm(slot_pt - standby)),
+        **{f"slot{k}": float(slot % places.N_SLOTS == k) for k in range(places.N_SLOTS)},
+    }
+
+
+def task_features(
+    scene: Scene, obj: int, robot: int, slot: int, features: Mapping[str, tuple[str, ...]] | None = None
+) -> dict[str, np.ndarray]:
+    """Per kind, the feature vector of :data:`FEATURES` (or ``features``)."""
+    g = geometry(scene, obj, robot, slot)
+    return {k: np.array([g[f] for f in names]) for k, names in (features or FEATURES).items()}
+
+
+@dataclass(frozen=True, eq=False)
 class TimeModel:
-    """Parameters of the distance-based time model.
+    """Durations of the four actions of a task without planning any motion.
 
     Attributes:
-        ee_speed: Mean end-effector speed at ``speed=1`` (m/s), calibrated against
-            the planned trajectories (see the module docs).
-        grasp_time: Time to close or open the gripper (s), from the same gripper
-            constants as the motion layer (:mod:`dual_retrieval_env.timeparam`).
+        coefficients: Per kind (:data:`KINDS`), feature name -> coefficient (s per
+            unit) of the linear model; the fitted :data:`DEFAULT_COEFFICIENTS` by
+            default. None: the old distance model (path length / ``ee_speed`` plus
+            ``grasp_time``, the same for every kind).
+        ee_speed: End-effector speed (m/s) of the old distance model only.
+        grasp_time: Gripper time (s) of the old distance model only; the fitted
+            model takes the motion layer's radius-dependent close / open times.
     """
 
+    coefficients: Mapping[str, Mapping[str, float]] | None = field(default_factory=lambda: DEFAULT_COEFFICIENTS)
     ee_speed: float = 0.6
     grasp_time: float = DEFAULT_GRIPPER_TIME
 
@@ -49,19 +172,25 @@ class TimeModel:
 
     def slot_point(self, scene: Scene, robot: int, k: int, obj: int) -> np.ndarray:
         """End-effector position when ``obj`` stands in place slot ``k`` of the robot."""
-        x, y = places.slot_positions(scene, robot)[k % places.N_SLOTS]
-        z = places.SLOT_TOP_Z + float(tgraph.DEFAULT_GEOMETRY.grasp_height(scene.heights[obj]))
-        return np.array([x, y, z])
+        return slot_point(scene, robot, k, obj)
+
+    def movement(self, g: Mapping[str, float]) -> tuple[float, ...]:
+        """Movement parts (s, at speed 1) of the four actions from :func:`geometry` output."""
+        c = self.coefficients
+        return tuple(sum(v * g[f] for f, v in c[k].items()) for k in KINDS)
 
     def task_durations(self, scene: Scene, obj: int, robot: int, slot: int, speed: float) -> tuple[float, ...]:
-        """Durations (pick, standby, place, standby) of task (obj, robot) in seconds."""
-        path = tgraph.access_path(scene, robot, obj)
-        if path is None:
-            raise ValueError(f"object {obj} is not accessible to robot {robot}")
-        z = float(tgraph.DEFAULT_GEOMETRY.grasp_height(scene.heights[obj]))
-        pts = np.column_stack([path, np.full(len(path), z)])
-        standby = self.standby_point(scene, robot)
-        reach = np.linalg.norm(pts[0] - standby) + np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
-        out = np.linalg.norm(self.slot_point(scene, robot, slot, obj) - standby)
-        v = self.ee_speed * speed
-        return (reach / v + self.grasp_time, reach / v, out / v + self.grasp_time, out / v)
+        """Durations (pick, standby, place, standby) of task (obj, robot) in seconds.
+
+        Raises:
+            ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
+        """
+        g = geometry(scene, obj, robot, slot)
+        if self.coefficients is None:  # the old distance model
+            v = self.ee_speed * speed
+            reach, out = g["path"], g["place_dist"]
+            return (reach / v + self.grasp_time, reach / v, out / v + self.grasp_time, out / v)
+        r = float(scene.radii[obj])
+        grip = (close_time(r), 0.0, open_time(r), 0.0)
+        # A fit is linear, so clamp far outside the data: never below the gripper time.
+        return tuple(gt + max(m, 0.0) / speed for gt, m in zip(grip, self.movement(g)))
