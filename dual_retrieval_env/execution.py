@@ -1,6 +1,6 @@
 """The two ways a relocation task is carried out: geometry only, or planned arms.
 
-``TGraphExecutor`` (``motion="tgraph"``) takes durations from the distance-based
+``TGraphExecutor`` (``motion="tgraph"``) takes durations from the fitted
 :class:`~dual_retrieval_env.timing.TimeModel`; nothing moves and no simulator is
 started until a frame is rendered. ``PlannedExecutor`` (``motion="planned"``)
 plans the pick / standby / place / standby joint trajectories with the motion
@@ -46,7 +46,7 @@ class TaskOutcome:
 
 
 class TGraphExecutor:
-    """Geometry-only execution with the distance-based time model."""
+    """Geometry-only execution with the fitted time model."""
 
     def __init__(self, speed: float, time_model: TimeModel | None = None, render_size=(640, 480)) -> None:
         self.speed = speed
