@@ -23,9 +23,10 @@ Two grids per height and yaw:
 * ``approach[x, y, z, yaw]``: ``pose`` holds at every point of the straight line
   from the grasp point back to ``ENTRY_Y`` in front of the opening, at that yaw.
 
-Lookups take the nearest grid cell in x, y and yaw, and the nearest measured height.
-Points outside the grid, and heights more than ``Z_TOLERANCE`` from every measured
-one, are not capable.
+Lookups take the nearest grid cell in x, y and yaw; between two measured heights
+both must be capable (conservative: capability changes sharply with height near the
+joint limits). Points outside the grid, and heights more than ``Z_TOLERANCE`` beyond
+the measured ones, are not capable.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -118,18 +119,27 @@ class CapabilityMap:
         i = np.rint((v - axis[0]) / (axis[1] - axis[0])).astype(int)
         return np.clip(i, 0, len(axis) - 1), (i >= 0) & (i < len(axis))
 
-    def _z_index(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest measured height, and whether ``z`` lies within ``Z_TOLERANCE`` of one."""
-        gap = np.abs(np.asarray(z, dtype=float)[..., None] - self.z)
-        return gap.argmin(axis=-1), gap.min(axis=-1) <= Z_TOLERANCE
+    def _z_cells(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The measured heights bracketing ``z`` (lo, hi indices), and whether ``z`` is covered.
+
+        Between two measured heights both must be capable (capability changes
+        sharply with height near the arm's joint limits, so the conservative answer);
+        beyond the ends, the end height within ``Z_TOLERANCE``.
+        """
+        z = np.asarray(z, dtype=float)
+        hi = np.clip(np.searchsorted(self.z, z), 0, len(self.z) - 1)
+        lo = np.clip(hi - 1, 0, len(self.z) - 1)
+        lo = np.where(z <= self.z[0], 0, np.where(np.isclose(z, self.z[hi]), hi, lo))
+        covered = (z >= self.z[0] - Z_TOLERANCE) & (z <= self.z[-1] + Z_TOLERANCE)
+        return lo, hi, covered
 
     def _lookup(self, grid: np.ndarray, dx, y, z, yaw_deg) -> np.ndarray:
         dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
         i, in_x = self._index(self.dx, dx)
         j, in_y = self._index(self.y, y)
         t, in_t = self._index(self.yaw, (yaw + 180.0) % 360.0 - 180.0)
-        k, in_z = self._z_index(z)
-        return in_x & in_y & in_t & in_z & grid[i, j, k, t]
+        lo, hi, in_z = self._z_cells(z)
+        return in_x & in_y & in_t & in_z & grid[i, j, lo, t] & grid[i, j, hi, t]
 
     def can_pose(self, dx, y, z, yaw_deg) -> np.ndarray:
         """Bool array: the hand can hold a grasp pose at base-relative (dx, y, z) and yaw."""
@@ -144,12 +154,8 @@ class CapabilityMap:
         dx, y, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z)))
         i, in_x = self._index(self.dx, dx)
         j, in_y = self._index(self.y, y)
-        k, in_z = self._z_index(z)
-        return in_x & in_y & in_z & self._any_yaw[i, j, k]
-
-    @cached_property
-    def _any_yaw(self) -> np.ndarray:
-        return self.approach.any(axis=-1)
+        lo, hi, in_z = self._z_cells(z)
+        return in_x & in_y & in_z & (self.approach[i, j, lo] & self.approach[i, j, hi]).any(axis=-1)
 
     def save(self, path: str | Path) -> None:
         """Write the map as a compressed ``.npz``."""

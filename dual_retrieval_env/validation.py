@@ -40,8 +40,8 @@ __all__ = [
     "motion_feasibility", "motion_feasible",
 ]
 
-FAN_MIN = -90.0  #: first entry direction (deg from +y; negative turns towards -x)
-FAN_MAX = 90.0  #: last entry direction (deg from +y)
+FAN_MIN = -80.0  #: first entry direction (deg from +y; negative turns towards -x)
+FAN_MAX = 80.0  #: last entry direction (deg from +y; steeper ones cannot come in through the opening)
 FAN_STEP = 10.0  #: angular step of the entry fan (deg)
 FAN_LENGTH = 0.30  #: distance (m) of a fan direction's approach point behind the object
 

@@ -4,20 +4,21 @@ import numpy as np
 import pytest
 
 from dual_retrieval_env import robots as R
+from dual_retrieval_env import motion
 from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.motion import MotionPlanner, Trajectory
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 from dual_retrieval_env.sim import Sim
 
-ROBOTS = ((-0.3, -0.35), (0.3, -0.35))
+ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 
 
 def _close(a, b, atol=1e-9):
     np.testing.assert_allclose(a, b, atol=atol)
 OBJS = (
-    SceneObject(-0.2, 0.30, 0.03, 0.20),  # 0: reachable by robot 0 from the front
+    SceneObject(-0.2, 0.30, 0.03, 0.22),  # 0: reachable by robot 0 from the front
     SceneObject(0.25, 0.25, 0.035, 0.22),  # 1
-    SceneObject(0.05, 0.10, 0.03, 0.19),  # 2
+    SceneObject(0.05, 0.10, 0.03, 0.21),  # 2
 )
 
 
@@ -48,6 +49,8 @@ def _fine_collisions(sim, arms, tm, scene, sub=4):
                 for ba, la, bb, lb, d in sim.contacts_fast([arm.body, body], margin=-1e-4):
                     if bb == body or ba == body and bb == arm.body or ba == bb == arm.body:
                         continue  # the handled object itself, and self contacts (checked by pybullet pairs)
+                    if ba == body and bb == sim.bodies["shelf"] and d > -1.5e-3:
+                        continue  # the grasped object still standing on the floor: IK puts the hand within 1 mm
                     bad.append((tr.action, ba, la, bb, d))
     arm.release()
     arm.reset()
@@ -179,15 +182,45 @@ def test_motion_into_wall_fails_with_reason(world):
     sim, arms, planner, _ = world
     scene = Scene(Shelf(), ROBOTS, (SceneObject(-0.49, 0.25, 0.03, 0.2),), 0)
     planner.reset(scene)
-    tm = planner.plan_task(scene, 0, 0, approach_from=(-0.80, 0.25))  # through the side wall
+    # Along the side wall from the opening: the hand (0.104 m either side of the
+    # grasp point) would have to pass through the wall.
+    tm = planner.plan_task(scene, 0, 0, approach_from=(-0.49, -0.10))
     assert not tm.ok and tm.actions == ()
-    assert tm.reason.startswith(("collision", "ik_failed")) and "grasp" in tm.reason
+    assert tm.reason.startswith(("collision", "ik_failed")), tm.reason
+    # Sideways, through the wall itself: no way in through the opening at all.
+    tm = planner.plan_task(scene, 0, 0, approach_from=(-0.80, 0.25))
+    assert not tm.ok and tm.reason.startswith("approach"), tm.reason
     planner.reset(world[3])
+
+
+def test_the_hand_comes_in_level_along_the_approach_line(world):
+    # The arm may not reach over the clutter: every sample of the way in, from just
+    # outside the opening to the grasp, keeps the grasp frame within LINE_TOL of the
+    # straight line at the grasp height (the corridor the T-graph tests).
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0)
+    assert tm.ok, tm.reason
+    arm, o = arms[0], scene.objects[0]
+    z = R.grasp_height(o.height)
+    base = np.asarray(scene.robots[0])
+    a = (np.array([o.x, o.y]) - base) / np.linalg.norm(np.array([o.x, o.y]) - base)
+    inside = []
+    for q in tm.actions[0].q:
+        arm.set_q(q)
+        p = arm.ee_position()
+        if p[1] > 0.0:  # inside the shelf
+            inside.append(p)
+            off = np.array([p[0] - o.x, p[1] - o.y])
+            assert abs(off[0] * a[1] - off[1] * a[0]) < motion.LINE_TOL + 1e-3
+            assert abs(p[2] - z) < motion.LINE_TOL + 1e-3
+    assert len(inside) > 10
+    arm.reset()
 
 
 def test_motion_through_another_object_fails(world):
     sim, arms, planner, _ = world
-    target = SceneObject(-0.2, 0.30, 0.03, 0.20)
+    target = SceneObject(-0.2, 0.30, 0.03, 0.22)
     free = Scene(Shelf(), ROBOTS, (target,), 0)
     # a tall cylinder on the approach line from the robot base, 0.15 m before the target
     u = np.array([target.x - ROBOTS[0][0], target.y - ROBOTS[0][1]])

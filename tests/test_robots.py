@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from dual_retrieval_env import robots as R
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 from dual_retrieval_env.sim import Sim
 
-ROBOTS = ((-0.3, -0.35), (0.3, -0.35))
+ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 
 
 @pytest.fixture(scope="module")

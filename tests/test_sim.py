@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 from dual_retrieval_env.sim import Sim, open_connections
 
-ROBOTS = ((-0.3, -0.35), (0.3, -0.35))
+ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 
 
 def _scene(objs, target=0):

@@ -5,7 +5,7 @@ Geometry used in the derivations (tgraph.ArmGeometry defaults): a tall obstacle
 hand_half_width + margin + radius = 0.104 + 0.005 + 0.03 = 0.139 m of the segment,
 beside the hand: the hand band is a box whose flat front is the hand's face, 0.039 m
 behind the grasp point, and only the fingers (0.026 m thick, 7 mm past the grasp
-point) go further. All objects here are 0.18 m tall with radius 0.03 unless said
+point) go further. All objects here are 0.22 m tall with radius 0.03 unless said
 otherwise, so none passes under the hand.
 """
 
@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from dual_retrieval_env import capability, tgraph
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
-R, H = 0.03, 0.18
+R, H = 0.03, 0.22
 #: The hand derivations below were made for bases at x = +-0.30 (the default before
 #: the layout study); the capability map depends only on the base's y, so it is the
 #: default layout's map.

@@ -7,15 +7,15 @@ import pytest
 
 from dual_retrieval_env import tgraph, validation
 from dual_retrieval_env.execution import PlannedExecutor
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 from dual_retrieval_env.validation import approaches, motion_feasibility, motion_feasible
 
-ROBOTS = ((-0.3, -0.35), (0.3, -0.35))
+ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 OBJS = (
-    SceneObject(-0.2, 0.30, 0.03, 0.20),  # 0: robot 0 picks it from the front (test_motion)
+    SceneObject(-0.2, 0.30, 0.03, 0.22),  # 0: robot 0 picks it from the front (test_motion)
     SceneObject(0.25, 0.25, 0.035, 0.22),  # 1
-    SceneObject(0.05, 0.10, 0.03, 0.19),  # 2
-    SceneObject(0.50, 0.45, 0.03, 0.20),  # 3: 1.13 m from robot 0's base, far out of its reach
+    SceneObject(0.05, 0.10, 0.03, 0.21),  # 2
+    SceneObject(0.50, 0.45, 0.03, 0.22),  # 3: 1.03 m from robot 0's base, far out of its reach
 )
 SCENE = Scene(Shelf(), ROBOTS, OBJS, 1)
 
