@@ -62,10 +62,11 @@ def record_episode(job: tuple[str, int, int]) -> list[dict]:
             used: list = []
             plan_task = planner.plan_task
 
-            def logged(scene, obj, robot, approach_from=None):
-                out = plan_task(scene, obj, robot, approach_from=approach_from)
+            def logged(scene, obj, robot, **kw):
+                out = plan_task(scene, obj, robot, **kw)
                 if out.ok:
-                    used.append(None if approach_from is None else [float(v) for v in approach_from])
+                    path = kw.get("approach_path")
+                    used.append(None if path is None else np.asarray(path, dtype=float).tolist())
                 return out
 
             planner.plan_task = logged

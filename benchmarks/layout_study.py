@@ -8,6 +8,9 @@ can, and how far apart the arms are at standby (simulator). It looks at no polic
 result. The chosen layout has the largest share both arms pick among those that leave
 at most ``MAX_NONE`` of the floor to no arm (the back corners by the side walls, where
 the hand does not fit whatever the layout) and keep ``MIN_CLEARANCE`` at standby.
+Single-height maps of the candidate mounts choose the mount; the mount's full map
+(which stores the arm's postures, so a pose that would touch the other arm waiting
+at standby is not counted) chooses the spacing.
 
     python benchmarks/layout_study.py                     # the default candidates
     python benchmarks/layout_study.py --mounts 0.3:0.5 --spacings 0.4 0.6
@@ -68,9 +71,16 @@ def standby_clearance(robots, base_z: float) -> float:
 
 
 def load_or_measure(key: MountKey, folder: Path) -> CapabilityMap:
-    """The study map of a mount, measured once and kept in ``folder``."""
+    """The study map of a mount, measured once and kept in ``folder``.
+
+    The shipped map of the default mount is used as is: it stores the arm's postures,
+    so the coverage also accounts for the other arm waiting at standby.
+    """
     from dual_retrieval_env.capability_build import build_map
 
+    shipped = capability.DATA_DIR / key.filename()
+    if shipped.exists():
+        return CapabilityMap.load(shipped)
     path = folder / key.filename().replace("capability", "study")
     if path.exists():
         return CapabilityMap.load(path)
@@ -93,23 +103,31 @@ def main(argv: list[str] | None = None) -> None:
         front, below = (float(v) for v in m.split(":"))
         by, bz = -front, -below
         key = MountKey(by, bz, shelf.depth, shelf.height)
-        capability.register(load_or_measure(key, args.maps))
+        cmap = load_or_measure(key, args.maps)
+        capability.register(cmap)
         with base_height(bz):
             for s in args.spacings:
                 robots = ((-s / 2, by), (s / 2, by))
                 cov = floor_coverage(robots, shelf)
-                rows.append((by, bz, s, cov, standby_clearance(robots, bz)))
+                rows.append((by, bz, s, cov, standby_clearance(robots, bz), cmap.q is not None))
     print(f"Floor spots: centres of a 0.0325 m cylinder on a {0.025} m grid; grasp height {STUDY_Z[0]} m")
-    print("| base y | base z | spacing | both arms | one arm | none | standby clearance |")
-    print("|---|---|---|---|---|---|---|")
-    for by, bz, s, cov, clear in rows:
-        print(f"| {by:+.2f} | {bz:+.2f} | {s:.2f} | {cov.both:.1%} | {cov.one:.1%} | {cov.none:.1%} | {clear * 100:.1f} cm |")
+    print("| base y | base z | spacing | both arms | one arm | none | standby clearance | other arm at standby checked |")
+    print("|---|---|---|---|---|---|---|---|")
+    for by, bz, s, cov, clear, masked in rows:
+        print(f"| {by:+.2f} | {bz:+.2f} | {s:.2f} | {cov.both:.1%} | {cov.one:.1%} | {cov.none:.1%} | "
+              f"{clear * 100:.1f} cm | {'yes' if masked else 'no'} |")
     ok = [r for r in rows if r[4] >= MIN_CLEARANCE and r[3].none <= MAX_NONE]
     if not ok:
         print(f"\nno candidate leaves at most {MAX_NONE:.0%} unreachable with {MIN_CLEARANCE * 100:.0f} cm at standby")
         return
-    best = max(ok, key=lambda r: r[3].both)
-    by, bz, s, cov, clear = best
+    single = max(ok, key=lambda r: r[3].both)
+    print(f"\nbest on single-arm maps: bases at x = +-{single[2] / 2:.2f}, y = {single[0]:+.2f}, "
+          f"z = {single[1]:+.2f}: both {single[3].both:.1%}")
+    # The mount with a full map (postures stored) is checked against the other arm at
+    # standby too, which single-arm maps cannot see; its spacing is chosen on that.
+    checked = [r for r in ok if r[5]]
+    best = max(checked or ok, key=lambda r: r[3].both)
+    by, bz, s, cov, clear, _ = best
     print(f"\nchosen (most floor both arms pick, at most {MAX_NONE:.0%} unreachable, arms {MIN_CLEARANCE * 100:.0f} cm "
           f"apart at standby): bases at x = +-{s / 2:.2f}, y = {by:+.2f}, z = {bz:+.2f}: both {cov.both:.1%}, "
           f"one {cov.one:.1%}, none {cov.none:.1%}, standby clearance {clear * 100:.1f} cm")

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 #: Format version of the map; bump it when the measurement changes.
-VERSION = 1
+VERSION = 2
 #: The approach line starts this far in front of the opening (m, y < 0): a grid row,
 #: with the fingertips (7 mm past the grasp point) just outside the shelf.
 ENTRY_Y = -0.025
@@ -104,6 +104,9 @@ class CapabilityMap:
         dx, y, z, yaw: Grid axes (m, m, m, deg).
         pose: (X, Y, Z, T) bool, the hand can hold the pose.
         approach: (X, Y, Z, T) bool, and come in along the straight line.
+        q: (X, Y, Z, T, 7) float32, the joint configuration found for each capable
+            cell (NaN elsewhere), or None: the motion layer seeds its IK with it, so
+            both take the same arm posture.
     """
 
     key: MountKey
@@ -113,6 +116,20 @@ class CapabilityMap:
     yaw: np.ndarray
     pose: np.ndarray
     approach: np.ndarray
+    q: np.ndarray | None = None
+
+    def seed(self, dx: float, y: float, z: float, yaw_deg: float) -> np.ndarray | None:
+        """The measured configuration of the nearest cell (nearest height), or None."""
+        if self.q is None:
+            return None
+        i, in_x = self._index(self.dx, np.asarray(dx, float))
+        j, in_y = self._index(self.y, np.asarray(y, float))
+        t, in_t = self._index(self.yaw, np.asarray((yaw_deg + 180.0) % 360.0 - 180.0, float))
+        k = int(np.abs(self.z - z).argmin())
+        if not (in_x and in_y and in_t):
+            return None
+        q = self.q[int(i), int(j), k, int(t)]
+        return None if np.isnan(q).any() else q.astype(float)
 
     def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""
@@ -159,9 +176,10 @@ class CapabilityMap:
 
     def save(self, path: str | Path) -> None:
         """Write the map as a compressed ``.npz``."""
+        extra = {} if self.q is None else {"q": self.q}
         np.savez_compressed(
             path, key=np.array(json.dumps(self.key.__dict__)), dx=self.dx, y=self.y, z=self.z, yaw=self.yaw,
-            pose=self.pose, approach=self.approach,
+            pose=self.pose, approach=self.approach, **extra,
         )
 
     @classmethod
@@ -169,7 +187,8 @@ class CapabilityMap:
         """Read a map written by :meth:`save`."""
         with np.load(path) as f:
             key = MountKey(**json.loads(str(f["key"])))
-            return cls(key, f["dx"], f["y"], f["z"], f["yaw"], f["pose"], f["approach"])
+            q = f["q"] if "q" in f.files else None
+            return cls(key, f["dx"], f["y"], f["z"], f["yaw"], f["pose"], f["approach"], q)
 
 
 def approach_from_pose(pose: np.ndarray, dx: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -234,6 +253,62 @@ def mount(scene, robot: int, base_z: float | None = None) -> MountKey:
     return MountKey(float(scene.robots[robot][1]), z, float(scene.shelf.depth), float(scene.shelf.height))
 
 
+@dataclass(frozen=True)
+class LayoutKey:
+    """One arm in a layout: its mount, its base x and where the other arms stand.
+
+    The other arms wait at standby while this one picks, so a pose that would touch
+    one of them is not capable in this layout (:func:`for_layout`).
+    """
+
+    mount: MountKey
+    base_x: float
+    others: tuple[tuple[float, float], ...]
+
+    def filename(self) -> str:
+        """File name of the layout's clearance mask."""
+        text = json.dumps({"m": self.mount.digest(), "x": round(self.base_x, 4),
+                           "o": [[round(a, 4), round(b, 4)] for a, b in self.others]})
+        return f"clearance-{hashlib.sha1(text.encode()).hexdigest()[:12]}.npz"
+
+
+def layout_key(scene, robot: int) -> LayoutKey:
+    """The :class:`LayoutKey` of a scene's robot."""
+    others = tuple((float(x), float(y)) for r, (x, y) in enumerate(scene.robots) if r != robot)
+    return LayoutKey(mount(scene, robot), float(scene.robots[robot][0]), others)
+
+
+@lru_cache(maxsize=32)
+def for_layout(key: LayoutKey) -> CapabilityMap:
+    """The mount's map without the cells where the arm would touch another arm at standby.
+
+    The mask is shipped for the default layout, cached on disk for others, and
+    measured with the simulator when missing (seconds: one collision query per
+    capable cell, at the configuration the map stored). A map that stores no
+    configurations (the layout study's single-height maps) is returned unmasked.
+    """
+    base = for_mount(key.mount)
+    if not key.others or base.q is None:  # one arm, or a study map without postures
+        return base
+    mask = None
+    for folder in (DATA_DIR, cache_dir()):
+        path = folder / key.filename()
+        if path.exists():
+            with np.load(path) as f:
+                mask = f["clear"]
+            break
+    if mask is None:
+        from dual_retrieval_env.capability_build import clearance_mask  # needs pybullet
+
+        mask = clearance_mask(base, key)
+        path = cache_dir() / key.filename()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, clear=mask)
+    pose = base.pose & mask
+    return CapabilityMap(base.key, base.dx, base.y, base.z, base.yaw, pose,
+                         approach_from_pose(pose, base.dx, base.y, base.yaw), base.q)
+
+
 def for_robot(scene, robot: int) -> CapabilityMap:
-    """The capability map of a scene's robot (see :func:`for_mount`)."""
-    return for_mount(mount(scene, robot))
+    """The capability map of a scene's robot in its layout (see :func:`for_layout`)."""
+    return for_layout(layout_key(scene, robot))

@@ -31,8 +31,8 @@ MAX_REACH = 0.95
 WIDE = 3.0
 
 
-def _measure(key: MountKey, dx, y, z, yaws) -> np.ndarray:
-    """pose[x, y, z, t] for the given yaws, in a fresh Sim of this process."""
+def _measure(key: MountKey, dx, y, z, yaws) -> tuple[np.ndarray, np.ndarray]:
+    """(pose[x, y, z, t], q[x, y, z, t, 7]) for the given yaws, in a fresh Sim of this process."""
     from dual_retrieval_env import robots as rb
     from dual_retrieval_env.motion import MotionPlanner
     from dual_retrieval_env.robots import Panda
@@ -50,6 +50,7 @@ def _measure(key: MountKey, dx, y, z, yaws) -> np.ndarray:
         planner = MotionPlanner(sim, [arm])
         planner._prepare(scene)
         out = np.zeros((len(dx), len(y), len(z), len(yaws)), dtype=bool)
+        sol = np.full((len(dx), len(y), len(z), len(yaws), 7), np.nan, dtype=np.float32)
         for t, a in enumerate(np.deg2rad(yaws)):
             quat = rb.side_grasp_quat((math.sin(a), math.cos(a)))
             for k, zk in enumerate(z):
@@ -64,10 +65,37 @@ def _measure(key: MountKey, dx, y, z, yaws) -> np.ndarray:
                             q = arm.ik(pos, quat, seed=s)
                             if q is not None and planner.valid(arm, q):
                                 out[i, j, k, t], prev = True, q
+                                sol[i, j, k, t] = q
                                 break
-        return out
+        return out, sol
     finally:
         sim.close()
+
+
+def clearance_mask(cmap: CapabilityMap, key: capability.LayoutKey) -> np.ndarray:
+    """(X, Y, Z, T) bool: the arm at each capable cell's stored configuration keeps
+    ``motion.MARGIN`` from every other arm at its standby pose (True where not capable)."""
+    from dual_retrieval_env.motion import MARGIN
+    from dual_retrieval_env.robots import Panda
+    from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+    from dual_retrieval_env.sim import Sim
+
+    if cmap.q is None:
+        raise ValueError("the capability map stores no configurations: rebuild it")
+    robots = ((key.base_x, key.mount.base_y),) + tuple(key.others)
+    shelf = Shelf(WIDE, key.mount.depth, key.mount.height)
+    dummy = SceneObject(WIDE / 2 - 0.05, key.mount.depth - 0.05, 0.02, 0.1)
+    scene = Scene(shelf, robots, (dummy,), 0)
+    clear = np.ones(cmap.pose.shape, dtype=bool)
+    with Sim(shelf) as sim:
+        sim.set_scene(scene)
+        arms = [Panda(sim, r, robots[r], base_z=key.mount.base_z) for r in range(len(robots))]
+        arm, others = arms[0], arms[1:]
+        for cell in np.argwhere(cmap.pose):
+            arm.set_q(cmap.q[tuple(cell)])
+            if any(d < MARGIN for o in others for _, _, d in sim.closest(arm.body, o.body, MARGIN)):
+                clear[tuple(cell)] = False
+    return clear
 
 
 def build_map(
@@ -83,23 +111,35 @@ def build_map(
                                   [z] * len(chunks), [yaw[c] for c in chunks]))
     else:
         parts = [_measure(key, dx, y, z, yaw[c]) for c in chunks]
-    pose = np.concatenate(parts, axis=3)
-    return CapabilityMap(key, dx, y, z, yaw, pose, capability.approach_from_pose(pose, dx, y, yaw))
+    pose = np.concatenate([p for p, _ in parts], axis=3)
+    q = np.concatenate([s for _, s in parts], axis=3)
+    return CapabilityMap(key, dx, y, z, yaw, pose, capability.approach_from_pose(pose, dx, y, yaw), q)
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Rebuild the shipped map of the default layout."""
+    """Rebuild the shipped map of the default layout and its clearance masks."""
     from dual_retrieval_env.layout import default_mount
+    from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--masks-only", action="store_true", help="keep the map, recompute the clearance masks")
     args = ap.parse_args(argv)
     key = default_mount()
-    cmap = build_map(key, workers=args.workers)
     capability.DATA_DIR.mkdir(exist_ok=True)
     path = capability.DATA_DIR / key.filename()
-    cmap.save(path)
+    if args.masks_only:
+        cmap = CapabilityMap.load(path)
+    else:
+        cmap = build_map(key, workers=args.workers)
+        cmap.save(path)
     print(f"{path}: pose {cmap.pose.mean():.1%} of cells, approach {cmap.approach.mean():.1%}")
+    scene = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
+    for r in range(scene.num_robots):
+        lk = capability.layout_key(scene, r)
+        mask = clearance_mask(cmap, lk)
+        np.savez_compressed(capability.DATA_DIR / lk.filename(), clear=mask)
+        print(f"robot {r}: {1 - mask[cmap.pose].mean():.1%} of the capable cells touch another arm at standby")
 
 
 if __name__ == "__main__":

@@ -109,14 +109,14 @@ def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY)
     some yaw of the map approaches the object's grasp point straight from the opening.
     """
     gz = geometry.grasp_height(scene.heights)
-    return _in_reach(scene.positions.tobytes(), gz.tobytes(), scene.robots[robot][0], capability.mount(scene, robot))
+    return _in_reach(scene.positions.tobytes(), gz.tobytes(), scene.robots[robot][0], capability.layout_key(scene, robot))
 
 
 @lru_cache(maxsize=1024)
-def _in_reach(positions: bytes, grasp_z: bytes, base_x: float, mount: capability.MountKey) -> np.ndarray:
+def _in_reach(positions: bytes, grasp_z: bytes, base_x: float, layout: capability.LayoutKey) -> np.ndarray:
     # Keyed by the geometry, not the scene, so every state of an episode shares it.
     pos = np.frombuffer(positions).reshape(-1, 2)
-    out = capability.for_mount(mount).reachable(pos[:, 0] - base_x, pos[:, 1], np.frombuffer(grasp_z))
+    out = capability.for_layout(layout).reachable(pos[:, 0] - base_x, pos[:, 1], np.frombuffer(grasp_z))
     out.flags.writeable = False
     return out
 

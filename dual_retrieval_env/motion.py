@@ -400,13 +400,19 @@ class MotionPlanner:
         quats = [rb.side_grasp_quat(d) for d in dirs]
         a = dirs[-1]
         gpos, gquat = np.array([o.x, o.y, z]), quats[-1]
-        q_grasp = self._ik(arm, gpos, gquat, "grasp", near)
+        # Seed the IK with the posture the capability map measured there, so the arm
+        # takes the configuration the T-graph's verdict was based on.
+        cmap = capability.for_robot(scene, robot)
+        yaws = np.degrees(np.arctan2(dirs[:, 0], dirs[:, 1]))
+        bx = arm.base[0]
+        q_grasp = self._ik(arm, gpos, gquat, "grasp", near, seed=cmap.seed(o.x - bx, o.y, z, yaws[-1]))
         # The hand comes in along the path at the grasp height up to the stand-off,
         # then onto the object; it goes out the same way, lifted.
         pre = min(PRE, float(np.linalg.norm(path[-1] - path[-2])) - 1e-3)
         inner = np.vstack([path[:-1], path[-1] - pre * a])
         pts3 = np.column_stack([inner, np.full(len(inner), z)])
-        q_entry = self._ik(arm, pts3[0], quats[0], "entry", free, seed=q_grasp)
+        entry_seed = cmap.seed(pts3[0, 0] - bx, pts3[0, 1], z, yaws[0])
+        q_entry = self._ik(arm, pts3[0], quats[0], "entry", free, seed=q_grasp if entry_seed is None else entry_seed)
         way_in = self._polyline(arm, pts3, quats, q_entry, free, "approach")
         q_pre = way_in[-1]
         if not all(near(q) for q in self.densify(q_pre, q_grasp)):

@@ -64,8 +64,8 @@ def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float) -> np.ndarray 
     """
     # The hand must fit between the target and a side wall, or nobody could pick it.
     half = shelf.width / 2 - geometry.hand_half_width - geometry.margin
-    maps = [capability.for_mount(capability.MountKey(float(y), capability.BASE_Z, shelf.depth, shelf.height))
-            for _, y in robots]
+    probe = Scene(shelf, robots, (SceneObject(0.0, shelf.depth / 2, 0.01, 0.1),), 0)
+    maps = [capability.for_robot(probe, r) for r in range(len(robots))]
     for _ in range(_TRIES_PER_OBJECT):
         p = _draw_position(rng, shelf, r, half + r)
         if all(m.reachable(p[0] - base[0], p[1], grasp_z) for m, base in zip(maps, robots)):

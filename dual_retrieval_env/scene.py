@@ -19,7 +19,7 @@ import numpy as np
 
 #: Default robot bases (x, y) in front of the opening, robot 0 on the left: chosen by
 #: ``python benchmarks/layout_study.py`` (the most shelf floor both arms can pick).
-DEFAULT_ROBOTS: tuple[tuple[float, float], ...] = ((-0.20, -0.30), (0.20, -0.30))
+DEFAULT_ROBOTS: tuple[tuple[float, float], ...] = ((-0.30, -0.30), (0.30, -0.30))
 DEFAULT_RADIUS_RANGE = (0.025, 0.040)
 DEFAULT_HEIGHT_RANGE = (0.18, 0.25)
 #: Minimum free gap between two sampled cylinders (m): room for a finger beside

@@ -8,9 +8,13 @@ that grows with how far the joints travel. The joints are not known here, so the
 model uses joint-free proxies measured from the T-graph's geometry
 (:func:`geometry`):
 
-* ``reach``: the straight Cartesian distance (m) from the standby point to the
-  pre-grasp point (``motion.PRE`` = 0.12 m before the object along the approach);
-  the planner connects standby and pre-grasp directly in joint space.
+* ``entry``: the straight Cartesian distance (m) from the standby point to the entry
+  point just outside the opening (``motion.ENTRY_Y``) on the access path's first hop:
+  the planner joins standby and entry directly in joint space.
+* ``inside``: the length (m) of the access path from the entry point to the object,
+  along which the hand comes in level (and goes out again, lifted);
+* ``reach``: the straight distance (m) from standby to the pre-grasp point (the
+  previous motion layer's joint-space leg; kept for comparison).
 * ``bearing``: |angle| (rad) between the base-to-object direction and +y (the
   standby hand points along +y): how far joint 1 turns.
 * ``yaw``: |angle| (rad) between the approach direction (the access path's last
@@ -62,7 +66,7 @@ from typing import Mapping
 
 import numpy as np
 
-from dual_retrieval_env import places, tgraph
+from dual_retrieval_env import capability, places, tgraph
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.timeparam import DEFAULT_GRIPPER_TIME, close_time, open_time
 
@@ -71,11 +75,13 @@ KINDS = ("pick", "standby_pick", "place", "standby_place")
 
 #: Pre-grasp stand-off of the motion layer (``motion.PRE``; motion imports pybullet).
 PRE_GRASP = 0.12
+#: Where the motion layer's approach starts, just outside the opening (``motion.ENTRY_Y``).
+ENTRY_Y = capability.ENTRY_Y
 
 #: Features of each kind's linear model, in coefficient order (``const`` is 1).
 FEATURES: dict[str, tuple[str, ...]] = {
-    "pick": ("const", "reach", "bearing", "yaw"),
-    "standby_pick": ("const", "reach", "bearing", "yaw"),
+    "pick": ("const", "entry", "inside", "hops", "yaw"),
+    "standby_pick": ("const", "entry", "inside", "hops", "yaw"),
     "place": ("slot0", "slot1", "slot2", "slot3", "drop"),
     "standby_place": ("slot0", "slot1", "slot2", "slot3", "drop"),
 }
@@ -120,12 +126,20 @@ def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
     approach = target - pts[-2, :2]
     approach = approach / max(float(np.linalg.norm(approach)), 1e-9)
     pre = np.r_[target - PRE_GRASP * approach, z]
+    # The motion layer joins standby and the entry point just outside the opening in
+    # joint space, then brings the hand in level along the access path.
+    first = pts[1, :2] - pts[0, :2]
+    entry = pts[0, :2] + (ENTRY_Y - pts[0, 1]) / first[1] * first if abs(first[1]) > 1e-9 else pts[0, :2]
+    entry3 = np.r_[entry, z]
+    inside = np.vstack([entry3, pts[1:]])
     side = places.outer_side(scene, robot)
     slot_pt = slot_point(scene, robot, slot, obj)
     return {
         "const": 1.0,
         "path": float(np.linalg.norm(pts[0] - standby) + np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
         "reach": float(np.linalg.norm(pre - standby)),
+        "entry": float(np.linalg.norm(entry3 - standby)),
+        "inside": float(np.linalg.norm(np.diff(inside, axis=0), axis=1).sum()),
         "bearing": _angle(radial, np.array([0.0, 1.0])),
         "outward": math.atan2(side * radial[0], radial[1]),  # signed bearing, + towards the outer side
         "yaw": _angle(approach, radial),

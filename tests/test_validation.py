@@ -57,14 +57,17 @@ def test_builds_and_closes_its_own_sim_with_the_same_verdict(planner):
     assert own == shared
 
 
-def test_tgraph_blocked_pair_that_motion_can_do():
-    # Found by benchmarks/validate_tgraph.py (seed 1, N = 12): object 2 stands alone
-    # in front of robot 0, 0.45 m out, and the straight base approach works; the
-    # T-graph's rounded hand band meets object 3, diagonally behind it.
-    scene = Scene.sample(12, np.random.default_rng(1))
-    assert motion_feasible(scene, 0, 2)
-    if 2 in tgraph.accessible(scene, 0):
-        pytest.skip("the T-graph now grants this pair")
+def test_column_scene_tgraph_agrees_with_the_motion_layer(planner):
+    # The column (4 cm free behind each cylinder): the T-graph grants the
+    # front object to both arms and blocks the one behind it; the motion layer, trying
+    # every approach, agrees on both counts.
+    objs = tuple(SceneObject(0.0, y, 0.03, 0.20) for y in (0.06, 0.16, 0.26, 0.36))
+    col = Scene(Shelf(), ROBOTS, objs, 3)
+    for r in (0, 1):
+        assert tgraph.accessible(col, r) == {0}
+        assert motion_feasible(col, r, 0, planner=planner)
+    assert not motion_feasible(col, 0, 1, planner=planner)
+    assert motion_feasible(col.without(0), 0, 1, planner=planner)
 
 
 def test_approaches_cover_base_fan_and_vacated_spots_best_first():
