@@ -14,7 +14,9 @@ model uses joint-free proxies measured from the T-graph's geometry
 * ``inside``: the length (m) of the access path from the entry point to the object,
   along which the hand comes in level (and goes out again, lifted);
 * ``reach``: the straight distance (m) from standby to the pre-grasp point (the
-  previous motion layer's joint-space leg; kept for comparison).
+  joint-space leg of the motion layer the fit below was made on; the motion layer now
+  joins standby to ``entry`` and comes in level along ``inside``, so the next refit
+  should use those two instead).
 * ``bearing``: |angle| (rad) between the base-to-object direction and +y (the
   standby hand points along +y): how far joint 1 turns.
 * ``yaw``: |angle| (rad) between the approach direction (the access path's last
@@ -80,8 +82,8 @@ ENTRY_Y = capability.ENTRY_Y
 
 #: Features of each kind's linear model, in coefficient order (``const`` is 1).
 FEATURES: dict[str, tuple[str, ...]] = {
-    "pick": ("const", "entry", "inside", "hops", "yaw"),
-    "standby_pick": ("const", "entry", "inside", "hops", "yaw"),
+    "pick": ("const", "reach", "bearing", "yaw"),
+    "standby_pick": ("const", "reach", "bearing", "yaw"),
     "place": ("slot0", "slot1", "slot2", "slot3", "drop"),
     "standby_place": ("slot0", "slot1", "slot2", "slot3", "drop"),
 }

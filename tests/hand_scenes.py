@@ -14,7 +14,8 @@ import numpy as np
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
-TALL = 0.18  # taller than the hand's lowest point: blocks the 0.23 m hand corridor
+TALL = 0.22  # taller than the hand's lowest point (blocks the hand corridor), and high enough
+# to be grasped anywhere in the shelf (the capability map: low grasps fail near the bases)
 R = 0.03
 
 

@@ -33,9 +33,10 @@ def test_make_policy_names():
 def test_fig3a_scene_is_a_column():
     s = fig3a()
     assert tgraph.plans(s) == [[1, 2, 0], [1, 2, 0]]
-    # The front object o1 is accessible to both; each robot also reaches the flanker
-    # on its own side (the far one is more than the 30 deg yaw limit off its bearing).
-    assert tgraph.accessible(s, 0) == {1, 3} and tgraph.accessible(s, 1) == {1, 4}
+    # The front object o1 is accessible to both, and so are both front flankers: the
+    # capability map lets each arm come in well off its bearing (the old fixed 30 deg
+    # wrist limit kept each robot to the flanker on its own side).
+    assert tgraph.accessible(s, 0) == {1, 3, 4} and tgraph.accessible(s, 1) == {1, 3, 4}
 
 
 def test_fig3a_search_and_greedy_alternate():
