@@ -103,27 +103,31 @@ def test_search_maximises_turn_taking(k):
 
 
 def test_search_prefers_the_shorter_plan_over_more_turn_taking():
-    # In this sampled scene robot 1's plan relocates 2 objects, both only robot 1 can
-    # take (one missed turn-taking); robot 0's relocates 3 and alternates fully.
-    # Fewest objects wins by default; the paper-literal cost takes the longer plan.
-    scene = Scene.sample(6, np.random.default_rng(35))
+    # In this sampled scene the shorter plan relocates 3 objects with one missed
+    # turn-taking; the other robot's relocates 4 and alternates fully. Fewest objects
+    # wins by default; the paper-literal cost takes the longer plan.
+    scene = Scene.sample(6, np.random.default_rng(14))
     alloc, _, _ = search_allocation(scene)
     literal, _, _ = search_allocation(scene, fewest_objects=False)
-    assert (len(alloc.objects), alloc.cost, alloc.turn_takings) == (2, 1, 0)
-    assert (len(literal.objects), literal.cost, literal.turn_takings) == (3, 0, 2)
+    assert (len(alloc.objects), alloc.cost, alloc.turn_takings) == (3, 1, 1)
+    assert (len(literal.objects), literal.cost, literal.turn_takings) == (4, 0, 3)
     assert make_policy("search-tt").fewest_objects is False
 
 
-def test_search_chain_keeps_the_previous_plan_when_replanning_comes_up_empty():
-    # Robot 1 has no plan here, and robot 0's plan recomputed after its first object
-    # is empty; the chain continues with the rest of the previous plan.
-    scene = Scene.sample(10, np.random.default_rng(10))
+def test_search_chain_keeps_the_previous_plan_when_replanning_comes_up_empty(monkeypatch):
+    # Replanning can come up empty (the minimum-blocker replay is a heuristic): here
+    # every recomputed plan is empty, as if the replay got stuck after the first
+    # relocation. The chain continues with the rest of the previous plan.
+    import baselines.search as search_module
+
+    scene = fig3a()
     plans = tgraph.plans(scene)
-    assert plans[1] == [] and plans[0]
-    assert tgraph.relocation_plan(scene.without(plans[0][0]), 0) == []
-    alloc, _, _ = search_allocation(scene)
-    assert alloc is not None and alloc.objects[-1] == scene.target
-    assert alloc.objects[:2] == tuple(plans[0][:2])
+    real = tgraph.relocation_plan
+    monkeypatch.setattr(search_module.tgraph, "relocation_plan",
+                        lambda s, r, *a: real(s, r, *a) if not s.removed else [])
+    alloc, _, _ = search_allocation(scene, plans=plans)
+    assert alloc is not None and alloc.objects == tuple(plans[0]) and alloc.objects[-1] == scene.target
+    monkeypatch.undo()
 
 
 def test_search_ties_go_to_the_older_node():
