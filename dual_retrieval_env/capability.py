@@ -227,10 +227,13 @@ def register(cmap: CapabilityMap) -> None:
 
 @lru_cache(maxsize=16)
 def for_mount(key: MountKey) -> CapabilityMap:
-    """The map of a mount: registered, shipped, cached, or measured now (and cached).
+    """The map of a mount: registered, shipped or cached for it, else a shipped one moved.
 
-    Measuring needs the simulator and takes a few minutes per height on 2 cores;
-    the default layout's map ships with the package.
+    A mount without its own map borrows the shipped map whose base height matches,
+    shifted in y to this base: exact but for where the shelf floor's front edge and
+    the back wall and ceiling stand relative to the base. Measure an exact one with
+    :func:`dual_retrieval_env.capability_build.build_map` (about 20 minutes on 2
+    cores) and save it to :func:`cache_dir` under ``key.filename()``.
     """
     if key in _REGISTERED:
         return _REGISTERED[key]
@@ -238,13 +241,14 @@ def for_mount(key: MountKey) -> CapabilityMap:
         path = folder / key.filename()
         if path.exists():
             return CapabilityMap.load(path)
-    from dual_retrieval_env.capability_build import build_map  # needs pybullet
-
-    cmap = build_map(key)
-    path = cache_dir() / key.filename()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cmap.save(path)
-    return cmap
+    shipped = sorted(DATA_DIR.glob("capability-*.npz"))
+    maps = [CapabilityMap.load(p) for p in shipped]
+    maps = [m for m in maps if abs(m.key.base_z - key.base_z) < 1e-9] or maps
+    if not maps:
+        raise ValueError(f"no capability map for {key}: run python -m dual_retrieval_env.capability_build")
+    m = maps[0]
+    shift = key.base_y - m.key.base_y
+    return CapabilityMap(key, m.dx, m.y + shift, m.z, m.yaw, m.pose, m.approach, m.q)
 
 
 def mount(scene, robot: int, base_z: float | None = None) -> MountKey:
@@ -282,10 +286,11 @@ def layout_key(scene, robot: int) -> LayoutKey:
 def for_layout(key: LayoutKey) -> CapabilityMap:
     """The mount's map without the cells where the arm would touch another arm at standby.
 
-    The mask is shipped for the default layout, cached on disk for others, and
-    measured with the simulator when missing (seconds: one collision query per
-    capable cell, at the configuration the map stored). A map that stores no
-    configurations (the layout study's single-height maps) is returned unmasked.
+    The mask is shipped for the default layout and read from :func:`cache_dir` for
+    others; a layout without one is returned unmasked (the motion layer still checks
+    the other arm, so such a pose fails in motion and is replanned). Measure it with
+    :func:`measure_clearance` (seconds). A map that stores no configurations (the
+    layout study's single-height maps) is returned unmasked too.
     """
     base = for_mount(key.mount)
     if not key.others or base.q is None:  # one arm, or a study map without postures
@@ -298,15 +303,22 @@ def for_layout(key: LayoutKey) -> CapabilityMap:
                 mask = f["clear"]
             break
     if mask is None:
-        from dual_retrieval_env.capability_build import clearance_mask  # needs pybullet
-
-        mask = clearance_mask(base, key)
-        path = cache_dir() / key.filename()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, clear=mask)
+        return base  # not measured for this layout: see measure_clearance
     pose = base.pose & mask
     return CapabilityMap(base.key, base.dx, base.y, base.z, base.yaw, pose,
                          approach_from_pose(pose, base.dx, base.y, base.yaw), base.q)
+
+
+def measure_clearance(scene, robot: int) -> Path:
+    """Measure and cache the clearance mask of a scene's robot in its layout (needs pybullet)."""
+    from dual_retrieval_env.capability_build import clearance_mask
+
+    key = layout_key(scene, robot)
+    path = cache_dir() / key.filename()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, clear=clearance_mask(for_mount(key.mount), key))
+    for_layout.cache_clear()
+    return path
 
 
 def for_robot(scene, robot: int) -> CapabilityMap:
