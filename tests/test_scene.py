@@ -96,13 +96,13 @@ def test_sample_reports_attempts():
     def sample(seed: int, max_attempts: int):
         return sample_scene_with_attempts(
             12, np.random.default_rng(seed), shelf=Shelf(), robots=DEFAULT_ROBOTS,
-            radius_range=(0.025, 0.04), height_range=(0.12, 0.2), min_gap=0.02, max_attempts=max_attempts,
+            radius_range=(0.025, 0.04), height_range=(0.18, 0.25), min_gap=0.02, max_attempts=max_attempts,
         )
 
-    scene, attempts = sample(7, 200)
-    assert attempts == 2  # seed 7 rejects its first draw
-    assert sample(7, 200) == (scene, attempts)  # reproducible for the seed
-    assert sample(7, attempts) == (scene, attempts)
+    scene, attempts = sample(2, 200)
+    assert attempts == 2  # seed 2 rejects its first draw
+    assert sample(2, 200) == (scene, attempts)  # reproducible for the seed
+    assert sample(2, attempts) == (scene, attempts)
     with pytest.raises(ValueError, match="in 1 attempts"):
-        sample(7, attempts - 1)
-    assert sample(0, 200)[1] == 15
+        sample(2, attempts - 1)
+    assert sample(0, 200)[1] == 3 and sample(1, 200)[1] == 1

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import re
 
 import numpy as np
@@ -86,6 +89,7 @@ def test_inaccessible_raises():
 
 
 def test_calibration_fit_recovers_known_coefficients():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not installed
     from benchmarks.calibrate_time_model import fit, report
 
     rng = np.random.default_rng(0)
