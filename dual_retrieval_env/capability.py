@@ -7,11 +7,11 @@ opening (and carry the object back out the same way). Hand-set limits (a reach b
 a fixed yaw limit) got this wrong in both directions, so the answer is measured with
 the motion layer (:mod:`dual_retrieval_env.capability_build`: multi-seed null-space
 IK, joint limits, collision against the empty shelf and the arm itself) and kept as
-a small grid, shipped for the default layout and cached on disk for others.
+a small grid, shipped for the default layout (see :func:`for_mount` for others).
 
 Frame: the map is relative to the base in x (an empty shelf's floor is the same
-under every base x, so one map serves every base x, and a mirrored map serves an arm
-on the other side); y and z are shelf coordinates (the floor's front edge at y = 0
+under every base x, so one map serves every base x; it spans base-relative x from
+-1 to 1 m, so an arm on either side uses it as is); y and z are shelf coordinates (the floor's front edge at y = 0
 matters to the forearm). Side walls are left to the corridor surrogate
 (:mod:`dual_retrieval_env.corridor`), which tests the hand bands against them; the
 map is measured in a shelf wide enough that they never touch the arm.
@@ -60,12 +60,12 @@ DEFAULT_YAW = tuple(np.arange(-80.0, 80.0 + 1e-9, YAW_STEP))
 #: Default height of the arms' bases (m, the shelf floor is z = 0): their stands' tops.
 #: Chosen by ``python benchmarks/layout_study.py`` (see :mod:`dual_retrieval_env.layout`).
 BASE_Z = -0.40
-#: Where the shipped maps live, and where maps built on demand are cached.
+#: Where the shipped maps and masks live.
 DATA_DIR = Path(__file__).with_name("data")
 
 
 def cache_dir() -> Path:
-    """Directory of maps built on demand (``$DUAL_RETRIEVAL_CACHE`` or ~/.cache)."""
+    """Directory of maps and masks measured by the user (``$DUAL_RETRIEVAL_CACHE`` or ~/.cache)."""
     return Path(os.environ.get("DUAL_RETRIEVAL_CACHE", Path.home() / ".cache" / "dual-retrieval-env"))
 
 
@@ -124,7 +124,7 @@ class CapabilityMap:
             return None
         i, in_x = self._index(self.dx, np.asarray(dx, float))
         j, in_y = self._index(self.y, np.asarray(y, float))
-        t, in_t = self._index(self.yaw, np.asarray((yaw_deg + 180.0) % 360.0 - 180.0, float))
+        t, in_t = self._yaw_index(np.asarray(yaw_deg, float))
         k = int(np.abs(self.z - z).argmin())
         if not (in_x and in_y and in_t):
             return None
@@ -135,6 +135,10 @@ class CapabilityMap:
         """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""
         i = np.rint((v - axis[0]) / (axis[1] - axis[0])).astype(int)
         return np.clip(i, 0, len(axis) - 1), (i >= 0) & (i < len(axis))
+
+    def _yaw_index(self, yaw_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest yaw cell of angles wrapped to [-180, 180) deg, and whether it is on the grid."""
+        return self._index(self.yaw, (yaw_deg + 180.0) % 360.0 - 180.0)
 
     def _z_cells(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The measured heights bracketing ``z`` (lo, hi indices), and whether ``z`` is covered.
@@ -154,7 +158,7 @@ class CapabilityMap:
         dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
         i, in_x = self._index(self.dx, dx)
         j, in_y = self._index(self.y, y)
-        t, in_t = self._index(self.yaw, (yaw + 180.0) % 360.0 - 180.0)
+        t, in_t = self._yaw_index(yaw)
         lo, hi, in_z = self._z_cells(z)
         return in_x & in_y & in_t & in_z & grid[i, j, lo, t] & grid[i, j, hi, t]
 
@@ -232,8 +236,8 @@ def for_mount(key: MountKey) -> CapabilityMap:
     A mount without its own map borrows the shipped map whose base height matches,
     shifted in y to this base: exact but for where the shelf floor's front edge and
     the back wall and ceiling stand relative to the base. Measure an exact one with
-    :func:`dual_retrieval_env.capability_build.build_map` (about 20 minutes on 2
-    cores) and save it to :func:`cache_dir` under ``key.filename()``.
+    :func:`dual_retrieval_env.capability_build.build_map` (``python -m
+    dual_retrieval_env.capability_build`` prints how long the default's took) and save it to :func:`cache_dir` under ``key.filename()``.
     """
     if key in _REGISTERED:
         return _REGISTERED[key]

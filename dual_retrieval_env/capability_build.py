@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -31,10 +32,8 @@ MAX_REACH = 0.95
 WIDE = 3.0
 
 
-def _measure(key: MountKey, dx, y, z, yaws) -> tuple[np.ndarray, np.ndarray]:
-    """(pose[x, y, z, t], q[x, y, z, t, 7]) for the given yaws, in a fresh Sim of this process."""
-    from dual_retrieval_env import robots as rb
-    from dual_retrieval_env.motion import MotionPlanner
+def _empty_world(key: MountKey, robots: tuple[tuple[float, float], ...]):
+    """A Sim of the wide empty shelf with one Panda per base of ``robots`` (caller closes it)."""
     from dual_retrieval_env.robots import Panda
     from dual_retrieval_env.scene import Scene, SceneObject, Shelf
     from dual_retrieval_env.sim import Sim
@@ -42,11 +41,20 @@ def _measure(key: MountKey, dx, y, z, yaws) -> tuple[np.ndarray, np.ndarray]:
     shelf = Shelf(WIDE, key.depth, key.height)
     # One object far beyond reach: a scene needs one, the map measures an empty shelf.
     dummy = SceneObject(WIDE / 2 - 0.05, key.depth - 0.05, 0.02, 0.1)
-    scene = Scene(shelf, ((0.0, key.base_y),), (dummy,), 0)
+    scene = Scene(shelf, robots, (dummy,), 0)
     sim = Sim(shelf)
+    sim.set_scene(scene)
+    arms = [Panda(sim, r, robots[r], base_z=key.base_z) for r in range(len(robots))]
+    return sim, scene, arms
+
+
+def _measure(key: MountKey, dx, y, z, yaws) -> tuple[np.ndarray, np.ndarray]:
+    """(pose[x, y, z, t], q[x, y, z, t, 7]) for the given yaws, in a fresh Sim of this process."""
+    from dual_retrieval_env import robots as rb
+    from dual_retrieval_env.motion import MotionPlanner
+
+    sim, scene, (arm,) = _empty_world(key, ((0.0, key.base_y),))
     try:
-        sim.set_scene(scene)
-        arm = Panda(sim, 0, (0.0, key.base_y), base_z=key.base_z)
         planner = MotionPlanner(sim, [arm])
         planner._prepare(scene)
         out = np.zeros((len(dx), len(y), len(z), len(yaws)), dtype=bool)
@@ -76,21 +84,13 @@ def clearance_mask(cmap: CapabilityMap, key: capability.LayoutKey) -> np.ndarray
     """(X, Y, Z, T) bool: the arm at each capable cell's stored configuration keeps
     ``motion.MARGIN`` from every other arm at its standby pose (True where not capable)."""
     from dual_retrieval_env.motion import MARGIN
-    from dual_retrieval_env.robots import Panda
-    from dual_retrieval_env.scene import Scene, SceneObject, Shelf
-    from dual_retrieval_env.sim import Sim
 
     if cmap.q is None:
         raise ValueError("the capability map stores no configurations: rebuild it")
     robots = ((key.base_x, key.mount.base_y),) + tuple(key.others)
-    shelf = Shelf(WIDE, key.mount.depth, key.mount.height)
-    dummy = SceneObject(WIDE / 2 - 0.05, key.mount.depth - 0.05, 0.02, 0.1)
-    scene = Scene(shelf, robots, (dummy,), 0)
     clear = np.ones(cmap.pose.shape, dtype=bool)
-    with Sim(shelf) as sim:
-        sim.set_scene(scene)
-        arms = [Panda(sim, r, robots[r], base_z=key.mount.base_z) for r in range(len(robots))]
-        arm, others = arms[0], arms[1:]
+    sim, _, (arm, *others) = _empty_world(key.mount, robots)
+    with sim:
         for cell in np.argwhere(cmap.pose):
             arm.set_q(cmap.q[tuple(cell)])
             if any(d < MARGIN for o in others for _, _, d in sim.closest(arm.body, o.body, MARGIN)):
@@ -128,18 +128,22 @@ def main(argv: list[str] | None = None) -> None:
     key = default_mount()
     capability.DATA_DIR.mkdir(exist_ok=True)
     path = capability.DATA_DIR / key.filename()
+    wall = time.perf_counter()  # reported only
     if args.masks_only:
         cmap = CapabilityMap.load(path)
     else:
         cmap = build_map(key, workers=args.workers)
         cmap.save(path)
-    print(f"{path}: pose {cmap.pose.mean():.1%} of cells, approach {cmap.approach.mean():.1%}")
+    print(f"{path}: pose {cmap.pose.mean():.1%} of cells, approach {cmap.approach.mean():.1%}, "
+          f"{path.stat().st_size / 1024:.0f} kB, {'loaded' if args.masks_only else 'measured'} in "
+          f"{(time.perf_counter() - wall) / 60:.1f} min")
     scene = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
     for r in range(scene.num_robots):
         lk = capability.layout_key(scene, r)
         mask = clearance_mask(cmap, lk)
         np.savez_compressed(capability.DATA_DIR / lk.filename(), clear=mask)
         print(f"robot {r}: {1 - mask[cmap.pose].mean():.1%} of the capable cells touch another arm at standby")
+    print(f"done in {time.perf_counter() - wall:.0f} s")
 
 
 if __name__ == "__main__":

@@ -109,14 +109,14 @@ def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY)
     some yaw of the map approaches the object's grasp point straight from the opening.
     """
     gz = geometry.grasp_height(scene.heights)
-    return _in_reach(scene.positions.tobytes(), gz.tobytes(), scene.robots[robot][0], capability.layout_key(scene, robot))
+    return _in_reach(scene.positions.tobytes(), gz.tobytes(), capability.layout_key(scene, robot))
 
 
 @lru_cache(maxsize=1024)
-def _in_reach(positions: bytes, grasp_z: bytes, base_x: float, layout: capability.LayoutKey) -> np.ndarray:
+def _in_reach(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey) -> np.ndarray:
     # Keyed by the geometry, not the scene, so every state of an episode shares it.
     pos = np.frombuffer(positions).reshape(-1, 2)
-    out = capability.for_layout(layout).reachable(pos[:, 0] - base_x, pos[:, 1], np.frombuffer(grasp_z))
+    out = capability.for_layout(layout).reachable(pos[:, 0] - layout.base_x, pos[:, 1], np.frombuffer(grasp_z))
     out.flags.writeable = False
     return out
 
@@ -242,8 +242,8 @@ class Fan:
         angles: (F,) directions (rad from +y).
         entries: (O, F, 2) entry points in front of the opening.
         back: (O, F) length of each corridor (m).
-        usable: (O, F) some robot can come in along the direction.
-        by_robot: (R, O, F) which robots can (their capability maps).
+        by_robot: (R, O, F) which robots can come in along the direction (their
+            capability maps); ``usable`` is whether any can.
         walls: (O, F) the corridor stays off the walls (False where not usable).
         hits: (O, F, N) objects the corridor touches.
     """
@@ -251,10 +251,14 @@ class Fan:
     angles: np.ndarray
     entries: np.ndarray
     back: np.ndarray
-    usable: np.ndarray
     by_robot: np.ndarray
     walls: np.ndarray
     hits: np.ndarray
+
+    @property
+    def usable(self) -> np.ndarray:
+        """(O, F) some robot can come in along the direction."""
+        return self.by_robot.any(axis=0)
 
     @property
     def clear(self) -> np.ndarray:
@@ -288,7 +292,7 @@ def fan(scene: Scene, g: ArmGeometry, objs: np.ndarray) -> Fan:
         o = oi[k]
         hits[k], walls[k] = arm_hits(scene, g, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
     shape = (len(objs), len(angles))
-    return Fan(angles, entry.reshape(*shape, 2), back.reshape(shape), usable.reshape(shape), by_robot,
+    return Fan(angles, entry.reshape(*shape, 2), back.reshape(shape), by_robot,
                walls.reshape(shape), hits.reshape(*shape, scene.n_objects))
 
 

@@ -246,7 +246,7 @@ class MotionPlanner:
 
     def _rrt_connect(self, arm: Panda, check, q0, q1, key: str) -> list[np.ndarray] | None:
         seed = int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode()))
-        counter = lambda: self.sim.counters["collision"]
+        counter = lambda: self.sim.counters["collision"]  # the budget counts checks, not seconds
         return rrt_connect(
             arm.lower, arm.upper, check, lambda a, b: self._straight(check, a, b) is not None,
             q0, q1, seed=seed, checks=counter, budget=self.rrt_checks,

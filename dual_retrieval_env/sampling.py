@@ -56,16 +56,20 @@ def _draw_position(rng: np.random.Generator, shelf: Shelf, r: float, lo_x: float
     return np.array([rng.uniform(-hw + r, hw - r), rng.uniform(r, shelf.depth - r)])
 
 
-def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float) -> np.ndarray | None:
+def _workspaces(shelf, robots) -> list:
+    """Every robot's capability map in this layout (the probe scene only names the layout)."""
+    probe = Scene(shelf, robots, (SceneObject(0.0, shelf.depth / 2, 0.01, 0.1),), 0)
+    return [capability.for_robot(probe, r) for r in range(len(robots))]
+
+
+def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float, maps) -> np.ndarray | None:
     """A target spot inside every robot's workspace (the paper's W = W_1 ^ ... ^ W_M).
 
-    Workspace: the robot's capability map reaches the spot from some direction at
-    ``grasp_z`` (the lowest grasp height the sampled heights allow).
+    Workspace: the robot's capability map (``maps``) reaches the spot from some
+    direction at ``grasp_z`` (the lowest grasp height the sampled heights allow).
     """
     # The hand must fit between the target and a side wall, or nobody could pick it.
     half = shelf.width / 2 - geometry.hand_half_width - geometry.margin
-    probe = Scene(shelf, robots, (SceneObject(0.0, shelf.depth / 2, 0.01, 0.1),), 0)
-    maps = [capability.for_robot(probe, r) for r in range(len(robots))]
     for _ in range(_TRIES_PER_OBJECT):
         p = _draw_position(rng, shelf, r, half + r)
         if all(m.reachable(p[0] - base[0], p[1], grasp_z) for m, base in zip(maps, robots)):
@@ -79,9 +83,9 @@ def _draw_occluder(rng, target: np.ndarray, r_t: float, r: float, min_gap: float
     return target + np.array([rng.uniform(-0.01, 0.01), -gap])
 
 
-def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z):
+def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z, maps):
     radii = rng.uniform(*radius_range, size=n)
-    target_pos = _draw_target(rng, shelf, robots, radii[0], geometry, grasp_z)
+    target_pos = _draw_target(rng, shelf, robots, radii[0], geometry, grasp_z, maps)
     if target_pos is None:
         return None
     pos = [target_pos]
@@ -133,8 +137,9 @@ def sample_scene_with_attempts(
     """
     _check_args(n_objects, radius_range, height_range, min_gap, max_attempts, shelf)
     grasp_z = float(geometry.grasp_height(height_range[0]))
+    maps = _workspaces(shelf, robots)
     for attempt in range(1, max_attempts + 1):
-        layout = _draw_layout(rng, n_objects, shelf, robots, radius_range, min_gap, geometry, grasp_z)
+        layout = _draw_layout(rng, n_objects, shelf, robots, radius_range, min_gap, geometry, grasp_z, maps)
         if layout is None:
             continue
         pos, radii = layout

@@ -236,9 +236,8 @@ def _hop_ok(scene: Scene, robot: int, geometry: ArmGeometry):
     spot could approach an object sideways or from behind, which the arm cannot do
     (it showed as grasp-pose collisions in motion planning).
     """
-    base = tuple(scene.robots[robot])
     table = _hop_table(
-        scene.positions.tobytes(), geometry.grasp_height(scene.heights).tobytes(), base,
+        scene.positions.tobytes(), geometry.grasp_height(scene.heights).tobytes(),
         capability.layout_key(scene, robot), geometry.max_yaw,
     )
     return lambda u, v: bool(table[u, v])
@@ -246,7 +245,7 @@ def _hop_ok(scene: Scene, robot: int, geometry: ArmGeometry):
 
 @lru_cache(maxsize=256)
 def _hop_table(
-    positions: bytes, grasp_z: bytes, base: tuple[float, float], layout: capability.LayoutKey, max_yaw: float | None
+    positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, max_yaw: float | None
 ) -> np.ndarray:
     """(N, N) bool: the hand can hold hop u -> v's yaw at u, half-way and at v
     (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
@@ -256,6 +255,7 @@ def _hop_table(
     pos = np.frombuffer(positions).reshape(-1, 2)
     gz = np.frombuffer(grasp_z)
     cmap = capability.for_layout(layout)
+    base = (layout.base_x, layout.mount.base_y)
     d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
     yaw = np.rad2deg(np.arctan2(d[..., 0], d[..., 1]))
     z = np.broadcast_to(gz[None, :], yaw.shape)
