@@ -23,10 +23,14 @@ Two grids per height and yaw:
 * ``approach[x, y, z, yaw]``: ``pose`` holds at every point of the straight line
   from the grasp point back to ``ENTRY_Y`` in front of the opening, at that yaw.
 
-Lookups take the nearest grid cell in x, y and yaw; between two measured heights
-both must be capable (conservative: capability changes sharply with height near the
-joint limits). Points outside the grid, and heights more than ``Z_TOLERANCE`` beyond
-the measured ones, are not capable.
+A lookup takes the nearest measured height and yaw cell, and in x-y a majority vote
+of the four grid cells around the point (at least ``MAJORITY`` of them capable; cells
+beyond the grid vote no): capability is measured at cell centres, and a point between
+them belongs as much to one as to another. Heights more than ``Z_TOLERANCE`` beyond
+the measured ones are not capable. The rule was chosen against the motion layer
+(precision and recall of the T-graph, ``python benchmarks/validate_tgraph.py``, see
+the README): the nearest cell alone, and both heights around the grasp height, each
+blocked pairs the arm could pick.
 """
 
 from __future__ import annotations
@@ -56,6 +60,8 @@ DEFAULT_Z = (0.13, 0.155, 0.19, 0.225, 0.26)
 #: A grasp height farther than this from every measured one is not capable: the map
 #: says nothing about it (objects 0.155-0.285 m tall are covered).
 Z_TOLERANCE = 0.02
+#: Of the four x-y cells around a point, this many must be capable (module docs).
+MAJORITY = 2
 DEFAULT_YAW = tuple(np.arange(-80.0, 80.0 + 1e-9, YAW_STEP))
 #: Default height of the arms' bases (m, the shelf floor is z = 0): their stands' tops.
 #: Chosen by ``python benchmarks/layout_study.py`` (see :mod:`dual_retrieval_env.layout`).
@@ -125,10 +131,10 @@ class CapabilityMap:
         i, in_x = self._index(self.dx, np.asarray(dx, float))
         j, in_y = self._index(self.y, np.asarray(y, float))
         t, in_t = self._yaw_index(np.asarray(yaw_deg, float))
-        k = int(np.abs(self.z - z).argmin())
+        k, _ = self._z_cell(z)
         if not (in_x and in_y and in_t):
             return None
-        q = self.q[int(i), int(j), k, int(t)]
+        q = self.q[int(i), int(j), int(k), int(t)]
         return None if np.isnan(q).any() else q.astype(float)
 
     def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -140,27 +146,34 @@ class CapabilityMap:
         """Nearest yaw cell of angles wrapped to [-180, 180) deg, and whether it is on the grid."""
         return self._index(self.yaw, (yaw_deg + 180.0) % 360.0 - 180.0)
 
-    def _z_cells(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The measured heights bracketing ``z`` (lo, hi indices), and whether ``z`` is covered.
-
-        Between two measured heights both must be capable (capability changes
-        sharply with height near the arm's joint limits, so the conservative answer);
-        beyond the ends, the end height within ``Z_TOLERANCE``.
-        """
+    def _z_cell(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Index of the measured height nearest ``z``, and whether ``z`` is within
+        ``Z_TOLERANCE`` of the measured range."""
         z = np.asarray(z, dtype=float)
-        hi = np.clip(np.searchsorted(self.z, z), 0, len(self.z) - 1)
-        lo = np.clip(hi - 1, 0, len(self.z) - 1)
-        lo = np.where(z <= self.z[0], 0, np.where(np.isclose(z, self.z[hi]), hi, lo))
-        covered = (z >= self.z[0] - Z_TOLERANCE) & (z <= self.z[-1] + Z_TOLERANCE)
-        return lo, hi, covered
+        k = np.abs(z[..., None] - self.z).argmin(axis=-1)
+        return k, (z >= self.z[0] - Z_TOLERANCE) & (z <= self.z[-1] + Z_TOLERANCE)
+
+    def _corners(self, dx: np.ndarray, y: np.ndarray):
+        """The four grid cells around each (dx, y) point, as (i, j, on_grid) index arrays.
+
+        A point on a grid line or node repeats its cells, so it gets the same four
+        votes as a point between them.
+        """
+        # Rounded so that a point on a grid line (up to float error) is on it.
+        fx = np.round((dx - self.dx[0]) / (self.dx[1] - self.dx[0]), 6)
+        fy = np.round((y - self.y[0]) / (self.y[1] - self.y[0]), 6)
+        for ix in (np.floor(fx), np.ceil(fx)):
+            for iy in (np.floor(fy), np.ceil(fy)):
+                ok = (ix >= 0) & (ix < len(self.dx)) & (iy >= 0) & (iy < len(self.y))
+                yield np.clip(ix, 0, len(self.dx) - 1).astype(int), np.clip(iy, 0, len(self.y) - 1).astype(int), ok
 
     def _lookup(self, grid: np.ndarray, dx, y, z, yaw_deg) -> np.ndarray:
+        """Majority of the four cells around (dx, y), at the nearest height and yaw cell."""
         dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
-        i, in_x = self._index(self.dx, dx)
-        j, in_y = self._index(self.y, y)
         t, in_t = self._yaw_index(yaw)
-        lo, hi, in_z = self._z_cells(z)
-        return in_x & in_y & in_t & in_z & grid[i, j, lo, t] & grid[i, j, hi, t]
+        k, in_z = self._z_cell(z)
+        votes = sum(ok & grid[i, j, k, t] for i, j, ok in self._corners(dx, y))
+        return in_t & in_z & (votes >= MAJORITY)
 
     def can_pose(self, dx, y, z, yaw_deg) -> np.ndarray:
         """Bool array: the hand can hold a grasp pose at base-relative (dx, y, z) and yaw."""
@@ -171,12 +184,9 @@ class CapabilityMap:
         return self._lookup(self.approach, dx, y, z, yaw_deg)
 
     def reachable(self, dx, y, z) -> np.ndarray:
-        """Bool array: some yaw of the grid approaches (dx, y, z)."""
-        dx, y, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z)))
-        i, in_x = self._index(self.dx, dx)
-        j, in_y = self._index(self.y, y)
-        lo, hi, in_z = self._z_cells(z)
-        return in_x & in_y & in_z & (self.approach[i, j, lo] & self.approach[i, j, hi]).any(axis=-1)
+        """Bool array: some yaw of the grid approaches (dx, y, z) (:meth:`can_approach`)."""
+        dx, y, z = (np.asarray(a, dtype=float)[..., None] for a in np.broadcast_arrays(dx, y, z))
+        return self.can_approach(dx, y, z, self.yaw).any(axis=-1)
 
     def save(self, path: str | Path) -> None:
         """Write the map as a compressed ``.npz``."""

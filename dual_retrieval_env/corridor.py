@@ -87,7 +87,7 @@ class ArmGeometry:
     wrist_setback: float = 0.160
     wrist_half_width: float = 0.10
     grasp_below_top: float = 0.025
-    margin: float = 0.005
+    margin: float = 0.002
     entry_offset: float = 0.10
     finger_tip: float = 0.007
     max_yaw: float | None = None

@@ -2,7 +2,7 @@
 
 Geometry used in the derivations (tgraph.ArmGeometry defaults): a tall obstacle
 (taller than the hand's lowest point) blocks a corridor when its centre is within
-hand_half_width + margin + radius = 0.104 + 0.005 + 0.03 = 0.139 m of the segment,
+hand_half_width + margin + radius = 0.104 + 0.002 + 0.03 = 0.136 m of the segment,
 beside the hand: the hand band is a box whose flat front is the hand's face, 0.039 m
 behind the grasp point, and only the fingers (0.026 m thick, 7 mm past the grasp
 point) go further. All objects here are 0.22 m tall with radius 0.03 unless said
@@ -56,7 +56,7 @@ def test_column_with_a_hand_gap_behind_each_object():
 
 def test_column_is_taken_front_to_back():
     # A column at x = 0, 0.12 m apart: every approach within 60 deg of +y to a deeper
-    # object passes the one in front within 0.12 * sin(60) = 0.104 < 0.139 m.
+    # object passes the one in front within 0.12 * sin(60) = 0.104 < 0.136 m.
     s = make([(0.0, 0.08), (0.0, 0.20), (0.0, 0.32)], target=2)
     for r in (0, 1):
         assert tgraph.relocation_plan(s, r) == [0, 1, 2]
@@ -68,7 +68,7 @@ def test_column_is_taken_front_to_back():
 
 def test_wall_blocks_one_robot_only():
     # W sits on robot 0's line to the target, B on robot 1's. W is
-    # (0.171 m apart in x) * cos(23.2 deg) = 0.157 m > 0.139 m from robot 1's line,
+    # (0.171 m apart in x) * cos(23.2 deg) = 0.157 m > 0.136 m from robot 1's line,
     # and B is 0.22 m from robot 0's, so each blocks one robot only.
     w = (on_line(0, 0.20), 0.20)
     b = (on_line(1, 0.12), 0.12)
@@ -156,17 +156,17 @@ def _beside_approach(behind: float, lateral: float) -> tuple[float, float]:
 def test_short_obstacle_passes_under_hand_not_under_wrist():
     # Carrying a 0.25 m target (grasp at 0.225, hand down to 0.193) a 0.06 m object
     # 0.05 m behind the grasp point and 0.09 m aside is under the hand: it only has to
-    # clear carried cylinder + margin (0.065 m), and the wrist band starts 0.16 m back.
+    # clear carried cylinder + margin (0.062 m), and the wrist band starts 0.16 m back.
     target = SceneObject(0.0, 0.40, R, 0.25)
     near = Scene(Shelf(), BASES, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.06), target), 1)
     assert 1 in tgraph.accessible(near, 0, RADIAL)
-    # The same object 0.20 m back lies in the hanging wrist's band (0.09 < 0.135 m); it
+    # The same object 0.20 m back lies in the hanging wrist's band (0.09 < 0.132 m); it
     # is too low to be grasped at all (grasp 0.035 m, below every measured height), so
     # there is no plan.
     far = Scene(Shelf(), BASES, (SceneObject(*_beside_approach(0.20, 0.09), R, 0.06), target), 1)
     assert tgraph.accessible(far, 0, RADIAL) == set()
     assert tgraph.relocation_plan(far, 0, RADIAL) == []
-    # A tall object at the near spot meets the hand band (0.09 < 0.139 m).
+    # A tall object at the near spot meets the hand band (0.09 < 0.136 m).
     tall = Scene(Shelf(), BASES, (SceneObject(*_beside_approach(0.05, 0.09), R, 0.20), target), 1)
     assert 1 not in tgraph.accessible(tall, 0, RADIAL)
 
@@ -183,7 +183,7 @@ def test_reach_and_heights_come_from_the_capability_map():
 
 def test_object_near_side_wall_is_not_accessible():
     # Approaching along the bearing from (0.30, -0.30), 26.6 deg off +y, the hand body
-    # ends 0.039 m before the object at x = 0.483 and spans 0.109 * cos(26.6) = 0.097 m
+    # ends 0.039 m before the object at x = 0.483 and spans 0.106 * cos(26.6) = 0.095 m
     # in x: 0.58 > 0.55, through the wall. A steeper entry (the default fan) fits.
     s = make([(0.50, 0.10), (0.0, 0.30)], target=1)
     assert 0 not in tgraph.accessible(s, 1, RADIAL)
@@ -232,7 +232,7 @@ def test_plan_properties(scene):
 def test_blockers_count_where_the_strict_graph_has_no_path():
     # T at the back; A and B side by side in front of it, 0.12 m apart. Every entry
     # corridor into T meets A or B, and the hop from either's spot to T passes the
-    # other within the hand band (0.139 m), so the strict T-graph (every hop clear)
+    # other within the hand band (0.136 m), so the strict T-graph (every hop clear)
     # has no path for either robot. Counting blockers, robot 0's corridor into T is
     # blocked by A alone and robot 1's by B alone: one relocation, then T is
     # accessible to that robot.
@@ -248,7 +248,7 @@ def test_plans_lengthen_with_clutter():
     # The paper's plans hold 2.4 / 3.3 / 4.0 objects at N = 12 / 16 / 20; counting
     # blockers makes ours grow with N too (the strict graph's stayed at ~2.4).
     rng = np.random.default_rng(0)
-    mean = {n: np.mean([min(len(p) for p in tgraph.plans(Scene.sample(n, rng)) if p) for _ in range(12)])
+    mean = {n: np.mean([min(len(p) for p in tgraph.plans(Scene.sample(n, rng)) if p) for _ in range(30)])
             for n in (8, 20)}
     assert mean[20] > mean[8] + 0.5
 
