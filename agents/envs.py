@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 
@@ -62,8 +63,9 @@ def make_env_fn(
     """
 
     def _make() -> gym.Env:
-        import dual_retrieval_env  # noqa: F401 - registers the id in a fresh worker
         from stable_baselines3.common.monitor import Monitor
+
+        import dual_retrieval_env  # noqa: F401 - registers the id in a fresh worker
 
         env = gym.make("DualRetrieval-v0", **env_kwargs)
         if seeds is not None:

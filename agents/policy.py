@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,8 @@ class AgentPolicy:
         start = time.perf_counter()
         mask = np.asarray(info["action_mask"], dtype=bool).reshape(-1)
         if mask.shape != (self.n_actions,):
-            raise ValueError(f"action mask has {mask.size} entries; the model at {self.path} has {self.n_actions} actions "
+            raise ValueError(f"action mask has {mask.size} entries; the model at {self.path} "
+                             f"has {self.n_actions} actions "
                              "(make the env with the max_objects the model was trained with)")
         x = {}
         for k, shape in self._shapes.items():

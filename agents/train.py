@@ -13,7 +13,8 @@ Design choices (kept deliberately simple):
 * **Objective.** The env's default ``reward="makespan"`` gives minus the makespan
   increment of each task, so the undiscounted return is minus the episode's
   makespan. We train with ``gamma = 1`` (episodes are short: a handful of tasks,
-  truncated at 160 steps at most), so the agent optimises the makespan itself,
+  truncated at ``dual_retrieval_env.MAX_EPISODE_STEPS`` = 160 steps at most), so the
+  agent optimises the makespan itself,
   not a discounted proxy. The only shaping is a constant scale:
   rewards are multiplied by ``reward_scale`` (default 0.1, i.e. measured in units
   of 10 s), which brings typical returns to about -1..-3 for the value function.
@@ -48,8 +49,9 @@ import sys
 import time
 import warnings
 from collections import deque
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -57,17 +59,19 @@ import numpy as np
 from agents import ALGOS
 from agents.envs import AllocatorWrapper, SeedCycle, make_env_fn  # noqa: F401 - re-exported
 from agents.extra import MissingExtraError, require_rl
-from dual_retrieval_env.cli import int_at_least
+from dual_retrieval_env.checks import int_at_least
+from dual_retrieval_env.env import MOTIONS
 
-MOTIONS: tuple[str, ...] = ("tgraph", "planned")
 #: First reset seed of the held-out evaluation scenes used during training.
 EVAL_SEED = 10_000
 PROG = "dual-retrieval train"
 
 
 # -- callbacks (defined lazily: they subclass SB3 classes) -----------------------------
-def _callbacks(out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoint_freq: int, n_envs: int, reward: str,
-               max_wall_time: float | None = None):
+def _callbacks(  # noqa: C901 - three small callback classes defined in one place
+    out: Path, eval_env, eval_freq: int, eval_episodes: int, checkpoint_freq: int, n_envs: int, reward: str,
+    max_wall_time: float | None = None,
+):
     from sb3_contrib.common.maskable.callbacks import MaskableEvalCallback
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
@@ -241,7 +245,8 @@ def train(
     config = {
         "algo": algo, "env_id": "DualRetrieval-v0", "env_kwargs": kwargs, "seed": seed, "timesteps": timesteps,
         "n_envs": n_envs, "vec_env": "subproc" if use_subproc else "dummy", "reward_scale": reward_scale,
-        "max_wall_time": max_wall_time, "eval_freq": eval_freq, "eval_episodes": eval_episodes, "eval_seeds_start": EVAL_SEED,
+        "max_wall_time": max_wall_time, "eval_freq": eval_freq, "eval_episodes": eval_episodes,
+        "eval_seeds_start": EVAL_SEED,
         "hyperparameters": dict(net_arch=list(net_arch), learning_rate=learning_rate, n_steps=n_steps,
                                 batch_size=min(batch_size, n_steps * n_envs), n_epochs=n_epochs, gamma=gamma,
                                 gae_lambda=gae_lambda, ent_coef=ent_coef),
@@ -276,7 +281,8 @@ def _versions() -> dict[str, str]:
     import stable_baselines3
     import torch
 
-    return {"python": platform.python_version(), "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
+    return {"python": platform.python_version(), "torch": torch.__version__,
+            "stable_baselines3": stable_baselines3.__version__,
             "sb3_contrib": sb3_contrib.__version__, "gymnasium": gym.__version__}
 
 

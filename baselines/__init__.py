@@ -17,42 +17,12 @@ the action mask, the last robot and the end-effector positions); they are pure
 
 from __future__ import annotations
 
-from functools import partial
-from typing import Any, Callable
-
 from baselines.base import AllocationPolicy
 from baselines.makespan import MakespanSearchPolicy, makespan_allocation
 from baselines.online import DistancePolicy, GreedyPolicy, RandomPolicy
+from baselines.registry import POLICIES, POLICY_NAMES, make_policy, resolve_policy
 from baselines.search import Allocation, SearchPolicy, search_allocation, uniform_cost_search
 from baselines.turn import Turn
-
-#: Registry of the built-in policies: the paper's four in its order, then ours.
-POLICIES: dict[str, Callable[..., AllocationPolicy]] = {
-    "search": SearchPolicy,
-    "greedy": GreedyPolicy,
-    "distance": DistancePolicy,
-    "random": RandomPolicy,
-    "makespan": MakespanSearchPolicy,
-    "search-tt": partial(SearchPolicy, fewest_objects=False),
-}
-POLICY_NAMES: tuple[str, ...] = tuple(POLICIES)
-
-
-def make_policy(name: str, **kwargs: Any) -> AllocationPolicy:
-    """Build a built-in policy by name.
-
-    Args:
-        name: One of ``POLICY_NAMES`` (case-insensitive).
-        **kwargs: Passed to the policy's constructor (e.g. ``max_nodes`` for search).
-
-    Raises:
-        ValueError: For an unknown name; the message lists the valid names.
-    """
-    key = str(name).strip().lower()
-    if key not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}; valid names: {', '.join(POLICY_NAMES)}")
-    return POLICIES[key](**kwargs)
-
 
 __all__ = [
     "Allocation",
@@ -66,6 +36,7 @@ __all__ = [
     "SearchPolicy",
     "Turn",
     "make_policy",
+    "resolve_policy",
     "makespan_allocation",
     "search_allocation",
     "uniform_cost_search",

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,7 @@ class AllocationPolicy(ABC):
         self.stats = {"allocation_time": 0.0, "decisions": 0}
         self._reset_episode()
 
-    def _reset_episode(self) -> None:
+    def _reset_episode(self) -> None:  # noqa: B027 - an optional hook, empty by default
         """Hook for subclasses: clear per-episode state."""
 
     def __call__(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> int:

@@ -21,13 +21,15 @@ from __future__ import annotations
 import json
 import multiprocessing
 import time
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
+from baselines.registry import policy_label, resolve_policy
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.scene import Scene
 
@@ -126,7 +128,7 @@ def load_instances(paths: Sequence[str | Path], seed: int) -> list[Instance]:
             raise ValueError(f"corrupt scene file {f}: {e}") from None
     counts: dict[int, int] = {}
     out = []
-    for f, scene in scenes:
+    for _path, scene in scenes:
         n = scene.n_objects
         ep = counts[n] = counts.get(n, -1) + 1
         out.append(Instance(n, ep, instance_seed(seed, n, ep), scene.to_dict(), f"n{n:02d}_ep{ep:03d}.json"))
@@ -139,51 +141,6 @@ def save_instances(instances: Iterable[Instance], directory: str | Path) -> None
     directory.mkdir(parents=True, exist_ok=True)
     for inst in instances:
         (directory / inst.name).write_text(json.dumps(inst.scene, indent=2))
-
-
-# -- policies ------------------------------------------------------------------------------
-def resolve_policy(spec: str) -> Callable:
-    """A policy from its spec: a built-in name, or ``ppo:PATH`` for a trained agent.
-
-    ``ppo:PATH`` is routed to ``agents.load_policy(PATH)``, imported lazily.
-
-    Raises:
-        ValueError: For an unknown name, or when ``agents`` is not available.
-    """
-    if spec.startswith("ppo:"):
-        return _load_agent(spec[len("ppo:") :])
-    from baselines import make_policy
-
-    return make_policy(spec)
-
-
-def _load_agent(path: str) -> Callable:
-    try:
-        import agents  # noqa: PLC0415 - optional package, written separately
-    except ImportError as e:
-        raise ValueError(f"policy 'ppo:{path}' needs the 'agents' package, which cannot be imported ({e})") from None
-    if not hasattr(agents, "load_policy"):
-        raise ValueError("the 'agents' package has no load_policy(path)")
-    return agents.load_policy(path)
-
-
-#: Model file stems that say nothing on their own; their run directory names them.
-GENERIC_MODEL_STEMS = ("model", "best_model")
-
-
-def policy_label(spec: str) -> str:
-    """The name a policy spec gets in tables and plots.
-
-    ``ppo:runs/a/model.zip`` becomes ``ppo:a/model`` (a generic file name keeps its
-    run directory, so two runs' models do not share a label); ``ppo:m/ppo12.zip``
-    becomes ``ppo:ppo12``.
-    """
-    if not spec.startswith("ppo:"):
-        return spec
-    path = Path(spec[4:])
-    if path.stem in GENERIC_MODEL_STEMS and path.parent.name:
-        return f"ppo:{path.parent.name}/{path.stem}"
-    return f"ppo:{path.stem}"
 
 
 # -- episodes ------------------------------------------------------------------------------

@@ -51,7 +51,8 @@ from an empty schedule (slots 0).
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from baselines.search import DEFAULT_MAX_NODES, Allocation, PlanChain, PlannedPolicy, uniform_cost_search
 from baselines.turn import Turn

@@ -14,9 +14,9 @@ The bootstrap resamples instances with a fixed seed, so reports are reproducible
 
 from __future__ import annotations
 
-from typing import Any, Sequence
-
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

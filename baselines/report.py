@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -156,7 +157,8 @@ def plot_summary(summary: Sequence[dict[str, Any]], out_dir: str | Path) -> list
             ax.bar(x, mean, width, yerr=std, capsize=3, label=policy)
         ax.set_xticks(np.arange(len(ns)), [f"N = {n}" for n in ns])
         ax.set_ylabel(ylabel)
-        ax.legend(fontsize="small", ncols=min(len(policies), 4), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+        ax.legend(fontsize="small", ncols=min(len(policies), 4), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                  frameon=False)
         ax.grid(axis="y", alpha=0.3)
         fig.tight_layout()
         path = Path(out_dir) / f"{stem}.png"

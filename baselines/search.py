@@ -11,8 +11,9 @@ can access that object in the node's state, robot 0's first. Access is decided b
 :func:`dual_retrieval_env.tgraph.accessible` on the node's scene, failed motion
 pairs included; a node's scene follows the env's transition
 (:meth:`~dual_retrieval_env.scene.Scene.after_relocation`), so the failed pairs of
-the root are retried below the first relocation, as the env retries them. A node whose next object nobody can access has no children: the
-branch dies (the paper replans when execution reaches such a state).
+the root are retried below the first relocation, as the env retries them. A node
+whose next object nobody can access has no children: the branch dies (the paper
+replans when execution reaches such a state).
 
 Recomputing the plan per node (a documented choice) mirrors the env, which
 recomputes plans after every relocation: a vacated spot can open a shorter path than
@@ -60,8 +61,9 @@ from __future__ import annotations
 import heapq
 import time
 from abc import abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol
 
 from baselines.base import AllocationPolicy
 from baselines.online import GreedyPolicy

@@ -7,7 +7,8 @@ import datetime as _dt
 import os
 import platform
 import sys
-from typing import Any, Iterable, Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 

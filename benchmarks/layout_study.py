@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from dual_retrieval_env import capability, tgraph
+from dual_retrieval_env import capability, capability_build, tgraph
 from dual_retrieval_env.capability import CapabilityMap, MountKey
 from dual_retrieval_env.layout import floor_coverage
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
                 if cmap.q is not None:  # the other arm at standby, measured for this spacing
                     probe = Scene(shelf, robots, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
                     for r in range(2):
-                        capability.measure_clearance(probe, r)
+                        capability_build.measure_clearance(probe, r)
                 cov = floor_coverage(robots, shelf)
                 rows.append((by, bz, s, cov, standby_clearance(robots, bz), cmap.q is not None))
     print(f"Floor spots: centres of a 0.0325 m cylinder on a {0.025} m grid; grasp height {STUDY_Z[0]} m")

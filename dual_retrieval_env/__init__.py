@@ -1,21 +1,43 @@
 """dual-retrieval-env: two Panda arms retrieving a target from a cluttered shelf.
 
-Importing the package registers the Gymnasium id ``DualRetrieval-v0``.
+Importing the package registers the Gymnasium id ``DualRetrieval-v0`` (so
+``gym.register_envs(dual_retrieval_env)`` works too), with a truncation limit of
+:data:`MAX_EPISODE_STEPS` steps, and wires :meth:`Scene.sample` to
+:func:`dual_retrieval_env.sampling.sample_scene` (the package is the composition
+root: the world layer does not import the planning layer, see ``docs/design.md``).
 """
 
 from gymnasium.envs.registration import register, registry
 
+from dual_retrieval_env import scene as _scene
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 
-__all__ = ["Scene", "SceneObject", "Shelf", "DualRetrievalEnv"]
+__all__ = ["DualRetrievalEnv", "ENV_ID", "MAX_EPISODE_STEPS", "Scene", "SceneObject", "Shelf"]
 __version__ = "0.1.0"
 
-if "DualRetrieval-v0" not in registry:
+#: The registered Gymnasium id.
+ENV_ID = "DualRetrieval-v0"
+#: Env steps allowed per object slot: a step relocates one object or fails one pair.
+STEPS_PER_OBJECT = 4
+#: The truncation limit of ``DualRetrieval-v0`` (the one source of it): ``STEPS_PER_OBJECT``
+#: steps for each of up to 40 objects, i.e. 160, whatever ``max_objects`` is.
+MAX_EPISODE_STEPS = STEPS_PER_OBJECT * 40
+
+
+def _sample_scene(*args, **kwargs) -> Scene:
+    """:func:`dual_retrieval_env.sampling.sample_scene`, imported on first use (it needs the T-graph)."""
+    from dual_retrieval_env.sampling import sample_scene
+
+    return sample_scene(*args, **kwargs)
+
+
+_scene.register_sampler(_sample_scene)
+
+if ENV_ID not in registry:
     register(
-        id="DualRetrieval-v0",
+        id=ENV_ID,
         entry_point="dual_retrieval_env.env:DualRetrievalEnv",
-        # A task relocates one object or fails one pair; 4 * 40 bounds any episode.
-        max_episode_steps=160,
+        max_episode_steps=MAX_EPISODE_STEPS,
         disable_env_checker=False,
     )
 

@@ -303,8 +303,9 @@ def for_layout(key: LayoutKey) -> CapabilityMap:
     The mask is shipped for the default layout and read from :func:`cache_dir` for
     others; a layout without one is returned unmasked (the motion layer still checks
     the other arm, so such a pose fails in motion and is replanned). Measure it with
-    :func:`measure_clearance` (seconds). A map that stores no configurations (the
-    layout study's single-height maps) is returned unmasked too.
+    :func:`~dual_retrieval_env.capability_build.measure_clearance` (seconds). A map
+    that stores no configurations (the layout study's single-height maps) is
+    returned unmasked too.
     """
     base = for_mount(key.mount)
     if not key.others or base.q is None:  # one arm, or a study map without postures
@@ -317,22 +318,10 @@ def for_layout(key: LayoutKey) -> CapabilityMap:
                 mask = f["clear"]
             break
     if mask is None:
-        return base  # not measured for this layout: see measure_clearance
+        return base  # not measured for this layout: see capability_build.measure_clearance
     pose = base.pose & mask
     return CapabilityMap(base.key, base.dx, base.y, base.z, base.yaw, pose,
                          approach_from_pose(pose, base.dx, base.y, base.yaw), base.q)
-
-
-def measure_clearance(scene, robot: int) -> Path:
-    """Measure and cache the clearance mask of a scene's robot in its layout (needs pybullet)."""
-    from dual_retrieval_env.capability_build import clearance_mask
-
-    key = layout_key(scene, robot)
-    path = cache_dir() / key.filename()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, clear=clearance_mask(for_mount(key.mount), key))
-    for_layout.cache_clear()
-    return path
 
 
 def for_robot(scene, robot: int) -> CapabilityMap:

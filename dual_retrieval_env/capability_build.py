@@ -20,6 +20,7 @@ import argparse
 import math
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -96,6 +97,16 @@ def clearance_mask(cmap: CapabilityMap, key: capability.LayoutKey) -> np.ndarray
             if any(d < MARGIN for o in others for _, _, d in sim.closest(arm.body, o.body, MARGIN)):
                 clear[tuple(cell)] = False
     return clear
+
+
+def measure_clearance(scene, robot: int) -> Path:
+    """Measure and cache the clearance mask of a scene's robot in its layout (needs pybullet)."""
+    key = capability.layout_key(scene, robot)
+    path = capability.cache_dir() / key.filename()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, clear=clearance_mask(capability.for_mount(key.mount), key))
+    capability.for_layout.cache_clear()
+    return path
 
 
 def build_map(

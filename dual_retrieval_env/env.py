@@ -9,9 +9,12 @@ import gymnasium as gym
 import numpy as np
 
 from dual_retrieval_env import observations, tgraph
+from dual_retrieval_env.checks import check_choice, check_int
 from dual_retrieval_env.clock import Stopwatch, WallClock
-from dual_retrieval_env.execution import PlannedExecutor, TGraphExecutor
-from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, DEFAULT_ROBOTS, Scene, Shelf
+from dual_retrieval_env.execution import Executor, PlannedExecutor, TGraphExecutor
+from dual_retrieval_env.pairs import ActionCodec, as_action
+from dual_retrieval_env.sampling import check_args
+from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
 from dual_retrieval_env.sequencing import Schedule
 from dual_retrieval_env.timeparam import check_scaling
 
@@ -107,15 +110,15 @@ class DualRetrievalEnv(gym.Env):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 480),
     ) -> None:
-        _check_int("n_objects", n_objects, 2)
+        check_int("n_objects", n_objects, 2)
         max_objects = n_objects if max_objects is None else max_objects
-        _check_int("max_objects", max_objects, n_objects)
+        check_int("max_objects", max_objects, n_objects)
         if num_robots != 2:
             raise ValueError(f"num_robots must be 2 for now, got {num_robots!r}")
-        _check_choice("motion", motion, MOTIONS)
-        _check_choice("sequencing", sequencing, SEQUENCINGS)
-        _check_choice("reward", reward, REWARDS)
-        _check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
+        check_choice("motion", motion, MOTIONS)
+        check_choice("sequencing", sequencing, SEQUENCINGS)
+        check_choice("reward", reward, REWARDS)
+        check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         speed = check_scaling("speed", speed)
@@ -126,31 +129,27 @@ class DualRetrievalEnv(gym.Env):
         self.n_objects, self.max_objects, self.num_robots = n_objects, max_objects, num_robots
         self.sample_kwargs = dict(radius_range=tuple(radius_range), height_range=tuple(height_range), min_gap=min_gap)
         # Fail now, not at the first reset, when the sampling arguments are impossible.
-        from dual_retrieval_env.sampling import _check_args
-
-        _check_args(n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1, self.shelf)
+        check_args(n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1,
+                   self.shelf)
         self.motion, self.reward_mode, self.invalid_action = motion, reward, invalid_action
-        self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else (10.0 if reward == "makespan" else 1.0))
+        default_penalty = 10.0 if reward == "makespan" else 1.0
+        self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else default_penalty)
         self.speed, self.accel_scaling, self.rrt_checks = speed, accel_scaling, int(rrt_checks)
         self.render_mode, self.render_size = render_mode, tuple(render_size)
-        self.action_space = gym.spaces.Discrete(max_objects * num_robots)
+        self.codec = ActionCodec(max_objects, num_robots)
+        self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
-        self._executor: TGraphExecutor | PlannedExecutor | None = None
+        self._executor: Executor | None = None
         self.scene: Scene | None = None
 
     # -- action encoding -----------------------------------------------------------
     def encode(self, obj: int, robot: int) -> int:
-        """The action relocating ``obj`` by ``robot``."""
-        if not 0 <= obj < self.max_objects or not 0 <= robot < self.num_robots:
-            raise ValueError(f"(obj={obj}, robot={robot}) outside [0, {self.max_objects}) x [0, {self.num_robots})")
-        return int(robot * self.max_objects + obj)
+        """The action relocating ``obj`` by ``robot`` (:class:`~dual_retrieval_env.pairs.ActionCodec`)."""
+        return self.codec.encode(obj, robot)
 
     def decode(self, action: int) -> tuple[int, int]:
         """(obj, robot) of an action."""
-        if not self.action_space.contains(_as_int(action)):
-            raise ValueError(f"action {action!r} outside Discrete({self.action_space.n})")
-        robot, obj = divmod(_as_int(action), self.max_objects)
-        return obj, robot
+        return self.codec.decode(action)
 
     def action_masks(self) -> np.ndarray:
         """Flat bool mask over actions: True for accessible (object, robot) pairs."""
@@ -181,7 +180,7 @@ class DualRetrievalEnv(gym.Env):
             raise RuntimeError("the episode has ended; call reset()")
         obj, robot = self.decode(action)
         flags = {"turn_taking": False, "motion_failed": False, "invalid_action": False}
-        if not self._mask[_as_int(action)]:
+        if not self._mask[as_action(action)]:
             if self.invalid_action == "raise":
                 raise ValueError(f"action {action} = (object {obj}, robot {robot}) is masked out (not accessible)")
             flags["invalid_action"] = True
@@ -231,8 +230,7 @@ class DualRetrievalEnv(gym.Env):
             self._executor = self._make_executor(scene)
         self._executor.reset(scene)
         self.scene = scene
-        conflict = self._executor.conflict
-        self._schedule = Schedule(self.num_robots, conflict)
+        self._schedule = Schedule(self.num_robots, self._executor.conflict)
         self._last_robot, self._turn_takings, self._replans = -1, 0, 0
         self._clock, self._done = Stopwatch(), False
         with self._clock:
@@ -254,15 +252,18 @@ class DualRetrievalEnv(gym.Env):
         mask = np.zeros(self.action_space.n, dtype=bool)
         for r, acc in enumerate(self._access):
             for o in acc:
-                mask[r * self.max_objects + o] = True
+                mask[self.codec.encode(o, r)] = True
         self._mask = mask
 
     def _observe(self) -> dict[str, np.ndarray]:
         return observations.encode(
-            self.scene, self.max_objects, self._plans, self._access, self._last_robot, self._executor.ee_positions(self.scene)
+            self.scene, self.max_objects, self._plans, self._access, self._last_robot,
+            self._executor.ee_positions(self.scene),
         )
 
-    def _info(self, turn_taking: bool = False, motion_failed: bool = False, invalid_action: bool = False) -> dict[str, Any]:
+    def _info(
+        self, turn_taking: bool = False, motion_failed: bool = False, invalid_action: bool = False
+    ) -> dict[str, Any]:
         return {
             "action_mask": self._mask.copy(),
             "scene": self.scene,
@@ -287,33 +288,14 @@ class DualRetrievalEnv(gym.Env):
             "planning_time": self._clock.seconds,
             "planning_time_per_task": WallClock(self._clock.total / tasks if tasks else 0.0),
             "makespan": self._schedule.makespan,
-            "allocation": list(self._schedule.tasks),
+            # The public contract's order: (object, robot).
+            "allocation": [(task.obj, task.robot) for task in self._schedule.tasks],
         }
 
     @property
     def schedule(self) -> Schedule:
         """The MMAS schedule of the current episode (for Gantt charts)."""
         return self._schedule
-
-
-def _as_int(action) -> int:
-    try:
-        a = int(action)
-    except (TypeError, ValueError):
-        raise ValueError(f"action must be an integer, got {action!r}") from None
-    if a != action:
-        raise ValueError(f"action must be an integer, got {action!r}")
-    return a
-
-
-def _check_int(name: str, value, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-
-
-def _check_choice(name: str, value, choices) -> None:
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
 
 
 def _scene_from_options(options: dict[str, Any]) -> Scene:

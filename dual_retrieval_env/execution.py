@@ -5,14 +5,15 @@
 started until a frame is rendered. ``PlannedExecutor`` (``motion="planned"``)
 plans the pick / standby / place / standby joint trajectories with the motion
 layer, moves the PyBullet bodies along them, and supplies the arm-against-arm
-conflict predicate to the sequencer. Both share one interface, so the env and the
-policies see the same spaces in both modes.
+conflict predicate to the sequencer. Both implement :class:`Executor`, so the env
+and the policies see the same spaces in both modes, and both draw frames with one
+:class:`SceneView` (a simulator showing the scene, the arms at standby).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -45,6 +46,64 @@ class TaskOutcome:
     task_motion: Any = None
 
 
+class Executor(Protocol):
+    """How the env carries out a relocation task (``motion="tgraph"`` or ``"planned"``)."""
+
+    def reset(self, scene: Scene) -> None:
+        """Start a new episode on ``scene``."""
+
+    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
+        """Durations (and motions) of task (obj, robot), or why it cannot be done."""
+
+    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+        """Carry out a planned task (``outcome.ok``)."""
+
+    def conflict(self, a: Action, b: Action) -> bool:
+        """Whether two robots' actions started together collide (the sequencer's predicate)."""
+
+    def ee_positions(self, scene: Scene) -> np.ndarray:
+        """(R, 3) end-effector positions at decision time."""
+
+    def render(self, scene: Scene) -> np.ndarray:
+        """An RGB frame of the current state."""
+
+    def close(self) -> None:
+        """Release the simulator, if any (idempotent)."""
+
+
+class SceneView:
+    """The one renderer: a DIRECT (or GUI) simulator showing a scene from the fixed camera.
+
+    Attributes:
+        sim: The simulator.
+        robots: Its arms, re-based and at standby on every :meth:`reset`.
+    """
+
+    def __init__(self, scene: Scene, gui: bool = False, render_size=(640, 480)) -> None:
+        from dual_retrieval_env.robots import make_robots
+        from dual_retrieval_env.sim import Sim
+
+        self.sim = Sim(scene.shelf, gui=gui)
+        self.robots = make_robots(self.sim, scene)
+        self.render_size = tuple(render_size)
+
+    def reset(self, scene: Scene) -> None:
+        """Show ``scene``, the arms re-based and at standby."""
+        self.sim.set_scene(scene)
+        for r, arm in enumerate(self.robots):
+            arm.set_base(scene.robots[r])
+            arm.reset()
+
+    def frame(self) -> np.ndarray:
+        """An RGB frame of what the simulator shows now."""
+        width, height = self.render_size
+        return self.sim.render_rgb(width, height)
+
+    def close(self) -> None:
+        """Disconnect the simulator (idempotent)."""
+        self.sim.close()
+
+
 class TGraphExecutor:
     """Geometry-only execution with the fitted time model."""
 
@@ -52,27 +111,29 @@ class TGraphExecutor:
         self.speed = speed
         self.time_model = time_model or TimeModel()
         self._render_size = render_size
-        self._sim_view: PlannedExecutor | None = None  # built lazily, only to render
+        self._view: SceneView | None = None  # built lazily, only to render
         self._slots: list[int] = []
 
     def reset(self, scene: Scene) -> None:
         """Start a new episode on ``scene``."""
         self._slots = [0] * scene.num_robots
-        if self._sim_view is not None:
-            self._sim_view.reset(scene)
+        if self._view is not None:
+            self._view.reset(scene)
 
     def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
         """Durations of task (obj, robot) from the time model."""
-        d = self.time_model.task_durations(scene, obj, robot, self._slots[robot], self.speed)
-        return TaskOutcome(True, None, d)
+        durations = self.time_model.task_durations(scene, obj, robot, self._slots[robot], self.speed)
+        return TaskOutcome(True, None, durations)
 
     def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
         """Nothing moves; only the robot's next place slot advances."""
         self._slots[robot] += 1
-        if self._sim_view is not None:
-            self._sim_view.sim.set_scene(scene.without(obj))
+        if self._view is not None:
+            self._view.sim.set_scene(scene.without(obj))
 
-    conflict = None  # no arm motions, hence no arm-against-arm conflicts
+    def conflict(self, a: Action, b: Action) -> bool:
+        """Never: no arm motions, hence no arm-against-arm conflicts."""
+        return False
 
     def ee_positions(self, scene: Scene) -> np.ndarray:
         """Every robot is at its standby point when a decision is made."""
@@ -80,17 +141,17 @@ class TGraphExecutor:
 
     def render(self, scene: Scene) -> np.ndarray:
         """A frame of the current scene, arms at standby (starts a DIRECT sim once)."""
-        if self._sim_view is None:
-            self._sim_view = PlannedExecutor(scene, self.speed, gui=False, render_size=self._render_size)
-            self._sim_view.reset(scene)
-        self._sim_view.sim.set_scene(scene)
-        return self._sim_view.render(scene)
+        if self._view is None:
+            self._view = SceneView(scene, render_size=self._render_size)
+            self._view.reset(scene)
+        self._view.sim.set_scene(scene)
+        return self._view.frame()
 
     def close(self) -> None:
         """Release the render sim if one was started."""
-        if self._sim_view is not None:
-            self._sim_view.close()
-            self._sim_view = None
+        if self._view is not None:
+            self._view.close()
+            self._view = None
 
 
 class PlannedExecutor:
@@ -113,15 +174,12 @@ class PlannedExecutor:
         max_approaches: int = 3,
     ) -> None:
         from dual_retrieval_env.motion import MotionPlanner
-        from dual_retrieval_env.robots import Panda
-        from dual_retrieval_env.sim import Sim
 
-        self.sim = Sim(scene.shelf, gui=gui)
-        self.robots = [Panda(self.sim, r, scene.robots[r]) for r in range(scene.num_robots)]
+        self.view = SceneView(scene, gui=gui, render_size=render_size)
+        self.sim, self.robots = self.view.sim, self.view.robots
         self.planner = MotionPlanner(
             self.sim, self.robots, speed=speed, accel_scaling=accel_scaling, rrt_checks=rrt_checks, seed=seed
         )
-        self._render_size = render_size
         self.max_approaches = max_approaches
 
     def reset(self, scene: Scene) -> None:
@@ -139,13 +197,13 @@ class PlannedExecutor:
         paths = tgraph.approach_paths(scene, robot, obj)[: self.max_approaches] or [None]
         checks, used_rrt, first = 0, False, None
         for path in paths:
-            tm = self.planner.plan_task(scene, obj, robot, approach_path=path)
-            checks += tm.collision_checks
-            used_rrt |= tm.used_rrt
-            if tm.ok:
-                durations = tuple(a.duration for a in tm.actions)
-                return TaskOutcome(True, None, durations, tuple(tm.actions), checks, used_rrt, tm)
-            first = first or tm.reason
+            motion = self.planner.plan_task(scene, obj, robot, approach_path=path)
+            checks += motion.collision_checks
+            used_rrt |= motion.used_rrt
+            if motion.ok:
+                durations = tuple(a.duration for a in motion.actions)
+                return TaskOutcome(True, None, durations, tuple(motion.actions), checks, used_rrt, motion)
+            first = first or motion.reason
         return TaskOutcome(False, first, collision_checks=checks, used_rrt=used_rrt)
 
     def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
@@ -165,12 +223,11 @@ class PlannedExecutor:
 
     def render(self, scene: Scene) -> np.ndarray:
         """An RGB frame from the fixed camera."""
-        w, h = self._render_size
-        return self.sim.render_rgb(w, h)
+        return self.view.frame()
 
     def close(self) -> None:
         """Disconnect the simulator (idempotent)."""
-        self.sim.close()
+        self.view.close()
 
 
 def _trajectory(payload: Any):

@@ -376,7 +376,9 @@ class MotionPlanner:
         first = self._line(arm, p0, mid, quat, q0, check, what, depth + 1)
         return first + self._line(arm, mid, p1, quat, first[-1], check, what, depth + 1)
 
-    def _polyline(self, arm: Panda, pts3: np.ndarray, quats: list, q0: np.ndarray, check, what: str) -> list[np.ndarray]:
+    def _polyline(
+        self, arm: Panda, pts3: np.ndarray, quats: list, q0: np.ndarray, check, what: str
+    ) -> list[np.ndarray]:
         """Joint waypoints along a Cartesian polyline; ``quats[k]`` is segment k's hand pose."""
         out = [q0]
         for k in range(len(pts3) - 1):
@@ -515,7 +517,8 @@ class MotionPlanner:
         if a.robot == b.robot:
             raise ValueError("conflict() compares two different robots")
         ra, rb_ = self.robots[a.robot], self.robots[b.robot]
-        carried = {i: body for i in (a.carry, b.carry) if i is not None and (body := self.sim.object_body(i)) is not None}
+        carried = {i: body for i in (a.carry, b.carry)
+                   if i is not None and (body := self.sim.object_body(i)) is not None}
         saved = {i: self.sim.get_pose(body) for i, body in carried.items()}
         try:
             for tr, arm in ((a, ra), (b, rb_)):

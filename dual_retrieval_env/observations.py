@@ -9,7 +9,7 @@ last, and where the end-effectors are.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np

@@ -58,7 +58,8 @@ def plot_scene(scene: Scene, out: str | Path | None = None, ax=None, show_graph:
     for k, o in enumerate(scene.objects):
         present = k in scene.present
         colour = "red" if k == scene.target else ("0.55" if present else "white")
-        ax.add_patch(plt.Circle((o.x, o.y), o.radius, color=colour, ec="k", lw=0.8, alpha=1.0 if present else 0.5, zorder=3))
+        alpha = 1.0 if present else 0.5
+        ax.add_patch(plt.Circle((o.x, o.y), o.radius, color=colour, ec="k", lw=0.8, alpha=alpha, zorder=3))
         ax.annotate(str(k), (o.x, o.y), ha="center", va="center", fontsize=7, zorder=4)
     for r, plan in enumerate(tgraph.plans(scene)):
         colour = ROBOT_COLOURS[r % len(ROBOT_COLOURS)]
@@ -80,7 +81,7 @@ def plot_scene(scene: Scene, out: str | Path | None = None, ax=None, show_graph:
     return ax
 
 
-def plot_gantt(schedule: "Schedule", out: str | Path | None = None, ax=None):
+def plot_gantt(schedule: Schedule, out: str | Path | None = None, ax=None):
     """Gantt chart of an MMAS schedule: one lane per robot, like the paper's Fig. 4.
 
     Returns:

@@ -6,8 +6,8 @@ Works with any ``rgb_array`` frame of the env, and beside
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 

@@ -35,11 +35,11 @@ Conventions (documented choices):
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from dual_retrieval_env import tgraph
+from dual_retrieval_env.corridor import DEFAULT_GEOMETRY
 from dual_retrieval_env.places import (  # noqa: F401  (re-exported for the motion layer)
     N_SLOTS,
     SLOT_ANGLES,
@@ -61,7 +61,7 @@ FINGER_JOINTS = (9, 10)
 HAND_LINK = 8
 EE_LINK = 11
 #: Grasp frame depth below the object's top (m): one value shared with the T-graph.
-GRASP_BELOW_TOP = tgraph.DEFAULT_GEOMETRY.grasp_below_top
+GRASP_BELOW_TOP = DEFAULT_GEOMETRY.grasp_below_top
 #: Lowest grasp height (m above the shelf floor) at which the Panda's wrist (link 6,
 #: which hangs ~0.14 m below a horizontal hand because of joint 6's limit) clears the
 #: shelf floor deep in the shelf. Measured: at 0.14 m 17 % of the shelf grid is
@@ -79,7 +79,7 @@ def grasp_height(height: float) -> float:
     ``MIN_GRASP_Z + GRASP_BELOW_TOP`` (0.175 m) get a grasp below ``MIN_GRASP_Z``
     which is only reachable near the opening (the wrist would hit the floor deeper in).
     """
-    return float(tgraph.DEFAULT_GEOMETRY.grasp_height(height))
+    return float(DEFAULT_GEOMETRY.grasp_height(height))
 
 
 def side_grasp_quat(approach_xy: Sequence[float]) -> np.ndarray:

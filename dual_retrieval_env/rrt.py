@@ -15,7 +15,7 @@ exactly like the straight-line checks of :mod:`dual_retrieval_env.motion`.
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from ompl import base as ob

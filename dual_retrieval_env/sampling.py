@@ -1,4 +1,4 @@
-"""Sampling of random retrieval instances (used by :meth:`Scene.sample`).
+"""Sampling of random retrieval instances (:func:`sample_scene`, behind :meth:`Scene.sample`).
 
 Objects are drawn uniformly inside the shelf without overlap; the target is drawn
 first, where every robot's workspace reaches it and the hand fits beside the walls.
@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from dual_retrieval_env import capability, tgraph
+from dual_retrieval_env.checks import check_int
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 
 #: Densest packing of equal discs in the plane; beyond it no placement exists.
@@ -28,9 +29,9 @@ _TRIES_PER_OBJECT = 400
 SMALL_N = 6
 
 
-def _check_args(n_objects: int, radius_range, height_range, min_gap: float, max_attempts: int, shelf: Shelf) -> None:
-    if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) or n_objects < 2:
-        raise ValueError(f"n_objects must be an integer >= 2, got {n_objects!r}")
+def check_args(n_objects: int, radius_range, height_range, min_gap: float, max_attempts: int, shelf: Shelf) -> None:
+    """Raise ``ValueError`` naming the first sampling argument that is impossible."""
+    check_int("n_objects", n_objects, 2)
     lo, hi = radius_range
     if not 0 < lo <= hi:
         raise ValueError(f"radius_range must satisfy 0 < low <= high, got {radius_range}")
@@ -135,7 +136,7 @@ def sample_scene_with_attempts(
         ValueError: If the arguments are impossible or ``max_attempts`` draws all
             failed (too dense, or every draw trivial or infeasible).
     """
-    _check_args(n_objects, radius_range, height_range, min_gap, max_attempts, shelf)
+    check_args(n_objects, radius_range, height_range, min_gap, max_attempts, shelf)
     grasp_z = float(geometry.grasp_height(height_range[0]))
     maps = _workspaces(shelf, robots)
     for attempt in range(1, max_attempts + 1):

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
+
+from dual_retrieval_env.pairs import Pair
 
 #: Default robot bases (x, y) in front of the opening, robot 0 on the left: chosen by
 #: ``python benchmarks/layout_study.py`` (the most shelf floor both arms can pick).
@@ -31,6 +34,17 @@ DEFAULT_WALL_GAP = 0.01
 #: Smallest distance between two robot bases (m): two Panda bases (link0 is about
 #: 0.23 m across) and their arms at standby need this much room.
 MIN_BASE_SEPARATION = 0.30
+
+
+#: The sampler behind :meth:`Scene.sample`, registered by :mod:`dual_retrieval_env.sampling`
+#: (a higher layer: sampling needs the T-graph) when the package is imported.
+_SAMPLER: Callable[..., Scene] | None = None
+
+
+def register_sampler(sampler: Callable[..., Scene]) -> None:
+    """Install the function :meth:`Scene.sample` delegates to (``sampling.sample_scene``)."""
+    global _SAMPLER
+    _SAMPLER = sampler
 
 
 @dataclass(frozen=True)
@@ -63,8 +77,9 @@ class Scene:
         target: Index of the target object in ``objects``.
         removed: Indices of objects already relocated out of the shelf. Their spots
             stay in the T-graph as free waypoints.
-        failed: (robot, object) pairs whose motion planning failed; the T-graph
-            drops the robot-object edge for them (the paper's replanning).
+        failed: :class:`~dual_retrieval_env.pairs.Pair` s (robot, object) whose motion
+            planning failed; the T-graph drops the robot-object edge for them (the
+            paper's replanning).
     """
 
     shelf: Shelf
@@ -72,9 +87,12 @@ class Scene:
     objects: tuple[SceneObject, ...]
     target: int
     removed: frozenset[int] = field(default_factory=frozenset)
-    failed: frozenset[tuple[int, int]] = field(default_factory=frozenset)
+    failed: frozenset[Pair] = field(default_factory=frozenset)
 
     def __post_init__(self) -> None:
+        if any(type(p) is not Pair for p in self.failed):  # plain (robot, obj) tuples
+            pairs = (Pair(*p) if isinstance(p, tuple) and len(p) == 2 else p for p in self.failed)
+            object.__setattr__(self, "failed", frozenset(pairs))
         _validate(self)
 
     # -- derived views -------------------------------------------------------------
@@ -135,7 +153,7 @@ class Scene:
             raise ValueError(f"robot index {robot} out of range [0, {self.num_robots})")
         if not 0 <= obj < self.n_objects:
             raise ValueError(f"object index {obj} out of range [0, {self.n_objects})")
-        return self._with_state(failed=self.failed | {(robot, obj)})
+        return self._with_state(failed=self.failed | {Pair(robot, obj)})
 
     def clear_failed(self) -> Scene:
         """The scene with no failed (robot, object) pairs."""
@@ -193,16 +211,16 @@ class Scene:
             max_attempts: Instances drawn before giving up.
 
         Returns:
-            The sampled scene. ``sample.attempts`` on the class records how many
-            draws the last call needed (used for the resample rate).
+            The sampled scene (:func:`dual_retrieval_env.sampling.sample_scene_with_attempts`
+            also returns how many draws it needed).
 
         Raises:
             ValueError: If the arguments are impossible or no valid instance was
                 found within ``max_attempts`` draws.
         """
-        from dual_retrieval_env import sampling  # local: sampling imports tgraph
-
-        return sampling.sample_scene(
+        if _SAMPLER is None:
+            raise RuntimeError("no scene sampler registered (import dual_retrieval_env.sampling)")
+        return _SAMPLER(
             cls,
             n_objects,
             rng,
@@ -256,7 +274,8 @@ class Scene:
         for i, o in enumerate(_sequence(d["objects"], "objects")):
             o = _mapping(o, f"objects[{i}]")
             objects.append(
-                SceneObject(*(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in ("x", "y", "radius", "height")))
+                SceneObject(*(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}")
+                              for k in ("x", "y", "radius", "height")))
             )
         target = _integer(d["target"], "target")
         removed = frozenset(_integer(v, "removed[]") for v in _sequence(d.get("removed", []), "removed"))
@@ -265,7 +284,7 @@ class Scene:
             p = _sequence(p, "failed[]")
             if len(p) != 2:
                 raise ValueError("failed entries must be [robot, object] pairs")
-            failed.add((_integer(p[0], "failed[].robot"), _integer(p[1], "failed[].object")))
+            failed.add(Pair(_integer(p[0], "failed[].robot"), _integer(p[1], "failed[].object")))
         return cls(shelf, robots, tuple(objects), target, removed, frozenset(failed))
 
     def save(self, path: str | Path) -> None:
@@ -322,7 +341,7 @@ def _integer(v: Any, name: str) -> int:
     return int(v)
 
 
-def _validate(s: Scene) -> None:
+def _validate(s: Scene) -> None:  # noqa: C901 - one flat list of field checks
     """Check a scene's invariants; raise ValueError naming the offending field."""
     if not isinstance(s.shelf, Shelf):
         raise ValueError("shelf must be a Shelf")

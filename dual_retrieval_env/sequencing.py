@@ -28,8 +28,11 @@ other arms (the paper's rule); it is not checked.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
+
+from dual_retrieval_env.pairs import Pair
 
 #: The four primitives of one relocation task, in order.
 TASK_ACTIONS = ("pick", "standby", "place", "standby")
@@ -103,11 +106,11 @@ class Schedule:
         self.num_robots = num_robots
         self.conflict = conflict
         self.steps: list[Step] = []
-        self.tasks: list[tuple[int, int]] = []
+        self.tasks: list[Pair] = []  # (robot, obj) in execution order
         self._robot_free = [0] * num_robots  # first step a robot is free from
         self._shelf_free = 0  # first step at which the next pick may start
 
-    def copy(self) -> "Schedule":
+    def copy(self) -> Schedule:
         """An independent copy that can be extended without touching this one.
 
         Actions are immutable, so only the steps' action dicts and the counters are
@@ -150,7 +153,7 @@ class Schedule:
             self._put(step, action)
         self._shelf_free = steps[1] + 1  # the object has left the shelf after the standby that follows its pick
         self._robot_free[robot] = steps[-1] + 1
-        self.tasks.append((obj, robot))
+        self.tasks.append(Pair(robot, obj))
         return self.makespan - before
 
     def _fit_task(self, actions: Sequence[Action], start: int) -> list[int]:

@@ -88,7 +88,9 @@ def _sweeps(scene: Scene, g: ArmGeometry) -> _Sweeps:
     gz = g.grasp_height(scene.heights)
     p, q = pos[i], pos[j]
     reach = np.full(len(i), g.finger_reach)
-    hits, walls = corridor.arm_hits(scene, g, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach)
+    hits, walls = corridor.arm_hits(
+        scene, g, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
+    )
     fan = corridor.fan(scene, g, np.arange(scene.n_objects))
     return _Sweeps(i, j, np.linalg.norm(q - p, axis=1), hits, walls, fan)
 
@@ -125,7 +127,8 @@ def _options(f: corridor.Fan, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, 
     """Every usable entry into object ``o``, best first: (blockers, entry, length, dev)."""
     ks = [k for k in np.argsort(key[o], kind="stable").tolist() if ok[o, k]]
     return tuple(
-        (tuple(np.flatnonzero(f.hits[o, k]).tolist()), f.entries[o, k], float(f.back[o, k]), float(dev[o, k])) for k in ks
+        (tuple(np.flatnonzero(f.hits[o, k]).tolist()), f.entries[o, k], float(f.back[o, k]), float(dev[o, k]))
+        for k in ks
     )
 
 
@@ -291,7 +294,7 @@ def _strict_plan(scene: Scene, robot: int, geometry: ArmGeometry) -> list[int]:
     return [k for k in path[1:] if k in present]
 
 
-def _blocker_order(
+def _blocker_order(  # noqa: C901 - the search's edge rules are one closure set
     scene: Scene, robot: int, geometry: ArmGeometry, goal: int | None = None, gone: frozenset[int] = frozenset()
 ) -> list[int]:
     """Objects a minimum-blocker path to ``goal`` (default: the target) touches, in the

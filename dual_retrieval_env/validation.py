@@ -119,7 +119,8 @@ def approaches(
     for u in sorted(scene.removed):
         d = p - scene.positions[u]
         if np.linalg.norm(d) > 1e-6:
-            cands.append(("vacated", (float(scene.positions[u][0]), float(scene.positions[u][1])), d / np.linalg.norm(d)))
+            spot = (float(scene.positions[u][0]), float(scene.positions[u][1]))
+            cands.append(("vacated", spot, d / np.linalg.norm(d)))
     dev = [float(np.arccos(np.clip(d @ bearing, -1.0, 1.0))) for _, _, d in cands]
     out: list[tuple[str, Approach, float, float]] = []
     for k in sorted(range(len(cands)), key=lambda k: dev[k]):  # stable: base first on ties
@@ -150,7 +151,7 @@ def motion_feasibility(
         robot: Robot index.
         obj: Object index (must be present).
         planner: An existing :class:`~dual_retrieval_env.motion.MotionPlanner` for
-            the scene's shelf and robots (e.g. ``PlannedExecutor(scene, 1.0).planner``),
+            the scene's shelf and robots (e.g. ``execution.PlannedExecutor(scene, 1.0).planner``),
             so that many queries share one Sim. None: a Sim is built and closed.
         reset: Reset ``planner`` with ``scene`` first (re-bases the arms, forgets
             place-slot occupancy so the first slot is used). Pass False only when
@@ -166,18 +167,20 @@ def motion_feasibility(
     _check_indices(scene, robot, obj)
     trials = approaches(scene, robot, obj, step=step)
     own = planner is None
-    if own:
-        from dual_retrieval_env.execution import PlannedExecutor  # local: starts pybullet
+    if own:  # local imports: they start pybullet
+        from dual_retrieval_env.motion import MotionPlanner
+        from dual_retrieval_env.robots import make_robots
+        from dual_retrieval_env.sim import Sim
 
-        executor = PlannedExecutor(scene, speed=1.0)
-        planner = executor.planner
+        sim = Sim(scene.shelf)
+        planner = MotionPlanner(sim, make_robots(sim, scene), speed=1.0)
     try:
         if own or reset:
             planner.reset(scene)
         return _try_all(scene, robot, obj, planner, trials)
     finally:
         if own:
-            executor.close()
+            sim.close()
 
 
 def _try_all(scene: Scene, robot: int, obj: int, planner, trials) -> Feasibility:

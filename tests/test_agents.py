@@ -13,9 +13,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from extras import require
 
 import dual_retrieval_env  # noqa: F401 - registers the id
-from extras import require
 
 ROOT = Path(__file__).resolve().parents[1]
 require("sb3_contrib", "rl", module_level=True)  # the RL extra: skip, saying how to install it
@@ -157,7 +157,7 @@ def test_missing_extra_message_and_exit_status() -> None:
             raise SystemExit("load_policy did not fail")
         from agents.train import main
         rc = main(["--timesteps", "10", "--out", "runs/never"])
-        from dual_retrieval_env import cli
+        from baselines import cli
         cli_rc = cli.main(["train", "--timesteps", "10", "--out", "runs/never"]) if "train" in cli.COMMANDS else rc
         sys.exit(10 * rc + cli_rc)
     """)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from baselines import evaluate, report
-from dual_retrieval_env.cli import main
+from baselines.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["bench", "--n-objects", "5", "--episodes", "2", "--motion", "tgraph", "--no-progress"]
@@ -122,7 +122,7 @@ def test_policy_labels_name_the_run_and_must_be_unique(tmp_path, capsys):
     assert evaluate.policy_label("ppo:runs/a/model.zip") == "ppo:a/model"
     assert evaluate.policy_label("ppo:models/ppo12.zip") == "ppo:ppo12"
     assert evaluate.policy_label("search") == "search"
-    from dual_retrieval_env.cli import UsageError, _check_labels
+    from baselines.cli import UsageError, _check_labels
 
     assert _check_labels(["ppo:a/model.zip", "ppo:b/model.zip", "search"]) == ["ppo:a/model.zip", "ppo:b/model.zip", "search"]
     with pytest.raises(UsageError, match="would share the label 'ppo:m'"):

@@ -8,16 +8,16 @@ import itertools
 import gymnasium as gym
 import numpy as np
 import pytest
+from hand_scenes import brute_force_scenes, chain, contract, fig3a, fig3b, play  # noqa: F401
 
 import baselines
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import make_policy, makespan_allocation, search_allocation
+from baselines.cli import DEFAULT_POLICIES, main
 from baselines.makespan import MakespanSearchPolicy, replay
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.cli import DEFAULT_POLICIES, main
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.timing import TimeModel
-from hand_scenes import brute_force_scenes, chain, contract, fig3a, fig3b, play  # noqa: F401
 
 MODEL = TimeModel()
 
@@ -155,7 +155,7 @@ def test_planned_episode():
     assert metrics["success"] and metrics["relocated"] == len(metrics["allocation"])
     # The reported makespan is the executed schedule's, planned trajectories included.
     schedule = env.unwrapped.schedule
-    assert metrics["makespan"] == pytest.approx(schedule.makespan) and schedule.tasks == metrics["allocation"]
+    assert metrics["makespan"] == pytest.approx(schedule.makespan) and [(t.obj, t.robot) for t in schedule.tasks] == metrics["allocation"]
     assert all(a.motion is not None for step in schedule.steps for a in step.actions.values())
     env.close()
 

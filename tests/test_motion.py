@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from dual_retrieval_env import robots as R
 from dual_retrieval_env import motion
+from dual_retrieval_env import robots as R
 from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.motion import MotionPlanner, Trajectory
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
@@ -46,7 +46,7 @@ def _fine_collisions(sim, arms, tm, scene, sub=4):
         for a, b in zip(tr.q[:-1], tr.q[1:]):
             for s in np.linspace(0, 1, sub, endpoint=False):
                 arm.set_q(a + s * (b - a))
-                for ba, la, bb, lb, d in sim.contacts_fast([arm.body, body], margin=-1e-4):
+                for ba, la, bb, _lb, d in sim.contacts_fast([arm.body, body], margin=-1e-4):
                     if bb == body or ba == body and bb == arm.body or ba == bb == arm.body:
                         continue  # the handled object itself, and self contacts (checked by pybullet pairs)
                     if ba == body and bb == sim.bodies["shelf"] and d > -1.5e-3:

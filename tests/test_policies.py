@@ -7,13 +7,14 @@ import itertools
 import gymnasium as gym
 import numpy as np
 import pytest
+from hand_scenes import TALL, R, brute_force_scenes, chain, contract, fig3a, fig3b, hand_scene, play  # noqa: F401
 
 import baselines
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import make_policy, search_allocation
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
-from hand_scenes import R, TALL, brute_force_scenes, chain, contract, fig3a, fig3b, hand_scene, play  # noqa: F401
+from dual_retrieval_env.scene import Scene
+
 
 def turn_takings(robots) -> int:
     return sum(a != b for a, b in zip(robots, robots[1:]))

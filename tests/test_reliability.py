@@ -26,7 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
-from dual_retrieval_env.cli import main as cli_main
+from baselines.cli import main as cli_main
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.sim import open_connections
 
@@ -74,7 +74,7 @@ BAD_VALUES = json_garbage() | BAD_NUMBERS | st.sampled_from([True, False, "0.3",
 
 
 @st.composite
-def mutated_scene(draw):
+def mutated_scene(draw):  # noqa: C901 - one branch per mutation
     """The base scene with one to three damaging edits; returns (dict, top-level keys touched)."""
     d = copy.deepcopy(BASE)
     touched = set()

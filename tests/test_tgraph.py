@@ -12,9 +12,9 @@ otherwise, so none passes under the hand.
 from __future__ import annotations
 
 import dataclasses
+
 import networkx as nx
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -137,7 +137,7 @@ def test_gripper_times_from_finger_travel():
     # radius 0.03: open to 0.036, close to 0.030 -> 6 mm at 0.05 m/s
     assert tp.close_time(0.03) == pytest.approx(0.12)
     assert tp.open_time(0.03) == pytest.approx(0.12)
-    assert tp.DEFAULT_GRIPPER_TIME == pytest.approx(0.12)
+    assert pytest.approx(0.12) == tp.DEFAULT_GRIPPER_TIME
     # a wide cylinder: the opening is capped at 0.04, so the travel is shorter
     assert tp.close_time(0.037) == pytest.approx(0.003 / 0.05)
     with pytest.raises(ValueError, match="finger_speed"):

@@ -82,7 +82,7 @@ def test_approaches_cover_base_fan_and_vacated_spots_best_first():
     assert devs == sorted(devs)
     vac = next(a for k, a, _, _ in trials if k == "vacated")
     assert vac == pytest.approx((OBJS[2].x, OBJS[2].y))
-    for k, a, ang, _ in trials:  # every approach point lies behind the object along its angle
+    for _kind, a, ang, _ in trials:  # every approach point lies behind the object along its angle
         if a is not None:
             d = np.array([OBJS[0].x - a[0], OBJS[0].y - a[1]])
             assert np.degrees(np.arctan2(d[0], d[1])) == pytest.approx(ang, abs=1e-6)

@@ -1,4 +1,9 @@
-"""The ``dual-retrieval`` command line (also ``python -m dual_retrieval_env``).
+"""The ``dual-retrieval`` command line (also ``python -m dual_retrieval_env`` / ``python -m baselines``).
+
+It lives in :mod:`baselines`, the top of the layers it drives (``docs/design.md``);
+commands from other packages (``train``, from :mod:`agents`) are found through the
+entry point group :data:`~baselines.registry.COMMAND_GROUP`, and ``PREFIX:PATH``
+policies through :data:`~baselines.registry.POLICY_GROUP`.
 
 Subcommands:
 
@@ -19,11 +24,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Callable, Sequence
+
+from baselines import registry
+from dual_retrieval_env.checks import int_at_least, positive_seconds
+from dual_retrieval_env.env import MOTIONS
 
 PROG = "dual-retrieval"
 DEFAULT_POLICIES = ("search", "greedy", "distance", "random")
+
 
 
 class UsageError(Exception):
@@ -37,33 +47,7 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def int_at_least(low: int) -> Callable[[str], int]:
-    """An argparse ``type``: an integer >= ``low`` (shared with ``agents.train``)."""
-    what = "a positive integer" if low == 1 else f"an integer >= {low}"
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
-        return value
-
-    return parse
-
-
 _count = int_at_least(1)
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,10 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--n-objects", nargs="+", type=_count, default=[12], metavar="N")
     bench.add_argument("--episodes", type=_count, default=10, help="instances per N")
     bench.add_argument("--seed", type=int, default=0, help="benchmark seed (instances derive from it)")
-    bench.add_argument("--motion", choices=("planned", "tgraph"), default="planned")
+    bench.add_argument("--motion", choices=MOTIONS, default="planned")
     bench.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     bench.add_argument("--workers", type=_count, default=1, help="parallel processes")
-    bench.add_argument("--time-limit", type=_seconds, default=200.0, help="TAMP time limit per episode (s)")
+    bench.add_argument("--time-limit", type=positive_seconds, default=200.0, help="TAMP time limit per episode (s)")
     bench.add_argument("--scenes", nargs="+", type=Path, metavar="PATH",
                        help="scene JSON files or directories to use instead of sampling")
     bench.add_argument("--max-objects", type=_count, default=None, help="env object slots (default: N)")
@@ -89,54 +73,40 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--n-objects", type=_count, default=12)
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--scene", type=Path, default=None, help="scene JSON (default: sampled from --seed)")
-    run.add_argument("--motion", choices=("planned", "tgraph"), default="planned")
-    from agents.train import add_train_parser  # light: no torch/sb3 import
-
-    add_train_parser(sub)
+    run.add_argument("--motion", choices=MOTIONS, default="planned")
+    for name, entry in registry.group(registry.COMMAND_GROUP).items():
+        if name in BUILT_IN:
+            continue
+        try:
+            register = entry.load()  # e.g. agents' train: light, no torch/sb3 import
+        except ImportError:
+            continue  # the providing package is broken or gone: no such subcommand
+        register(sub)
     return parser
 
 
 def _check_policies(specs: Sequence[str]) -> list[str]:
-    from baselines import POLICY_NAMES
-
     out = []
     for spec in specs:
-        if spec.startswith("ppo:"):
-            _check_agent(spec)
-        elif spec.lower() not in POLICY_NAMES:
-            raise UsageError(f"unknown policy {spec!r}; valid: {', '.join(POLICY_NAMES)} or ppo:PATH")
-        if spec.lower() not in out:
-            out.append(spec if spec.startswith("ppo:") else spec.lower())
+        try:
+            spec = registry.check_policy(spec)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        if spec not in out:
+            out.append(spec)
     return _check_labels(out)
 
 
 def _check_labels(specs: list[str]) -> list[str]:
     """Refuse two policies that would share one label (their rows would merge)."""
-    from baselines.evaluate import policy_label
-
     seen: dict[str, str] = {}
     for spec in specs:
-        label = policy_label(spec)
+        label = registry.policy_label(spec)
         if label in seen:
-            raise UsageError(f"policies {seen[label]!r} and {spec!r} would share the label {label!r}; rename a model file")
+            raise UsageError(f"policies {seen[label]!r} and {spec!r} would share the label {label!r}; "
+                             "rename a model file")
         seen[label] = spec
     return specs
-
-
-def _check_agent(spec: str) -> None:
-    path = spec[len("ppo:") :]
-    if not path:
-        raise UsageError("ppo: needs a model path, e.g. ppo:models/ppo.zip")
-    try:
-        import agents
-    except ImportError as e:
-        raise UsageError(f"policy {spec!r} needs the 'agents' package, which cannot be imported ({e})") from None
-    if not hasattr(agents, "load_policy"):
-        raise UsageError("the 'agents' package has no load_policy(path)")
-    if not agents.rl_available():
-        raise UsageError(f"policy {spec!r} needs the rl extra: {agents.RL_INSTALL_HINT}")
-    if not Path(path).exists():
-        raise UsageError(f"model file {path} does not exist")
 
 
 def _prepare_out(out: Path) -> None:
@@ -191,14 +161,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_train(args: argparse.Namespace) -> int:
-    """``dual-retrieval train``: a MaskablePPO allocator (needs the rl extra)."""
-    from agents.train import train_main
-
-    return train_main(args)
-
-
-COMMANDS = {"bench": cmd_bench, "run": cmd_run, "train": cmd_train}
+#: The built-in subcommands; plug-in ones (``train``) set ``func`` on their parser.
+BUILT_IN = {"bench": cmd_bench, "run": cmd_run}
+#: Every subcommand: built-in, then those of :data:`~baselines.registry.COMMAND_GROUP`.
+COMMANDS = {**BUILT_IN, **{name: None for name in registry.group(registry.COMMAND_GROUP)}}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -209,7 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 2
-        return COMMANDS[args.command](args)
+        func = BUILT_IN.get(args.command) or args.func
+        return func(args)
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
