@@ -56,6 +56,7 @@ from typing import Any
 
 from baselines.search import DEFAULT_MAX_NODES, Allocation, PlanChain, PlannedPolicy, uniform_cost_search
 from baselines.turn import Turn
+from dual_retrieval_env.pairs import ActionCodec
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.sequencing import Schedule
 from dual_retrieval_env.timing import TimeModel
@@ -183,7 +184,8 @@ class MakespanSearchPolicy(PlannedPolicy):
         """The action for this turn, remembered to see next turn whether it was executed."""
         action = super().__call__(obs, info)
         scene: Scene = info["scene"]
-        robot, obj = divmod(int(action), len(info["action_mask"]) // scene.num_robots)
+        codec = ActionCodec(len(info["action_mask"]) // scene.num_robots, scene.num_robots)
+        obj, robot = codec.decode(action)
         self._pending = (scene, obj, robot)
         return action
 

@@ -4,7 +4,8 @@ Every built-in policy reads only the env's ``obs`` and ``info``. :class:`Turn`
 gathers what the allocation rules of the paper need from them: the immutable scene
 snapshot, each robot's relocation plan O^r_R, which objects each robot can access
 now (the action mask), the robot that relocated last, and the end-effector
-positions. It also owns the action encoding ``a = robot * max_objects + obj``.
+positions. Actions are encoded by the env's one codec,
+:class:`~dual_retrieval_env.pairs.ActionCodec` (``a = robot * max_objects + obj``).
 
 Distances
 ---------
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from dual_retrieval_env import tgraph
+from dual_retrieval_env.pairs import ActionCodec
 from dual_retrieval_env.scene import Scene
 
 
@@ -75,14 +77,18 @@ class Turn:
         """Number of robots."""
         return self.scene.num_robots
 
+    @property
+    def codec(self) -> ActionCodec:
+        """The env's action codec for this turn's slots."""
+        return ActionCodec(self.max_objects, self.num_robots)
+
     def encode(self, obj: int, robot: int) -> int:
         """The env action relocating ``obj`` with ``robot``."""
-        return int(robot) * self.max_objects + int(obj)
+        return self.codec.encode(int(obj), int(robot))
 
     def decode(self, action: int) -> tuple[int, int]:
         """(object, robot) of an env action."""
-        robot, obj = divmod(int(action), self.max_objects)
-        return obj, robot
+        return self.codec.decode(int(action))
 
     def is_valid(self, action: int) -> bool:
         """Whether the action is unmasked."""

@@ -12,6 +12,7 @@ import itertools
 import numpy as np
 
 from dual_retrieval_env import tgraph
+from dual_retrieval_env.pairs import ActionCodec
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 TALL = 0.22  # taller than the hand's lowest point (blocks the hand corridor), and high enough
@@ -69,7 +70,7 @@ def play(policy, scene: Scene, fail: set[tuple[int, int]] = frozenset(), seed: i
         obs, info = contract(scene, last)
         a = policy(obs, info)
         assert info["action_mask"][a], "policy returned a masked action"
-        robot, obj = divmod(a, scene.n_objects)
+        robot, obj = ActionCodec(scene.n_objects, scene.num_robots).pair(a)
         if (robot, obj) in fail:
             fail.discard((robot, obj))
             scene = scene.with_failed(robot, obj)
