@@ -65,8 +65,9 @@ class DualRetrievalEnv(gym.Env):
     Terminated when the target has left the shelf (success), or when no
     accessible pair remains after motion failures (failure). A failed pair stays
     failed (masked) until the next successful relocation changes the clutter;
-    then it may be tried again. Truncation only via
-    ``max_episode_steps`` at registration (default ``4 * max_objects``).
+    then it may be tried again. Truncation only via ``max_episode_steps`` at
+    registration: :data:`dual_retrieval_env.MAX_EPISODE_STEPS` (160 = 4 steps per
+    object for up to 40 objects, whatever ``max_objects`` is).
     ``info["metrics"]`` is added on the last step.
 
     ## Arguments
@@ -86,6 +87,12 @@ class DualRetrievalEnv(gym.Env):
     never changes a decision or a reward. It is a
     :class:`~dual_retrieval_env.clock.WallClock` float, equal to any other, so
     same-seed comparisons of infos are exact everywhere else.
+
+    ## Version History
+    * v0: initial version: one (object, robot) allocation per step, T-graph access
+      masks, MMAS sequencing, ``motion="planned"`` (PyBullet + OMPL) or ``"tgraph"``
+      (fitted time model). The layered package of ``docs/design.md`` (issue 11)
+      changed no behaviour of this id.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}

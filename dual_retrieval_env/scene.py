@@ -1,7 +1,7 @@
 """The world model of one retrieval instance: shelf, robots, objects, target.
 
 A :class:`Scene` is immutable and hashable, so planners can keep it as a snapshot
-and cache derived data (the T-graph) on it. Frames follow ``DESIGN.md``: z up, the
+and cache derived data (the T-graph) on it. Frames follow ``docs/design.md``: z up, the
 shelf opening lies along x at y = 0 and y points into the shelf; the interior spans
 x in [-width/2, width/2] and y in [0, depth].
 """

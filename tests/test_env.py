@@ -1,4 +1,4 @@
-"""DualRetrieval-v0: the contract of DESIGN.md, in both motion modes."""
+"""DualRetrieval-v0: the contract of docs/design.md, in both motion modes."""
 
 from __future__ import annotations
 
