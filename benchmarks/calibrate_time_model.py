@@ -27,10 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from dual_retrieval_env import timing
-from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.sequencing import TASK_ACTIONS
-from dual_retrieval_env.timeparam import close_time, open_time
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `python benchmarks/<script>.py` from anywhere; workers import benchmarks
+    sys.path.insert(0, str(ROOT))
+
+from dual_retrieval_env import timing  # noqa: E402
+from dual_retrieval_env.scene import Scene  # noqa: E402
+from dual_retrieval_env.sequencing import TASK_ACTIONS  # noqa: E402
+from dual_retrieval_env.timeparam import close_time, open_time  # noqa: E402
 
 POLICIES = ("distance", "random")
 KIND_NAMES = timing.KINDS  # pick, standby_pick, place, standby_place

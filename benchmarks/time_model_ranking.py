@@ -29,16 +29,22 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import sys
 import time
 from multiprocessing import Pool
+from pathlib import Path
 
 import numpy as np
 from scipy.stats import kendalltau
 
-from dual_retrieval_env import places, tgraph
-from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.sequencing import Schedule
-from dual_retrieval_env.timing import TimeModel
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `python benchmarks/<script>.py` from anywhere; workers import benchmarks
+    sys.path.insert(0, str(ROOT))
+
+from dual_retrieval_env import places, tgraph  # noqa: E402
+from dual_retrieval_env.scene import Scene  # noqa: E402
+from dual_retrieval_env.sequencing import Schedule  # noqa: E402
+from dual_retrieval_env.timing import TimeModel  # noqa: E402
 
 
 def search_sequence(n_objects: int, seed: int) -> tuple[Scene, list[int]]:

@@ -14,9 +14,7 @@ model uses joint-free proxies measured from the T-graph's geometry
 * ``inside``: the length (m) of the access path from the entry point to the object,
   along which the hand comes in level (and goes out again, lifted);
 * ``reach``: the straight distance (m) from standby to the pre-grasp point (the
-  joint-space leg of the motion layer the fit below was made on; the motion layer now
-  joins standby to ``entry`` and comes in level along ``inside``, so the next refit
-  should use those two instead).
+  joint-space leg of the previous motion layer; kept for comparison).
 * ``bearing``: |angle| (rad) between the base-to-object direction and +y (the
   standby hand points along +y): how far joint 1 turns.
 * ``yaw``: |angle| (rad) between the approach direction (the access path's last
@@ -30,7 +28,10 @@ model uses joint-free proxies measured from the T-graph's geometry
 
 * ``slot0`` .. ``slot3``: 1 for the place slot used (round robin), else 0: the
   place and the return from it are nearly the same joint motion every time, and
-  not monotone in the slot angle, so every slot has its own constant.
+  not monotone in the slot angle, so every slot has its own constant;
+  ``drop0`` .. ``drop3`` and ``radius0`` .. ``radius3``: ``drop`` and the object's
+  radius for the slot used (else 0), each slot's own slope (into slot 1 a wide
+  object takes a longer way round).
 
 Each action's duration at ``speed=1`` is ``gripper + sum_f c[kind][f] * x_f``
 (``x_const`` = 1) with the gripper close (pick) / open (place) time of the motion
@@ -41,23 +42,26 @@ velocity-limited regime). ``FEATURES`` names the features of each kind and
 
     python benchmarks/calibrate_time_model.py --episodes 20 --n-objects 12 20 --workers 2
 
-(291 executed tasks of 80 planned-mode episodes of the ``distance`` and ``random``
-policies, seeds 0-19, fitted on half of the 40 instances):
+(360 executed tasks of 80 planned-mode episodes of the ``distance`` and ``random``
+policies, seeds 0-19, fitted on half of the 40 instances; ``--data FILE`` keeps the
+collected tasks so a refit is seconds):
 
-    pick          | const 0.9608  reach 1.1221  bearing -0.2121  yaw -0.1795
-    standby_pick  | const 0.8633  reach 1.5673  bearing -0.1932  yaw -0.1993
-    place         | slot0 0.6117  slot1 0.4538  slot2 0.3051  slot3 0.5085  drop 3.6407
-    standby_place | slot0 1.5466  slot1 1.0173  slot2 1.2220  slot3 1.4232  drop 1.0121
+    pick          | const 0.8271  entry 0.8784  inside 3.9903  bearing -0.5424  yaw -0.5740
+    standby_pick  | const 1.1022  entry 0.2466  inside 3.9303  bearing -0.2704  yaw -0.4846
+    place         | slot0 1.4780  slot1 -1.6859  slot2 -0.1503  slot3 1.9689
+                  | drop0 1.1640  drop1 5.9900  drop2 3.5252  drop3 0.0163
+                  | radius0 0.0031  radius1 39.9318  radius2 16.4146  radius3 -0.0099
+    standby_place | slot0 1.2488  slot1 -0.3500  slot2 1.5391  slot3 1.7399
+                  | drop0 1.4492  drop1 4.6008  drop2 0.3008  drop3 0.3004
 
-Held out (the other 20 instances, 153 tasks) the Pearson r between model and
-planned durations is 0.41 (pick), 0.51 (standby after pick), 0.50 (place) and
-1.00 (standby after place), mean errors within 0.02 s, MAE 0.18 / 0.19 / 0.14 /
-0.01 s. The pick legs are joint-space moves whose time is set by the slowest
-joint; Cartesian proxies explain only part of it. Place into slot 1 is bimodal
-(1.69 s or about 2.4 s, by the carried cylinder's radius and height: the wide,
-not-tall ones need a detour), which no linear term here captures. The previous
-model (one end-effector speed for every kind, calibrated on the mean only) is kept
-as ``TimeModel(coefficients=None)``.
+Held out (the other 20 instances, 176 tasks) the Pearson r between model and
+planned durations is 0.86 (pick), 0.86 (standby after pick), 0.77 (place) and
+0.85 (standby after place), mean errors within 0.012 s, MAE 0.17 / 0.16 / 0.06 /
+0.03 s. Place varies little (its MAE is 0.06 s), so its r is the lowest. The hand
+comes in level along the access path, so the length of that path (``inside``) is
+most of a pick, and it replaced the straight ``reach`` to the pre-grasp point. The
+previous model (one end-effector speed for every kind, calibrated on the mean only)
+is kept as ``TimeModel(coefficients=None)``.
 """
 
 from __future__ import annotations
@@ -81,19 +85,28 @@ PRE_GRASP = 0.12
 ENTRY_Y = capability.ENTRY_Y
 
 #: Features of each kind's linear model, in coefficient order (``const`` is 1).
+_SLOTS = tuple(f"slot{k}" for k in range(places.N_SLOTS))
+_DROPS = tuple(f"drop{k}" for k in range(places.N_SLOTS))
 FEATURES: dict[str, tuple[str, ...]] = {
-    "pick": ("const", "reach", "bearing", "yaw"),
-    "standby_pick": ("const", "reach", "bearing", "yaw"),
-    "place": ("slot0", "slot1", "slot2", "slot3", "drop"),
-    "standby_place": ("slot0", "slot1", "slot2", "slot3", "drop"),
+    "pick": ("const", "entry", "inside", "bearing", "yaw"),
+    "standby_pick": ("const", "entry", "inside", "bearing", "yaw"),
+    "place": _SLOTS + _DROPS + tuple(f"radius{k}" for k in range(places.N_SLOTS)),
+    "standby_place": _SLOTS + _DROPS,
 }
 
 #: Fitted coefficients (s per unit of each feature); see the module docs for the command.
 DEFAULT_COEFFICIENTS: dict[str, dict[str, float]] = {
-    "pick": {"const": 0.9608, "reach": 1.1221, "bearing": -0.2121, "yaw": -0.1795},
-    "standby_pick": {"const": 0.8633, "reach": 1.5673, "bearing": -0.1932, "yaw": -0.1993},
-    "place": {"slot0": 0.6117, "slot1": 0.4538, "slot2": 0.3051, "slot3": 0.5085, "drop": 3.6407},
-    "standby_place": {"slot0": 1.5466, "slot1": 1.0173, "slot2": 1.2220, "slot3": 1.4232, "drop": 1.0121},
+    "pick": {"const": 0.8271, "entry": 0.8784, "inside": 3.9903, "bearing": -0.5424, "yaw": -0.5740},
+    "standby_pick": {"const": 1.1022, "entry": 0.2466, "inside": 3.9303, "bearing": -0.2704, "yaw": -0.4846},
+    "place": {
+        "slot0": 1.4780, "slot1": -1.6859, "slot2": -0.1503, "slot3": 1.9689,
+        "drop0": 1.1640, "drop1": 5.9900, "drop2": 3.5252, "drop3": 0.0163,
+        "radius0": 0.0031, "radius1": 39.9318, "radius2": 16.4146, "radius3": -0.0099,
+    },
+    "standby_place": {
+        "slot0": 1.2488, "slot1": -0.3500, "slot2": 1.5391, "slot3": 1.7399,
+        "drop0": 1.4492, "drop1": 4.6008, "drop2": 0.3008, "drop3": 0.3004,
+    },
 }
 
 
@@ -152,7 +165,11 @@ def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
         "hops": float(len(path) - 1),
         "slot": math.radians(places.SLOT_ANGLES[slot % places.N_SLOTS]),
         "place_dist": float(np.linalg.norm(slot_pt - standby)),
+        "radius": float(scene.radii[obj]),
         **{f"slot{k}": float(slot % places.N_SLOTS == k) for k in range(places.N_SLOTS)},
+        # Per-slot slopes: each slot's place is its own joint motion (module docs).
+        **{f"drop{k}": float(slot % places.N_SLOTS == k) * float(standby[2] - z) for k in range(places.N_SLOTS)},
+        **{f"radius{k}": float(slot % places.N_SLOTS == k) * float(scene.radii[obj]) for k in range(places.N_SLOTS)},
     }
 
 

@@ -34,7 +34,10 @@ def fig3a() -> Scene:
 
 
 def fig3b() -> Scene:
-    """Paper Fig. 3b: robot 0 (r1) cannot reach o3 nor the target (beyond its reach).
+    """Paper Fig. 3b: robot 0 (r1) cannot reach the target (beyond its reach).
+
+    In the paper r1 cannot reach o3 (index 2) either; our arm can, from 40 deg off +y,
+    once o1 is gone.
 
     The column sits on the right; o2/o5 (indices 3, 4) occlude it from the left.
     """

@@ -99,10 +99,10 @@ def test_sample_reports_attempts():
             radius_range=(0.025, 0.04), height_range=(0.18, 0.25), min_gap=0.02, max_attempts=max_attempts,
         )
 
-    scene, attempts = sample(2, 200)
-    assert attempts == 2  # seed 2 rejects its first draw
-    assert sample(2, 200) == (scene, attempts)  # reproducible for the seed
-    assert sample(2, attempts) == (scene, attempts)
-    with pytest.raises(ValueError, match="in 1 attempts"):
-        sample(2, attempts - 1)
-    assert sample(0, 200)[1] == 3 and sample(1, 200)[1] == 1
+    scene, attempts = sample(8, 200)
+    assert attempts == 4  # seed 8 rejects its first three draws
+    assert sample(8, 200) == (scene, attempts)  # reproducible for the seed
+    assert sample(8, attempts) == (scene, attempts)
+    with pytest.raises(ValueError, match="in 3 attempts"):
+        sample(8, attempts - 1)
+    assert sample(0, 200)[1] == 2 and sample(1, 200)[1] == 1

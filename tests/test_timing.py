@@ -30,7 +30,8 @@ def test_documented_constants_match():
     """The module docs' table lists every kind's coefficients as they are in the code."""
     doc = timing.__doc__
     for kind in KINDS:
-        row = re.search(rf"^\s*{kind}\s*\|(.*)$", doc, re.MULTILINE)
+        # A kind's row, and the continuation lines ("   | ...") under it.
+        row = re.search(rf"^\s*{kind}\s*\|(.*(?:\n\s+\|.*)*)", doc, re.MULTILINE)
         assert row is not None, f"no docs row for {kind}"
         documented = dict(re.findall(r"(\w+)\s+([-+]?\d+\.\d+)", row.group(1)))
         assert set(documented) == set(DEFAULT_COEFFICIENTS[kind])
@@ -49,15 +50,15 @@ def test_durations_positive_and_above_the_gripper_time():
                     assert d[0] > close_time(scene.radii[o]) and d[2] > close_time(scene.radii[o])
 
 
-def test_durations_increase_with_reach():
-    """The path-length feature (reach) has a positive slope, so a longer reach takes longer."""
+def test_durations_increase_with_the_path_in_the_shelf():
+    """The in-shelf path length (inside) has a positive slope: a longer way in takes longer."""
     model = TimeModel()
-    assert DEFAULT_COEFFICIENTS["pick"]["reach"] > 0 and DEFAULT_COEFFICIENTS["standby_pick"]["reach"] > 0
+    assert DEFAULT_COEFFICIENTS["pick"]["inside"] > 0 and DEFAULT_COEFFICIENTS["standby_pick"]["inside"] > 0
     scene = _scenes(1)[0]
     o = min(tgraph.accessible(scene, 0))
     g = timing.geometry(scene, o, 0, 0)
     base = model.movement(g)
-    longer = model.movement({**g, "reach": g["reach"] + 0.2})
+    longer = model.movement({**g, "inside": g["inside"] + 0.2})
     assert longer[0] > base[0] and longer[1] > base[1]
     assert longer[2:] == base[2:]
 

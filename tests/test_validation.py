@@ -102,3 +102,16 @@ def test_indices_out_of_range_raise(robot, obj, match):
 def test_absent_object_raises():
     with pytest.raises(ValueError, match="object 2 is not present"):
         motion_feasibility(SCENE.without(2), 0, 2)
+
+
+def test_fig3b_o3_is_pickable_by_r1_once_o1_is_out_but_the_target_is_not(planner):
+    # The paper's Fig. 3b has r1 (robot 0) reach neither o3 (index 2) nor the target;
+    # the T-graph grants o3 after o1, and the motion layer agrees (test_policies).
+    from hand_scenes import fig3b
+
+    scene = fig3b()
+    after = scene.after_relocation(1)
+    assert 2 in tgraph.accessible(after, 0)
+    assert motion_feasible(after, 0, 2, planner=planner)
+    assert not tgraph.in_reach(scene, 0)[0]
+    assert not motion_feasible(scene, 0, 0, planner=planner)
