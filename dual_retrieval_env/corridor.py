@@ -48,11 +48,11 @@ read by :func:`in_reach` and :func:`approach_ok`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
 from dual_retrieval_env import capability
+from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 
 
@@ -112,7 +112,7 @@ def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY)
     return _in_reach(scene.positions.tobytes(), gz.tobytes(), capability.layout_key(scene, robot))
 
 
-@lru_cache(maxsize=1024)
+@scene_cache(maxsize=1024)
 def _in_reach(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey) -> np.ndarray:
     # Keyed by the geometry, not the scene, so every state of an episode shares it.
     pos = np.frombuffer(positions).reshape(-1, 2)
@@ -182,7 +182,7 @@ def _trim_params(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.nd
     return np.where(a < b, a, mid), np.where(a < b, b, mid)
 
 
-def arm_hits(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q) -> tuple[np.ndarray, np.ndarray]:
+def arm_hits(scene: Scene, geometry: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q) -> tuple[np.ndarray, np.ndarray]:
     """Which present objects the arm touches sweeping each segment p[e]-q[e].
 
     Three bands (module docs): the fingers and the carried cylinder sweep the whole
@@ -192,7 +192,7 @@ def arm_hits(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_
 
     Args:
         scene: The scene (its present objects are the obstacles).
-        g: Arm geometry.
+        geometry: Arm geometry.
         p, q: (E, 2) segment ends.
         skip: Arrays of (E,) object indices that are not obstacles of their edge
             (the endpoints themselves).
@@ -207,26 +207,26 @@ def arm_hits(scene: Scene, g: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_
     """
     lo, hi = _trim_params(p, q, trim_p, trim_q)
     # The wrist trails the grasp point by wrist_setback at whichever end is grasped.
-    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, g.wrist_setback, 0.0), np.where(trim_q > 0, g.wrist_setback, 0.0))
+    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, geometry.wrist_setback, 0.0), np.where(trim_q > 0, geometry.wrist_setback, 0.0))
     d = q - p
     hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
     # Both bands against the walls in one vectorised call.
     e = len(p)
-    half = np.concatenate([carried_r + g.finger_width + g.margin, np.full(e, g.hand_half_width + g.margin)])
+    half = np.concatenate([carried_r + geometry.finger_width + geometry.margin, np.full(e, geometry.hand_half_width + geometry.margin)])
     clear = _wall_clear(scene, np.vstack([p, hp]), np.vstack([q, hq]), half)
     walls = clear[:e] & clear[e:]
     present = np.flatnonzero(scene.present_mask)
     c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
     along, across, length = _segment_frames(p, q, c)
-    tall = hk[None, :] >= (grasp_z - g.wrist_drop - g.margin)[:, None]
+    tall = hk[None, :] >= (grasp_z - geometry.wrist_drop - geometry.margin)[:, None]
     # Fingers (and the carried cylinder between them): the whole segment, ending
     # finger_tip past the grasp point; only the cylinder for obstacles below the hand.
-    tip = np.where(trim_q > 0, g.finger_tip, 0.0)
-    tip_p = np.where(trim_p > 0, g.finger_tip, 0.0)
-    fingers = carried_r[:, None] + np.where(tall, g.finger_width, 0.0)
-    hit = _box_hits(along, across, -tip_p, length + tip, fingers, g.margin + rk[None, :])
-    hit |= tall & _box_hits(along, across, lo * length, hi * length, g.hand_half_width, g.margin + rk[None, :])
-    hit |= _box_hits(along, across, wlo * length, whi * length, g.wrist_half_width, g.margin + rk[None, :])
+    tip = np.where(trim_q > 0, geometry.finger_tip, 0.0)
+    tip_p = np.where(trim_p > 0, geometry.finger_tip, 0.0)
+    fingers = carried_r[:, None] + np.where(tall, geometry.finger_width, 0.0)
+    hit = _box_hits(along, across, -tip_p, length + tip, fingers, geometry.margin + rk[None, :])
+    hit |= tall & _box_hits(along, across, lo * length, hi * length, geometry.hand_half_width, geometry.margin + rk[None, :])
+    hit |= _box_hits(along, across, wlo * length, whi * length, geometry.wrist_half_width, geometry.margin + rk[None, :])
     for col in skip:  # the endpoints themselves are not obstacles
         hit &= present[None, :] != col[:, None]
     hits = np.zeros((e, scene.n_objects), dtype=bool)
@@ -266,7 +266,7 @@ class Fan:
         return self.usable & self.walls & ~self.hits.any(axis=-1)
 
 
-def fan(scene: Scene, g: ArmGeometry, objs: np.ndarray) -> Fan:
+def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
     """Entry corridors of the fan of directions into each of ``objs``.
 
     The hand may enter the opening along any direction within ``max_approach`` of
@@ -274,31 +274,50 @@ def fan(scene: Scene, g: ArmGeometry, objs: np.ndarray) -> Fan:
     they are tested once for all robots; only directions some robot can come in
     along (its capability map) are tested.
     """
-    angles = np.deg2rad(np.arange(-g.max_approach, g.max_approach + 1e-9, g.fan_step))
+    angles = np.deg2rad(np.arange(-geometry.max_approach, geometry.max_approach + 1e-9, geometry.fan_step))
     pos = scene.positions
     oi, th = np.repeat(objs, len(angles)), np.tile(angles, len(objs))
-    back = (pos[oi, 1] + g.entry_offset) / np.cos(th)
+    back = (pos[oi, 1] + geometry.entry_offset) / np.cos(th)
     entry = pos[oi] - back[:, None] * np.stack([np.sin(th), np.cos(th)], axis=1)
-    by_robot = np.array([approach_ok(scene, r, objs, angles, g) for r in range(scene.num_robots)])
-    if g.max_yaw is not None:
-        by_robot &= np.array([yaw_dev(scene, r, angles, objs) <= np.deg2rad(g.max_yaw) for r in range(scene.num_robots)])
+    by_robot = np.array([approach_ok(scene, r, objs, angles, geometry) for r in range(scene.num_robots)])
+    if geometry.max_yaw is not None:
+        heading = np.stack([np.sin(angles), np.cos(angles)], axis=1)  # (F, 2)
+        by_robot &= np.array([
+            within_yaw(heading[None, :, :], _bearings(scene, r, objs)[:, None, :], geometry.max_yaw)
+            for r in range(scene.num_robots)
+        ])
     usable = by_robot.any(axis=0).ravel()
     k = np.flatnonzero(usable)
     walls = np.zeros(len(oi), dtype=bool)
     hits = np.zeros((len(oi), scene.n_objects), dtype=bool)
     if len(k):
-        trim = (np.zeros(len(k)), np.full(len(k), g.finger_reach))
-        gz = g.grasp_height(scene.heights)
+        trim = (np.zeros(len(k)), np.full(len(k), geometry.finger_reach))
+        gz = geometry.grasp_height(scene.heights)
         o = oi[k]
-        hits[k], walls[k] = arm_hits(scene, g, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
+        hits[k], walls[k] = arm_hits(scene, geometry, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
     shape = (len(objs), len(angles))
     return Fan(angles, entry.reshape(*shape, 2), back.reshape(shape), by_robot,
                walls.reshape(shape), hits.reshape(*shape, scene.n_objects))
 
 
+def _bearings(scene: Scene, robot: int, objs: np.ndarray) -> np.ndarray:
+    """(len(objs), 2) the robot's base-to-object vectors."""
+    return scene.positions[objs] - np.asarray(scene.robots[robot], dtype=float)
+
+
+def within_yaw(heading: np.ndarray, bearing: np.ndarray, max_yaw: float) -> np.ndarray:
+    """The one wrist-yaw limit test: ``heading`` at most ``max_yaw`` deg off ``bearing``.
+
+    Both are 2-D vectors on the last axis (any length, broadcast over the others);
+    a zero vector fails unless the other is zero too.
+    """
+    dot = np.einsum("...k,...k->...", heading, bearing)
+    norms = np.linalg.norm(heading, axis=-1) * np.linalg.norm(bearing, axis=-1)
+    return dot >= np.cos(np.deg2rad(max_yaw)) * np.maximum(norms, 1e-12)
+
+
 def yaw_dev(scene: Scene, robot: int, angles: np.ndarray, objs: np.ndarray) -> np.ndarray:
     """(len(objs), F) angle between each direction and the robot's base-to-object bearing."""
-    base = np.asarray(scene.robots[robot], dtype=float)
-    pos = scene.positions[objs]
-    bearing = np.arctan2(pos[:, 0] - base[0], pos[:, 1] - base[1])
+    vec = _bearings(scene, robot, objs)
+    bearing = np.arctan2(vec[:, 0], vec[:, 1])
     return np.abs(np.angle(np.exp(1j * (angles[None, :] - bearing[:, None]))))

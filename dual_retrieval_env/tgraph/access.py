@@ -1,0 +1,114 @@
+"""Access queries: what a robot can pick now, and along which approach paths.
+
+Robot r can pick object o (access) when a path from r's node in its view of the
+T-graph (:func:`dual_retrieval_env.tgraph.graph.robot_view`) reaches o whose inner
+nodes are all vacated spots, and (r, o) has not failed in motion planning. The
+motion layer approaches along such a path's last segment (:func:`access_path`), or
+along any other clear one (:func:`approach_paths`).
+"""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+
+from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry
+from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.tgraph.graph import robot_node, robot_view, sweeps
+
+__all__ = ["access_path", "accessible", "approach_paths", "approach_points"]
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) between two 2-D vectors."""
+    cos = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def _vacated_component(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[nx.DiGraph, set[int]]:
+    """The robot's view and the nodes it reaches through vacated spots only."""
+    view = robot_view(scene, robot, geometry)
+    src = robot_node(scene, robot)
+    free = nx.subgraph_view(view, filter_node=lambda k: k == src or k in scene.removed)
+    return view, nx.descendants(free, src) | {src}
+
+
+def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
+    """Present objects the robot can pick now.
+
+    An object is accessible when a path from the robot's node reaches it whose inner
+    nodes are all vacated waypoints, it is within reach, and (robot, object) has not
+    failed in motion planning.
+    """
+    view, reached = _vacated_component(scene, robot, geometry)
+    present = scene.present
+    out = {k for u in reached for k in view.successors(u) if k in present}
+    return {k for k in out if (robot, k) not in scene.failed}
+
+
+def _path_through(view: nx.DiGraph, scene: Scene, hops: list[int], *tail: np.ndarray) -> np.ndarray:
+    """The polyline of node path ``hops`` (from the robot's node): its entry point,
+    the spots it passes, then ``tail``."""
+    entry = view.edges[hops[0], hops[1]]["entry"]
+    return np.vstack([entry, scene.positions[hops[1:]], *tail])
+
+
+def access_path(
+    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> np.ndarray | None:
+    """Waypoints (K, 2) from the robot's entry point to ``obj`` through vacated spots.
+
+    The shortest such path; the motion layer approaches along its last segment.
+    None when ``obj`` is not accessible to ``robot``.
+    """
+    if obj not in accessible(scene, robot, geometry):
+        return None
+    view, reached = _vacated_component(scene, robot, geometry)
+    sub = view.subgraph(reached | {obj})
+    return _path_through(view, scene, nx.dijkstra_path(sub, robot_node(scene, robot), obj, weight="length"))
+
+
+def approach_paths(
+    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> list[np.ndarray]:
+    """Every clear approach into ``obj``, best first (empty if not accessible).
+
+    Each is a (K, 2) polyline from an entry point in front of the opening to the
+    object, through vacated spots only: the shortest access path, the other clear
+    entry directions straight from the robot's node, and the paths through the other
+    vacated spots the object can be approached from. They are ordered by how far the
+    last hop turns the wrist from the base-to-object bearing (the arm copes worst with
+    approaches far off it). The motion layer tries them in order, so a grasp that
+    fails along one clear corridor can succeed along another.
+    """
+    path = access_path(scene, robot, obj, geometry)
+    if path is None:
+        return []
+    view, reached = _vacated_component(scene, robot, geometry)
+    src, target = robot_node(scene, robot), scene.positions[obj]
+    candidates = [path]
+    if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
+        fan = sweeps(scene, geometry).fan  # swept once per scene for the T-graph
+        ok = fan.clear[obj] & fan.by_robot[robot, obj]
+        candidates += [np.vstack([e, target]) for e in fan.entries[obj][ok]]
+    sub = view.subgraph(reached)
+    for u in sorted(view.predecessors(obj)):
+        if u != src and u in reached:
+            candidates.append(_path_through(view, scene, nx.dijkstra_path(sub, src, u, weight="length"), target))
+    paths: list[np.ndarray] = []
+    for c in candidates:
+        if not any(len(c) == len(p) and np.allclose(c, p) for p in paths):
+            paths.append(np.asarray(c, dtype=float))
+    base = np.asarray(scene.robots[robot], dtype=float)
+    return sorted(paths, key=lambda p: _angle(target - p[-2], target - base))
+
+
+def approach_points(
+    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> list[np.ndarray]:
+    """The point each of :func:`approach_paths` comes into ``obj`` from, best first."""
+    points: list[np.ndarray] = []
+    for p in approach_paths(scene, robot, obj, geometry):
+        if not any(np.allclose(p[-2], q) for q in points):
+            points.append(p[-2])
+    return points

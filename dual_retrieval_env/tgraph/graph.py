@@ -1,0 +1,241 @@
+"""The T-graph itself: corridor sweeps, the strict and the blocked graph, robot views.
+
+Pure geometry (numpy, networkx). Every candidate corridor of a scene is swept once
+(:func:`sweeps`) and serves both graphs: the strict T-graph (:func:`build`, every
+edge clear of all other present objects) and the blocked graph (every wall-clear edge
+with the objects it sweeps through, its "blockers"), which the minimum-blocker
+search of :mod:`dual_retrieval_env.tgraph.blockers` travels. A robot travels the
+strict graph outward from its node as a directed graph (:func:`robot_view`), using a
+hop only where its wrist can hold the hop's direction (:func:`hop_ok`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from dual_retrieval_env import capability, corridor
+from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
+from dual_retrieval_env.memo import scene_cache
+from dual_retrieval_env.scene import Scene
+
+__all__ = [
+    "OBJECT_COST", "blocked_graph", "build", "entry_points", "hop_ok", "robot_node", "robot_view", "sweeps",
+]
+
+#: Path cost of one present object; lengths (m) only break ties between equal counts.
+OBJECT_COST = 1000.0
+
+
+def robot_node(scene: Scene, robot: int) -> int:
+    """Node id of a robot: robots come after the objects."""
+    return scene.n_objects + robot
+
+
+def entry_points(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+    """(R, 2) entry points of the robots in front of the opening."""
+    return np.array([[x, -geometry.entry_offset] for x, _ in scene.robots], dtype=float)
+
+
+@dataclass(frozen=True)
+class Sweeps:
+    """Every candidate corridor of a scene, swept once for both graphs."""
+
+    i: np.ndarray  # (E,) object-object pairs i < j
+    j: np.ndarray
+    length: np.ndarray  # (E,)
+    hits: np.ndarray  # (E, N)
+    walls: np.ndarray  # (E,)
+    fan: corridor.Fan  # entry corridors into every object
+
+
+@scene_cache(maxsize=512)
+def sweeps(scene: Scene, geometry: ArmGeometry) -> Sweeps:
+    """The object-object corridors and the entry fan of ``scene`` (cached)."""
+    i, j = np.triu_indices(scene.n_objects, k=1)
+    pos, r = scene.positions, scene.radii
+    gz = geometry.grasp_height(scene.heights)
+    p, q = pos[i], pos[j]
+    reach = np.full(len(i), geometry.finger_reach)
+    hits, walls = corridor.arm_hits(
+        scene, geometry, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
+    )
+    fan = corridor.fan(scene, geometry, np.arange(scene.n_objects))
+    return Sweeps(i, j, np.linalg.norm(q - p, axis=1), hits, walls, fan)
+
+
+def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
+    """Robot-object edges: (object, robot node, length, entry point, options).
+
+    The hand may enter the opening along any direction of the fan (VFH-like); a
+    robot may use a direction its capability map approaches along.
+    Strict edges keep the clear direction closest to that bearing (options empty).
+    Blocked edges keep every usable direction as an option ``(blockers, entry,
+    length, yaw deviation)``, fewest blockers first, then closest; the edge's own
+    entry and length are the first option's.
+    """
+    fan, objs = swept.fan, np.arange(scene.n_objects)
+    count = fan.hits.sum(axis=-1)
+    out = []
+    for r in range(scene.num_robots):
+        dev = corridor.yaw_dev(scene, r, fan.angles, objs)
+        ok = fan.by_robot[r] & fan.walls
+        if not blocked:
+            ok &= count == 0
+        key = np.where(ok, count * 10.0 + dev, np.inf)  # dev < pi, so counts come first
+        hit = np.flatnonzero(ok.any(axis=1))
+        best = key.argmin(axis=1)
+        for o in hit.tolist():
+            k = int(best[o])
+            options = _options(fan, dev, ok, key, o) if blocked else ()
+            out.append((o, robot_node(scene, r), float(fan.back[o, k]), fan.entries[o, k], options))
+    return out
+
+
+def _options(fan: corridor.Fan, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, o: int) -> tuple:
+    """Every usable entry into object ``o``, best first: (blockers, entry, length, dev)."""
+    ks = [k for k in np.argsort(key[o], kind="stable").tolist() if ok[o, k]]
+    return tuple(
+        (tuple(np.flatnonzero(fan.hits[o, k]).tolist()), fan.entries[o, k], float(fan.back[o, k]), float(dev[o, k]))
+        for k in ks
+    )
+
+
+@scene_cache(maxsize=512)
+def _strict_graph(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
+    return _graph(scene, geometry, blocked=False)
+
+
+@scene_cache(maxsize=256)
+def blocked_graph(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
+    """Every wall-clear edge with its ``blockers``; robot edges with every entry ``options`` (cached)."""
+    return _graph(scene, geometry, blocked=True)
+
+
+def _graph(scene: Scene, geometry: ArmGeometry, blocked: bool) -> nx.Graph:
+    """The strict T-graph, or (``blocked``) every wall-clear edge with its blockers."""
+    swept = sweeps(scene, geometry)
+    present = scene.present_mask
+    cost = np.concatenate([present.astype(float), np.zeros(scene.num_robots)])
+    graph = nx.Graph()
+    for k in range(scene.n_objects):
+        graph.add_node(k, kind="object", present=bool(present[k]))
+    for r in range(scene.num_robots):
+        graph.add_node(robot_node(scene, r), kind="robot", robot=r)
+    ok = np.flatnonzero(swept.walls if blocked else swept.walls & ~swept.hits.any(axis=1))
+    # Splitting each node's cost over its two incident edges makes an undirected
+    # path's weight = OBJECT_COST * (inner present objects + 1/2 target) + length.
+    a, b, lengths = swept.i[ok], swept.j[ok], swept.length[ok]
+    weights = OBJECT_COST * 0.5 * (cost[a] + cost[b]) + lengths
+    blocker_sets = _rows_to_tuples(swept.hits[ok]) if blocked else [()] * len(ok)
+    edges = []
+    for u, v, length, weight, blockers in zip(a, b, lengths, weights, blocker_sets):
+        attrs = {"length": float(length), "weight": float(weight)}
+        if blocked:
+            attrs["blockers"] = blockers
+        edges.append((int(u), int(v), attrs))
+    for u, v, length, entry, options in _robot_edges(scene, swept, blocked):
+        attrs = {"length": length, "weight": OBJECT_COST * 0.5 * cost[u] + length, "entry": entry}
+        if blocked:
+            attrs["blockers"], attrs["options"] = options[0][0], options
+        edges.append((u, v, attrs))
+    graph.add_edges_from(edges)
+    return graph
+
+
+def _rows_to_tuples(mask: np.ndarray) -> list[tuple[int, ...]]:
+    """The column indices of the True entries of each row, as tuples."""
+    rows, cols = np.nonzero(mask)
+    out: list[list[int]] = [[] for _ in range(len(mask))]
+    for r, c in zip(rows.tolist(), cols.tolist()):
+        out[r].append(c)
+    return [tuple(x) for x in out]
+
+
+def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
+    """Build the T-graph of a scene (cached per scene and geometry).
+
+    Returns:
+        An undirected graph: object nodes ``0..N-1`` (attribute ``present``), robot
+        nodes ``N + r`` (attribute ``robot``); edges carry ``length`` (m) and
+        ``weight`` (the ORP cost of a strict path); robot edges also ``entry`` (the
+        chosen entry point outside the opening). Every edge is clear of all other
+        present objects.
+        Do not mutate it: it is shared through the cache.
+    """
+    return _strict_graph(scene, geometry)
+
+
+@scene_cache(maxsize=512)
+def robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
+    """The T-graph as robot ``robot`` travels it (cached): directed, outward from its node.
+
+    Only its own robot node and the objects it can pick; a hop u -> v only where
+    the wrist can hold the hop's direction (:func:`hop_ok`); no edge to an object
+    whose motion failed for this robot (the paper invalidates that robot-object edge).
+    """
+    graph = build(scene, geometry)
+    reach = in_reach(scene, robot, geometry)
+    src, n = robot_node(scene, robot), scene.n_objects
+    # Present objects out of reach cannot be picked, so they cannot be on its path.
+    keep = [k for k in range(n) if reach[k] or k not in scene.present]
+    failed = {o for r, o in scene.failed if r == robot}
+    hop = hop_ok(scene, robot, geometry)
+    view = nx.DiGraph()
+    view.add_nodes_from([src] + keep)
+    for o in graph.neighbors(src):
+        if o in view and o not in failed:
+            view.add_edge(src, o, **graph.edges[src, o])
+    sub = graph.subgraph(keep)
+    for a, b, data in sub.edges(data=True):
+        if hop(a, b):
+            view.add_edge(a, b, **data)
+        if hop(b, a):
+            view.add_edge(b, a, **data)
+    return view
+
+
+def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, int], bool]:
+    """``ok(u, v)``: the robot can move the hand straight from object u's spot to v's.
+
+    A side grasp holds the hand's yaw along the direction of travel, so the hand
+    must be able to hold that yaw at u, half-way and at v (the robot's capability
+    map, at v's grasp height). Without this, a bent access path through a vacated
+    spot could approach an object sideways or from behind, which the arm cannot do
+    (it showed as grasp-pose collisions in motion planning).
+    """
+    table = _hop_table(
+        scene.positions.tobytes(), geometry.grasp_height(scene.heights).tobytes(),
+        capability.layout_key(scene, robot), geometry.max_yaw,
+    )
+    return lambda u, v: bool(table[u, v])
+
+
+@scene_cache(maxsize=256)
+def _hop_table(
+    positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, max_yaw: float | None
+) -> np.ndarray:
+    """(N, N) bool: the hand can hold hop u -> v's yaw at u, half-way and at v
+    (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
+
+    Keyed by the positions, not the scene, so every state of an episode shares it.
+    """
+    pos = np.frombuffer(positions).reshape(-1, 2)
+    gz = np.frombuffer(grasp_z)
+    cmap = capability.for_layout(layout)
+    base = (layout.base_x, layout.mount.base_y)
+    d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
+    yaw = np.rad2deg(np.arctan2(d[..., 0], d[..., 1]))
+    z = np.broadcast_to(gz[None, :], yaw.shape)
+    ok = np.ones(yaw.shape, dtype=bool)
+    for s in (0.0, 0.5, 1.0):
+        pt = pos[:, None, :] + s * d
+        ok &= cmap.can_pose(pt[..., 0] - base[0], pt[..., 1], z, yaw)
+    if max_yaw is not None:
+        bearing = pos - np.asarray(base, dtype=float)
+        ok &= corridor.within_yaw(d, bearing[None, :, :], max_yaw)  # at v
+        ok &= corridor.within_yaw(d, bearing[:, None, :], max_yaw)  # at u
+    return ok
