@@ -1,0 +1,168 @@
+"""Collision-checked joint-space segments and Cartesian lines for one arm.
+
+The validity rule (module docs of :mod:`dual_retrieval_env.motion`), the sampling of
+straight joint segments at ``STEP``, their fallback to deterministic detours and OMPL
+RRTConnect, IK under the validity rule, and the hand moved along a Cartesian line or
+polyline. :class:`Segments` is a base of :class:`~dual_retrieval_env.motion.MotionPlanner`.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable
+
+import numpy as np
+
+from dual_retrieval_env.motion.trajectory import LEVER, LINE_TOL, MARGIN, SELF_SKIP, STEP, PlanningFailed
+from dual_retrieval_env.robots import Panda
+from dual_retrieval_env.rrt import rrt_connect
+from dual_retrieval_env.sim import Sim
+
+__all__ = ["Segments"]
+
+
+class Segments:
+    """Segment planning over the arms of one :class:`Sim`.
+
+    Attributes:
+        sim: The simulator.
+        rrt_checks: Bound on the validity checks of one RRTConnect query.
+        seed: Feeds the per-query OMPL seeds.
+    """
+
+    sim: Sim
+    rrt_checks: int
+    seed: int
+    _rrt: bool  # an RRT query ran during the current task
+    _skip: set[int]  # bodies the checks ignore (objects already in place slots)
+
+    def valid(self, arm: Panda, q: np.ndarray, ignore: int | None = None, carry_free: int | None = None) -> bool:
+        """Whether ``arm`` at ``q`` (with its carried object) is collision-free.
+
+        Args:
+            ignore: Body excluded entirely (the object being grasped).
+            carry_free: Body the carried object may touch (the floor it is lifted
+                from / the pedestal it is lowered on).
+        """
+        arm.set_q(q)
+        carried = arm.attached
+        bodies = [arm.body] if carried is None else [arm.body, carried]
+        for a, la, b, lb, d in self.sim.contacts_fast(bodies, margin=MARGIN):
+            if b in self._skip or b == ignore or (carried is not None and {a, b} == {arm.body, carried}):
+                continue
+            if a == arm.body and b == arm.body:
+                if (la, lb) not in SELF_SKIP and d < 0:
+                    return False
+                continue
+            if a == carried and b == carry_free:
+                continue
+            return False
+        return True
+
+    def densify(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """Samples of the straight segment q0 -> q1 (q0 excluded) at ``STEP``."""
+        n = max(1, int(np.ceil(float(np.abs(q1 - q0) @ LEVER) / STEP)))
+        s = np.arange(1, n + 1)[:, None] / n
+        return q0 + s * (q1 - q0)
+
+    def _straight(self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray) -> np.ndarray | None:
+        pts = self.densify(q0, q1)
+        return pts if all(check(q) for q in pts) else None
+
+    def _path(self, waypoints: list[np.ndarray]) -> np.ndarray:
+        """Dense (K, 7) path through ``waypoints`` (first included)."""
+        return np.concatenate([waypoints[0][None]] + [self.densify(a, b) for a, b in zip(waypoints, waypoints[1:])])
+
+    def _connect(self, arm: Panda, check, q0: np.ndarray, q1: np.ndarray, key: str) -> np.ndarray:
+        """Straight line if valid, else RRTConnect + simplify; dense path incl. q0."""
+        seg = self._straight(check, q0, q1)
+        if seg is not None:
+            return np.concatenate([q0[None], seg])
+        for via in self._vias(q0, q1):  # cheap deterministic detours before RRT
+            a = self._straight(check, q0, via)
+            b = None if a is None else self._straight(check, via, q1)
+            if b is not None:
+                return np.concatenate([q0[None], a, b])
+        self._rrt = True
+        path = self._rrt_connect(arm, check, q0, q1, key)
+        if path is None:
+            raise PlanningFailed(f"collision: straight and rrt failed ({key})")
+        dense = self._path(path)
+        if not all(check(q) for q in dense[1:-1]):
+            raise PlanningFailed(f"collision: rrt path invalid when densified ({key})")
+        return dense
+
+    @staticmethod
+    def _vias(q0: np.ndarray, q1: np.ndarray) -> list[np.ndarray]:
+        """Turn-then-reach and reach-then-turn waypoints (joint 1 moved alone)."""
+        a, b = q0.copy(), q1.copy()
+        a[0], b[0] = q1[0], q0[0]
+        return [a, b]
+
+    def _rrt_connect(self, arm: Panda, check, q0, q1, key: str) -> list[np.ndarray] | None:
+        seed = int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode()))
+        counter = lambda: self.sim.counters["collision"]  # the budget counts checks, not seconds
+        return rrt_connect(
+            arm.lower, arm.upper, check, lambda a, b: self._straight(check, a, b) is not None,
+            q0, q1, seed=seed, checks=counter, budget=self.rrt_checks,
+        )
+
+
+    def _ik(self, arm: Panda, pos, quat, what: str, check, seed=None) -> np.ndarray:
+        """First valid IK solution over the seeds (``seed`` first, if given)."""
+        seeds = ([np.asarray(seed)] if seed is not None else []) + arm.ik_seeds(np.asarray(pos), np.asarray(quat))
+        found = False
+        for s in seeds:
+            q = arm.ik(pos, quat, seed=s)
+            if q is not None:
+                found = True
+                if check(q):
+                    return q
+        raise PlanningFailed(f"collision: {what} pose" if found else f"ik_failed: {what}")
+
+
+    def _line(self, arm: Panda, p0, p1, quat, q0: np.ndarray, check, what: str, depth: int = 0) -> list[np.ndarray]:
+        """Joint waypoints (q0 excluded) moving the grasp frame straight from p0 to p1.
+
+        IK at p1 seeded with q0; where the joint-space segment strays more than
+        ``LINE_TOL`` from the Cartesian line, it is split at the midpoint. Every dense
+        sample is collision-checked.
+        """
+        q1 = arm.ik(p1, quat, seed=q0, iters=4, null_space=False)  # near the seed: plain IK converges
+        if q1 is None or not check(q1):
+            q1 = self._ik(arm, p1, quat, what, check, seed=q0)
+        pts = self.densify(q0, q1)
+        d = np.asarray(p1, float) - np.asarray(p0, float)
+        dd = max(float(d @ d), 1e-12)
+        worst = 0.0
+        for q in pts:
+            if not check(q):
+                raise PlanningFailed(f"collision: {what}")
+            e = arm.ee_position() - p0
+            worst = max(worst, float(np.linalg.norm(e - np.clip(e @ d / dd, 0.0, 1.0) * d)))
+        if worst <= LINE_TOL or depth >= 3:
+            return [q1]
+        mid = 0.5 * (np.asarray(p0, float) + np.asarray(p1, float))
+        first = self._line(arm, p0, mid, quat, q0, check, what, depth + 1)
+        return first + self._line(arm, mid, p1, quat, first[-1], check, what, depth + 1)
+
+    def _polyline(
+        self, arm: Panda, pts3: np.ndarray, quats: list, q0: np.ndarray, check, what: str
+    ) -> list[np.ndarray]:
+        """Joint waypoints along a Cartesian polyline; ``quats[k]`` is segment k's hand pose."""
+        out = [q0]
+        for k in range(len(pts3) - 1):
+            if k > 0 and not np.allclose(quats[k], quats[k - 1]):  # turn the hand at the waypoint
+                out.append(self._ik(arm, pts3[k], quats[k], what, check, seed=out[-1]))
+                if not all(check(q) for q in self.densify(out[-2], out[-1])):
+                    raise PlanningFailed(f"collision: {what} turn")
+            out += self._line(arm, pts3[k], pts3[k + 1], quats[k], out[-1], check, what)
+        return out
+
+
+    def _checked(self, check, q0, q1, reason: str) -> np.ndarray:
+        """Straight segment (q0 excluded) or failure with ``reason``."""
+        if (seg := self._straight(check, q0, q1)) is None:
+            raise PlanningFailed(reason)
+        return seg
+
