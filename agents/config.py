@@ -1,0 +1,122 @@
+"""The options of one training run, in one place: :class:`TrainConfig`.
+
+``dual-retrieval train`` fills it from its flags, :func:`agents.train.train` from its
+keyword arguments; :meth:`TrainConfig.validate` is the one argument check of both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents import ALGOS
+from dual_retrieval_env.env import MOTIONS
+
+__all__ = ["EVAL_SEED", "TrainConfig", "VEC_ENVS"]
+
+#: First reset seed of the held-out evaluation scenes used during training.
+EVAL_SEED = 10_000
+#: How the training envs run: in subprocesses, in this process, or by ``n_envs``.
+VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every option of a training run (module docs of :mod:`agents.trainer` for the choices).
+
+    Attributes:
+        algo: One of :data:`agents.ALGOS`.
+        n_objects: Objects per scene (N).
+        timesteps: Environment steps (tasks) to train for, summed over envs.
+        n_envs: Parallel training envs.
+        motion: ``"tgraph"`` (fast, geometry-only) or ``"planned"`` (PyBullet).
+        seed: Seed of the model and of the training envs (``seed + i`` for env i).
+        out: Output directory (created).
+        eval_freq: Held-out evaluation every this many steps (0 disables).
+        eval_episodes: Held-out scenes per evaluation (seeds 10_000...).
+        checkpoint_freq: Checkpoint every this many steps (0 disables).
+        max_objects: Object slots of the env (default ``n_objects``).
+        reward: The env's reward mode, ``"makespan"`` or ``"turn_taking"``.
+        reward_scale: Factor on training rewards (not on evaluation rewards).
+        net_arch: Hidden layer sizes of the policy and of the value MLP.
+        learning_rate, n_steps, batch_size, n_epochs, gamma, gae_lambda, ent_coef:
+            MaskablePPO hyperparameters (``n_steps`` per env per rollout).
+        vec_env: ``"subproc"``, ``"dummy"`` or ``"auto"`` (subproc when ``n_envs > 1``).
+        progress_bar: SB3's progress bar (needs tqdm and rich; skipped with a
+            warning when rich is missing).
+        verbose: SB3 verbosity.
+        env_kwargs: Extra ``gym.make`` arguments (e.g. ``speed``).
+        max_wall_time: Stop (and save) after this many seconds even if fewer
+            than ``timesteps`` steps were taken (None: no limit).
+    """
+
+    algo: str = "maskable-ppo"
+    n_objects: int = 12
+    timesteps: int = 200_000
+    n_envs: int = 2
+    motion: str = "tgraph"
+    seed: int = 0
+    out: str | Path = "runs/x"
+    eval_freq: int = 10_000
+    eval_episodes: int = 20
+    checkpoint_freq: int = 50_000
+    max_objects: int | None = None
+    reward: str = "makespan"
+    reward_scale: float = 0.1
+    net_arch: Sequence[int] = (128, 128)
+    learning_rate: float = 3e-4
+    n_steps: int = 256
+    batch_size: int = 128
+    n_epochs: int = 10
+    gamma: float = 1.0
+    gae_lambda: float = 0.95
+    ent_coef: float = 0.01
+    vec_env: str = "auto"
+    progress_bar: bool = True
+    verbose: int = 0
+    env_kwargs: dict[str, Any] | None = field(default=None, hash=False)
+    max_wall_time: float | None = None
+
+    def validate(self) -> None:
+        """Refuse bad options before anything is built.
+
+        Raises:
+            ValueError: Naming the first bad option (the env checks its own arguments).
+        """
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
+        if self.motion not in MOTIONS:
+            raise ValueError(f"motion must be one of {list(MOTIONS)}, got {self.motion!r}")
+        for name, low in (("timesteps", 1), ("n_envs", 1), ("n_steps", 2), ("batch_size", 2), ("n_epochs", 1),
+                          ("eval_freq", 0), ("eval_episodes", 0), ("checkpoint_freq", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(f"vec_env must be 'auto', 'subproc' or 'dummy', got {self.vec_env!r}")
+        if self.max_wall_time is not None and not self.max_wall_time > 0:
+            raise ValueError(f"max_wall_time must be positive, got {self.max_wall_time!r}")
+        if not self.reward_scale > 0:
+            raise ValueError(f"reward_scale must be positive, got {self.reward_scale!r}")
+
+    def make_kwargs(self) -> dict[str, Any]:
+        """The ``gym.make`` arguments of the training and evaluation envs."""
+        kwargs = dict(self.env_kwargs or {}, n_objects=self.n_objects, motion=self.motion, reward=self.reward)
+        if self.max_objects is not None:
+            kwargs["max_objects"] = self.max_objects
+        return kwargs
+
+    @property
+    def use_subproc(self) -> bool:
+        """Whether the training envs run in subprocesses."""
+        return self.vec_env == "subproc" or (self.vec_env == "auto" and self.n_envs > 1)
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """MaskablePPO's hyperparameters as run (the batch no larger than a rollout)."""
+        return dict(net_arch=list(self.net_arch), learning_rate=self.learning_rate, n_steps=self.n_steps,
+                    batch_size=min(self.batch_size, self.n_steps * self.n_envs), n_epochs=self.n_epochs,
+                    gamma=self.gamma, gae_lambda=self.gae_lambda, ent_coef=self.ent_coef)
