@@ -28,6 +28,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from baselines.report import comparison_table, summarize_episodes
+from dual_retrieval_env.episode import play_episode
+
+#: The one reporting module's (:mod:`baselines.report`) names, where callers found them.
+summarize, markdown_table = summarize_episodes, comparison_table
+
 #: First reset seed of the held-out test scenes.
 TEST_SEED = 20_000
 BASELINE_NAMES: tuple[str, ...] = ("search", "greedy", "distance", "random")
@@ -63,8 +69,6 @@ def run_episodes(policy: Callable, env: gym.Env, seeds: Sequence[int]) -> list[d
 
     ``policy.reset(seed)`` (if present) is called with the episode's seed.
     """
-    from baselines.evaluate import play_episode
-
     rows = []
     for seed in seeds:
         log = play_episode(env, policy, int(seed))
@@ -77,32 +81,6 @@ def run_episodes(policy: Callable, env: gym.Env, seeds: Sequence[int]) -> list[d
     return rows
 
 
-def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
-    """Means over episode rows: outcome measures over the solved ones (module docs).
-
-    Returns:
-        ``episodes``, ``solved``, ``success_rate``, ``invalid_actions`` and
-        ``decision_ms`` over all episodes; ``makespan`` (and ``makespan_std``),
-        ``turn_taking_rate`` and ``relocated`` over the solved episodes (None when
-        none was solved); ``makespan_all``, the makespan mean over all episodes.
-    """
-    col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
-    ok = col["success"] > 0
-    solved = {k: v[ok] for k, v in col.items()}
-
-    def mean(v: np.ndarray) -> float | None:
-        return float(v.mean()) if v.size else None
-
-    return {
-        "episodes": len(rows), "solved": int(ok.sum()), "makespan": mean(solved["makespan"]),
-        "makespan_std": float(solved["makespan"].std()) if ok.any() else None,
-        "makespan_all": float(col["makespan"].mean()),
-        "turn_taking_rate": mean(solved["turn_taking_rate"]), "success_rate": float(col["success"].mean()),
-        "relocated": mean(solved["relocated"]), "invalid_actions": int(col["invalid_actions"].sum()),
-        "decision_ms": 1e3 * float(col["decision_time"].mean()),
-    }
-
-
 def compare(
     policies: Mapping[str, Callable], seeds: Sequence[int], n_objects: int = 12, motion: str = "tgraph",
     max_objects: int | None = None,
@@ -113,7 +91,7 @@ def compare(
         out = {}
         for name, policy in policies.items():
             rows = run_episodes(policy, env, seeds)
-            out[name] = {"summary": summarize(rows), "rows": rows}
+            out[name] = {"summary": summarize_episodes(rows), "rows": rows}
         return out
     finally:
         env.close()
@@ -135,38 +113,6 @@ def default_policies(model: str | Path | None, baselines: Sequence[str] = BASELI
         for name in baselines:
             policies[name] = make_policy(name)
     return policies
-
-
-def markdown_table(results: Mapping[str, Mapping[str, Any]], reference: str | None = "ppo") -> str:
-    """A Markdown table of :func:`compare`'s results; with a paired win rate against ``reference``."""
-    ref = results.get(reference, {}).get("rows") if reference else None
-    head = ("| policy | makespan (s), mean over solved | turn-taking rate, solved | success | tasks, solved "
-            "| decision (ms) |")
-    lines = [head + (f" {reference} better / tied (both solved) |" if ref else ""), "|" + "---|" * (6 + bool(ref))]
-    for name, res in results.items():
-        s = res["summary"]
-        line = (f"| {name} | {_num(s['makespan'])} ± {_num(s['makespan_std'])} | {_num(s['turn_taking_rate'], 3)} "
-                f"| {s['success_rate']:.2f} | {_num(s['relocated'])} | {s['decision_ms']:.2f} |")
-        if ref:
-            line += " — |" if name == reference else f" {_paired_rates(ref, res['rows'])} |"
-        lines.append(line)
-    return "\n".join(lines)
-
-
-def _num(v: float | None, digits: int = 2) -> str:
-    """A table number, "-" when there is none (no solved episode)."""
-    return "-" if v is None else f"{v:.{digits}f}"
-
-
-def _paired_rates(ref: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]]) -> str:
-    """"better / tied" rates of ``ref`` over the seeds both solved (as :mod:`baselines.paired`)."""
-    other = {r["seed"]: r for r in rows}
-    pairs = [(r["makespan"], other[r["seed"]]["makespan"]) for r in ref
-             if r["success"] and r["seed"] in other and other[r["seed"]]["success"]]
-    if not pairs:
-        return "- / -"
-    a, b = np.array(pairs).T
-    return f"{np.mean(a < b - 1e-9):.2f} / {np.mean(np.abs(a - b) <= 1e-9):.2f}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -191,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     seeds = range(args.seeds_start, args.seeds_start + args.episodes)
     results = compare(policies, seeds, args.n_objects, args.motion, args.max_objects)
     print(f"N = {args.n_objects}, motion {args.motion}, seeds {seeds.start}..{seeds.stop - 1}\n")
-    print(markdown_table(results, "ppo" if args.model else None))
+    print(comparison_table(results, "ppo" if args.model else None))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2) + "\n")

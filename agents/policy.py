@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -11,9 +10,10 @@ from typing import Any
 import numpy as np
 
 from agents.extra import require_rl
+from baselines.base import Bookkeeping
 
 
-class AgentPolicy:
+class AgentPolicy(Bookkeeping):
     """A trained MaskablePPO model as a policy: ``policy(obs, info) -> action``.
 
     The action is ``model.predict(obs, action_masks=info["action_mask"],
@@ -45,7 +45,7 @@ class AgentPolicy:
 
     def reset(self, seed: int | None = None) -> None:
         """Start an episode. The policy is deterministic; ``seed`` is accepted for the interface."""
-        self.stats = {"allocation_time": 0.0, "decisions": 0, "repaired": 0}
+        self.start_episode(repaired=0)
 
     def __call__(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> int:
         """The model's action for this turn (``robot * max_objects + obj``), always unmasked if any is.
@@ -54,7 +54,9 @@ class AgentPolicy:
             ValueError: If ``obs`` or the mask does not fit the model's spaces (an env
                 with another ``max_objects``).
         """
-        start = time.perf_counter()
+        return self.timed_decision(lambda: self._decide(obs, info))
+
+    def _decide(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> int:
         mask = np.asarray(info["action_mask"], dtype=bool).reshape(-1)
         if mask.shape != (self.n_actions,):
             raise ValueError(f"action mask has {mask.size} entries; the model at {self.path} "
@@ -79,8 +81,6 @@ class AgentPolicy:
                 self.stats["repaired"] += 1
         else:  # nothing is valid: any action; the env will report it
             action = 0
-        self.stats["allocation_time"] += time.perf_counter() - start
-        self.stats["decisions"] += 1
         return action
 
     def __repr__(self) -> str:

@@ -11,19 +11,23 @@ fails look faster, and the means could disagree in sign with the paired comparis
 :data:`SOLVED_ROWS` are therefore means over the solved episodes (``success`` = 1)
 and say so in their label; ``summary.json`` carries both, ``<key>_mean`` over all
 episodes and ``<key>_solved_mean`` over the ``solved`` ones (None when none was).
+
+Comparisons of a learned allocator with the baselines on the same seeds
+(:mod:`agents.evaluate`) are reported here too: :func:`summarize_episodes` and
+:func:`comparison_table`, by the same solved-instances rule.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from baselines.evaluate import COLUMNS, EXTRA_KEYS, METRIC_KEYS
+from baselines.episodes import COLUMNS, EXTRA_KEYS, METRIC_KEYS
 from baselines.paired import paired_comparison, paired_markdown
 
 #: Summarised columns: every numeric metric of the env, then the runner's extras.
@@ -203,3 +207,61 @@ def _parse(v: str) -> Any:
             pass
     return v
 
+
+# -- comparisons of a learner with the baselines (agents.evaluate) -----------------------
+def summarize_episodes(rows: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
+    """Means over episode rows: outcome measures over the solved ones (module docs, "Solved instances").
+
+    Returns:
+        ``episodes``, ``solved``, ``success_rate``, ``invalid_actions`` and
+        ``decision_ms`` over all episodes; ``makespan`` (and ``makespan_std``),
+        ``turn_taking_rate`` and ``relocated`` over the solved episodes (None when
+        none was solved); ``makespan_all``, the makespan mean over all episodes.
+    """
+    col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
+    ok = col["success"] > 0
+    solved = {k: v[ok] for k, v in col.items()}
+
+    def mean(v: np.ndarray) -> float | None:
+        return float(v.mean()) if v.size else None
+
+    return {
+        "episodes": len(rows), "solved": int(ok.sum()), "makespan": mean(solved["makespan"]),
+        "makespan_std": float(solved["makespan"].std()) if ok.any() else None,
+        "makespan_all": float(col["makespan"].mean()),
+        "turn_taking_rate": mean(solved["turn_taking_rate"]), "success_rate": float(col["success"].mean()),
+        "relocated": mean(solved["relocated"]), "invalid_actions": int(col["invalid_actions"].sum()),
+        "decision_ms": 1e3 * float(col["decision_time"].mean()),
+    }
+
+
+def comparison_table(results: Mapping[str, Mapping[str, Any]], reference: str | None = "ppo") -> str:
+    """A Markdown table of :func:`agents.evaluate.compare`'s results; with a paired win rate against ``reference``."""
+    ref = results.get(reference, {}).get("rows") if reference else None
+    head = ("| policy | makespan (s), mean over solved | turn-taking rate, solved | success | tasks, solved "
+            "| decision (ms) |")
+    lines = [head + (f" {reference} better / tied (both solved) |" if ref else ""), "|" + "---|" * (6 + bool(ref))]
+    for name, res in results.items():
+        s = res["summary"]
+        line = (f"| {name} | {_num(s['makespan'])} ± {_num(s['makespan_std'])} | {_num(s['turn_taking_rate'], 3)} "
+                f"| {s['success_rate']:.2f} | {_num(s['relocated'])} | {s['decision_ms']:.2f} |")
+        if ref:
+            line += " — |" if name == reference else f" {_paired_rates(ref, res['rows'])} |"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def _num(v: float | None, digits: int = 2) -> str:
+    """A table number, "-" when there is none (no solved episode)."""
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def _paired_rates(ref: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]]) -> str:
+    """"better / tied" rates of ``ref`` over the seeds both solved (as :mod:`baselines.paired`)."""
+    other = {r["seed"]: r for r in rows}
+    pairs = [(r["makespan"], other[r["seed"]]["makespan"]) for r in ref
+             if r["success"] and r["seed"] in other and other[r["seed"]]["success"]]
+    if not pairs:
+        return "- / -"
+    a, b = np.array(pairs).T
+    return f"{np.mean(a < b - 1e-9):.2f} / {np.mean(np.abs(a - b) <= 1e-9):.2f}"

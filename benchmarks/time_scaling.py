@@ -26,7 +26,7 @@ import numpy as np
 
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import make_policy
-from baselines.evaluate import play_episode
+from dual_retrieval_env.episode import play_episode
 
 PAPER_SEARCH_MAKESPAN_N20 = 72.4  #: s, the paper's Table II (Search, N = 20)
 MOVEIT_DEFAULT = (0.1, 0.1 / 4)  #: panda_moveit_config: velocity, acceleration vs the datasheet

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dual_retrieval_env.episode import play_episode
+
 
 def save_png(frame: np.ndarray, path: str | Path) -> None:
     """Write one (H, W, 3) uint8 frame as PNG."""
@@ -34,6 +36,9 @@ def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 2) -> No
 def record_episode_gif(env, policy: Callable, path: str | Path, seed: int | None = None, fps: int = 2) -> dict:
     """Run one episode with ``policy(obs, info) -> action`` and save it as a GIF.
 
+    The episode is played by :func:`dual_retrieval_env.episode.play_episode` (a
+    policy with ``reset(seed=...)`` is reseeded with ``seed`` first).
+
     Args:
         env: A ``DualRetrieval-v0`` env made with ``render_mode="rgb_array"``.
         policy: A callable policy (e.g. from ``baselines.make_policy``).
@@ -44,12 +49,7 @@ def record_episode_gif(env, policy: Callable, path: str | Path, seed: int | None
     Returns:
         The episode's ``info["metrics"]``.
     """
-    obs, info = env.reset(seed=seed)
-    frames = [env.render()]
-    while True:
-        obs, _, terminated, truncated, info = env.step(policy(obs, info))
-        frames.append(env.render())
-        if terminated or truncated:
-            break
+    frames: list[np.ndarray] = []
+    log = play_episode(env, policy, seed, on_step=lambda: frames.append(env.render()))
     save_gif(frames, path, fps)
-    return info.get("metrics", {})
+    return log.metrics
