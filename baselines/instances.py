@@ -80,11 +80,11 @@ def load_instances(paths: Sequence[str | Path], seed: int) -> list[Instance]:
     if not files:
         raise ValueError(f"no scene files in {', '.join(map(str, paths))}")
     scenes = []
-    for f in files:
+    for file in files:
         try:
-            scenes.append((f, Scene.load(f)))
+            scenes.append((file, Scene.load(file)))
         except ValueError as e:
-            raise ValueError(f"corrupt scene file {f}: {e}") from None
+            raise ValueError(f"corrupt scene file {file}: {e}") from None
     counts: dict[int, int] = {}
     out = []
     for _path, scene in scenes:

@@ -108,10 +108,12 @@ class Allocation:
 
 @dataclass(order=True)
 class _Node:
-    g: Any  # a number or a tuple, compared lexicographically
-    order: int
-    plan: int = field(compare=False)
-    done: int = field(compare=False)  # tasks of O_R relocated so far
+    """A node of the allocation tree: ``root``'s plan relocated to ``depth`` by ``robots``."""
+
+    cost: Any  # the path cost: a number or a tuple, compared lexicographically
+    order: int  # generation order: ties go to the older node
+    root: int = field(compare=False)  # the robot whose relocation plan O_R the node follows
+    depth: int = field(compare=False)  # tasks of O_R relocated so far
     robots: tuple[int, ...] = field(compare=False)
     state: Any = field(compare=False)  # the cost model's per-node state
 
@@ -244,22 +246,22 @@ def uniform_cost_search(
     generated = expanded = 0
     for r, plan in enumerate(plans):
         if plan:
-            g, state = cost.initial(chain, r)
-            heapq.heappush(frontier, _Node(g, generated, r, 0, (), state))
+            node_cost, state = cost.initial(chain, r)
+            heapq.heappush(frontier, _Node(node_cost, generated, r, 0, (), state))
             generated += 1
     while frontier:
         node = heapq.heappop(frontier)
         expanded += 1
-        if node.done and chain.objects(node.plan, node.done)[-1] == scene.target:
+        if node.depth and chain.objects(node.root, node.depth)[-1] == scene.target:
             # goal check on expansion: the target has been removed
-            objects = chain.objects(node.plan, node.done)
-            alloc = Allocation(objects, node.robots, cost.value(node.g), node.plan, generated, expanded)
+            objects = chain.objects(node.root, node.depth)
+            alloc = Allocation(objects, node.robots, cost.value(node.cost), node.root, generated, expanded)
             return alloc, generated, expanded
-        for r in chain.robots(node.plan, node.done):
+        for r in chain.robots(node.root, node.depth):
             if generated >= max_nodes:
                 return None, generated, expanded
-            g, state = cost.child(chain, node.plan, node.done, node.g, node.state, r)
-            heapq.heappush(frontier, _Node(g, generated, node.plan, node.done + 1, node.robots + (r,), state))
+            node_cost, state = cost.child(chain, node.root, node.depth, node.cost, node.state, r)
+            heapq.heappush(frontier, _Node(node_cost, generated, node.root, node.depth + 1, node.robots + (r,), state))
             generated += 1
     return None, generated, expanded
 

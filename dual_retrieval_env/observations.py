@@ -56,10 +56,10 @@ def encode(
 ) -> dict[str, np.ndarray]:
     """The observation of ``scene`` with the given plans and access sets."""
     n, m, r = scene.n_objects, max_objects, scene.num_robots
-    f = np.float32
+    f32 = np.float32
 
     def pad(v: np.ndarray, shape) -> np.ndarray:
-        out = np.zeros(shape, f)
+        out = np.zeros(shape, f32)
         out[: len(v)] = v
         return out
 
@@ -67,16 +67,16 @@ def encode(
         "positions": pad(scene.positions, (m, 2)),
         "radii": pad(scene.radii, (m,)),
         "heights": pad(scene.heights, (m,)),
-        "in_shelf": pad(scene.present_mask.astype(f), (m,)),
-        "target": np.zeros(m, f),
-        "valid": pad(np.ones(n, f), (m,)),
-        "access": np.zeros((r, m), f),
-        "plan_next": np.zeros((r, m), f),
-        "plan_member": np.zeros((r, m), f),
-        "plan_length": np.array([len(p) for p in plans], f),
-        "last_robot": np.zeros(r, f),
-        "ee_positions": np.clip(np.asarray(ee_positions, f), -_COORD, _COORD),
-        "failed": np.zeros((r, m), f),
+        "in_shelf": pad(scene.present_mask.astype(f32), (m,)),
+        "target": np.zeros(m, f32),
+        "valid": pad(np.ones(n, f32), (m,)),
+        "access": np.zeros((r, m), f32),
+        "plan_next": np.zeros((r, m), f32),
+        "plan_member": np.zeros((r, m), f32),
+        "plan_length": np.array([len(p) for p in plans], f32),
+        "last_robot": np.zeros(r, f32),
+        "ee_positions": np.clip(np.asarray(ee_positions, f32), -_COORD, _COORD),
+        "failed": np.zeros((r, m), f32),
     }
     obs["target"][scene.target] = 1.0
     for k in range(r):

@@ -19,9 +19,9 @@ Conventions (documented choices):
   ``[z - 0.032, z + 0.032]``; the wrist (links 5-6) hangs up to ~0.15 m below ``z``
   behind the hand, so grasps deep in the shelf need ``z >= MIN_GRASP_Z`` (0.15 m),
   i.e. cylinders at least 0.175 m tall.
-* Reach (measured, bases at y = -0.35, base z = -0.5, radial approach, IK plus
-  shelf collision): horizontal distance 0.40-0.88 m from the base axis; each 15 deg
-  of approach direction away from the radial costs success rate.
+* Reach: no fixed band. Where an arm can grasp, and from which yaw, is its measured
+  capability map (:mod:`dual_retrieval_env.capability`), which replaced the T-graph's
+  former 0.40-0.86 m reach band (the one figure the docs quote for that band).
 * Place slots: ``N_SLOTS`` slots per robot on an arc of radius ``SLOT_RADIUS`` around
   its base, on its outer side, outside the shelf, on slim pedestals (top z = 0.08)
   (raised so that even a 0.12 m cylinder's grasp height is within the arm's

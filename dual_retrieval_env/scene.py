@@ -329,10 +329,10 @@ def _sequence(v: Any, name: str) -> list[Any]:
 def _number(v: Any, name: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a number, got {v!r}")
-    f = float(v)
-    if not math.isfinite(f):
+    number = float(v)
+    if not math.isfinite(number):
         raise ValueError(f"{name} must be finite, got {v!r}")
-    return f
+    return number
 
 
 def _integer(v: Any, name: str) -> int:
