@@ -2,7 +2,7 @@
 
 Why a wrapper: every environment owns its own physics client (``BulletClient``), so
 several environments live side by side in one process without sharing state, and the
-rest of the package (``robots.py``, ``motion.py``) stays free of pybullet globals.
+rest of the package (``robots.py``, ``motion/``) stays free of pybullet globals.
 :class:`Sim` builds the world once -- shelf, side tables, cylinders, arms
 (:mod:`dual_retrieval_env.sim_world`) -- and :meth:`Sim.set_scene` only re-poses
 bodies and adds or removes cylinders, so a reset costs a few milliseconds instead
