@@ -247,7 +247,8 @@ def for_mount(key: MountKey) -> CapabilityMap:
     shifted in y to this base: exact but for where the shelf floor's front edge and
     the back wall and ceiling stand relative to the base. Measure an exact one with
     :func:`dual_retrieval_env.capability_build.build_map` (``python -m
-    dual_retrieval_env.capability_build`` prints how long the default's took) and save it to :func:`cache_dir` under ``key.filename()``.
+    dual_retrieval_env.capability_build`` prints how long the default's took) and save
+    it to :func:`cache_dir` under ``key.filename()``.
     """
     if key in _REGISTERED:
         return _REGISTERED[key]

@@ -121,7 +121,9 @@ def _in_reach(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey) ->
     return out
 
 
-def approach_ok(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+def approach_ok(
+    scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> np.ndarray:
     """(len(objs), F) bool: the robot can come straight in along each direction (rad from +y)."""
     cmap = capability.for_robot(scene, robot)
     pos = scene.positions[objs]
@@ -182,7 +184,9 @@ def _trim_params(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.nd
     return np.where(a < b, a, mid), np.where(a < b, b, mid)
 
 
-def arm_hits(scene: Scene, geometry: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q) -> tuple[np.ndarray, np.ndarray]:
+def arm_hits(
+    scene: Scene, geometry: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q
+) -> tuple[np.ndarray, np.ndarray]:
     """Which present objects the arm touches sweeping each segment p[e]-q[e].
 
     Three bands (module docs): the fingers and the carried cylinder sweep the whole
@@ -207,26 +211,29 @@ def arm_hits(scene: Scene, geometry: ArmGeometry, p, q, skip, carried_r, grasp_z
     """
     lo, hi = _trim_params(p, q, trim_p, trim_q)
     # The wrist trails the grasp point by wrist_setback at whichever end is grasped.
-    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, geometry.wrist_setback, 0.0), np.where(trim_q > 0, geometry.wrist_setback, 0.0))
+    setback = geometry.wrist_setback
+    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, setback, 0.0), np.where(trim_q > 0, setback, 0.0))
     d = q - p
     hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
     # Both bands against the walls in one vectorised call.
     e = len(p)
-    half = np.concatenate([carried_r + geometry.finger_width + geometry.margin, np.full(e, geometry.hand_half_width + geometry.margin)])
+    margin = geometry.margin
+    half = np.concatenate([carried_r + geometry.finger_width + margin, np.full(e, geometry.hand_half_width + margin)])
     clear = _wall_clear(scene, np.vstack([p, hp]), np.vstack([q, hq]), half)
     walls = clear[:e] & clear[e:]
     present = np.flatnonzero(scene.present_mask)
     c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
     along, across, length = _segment_frames(p, q, c)
-    tall = hk[None, :] >= (grasp_z - geometry.wrist_drop - geometry.margin)[:, None]
+    tall = hk[None, :] >= (grasp_z - geometry.wrist_drop - margin)[:, None]
     # Fingers (and the carried cylinder between them): the whole segment, ending
     # finger_tip past the grasp point; only the cylinder for obstacles below the hand.
     tip = np.where(trim_q > 0, geometry.finger_tip, 0.0)
     tip_p = np.where(trim_p > 0, geometry.finger_tip, 0.0)
     fingers = carried_r[:, None] + np.where(tall, geometry.finger_width, 0.0)
-    hit = _box_hits(along, across, -tip_p, length + tip, fingers, geometry.margin + rk[None, :])
-    hit |= tall & _box_hits(along, across, lo * length, hi * length, geometry.hand_half_width, geometry.margin + rk[None, :])
-    hit |= _box_hits(along, across, wlo * length, whi * length, geometry.wrist_half_width, geometry.margin + rk[None, :])
+    clearance = margin + rk[None, :]
+    hit = _box_hits(along, across, -tip_p, length + tip, fingers, clearance)
+    hit |= tall & _box_hits(along, across, lo * length, hi * length, geometry.hand_half_width, clearance)
+    hit |= _box_hits(along, across, wlo * length, whi * length, geometry.wrist_half_width, clearance)
     for col in skip:  # the endpoints themselves are not obstacles
         hit &= present[None, :] != col[:, None]
     hits = np.zeros((e, scene.n_objects), dtype=bool)

@@ -72,6 +72,8 @@ MIN_GRASP_Z = 0.15
 #: Joint 6's upper limit (3.82) then bounds how steeply the forearm may point down,
 #: which is why horizontal grasps need the shoulder well below the grasp height.
 REST_Q = np.array([0.0, 0.0, 0.0, -1.6, 0.0, 1.6 + math.pi / 2, math.pi / 4])
+
+
 def grasp_height(height: float) -> float:
     """World z of the grasp frame for a cylinder of ``height`` standing at z = 0.
 
