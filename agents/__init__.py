@@ -36,6 +36,7 @@ def train(*args: Any, **kwargs: Any):
 
     return _train(*args, **kwargs)
 
+
 __all__ = [
     "ALGOS",
     "AgentPolicy",

@@ -80,8 +80,9 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env) -> list[BaseCallbac
     if config.max_wall_time is not None:
         cbs.append(WallTimeCallback(config.max_wall_time))
     if config.checkpoint_freq > 0:
-        cbs.append(CheckpointCallback(max(config.checkpoint_freq // n_envs, 1), str(out / "checkpoints"),
-                                      name_prefix="model"))
+        cbs.append(
+            CheckpointCallback(max(config.checkpoint_freq // n_envs, 1), str(out / "checkpoints"), name_prefix="model")
+        )
     if config.eval_freq > 0 and config.eval_episodes > 0:
         cbs.append(
             HeldOutEvalCallback(

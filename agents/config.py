@@ -91,8 +91,16 @@ class TrainConfig:
             raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
         if self.motion not in MOTIONS:
             raise ValueError(f"motion must be one of {list(MOTIONS)}, got {self.motion!r}")
-        for name, low in (("timesteps", 1), ("n_envs", 1), ("n_steps", 2), ("batch_size", 2), ("n_epochs", 1),
-                          ("eval_freq", 0), ("eval_episodes", 0), ("checkpoint_freq", 0)):
+        for name, low in (
+            ("timesteps", 1),
+            ("n_envs", 1),
+            ("n_steps", 2),
+            ("batch_size", 2),
+            ("n_epochs", 1),
+            ("eval_freq", 0),
+            ("eval_episodes", 0),
+            ("checkpoint_freq", 0),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
@@ -117,6 +125,13 @@ class TrainConfig:
 
     def hyperparameters(self) -> dict[str, Any]:
         """MaskablePPO's hyperparameters as run (the batch no larger than a rollout)."""
-        return dict(net_arch=list(self.net_arch), learning_rate=self.learning_rate, n_steps=self.n_steps,
-                    batch_size=min(self.batch_size, self.n_steps * self.n_envs), n_epochs=self.n_epochs,
-                    gamma=self.gamma, gae_lambda=self.gae_lambda, ent_coef=self.ent_coef)
+        return dict(
+            net_arch=list(self.net_arch),
+            learning_rate=self.learning_rate,
+            n_steps=self.n_steps,
+            batch_size=min(self.batch_size, self.n_steps * self.n_envs),
+            n_epochs=self.n_epochs,
+            gamma=self.gamma,
+            gae_lambda=self.gae_lambda,
+            ent_coef=self.ent_coef,
+        )

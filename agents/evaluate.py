@@ -73,16 +73,26 @@ def run_episodes(policy: Callable, env: gym.Env, seeds: Sequence[int]) -> list[d
     for seed in seeds:
         log = play_episode(env, policy, int(seed))
         m = log.metrics
-        rows.append({
-            "seed": int(seed), "makespan": float(m["makespan"]), "turn_taking_rate": float(m["turn_taking_rate"]),
-            "success": bool(m["success"]), "relocated": int(m["relocated"]), "steps": log.steps,
-            "invalid_actions": log.invalid, "decision_time": log.decision_time / max(log.steps, 1),
-        })
+        rows.append(
+            {
+                "seed": int(seed),
+                "makespan": float(m["makespan"]),
+                "turn_taking_rate": float(m["turn_taking_rate"]),
+                "success": bool(m["success"]),
+                "relocated": int(m["relocated"]),
+                "steps": log.steps,
+                "invalid_actions": log.invalid,
+                "decision_time": log.decision_time / max(log.steps, 1),
+            }
+        )
     return rows
 
 
 def compare(
-    policies: Mapping[str, Callable], seeds: Sequence[int], n_objects: int = 12, motion: str = "tgraph",
+    policies: Mapping[str, Callable],
+    seeds: Sequence[int],
+    n_objects: int = 12,
+    motion: str = "tgraph",
     max_objects: int | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Every policy on the same seeds: ``{name: {"summary": ..., "rows": [...]}}``."""

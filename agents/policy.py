@@ -59,9 +59,11 @@ class AgentPolicy(Bookkeeping):
     def _decide(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> int:
         mask = np.asarray(info["action_mask"], dtype=bool).reshape(-1)
         if mask.shape != (self.n_actions,):
-            raise ValueError(f"action mask has {mask.size} entries; the model at {self.path} "
-                             f"has {self.n_actions} actions "
-                             "(make the env with the max_objects the model was trained with)")
+            raise ValueError(
+                f"action mask has {mask.size} entries; the model at {self.path} "
+                f"has {self.n_actions} actions "
+                "(make the env with the max_objects the model was trained with)"
+            )
         x = {}
         for k, shape in self._shapes.items():
             v = np.asarray(obs[k], dtype=np.float32)

@@ -21,9 +21,18 @@ from dual_retrieval_env.checks import int_at_least
 from dual_retrieval_env.env import MOTIONS
 
 __all__ = [
-    "EVAL_SEED", "PROG", "AllocatorWrapper", "SeedCycle", "TrainConfig", "add_arguments", "add_train_parser",
+    "EVAL_SEED",
+    "PROG",
+    "AllocatorWrapper",
+    "SeedCycle",
+    "TrainConfig",
+    "add_arguments",
+    "add_train_parser",
     "config_from_args",
-    "main", "make_env_fn", "train", "train_main",
+    "main",
+    "make_env_fn",
+    "train",
+    "train_main",
 ]
 
 PROG = "dual-retrieval train"
@@ -53,8 +62,13 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--n-steps", type=_positive, default=256, help="rollout steps per env")
     p.add_argument("--batch-size", type=_positive, default=128)
     p.add_argument("--ent-coef", type=float, default=0.01)
-    p.add_argument("--max-time", type=float, default=None, metavar="SECONDS",
-                   help="stop and save after this wall time even before --timesteps")
+    p.add_argument(
+        "--max-time",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stop and save after this wall time even before --timesteps",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--verbose", type=int, default=0)
     return p
@@ -62,8 +76,11 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def add_train_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``train`` on an argparse subparsers object; dispatch to :func:`train_main`."""
-    p = subparsers.add_parser("train", help="train a MaskablePPO allocator (needs the rl extra)",
-                              description="Train a learned allocator (MaskablePPO) on DualRetrieval-v0.")
+    p = subparsers.add_parser(
+        "train",
+        help="train a MaskablePPO allocator (needs the rl extra)",
+        description="Train a learned allocator (MaskablePPO) on DualRetrieval-v0.",
+    )
     add_arguments(p)
     p.set_defaults(func=train_main)
     return p
@@ -72,12 +89,27 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The :class:`TrainConfig` of parsed ``train`` flags."""
     return TrainConfig(
-        algo=args.algo, n_objects=args.n_objects, timesteps=args.timesteps, n_envs=args.n_envs, motion=args.motion,
-        seed=args.seed, out=args.out, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-        checkpoint_freq=args.checkpoint_freq, max_objects=args.max_objects, reward=args.reward,
-        reward_scale=args.reward_scale, net_arch=args.net_arch, learning_rate=args.learning_rate,
-        n_steps=args.n_steps, batch_size=args.batch_size, ent_coef=args.ent_coef,
-        progress_bar=not args.no_progress, verbose=args.verbose, max_wall_time=args.max_time,
+        algo=args.algo,
+        n_objects=args.n_objects,
+        timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        motion=args.motion,
+        seed=args.seed,
+        out=args.out,
+        eval_freq=args.eval_freq,
+        eval_episodes=args.eval_episodes,
+        checkpoint_freq=args.checkpoint_freq,
+        max_objects=args.max_objects,
+        reward=args.reward,
+        reward_scale=args.reward_scale,
+        net_arch=args.net_arch,
+        learning_rate=args.learning_rate,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        ent_coef=args.ent_coef,
+        progress_bar=not args.no_progress,
+        verbose=args.verbose,
+        max_wall_time=args.max_time,
     )
 
 

@@ -113,10 +113,20 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
     hp = record["hyperparameters"]
     net_arch = list(config.net_arch)
     model = MaskablePPO(
-        "MultiInputPolicy", venv, learning_rate=config.learning_rate, n_steps=config.n_steps,
-        batch_size=hp["batch_size"], n_epochs=config.n_epochs, gamma=config.gamma, gae_lambda=config.gae_lambda,
-        ent_coef=config.ent_coef, policy_kwargs=dict(net_arch=dict(pi=net_arch, vf=net_arch)),
-        tensorboard_log=str(out / "tb"), seed=config.seed, device="cpu", verbose=config.verbose,
+        "MultiInputPolicy",
+        venv,
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=hp["batch_size"],
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        ent_coef=config.ent_coef,
+        policy_kwargs=dict(net_arch=dict(pi=net_arch, vf=net_arch)),
+        tensorboard_log=str(out / "tb"),
+        seed=config.seed,
+        device="cpu",
+        verbose=config.verbose,
     )
     callbacks = make_callbacks(config, out, eval_env)
     start = time.perf_counter()
@@ -127,8 +137,11 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
     finally:  # also on Ctrl-C: keep what was learnt
         wall = time.perf_counter() - start
         model.save(out / "model.zip")
-        record.update(trained_timesteps=int(model.num_timesteps), wall_time_s=round(wall, 1),
-                      steps_per_s=round(model.num_timesteps / wall, 1) if wall > 0 else None)
+        record.update(
+            trained_timesteps=int(model.num_timesteps),
+            wall_time_s=round(wall, 1),
+            steps_per_s=round(model.num_timesteps / wall, 1) if wall > 0 else None,
+        )
         (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
         venv.close()
         eval_env.close()
@@ -138,11 +151,20 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
 def _record(config: TrainConfig, kwargs: dict[str, Any]) -> dict[str, Any]:
     """What ``config.json`` says about the run before it starts."""
     return {
-        "algo": config.algo, "env_id": "DualRetrieval-v0", "env_kwargs": kwargs, "seed": config.seed,
-        "timesteps": config.timesteps, "n_envs": config.n_envs,
-        "vec_env": "subproc" if config.use_subproc else "dummy", "reward_scale": config.reward_scale,
-        "max_wall_time": config.max_wall_time, "eval_freq": config.eval_freq, "eval_episodes": config.eval_episodes,
-        "eval_seeds_start": EVAL_SEED, "hyperparameters": config.hyperparameters(), "versions": _versions(),
+        "algo": config.algo,
+        "env_id": "DualRetrieval-v0",
+        "env_kwargs": kwargs,
+        "seed": config.seed,
+        "timesteps": config.timesteps,
+        "n_envs": config.n_envs,
+        "vec_env": "subproc" if config.use_subproc else "dummy",
+        "reward_scale": config.reward_scale,
+        "max_wall_time": config.max_wall_time,
+        "eval_freq": config.eval_freq,
+        "eval_episodes": config.eval_episodes,
+        "eval_seeds_start": EVAL_SEED,
+        "hyperparameters": config.hyperparameters(),
+        "versions": _versions(),
     }
 
 
@@ -151,6 +173,10 @@ def _versions() -> dict[str, str]:
     import stable_baselines3
     import torch
 
-    return {"python": platform.python_version(), "torch": torch.__version__,
-            "stable_baselines3": stable_baselines3.__version__,
-            "sb3_contrib": sb3_contrib.__version__, "gymnasium": gym.__version__}
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "sb3_contrib": sb3_contrib.__version__,
+        "gymnasium": gym.__version__,
+    }

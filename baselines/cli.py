@@ -35,7 +35,6 @@ PROG = "dual-retrieval"
 DEFAULT_POLICIES = ("search", "greedy", "distance", "random")
 
 
-
 class UsageError(Exception):
     """Bad command-line input: reported on one line, exit status 2."""
 
@@ -55,8 +54,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Two-manipulator object retrieval: experiments.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     bench = sub.add_parser("bench", help="run the paper's benchmark (Tables I/II, Figs. 6/7)")
-    bench.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES), metavar="POLICY",
-                       help="built-in names (search greedy distance random makespan) or ppo:PATH")
+    bench.add_argument(
+        "--policies",
+        nargs="+",
+        default=list(DEFAULT_POLICIES),
+        metavar="POLICY",
+        help="built-in names (search greedy distance random makespan) or ppo:PATH",
+    )
     bench.add_argument("--n-objects", nargs="+", type=_count, default=[12], metavar="N")
     bench.add_argument("--episodes", type=_count, default=10, help="instances per N")
     bench.add_argument("--seed", type=int, default=0, help="benchmark seed (instances derive from it)")
@@ -64,8 +68,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     bench.add_argument("--workers", type=_count, default=1, help="parallel processes")
     bench.add_argument("--time-limit", type=positive_seconds, default=200.0, help="TAMP time limit per episode (s)")
-    bench.add_argument("--scenes", nargs="+", type=Path, metavar="PATH",
-                       help="scene JSON files or directories to use instead of sampling")
+    bench.add_argument(
+        "--scenes",
+        nargs="+",
+        type=Path,
+        metavar="PATH",
+        help="scene JSON files or directories to use instead of sampling",
+    )
     bench.add_argument("--max-objects", type=_count, default=None, help="env object slots (default: N)")
     bench.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run = sub.add_parser("run", help="run one episode and print its metrics as JSON")
@@ -103,8 +112,9 @@ def _check_labels(specs: list[str]) -> list[str]:
     for spec in specs:
         label = registry.policy_label(spec)
         if label in seen:
-            raise UsageError(f"policies {seen[label]!r} and {spec!r} would share the label {label!r}; "
-                             "rename a model file")
+            raise UsageError(
+                f"policies {seen[label]!r} and {spec!r} would share the label {label!r}; rename a model file"
+            )
         seen[label] = spec
     return specs
 
@@ -135,8 +145,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.max_objects is not None and args.max_objects < max(i.n_objects for i in instances):
         raise UsageError(f"--max-objects {args.max_objects} is smaller than the largest scene")
     evaluate.save_instances(instances, args.out / "scenes")
-    rows = evaluate.run_bench(policies, instances, args.motion, args.time_limit, args.workers,
-                              args.max_objects, progress=not args.no_progress)
+    rows = evaluate.run_bench(
+        policies, instances, args.motion, args.time_limit, args.workers, args.max_objects, progress=not args.no_progress
+    )
     title = f"{args.motion} motion, seed {args.seed}, time limit {args.time_limit:g} s"
     table = report.write_reports(rows, args.out, title)
     print(table)

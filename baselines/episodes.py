@@ -57,8 +57,17 @@ def run_episode(env, policy: Callable, instance: Instance, time_limit: float = f
     """
     _cold_start()
     log = play_episode(env, policy, instance.seed, {"scene": instance.scene}, time_limit)
-    return _row(policy, instance, log.metrics, log.decision_time, time_limit, log.timed_out,
-                log.steps, log.invalid, log.failures)
+    return _row(
+        policy,
+        instance,
+        log.metrics,
+        log.decision_time,
+        time_limit,
+        log.timed_out,
+        log.steps,
+        log.invalid,
+        log.failures,
+    )
 
 
 def _cold_start() -> None:

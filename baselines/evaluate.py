@@ -33,8 +33,21 @@ from baselines.instances import Instance, instance_seed, load_instances, sample_
 from baselines.registry import policy_label, resolve_policy
 
 __all__ = [
-    "COLUMNS", "EXTRA_KEYS", "ID_KEYS", "METRIC_KEYS", "EpisodeLog", "Instance", "Job", "instance_seed",
-    "load_instances", "play_episode", "policy_label", "run_bench", "run_episode", "run_job", "sample_instances",
+    "COLUMNS",
+    "EXTRA_KEYS",
+    "ID_KEYS",
+    "METRIC_KEYS",
+    "EpisodeLog",
+    "Instance",
+    "Job",
+    "instance_seed",
+    "load_instances",
+    "play_episode",
+    "policy_label",
+    "run_bench",
+    "run_episode",
+    "run_job",
+    "sample_instances",
     "save_instances",
 ]
 
@@ -63,8 +76,12 @@ def run_job(job: Job) -> dict[str, Any]:
     max_objects = job.max_objects or job.instance.n_objects
     key = (job.motion, max_objects)
     if key not in _ENVS:
-        _ENVS[key] = gym.make("DualRetrieval-v0", n_objects=min(job.instance.n_objects, max_objects),
-                              max_objects=max_objects, motion=job.motion)
+        _ENVS[key] = gym.make(
+            "DualRetrieval-v0",
+            n_objects=min(job.instance.n_objects, max_objects),
+            max_objects=max_objects,
+            motion=job.motion,
+        )
     if job.policy not in _POLICIES:
         _POLICIES[job.policy] = resolve_policy(job.policy)
     row = run_episode(_ENVS[key], _POLICIES[job.policy], job.instance, job.time_limit)

@@ -58,8 +58,11 @@ def paired_comparison(
         for other in policies:
             if other == ref:
                 continue
-            pairs = [(value[(ref, n, e)], value[(other, n, e)]) for e in episodes
-                     if (ref, n, e) in value and (other, n, e) in value]
+            pairs = [
+                (value[(ref, n, e)], value[(other, n, e)])
+                for e in episodes
+                if (ref, n, e) in value and (other, n, e) in value
+            ]
             if pairs:
                 out.append(_compare(np.array(pairs), n, ref, other))
     return out
@@ -73,11 +76,18 @@ def _compare(pairs: np.ndarray, n: int, ref: str, other: str) -> dict[str, Any]:
     diff = b - a
     wins, losses = int((diff > TIE).sum()), int((diff < -TIE).sum())
     return {
-        "n_objects": n, "reference": ref, "other": other, "pairs": len(a),
-        "reference_mean": float(a.mean()), "other_mean": float(b.mean()),
+        "n_objects": n,
+        "reference": ref,
+        "other": other,
+        "pairs": len(a),
+        "reference_mean": float(a.mean()),
+        "other_mean": float(b.mean()),
         "reduction_pct": float(100.0 * (1.0 - a.mean() / b.mean())),
-        "ci_low_pct": float(np.percentile(boot, 2.5)), "ci_high_pct": float(np.percentile(boot, 97.5)),
-        "wins": wins, "ties": int((np.abs(diff) <= TIE).sum()), "losses": losses,
+        "ci_low_pct": float(np.percentile(boot, 2.5)),
+        "ci_high_pct": float(np.percentile(boot, 97.5)),
+        "wins": wins,
+        "ties": int((np.abs(diff) <= TIE).sum()),
+        "losses": losses,
         "sign_p": sign_test(wins, losses),
     }
 

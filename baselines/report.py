@@ -161,8 +161,9 @@ def plot_summary(summary: Sequence[dict[str, Any]], out_dir: str | Path) -> list
             ax.bar(x, mean, width, yerr=std, capsize=3, label=policy)
         ax.set_xticks(np.arange(len(ns)), [f"N = {n}" for n in ns])
         ax.set_ylabel(ylabel)
-        ax.legend(fontsize="small", ncols=min(len(policies), 4), loc="lower center", bbox_to_anchor=(0.5, 1.0),
-                  frameon=False)
+        ax.legend(
+            fontsize="small", ncols=min(len(policies), 4), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False
+        )
         ax.grid(axis="y", alpha=0.3)
         fig.tight_layout()
         path = Path(out_dir) / f"{stem}.png"
@@ -226,11 +227,15 @@ def summarize_episodes(rows: Sequence[Mapping[str, Any]]) -> dict[str, float | N
         return float(v.mean()) if v.size else None
 
     return {
-        "episodes": len(rows), "solved": int(ok.sum()), "makespan": mean(solved["makespan"]),
+        "episodes": len(rows),
+        "solved": int(ok.sum()),
+        "makespan": mean(solved["makespan"]),
         "makespan_std": float(solved["makespan"].std()) if ok.any() else None,
         "makespan_all": float(col["makespan"].mean()),
-        "turn_taking_rate": mean(solved["turn_taking_rate"]), "success_rate": float(col["success"].mean()),
-        "relocated": mean(solved["relocated"]), "invalid_actions": int(col["invalid_actions"].sum()),
+        "turn_taking_rate": mean(solved["turn_taking_rate"]),
+        "success_rate": float(col["success"].mean()),
+        "relocated": mean(solved["relocated"]),
+        "invalid_actions": int(col["invalid_actions"].sum()),
         "decision_ms": 1e3 * float(col["decision_time"].mean()),
     }
 
@@ -238,13 +243,17 @@ def summarize_episodes(rows: Sequence[Mapping[str, Any]]) -> dict[str, float | N
 def comparison_table(results: Mapping[str, Mapping[str, Any]], reference: str | None = "ppo") -> str:
     """A Markdown table of :func:`agents.evaluate.compare`'s results; with a paired win rate against ``reference``."""
     ref = results.get(reference, {}).get("rows") if reference else None
-    head = ("| policy | makespan (s), mean over solved | turn-taking rate, solved | success | tasks, solved "
-            "| decision (ms) |")
+    head = (
+        "| policy | makespan (s), mean over solved | turn-taking rate, solved | success | tasks, solved "
+        "| decision (ms) |"
+    )
     lines = [head + (f" {reference} better / tied (both solved) |" if ref else ""), "|" + "---|" * (6 + bool(ref))]
     for name, res in results.items():
         s = res["summary"]
-        line = (f"| {name} | {_num(s['makespan'])} ± {_num(s['makespan_std'])} | {_num(s['turn_taking_rate'], 3)} "
-                f"| {s['success_rate']:.2f} | {_num(s['relocated'])} | {s['decision_ms']:.2f} |")
+        line = (
+            f"| {name} | {_num(s['makespan'])} ± {_num(s['makespan_std'])} | {_num(s['turn_taking_rate'], 3)} "
+            f"| {s['success_rate']:.2f} | {_num(s['relocated'])} | {s['decision_ms']:.2f} |"
+        )
         if ref:
             line += " — |" if name == reference else f" {_paired_rates(ref, res['rows'])} |"
         lines.append(line)
@@ -257,10 +266,13 @@ def _num(v: float | None, digits: int = 2) -> str:
 
 
 def _paired_rates(ref: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]]) -> str:
-    """"better / tied" rates of ``ref`` over the seeds both solved (as :mod:`baselines.paired`)."""
+    """ "better / tied" rates of ``ref`` over the seeds both solved (as :mod:`baselines.paired`)."""
     other = {r["seed"]: r for r in rows}
-    pairs = [(r["makespan"], other[r["seed"]]["makespan"]) for r in ref
-             if r["success"] and r["seed"] in other and other[r["seed"]]["success"]]
+    pairs = [
+        (r["makespan"], other[r["seed"]]["makespan"])
+        for r in ref
+        if r["success"] and r["seed"] in other and other[r["seed"]]["success"]
+    ]
     if not pairs:
         return "- / -"
     a, b = np.array(pairs).T

@@ -21,8 +21,16 @@ from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.scene import Scene, SceneObject, Shelf
 from dual_retrieval_env.sim import Sim
 
-POINTS = ((0.0, 0.15, 0.19), (0.0, 0.30, 0.19), (0.0, 0.45, 0.19), (0.0, 0.30, 0.155), (0.0, 0.30, 0.225),
-          (0.3, 0.30, 0.19), (-0.3, 0.30, 0.19), (0.3, 0.45, 0.19))
+POINTS = (
+    (0.0, 0.15, 0.19),
+    (0.0, 0.30, 0.19),
+    (0.0, 0.45, 0.19),
+    (0.0, 0.30, 0.155),
+    (0.0, 0.30, 0.225),
+    (0.3, 0.30, 0.19),
+    (-0.3, 0.30, 0.19),
+    (0.3, 0.45, 0.19),
+)
 
 
 #: pybullet link index (= its joint index) -> collision mesh.
@@ -34,7 +42,9 @@ def mesh_vertices(name: str) -> np.ndarray:
     import pybullet_data
 
     path = Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes" / "collision" / f"{name}.obj"
-    return np.array([[float(v) for v in line.split()[1:4]] for line in path.read_text().splitlines() if line.startswith("v ")])
+    return np.array(
+        [[float(v) for v in line.split()[1:4]] for line in path.read_text().splitlines() if line.startswith("v ")]
+    )
 
 
 def link_points(sim: Sim, body: int, link: int) -> np.ndarray:
@@ -73,22 +83,28 @@ def main() -> None:
             # axis, so they meet any obstacle; link 7 (the flange) stays within the
             # hand's height and width, so the hand band covers it.
             l6, l5, l7 = (link_points(sim, arm.body, j) for j in (5, 4, 6))
-            rows.append({
-                "hand_half_width": max(g[0] - hand_lo[0], hand_hi[0] - g[0]),
-                "finger_reach (hand face behind grasp)": g[1] - hand_hi[1],
-                "finger_tip (past grasp)": max(f[1][1] for f in fing) - g[1],
-                "finger_width (open, one finger)": fing[0][1][0] - fing[0][0][0],
-                "wrist_drop (hand below grasp)": g[2] - hand_lo[2],
-                "hand back end behind grasp": g[1] - hand_lo[1],
-                "wrist_setback (link 6 front behind grasp)": g[1] - l6[:, 1].max(),
-                "wrist_half_width (link 6, across)": np.abs(l6[:, 0] - g[0]).max(),
-                "link 6 lowest below grasp": g[2] - l6[:, 2].min(),
-                "link 5 (forearm) half-width, across": np.abs(l5[:, 0] - g[0]).max(),
-                "link 7 (flange) half-width / below grasp": max(np.abs(l7[:, 0] - g[0]).max(), g[2] - l7[:, 2].min()),
-            })
+            rows.append(
+                {
+                    "hand_half_width": max(g[0] - hand_lo[0], hand_hi[0] - g[0]),
+                    "finger_reach (hand face behind grasp)": g[1] - hand_hi[1],
+                    "finger_tip (past grasp)": max(f[1][1] for f in fing) - g[1],
+                    "finger_width (open, one finger)": fing[0][1][0] - fing[0][0][0],
+                    "wrist_drop (hand below grasp)": g[2] - hand_lo[2],
+                    "hand back end behind grasp": g[1] - hand_lo[1],
+                    "wrist_setback (link 6 front behind grasp)": g[1] - l6[:, 1].max(),
+                    "wrist_half_width (link 6, across)": np.abs(l6[:, 0] - g[0]).max(),
+                    "link 6 lowest below grasp": g[2] - l6[:, 2].min(),
+                    "link 5 (forearm) half-width, across": np.abs(l5[:, 0] - g[0]).max(),
+                    "link 7 (flange) half-width / below grasp": max(
+                        np.abs(l7[:, 0] - g[0]).max(), g[2] - l7[:, 2].min()
+                    ),
+                }
+            )
     used = {
-        "hand_half_width": G.hand_half_width, "finger_reach (hand face behind grasp)": G.finger_reach,
-        "finger_tip (past grasp)": G.finger_tip, "finger_width (open, one finger)": G.finger_width,
+        "hand_half_width": G.hand_half_width,
+        "finger_reach (hand face behind grasp)": G.finger_reach,
+        "finger_tip (past grasp)": G.finger_tip,
+        "finger_width (open, one finger)": G.finger_width,
         "wrist_drop (hand below grasp)": G.wrist_drop,
         "wrist_setback (link 6 front behind grasp)": G.wrist_setback,
         "wrist_half_width (link 6, across)": G.wrist_half_width,

@@ -87,11 +87,19 @@ def record_episode(job: tuple[str, int, int]) -> list[dict]:
                     continue
                 task = len(base.schedule.tasks) - 1
                 durations = _task_durations(base.schedule, task)
-                rows.append({
-                    "policy": policy_name, "n_objects": n_objects, "seed": seed, "scene": scene.to_dict(),
-                    "obj": obj, "robot": robot, "slot": slots[robot], "approach": used[-1] if used else None,
-                    "durations": durations,
-                })
+                rows.append(
+                    {
+                        "policy": policy_name,
+                        "n_objects": n_objects,
+                        "seed": seed,
+                        "scene": scene.to_dict(),
+                        "obj": obj,
+                        "robot": robot,
+                        "slot": slots[robot],
+                        "approach": used[-1] if used else None,
+                        "durations": durations,
+                    }
+                )
                 slots[robot] += 1
             return rows
         finally:
@@ -140,7 +148,9 @@ def fit_model(rows: list[dict], train: np.ndarray, names=None) -> dict[str, dict
 
 def predict(model: timing.TimeModel, rows: list[dict]) -> np.ndarray:
     """(n, 4) model durations of the recorded tasks at speed 1."""
-    return np.array([model.task_durations(Scene.from_dict(r["scene"]), r["obj"], r["robot"], r["slot"], 1.0) for r in rows])
+    return np.array(
+        [model.task_durations(Scene.from_dict(r["scene"]), r["obj"], r["robot"], r["slot"], 1.0) for r in rows]
+    )
 
 
 # -- fit ---------------------------------------------------------------------------------
@@ -162,14 +172,26 @@ def report(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
     """n, Pearson r, mean error, MAE, mean planned, mean model."""
     err = pred - true
     r = float(np.corrcoef(pred, true)[0, 1]) if len(true) > 2 and np.std(pred) > 0 else float("nan")
-    return {"n": len(true), "r": r, "me": float(err.mean()), "mae": float(np.abs(err).mean()),
-            "planned": float(true.mean()), "model": float(pred.mean())}
+    return {
+        "n": len(true),
+        "r": r,
+        "me": float(err.mean()),
+        "mae": float(np.abs(err).mean()),
+        "planned": float(true.mean()),
+        "model": float(pred.mean()),
+    }
 
 
 def table(stats: dict[str, dict[str, float]], title: str) -> str:
-    lines = [title, "| kind | n | r | mean err (s) | MAE (s) | mean planned (s) | mean model (s) |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        title,
+        "| kind | n | r | mean err (s) | MAE (s) | mean planned (s) | mean model (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for k, s in stats.items():
-        lines.append(f"| {k} | {s['n']} | {s['r']:.3f} | {s['me']:+.3f} | {s['mae']:.3f} | {s['planned']:.3f} | {s['model']:.3f} |")
+        lines.append(
+            f"| {k} | {s['n']} | {s['r']:.3f} | {s['me']:+.3f} | {s['mae']:.3f} | {s['planned']:.3f} | {s['model']:.3f} |"
+        )
     return "\n".join(lines)
 
 
@@ -191,8 +213,10 @@ def main(argv: list[str] | None = None) -> None:
         if args.data is not None:
             args.data.parent.mkdir(parents=True, exist_ok=True)
             args.data.write_text(json.dumps(rows))
-    print(f"tasks: {len(rows)} from {len({(r['n_objects'], r['seed']) for r in rows})} instances "
-          f"({time.perf_counter() - t0:.0f} s)")
+    print(
+        f"tasks: {len(rows)} from {len({(r['n_objects'], r['seed']) for r in rows})} instances "
+        f"({time.perf_counter() - t0:.0f} s)"
+    )
     Y = np.array([r["durations"] for r in rows])
     train = split(rows, args.seed)
     coefs = fit_model(rows, train)
@@ -209,7 +233,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"    {k!r}: {{" + ", ".join(f"{n!r}: {v:.4f}" for n, v in c.items()) + "},")
     print("}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"coefficients": coefs, "held_out": held, "fitting": fitted, "argv": sys.argv[1:]}, indent=2))
+    args.out.write_text(
+        json.dumps({"coefficients": coefs, "held_out": held, "fitting": fitted, "argv": sys.argv[1:]}, indent=2)
+    )
     print(f"saved {args.out}")
     if args.ranking:
         from benchmarks import time_model_ranking

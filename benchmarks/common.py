@@ -73,7 +73,7 @@ def fmt(v: Any, digits: int = 3) -> str:
         return NA
     if v == 0:
         return "0"
-    if abs(v) >= 10 ** digits:
+    if abs(v) >= 10**digits:
         return f"{v:,.0f}"
     return f"{v:.{digits}g}"
 

@@ -84,8 +84,13 @@ def main(argv: list[str] | None = None) -> None:
     try:
         for k in tqdm(range(args.scenes), desc="scenes"):
             scene, a = sample_scene_with_attempts(
-                args.n_objects, np.random.default_rng(args.seed + k), shelf=Shelf(), robots=DEFAULT_ROBOTS,
-                radius_range=DEFAULT_RADIUS_RANGE, height_range=DEFAULT_HEIGHT_RANGE, min_gap=DEFAULT_MIN_GAP,
+                args.n_objects,
+                np.random.default_rng(args.seed + k),
+                shelf=Shelf(),
+                robots=DEFAULT_ROBOTS,
+                radius_range=DEFAULT_RADIUS_RANGE,
+                height_range=DEFAULT_HEIGHT_RANGE,
+                min_gap=DEFAULT_MIN_GAP,
                 max_attempts=1000,
             )
             attempts.append(a)
@@ -114,10 +119,16 @@ def main(argv: list[str] | None = None) -> None:
     print(f"N = {args.n_objects}, {args.scenes} scenes")
     print("| measure | value |\n|---|---|")
     for r in range(L.shape[1]):
-        print(f"| mean plan length, robot {r} (target incl.; robots with a plan) | {np.nanmean(L[:, r]):.2f} ({np.isnan(L[:, r]).mean():.0%} without a plan) |")
+        print(
+            f"| mean plan length, robot {r} (target incl.; robots with a plan) | {np.nanmean(L[:, r]):.2f} ({np.isnan(L[:, r]).mean():.0%} without a plan) |"
+        )
     print(f"| mean of the shorter plan | {np.nanmean(np.nanmin(L, axis=1)):.2f} |")
-    print(f"| resample rate (rejected draws / draws) | {1 - len(att) / att.sum():.1%} (mean {att.mean():.2f} draws per scene) |")
-    print(f"| T-graph build (cold) | mean {1e3 * np.mean(builds):.2f} ms, p95 {1e3 * np.percentile(builds, 95):.2f} ms |")
+    print(
+        f"| resample rate (rejected draws / draws) | {1 - len(att) / att.sum():.1%} (mean {att.mean():.2f} draws per scene) |"
+    )
+    print(
+        f"| T-graph build (cold) | mean {1e3 * np.mean(builds):.2f} ms, p95 {1e3 * np.percentile(builds, 95):.2f} ms |"
+    )
     if motions:
         print(f"| first task's motion found | {np.mean(found):.0%} ({np.mean(rrt):.0%} needed RRTConnect) |")
         print(f"| motion planning per task | mean {np.mean(motions):.2f} s, p95 {np.percentile(motions, 95):.2f} s |")

@@ -92,8 +92,12 @@ def load_or_measure(key: MountKey, folder: Path) -> CapabilityMap:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mounts", nargs="+", default=list(DEFAULT_MOUNTS),
-                    help="FRONT:BELOW pairs: bases FRONT m in front of the opening, BELOW m under the shelf floor")
+    ap.add_argument(
+        "--mounts",
+        nargs="+",
+        default=list(DEFAULT_MOUNTS),
+        help="FRONT:BELOW pairs: bases FRONT m in front of the opening, BELOW m under the shelf floor",
+    )
     ap.add_argument("--spacings", nargs="+", type=float, default=list(DEFAULT_SPACINGS), help="distance between bases")
     ap.add_argument("--maps", type=Path, default=Path("results/layout_maps"))
     args = ap.parse_args(argv)
@@ -115,26 +119,34 @@ def main(argv: list[str] | None = None) -> None:
                 cov = floor_coverage(robots, shelf)
                 rows.append((by, bz, s, cov, standby_clearance(robots, bz), cmap.q is not None))
     print(f"Floor spots: centres of a 0.0325 m cylinder on a {0.025} m grid; grasp height {STUDY_Z[0]} m")
-    print("| base y | base z | spacing | both arms | one arm | none | standby clearance | other arm at standby checked |")
+    print(
+        "| base y | base z | spacing | both arms | one arm | none | standby clearance | other arm at standby checked |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for by, bz, s, cov, clear, masked in rows:
-        print(f"| {by:+.2f} | {bz:+.2f} | {s:.2f} | {cov.both:.1%} | {cov.one:.1%} | {cov.none:.1%} | "
-              f"{clear * 100:.1f} cm | {'yes' if masked else 'no'} |")
+        print(
+            f"| {by:+.2f} | {bz:+.2f} | {s:.2f} | {cov.both:.1%} | {cov.one:.1%} | {cov.none:.1%} | "
+            f"{clear * 100:.1f} cm | {'yes' if masked else 'no'} |"
+        )
     ok = [r for r in rows if r[4] >= MIN_CLEARANCE and r[3].none <= MAX_NONE]
     if not ok:
         print(f"\nno candidate leaves at most {MAX_NONE:.0%} unreachable with {MIN_CLEARANCE * 100:.0f} cm at standby")
         return
     single = max(ok, key=lambda r: r[3].both)
-    print(f"\nbest on single-arm maps: bases at x = +-{single[2] / 2:.2f}, y = {single[0]:+.2f}, "
-          f"z = {single[1]:+.2f}: both {single[3].both:.1%}")
+    print(
+        f"\nbest on single-arm maps: bases at x = +-{single[2] / 2:.2f}, y = {single[0]:+.2f}, "
+        f"z = {single[1]:+.2f}: both {single[3].both:.1%}"
+    )
     # The mount with a full map (postures stored) is checked against the other arm at
     # standby too, which single-arm maps cannot see; its spacing is chosen on that.
     checked = [r for r in ok if r[5]]
     best = max(checked or ok, key=lambda r: r[3].both)
     by, bz, s, cov, clear, _ = best
-    print(f"\nchosen (most floor both arms pick, at most {MAX_NONE:.0%} unreachable, arms {MIN_CLEARANCE * 100:.0f} cm "
-          f"apart at standby): bases at x = +-{s / 2:.2f}, y = {by:+.2f}, z = {bz:+.2f}: both {cov.both:.1%}, "
-          f"one {cov.one:.1%}, none {cov.none:.1%}, standby clearance {clear * 100:.1f} cm")
+    print(
+        f"\nchosen (most floor both arms pick, at most {MAX_NONE:.0%} unreachable, arms {MIN_CLEARANCE * 100:.0f} cm "
+        f"apart at standby): bases at x = +-{s / 2:.2f}, y = {by:+.2f}, z = {bz:+.2f}: both {cov.both:.1%}, "
+        f"one {cov.one:.1%}, none {cov.none:.1%}, standby clearance {clear * 100:.1f} cm"
+    )
     spots = np.argwhere(best[3].grid == 0)
     if len(spots):
         print(f"unreachable spots (grid indices x, y): {spots.tolist()[:12]}{' ...' if len(spots) > 12 else ''}")

@@ -16,11 +16,19 @@ from pathlib import Path
 
 #: The paper's Table I (N = 12, 16, 20) and Table II (N = 20 makespan): search / greedy / distance / random.
 PAPER = {
-    "turn_taking_rate": {12: "82.2 / 76.7 / 6.67 / 41.1", 16: "52.9 / 53.3 / 15.2 / 39.5", 20: "50.4 / 42.8 / 14.7 / 33.1"},
+    "turn_taking_rate": {
+        12: "82.2 / 76.7 / 6.67 / 41.1",
+        16: "52.9 / 53.3 / 15.2 / 39.5",
+        20: "50.4 / 42.8 / 14.7 / 33.1",
+    },
     "relocated": {12: "2.40 / 2.47 / 2.33 / 2.73", 16: "3.30 / 3.87 / 3.63 / 3.73", 20: "4.00 / 4.63 / 4.40 / 4.47"},
     "success": {12: "100 / 100 / 100 / 100", 16: "100 / 93.3 / 96.7 / 93.3", 20: "93.3 / 93.3 / 96.7 / 96.7"},
     "replans": {12: "0.33 / 0.27 / 0.10 / 0.73", 16: "0.30 / 0.93 / 0.57 / 0.73", 20: "0.07 / 0.93 / 0.63 / 0.80"},
-    "tamp_time_per_task": {12: "13.4 / 9.26 / 8.39 / 9.59", 16: "16.9 / 12.2 / 10.8 / 11.3", 20: "21.0 / 15.9 / 14.7 / 15.1"},
+    "tamp_time_per_task": {
+        12: "13.4 / 9.26 / 8.39 / 9.59",
+        16: "16.9 / 12.2 / 10.8 / 11.3",
+        20: "21.0 / 15.9 / 14.7 / 15.1",
+    },
     "makespan": {20: "72.4 / 90.6 / 99.6 / 93.9 (Table II)"},
 }
 ROWS = (
@@ -67,10 +75,15 @@ def main(argv: list[str] | None = None) -> None:
     for n in ns:
         row = []
         for o in others:
-            r = next((x for x in paired if x["n_objects"] == n and x["other"] == o and x["reference"] == "search"), None)
-            row.append("-" if r is None else
-                       f"{r['reduction_pct']:.1f} % [{r['ci_low_pct']:.1f}, {r['ci_high_pct']:.1f}], "
-                       f"{r['wins']}/{r['ties']}/{r['losses']}, p = {r['sign_p']:.2g}")
+            r = next(
+                (x for x in paired if x["n_objects"] == n and x["other"] == o and x["reference"] == "search"), None
+            )
+            row.append(
+                "-"
+                if r is None
+                else f"{r['reduction_pct']:.1f} % [{r['ci_low_pct']:.1f}, {r['ci_high_pct']:.1f}], "
+                f"{r['wins']}/{r['ties']}/{r['losses']}, p = {r['sign_p']:.2g}"
+            )
         print(f"| {n} | " + " | ".join(row) + " |")
 
 

@@ -217,9 +217,18 @@ def speed_table(results: list[NResult]) -> tuple[list[str], list[list[Any]]]:
     from benchmarks.common import NA, fmt, ms
 
     header = [
-        "N", "scenes", "T-graph build (ms)", "Search (ms)", "nodes expanded (mean / max)",
-        "motion / task call (s, mean)", "motion (s, p95)", "RRT calls", "TAMP / task (s)",
-        "+ Search / task (s)", "paper TAMP / task (s)", "paper / ours",
+        "N",
+        "scenes",
+        "T-graph build (ms)",
+        "Search (ms)",
+        "nodes expanded (mean / max)",
+        "motion / task call (s, mean)",
+        "motion (s, p95)",
+        "RRT calls",
+        "TAMP / task (s)",
+        "+ Search / task (s)",
+        "paper TAMP / task (s)",
+        "paper / ours",
     ]
     rows = []
     for r in results:
@@ -229,13 +238,23 @@ def speed_table(results: list[NResult]) -> tuple[list[str], list[list[Any]]]:
         tamp = mean(r.tamp)
         paper = PAPER_TAMP.get(r.n)
         ratio = f"{paper / tamp:.0f}x" if paper and tamp else NA
-        rows.append([
-            str(r.n), str(r.scenes), ms(mean(r.build)), ms(mean(r.search)),
-            f"{fmt(mean(r.expanded))} / {max(r.expanded):,}" + (f" ({r.search_none} no goal)" if r.search_none else ""),
-            fmt(mean(r.motion)), fmt(p95(r.motion)), f"{r.rrt}/{len(r.motion)}",
-            fmt(tamp) if tamp is not None else (r.episode_na or NA), fmt(mean(r.alloc)),
-            fmt(paper) if paper else NA, ratio,
-        ])
+        rows.append(
+            [
+                str(r.n),
+                str(r.scenes),
+                ms(mean(r.build)),
+                ms(mean(r.search)),
+                f"{fmt(mean(r.expanded))} / {max(r.expanded):,}"
+                + (f" ({r.search_none} no goal)" if r.search_none else ""),
+                fmt(mean(r.motion)),
+                fmt(p95(r.motion)),
+                f"{r.rrt}/{len(r.motion)}",
+                fmt(tamp) if tamp is not None else (r.episode_na or NA),
+                fmt(mean(r.alloc)),
+                fmt(paper) if paper else NA,
+                ratio,
+            ]
+        )
     return header, rows
 
 
@@ -251,8 +270,15 @@ def floor_table(results: list[NResult]) -> tuple[list[str], list[list[Any]]]:
     from benchmarks.common import NA, fmt, us
 
     header = [
-        "N", "plan_task calls (failed)", "motion time (s)", "IK calls", "collision queries",
-        "IK unit (us)", "collision unit (us)", "floor (s)", "overhead (x)",
+        "N",
+        "plan_task calls (failed)",
+        "motion time (s)",
+        "IK calls",
+        "collision queries",
+        "IK unit (us)",
+        "collision unit (us)",
+        "floor (s)",
+        "overhead (x)",
         "episode Sim.counters ik / collision",
     ]
     rows = []
@@ -262,9 +288,18 @@ def floor_table(results: list[NResult]) -> tuple[list[str], list[list[Any]]]:
             continue
         total = float(np.sum(r.motion))
         floor = r.ik * r.unit_ik + r.collision * r.unit_collision
-        rows.append([
-            str(r.n), f"{len(r.motion)} ({r.motion_failed})", fmt(total), r.ik, r.collision,
-            us(r.unit_ik), us(r.unit_collision), fmt(floor), fmt(total / floor) if floor else NA,
-            f"{r.sim_ik:,} / {r.sim_collision:,}",
-        ])
+        rows.append(
+            [
+                str(r.n),
+                f"{len(r.motion)} ({r.motion_failed})",
+                fmt(total),
+                r.ik,
+                r.collision,
+                us(r.unit_ik),
+                us(r.unit_collision),
+                fmt(floor),
+                fmt(total / floor) if floor else NA,
+                f"{r.sim_ik:,} / {r.sim_collision:,}",
+            ]
+        )
     return header, rows

@@ -29,8 +29,14 @@ from benchmarks.common import quiet_stdout, sample_scene
 IK = {("sim.py", "inverse_kinematics")}
 COLLISION = {("sim.py", "contacts_fast"), ("sim.py", "contacts"), ("sim.py", "closest")}
 OMPL = {("motion.py", "_rrt_connect")}
-CATEGORIES = ("pybullet IK", "pybullet collision queries", "other pybullet calls (joint resets, FK, poses)",
-              "OMPL (C++ own time)", "BulletClient attribute lookup", "Python (numpy, wrappers, loops)")
+CATEGORIES = (
+    "pybullet IK",
+    "pybullet collision queries",
+    "other pybullet calls (joint resets, FK, poses)",
+    "OMPL (C++ own time)",
+    "BulletClient attribute lookup",
+    "Python (numpy, wrappers, loops)",
+)
 
 
 def _classify(stats: pstats.Stats) -> dict[str, float]:
@@ -117,8 +123,10 @@ def main() -> None:
 
     shares, total, motions, stats = profile(args.n_objects, args.seed, args.tasks)
     for tm in motions:
-        print(f"task (obj {tm.obj}, robot {tm.robot}): ok={tm.ok} rrt={tm.used_rrt} ik={tm.ik_calls} "
-              f"collision={tm.collision_checks} planning_time={tm.planning_time:.3f} s")
+        print(
+            f"task (obj {tm.obj}, robot {tm.robot}): ok={tm.ok} rrt={tm.used_rrt} ik={tm.ik_calls} "
+            f"collision={tm.collision_checks} planning_time={tm.planning_time:.3f} s"
+        )
     print(table(*profile_table(shares, total)))
     if args.top:
         stats.sort_stats("tottime").print_stats(args.top)

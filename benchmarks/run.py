@@ -41,8 +41,12 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--scenes", type=int, default=None, help="scenes per N for T-graph and Search (10; quick 3)")
     ap.add_argument("--episodes", type=int, default=None, help="planned episodes per N (3; quick 1)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=None,
-                    help="Markdown output (default benchmarks/RESULTS.md for a full run; --quick writes only with --out)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="Markdown output (default benchmarks/RESULTS.md for a full run; --quick writes only with --out)",
+    )
     ap.add_argument("--no-write", action="store_true", help="print only")
     ap.add_argument("--skip", nargs="*", default=[], choices=["planning", "profile", "throughput", "memory"])
     return ap.parse_args(argv)
@@ -72,7 +76,7 @@ def main(argv=None) -> int:
             "T-graph build: cold build (no cache), mean over scenes. Search: "
             "`search_allocation` on the initial scene with an empty T-graph cache. Motion: every "
             "`MotionPlanner.plan_task` call of the planned episodes (failed pairs included; RRT calls = "
-            "calls that needed RRTConnect). TAMP / task: `info[\"metrics\"][\"planning_time_per_task\"]` "
+            'calls that needed RRTConnect). TAMP / task: `info["metrics"]["planning_time_per_task"]` '
             "of a Search episode in planned mode (motion planning + T-graph replanning; the policy's "
             "own compute is the next column). Paper: Table II, Search.\n",
             table(*planning.speed_table(results)),
@@ -86,7 +90,7 @@ def main(argv=None) -> int:
             table(*planning.floor_table(results)),
             "",
         ]
-        print("\n".join(sections[sections.index("## Planning speed against N\n"):]), flush=True)
+        print("\n".join(sections[sections.index("## Planning speed against N\n") :]), flush=True)
 
     if "profile" not in args.skip:
         log("profile ...")
@@ -121,7 +125,7 @@ def main(argv=None) -> int:
         emit(
             "Env throughput",
             "Random masked actions, whole episodes, N = 12. Vector: `gym.make_vec(..., num_envs=2, "
-            "vectorization_mode=\"async\")`, masks via `envs.call(\"action_masks\")`, steps summed over "
+            'vectorization_mode="async")`, masks via `envs.call("action_masks")`, steps summed over '
             "workers (autoreset steps not counted).",
             throughput.throughput_table(rows),
         )

@@ -103,8 +103,16 @@ def throughput_table(rows: list[dict]):
 
     header = ["motion", "env", "N", "steps", "episodes", "wall (s)", "steps/s", "episodes/s"]
     body = [
-        [r["motion"], r["kind"], str(r["n"]), r["steps"], r["episodes"], fmt(r["seconds"]),
-         fmt(r["steps"] / r["seconds"]), fmt(r["episodes"] / r["seconds"])]
+        [
+            r["motion"],
+            r["kind"],
+            str(r["n"]),
+            r["steps"],
+            r["episodes"],
+            fmt(r["seconds"]),
+            fmt(r["steps"] / r["seconds"]),
+            fmt(r["episodes"] / r["seconds"]),
+        ]
         for r in rows
     ]
     return header, body
@@ -149,7 +157,9 @@ def memory_table(rows: list[dict]):
     from benchmarks.common import NA, fmt
 
     counts = ["1", "20", "100", "1000"]
-    header = ["motion", "RSS before env (MiB)"] + [f"after {c} resets (MiB)" for c in counts] + ["growth 1 -> last (MiB)"]
+    header = (
+        ["motion", "RSS before env (MiB)"] + [f"after {c} resets (MiB)" for c in counts] + ["growth 1 -> last (MiB)"]
+    )
     body = []
     for r in rows:
         if "error" in r:
@@ -157,8 +167,11 @@ def memory_table(rows: list[dict]):
             continue
         after = r["after"]
         last = after[max(after, key=int)]
-        body.append([r["motion"], fmt(r["start"])] + [fmt(after[c]) if c in after else NA for c in counts]
-                    + [fmt(last - after["1"])])
+        body.append(
+            [r["motion"], fmt(r["start"])]
+            + [fmt(after[c]) if c in after else NA for c in counts]
+            + [fmt(last - after["1"])]
+        )
     return header, body
 
 

@@ -73,8 +73,11 @@ def feasible_assignments(scene: Scene, seq: list[int]) -> list[tuple[int, ...]]:
     for o in seq[:-1]:
         states.append(states[-1].without(o))
     access = [[o in tgraph.accessible(s, r) for r in range(scene.num_robots)] for s, o in zip(states, seq)]
-    return [rs for rs in itertools.product(range(scene.num_robots), repeat=len(seq))
-            if all(access[k][r] for k, r in enumerate(rs))]
+    return [
+        rs
+        for rs in itertools.product(range(scene.num_robots), repeat=len(seq))
+        if all(access[k][r] for k, r in enumerate(rs))
+    ]
 
 
 def _slots(robots: tuple[int, ...]) -> list[int]:
@@ -145,9 +148,19 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
             ex.close()
     fitted = [model_makespan(TimeModel(), scene, seq, rs) for rs in kept]
     old = [model_makespan(TimeModel(coefficients=None), scene, seq, rs) for rs in kept]
-    return {"n_objects": n_objects, "seed": seed, "seq": seq, "assignments": kept, "feasible": len(assigns),
-            "planned": planned, "fitted": fitted, "old": old, "seconds": time.perf_counter() - t0,
-            "plans": len(plans), "failed_plans": sum(not p.ok for p in plans.values())}
+    return {
+        "n_objects": n_objects,
+        "seed": seed,
+        "seq": seq,
+        "assignments": kept,
+        "feasible": len(assigns),
+        "planned": planned,
+        "fitted": fitted,
+        "old": old,
+        "seconds": time.perf_counter() - t0,
+        "plans": len(plans),
+        "failed_plans": sum(not p.ok for p in plans.values()),
+    }
 
 
 def tau(a, b) -> float:
@@ -173,14 +186,19 @@ def main(argv: list[str] | None = None) -> None:
     bar = tqdm(total=args.instances, desc="instances")
     with Pool(max(1, args.workers)) as pool:
         while len(results) < args.instances:
-            jobs = [(args.n_objects, seed + i, args.max_len, args.max_assignments, args.min_assignments) for i in range(2 * args.workers)]
+            jobs = [
+                (args.n_objects, seed + i, args.max_len, args.max_assignments, args.min_assignments)
+                for i in range(2 * args.workers)
+            ]
             seed += len(jobs)
             for res in pool.imap(instance, jobs):
                 if res is not None and len(results) < args.instances and len(res["planned"]) >= 4:
                     results.append(res)
                     bar.update()
     bar.close()
-    print("\n| seed | objects | feasible | scored | planned best (s) | tau fitted | tau old | regret fitted (s) | regret old (s) | s |")
+    print(
+        "\n| seed | objects | feasible | scored | planned best (s) | tau fitted | tau old | regret fitted (s) | regret old (s) | s |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     taus, taus_old, reg, reg_old = [], [], [], []
     for r in results:
@@ -188,10 +206,14 @@ def main(argv: list[str] | None = None) -> None:
         t, to = tau(r["fitted"], p), tau(r["old"], p)
         rf, ro = p[int(np.argmin(r["fitted"]))] - p.min(), p[int(np.argmin(r["old"]))] - p.min()
         taus.append(t), taus_old.append(to), reg.append(rf), reg_old.append(ro)
-        print(f"| {r['seed']} | {len(r['seq'])} | {r['feasible']} | {len(p)} | {p.min():.2f} | {t:.3f} | {to:.3f} | "
-              f"{rf:.2f} | {ro:.2f} | {r['seconds']:.0f} |")
-    print(f"\nKendall tau fitted: mean {np.nanmean(taus):.3f}, median {np.nanmedian(taus):.3f}; "
-          f"old: mean {np.nanmean(taus_old):.3f}, median {np.nanmedian(taus_old):.3f}")
+        print(
+            f"| {r['seed']} | {len(r['seq'])} | {r['feasible']} | {len(p)} | {p.min():.2f} | {t:.3f} | {to:.3f} | "
+            f"{rf:.2f} | {ro:.2f} | {r['seconds']:.0f} |"
+        )
+    print(
+        f"\nKendall tau fitted: mean {np.nanmean(taus):.3f}, median {np.nanmedian(taus):.3f}; "
+        f"old: mean {np.nanmean(taus_old):.3f}, median {np.nanmedian(taus_old):.3f}"
+    )
     print(f"regret of the model's best (planned s): fitted mean {np.mean(reg):.2f}, old mean {np.mean(reg_old):.2f}")
     print(f"wall time {time.perf_counter() - t0:.0f} s ({args.workers} workers)")
 

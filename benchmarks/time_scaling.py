@@ -49,8 +49,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0, help="first seed; episodes use seed, seed + 1, ...")
     parser.add_argument("--speeds", type=float, nargs="+", default=[1.0, 0.5, 0.3, 0.2, 0.1])
-    parser.add_argument("--accel-scalings", type=float, nargs="+", default=None,
-                        help="one per speed (default: equal to the speed)")
+    parser.add_argument(
+        "--accel-scalings", type=float, nargs="+", default=None, help="one per speed (default: equal to the speed)"
+    )
     args = parser.parse_args(argv)
     accels = args.accel_scalings or args.speeds
     if len(accels) != len(args.speeds):
@@ -66,8 +67,10 @@ def main(argv: list[str] | None = None) -> None:
     best = min(means, key=lambda k: abs(means[k] - PAPER_SEARCH_MAKESPAN_N20))
     print(f"paper (Table II, Search, N = 20, Unity + MoveIt): {PAPER_SEARCH_MAKESPAN_N20} s")
     print(f"closest: speed {best[0]:g}, accel_scaling {best[1]:g} -> {means[best]:.1f} s")
-    print(f"note: MoveIt's panda_moveit_config defaults to velocity/acceleration scaling 0.1 with acceleration "
-          f"limits at 1/4 of the datasheet, i.e. speed={MOVEIT_DEFAULT[0]:g}, accel_scaling={MOVEIT_DEFAULT[1]:g} here")
+    print(
+        f"note: MoveIt's panda_moveit_config defaults to velocity/acceleration scaling 0.1 with acceleration "
+        f"limits at 1/4 of the datasheet, i.e. speed={MOVEIT_DEFAULT[0]:g}, accel_scaling={MOVEIT_DEFAULT[1]:g} here"
+    )
 
 
 if __name__ == "__main__":

@@ -121,20 +121,35 @@ def classify(job: tuple[State, int]) -> tuple[list[dict], float]:
     for o in sorted(scene.present):
         f = motion_feasibility(scene, robot, o, planner=planner, reset=False)
         x, y = scene.positions[o]
-        rows.append({
-            "n_objects": state.n_objects, "relocated": state.relocated, "relocated_actual": state.actual,
-            "seed": state.seed, "robot": robot, "obj": o, "is_target": o == scene.target,
-            "x": round(float(x), 4), "y": round(float(y), 4),
-            "radius": round(scene.objects[o].radius, 4), "height": round(scene.objects[o].height, 4),
-            "dist": round(float(np.hypot(x - base[0], y - base[1])), 4),
-            "in_reach": bool(reach[o]), "T": o in access, "M": f.feasible, "kind": f.kind,
-            "map_ok": None if f.angle is None else bool(
-                corridor.approach_ok(scene, robot, np.array([o]), np.deg2rad(np.array([f.angle])))[0, 0]),
-            "angle": None if f.angle is None else round(f.angle, 1),
-            "deviation": None if f.deviation is None else round(f.deviation, 1),
-            "attempts": f.attempts, "reason": f.reason, "collision_checks": f.collision_checks,
-            "removed": " ".join(map(str, sorted(scene.removed))),
-        })
+        rows.append(
+            {
+                "n_objects": state.n_objects,
+                "relocated": state.relocated,
+                "relocated_actual": state.actual,
+                "seed": state.seed,
+                "robot": robot,
+                "obj": o,
+                "is_target": o == scene.target,
+                "x": round(float(x), 4),
+                "y": round(float(y), 4),
+                "radius": round(scene.objects[o].radius, 4),
+                "height": round(scene.objects[o].height, 4),
+                "dist": round(float(np.hypot(x - base[0], y - base[1])), 4),
+                "in_reach": bool(reach[o]),
+                "T": o in access,
+                "M": f.feasible,
+                "kind": f.kind,
+                "map_ok": None
+                if f.angle is None
+                else bool(corridor.approach_ok(scene, robot, np.array([o]), np.deg2rad(np.array([f.angle])))[0, 0]),
+                "angle": None if f.angle is None else round(f.angle, 1),
+                "deviation": None if f.deviation is None else round(f.deviation, 1),
+                "attempts": f.attempts,
+                "reason": f.reason,
+                "collision_checks": f.collision_checks,
+                "removed": " ".join(map(str, sorted(scene.removed))),
+            }
+        )
     return rows, time.process_time() - t0
 
 
@@ -164,8 +179,16 @@ def summary(rows: list[dict]) -> dict:
     tm = sum(r["T"] and r["M"] for r in rows)
     fb = collections.Counter(block_cause(r) for r in rows if r["M"] and not r["T"])
     fa = collections.Counter(failure_kind(r["reason"]) for r in rows if r["T"] and not r["M"])
-    return {"pairs": len(rows), "T": t, "M": m, "TM": tm, "precision": _pct(tm, t), "recall": _pct(tm, m),
-            "false_block": fb, "false_access": fa}
+    return {
+        "pairs": len(rows),
+        "T": t,
+        "M": m,
+        "TM": tm,
+        "precision": _pct(tm, t),
+        "recall": _pct(tm, m),
+        "false_block": fb,
+        "false_access": fa,
+    }
 
 
 def report(rows: list[dict]) -> str:
@@ -173,16 +196,23 @@ def report(rows: list[dict]) -> str:
     groups = collections.defaultdict(list)
     for r in rows:
         groups[(r["n_objects"], r["relocated"])].append(r)
-    lines = ["| N | state | pairs | T | M | T&M | precision T&M/T | recall T&M/M |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| N | state | pairs | T | M | T&M | precision T&M/T | recall T&M/M |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     details = []
     for (n, rel), g in sorted(groups.items()):
         s = summary(g)
         actual = sorted({r["relocated_actual"] for r in g})
         state = "initial" if rel == 0 else f"{rel} relocated" + ("" if actual == [rel] else f" (actual {actual})")
-        lines.append(f"| {n} | {state} | {s['pairs']} | {s['T']} | {s['M']} | {s['TM']} | {s['precision']} | {s['recall']} |")
-        details.append(f"N={n} {state}: false blocks (M, not T) {sum(s['false_block'].values())} "
-                       f"{dict(sorted(s['false_block'].items()))}; false access (T, not M) "
-                       f"{sum(s['false_access'].values())} {dict(s['false_access'].most_common())}")
+        lines.append(
+            f"| {n} | {state} | {s['pairs']} | {s['T']} | {s['M']} | {s['TM']} | {s['precision']} | {s['recall']} |"
+        )
+        details.append(
+            f"N={n} {state}: false blocks (M, not T) {sum(s['false_block'].values())} "
+            f"{dict(sorted(s['false_block'].items()))}; false access (T, not M) "
+            f"{sum(s['false_access'].values())} {dict(s['false_access'].most_common())}"
+        )
     return "\n".join(lines + [""] + details)
 
 
@@ -236,8 +266,10 @@ def main(argv: list[str] | None = None) -> None:
     wall = time.perf_counter() - wall
     print(report(rows))
     write_csv(rows, args.out)
-    print(f"\n{len(rows)} pairs in {wall:.0f} s wall ({args.workers} workers): "
-          f"{cpu / max(len(rows), 1):.2f} CPU s per pair; CSV: {args.out}")
+    print(
+        f"\n{len(rows)} pairs in {wall:.0f} s wall ({args.workers} workers): "
+        f"{cpu / max(len(rows), 1):.2f} CPU s per pair; CSV: {args.out}"
+    )
 
 
 if __name__ == "__main__":

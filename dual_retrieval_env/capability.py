@@ -192,8 +192,15 @@ class CapabilityMap:
         """Write the map as a compressed ``.npz``."""
         extra = {} if self.q is None else {"q": self.q}
         np.savez_compressed(
-            path, key=np.array(json.dumps(self.key.__dict__)), dx=self.dx, y=self.y, z=self.z, yaw=self.yaw,
-            pose=self.pose, approach=self.approach, **extra,
+            path,
+            key=np.array(json.dumps(self.key.__dict__)),
+            dx=self.dx,
+            y=self.y,
+            z=self.z,
+            yaw=self.yaw,
+            pose=self.pose,
+            approach=self.approach,
+            **extra,
         )
 
     @classmethod
@@ -286,8 +293,13 @@ class LayoutKey:
 
     def filename(self) -> str:
         """File name of the layout's clearance mask."""
-        text = json.dumps({"m": self.mount.digest(), "x": round(self.base_x, 4),
-                           "o": [[round(a, 4), round(b, 4)] for a, b in self.others]})
+        text = json.dumps(
+            {
+                "m": self.mount.digest(),
+                "x": round(self.base_x, 4),
+                "o": [[round(a, 4), round(b, 4)] for a, b in self.others],
+            }
+        )
         return f"clearance-{hashlib.sha1(text.encode()).hexdigest()[:12]}.npz"
 
 
@@ -321,8 +333,9 @@ def for_layout(key: LayoutKey) -> CapabilityMap:
     if mask is None:
         return base  # not measured for this layout: see capability_build.measure_clearance
     pose = base.pose & mask
-    return CapabilityMap(base.key, base.dx, base.y, base.z, base.yaw, pose,
-                         approach_from_pose(pose, base.dx, base.y, base.yaw), base.q)
+    return CapabilityMap(
+        base.key, base.dx, base.y, base.z, base.yaw, pose, approach_from_pose(pose, base.dx, base.y, base.yaw), base.q
+    )
 
 
 def for_robot(scene, robot: int) -> CapabilityMap:

@@ -110,16 +110,28 @@ def measure_clearance(scene, robot: int) -> Path:
 
 
 def build_map(
-    key: MountKey, dx=capability.DEFAULT_DX, y=capability.DEFAULT_Y, z=capability.DEFAULT_Z,
-    yaw=capability.DEFAULT_YAW, workers: int = 2,
+    key: MountKey,
+    dx=capability.DEFAULT_DX,
+    y=capability.DEFAULT_Y,
+    z=capability.DEFAULT_Z,
+    yaw=capability.DEFAULT_YAW,
+    workers: int = 2,
 ) -> CapabilityMap:
     """Measure the map of a mount (see the module docs); yaws are split over workers."""
     dx, y, z, yaw = (np.asarray(a, dtype=float) for a in (dx, y, z, yaw))
     chunks = [c for c in np.array_split(np.arange(len(yaw)), max(1, workers)) if len(c)]
     if workers > 1:
         with ProcessPoolExecutor(len(chunks)) as pool:
-            parts = list(pool.map(_measure, [key] * len(chunks), [dx] * len(chunks), [y] * len(chunks),
-                                  [z] * len(chunks), [yaw[c] for c in chunks]))
+            parts = list(
+                pool.map(
+                    _measure,
+                    [key] * len(chunks),
+                    [dx] * len(chunks),
+                    [y] * len(chunks),
+                    [z] * len(chunks),
+                    [yaw[c] for c in chunks],
+                )
+            )
     else:
         parts = [_measure(key, dx, y, z, yaw[c]) for c in chunks]
     pose = np.concatenate([p for p, _ in parts], axis=3)
@@ -145,9 +157,11 @@ def main(argv: list[str] | None = None) -> None:
     else:
         cmap = build_map(key, workers=args.workers)
         cmap.save(path)
-    print(f"{path}: pose {cmap.pose.mean():.1%} of cells, approach {cmap.approach.mean():.1%}, "
-          f"{path.stat().st_size / 1024:.0f} kB, {'loaded' if args.masks_only else 'measured'} in "
-          f"{(time.perf_counter() - wall) / 60:.1f} min")
+    print(
+        f"{path}: pose {cmap.pose.mean():.1%} of cells, approach {cmap.approach.mean():.1%}, "
+        f"{path.stat().st_size / 1024:.0f} kB, {'loaded' if args.masks_only else 'measured'} in "
+        f"{(time.perf_counter() - wall) / 60:.1f} min"
+    )
     scene = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
     for r in range(scene.num_robots):
         lk = capability.layout_key(scene, r)

@@ -289,10 +289,12 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
     by_robot = np.array([approach_ok(scene, r, objs, angles, geometry) for r in range(scene.num_robots)])
     if geometry.max_yaw is not None:
         heading = np.stack([np.sin(angles), np.cos(angles)], axis=1)  # (F, 2)
-        by_robot &= np.array([
-            within_yaw(heading[None, :, :], _bearings(scene, r, objs)[:, None, :], geometry.max_yaw)
-            for r in range(scene.num_robots)
-        ])
+        by_robot &= np.array(
+            [
+                within_yaw(heading[None, :, :], _bearings(scene, r, objs)[:, None, :], geometry.max_yaw)
+                for r in range(scene.num_robots)
+            ]
+        )
     usable = by_robot.any(axis=0).ravel()
     k = np.flatnonzero(usable)
     walls = np.zeros(len(oi), dtype=bool)
@@ -303,8 +305,14 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
         o = oi[k]
         hits[k], walls[k] = arm_hits(scene, geometry, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
     shape = (len(objs), len(angles))
-    return Fan(angles, entry.reshape(*shape, 2), back.reshape(shape), by_robot,
-               walls.reshape(shape), hits.reshape(*shape, scene.n_objects))
+    return Fan(
+        angles,
+        entry.reshape(*shape, 2),
+        back.reshape(shape),
+        by_robot,
+        walls.reshape(shape),
+        hits.reshape(*shape, scene.n_objects),
+    )
 
 
 def _bearings(scene: Scene, robot: int, objs: np.ndarray) -> np.ndarray:

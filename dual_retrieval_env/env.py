@@ -136,8 +136,9 @@ class DualRetrievalEnv(gym.Env):
         self.n_objects, self.max_objects, self.num_robots = n_objects, max_objects, num_robots
         self.sample_kwargs = dict(radius_range=tuple(radius_range), height_range=tuple(height_range), min_gap=min_gap)
         # Fail now, not at the first reset, when the sampling arguments are impossible.
-        check_args(n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1,
-                   self.shelf)
+        check_args(
+            n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1, self.shelf
+        )
         self.motion, self.reward_mode, self.invalid_action = motion, reward, invalid_action
         default_penalty = 10.0 if reward == "makespan" else 1.0
         self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else default_penalty)
@@ -247,8 +248,12 @@ class DualRetrievalEnv(gym.Env):
         if self.motion == "tgraph" and self.render_mode != "human":
             return TGraphExecutor(self.speed, render_size=self.render_size)
         return PlannedExecutor(
-            scene, self.speed, accel_scaling=self.accel_scaling, gui=self.render_mode == "human",
-            render_size=self.render_size, rrt_checks=self.rrt_checks,
+            scene,
+            self.speed,
+            accel_scaling=self.accel_scaling,
+            gui=self.render_mode == "human",
+            render_size=self.render_size,
+            rrt_checks=self.rrt_checks,
         )
 
     def _refresh(self) -> None:
@@ -264,7 +269,11 @@ class DualRetrievalEnv(gym.Env):
 
     def _observe(self) -> dict[str, np.ndarray]:
         return observations.encode(
-            self.scene, self.max_objects, self._plans, self._access, self._last_robot,
+            self.scene,
+            self.max_objects,
+            self._plans,
+            self._access,
+            self._last_robot,
             self._executor.ee_positions(self.scene),
         )
 

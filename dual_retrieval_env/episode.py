@@ -41,8 +41,12 @@ class EpisodeLog:
 
 
 def play_episode(
-    env, policy: Callable, seed: int | None, options: dict[str, Any] | None = None,
-    time_limit: float = float("inf"), on_step: Callable[[], None] | None = None,
+    env,
+    policy: Callable,
+    seed: int | None,
+    options: dict[str, Any] | None = None,
+    time_limit: float = float("inf"),
+    on_step: Callable[[], None] | None = None,
 ) -> EpisodeLog:
     """Reset ``policy`` and ``env`` with ``seed`` (and ``options``) and play one episode.
 

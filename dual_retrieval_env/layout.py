@@ -58,8 +58,11 @@ def floor_spots(shelf: Shelf, radius: float, step: float = COVERAGE_STEP) -> tup
 
 
 def floor_coverage(
-    robots: tuple[tuple[float, float], ...], shelf: Shelf | None = None, height: float = 0.215,
-    radius: float | None = None, step: float = COVERAGE_STEP,
+    robots: tuple[tuple[float, float], ...],
+    shelf: Shelf | None = None,
+    height: float = 0.215,
+    radius: float | None = None,
+    step: float = COVERAGE_STEP,
 ) -> Coverage:
     """How much of the floor each number of arms can pick, one object at a time.
 

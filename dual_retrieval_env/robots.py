@@ -241,8 +241,14 @@ class Panda:
 
     # -- inverse kinematics --------------------------------------------------------
     def ik(
-        self, pos: Sequence[float], quat: Sequence[float], seed: Sequence[float] | None = None,
-        pos_tol: float = 1e-3, ang_tol: float = 0.02, iters: int = 12, null_space: bool = True,
+        self,
+        pos: Sequence[float],
+        quat: Sequence[float],
+        seed: Sequence[float] | None = None,
+        pos_tol: float = 1e-3,
+        ang_tol: float = 0.02,
+        iters: int = 12,
+        null_space: bool = True,
     ) -> np.ndarray | None:
         """A joint configuration putting the grasp frame at (pos, quat), or None.
 

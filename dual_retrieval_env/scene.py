@@ -238,9 +238,7 @@ class Scene:
         d: dict[str, Any] = {
             "shelf": {"width": self.shelf.width, "depth": self.shelf.depth, "height": self.shelf.height},
             "robots": [{"x": x, "y": y} for x, y in self.robots],
-            "objects": [
-                {"x": o.x, "y": o.y, "radius": o.radius, "height": o.height} for o in self.objects
-            ],
+            "objects": [{"x": o.x, "y": o.y, "radius": o.radius, "height": o.height} for o in self.objects],
             "target": self.target,
         }
         if self.removed:
@@ -274,8 +272,9 @@ class Scene:
         for i, o in enumerate(_sequence(d["objects"], "objects")):
             o = _mapping(o, f"objects[{i}]")
             objects.append(
-                SceneObject(*(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}")
-                              for k in ("x", "y", "radius", "height")))
+                SceneObject(
+                    *(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in ("x", "y", "radius", "height"))
+                )
             )
         target = _integer(d["target"], "target")
         removed = frozenset(_integer(v, "removed[]") for v in _sequence(d.get("removed", []), "removed"))

@@ -178,8 +178,13 @@ class Sim(WorldBuilder):
             info = self._p.getJointInfo(body, j)
             out.append(
                 {
-                    "index": j, "name": info[1].decode(), "link": info[12].decode(),
-                    "type": kinds.get(info[2], "fixed"), "lower": info[8], "upper": info[9], "vmax": info[11],
+                    "index": j,
+                    "name": info[1].decode(),
+                    "link": info[12].decode(),
+                    "type": kinds.get(info[2], "fixed"),
+                    "lower": info[8],
+                    "upper": info[9],
+                    "vmax": info[11],
                 }
             )
         return out
@@ -203,9 +208,17 @@ class Sim(WorldBuilder):
         return np.array(s[4]), np.array(s[5])
 
     def inverse_kinematics(
-        self, body: int, link: int, pos: Sequence[float], quat: Sequence[float],
-        lower: Sequence[float], upper: Sequence[float], ranges: Sequence[float], rest: Sequence[float] | None,
-        max_iters: int = 100, threshold: float = 1e-5,
+        self,
+        body: int,
+        link: int,
+        pos: Sequence[float],
+        quat: Sequence[float],
+        lower: Sequence[float],
+        upper: Sequence[float],
+        ranges: Sequence[float],
+        rest: Sequence[float] | None,
+        max_iters: int = 100,
+        threshold: float = 1e-5,
     ) -> np.ndarray:
         """One ``calculateInverseKinematics`` call with null-space arrays (all movable DoF).
 
@@ -220,8 +233,16 @@ class Sim(WorldBuilder):
             )
         else:
             q = self._p.calculateInverseKinematics(
-                body, link, list(pos), list(quat), lowerLimits=list(lower), upperLimits=list(upper),
-                jointRanges=list(ranges), restPoses=list(rest), maxNumIterations=max_iters, residualThreshold=threshold,
+                body,
+                link,
+                list(pos),
+                list(quat),
+                lowerLimits=list(lower),
+                upperLimits=list(upper),
+                jointRanges=list(ranges),
+                restPoses=list(rest),
+                maxNumIterations=max_iters,
+                residualThreshold=threshold,
             )
         return np.array(q)
 

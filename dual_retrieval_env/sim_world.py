@@ -110,8 +110,11 @@ class WorldBuilder:
         p = self._p
         half = [list(h) for _, h in boxes]
         pos = [list(c) for c, _ in boxes]
-        col = (p.createCollisionShapeArray([p.GEOM_BOX] * len(boxes), halfExtents=half, collisionFramePositions=pos)
-               if collide else -1)
+        col = (
+            p.createCollisionShapeArray([p.GEOM_BOX] * len(boxes), halfExtents=half, collisionFramePositions=pos)
+            if collide
+            else -1
+        )
         vis = p.createVisualShapeArray(
             [p.GEOM_BOX] * len(boxes), halfExtents=half, visualFramePositions=pos, rgbaColors=[list(rgba)] * len(boxes)
         )
@@ -148,8 +151,9 @@ class WorldBuilder:
         self._tables_for = scene.robots
         half_h = (TABLE_Z - ROBOT_BASE_Z) / 2
         for r in range(scene.num_robots):
-            boxes = [((x, y, TABLE_Z - half_h), (PEDESTAL_HALF, PEDESTAL_HALF, half_h))
-                     for x, y in slot_positions(scene, r)]
+            boxes = [
+                ((x, y, TABLE_Z - half_h), (PEDESTAL_HALF, PEDESTAL_HALF, half_h)) for x, y in slot_positions(scene, r)
+            ]
             self.bodies[f"table_{r}"] = self._box_body(boxes, TABLE_RGBA)
             bx, by = scene.robots[r]
             stand = ((bx, by, (GROUND_Z + ROBOT_BASE_Z) / 2), (STAND_HALF, STAND_HALF, (ROBOT_BASE_Z - GROUND_Z) / 2))

@@ -36,8 +36,15 @@ from dual_retrieval_env.capability import ENTRY_Y
 from dual_retrieval_env.scene import Scene
 
 __all__ = [
-    "FAN_LENGTH", "FAN_MAX", "FAN_MIN", "FAN_STEP", "Approach", "Feasibility", "approaches",
-    "motion_feasibility", "motion_feasible",
+    "FAN_LENGTH",
+    "FAN_MAX",
+    "FAN_MIN",
+    "FAN_STEP",
+    "Approach",
+    "Feasibility",
+    "approaches",
+    "motion_feasibility",
+    "motion_feasible",
 ]
 
 FAN_MIN = -80.0  #: first entry direction (deg from +y; negative turns towards -x)

@@ -1,6 +1,6 @@
 """Plan one sampled scene: T-graph plans, access, the first task's arm motion.
 
-    python examples/plan_scene.py --seed 0 --n-objects 20 --out scene.png
+python examples/plan_scene.py --seed 0 --n-objects 20 --out scene.png
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """A full random masked episode at N = 12: metrics, a rendered frame, a Gantt chart.
 
-    python examples/quickstart.py [--motion planned|tgraph] [--seed 0] [--out-dir .]
+python examples/quickstart.py [--motion planned|tgraph] [--seed 0] [--out-dir .]
 """
 
 from __future__ import annotations

@@ -33,16 +33,27 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     try:
-        model = train(n_objects=args.n_objects, timesteps=args.timesteps, n_envs=args.n_envs, n_steps=args.n_steps,
-                      seed=args.seed, out=args.out, eval_freq=max(args.timesteps // 10, 1), eval_episodes=20,
-                      checkpoint_freq=max(args.timesteps // 4, 1), progress_bar=not args.no_progress)
+        model = train(
+            n_objects=args.n_objects,
+            timesteps=args.timesteps,
+            n_envs=args.n_envs,
+            n_steps=args.n_steps,
+            seed=args.seed,
+            out=args.out,
+            eval_freq=max(args.timesteps // 10, 1),
+            eval_episodes=20,
+            checkpoint_freq=max(args.timesteps // 4, 1),
+            progress_bar=not args.no_progress,
+        )
     except MissingExtraError as e:
         print(e, file=sys.stderr)
         return 2
     print(f"trained model: {model}")
     seeds = range(TEST_SEED, TEST_SEED + args.episodes)
     results = compare(default_policies(model, BASELINE_NAMES), seeds, args.n_objects, args.eval_motion)
-    print(f"\nN = {args.n_objects}, motion {args.eval_motion}, {args.episodes} held-out scenes (seeds {seeds.start}...)\n")
+    print(
+        f"\nN = {args.n_objects}, motion {args.eval_motion}, {args.episodes} held-out scenes (seeds {seeds.start}...)\n"
+    )
     print(markdown_table(results, "ppo"))
     return 0
 

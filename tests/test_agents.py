@@ -30,8 +30,21 @@ N = 5
 def trained(tmp_path_factory) -> Path:
     """A few hundred steps on two SubprocVecEnv workers, with eval and checkpoints."""
     out = tmp_path_factory.mktemp("run")
-    path = train(n_objects=N, timesteps=256, n_envs=2, n_steps=64, batch_size=64, n_epochs=2, seed=0, out=out,
-                 eval_freq=128, eval_episodes=2, checkpoint_freq=128, vec_env="subproc", progress_bar=False)
+    path = train(
+        n_objects=N,
+        timesteps=256,
+        n_envs=2,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=2,
+        seed=0,
+        out=out,
+        eval_freq=128,
+        eval_episodes=2,
+        checkpoint_freq=128,
+        vec_env="subproc",
+        progress_bar=False,
+    )
     return path
 
 
@@ -124,8 +137,25 @@ def test_train_parser_and_bad_arguments(tmp_path: Path) -> None:
 
     parser = argparse.ArgumentParser()
     add_train_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["train", "--algo", "maskable-ppo", "--n-objects", "12", "--timesteps", "200000",
-                              "--n-envs", "2", "--motion", "tgraph", "--seed", "0", "--out", "runs/x"])
+    args = parser.parse_args(
+        [
+            "train",
+            "--algo",
+            "maskable-ppo",
+            "--n-objects",
+            "12",
+            "--timesteps",
+            "200000",
+            "--n-envs",
+            "2",
+            "--motion",
+            "tgraph",
+            "--seed",
+            "0",
+            "--out",
+            "runs/x",
+        ]
+    )
     assert (args.n_objects, args.timesteps, args.n_envs, args.out) == (12, 200_000, 2, Path("runs/x"))
     assert callable(args.func)
     with pytest.raises(SystemExit):
@@ -136,8 +166,14 @@ def test_train_parser_and_bad_arguments(tmp_path: Path) -> None:
 
 def _run(code: str, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, *(("-c", code) if code else ()), *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT, env=env)
+    return subprocess.run(
+        [sys.executable, *(("-c", code) if code else ()), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        env=env,
+    )
 
 
 def test_missing_extra_message_and_exit_status() -> None:
@@ -168,8 +204,23 @@ def test_missing_extra_message_and_exit_status() -> None:
 
 
 def test_example_runs_with_tiny_budget(tmp_path: Path) -> None:
-    r = _run("", str(ROOT / "examples" / "train_allocator.py"), "--n-objects", str(N), "--timesteps", "64",
-             "--n-envs", "1", "--n-steps", "64", "--episodes", "2", "--out", str(tmp_path / "ex"), "--no-progress")
+    r = _run(
+        "",
+        str(ROOT / "examples" / "train_allocator.py"),
+        "--n-objects",
+        str(N),
+        "--timesteps",
+        "64",
+        "--n-envs",
+        "1",
+        "--n-steps",
+        "64",
+        "--episodes",
+        "2",
+        "--out",
+        str(tmp_path / "ex"),
+        "--no-progress",
+    )
     assert r.returncode == 0, r.stderr
     assert "| ppo |" in r.stdout and "| random-masked |" in r.stdout
     assert (tmp_path / "ex" / "model.zip").is_file()

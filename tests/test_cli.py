@@ -35,7 +35,15 @@ def tiny_bench(tmp_path_factory):
 
 def test_bench_writes_every_report(tiny_bench, capsys):
     out = tiny_bench
-    for name in ("episodes.csv", "summary.json", "paired.json", "summary.md", "turn_taking_rate.png", "makespan.png", "tamp_time.png"):
+    for name in (
+        "episodes.csv",
+        "summary.json",
+        "paired.json",
+        "summary.md",
+        "turn_taking_rate.png",
+        "makespan.png",
+        "tamp_time.png",
+    ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert sorted(p.name for p in (out / "scenes").iterdir()) == ["n05_ep000.json", "n05_ep001.json"]
     rows = read_rows(out / "episodes.csv")
@@ -92,8 +100,23 @@ def test_workers_match_serial(tmp_path):
 
 def test_scenes_are_reused_from_files(tiny_bench, tmp_path):
     out = tmp_path / "again"
-    assert main(["bench", "--policies", "greedy", "--motion", "tgraph", "--no-progress",
-                 "--scenes", str(tiny_bench / "scenes"), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--policies",
+                "greedy",
+                "--motion",
+                "tgraph",
+                "--no-progress",
+                "--scenes",
+                str(tiny_bench / "scenes"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     a = [r for r in read_rows(tiny_bench / "episodes.csv") if r["policy"] == "greedy"]
     b = read_rows(out / "episodes.csv")
     assert [r["allocation"] for r in a] == [r["allocation"] for r in b]
@@ -124,7 +147,11 @@ def test_policy_labels_name_the_run_and_must_be_unique(tmp_path, capsys):
     assert evaluate.policy_label("search") == "search"
     from baselines.cli import UsageError, _check_labels
 
-    assert _check_labels(["ppo:a/model.zip", "ppo:b/model.zip", "search"]) == ["ppo:a/model.zip", "ppo:b/model.zip", "search"]
+    assert _check_labels(["ppo:a/model.zip", "ppo:b/model.zip", "search"]) == [
+        "ppo:a/model.zip",
+        "ppo:b/model.zip",
+        "search",
+    ]
     with pytest.raises(UsageError, match="would share the label 'ppo:m'"):
         _check_labels(["ppo:x/m.zip", "ppo:y/m.zip"])
 
@@ -144,7 +171,9 @@ def test_corrupt_scene_file_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "corrupt scene file" in err and "bad.json" in err
     worse = tmp_path / "worse.json"
-    worse.write_text('{"shelf": {"width": 1.1, "depth": 0.5, "height": 0.85}, "robots": [], "objects": [], "target": 0}')
+    worse.write_text(
+        '{"shelf": {"width": 1.1, "depth": 0.5, "height": 0.85}, "robots": [], "objects": [], "target": 0}'
+    )
     assert main(TINY + ["--scenes", str(worse), "--out", str(tmp_path / "o")]) == 2
     assert "robots" in capsys.readouterr().err
 
@@ -153,7 +182,11 @@ def test_python_dash_m_reports_without_traceback(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.run(
         [sys.executable, "-m", "dual_retrieval_env", "bench", "--policies", "bogus", "--out", str(tmp_path)],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120,
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0

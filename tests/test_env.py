@@ -215,7 +215,11 @@ def test_motion_failure_masks_the_pair_until_the_next_relocation(monkeypatch):
     assert len(valid) >= 2, "this seed offers two accessible pairs"
     bad, good = int(valid[0]), int(valid[-1])
     real_plan = env._executor.plan
-    monkeypatch.setattr(env._executor, "plan", lambda s, o, r: TaskOutcome(False, "forced") if env.encode(o, r) == bad else real_plan(s, o, r))
+    monkeypatch.setattr(
+        env._executor,
+        "plan",
+        lambda s, o, r: TaskOutcome(False, "forced") if env.encode(o, r) == bad else real_plan(s, o, r),
+    )
     _, reward, term, _, info = env.step(bad)
     assert info["motion_failed"] and reward == 0.0 and not term
     assert not info["action_mask"][bad] and info["scene"].failed == {env.decode(bad)[::-1]}

@@ -30,7 +30,10 @@ def test_plan_scene(tmp_path, capsys):
 
 @pytest.mark.parametrize("motion", ["tgraph", "planned"])
 def test_quickstart(tmp_path, capsys, motion):
-    run_example("quickstart.py", ["--motion", motion, "--n-objects", "8" if motion == "planned" else "12", "--out-dir", str(tmp_path)])
+    run_example(
+        "quickstart.py",
+        ["--motion", motion, "--n-objects", "8" if motion == "planned" else "12", "--out-dir", str(tmp_path)],
+    )
     out = capsys.readouterr().out
     assert "makespan" in out and "success: True" in out
     for png in ("frame_start.png", "frame_end.png", "gantt.png"):

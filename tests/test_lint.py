@@ -1,4 +1,4 @@
-"""The layering and lint contracts (``docs/design.md``, "Layers"): ``lint-imports`` and ``ruff check``.
+"""The layering and lint contracts (``docs/design.md``, "Layers"): ``lint-imports``, ``ruff check`` and ``ruff format``.
 
 Both tools come with the ``test`` extra; without them these tests skip and say why.
 """
@@ -39,4 +39,10 @@ def test_import_layers_and_no_cycles() -> None:
 def test_ruff_check() -> None:
     """``ruff check`` (pyproject.toml: lint rules, complexity limit 12, line length 120) passes."""
     result = _run(_tool("ruff"), "check", ".")
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_ruff_format() -> None:
+    """The tree is formatted as ``ruff format`` leaves it (pyproject.toml's format settings)."""
+    result = _run(_tool("ruff"), "format", "--check", ".")
     assert result.returncode == 0, result.stdout + result.stderr

@@ -88,7 +88,12 @@ def test_copy_leaves_the_parent_alone():
 
 # -- the policy ------------------------------------------------------------------------------
 def test_registry():
-    assert "makespan" in baselines.POLICY_NAMES and baselines.POLICY_NAMES[:4] == ("search", "greedy", "distance", "random")
+    assert "makespan" in baselines.POLICY_NAMES and baselines.POLICY_NAMES[:4] == (
+        "search",
+        "greedy",
+        "distance",
+        "random",
+    )
     assert isinstance(make_policy("Makespan", max_nodes=5), MakespanSearchPolicy)
     assert "makespan" not in DEFAULT_POLICIES
     with pytest.raises(ValueError):
@@ -155,15 +160,31 @@ def test_planned_episode():
     assert metrics["success"] and metrics["relocated"] == len(metrics["allocation"])
     # The reported makespan is the executed schedule's, planned trajectories included.
     schedule = env.unwrapped.schedule
-    assert metrics["makespan"] == pytest.approx(schedule.makespan) and [(t.obj, t.robot) for t in schedule.tasks] == metrics["allocation"]
+    assert (
+        metrics["makespan"] == pytest.approx(schedule.makespan)
+        and [(t.obj, t.robot) for t in schedule.tasks] == metrics["allocation"]
+    )
     assert all(a.motion is not None for step in schedule.steps for a in step.actions.values())
     env.close()
 
 
 def test_cli_bench(tmp_path):
     out = tmp_path / "bench"
-    args = ["bench", "--policies", "makespan", "search", "--n-objects", "6", "--episodes", "2",
-            "--motion", "tgraph", "--no-progress", "--out", str(out)]
+    args = [
+        "bench",
+        "--policies",
+        "makespan",
+        "search",
+        "--n-objects",
+        "6",
+        "--episodes",
+        "2",
+        "--motion",
+        "tgraph",
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     with open(out / "episodes.csv", newline="") as f:
         rows = list(csv.DictReader(f))

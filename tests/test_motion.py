@@ -15,6 +15,8 @@ ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 
 def _close(a, b, atol=1e-9):
     np.testing.assert_allclose(a, b, atol=atol)
+
+
 OBJS = (
     SceneObject(-0.2, 0.30, 0.03, 0.22),  # 0: reachable by robot 0 from the front
     SceneObject(0.25, 0.25, 0.035, 0.22),  # 1
@@ -126,9 +128,15 @@ def test_speed_scales_durations(world):
         assert y.hold == x.hold  # the gripper is not scaled
 
 
-@pytest.mark.parametrize("kwargs, name", [({"speed": 0.0}, "speed"), ({"speed": 1.5}, "speed"),
-                                          ({"accel_scaling": -1.0}, "accel_scaling"),
-                                          ({"accel_scaling": 2.0}, "accel_scaling")])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"speed": 0.0}, "speed"),
+        ({"speed": 1.5}, "speed"),
+        ({"accel_scaling": -1.0}, "accel_scaling"),
+        ({"accel_scaling": 2.0}, "accel_scaling"),
+    ],
+)
 def test_scaling_factors_are_validated(world, kwargs, name):
     sim, arms, _, _ = world
     with pytest.raises(ValueError, match=name):

@@ -13,7 +13,8 @@ def rows(values: dict[str, list[float]], n: int = 12, failed: dict[str, set[int]
     failed = failed or {}
     return [
         {"policy": p, "n_objects": n, "episode": e, "success": int(e not in failed.get(p, set())), "makespan": v}
-        for p, vs in values.items() for e, v in enumerate(vs)
+        for p, vs in values.items()
+        for e, v in enumerate(vs)
     ]
 
 
@@ -57,7 +58,8 @@ def test_reference_defaults_to_search_then_first_policy_and_is_checked():
 
 def test_markdown_lists_every_pair_and_report_is_reproducible():
     data = rows({"search": [3.0, 4.0, 5.0], "distance": [4.0, 4.0, 7.0]}) + rows(
-        {"search": [6.0, 7.0], "distance": [6.5, 9.0]}, n=20)
+        {"search": [6.0, 7.0], "distance": [6.5, 9.0]}, n=20
+    )
     comparison = paired_comparison(data)
     md = paired_markdown(comparison)
     assert md.count("| distance |") == 2 and "| 12 |" in md and "| 20 |" in md

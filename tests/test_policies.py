@@ -128,8 +128,9 @@ def test_search_chain_keeps_the_previous_plan_when_replanning_comes_up_empty(mon
     scene = fig3a()
     plans = tgraph.plans(scene)
     real = tgraph.relocation_plan
-    monkeypatch.setattr(search_module.tgraph, "relocation_plan",
-                        lambda s, r, *a: real(s, r, *a) if not s.removed else [])
+    monkeypatch.setattr(
+        search_module.tgraph, "relocation_plan", lambda s, r, *a: real(s, r, *a) if not s.removed else []
+    )
     alloc, _, _ = search_allocation(scene, plans=plans)
     assert alloc is not None and alloc.objects == tuple(plans[0]) and alloc.objects[-1] == scene.target
     monkeypatch.undo()

@@ -42,7 +42,9 @@ INVALIDATES = {
     "robots": {"failed"},
 }
 PROPERTY = settings(
-    max_examples=250, deadline=None, derandomize=True,
+    max_examples=250,
+    deadline=None,
+    derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 
@@ -62,9 +64,12 @@ def env():
 
 def json_garbage() -> st.SearchStrategy:
     """Any JSON-like value, nested."""
-    leaves = st.none() | st.booleans() | st.integers(-10**30, 10**30) | st.floats(allow_nan=True) | st.text(max_size=8)
+    leaves = (
+        st.none() | st.booleans() | st.integers(-(10**30), 10**30) | st.floats(allow_nan=True) | st.text(max_size=8)
+    )
     return st.recursive(
-        leaves, lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
+        leaves,
+        lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
         max_leaves=12,
     )
 
@@ -79,10 +84,26 @@ def mutated_scene(draw):  # noqa: C901 - one branch per mutation
     d = copy.deepcopy(BASE)
     touched = set()
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(
-            ["drop_key", "replace_top", "shelf_field", "robot_field", "object_field", "object_key", "overlap",
-             "out_of_shelf", "target", "removed", "failed", "nested", "resize", "robot_inside"]
-        ))
+        kind = draw(
+            st.sampled_from(
+                [
+                    "drop_key",
+                    "replace_top",
+                    "shelf_field",
+                    "robot_field",
+                    "object_field",
+                    "object_key",
+                    "overlap",
+                    "out_of_shelf",
+                    "target",
+                    "removed",
+                    "failed",
+                    "nested",
+                    "resize",
+                    "robot_inside",
+                ]
+            )
+        )
         objs = d.get("objects")
         has_objs = isinstance(objs, list) and objs and all(isinstance(o, dict) for o in objs)
         if kind == "drop_key":
@@ -150,7 +171,11 @@ def valid_scene(draw):
     """A random valid scene: random sizes, random placements kept only if they fit."""
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     n = draw(st.integers(1, MAX_OBJECTS))
-    shelf = {"width": draw(st.floats(0.3, 2.0)), "depth": draw(st.floats(0.2, 1.0)), "height": draw(st.floats(0.3, 1.5))}
+    shelf = {
+        "width": draw(st.floats(0.3, 2.0)),
+        "depth": draw(st.floats(0.2, 1.0)),
+        "height": draw(st.floats(0.3, 1.5)),
+    }
     objects = []
     for _ in range(40 * n):
         if len(objects) == n:
@@ -353,16 +378,27 @@ def test_same_seed_is_identical_across_processes():
     # Different hash seeds too: no result may depend on set/dict iteration of strings.
     procs = []
     for hash_seed in ("1", "2"):
-        env = {**os.environ, "PYTHONHASHSEED": hash_seed,
-               "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-        procs.append(subprocess.Popen([sys.executable, "-c", DETERMINISM_SCRIPT], stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT))
+        env = {
+            **os.environ,
+            "PYTHONHASHSEED": hash_seed,
+            "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+        }
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-c", DETERMINISM_SCRIPT],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+                env=env,
+                cwd=ROOT,
+            )
+        )
     results = []
     for p in procs:
         out, err = p.communicate(timeout=600)
         assert p.returncode == 0, err[-2000:]
         line = next(line for line in out.splitlines() if line.startswith("RESULT "))
-        results.append(json.loads(line[len("RESULT "):]))
+        results.append(json.loads(line[len("RESULT ") :]))
     a, b = results
     assert len(a) == len(b) == 19
     for x, y in zip(a, b):
@@ -383,8 +419,13 @@ def make_close_cycles(cycles: int) -> tuple[float, list[int]]:
             start = rss_mb()
         planned = k % 50 == 7
         render = k % 20 == 3
-        env = gym.make("DualRetrieval-v0", n_objects=6 + k % 5, motion="planned" if planned else "tgraph",
-                       render_mode="rgb_array" if render else None, render_size=(48, 36))
+        env = gym.make(
+            "DualRetrieval-v0",
+            n_objects=6 + k % 5,
+            motion="planned" if planned else "tgraph",
+            render_mode="rgb_array" if render else None,
+            render_size=(48, 36),
+        )
         try:
             _, info = env.reset(seed=k)
             if render:
@@ -431,7 +472,10 @@ def one_line_error(capsys) -> str:
     ],
 )
 def test_cli_bad_input_exits_2(tmp_path, capsys, argv, message):
-    assert cli_main(argv + (["--out", str(tmp_path / "o")] if argv[0] == "bench" and "--bogus-flag" not in argv else [])) == 2
+    assert (
+        cli_main(argv + (["--out", str(tmp_path / "o")] if argv[0] == "bench" and "--bogus-flag" not in argv else []))
+        == 2
+    )
     assert message in one_line_error(capsys)
 
 
@@ -466,8 +510,14 @@ def test_cli_subprocess_has_no_traceback(tmp_path, case):
         "negative": ["--episodes", "-5", "--out", str(tmp_path / "o")],
     }[case]
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.run([sys.executable, "-m", "dual_retrieval_env", *TINY, *extra],
-                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "dual_retrieval_env", *TINY, *extra],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=120,
+    )
     assert proc.returncode == 2, proc.stderr[-2000:]
     err = proc.stderr.strip()
     assert "Traceback" not in err and err.count("\n") == 0 and err.startswith("dual-retrieval: error:"), err

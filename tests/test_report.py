@@ -21,9 +21,20 @@ from baselines.paired import paired_comparison
 
 def _row(policy: str, episode: int, makespan: float, success: int) -> dict:
     row = {k: 0 for k in COLUMNS}
-    row.update(policy=policy, n_objects=8, episode=episode, seed=episode, scene=f"s{episode}", allocation="[]",
-               makespan=makespan, success=success, success_in_time=success, relocated=3 if success else 1,
-               turn_takings=2 if success else 0, turn_taking_rate=1.0 if success else 0.0)
+    row.update(
+        policy=policy,
+        n_objects=8,
+        episode=episode,
+        seed=episode,
+        scene=f"s{episode}",
+        allocation="[]",
+        makespan=makespan,
+        success=success,
+        success_in_time=success,
+        relocated=3 if success else 1,
+        turn_takings=2 if success else 0,
+        turn_taking_rate=1.0 if success else 0.0,
+    )
     return row
 
 
@@ -61,16 +72,29 @@ def test_no_solved_episode_gives_no_mean(tmp_path):
 
 
 def _agent_rows(spec):
-    return [{"seed": s, "makespan": m, "turn_taking_rate": 0.5, "success": ok, "relocated": 2, "steps": 2,
-             "invalid_actions": 0, "decision_time": 0.0} for s, (m, ok) in enumerate(spec)]
+    return [
+        {
+            "seed": s,
+            "makespan": m,
+            "turn_taking_rate": 0.5,
+            "success": ok,
+            "relocated": 2,
+            "steps": 2,
+            "invalid_actions": 0,
+            "decision_time": 0.0,
+        }
+        for s, (m, ok) in enumerate(spec)
+    ]
 
 
 def test_agents_summary_and_paired_rate_use_solved_episodes():
     slow, fast_fail = _agent_rows([(10.0, True), (10.0, True)]), _agent_rows([(11.0, True), (1.0, False)])
     s = agents_evaluate.summarize(fast_fail)
     assert s["solved"] == 1 and s["makespan"] == 11.0 and s["makespan_all"] == 6.0
-    results = {"ppo": {"summary": agents_evaluate.summarize(slow), "rows": slow},
-               "b": {"summary": s, "rows": fast_fail}}
+    results = {
+        "ppo": {"summary": agents_evaluate.summarize(slow), "rows": slow},
+        "b": {"summary": s, "rows": fast_fail},
+    }
     md = agents_evaluate.markdown_table(results, "ppo")
     assert "mean over solved" in md and "(both solved)" in md
     # ppo is faster on the one seed both solved: win rate 1, not 0.5

@@ -1,6 +1,5 @@
 """Tests of the Panda wrapper: horizontal side-grasp IK, attach, standby, slots."""
 
-
 import numpy as np
 import pytest
 

@@ -15,7 +15,10 @@ from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, Shelf
 GOOD = {
     "shelf": {"width": 1.1, "depth": 0.5, "height": 0.85},
     "robots": [{"x": -0.3, "y": -0.3}, {"x": 0.3, "y": -0.3}],
-    "objects": [{"x": 0.0, "y": 0.1, "radius": 0.03, "height": 0.15}, {"x": 0.0, "y": 0.3, "radius": 0.03, "height": 0.15}],
+    "objects": [
+        {"x": 0.0, "y": 0.1, "radius": 0.03, "height": 0.15},
+        {"x": 0.0, "y": 0.3, "radius": 0.03, "height": 0.15},
+    ],
     "target": 1,
 }
 
@@ -95,8 +98,14 @@ def test_sample_reports_attempts():
 
     def sample(seed: int, max_attempts: int):
         return sample_scene_with_attempts(
-            12, np.random.default_rng(seed), shelf=Shelf(), robots=DEFAULT_ROBOTS,
-            radius_range=(0.025, 0.04), height_range=(0.18, 0.25), min_gap=0.02, max_attempts=max_attempts,
+            12,
+            np.random.default_rng(seed),
+            shelf=Shelf(),
+            robots=DEFAULT_ROBOTS,
+            radius_range=(0.025, 0.04),
+            height_range=(0.18, 0.25),
+            min_gap=0.02,
+            max_attempts=max_attempts,
         )
 
     scene, attempts = sample(8, 200)

@@ -25,10 +25,14 @@ def test_fig4a_alternating():
     # r1 picks ot while r2 places o3 -> 8 unit steps.
     s, incs = build([(1, 0), (3, 1), (9, 0)])
     assert layout(s) == [
-        {0: "pick"}, {0: "standby"},
-        {0: "place", 1: "pick"}, {0: "standby", 1: "standby"},
-        {0: "pick", 1: "place"}, {0: "standby", 1: "standby"},
-        {0: "place"}, {0: "standby"},
+        {0: "pick"},
+        {0: "standby"},
+        {0: "place", 1: "pick"},
+        {0: "standby", 1: "standby"},
+        {0: "pick", 1: "place"},
+        {0: "standby", 1: "standby"},
+        {0: "place"},
+        {0: "standby"},
     ]
     assert s.makespan == 8.0 and incs == [4.0, 2.0, 2.0]
 
@@ -37,10 +41,16 @@ def test_fig4b_final_task_by_same_robot():
     # X_R = (r1, r2, r2): r2 must finish placing o3 before picking ot -> 10 steps.
     s, incs = build([(1, 0), (3, 1), (9, 1)])
     assert layout(s) == [
-        {0: "pick"}, {0: "standby"},
-        {0: "place", 1: "pick"}, {0: "standby", 1: "standby"},
-        {1: "place"}, {1: "standby"},
-        {1: "pick"}, {1: "standby"}, {1: "place"}, {1: "standby"},
+        {0: "pick"},
+        {0: "standby"},
+        {0: "place", 1: "pick"},
+        {0: "standby", 1: "standby"},
+        {1: "place"},
+        {1: "standby"},
+        {1: "pick"},
+        {1: "standby"},
+        {1: "place"},
+        {1: "standby"},
     ]
     assert s.makespan == 10.0 and sum(incs) == 10.0
 

@@ -248,8 +248,9 @@ def test_plans_lengthen_with_clutter():
     # The paper's plans hold 2.4 / 3.3 / 4.0 objects at N = 12 / 16 / 20; counting
     # blockers makes ours grow with N too (the strict graph's stayed at ~2.4).
     rng = np.random.default_rng(0)
-    mean = {n: np.mean([min(len(p) for p in tgraph.plans(Scene.sample(n, rng)) if p) for _ in range(30)])
-            for n in (8, 20)}
+    mean = {
+        n: np.mean([min(len(p) for p in tgraph.plans(Scene.sample(n, rng)) if p) for _ in range(30)]) for n in (8, 20)
+    }
     assert mean[20] > mean[8] + 0.5
 
 

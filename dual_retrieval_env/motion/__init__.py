@@ -50,6 +50,16 @@ from dual_retrieval_env.motion.trajectory import (
 )
 
 __all__ = [
-    "ENTRY_Y", "LEVER", "LIFT", "LINE_TOL", "MARGIN", "MIN_ENTRY_COS", "PRE", "SELF_SKIP", "STEP",
-    "MotionPlanner", "TaskMotion", "Trajectory",
+    "ENTRY_Y",
+    "LEVER",
+    "LIFT",
+    "LINE_TOL",
+    "MARGIN",
+    "MIN_ENTRY_COS",
+    "PRE",
+    "SELF_SKIP",
+    "STEP",
+    "MotionPlanner",
+    "TaskMotion",
+    "Trajectory",
 ]

@@ -75,8 +75,9 @@ class Execution:
         if a.robot == b.robot:
             raise ValueError("conflict() compares two different robots")
         arm_a, arm_b = self.robots[a.robot], self.robots[b.robot]
-        carried = {i: body for i in (a.carry, b.carry)
-                   if i is not None and (body := self.sim.object_body(i)) is not None}
+        carried = {
+            i: body for i in (a.carry, b.carry) if i is not None and (body := self.sim.object_body(i)) is not None
+        }
         saved = {i: self.sim.get_pose(body) for i, body in carried.items()}
         try:
             for tr, arm in ((a, arm_a), (b, arm_b)):

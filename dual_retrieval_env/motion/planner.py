@@ -38,8 +38,15 @@ class MotionPlanner(Segments, Execution):
     """Plans and executes relocation tasks for the arms of one :class:`Sim`."""
 
     def __init__(
-        self, sim: Sim, robots: list[Panda], *, speed: float = 1.0, accel_scaling: float = 1.0,
-        grasp_time: float | None = None, rrt_checks: int = 20000, seed: int = 0,
+        self,
+        sim: Sim,
+        robots: list[Panda],
+        *,
+        speed: float = 1.0,
+        accel_scaling: float = 1.0,
+        grasp_time: float | None = None,
+        rrt_checks: int = 20000,
+        seed: int = 0,
     ) -> None:
         """Build a planner over the arms of ``sim``.
 
@@ -111,7 +118,11 @@ class MotionPlanner(Segments, Execution):
 
     # -- planning ------------------------------------------------------------------
     def plan_task(
-        self, scene: Scene, obj: int, robot: int, approach_from: tuple[float, float] | None = None,
+        self,
+        scene: Scene,
+        obj: int,
+        robot: int,
+        approach_from: tuple[float, float] | None = None,
         approach_path: np.ndarray | None = None,
     ) -> TaskMotion:
         """Plan pick, standby, place, standby of ``obj`` by ``robot``.
@@ -148,8 +159,16 @@ class MotionPlanner(Segments, Execution):
                 r.reset()
         self.sim.sync_objects(scene, keep=self._in_slots())
         return TaskMotion(
-            robot, obj, reason is None, reason, tuple(actions), self.sim.counters["collision"] - c0,
-            self.sim.counters["ik"] - ik0, self._rrt, time.perf_counter() - wall0, slot,
+            robot,
+            obj,
+            reason is None,
+            reason,
+            tuple(actions),
+            self.sim.counters["collision"] - c0,
+            self.sim.counters["ik"] - ik0,
+            self._rrt,
+            time.perf_counter() - wall0,
+            slot,
         )
 
     def approach_waypoints(
@@ -211,8 +230,9 @@ class MotionPlanner(Segments, Execution):
         if not all(near(q) for q in self.densify(q_pre, q_grasp)):
             raise PlanningFailed("collision: grasp approach")
         sb = arm.standby_q
-        pick = np.concatenate([self._connect(arm, free, sb, q_entry, f"{obj}:pick"), self._path(way_in)[1:],
-                               self.densify(q_pre, q_grasp)])
+        pick = np.concatenate(
+            [self._connect(arm, free, sb, q_entry, f"{obj}:pick"), self._path(way_in)[1:], self.densify(q_pre, q_grasp)]
+        )
         # carry out: attach at the grasp pose, lift, retrace the approach lifted
         arm.set_q(q_grasp)
         arm.set_fingers(tp.contact_opening(o.radius))
@@ -253,12 +273,21 @@ class MotionPlanner(Segments, Execution):
         q_pre = self._ik(arm, ppos - PRE * np.r_[a, 0] + [0, 0, LIFT], pquat, "preplace", free, seed=q_above)
         q_put = self._ik(arm, ppos, pquat, "place down", lowering, seed=q_above)
         go = self._connect(arm, free, arm.standby_q, q_pre, f"{obj}:place:{slot}")
-        place = np.concatenate([go, self._checked(free, q_pre, q_above, "collision: place approach"),
-                                self._checked(lowering, q_above, q_put, "collision: place down")])
+        place = np.concatenate(
+            [
+                go,
+                self._checked(free, q_pre, q_above, "collision: place approach"),
+                self._checked(lowering, q_above, q_put, "collision: place down"),
+            ]
+        )
         arm.release()
         ignore = self.sim.object_body(obj)
         empty = lambda q: self.valid(arm, q, ignore=ignore)
-        back = np.concatenate([q_put[None], self._checked(empty, q_put, q_pre, "collision: place retreat"),
-                               self._connect(arm, empty, q_pre, arm.standby_q, f"{obj}:home:{slot}")[1:]])
+        back = np.concatenate(
+            [
+                q_put[None],
+                self._checked(empty, q_put, q_pre, "collision: place retreat"),
+                self._connect(arm, empty, q_pre, arm.standby_q, f"{obj}:home:{slot}")[1:],
+            ]
+        )
         return place, back, slot
-

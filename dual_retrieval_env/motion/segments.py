@@ -103,10 +103,16 @@ class Segments:
         seed = int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode()))
         counter = lambda: self.sim.counters["collision"]  # the budget counts checks, not seconds
         return rrt_connect(
-            arm.lower, arm.upper, check, lambda a, b: self._straight(check, a, b) is not None,
-            q0, q1, seed=seed, checks=counter, budget=self.rrt_checks,
+            arm.lower,
+            arm.upper,
+            check,
+            lambda a, b: self._straight(check, a, b) is not None,
+            q0,
+            q1,
+            seed=seed,
+            checks=counter,
+            budget=self.rrt_checks,
         )
-
 
     def _ik(self, arm: Panda, pos, quat, what: str, check, seed=None) -> np.ndarray:
         """First valid IK solution over the seeds (``seed`` first, if given)."""
@@ -119,7 +125,6 @@ class Segments:
                 if check(q):
                     return q
         raise PlanningFailed(f"collision: {what} pose" if found else f"ik_failed: {what}")
-
 
     def _line(self, arm: Panda, p0, p1, quat, q0: np.ndarray, check, what: str, depth: int = 0) -> list[np.ndarray]:
         """Joint waypoints (q0 excluded) moving the grasp frame straight from p0 to p1.
@@ -159,10 +164,8 @@ class Segments:
             out += self._line(arm, pts3[k], pts3[k + 1], quats[k], out[-1], check, what)
         return out
 
-
     def _checked(self, check, q0, q1, reason: str) -> np.ndarray:
         """Straight segment (q0 excluded) or failure with ``reason``."""
         if (seg := self._straight(check, q0, q1)) is None:
             raise PlanningFailed(reason)
         return seg
-

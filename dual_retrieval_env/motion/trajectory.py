@@ -14,8 +14,18 @@ import numpy as np
 from dual_retrieval_env import capability
 
 __all__ = [
-    "ENTRY_Y", "LEVER", "LIFT", "LINE_TOL", "MARGIN", "MIN_ENTRY_COS", "PRE", "SELF_SKIP", "STEP",
-    "PlanningFailed", "TaskMotion", "Trajectory",
+    "ENTRY_Y",
+    "LEVER",
+    "LIFT",
+    "LINE_TOL",
+    "MARGIN",
+    "MIN_ENTRY_COS",
+    "PRE",
+    "SELF_SKIP",
+    "STEP",
+    "PlanningFailed",
+    "TaskMotion",
+    "Trajectory",
 ]
 
 
@@ -28,7 +38,6 @@ MIN_ENTRY_COS = 0.15  #: an approach must head at most ~81 deg off +y to come in
 LINE_TOL = 0.015  #: largest distance (m) of the grasp frame from the Cartesian approach line
 LIFT = 0.02  #: lift height after grasping (m)
 SELF_SKIP = frozenset({(6, 8), (8, 6), (9, 10), (10, 9), (8, 9), (9, 8), (8, 10), (10, 8)})
-
 
 
 @dataclass(frozen=True)
@@ -96,4 +105,3 @@ class TaskMotion:
 
 class PlanningFailed(Exception):
     """Planning failed with a reason (caught by :meth:`MotionPlanner.plan_task`)."""
-

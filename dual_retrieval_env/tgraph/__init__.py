@@ -54,8 +54,20 @@ from dual_retrieval_env.tgraph.blockers import blocker_order, plans, relocation_
 from dual_retrieval_env.tgraph.graph import OBJECT_COST, build, entry_points, hop_ok, robot_node
 
 __all__ = [
-    "ArmGeometry", "DEFAULT_GEOMETRY", "OBJECT_COST", "access_path", "accessible", "approach_paths", "approach_points",
-    "build", "clear_caches", "entry_points", "in_reach", "plans", "relocation_plan", "robot_node",
+    "ArmGeometry",
+    "DEFAULT_GEOMETRY",
+    "OBJECT_COST",
+    "access_path",
+    "accessible",
+    "approach_paths",
+    "approach_points",
+    "build",
+    "clear_caches",
+    "entry_points",
+    "in_reach",
+    "plans",
+    "relocation_plan",
+    "robot_node",
 ]
 
 # The names the tests of the search's internals used before the split.

@@ -53,9 +53,7 @@ def _path_through(view: nx.DiGraph, scene: Scene, hops: list[int], *tail: np.nda
     return np.vstack([entry, scene.positions[hops[1:]], *tail])
 
 
-def access_path(
-    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
-) -> np.ndarray | None:
+def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray | None:
     """Waypoints (K, 2) from the robot's entry point to ``obj`` through vacated spots.
 
     The shortest such path; the motion layer approaches along its last segment.
@@ -68,9 +66,7 @@ def access_path(
     return _path_through(view, scene, nx.dijkstra_path(sub, robot_node(scene, robot), obj, weight="length"))
 
 
-def approach_paths(
-    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
-) -> list[np.ndarray]:
+def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[np.ndarray]:
     """Every clear approach into ``obj``, best first (empty if not accessible).
 
     Each is a (K, 2) polyline from an entry point in front of the opening to the
@@ -103,9 +99,7 @@ def approach_paths(
     return sorted(paths, key=lambda p: _angle(target - p[-2], target - base))
 
 
-def approach_points(
-    scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY
-) -> list[np.ndarray]:
+def approach_points(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[np.ndarray]:
     """The point each of :func:`approach_paths` comes into ``obj`` from, best first."""
     points: list[np.ndarray] = []
     for p in approach_paths(scene, robot, obj, geometry):

@@ -159,8 +159,11 @@ def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -
         if nxt is None:
             # Scored on the state after the relocation, failed pairs retried as the env does.
             retried = state.clear_failed()
-            options = [(len(o), a, o) for a in sorted(acc)
-                       if (o := blocker_order(retried, robot, geometry, gone=frozenset({a})))]
+            options = [
+                (len(o), a, o)
+                for a in sorted(acc)
+                if (o := blocker_order(retried, robot, geometry, gone=frozenset({a})))
+            ]
             if not options:
                 return None
             _, nxt, remaining = min(options, key=lambda t: t[:2])

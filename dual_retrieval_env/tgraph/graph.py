@@ -23,7 +23,14 @@ from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 
 __all__ = [
-    "OBJECT_COST", "blocked_graph", "build", "entry_points", "hop_ok", "robot_node", "robot_view", "sweeps",
+    "OBJECT_COST",
+    "blocked_graph",
+    "build",
+    "entry_points",
+    "hop_ok",
+    "robot_node",
+    "robot_view",
+    "sweeps",
 ]
 
 #: Path cost of one present object; lengths (m) only break ties between equal counts.
@@ -208,16 +215,16 @@ def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, in
     (it showed as grasp-pose collisions in motion planning).
     """
     table = _hop_table(
-        scene.positions.tobytes(), geometry.grasp_height(scene.heights).tobytes(),
-        capability.layout_key(scene, robot), geometry.max_yaw,
+        scene.positions.tobytes(),
+        geometry.grasp_height(scene.heights).tobytes(),
+        capability.layout_key(scene, robot),
+        geometry.max_yaw,
     )
     return lambda u, v: bool(table[u, v])
 
 
 @scene_cache(maxsize=256)
-def _hop_table(
-    positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, max_yaw: float | None
-) -> np.ndarray:
+def _hop_table(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, max_yaw: float | None) -> np.ndarray:
     """(N, N) bool: the hand can hold hop u -> v's yaw at u, half-way and at v
     (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
 
