@@ -238,9 +238,7 @@ class Scene:
         d: dict[str, Any] = {
             "shelf": {"width": self.shelf.width, "depth": self.shelf.depth, "height": self.shelf.height},
             "robots": [{"x": x, "y": y} for x, y in self.robots],
-            "objects": [
-                {"x": o.x, "y": o.y, "radius": o.radius, "height": o.height} for o in self.objects
-            ],
+            "objects": [{"x": o.x, "y": o.y, "radius": o.radius, "height": o.height} for o in self.objects],
             "target": self.target,
         }
         if self.removed:
@@ -274,8 +272,9 @@ class Scene:
         for i, o in enumerate(_sequence(d["objects"], "objects")):
             o = _mapping(o, f"objects[{i}]")
             objects.append(
-                SceneObject(*(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}")
-                              for k in ("x", "y", "radius", "height")))
+                SceneObject(
+                    *(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in ("x", "y", "radius", "height"))
+                )
             )
         target = _integer(d["target"], "target")
         removed = frozenset(_integer(v, "removed[]") for v in _sequence(d.get("removed", []), "removed"))
@@ -329,10 +328,10 @@ def _sequence(v: Any, name: str) -> list[Any]:
 def _number(v: Any, name: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a number, got {v!r}")
-    f = float(v)
-    if not math.isfinite(f):
+    number = float(v)
+    if not math.isfinite(number):
         raise ValueError(f"{name} must be finite, got {v!r}")
-    return f
+    return number
 
 
 def _integer(v: Any, name: str) -> int:

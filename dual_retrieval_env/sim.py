@@ -2,7 +2,7 @@
 
 Why a wrapper: every environment owns its own physics client (``BulletClient``), so
 several environments live side by side in one process without sharing state, and the
-rest of the package (``robots.py``, ``motion.py``) stays free of pybullet globals.
+rest of the package (``robots.py``, ``motion/``) stays free of pybullet globals.
 :class:`Sim` builds the world once -- shelf, side tables, cylinders, arms
 (:mod:`dual_retrieval_env.sim_world`) -- and :meth:`Sim.set_scene` only re-poses
 bodies and adds or removes cylinders, so a reset costs a few milliseconds instead
@@ -178,8 +178,13 @@ class Sim(WorldBuilder):
             info = self._p.getJointInfo(body, j)
             out.append(
                 {
-                    "index": j, "name": info[1].decode(), "link": info[12].decode(),
-                    "type": kinds.get(info[2], "fixed"), "lower": info[8], "upper": info[9], "vmax": info[11],
+                    "index": j,
+                    "name": info[1].decode(),
+                    "link": info[12].decode(),
+                    "type": kinds.get(info[2], "fixed"),
+                    "lower": info[8],
+                    "upper": info[9],
+                    "vmax": info[11],
                 }
             )
         return out
@@ -203,9 +208,17 @@ class Sim(WorldBuilder):
         return np.array(s[4]), np.array(s[5])
 
     def inverse_kinematics(
-        self, body: int, link: int, pos: Sequence[float], quat: Sequence[float],
-        lower: Sequence[float], upper: Sequence[float], ranges: Sequence[float], rest: Sequence[float] | None,
-        max_iters: int = 100, threshold: float = 1e-5,
+        self,
+        body: int,
+        link: int,
+        pos: Sequence[float],
+        quat: Sequence[float],
+        lower: Sequence[float],
+        upper: Sequence[float],
+        ranges: Sequence[float],
+        rest: Sequence[float] | None,
+        max_iters: int = 100,
+        threshold: float = 1e-5,
     ) -> np.ndarray:
         """One ``calculateInverseKinematics`` call with null-space arrays (all movable DoF).
 
@@ -220,8 +233,16 @@ class Sim(WorldBuilder):
             )
         else:
             q = self._p.calculateInverseKinematics(
-                body, link, list(pos), list(quat), lowerLimits=list(lower), upperLimits=list(upper),
-                jointRanges=list(ranges), restPoses=list(rest), maxNumIterations=max_iters, residualThreshold=threshold,
+                body,
+                link,
+                list(pos),
+                list(quat),
+                lowerLimits=list(lower),
+                upperLimits=list(upper),
+                jointRanges=list(ranges),
+                restPoses=list(rest),
+                maxNumIterations=max_iters,
+                residualThreshold=threshold,
             )
         return np.array(q)
 
