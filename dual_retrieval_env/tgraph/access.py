@@ -12,9 +12,16 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry
+from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.tgraph.graph import robot_node, robot_view, sweeps
+from dual_retrieval_env.tgraph.graph import (
+    hop_table,
+    robot_node,
+    robot_view,
+    strict_adjacency,
+    strict_robot_edges,
+    sweeps,
+)
 
 __all__ = ["access_path", "accessible", "approach_paths", "approach_points"]
 
@@ -39,7 +46,31 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     An object is accessible when a path from the robot's node reaches it whose inner
     nodes are all vacated waypoints, it is within reach, and (robot, object) has not
     failed in motion planning.
+
+    The same set as travelling :func:`~dual_retrieval_env.tgraph.graph.robot_view`
+    (:func:`accessible_reference`, which the tests compare), computed on the strict
+    T-graph's edge arrays: no graph is built, and with nothing vacated only the
+    robot's own edges are needed (the sampler's trivial-draw test).
     """
+    present = scene.present_mask
+    # The robot's view keeps its own node, the objects it can reach, and vacated spots.
+    keep = in_reach(scene, robot, geometry) | ~present
+    failed = np.zeros(scene.n_objects, dtype=bool)
+    failed[[o for r, o in scene.failed if r == robot]] = True
+    succ = strict_robot_edges(scene, geometry)[robot] & keep & ~failed
+    if scene.removed:
+        vacated = ~present
+        hops = strict_adjacency(scene, geometry) & hop_table(scene, robot, geometry) & keep[:, None] & keep[None, :]
+        reached = frontier = succ & vacated  # vacated spots reached through vacated spots only
+        while frontier.any():
+            frontier = hops[frontier].any(axis=0) & vacated & ~reached
+            reached = reached | frontier
+        succ = succ | hops[reached].any(axis=0)
+    return set(np.flatnonzero(succ & present & ~failed).tolist())
+
+
+def accessible_reference(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
+    """:func:`accessible` by travelling the robot's view (networkx; for tests)."""
     view, reached = _vacated_component(scene, robot, geometry)
     present = scene.present
     out = {k for u in reached for k in view.successors(u) if k in present}

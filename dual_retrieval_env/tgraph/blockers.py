@@ -57,6 +57,8 @@ class _BlockerSearch:
                 self.removable[k] = self.own[k] = False
         self.failed = {o for r, o in scene.failed if r == robot}
         self.hop_ok = hop_ok(scene, robot, geometry)
+        self.in_state = scene.present_mask  # present in the scene itself (``gone`` still in)
+        self._entries: dict[int, tuple[list[int], np.ndarray, float] | None] = {}
 
     def clearable(self, blockers: tuple[int, ...]) -> list[int] | None:
         """The blockers still present, or None if the corridor cannot be cleared."""
@@ -70,11 +72,23 @@ class _BlockerSearch:
     def entry_option(self, obj: int, data: dict) -> tuple[list[int], np.ndarray, float] | None:
         """The robot edge's entry with the fewest blockers left, then the closest to
         the bearing: (blockers left, entry, length), or None if it cannot be cleared
-        (as the edge of the scene without ``gone`` would be)."""
-        present = self.present
-        blockers, entry, length, _ = min(data["options"], key=lambda t: (sum(present[k] for k in t[0]), t[3]))
-        left = self.clearable(blockers)
-        return None if left is None else (left, entry, length)
+        (as the edge of the scene without ``gone`` would be). Memoised per object.
+
+        The graph is the geometry's (:func:`blocked_graph`), whose options are listed
+        by the blockers of every object; a graph of this state would list them by the
+        state's blockers, then by fan index, and ``min`` keeps the first of equals, so
+        ties go by the state's blocker count, then the fan index, as they did there.
+        """
+        if obj not in self._entries:
+            present, state = self.present, self.in_state
+
+            def key(t: tuple) -> tuple:
+                return (sum(present[k] for k in t[0]), t[3], sum(state[k] for k in t[0]), t[4])
+
+            blockers, entry, length, _, _ = min(data["options"], key=key)
+            left = self.clearable(blockers)
+            self._entries[obj] = None if left is None else (left, entry, length)
+        return self._entries[obj]
 
     def weight(self, u: int, v: int, data: dict) -> float | None:
         """The hop u -> v's cost, or None where the search may not go."""

@@ -11,6 +11,7 @@ hop only where its wrist can hold the hop's direction (:func:`hop_ok`).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -28,8 +29,11 @@ __all__ = [
     "build",
     "entry_points",
     "hop_ok",
+    "hop_table",
     "robot_node",
     "robot_view",
+    "strict_adjacency",
+    "strict_robot_edges",
     "sweeps",
 ]
 
@@ -59,9 +63,53 @@ class Sweeps:
     fan: corridor.Fan  # entry corridors into every object
 
 
+def geometry_of(scene: Scene) -> Scene:
+    """The scene with every object present and no failed pair: what all its states share."""
+    return scene._with_state(removed=frozenset(), failed=frozenset()) if scene.removed or scene.failed else scene
+
+
+@scene_cache(maxsize=256)
+def _object_pairs(base: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
+    """(i, j, length, hits, walls) of every object-object corridor, every object present."""
+    i, j = np.triu_indices(base.n_objects, k=1)
+    pos, r = base.positions, base.radii
+    gz = geometry.grasp_height(base.heights)
+    p, q = pos[i], pos[j]
+    reach = np.full(len(i), geometry.finger_reach)
+    hits, walls = corridor.arm_hits(
+        base, geometry, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
+    )
+    return i, j, np.linalg.norm(q - p, axis=1), hits, walls
+
+
+@scene_cache(maxsize=256)
+def _entry_fan(base: Scene, geometry: ArmGeometry) -> corridor.Fan:
+    """The entry fan into every object, every object present."""
+    return corridor.fan(base, geometry, np.arange(base.n_objects))
+
+
 @scene_cache(maxsize=512)
 def sweeps(scene: Scene, geometry: ArmGeometry) -> Sweeps:
-    """The object-object corridors and the entry fan of ``scene`` (cached)."""
+    """The object-object corridors and the entry fan of ``scene`` (cached).
+
+    Swept once per geometry (every object present) and shared by all its states: a
+    corridor's hit on an object depends on that object alone, and an absent object
+    never hits, so a state's hits are the geometry's with the absent objects' columns
+    cleared (walls, lengths and the fan's directions do not depend on the state).
+    :func:`sweeps_reference` sweeps the state itself; the tests check they agree.
+    """
+    base = geometry_of(scene)
+    i, j, length, hits, walls = _object_pairs(base, geometry)
+    fan = _entry_fan(base, geometry)
+    if base is not scene:
+        present = scene.present_mask
+        hits = hits & present
+        fan = dataclasses.replace(fan, hits=fan.hits & present)
+    return Sweeps(i, j, length, hits, walls, fan)
+
+
+def sweeps_reference(scene: Scene, geometry: ArmGeometry) -> Sweeps:
+    """:func:`sweeps` computed from scratch on the state itself (not cached; for tests)."""
     i, j = np.triu_indices(scene.n_objects, k=1)
     pos, r = scene.positions, scene.radii
     gz = geometry.grasp_height(scene.heights)
@@ -81,8 +129,8 @@ def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
     robot may use a direction its capability map approaches along.
     Strict edges keep the clear direction closest to that bearing (options empty).
     Blocked edges keep every usable direction as an option ``(blockers, entry,
-    length, yaw deviation)``, fewest blockers first, then closest; the edge's own
-    entry and length are the first option's.
+    length, yaw deviation, fan index)``, fewest blockers first, then closest; the
+    edge's own entry and length are the first option's.
     """
     fan, objs = swept.fan, np.arange(scene.n_objects)
     count = fan.hits.sum(axis=-1)
@@ -103,10 +151,16 @@ def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
 
 
 def _options(fan: corridor.Fan, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, o: int) -> tuple:
-    """Every usable entry into object ``o``, best first: (blockers, entry, length, dev)."""
+    """Every usable entry into object ``o``, best first: (blockers, entry, length, dev, fan index)."""
     ks = [k for k in np.argsort(key[o], kind="stable").tolist() if ok[o, k]]
     return tuple(
-        (tuple(np.flatnonzero(fan.hits[o, k]).tolist()), fan.entries[o, k], float(fan.back[o, k]), float(dev[o, k]))
+        (
+            tuple(np.flatnonzero(fan.hits[o, k]).tolist()),
+            fan.entries[o, k],
+            float(fan.back[o, k]),
+            float(dev[o, k]),
+            k,
+        )
         for k in ks
     )
 
@@ -116,10 +170,20 @@ def _strict_graph(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
     return _graph(scene, geometry, blocked=False)
 
 
-@scene_cache(maxsize=256)
 def blocked_graph(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
-    """Every wall-clear edge with its ``blockers``; robot edges with every entry ``options`` (cached)."""
-    return _graph(scene, geometry, blocked=True)
+    """Every wall-clear edge with its ``blockers``; robot edges with every entry ``options`` (cached).
+
+    One graph per geometry, shared by all its states (every object present): its
+    edges and their walls do not depend on the state, and a state's blockers are the
+    ones still present, so the minimum-blocker search filters them by presence
+    (:mod:`dual_retrieval_env.tgraph.blockers`) instead of building a graph per state.
+    """
+    return _blocked_graph(geometry_of(scene), geometry)
+
+
+@scene_cache(maxsize=256)
+def _blocked_graph(base: Scene, geometry: ArmGeometry) -> nx.Graph:
+    return _graph(base, geometry, blocked=True)
 
 
 def _graph(scene: Scene, geometry: ArmGeometry, blocked: bool) -> nx.Graph:
@@ -205,6 +269,41 @@ def robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
     return view
 
 
+@scene_cache(maxsize=4096)
+def strict_robot_edges(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
+    """(R, N) bool: the strict T-graph's robot-object edges (some clear, usable entry).
+
+    The edges :func:`build` adds between robot r's node and object o, as an array.
+    """
+    fan = sweeps(scene, geometry).fan
+    clear = fan.walls & ~fan.hits.any(axis=-1)  # the strict rule: no present object hit
+    out = (fan.by_robot & clear[None]).any(axis=-1)
+    out.flags.writeable = False
+    return out
+
+
+@scene_cache(maxsize=4096)
+def strict_adjacency(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N) bool, symmetric: the strict T-graph's object-object edges (:func:`build`'s)."""
+    swept = sweeps(scene, geometry)
+    ok = swept.walls & ~swept.hits.any(axis=1)
+    out = np.zeros((scene.n_objects, scene.n_objects), dtype=bool)
+    out[swept.i[ok], swept.j[ok]] = True
+    out |= out.T
+    out.flags.writeable = False
+    return out
+
+
+def hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N) bool: ``hop_table[u, v]`` is :func:`hop_ok` ``(u, v)`` (cached per geometry)."""
+    return _hop_table(
+        scene.positions.tobytes(),
+        geometry.grasp_height(scene.heights).tobytes(),
+        capability.layout_key(scene, robot),
+        geometry.max_yaw,
+    )
+
+
 def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, int], bool]:
     """``ok(u, v)``: the robot can move the hand straight from object u's spot to v's.
 
@@ -214,12 +313,7 @@ def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, in
     spot could approach an object sideways or from behind, which the arm cannot do
     (it showed as grasp-pose collisions in motion planning).
     """
-    table = _hop_table(
-        scene.positions.tobytes(),
-        geometry.grasp_height(scene.heights).tobytes(),
-        capability.layout_key(scene, robot),
-        geometry.max_yaw,
-    )
+    table = hop_table(scene, robot, geometry)
     return lambda u, v: bool(table[u, v])
 
 
