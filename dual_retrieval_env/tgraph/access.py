@@ -19,6 +19,7 @@ from dual_retrieval_env.tgraph.graph import (
     robot_node,
     robot_view,
     strict_adjacency,
+    strict_entry,
     strict_robot_edges,
     sweeps,
 )
@@ -52,21 +53,28 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     T-graph's edge arrays: no graph is built, and with nothing vacated only the
     robot's own edges are needed (the sampler's trivial-draw test).
     """
+    succ, _ = _reach(scene, robot, geometry)
+    return set(np.flatnonzero(succ).tolist())
+
+
+def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """(accessible objects, vacated spots reached through vacated spots only), (N,) bool each."""
     present = scene.present_mask
     # The robot's view keeps its own node, the objects it can reach, and vacated spots.
     keep = in_reach(scene, robot, geometry) | ~present
     failed = np.zeros(scene.n_objects, dtype=bool)
     failed[[o for r, o in scene.failed if r == robot]] = True
     succ = strict_robot_edges(scene, geometry)[robot] & keep & ~failed
+    reached = np.zeros(scene.n_objects, dtype=bool)
     if scene.removed:
         vacated = ~present
         hops = strict_adjacency(scene, geometry) & hop_table(scene, robot, geometry) & keep[:, None] & keep[None, :]
-        reached = frontier = succ & vacated  # vacated spots reached through vacated spots only
+        reached = frontier = succ & vacated
         while frontier.any():
             frontier = hops[frontier].any(axis=0) & vacated & ~reached
             reached = reached | frontier
         succ = succ | hops[reached].any(axis=0)
-    return set(np.flatnonzero(succ & present & ~failed).tolist())
+    return succ & present & ~failed, reached
 
 
 def accessible_reference(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
@@ -90,8 +98,11 @@ def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFA
     The shortest such path; the motion layer approaches along its last segment.
     None when ``obj`` is not accessible to ``robot``.
     """
-    if obj not in accessible(scene, robot, geometry):
+    succ, vacated = _reach(scene, robot, geometry)
+    if not succ[obj]:
         return None
+    if not vacated.any():  # no vacated spot on the way: straight in along the robot edge
+        return np.vstack([strict_entry(scene, robot, obj, geometry), scene.positions[[obj]]])
     view, reached = _vacated_component(scene, robot, geometry)
     sub = view.subgraph(reached | {obj})
     return _path_through(view, scene, nx.dijkstra_path(sub, robot_node(scene, robot), obj, weight="length"))

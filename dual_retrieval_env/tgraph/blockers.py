@@ -9,6 +9,9 @@ team can execute it (:func:`_replay`); when the replay gets stuck, the strict pa
 
 from __future__ import annotations
 
+from heapq import heappop, heappush
+from itertools import count
+
 import networkx as nx
 import numpy as np
 
@@ -16,7 +19,16 @@ from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.access import accessible
-from dual_retrieval_env.tgraph.graph import OBJECT_COST, blocked_graph, hop_ok, robot_node, robot_view
+from dual_retrieval_env.tgraph.graph import (
+    OBJECT_COST,
+    blocked_graph,
+    geometry_of,
+    hop_ok,
+    hop_table,
+    robot_node,
+    robot_view,
+    sweeps,
+)
 
 __all__ = ["blocker_order", "plans", "relocation_plan", "strict_plan"]
 
@@ -57,6 +69,8 @@ class _BlockerSearch:
                 self.removable[k] = self.own[k] = False
         self.failed = {o for r, o in scene.failed if r == robot}
         self.hop_ok = hop_ok(scene, robot, geometry)
+        self.hop_table = hop_table(scene, robot, geometry)
+        self.stuck = present & ~self.own  # present objects the robot may not pass through
         self.in_state = scene.present_mask  # present in the scene itself (``gone`` still in)
         self._entries: dict[int, tuple[list[int], np.ndarray, float] | None] = {}
 
@@ -113,6 +127,59 @@ class _BlockerSearch:
             return None
         return data["length"] + OBJECT_COST * (0.5 * (self.cost[u] + self.cost[v]) + len(left))
 
+    def shortest(self, adjacency: tuple) -> list[int] | None:
+        """The cheapest path from the robot's node to the goal under :meth:`weight`, or None.
+
+        ``networkx``'s Dijkstra step for step (the same heap entries, the same
+        adjacency order, a node's predecessor replaced only by a strictly shorter
+        path), with the object-object weights of every pair computed at once.
+        """
+        succ, a, b, length, hits = adjacency
+        src, goal = self.src, self.goal
+        left = hits & self.present
+        bad = (left & ~self.removable).any(axis=1) | left[:, goal] | left[:, self.scene.target]
+        bad |= self.stuck[a] | self.stuck[b]
+        # The same float operations as weight(), element by element.
+        weights = (length + OBJECT_COST * (0.5 * (self.cost[a] + self.cost[b]) + left.sum(axis=1))).tolist()
+        bad_l, hop = bad.tolist(), self.hop_table.tolist()
+        dist: dict[int, float] = {}
+        seen: dict[int, float] = {src: 0}
+        pred: dict[int, int] = {}
+        c = count()
+        fringe: list = [(0, next(c), src)]
+        while fringe:
+            d, _, v = heappop(fringe)
+            if v in dist:
+                continue
+            dist[v] = d
+            if v == goal:
+                break
+            for u, e, data in succ[v]:
+                if e >= 0:  # an object-object hop
+                    if bad_l[e] or not hop[v][u]:
+                        continue
+                    cost = weights[e]
+                elif (cost := self._robot_hop(v, u, data)) is None:
+                    continue
+                du = d + cost
+                if u not in dist and (u not in seen or du < seen[u]):  # settled nodes stay (weights > 0)
+                    seen[u] = du
+                    heappush(fringe, (du, next(c), u))
+                    pred[u] = v
+        return _unwind(pred, src, goal) if goal in dist else None
+
+    def _robot_hop(self, v: int, u: int, data: dict) -> float | None:
+        """:meth:`weight` of a hop between an object and a robot node."""
+        if self.src not in (u, v):
+            return None  # another robot's node
+        obj = u if v == self.src else v
+        if self.stuck[obj] or obj in self.failed:
+            return None
+        option = self.entry_option(obj, data)
+        if option is None:
+            return None
+        return option[2] + OBJECT_COST * (0.5 * self.cost[obj] + len(option[0]))
+
     def order(self, graph: nx.Graph, path: list[int]) -> list[int]:
         """The objects ``path`` touches, in the order met, its own present nodes included."""
         positions = self.scene.positions
@@ -146,11 +213,42 @@ def blocker_order(
     goal = scene.target if goal is None else goal
     graph = blocked_graph(scene, geometry)
     search = _BlockerSearch(scene, robot, geometry, goal, gone)
+    path = search.shortest(_adjacency(geometry_of(scene), geometry))
+    return [] if path is None else search.order(graph, path)
+
+
+def blocker_order_reference(
+    scene: Scene, robot: int, geometry: ArmGeometry, goal: int | None = None, gone: frozenset[int] = frozenset()
+) -> list[int]:
+    """:func:`blocker_order` through ``networkx.dijkstra_path`` and :meth:`_BlockerSearch.weight` (for tests)."""
+    goal = scene.target if goal is None else goal
+    graph = blocked_graph(scene, geometry)
+    search = _BlockerSearch(scene, robot, geometry, goal, gone)
     try:
         path = nx.dijkstra_path(graph, search.src, goal, weight=search.weight)
     except nx.NetworkXNoPath:
         return []
     return search.order(graph, path)
+
+
+def _unwind(pred: dict[int, int], src: int, goal: int) -> list[int]:
+    """The path from ``src`` to ``goal`` along the predecessors."""
+    path = [goal]
+    while path[-1] != src:
+        path.append(pred[path[-1]])
+    return path[::-1]
+
+
+@scene_cache(maxsize=256)
+def _adjacency(base: Scene, geometry: ArmGeometry) -> tuple:
+    """The blocked graph as the search walks it: per node, (neighbour, pair row, edge data)
+    in the graph's own adjacency order (so ties break as in networkx), and per wall-clear
+    pair row its ends, length and blockers (every object present)."""
+    graph = blocked_graph(base, geometry)
+    succ = [[(u, data.get("edge", -1), data) for u, data in graph._adj[v].items()] for v in range(len(graph))]
+    swept = sweeps(base, geometry)
+    ok = np.flatnonzero(swept.walls)
+    return succ, swept.i[ok], swept.j[ok], swept.length[ok], swept.hits[ok]
 
 
 def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -> list[int] | None:

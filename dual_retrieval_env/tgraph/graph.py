@@ -33,6 +33,7 @@ __all__ = [
     "robot_node",
     "robot_view",
     "strict_adjacency",
+    "strict_entry",
     "strict_robot_edges",
     "sweeps",
 ]
@@ -203,10 +204,10 @@ def _graph(scene: Scene, geometry: ArmGeometry, blocked: bool) -> nx.Graph:
     weights = OBJECT_COST * 0.5 * (cost[a] + cost[b]) + lengths
     blocker_sets = _rows_to_tuples(swept.hits[ok]) if blocked else [()] * len(ok)
     edges = []
-    for u, v, length, weight, blockers in zip(a, b, lengths, weights, blocker_sets):
+    for e, (u, v, length, weight, blockers) in enumerate(zip(a, b, lengths, weights, blocker_sets)):
         attrs = {"length": float(length), "weight": float(weight)}
         if blocked:
-            attrs["blockers"] = blockers
+            attrs["blockers"], attrs["edge"] = blockers, e  # e: its row among the wall-clear pairs
         edges.append((int(u), int(v), attrs))
     for u, v, length, entry, options in _robot_edges(scene, swept, blocked):
         attrs = {"length": length, "weight": OBJECT_COST * 0.5 * cost[u] + length, "entry": entry}
@@ -280,6 +281,24 @@ def strict_robot_edges(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
     out = (fan.by_robot & clear[None]).any(axis=-1)
     out.flags.writeable = False
     return out
+
+
+def strict_entry(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> np.ndarray:
+    """The ``entry`` of the strict T-graph's edge between the robot and ``obj`` (which must exist).
+
+    The clear direction closest to the bearing, computed as :func:`_robot_edges` does.
+    """
+    fan = sweeps(scene, geometry).fan
+    dev = _yaw_devs(geometry_of(scene), robot, geometry)[obj]
+    count = fan.hits[obj].sum(axis=-1)
+    ok = fan.by_robot[robot, obj] & fan.walls[obj] & (count == 0)
+    return fan.entries[obj, int(np.where(ok, count * 10.0 + dev, np.inf).argmin())]
+
+
+@scene_cache(maxsize=256)
+def _yaw_devs(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, F) :func:`corridor.yaw_dev` of every object and fan direction (as :func:`_robot_edges`)."""
+    return corridor.yaw_dev(base, robot, _entry_fan(base, geometry).angles, np.arange(base.n_objects))
 
 
 @scene_cache(maxsize=4096)
