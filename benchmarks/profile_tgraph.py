@@ -72,8 +72,8 @@ def top_table(stats: pstats.Stats, calls: int, rows: int = 15) -> tuple[list[str
     body = []
     for key, (_cc, nc, tt, ct, _callers) in entries:
         name = _name(key)
-        if "cProfile" in name or name.startswith("<built-in method builtins.exec"):
-            continue
+        if "cProfile" in name or name.startswith(("gymnasium/", "<built-in method builtins.exec")):
+            continue  # the wrappers around env.reset / env.step repeat its row
         body.append(
             [
                 f"`{name}`",

@@ -1,0 +1,108 @@
+"""The T-graph's fast paths (issue 12) agree with the reference computations they replace.
+
+Every fast path is checked against the code it replaced, kept as a reference
+(``sweeps_reference``, ``accessible_reference``, ``blocker_order_reference`` and the
+networkx access path), on the states of sampled episodes; and ``Scene.sample`` still
+draws the same scenes as before (digests recorded on commit d707f78).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import networkx as nx
+import numpy as np
+import pytest
+
+import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
+from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
+from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.tgraph import access, blockers, graph
+
+#: sha1 of ``json.dumps(Scene.sample(n, default_rng(seed)).to_dict(), sort_keys=True)``
+#: on commit d707f78 (before the fast paths), first 16 hex digits.
+SAMPLED = {
+    (8, 0): "43260fc319dec8a6",
+    (8, 1): "ebe2f3a8ef4991ea",
+    (8, 2): "8a49d8d9fab50f2c",
+    (8, 3): "7d31b58474febfad",
+    (12, 0): "7c250925e18d37e1",
+    (12, 1): "ecb169e2f58c3f69",
+    (12, 2): "0a3585bbd8a464f4",
+    (12, 3): "9f352fabea40f454",
+    (20, 0): "ce1d3793d2d84ef5",
+    (20, 1): "180ff5fc0095cc5a",
+    (20, 2): "b1eca5b69ffcebcc",
+    (20, 3): "68554a10c1deeee3",
+}
+
+
+@pytest.mark.parametrize("n, seed", sorted(SAMPLED))
+def test_sample_draws_the_same_scenes(n, seed):
+    scene = Scene.sample(n, np.random.default_rng(seed))
+    digest = hashlib.sha1(json.dumps(scene.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    assert digest == SAMPLED[(n, seed)]
+
+
+def _states(seeds=range(12), steps=6):
+    """States of random episodes: relocations of accessible objects, some failed pairs."""
+    for seed in seeds:
+        n = (8, 12, 20)[seed % 3]
+        rng = np.random.default_rng(seed)
+        state = Scene.sample(n, np.random.default_rng(seed))
+        for _ in range(steps):
+            yield state
+            pairs = [(o, r) for r in range(2) for o in sorted(access.accessible_reference(state, r))]
+            if not pairs or not state.target_present:
+                break
+            o, r = pairs[int(rng.integers(len(pairs)))]
+            state = state.with_failed(r, o) if rng.random() < 0.25 else state.after_relocation(o)
+
+
+STATES = list(_states())
+
+
+def test_sweeps_match_a_sweep_of_each_state():
+    for state in STATES:
+        fast, ref = graph.sweeps(state, G), graph.sweeps_reference(state, G)
+        for name in ("i", "j", "length", "hits", "walls"):
+            assert np.array_equal(getattr(fast, name), getattr(ref, name)), name
+        for name in ("angles", "entries", "back", "by_robot", "walls", "hits"):
+            assert np.array_equal(getattr(fast.fan, name), getattr(ref.fan, name)), name
+
+
+def test_accessible_matches_the_robot_view():
+    for state in STATES:
+        for r in range(state.num_robots):
+            assert access.accessible(state, r) == access.accessible_reference(state, r)
+
+
+def test_blocker_search_matches_networkx():
+    for state in STATES:
+        if not state.target_present:
+            continue
+        present = sorted(state.present)
+        for r in range(state.num_robots):
+            for goal in [None, *present[::4]]:
+                for gone in (frozenset(), frozenset(present[1:2])):
+                    if goal in gone:
+                        continue
+                    args = (state, r, G, goal, gone)
+                    assert blockers.blocker_order(*args) == blockers.blocker_order_reference(*args)
+
+
+def test_access_path_matches_networkx():
+    for state in STATES:
+        for r in range(state.num_robots):
+            acc = access.accessible_reference(state, r)
+            view, reached = access._vacated_component(state, r, G)
+            for obj in range(state.n_objects):
+                path = access.access_path(state, r, obj)
+                if obj not in acc:
+                    assert path is None
+                    continue
+                hops = nx.dijkstra_path(
+                    view.subgraph(reached | {obj}), graph.robot_node(state, r), obj, weight="length"
+                )
+                assert np.array_equal(path, access._path_through(view, state, hops))
