@@ -9,6 +9,9 @@ along any other clear one (:func:`approach_paths`).
 
 from __future__ import annotations
 
+from heapq import heappop, heappush
+from itertools import count
+
 import networkx as nx
 import numpy as np
 
@@ -53,28 +56,28 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     T-graph's edge arrays: no graph is built, and with nothing vacated only the
     robot's own edges are needed (the sampler's trivial-draw test).
     """
-    succ, _ = _reach(scene, robot, geometry)
-    return set(np.flatnonzero(succ).tolist())
+    return set(np.flatnonzero(_reach(scene, robot, geometry)[0]).tolist())
 
 
-def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray, np.ndarray]:
-    """(accessible objects, vacated spots reached through vacated spots only), (N,) bool each."""
+def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
+    """(accessible, vacated spots reached through vacated spots only, the robot node's
+    successors, the object-object hops or None), the robot's view as arrays."""
     present = scene.present_mask
     # The robot's view keeps its own node, the objects it can reach, and vacated spots.
     keep = in_reach(scene, robot, geometry) | ~present
     failed = np.zeros(scene.n_objects, dtype=bool)
     failed[[o for r, o in scene.failed if r == robot]] = True
-    succ = strict_robot_edges(scene, geometry)[robot] & keep & ~failed
-    reached = np.zeros(scene.n_objects, dtype=bool)
+    first = strict_robot_edges(scene, geometry)[robot] & keep & ~failed
+    succ, reached, hops = first, np.zeros(scene.n_objects, dtype=bool), None
     if scene.removed:
         vacated = ~present
         hops = strict_adjacency(scene, geometry) & hop_table(scene, robot, geometry) & keep[:, None] & keep[None, :]
-        reached = frontier = succ & vacated
+        reached = frontier = first & vacated
         while frontier.any():
             frontier = hops[frontier].any(axis=0) & vacated & ~reached
             reached = reached | frontier
-        succ = succ | hops[reached].any(axis=0)
-    return succ & present & ~failed, reached
+        succ = first | hops[reached].any(axis=0)
+    return succ & present & ~failed, reached, first, hops
 
 
 def accessible_reference(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
@@ -98,14 +101,57 @@ def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFA
     The shortest such path; the motion layer approaches along its last segment.
     None when ``obj`` is not accessible to ``robot``.
     """
-    succ, vacated = _reach(scene, robot, geometry)
+    succ, vacated, first, hops = _reach(scene, robot, geometry)
     if not succ[obj]:
         return None
-    if not vacated.any():  # no vacated spot on the way: straight in along the robot edge
-        return np.vstack([strict_entry(scene, robot, obj, geometry), scene.positions[[obj]]])
-    view, reached = _vacated_component(scene, robot, geometry)
-    sub = view.subgraph(reached | {obj})
-    return _path_through(view, scene, nx.dijkstra_path(sub, robot_node(scene, robot), obj, weight="length"))
+    hops_path = [robot_node(scene, robot), obj] if not vacated.any() else _shortest(scene, robot, obj, geometry)
+    fan = sweeps(scene, geometry).fan
+    entry = fan.entries[hops_path[1], strict_entry(scene, robot, hops_path[1], geometry)]
+    return np.vstack([entry, scene.positions[hops_path[1:]]])
+
+
+def _shortest(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> list[int]:
+    """The node path of :func:`access_path`: networkx's Dijkstra by ``length`` over the
+    robot's view restricted to the reached vacated spots and ``obj``, step for step.
+
+    The view lists every node's successors by ascending index (it is built from the
+    strict graph's edges in index order), so ties break as they did there.
+    """
+    _, vacated, first, hops = _reach(scene, robot, geometry)
+    allowed = vacated.copy()
+    allowed[obj] = True
+    src = robot_node(scene, robot)
+    swept, fan = sweeps(scene, geometry), sweeps(scene, geometry).fan
+    pair_length = np.zeros((scene.n_objects, scene.n_objects))
+    pair_length[swept.i, swept.j] = pair_length[swept.j, swept.i] = swept.length
+    dist: dict[int, float] = {}
+    seen: dict[int, float] = {src: 0}
+    pred: dict[int, int] = {}
+    c = count()
+    fringe: list = [(0, next(c), src)]
+    while fringe:
+        d, _, v = heappop(fringe)
+        if v in dist:
+            continue
+        dist[v] = d
+        if v == obj:
+            break
+        if v == src:
+            nbrs = np.flatnonzero(first & allowed).tolist()
+            costs = [float(fan.back[u, strict_entry(scene, robot, u, geometry)]) for u in nbrs]
+        else:
+            nbrs = np.flatnonzero(hops[v] & allowed).tolist()
+            costs = [float(pair_length[v, u]) for u in nbrs]
+        for u, cost in zip(nbrs, costs):
+            du = d + cost
+            if u not in dist and (u not in seen or du < seen[u]):
+                seen[u] = du
+                heappush(fringe, (du, next(c), u))
+                pred[u] = v
+    path = [obj]
+    while path[-1] != src:
+        path.append(pred[path[-1]])
+    return path[::-1]
 
 
 def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[np.ndarray]:

@@ -28,6 +28,7 @@ from dual_retrieval_env.tgraph.graph import (
     robot_node,
     robot_view,
     sweeps,
+    yaw_devs,
 )
 
 __all__ = ["blocker_order", "plans", "relocation_plan", "strict_plan"]
@@ -52,8 +53,16 @@ class _BlockerSearch:
     ``gone`` objects count as relocated (see :func:`blocker_order`).
     """
 
-    def __init__(self, scene: Scene, robot: int, geometry: ArmGeometry, goal: int, gone: frozenset[int]) -> None:
-        self.scene, self.goal = scene, goal
+    def __init__(
+        self,
+        scene: Scene,
+        robot: int,
+        geometry: ArmGeometry,
+        goal: int,
+        gone: frozenset[int],
+        reference: bool = False,
+    ) -> None:
+        self.scene, self.goal, self.robot, self.geometry, self.reference = scene, goal, robot, geometry, reference
         self.n, self.src = scene.n_objects, robot_node(scene, robot)
         present = scene.present_mask.copy()
         present[sorted(gone)] = False
@@ -72,7 +81,7 @@ class _BlockerSearch:
         self.hop_table = hop_table(scene, robot, geometry)
         self.stuck = present & ~self.own  # present objects the robot may not pass through
         self.in_state = scene.present_mask  # present in the scene itself (``gone`` still in)
-        self._entries: dict[int, tuple[list[int], np.ndarray, float] | None] = {}
+        self._entries: dict = {}  # memoised entry options
 
     def clearable(self, blockers: tuple[int, ...]) -> list[int] | None:
         """The blockers still present, or None if the corridor cannot be cleared."""
@@ -93,6 +102,8 @@ class _BlockerSearch:
         state's blockers, then by fan index, and ``min`` keeps the first of equals, so
         ties go by the state's blocker count, then the fan index, as they did there.
         """
+        if not self.reference:
+            return self._entry_choices()[obj]
         if obj not in self._entries:
             present, state = self.present, self.in_state
 
@@ -103,6 +114,39 @@ class _BlockerSearch:
             left = self.clearable(blockers)
             self._entries[obj] = None if left is None else (left, entry, length)
         return self._entries[obj]
+
+    def _entry_choices(self) -> list[tuple[list[int], np.ndarray, float] | None]:
+        """:meth:`entry_option` of every object at once (computed once per search).
+
+        The same lexicographic minimum over the usable directions as the reference
+        ``min`` (blockers left, yaw deviation, the state's blockers, fan index), one
+        key at a time over the whole (objects, directions) array.
+        """
+        if "all" in self._entries:
+            return self._entries["all"]
+        base = geometry_of(self.scene)
+        fan = sweeps(base, self.geometry).fan
+        ok = fan.by_robot[self.robot] & fan.walls
+        best = ok.copy()
+        for key in (
+            (fan.hits & self.present).sum(axis=-1),
+            yaw_devs(base, self.robot, self.geometry),
+            (fan.hits & self.in_state).sum(axis=-1),
+        ):
+            masked = np.where(best, key, np.inf)
+            best &= masked == masked.min(axis=1, keepdims=True)
+        k = best.argmax(axis=1)  # the first of the remaining ties: the lowest fan index
+        objs = np.arange(self.n)
+        left = fan.hits[objs, k] & self.present
+        bad = (left & ~self.removable).any(axis=1) | left[:, self.goal] | left[:, self.scene.target]
+        choices = [
+            None
+            if bad[o] or not ok[o].any()
+            else (np.flatnonzero(left[o]).tolist(), fan.entries[o, k[o]], float(fan.back[o, k[o]]))
+            for o in range(self.n)
+        ]
+        self._entries["all"] = choices
+        return choices
 
     def weight(self, u: int, v: int, data: dict) -> float | None:
         """The hop u -> v's cost, or None where the search may not go."""
@@ -223,7 +267,7 @@ def blocker_order_reference(
     """:func:`blocker_order` through ``networkx.dijkstra_path`` and :meth:`_BlockerSearch.weight` (for tests)."""
     goal = scene.target if goal is None else goal
     graph = blocked_graph(scene, geometry)
-    search = _BlockerSearch(scene, robot, geometry, goal, gone)
+    search = _BlockerSearch(scene, robot, geometry, goal, gone, reference=True)
     try:
         path = nx.dijkstra_path(graph, search.src, goal, weight=search.weight)
     except nx.NetworkXNoPath:

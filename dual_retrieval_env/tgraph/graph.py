@@ -35,6 +35,7 @@ __all__ = [
     "strict_adjacency",
     "strict_entry",
     "strict_robot_edges",
+    "yaw_devs",
     "sweeps",
 ]
 
@@ -283,20 +284,21 @@ def strict_robot_edges(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
     return out
 
 
-def strict_entry(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> np.ndarray:
-    """The ``entry`` of the strict T-graph's edge between the robot and ``obj`` (which must exist).
+def strict_entry(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> int:
+    """The fan index of the strict T-graph's edge between the robot and ``obj`` (which must exist).
 
-    The clear direction closest to the bearing, computed as :func:`_robot_edges` does.
+    The clear direction closest to the bearing, chosen as :func:`_robot_edges` does:
+    the edge's ``entry`` is ``fan.entries[obj, k]`` and its ``length`` ``fan.back[obj, k]``.
     """
     fan = sweeps(scene, geometry).fan
-    dev = _yaw_devs(geometry_of(scene), robot, geometry)[obj]
+    dev = yaw_devs(geometry_of(scene), robot, geometry)[obj]
     count = fan.hits[obj].sum(axis=-1)
     ok = fan.by_robot[robot, obj] & fan.walls[obj] & (count == 0)
-    return fan.entries[obj, int(np.where(ok, count * 10.0 + dev, np.inf).argmin())]
+    return int(np.where(ok, count * 10.0 + dev, np.inf).argmin())
 
 
 @scene_cache(maxsize=256)
-def _yaw_devs(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+def yaw_devs(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, F) :func:`corridor.yaw_dev` of every object and fan direction (as :func:`_robot_edges`)."""
     return corridor.yaw_dev(base, robot, _entry_fan(base, geometry).angles, np.arange(base.n_objects))
 
