@@ -106,3 +106,11 @@ def test_access_path_matches_networkx():
                     view.subgraph(reached | {obj}), graph.robot_node(state, r), obj, weight="length"
                 )
                 assert np.array_equal(path, access._path_through(view, state, hops))
+
+
+def test_search_adjacency_is_the_blocked_graphs():
+    for state in STATES[::3]:
+        base = graph.geometry_of(state)
+        net = graph.blocked_graph(state, G)
+        succ, *_ = blockers._adjacency(base, G)
+        assert [[u for u, _ in nbrs] for nbrs in succ] == [list(net._adj[v]) for v in range(len(net))]

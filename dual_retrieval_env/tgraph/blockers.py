@@ -178,7 +178,7 @@ class _BlockerSearch:
         adjacency order, a node's predecessor replaced only by a strictly shorter
         path), with the object-object weights of every pair computed at once.
         """
-        succ, a, b, length, hits = adjacency
+        succ, a, b, length, hits, _ = adjacency
         src, goal = self.src, self.goal
         left = hits & self.present
         bad = (left & ~self.removable).any(axis=1) | left[:, goal] | left[:, self.scene.target]
@@ -198,12 +198,12 @@ class _BlockerSearch:
             dist[v] = d
             if v == goal:
                 break
-            for u, e, data in succ[v]:
+            for u, e in succ[v]:
                 if e >= 0:  # an object-object hop
                     if bad_l[e] or not hop[v][u]:
                         continue
                     cost = weights[e]
-                elif (cost := self._robot_hop(v, u, data)) is None:
+                elif (cost := self._robot_hop(v, u)) is None:
                     continue
                 du = d + cost
                 if u not in dist and (u not in seen or du < seen[u]):  # settled nodes stay (weights > 0)
@@ -212,28 +212,37 @@ class _BlockerSearch:
                     pred[u] = v
         return _unwind(pred, src, goal) if goal in dist else None
 
-    def _robot_hop(self, v: int, u: int, data: dict) -> float | None:
+    def _robot_hop(self, v: int, u: int) -> float | None:
         """:meth:`weight` of a hop between an object and a robot node."""
         if self.src not in (u, v):
             return None  # another robot's node
         obj = u if v == self.src else v
         if self.stuck[obj] or obj in self.failed:
             return None
-        option = self.entry_option(obj, data)
+        option = self._entry_choices()[obj]
         if option is None:
             return None
         return option[2] + OBJECT_COST * (0.5 * self.cost[obj] + len(option[0]))
 
-    def order(self, graph: nx.Graph, path: list[int]) -> list[int]:
-        """The objects ``path`` touches, in the order met, its own present nodes included."""
+    def order(self, graph: nx.Graph | None, path: list[int], adjacency: tuple | None = None) -> list[int]:
+        """The objects ``path`` touches, in the order met, its own present nodes included.
+
+        The hops' blockers come from ``graph`` (the reference) or, without it, from
+        the rows of ``adjacency`` (:func:`_adjacency`).
+        """
         positions = self.scene.positions
         order: list[int] = []
         for a, b in zip(path, path[1:]):
-            data = graph.edges[a, b]
+            data = graph.edges[a, b] if graph is not None else {}
             if a == self.src:
                 left, start, _ = self.entry_option(b, data)
             else:
-                left, start = self.clearable(data["blockers"]), positions[a]
+                if graph is not None:
+                    blockers = data["blockers"]
+                else:
+                    _, _, _, _, hits, row = adjacency
+                    blockers = tuple(np.flatnonzero(hits[row[a, b]]).tolist())
+                left, start = self.clearable(blockers), positions[a]
             end = positions[b]
             # Along the hop from a to b, nearest a first.
             along = sorted(left, key=lambda k: float((positions[k] - start) @ (end - start)))
@@ -255,10 +264,10 @@ def blocker_order(
     of a robot edge is kept, so the answer is the same as for the scene without them.
     """
     goal = scene.target if goal is None else goal
-    graph = blocked_graph(scene, geometry)
     search = _BlockerSearch(scene, robot, geometry, goal, gone)
-    path = search.shortest(_adjacency(geometry_of(scene), geometry))
-    return [] if path is None else search.order(graph, path)
+    adjacency = _adjacency(geometry_of(scene), geometry)
+    path = search.shortest(adjacency)
+    return [] if path is None else search.order(None, path, adjacency)
 
 
 def blocker_order_reference(
@@ -285,14 +294,31 @@ def _unwind(pred: dict[int, int], src: int, goal: int) -> list[int]:
 
 @scene_cache(maxsize=256)
 def _adjacency(base: Scene, geometry: ArmGeometry) -> tuple:
-    """The blocked graph as the search walks it: per node, (neighbour, pair row, edge data)
-    in the graph's own adjacency order (so ties break as in networkx), and per wall-clear
-    pair row its ends, length and blockers (every object present)."""
-    graph = blocked_graph(base, geometry)
-    succ = [[(u, data.get("edge", -1), data) for u, data in graph._adj[v].items()] for v in range(len(graph))]
+    """The blocked graph (:func:`blocked_graph`) as the search walks it, without building it.
+
+    Per node, ``(neighbour, pair row)`` (row -1 for a robot edge) in the graph's own
+    adjacency order, so ties break as in networkx: the graph adds the wall-clear
+    object pairs in index order, then each robot's edges in object order, so every
+    node lists its object neighbours by ascending index, then the robot nodes. Also,
+    per wall-clear pair row, its ends, length and blockers (every object present),
+    and the (N, N) row of each pair.
+    """
     swept = sweeps(base, geometry)
     ok = np.flatnonzero(swept.walls)
-    return succ, swept.i[ok], swept.j[ok], swept.length[ok], swept.hits[ok]
+    a, b = swept.i[ok], swept.j[ok]
+    n = base.n_objects
+    succ: list[list[tuple[int, int]]] = [[] for _ in range(n + base.num_robots)]
+    row = np.full((n, n), -1)
+    for e, (u, v) in enumerate(zip(a.tolist(), b.tolist())):
+        succ[u].append((v, e))
+        succ[v].append((u, e))
+        row[u, v] = row[v, u] = e
+    fan = swept.fan
+    for r in range(base.num_robots):
+        for o in np.flatnonzero((fan.by_robot[r] & fan.walls).any(axis=1)).tolist():
+            succ[o].append((n + r, -1))
+            succ[n + r].append((o, -1))
+    return succ, a, b, swept.length[ok], swept.hits[ok], row
 
 
 def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -> list[int] | None:
