@@ -108,6 +108,12 @@ def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY)
     From the robot's measured capability map (:mod:`dual_retrieval_env.capability`):
     some yaw of the map approaches the object's grasp point straight from the opening.
     """
+    return _base_in_reach(scene.base, robot, geometry)
+
+
+@scene_cache(maxsize=1024)
+def _base_in_reach(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    # A first cache on the scene's geometry spares the key building of the second.
     gz = geometry.grasp_height(scene.heights)
     return _in_reach(scene.positions.tobytes(), gz.tobytes(), capability.layout_key(scene, robot))
 

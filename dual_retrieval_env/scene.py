@@ -95,7 +95,23 @@ class Scene:
             object.__setattr__(self, "failed", frozenset(pairs))
         _validate(self)
 
+    def __hash__(self) -> int:
+        # The dataclass's own hash (of the field tuple), computed once per instance:
+        # planners key their caches on scenes and hash each state many times.
+        h = self.__dict__.get("_hash")
+        if h is None:
+            h = self.__dict__["_hash"] = hash(
+                (self.shelf, self.robots, self.objects, self.target, self.removed, self.failed)
+            )
+        return h
+
     # -- derived views -------------------------------------------------------------
+    @cached_property
+    def base(self) -> Scene:
+        """This scene with every object present and no failed pair: the geometry all
+        its states share (planners key what depends on the geometry alone on it)."""
+        return self._with_state(removed=frozenset(), failed=frozenset()) if self.removed or self.failed else self
+
     @property
     def n_objects(self) -> int:
         """Number of objects, relocated ones included."""
@@ -177,6 +193,8 @@ class Scene:
         new = object.__new__(Scene)
         for f in fields(self):
             object.__setattr__(new, f.name, changes.get(f.name, getattr(self, f.name)))
+        if "base" in self.__dict__:  # the geometry is shared
+            new.__dict__["base"] = self.__dict__["base"]
         return new
 
     # -- sampling ------------------------------------------------------------------

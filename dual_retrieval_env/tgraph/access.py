@@ -16,6 +16,7 @@ import networkx as nx
 import numpy as np
 
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
+from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.graph import (
     hop_table,
@@ -59,6 +60,7 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     return set(np.flatnonzero(_reach(scene, robot, geometry)[0]).tolist())
 
 
+@scene_cache(maxsize=4096)
 def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
     """(accessible, vacated spots reached through vacated spots only, the robot node's
     successors, the object-object hops or None), the robot's view as arrays."""
@@ -77,7 +79,11 @@ def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray,
             frontier = hops[frontier].any(axis=0) & vacated & ~reached
             reached = reached | frontier
         succ = first | hops[reached].any(axis=0)
-    return succ & present & ~failed, reached, first, hops
+    out = (succ & present & ~failed, reached, first, hops)
+    for a in out:
+        if a is not None:
+            a.flags.writeable = False  # shared through the cache
+    return out
 
 
 def accessible_reference(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:

@@ -67,7 +67,7 @@ class Sweeps:
 
 def geometry_of(scene: Scene) -> Scene:
     """The scene with every object present and no failed pair: what all its states share."""
-    return scene._with_state(removed=frozenset(), failed=frozenset()) if scene.removed or scene.failed else scene
+    return scene.base
 
 
 @scene_cache(maxsize=256)
@@ -317,6 +317,12 @@ def strict_adjacency(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
 
 def hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, N) bool: ``hop_table[u, v]`` is :func:`hop_ok` ``(u, v)`` (cached per geometry)."""
+    return _base_hop_table(scene.base, robot, geometry)
+
+
+@scene_cache(maxsize=1024)
+def _base_hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    # A first cache on the scene's geometry spares the key building of the second.
     return _hop_table(
         scene.positions.tobytes(),
         geometry.grasp_height(scene.heights).tobytes(),
