@@ -157,15 +157,17 @@ class CapabilityMap:
         """The four grid cells around each (dx, y) point, as (i, j, on_grid) index arrays.
 
         A point on a grid line or node repeats its cells, so it gets the same four
-        votes as a point between them.
+        votes as a point between them. Each axis's two neighbours are computed once
+        (the lookups run thousands of times per episode).
         """
         # Rounded so that a point on a grid line (up to float error) is on it.
         fx = np.round((dx - self.dx[0]) / (self.dx[1] - self.dx[0]), 6)
         fy = np.round((y - self.y[0]) / (self.y[1] - self.y[0]), 6)
-        for ix in (np.floor(fx), np.ceil(fx)):
-            for iy in (np.floor(fy), np.ceil(fy)):
-                ok = (ix >= 0) & (ix < len(self.dx)) & (iy >= 0) & (iy < len(self.y))
-                yield np.clip(ix, 0, len(self.dx) - 1).astype(int), np.clip(iy, 0, len(self.y) - 1).astype(int), ok
+        xs = [_neighbour(ix, len(self.dx)) for ix in (np.floor(fx), np.ceil(fx))]
+        ys = [_neighbour(iy, len(self.y)) for iy in (np.floor(fy), np.ceil(fy))]
+        for i, in_x in xs:
+            for j, in_y in ys:
+                yield i, j, in_x & in_y
 
     def _lookup(self, grid: np.ndarray, dx, y, z, yaw_deg) -> np.ndarray:
         """Majority of the four cells around (dx, y), at the nearest height and yaw cell."""
@@ -210,6 +212,11 @@ class CapabilityMap:
             key = MountKey(**json.loads(str(f["key"])))
             q = f["q"] if "q" in f.files else None
             return cls(key, f["dx"], f["y"], f["z"], f["yaw"], f["pose"], f["approach"], q)
+
+
+def _neighbour(index: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """A float grid index clipped to the grid as int, and whether it lies on the grid."""
+    return np.clip(index, 0, size - 1).astype(int), (index >= 0) & (index < size)
 
 
 def approach_from_pose(pose: np.ndarray, dx: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:

@@ -114,3 +114,25 @@ def test_search_adjacency_is_the_blocked_graphs():
         net = graph.blocked_graph(state, G)
         succ, *_ = blockers._adjacency(base, G)
         assert [[u for u, _ in nbrs] for nbrs in succ] == [list(net._adj[v]) for v in range(len(net))]
+
+
+def test_capability_lookup_matches_the_four_corner_vote():
+    from dual_retrieval_env import capability
+
+    cmap = capability.for_robot(STATES[0], 0)
+    rng = np.random.default_rng(0)
+    dx, y = rng.uniform(-1.1, 1.1, 4000), rng.uniform(-0.15, 0.6, 4000)
+    dx[:500], y[:500] = np.round(dx[:500], 2), np.round(y[:500], 2)  # on grid lines too
+    z, yaw = rng.uniform(0.1, 0.3, 4000), rng.uniform(-100, 100, 4000)
+    t, in_t = cmap._yaw_index(yaw)
+    k, in_z = cmap._z_cell(z)
+    fx = np.round((dx - cmap.dx[0]) / (cmap.dx[1] - cmap.dx[0]), 6)
+    fy = np.round((y - cmap.y[0]) / (cmap.y[1] - cmap.y[0]), 6)
+    votes = 0
+    for ix in (np.floor(fx), np.ceil(fx)):
+        for iy in (np.floor(fy), np.ceil(fy)):
+            ok = (ix >= 0) & (ix < len(cmap.dx)) & (iy >= 0) & (iy < len(cmap.y))
+            i, j = np.clip(ix, 0, len(cmap.dx) - 1).astype(int), np.clip(iy, 0, len(cmap.y) - 1).astype(int)
+            votes = votes + (ok & cmap.approach[i, j, k, t])
+    expected = in_t & in_z & (votes >= capability.MAJORITY)
+    assert np.array_equal(cmap.can_approach(dx, y, z, yaw), expected)
