@@ -3,13 +3,15 @@
 World layer: imports nothing from the package. Two flavours of the same rules:
 ``check_*`` raise :class:`ValueError` naming the argument (library calls), and
 :func:`int_at_least` / :func:`positive_seconds` are ``argparse`` types that raise
-:class:`argparse.ArgumentTypeError` (command lines).
+:class:`argparse.ArgumentTypeError` (command lines). The ``json_*`` checks read the
+fields of a scene's JSON (:meth:`~dual_retrieval_env.scene.Scene.from_dict`).
 """
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable, Iterable
+import math
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -58,3 +60,42 @@ def positive_seconds(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text}")
     return value
+
+
+# -- JSON field checks (Scene.from_dict): each raises ValueError naming the field -----
+def json_get(m: Mapping[str, Any], key: str, where: str) -> Any:
+    """``m[key]``; ``where`` names ``m`` in the error."""
+    if key not in m:
+        raise ValueError(f"{where} is missing the key '{key}'")
+    return m[key]
+
+
+def json_mapping(v: Any, name: str) -> Mapping[str, Any]:
+    """``v`` if it is a mapping."""
+    if not isinstance(v, Mapping):
+        raise ValueError(f"{name} must be an object/dict, got {type(v).__name__}")
+    return v
+
+
+def json_sequence(v: Any, name: str) -> list[Any]:
+    """``v`` as a list if it is a sequence (not a string or a mapping)."""
+    if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, Iterable):
+        raise ValueError(f"{name} must be a list, got {type(v).__name__}")
+    return list(v)
+
+
+def json_number(v: Any, name: str) -> float:
+    """``v`` as a finite float (not a bool)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {v!r}")
+    number = float(v)
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {v!r}")
+    return number
+
+
+def json_integer(v: Any, name: str) -> int:
+    """``v`` as an int (not a bool)."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {v!r}")
+    return int(v)

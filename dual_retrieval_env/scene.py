@@ -18,6 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from dual_retrieval_env.checks import json_get as _get
+from dual_retrieval_env.checks import json_integer as _integer
+from dual_retrieval_env.checks import json_mapping as _mapping
+from dual_retrieval_env.checks import json_number as _number
+from dual_retrieval_env.checks import json_sequence as _sequence
 from dual_retrieval_env.pairs import Pair
 
 #: Default robot bases (x, y) in front of the opening, robot 0 on the left: chosen by
@@ -322,40 +327,6 @@ class Scene:
         except OSError as e:
             raise ValueError(f"cannot read scene file {path}: {e.strerror}") from None
         return cls.from_dict(d)
-
-
-# -- validation helpers ----------------------------------------------------------------
-def _get(m: Mapping[str, Any], key: str, where: str) -> Any:
-    if key not in m:
-        raise ValueError(f"{where} is missing the key '{key}'")
-    return m[key]
-
-
-def _mapping(v: Any, name: str) -> Mapping[str, Any]:
-    if not isinstance(v, Mapping):
-        raise ValueError(f"{name} must be an object/dict, got {type(v).__name__}")
-    return v
-
-
-def _sequence(v: Any, name: str) -> list[Any]:
-    if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, Iterable):
-        raise ValueError(f"{name} must be a list, got {type(v).__name__}")
-    return list(v)
-
-
-def _number(v: Any, name: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {v!r}")
-    number = float(v)
-    if not math.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    return number
-
-
-def _integer(v: Any, name: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {v!r}")
-    return int(v)
 
 
 def _validate(s: Scene) -> None:  # noqa: C901 - one flat list of field checks
