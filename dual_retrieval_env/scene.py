@@ -18,6 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from dual_retrieval_env.checks import json_get as _get
+from dual_retrieval_env.checks import json_integer as _integer
+from dual_retrieval_env.checks import json_mapping as _mapping
+from dual_retrieval_env.checks import json_number as _number
+from dual_retrieval_env.checks import json_sequence as _sequence
 from dual_retrieval_env.pairs import Pair
 
 #: Default robot bases (x, y) in front of the opening, robot 0 on the left: chosen by
@@ -95,7 +100,23 @@ class Scene:
             object.__setattr__(self, "failed", frozenset(pairs))
         _validate(self)
 
+    def __hash__(self) -> int:
+        # The dataclass's own hash (of the field tuple), computed once per instance:
+        # planners key their caches on scenes and hash each state many times.
+        h = self.__dict__.get("_hash")
+        if h is None:
+            h = self.__dict__["_hash"] = hash(
+                (self.shelf, self.robots, self.objects, self.target, self.removed, self.failed)
+            )
+        return h
+
     # -- derived views -------------------------------------------------------------
+    @cached_property
+    def base(self) -> Scene:
+        """This scene with every object present and no failed pair: the geometry all
+        its states share (planners key what depends on the geometry alone on it)."""
+        return self._with_state(removed=frozenset(), failed=frozenset()) if self.removed or self.failed else self
+
     @property
     def n_objects(self) -> int:
         """Number of objects, relocated ones included."""
@@ -177,6 +198,8 @@ class Scene:
         new = object.__new__(Scene)
         for f in fields(self):
             object.__setattr__(new, f.name, changes.get(f.name, getattr(self, f.name)))
+        if "base" in self.__dict__:  # the geometry is shared
+            new.__dict__["base"] = self.__dict__["base"]
         return new
 
     # -- sampling ------------------------------------------------------------------
@@ -304,40 +327,6 @@ class Scene:
         except OSError as e:
             raise ValueError(f"cannot read scene file {path}: {e.strerror}") from None
         return cls.from_dict(d)
-
-
-# -- validation helpers ----------------------------------------------------------------
-def _get(m: Mapping[str, Any], key: str, where: str) -> Any:
-    if key not in m:
-        raise ValueError(f"{where} is missing the key '{key}'")
-    return m[key]
-
-
-def _mapping(v: Any, name: str) -> Mapping[str, Any]:
-    if not isinstance(v, Mapping):
-        raise ValueError(f"{name} must be an object/dict, got {type(v).__name__}")
-    return v
-
-
-def _sequence(v: Any, name: str) -> list[Any]:
-    if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, Iterable):
-        raise ValueError(f"{name} must be a list, got {type(v).__name__}")
-    return list(v)
-
-
-def _number(v: Any, name: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {v!r}")
-    number = float(v)
-    if not math.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    return number
-
-
-def _integer(v: Any, name: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {v!r}")
-    return int(v)
 
 
 def _validate(s: Scene) -> None:  # noqa: C901 - one flat list of field checks

@@ -9,6 +9,9 @@ team can execute it (:func:`_replay`); when the replay gets stuck, the strict pa
 
 from __future__ import annotations
 
+from heapq import heappop, heappush
+from itertools import count
+
 import networkx as nx
 import numpy as np
 
@@ -16,7 +19,17 @@ from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.access import accessible
-from dual_retrieval_env.tgraph.graph import OBJECT_COST, blocked_graph, hop_ok, robot_node, robot_view
+from dual_retrieval_env.tgraph.graph import (
+    OBJECT_COST,
+    blocked_graph,
+    geometry_of,
+    hop_ok,
+    hop_table,
+    robot_node,
+    robot_view,
+    sweeps,
+    yaw_devs,
+)
 
 __all__ = ["blocker_order", "plans", "relocation_plan", "strict_plan"]
 
@@ -40,8 +53,16 @@ class _BlockerSearch:
     ``gone`` objects count as relocated (see :func:`blocker_order`).
     """
 
-    def __init__(self, scene: Scene, robot: int, geometry: ArmGeometry, goal: int, gone: frozenset[int]) -> None:
-        self.scene, self.goal = scene, goal
+    def __init__(
+        self,
+        scene: Scene,
+        robot: int,
+        geometry: ArmGeometry,
+        goal: int,
+        gone: frozenset[int],
+        reference: bool = False,
+    ) -> None:
+        self.scene, self.goal, self.robot, self.geometry, self.reference = scene, goal, robot, geometry, reference
         self.n, self.src = scene.n_objects, robot_node(scene, robot)
         present = scene.present_mask.copy()
         present[sorted(gone)] = False
@@ -57,6 +78,10 @@ class _BlockerSearch:
                 self.removable[k] = self.own[k] = False
         self.failed = {o for r, o in scene.failed if r == robot}
         self.hop_ok = hop_ok(scene, robot, geometry)
+        self.hop_table = hop_table(scene, robot, geometry)
+        self.stuck = present & ~self.own  # present objects the robot may not pass through
+        self.in_state = scene.present_mask  # present in the scene itself (``gone`` still in)
+        self._entries: dict = {}  # memoised entry options
 
     def clearable(self, blockers: tuple[int, ...]) -> list[int] | None:
         """The blockers still present, or None if the corridor cannot be cleared."""
@@ -70,11 +95,58 @@ class _BlockerSearch:
     def entry_option(self, obj: int, data: dict) -> tuple[list[int], np.ndarray, float] | None:
         """The robot edge's entry with the fewest blockers left, then the closest to
         the bearing: (blockers left, entry, length), or None if it cannot be cleared
-        (as the edge of the scene without ``gone`` would be)."""
-        present = self.present
-        blockers, entry, length, _ = min(data["options"], key=lambda t: (sum(present[k] for k in t[0]), t[3]))
-        left = self.clearable(blockers)
-        return None if left is None else (left, entry, length)
+        (as the edge of the scene without ``gone`` would be). Memoised per object.
+
+        The graph is the geometry's (:func:`blocked_graph`), whose options are listed
+        by the blockers of every object; a graph of this state would list them by the
+        state's blockers, then by fan index, and ``min`` keeps the first of equals, so
+        ties go by the state's blocker count, then the fan index, as they did there.
+        """
+        if not self.reference:
+            return self._entry_choices()[obj]
+        if obj not in self._entries:
+            present, state = self.present, self.in_state
+
+            def key(t: tuple) -> tuple:
+                return (sum(present[k] for k in t[0]), t[3], sum(state[k] for k in t[0]), t[4])
+
+            blockers, entry, length, _, _ = min(data["options"], key=key)
+            left = self.clearable(blockers)
+            self._entries[obj] = None if left is None else (left, entry, length)
+        return self._entries[obj]
+
+    def _entry_choices(self) -> list[tuple[list[int], np.ndarray, float] | None]:
+        """:meth:`entry_option` of every object at once (computed once per search).
+
+        The same lexicographic minimum over the usable directions as the reference
+        ``min`` (blockers left, yaw deviation, the state's blockers, fan index), one
+        key at a time over the whole (objects, directions) array.
+        """
+        if "all" in self._entries:
+            return self._entries["all"]
+        base = geometry_of(self.scene)
+        fan = sweeps(base, self.geometry).fan
+        ok = fan.by_robot[self.robot] & fan.walls
+        best = ok.copy()
+        for key in (
+            (fan.hits & self.present).sum(axis=-1),
+            yaw_devs(base, self.robot, self.geometry),
+            (fan.hits & self.in_state).sum(axis=-1),
+        ):
+            masked = np.where(best, key, np.inf)
+            best &= masked == masked.min(axis=1, keepdims=True)
+        k = best.argmax(axis=1)  # the first of the remaining ties: the lowest fan index
+        objs = np.arange(self.n)
+        left = fan.hits[objs, k] & self.present
+        bad = (left & ~self.removable).any(axis=1) | left[:, self.goal] | left[:, self.scene.target]
+        choices = [
+            None
+            if bad[o] or not ok[o].any()
+            else (np.flatnonzero(left[o]).tolist(), fan.entries[o, k[o]], float(fan.back[o, k[o]]))
+            for o in range(self.n)
+        ]
+        self._entries["all"] = choices
+        return choices
 
     def weight(self, u: int, v: int, data: dict) -> float | None:
         """The hop u -> v's cost, or None where the search may not go."""
@@ -99,16 +171,78 @@ class _BlockerSearch:
             return None
         return data["length"] + OBJECT_COST * (0.5 * (self.cost[u] + self.cost[v]) + len(left))
 
-    def order(self, graph: nx.Graph, path: list[int]) -> list[int]:
-        """The objects ``path`` touches, in the order met, its own present nodes included."""
+    def shortest(self, adjacency: tuple) -> list[int] | None:
+        """The cheapest path from the robot's node to the goal under :meth:`weight`, or None.
+
+        ``networkx``'s Dijkstra step for step (the same heap entries, the same
+        adjacency order, a node's predecessor replaced only by a strictly shorter
+        path), with the object-object weights of every pair computed at once.
+        """
+        succ, a, b, length, hits, _ = adjacency
+        src, goal = self.src, self.goal
+        left = hits & self.present
+        bad = (left & ~self.removable).any(axis=1) | left[:, goal] | left[:, self.scene.target]
+        bad |= self.stuck[a] | self.stuck[b]
+        # The same float operations as weight(), element by element.
+        weights = (length + OBJECT_COST * (0.5 * (self.cost[a] + self.cost[b]) + left.sum(axis=1))).tolist()
+        bad_l, hop = bad.tolist(), self.hop_table.tolist()
+        dist: dict[int, float] = {}
+        seen: dict[int, float] = {src: 0}
+        pred: dict[int, int] = {}
+        c = count()
+        fringe: list = [(0, next(c), src)]
+        while fringe:
+            d, _, v = heappop(fringe)
+            if v in dist:
+                continue
+            dist[v] = d
+            if v == goal:
+                break
+            for u, e in succ[v]:
+                if e >= 0:  # an object-object hop
+                    if bad_l[e] or not hop[v][u]:
+                        continue
+                    cost = weights[e]
+                elif (cost := self._robot_hop(v, u)) is None:
+                    continue
+                du = d + cost
+                if u not in dist and (u not in seen or du < seen[u]):  # settled nodes stay (weights > 0)
+                    seen[u] = du
+                    heappush(fringe, (du, next(c), u))
+                    pred[u] = v
+        return _unwind(pred, src, goal) if goal in dist else None
+
+    def _robot_hop(self, v: int, u: int) -> float | None:
+        """:meth:`weight` of a hop between an object and a robot node."""
+        if self.src not in (u, v):
+            return None  # another robot's node
+        obj = u if v == self.src else v
+        if self.stuck[obj] or obj in self.failed:
+            return None
+        option = self._entry_choices()[obj]
+        if option is None:
+            return None
+        return option[2] + OBJECT_COST * (0.5 * self.cost[obj] + len(option[0]))
+
+    def order(self, graph: nx.Graph | None, path: list[int], adjacency: tuple | None = None) -> list[int]:
+        """The objects ``path`` touches, in the order met, its own present nodes included.
+
+        The hops' blockers come from ``graph`` (the reference) or, without it, from
+        the rows of ``adjacency`` (:func:`_adjacency`).
+        """
         positions = self.scene.positions
         order: list[int] = []
         for a, b in zip(path, path[1:]):
-            data = graph.edges[a, b]
+            data = graph.edges[a, b] if graph is not None else {}
             if a == self.src:
                 left, start, _ = self.entry_option(b, data)
             else:
-                left, start = self.clearable(data["blockers"]), positions[a]
+                if graph is not None:
+                    blockers = data["blockers"]
+                else:
+                    _, _, _, _, hits, row = adjacency
+                    blockers = tuple(np.flatnonzero(hits[row[a, b]]).tolist())
+                left, start = self.clearable(blockers), positions[a]
             end = positions[b]
             # Along the hop from a to b, nearest a first.
             along = sorted(left, key=lambda k: float((positions[k] - start) @ (end - start)))
@@ -130,13 +264,61 @@ def blocker_order(
     of a robot edge is kept, so the answer is the same as for the scene without them.
     """
     goal = scene.target if goal is None else goal
-    graph = blocked_graph(scene, geometry)
     search = _BlockerSearch(scene, robot, geometry, goal, gone)
+    adjacency = _adjacency(geometry_of(scene), geometry)
+    path = search.shortest(adjacency)
+    return [] if path is None else search.order(None, path, adjacency)
+
+
+def blocker_order_reference(
+    scene: Scene, robot: int, geometry: ArmGeometry, goal: int | None = None, gone: frozenset[int] = frozenset()
+) -> list[int]:
+    """:func:`blocker_order` through ``networkx.dijkstra_path`` and :meth:`_BlockerSearch.weight` (for tests)."""
+    goal = scene.target if goal is None else goal
+    graph = blocked_graph(scene, geometry)
+    search = _BlockerSearch(scene, robot, geometry, goal, gone, reference=True)
     try:
         path = nx.dijkstra_path(graph, search.src, goal, weight=search.weight)
     except nx.NetworkXNoPath:
         return []
     return search.order(graph, path)
+
+
+def _unwind(pred: dict[int, int], src: int, goal: int) -> list[int]:
+    """The path from ``src`` to ``goal`` along the predecessors."""
+    path = [goal]
+    while path[-1] != src:
+        path.append(pred[path[-1]])
+    return path[::-1]
+
+
+@scene_cache(maxsize=256)
+def _adjacency(base: Scene, geometry: ArmGeometry) -> tuple:
+    """The blocked graph (:func:`blocked_graph`) as the search walks it, without building it.
+
+    Per node, ``(neighbour, pair row)`` (row -1 for a robot edge) in the graph's own
+    adjacency order, so ties break as in networkx: the graph adds the wall-clear
+    object pairs in index order, then each robot's edges in object order, so every
+    node lists its object neighbours by ascending index, then the robot nodes. Also,
+    per wall-clear pair row, its ends, length and blockers (every object present),
+    and the (N, N) row of each pair.
+    """
+    swept = sweeps(base, geometry)
+    ok = np.flatnonzero(swept.walls)
+    a, b = swept.i[ok], swept.j[ok]
+    n = base.n_objects
+    succ: list[list[tuple[int, int]]] = [[] for _ in range(n + base.num_robots)]
+    row = np.full((n, n), -1)
+    for e, (u, v) in enumerate(zip(a.tolist(), b.tolist())):
+        succ[u].append((v, e))
+        succ[v].append((u, e))
+        row[u, v] = row[v, u] = e
+    fan = swept.fan
+    for r in range(base.num_robots):
+        for o in np.flatnonzero((fan.by_robot[r] & fan.walls).any(axis=1)).tolist():
+            succ[o].append((n + r, -1))
+            succ[n + r].append((o, -1))
+    return succ, a, b, swept.length[ok], swept.hits[ok], row
 
 
 def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -> list[int] | None:
