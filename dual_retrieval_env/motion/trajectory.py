@@ -13,20 +13,7 @@ import numpy as np
 
 from dual_retrieval_env import capability
 
-__all__ = [
-    "ENTRY_Y",
-    "LEVER",
-    "LIFT",
-    "LINE_TOL",
-    "MARGIN",
-    "MIN_ENTRY_COS",
-    "PRE",
-    "SELF_SKIP",
-    "STEP",
-    "PlanningFailed",
-    "TaskMotion",
-    "Trajectory",
-]
+# The package (motion/__init__.py) re-exports these names; its __all__ is the list.
 
 
 MARGIN = 0.004  #: clearance (m) required at every sample

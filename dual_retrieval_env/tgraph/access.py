@@ -9,15 +9,13 @@ along any other clear one (:func:`approach_paths`).
 
 from __future__ import annotations
 
-from heapq import heappop, heappush
-from itertools import count
-
 import networkx as nx
 import numpy as np
 
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.tgraph.dijkstra import shortest_path
 from dual_retrieval_env.tgraph.graph import (
     hop_table,
     robot_node,
@@ -130,34 +128,14 @@ def _shortest(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> list
     swept, fan = sweeps(scene, geometry), sweeps(scene, geometry).fan
     pair_length = np.zeros((scene.n_objects, scene.n_objects))
     pair_length[swept.i, swept.j] = pair_length[swept.j, swept.i] = swept.length
-    dist: dict[int, float] = {}
-    seen: dict[int, float] = {src: 0}
-    pred: dict[int, int] = {}
-    c = count()
-    fringe: list = [(0, next(c), src)]
-    while fringe:
-        d, _, v = heappop(fringe)
-        if v in dist:
-            continue
-        dist[v] = d
-        if v == obj:
-            break
+
+    def neighbours(v: int):
         if v == src:
             nbrs = np.flatnonzero(first & allowed).tolist()
-            costs = [float(fan.back[u, strict_entry(scene, robot, u, geometry)]) for u in nbrs]
-        else:
-            nbrs = np.flatnonzero(hops[v] & allowed).tolist()
-            costs = [float(pair_length[v, u]) for u in nbrs]
-        for u, cost in zip(nbrs, costs):
-            du = d + cost
-            if u not in dist and (u not in seen or du < seen[u]):
-                seen[u] = du
-                heappush(fringe, (du, next(c), u))
-                pred[u] = v
-    path = [obj]
-    while path[-1] != src:
-        path.append(pred[path[-1]])
-    return path[::-1]
+            return ((u, float(fan.back[u, strict_entry(scene, robot, u, geometry)])) for u in nbrs)
+        return ((u, float(pair_length[v, u])) for u in np.flatnonzero(hops[v] & allowed).tolist())
+
+    return shortest_path(src, obj, neighbours)
 
 
 def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[np.ndarray]:

@@ -9,9 +9,6 @@ team can execute it (:func:`_replay`); when the replay gets stuck, the strict pa
 
 from __future__ import annotations
 
-from heapq import heappop, heappush
-from itertools import count
-
 import networkx as nx
 import numpy as np
 
@@ -19,6 +16,7 @@ from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.access import accessible
+from dual_retrieval_env.tgraph.dijkstra import shortest_path
 from dual_retrieval_env.tgraph.graph import (
     OBJECT_COST,
     blocked_graph,
@@ -186,18 +184,8 @@ class _BlockerSearch:
         # The same float operations as weight(), element by element.
         weights = (length + OBJECT_COST * (0.5 * (self.cost[a] + self.cost[b]) + left.sum(axis=1))).tolist()
         bad_l, hop = bad.tolist(), self.hop_table.tolist()
-        dist: dict[int, float] = {}
-        seen: dict[int, float] = {src: 0}
-        pred: dict[int, int] = {}
-        c = count()
-        fringe: list = [(0, next(c), src)]
-        while fringe:
-            d, _, v = heappop(fringe)
-            if v in dist:
-                continue
-            dist[v] = d
-            if v == goal:
-                break
+
+        def neighbours(v: int):
             for u, e in succ[v]:
                 if e >= 0:  # an object-object hop
                     if bad_l[e] or not hop[v][u]:
@@ -205,12 +193,9 @@ class _BlockerSearch:
                     cost = weights[e]
                 elif (cost := self._robot_hop(v, u)) is None:
                     continue
-                du = d + cost
-                if u not in dist and (u not in seen or du < seen[u]):  # settled nodes stay (weights > 0)
-                    seen[u] = du
-                    heappush(fringe, (du, next(c), u))
-                    pred[u] = v
-        return _unwind(pred, src, goal) if goal in dist else None
+                yield u, cost
+
+        return shortest_path(src, goal, neighbours)
 
     def _robot_hop(self, v: int, u: int) -> float | None:
         """:meth:`weight` of a hop between an object and a robot node."""
@@ -282,14 +267,6 @@ def blocker_order_reference(
     except nx.NetworkXNoPath:
         return []
     return search.order(graph, path)
-
-
-def _unwind(pred: dict[int, int], src: int, goal: int) -> list[int]:
-    """The path from ``src`` to ``goal`` along the predecessors."""
-    path = [goal]
-    while path[-1] != src:
-        path.append(pred[path[-1]])
-    return path[::-1]
 
 
 @scene_cache(maxsize=256)
