@@ -70,18 +70,23 @@ def geometry_of(scene: Scene) -> Scene:
     return scene.base
 
 
-@scene_cache(maxsize=256)
-def _object_pairs(base: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
-    """(i, j, length, hits, walls) of every object-object corridor, every object present."""
-    i, j = np.triu_indices(base.n_objects, k=1)
-    pos, r = base.positions, base.radii
-    gz = geometry.grasp_height(base.heights)
+def _pair_sweep(scene: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
+    """(i, j, length, hits, walls) of every object-object corridor of ``scene`` (uncached)."""
+    i, j = np.triu_indices(scene.n_objects, k=1)
+    pos, r = scene.positions, scene.radii
+    gz = geometry.grasp_height(scene.heights)
     p, q = pos[i], pos[j]
     reach = np.full(len(i), geometry.finger_reach)
     hits, walls = corridor.arm_hits(
-        base, geometry, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
+        scene, geometry, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
     )
     return i, j, np.linalg.norm(q - p, axis=1), hits, walls
+
+
+@scene_cache(maxsize=256)
+def _object_pairs(base: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
+    """:func:`_pair_sweep` of a geometry (every object present), cached."""
+    return _pair_sweep(base, geometry)
 
 
 @scene_cache(maxsize=256)
@@ -112,16 +117,8 @@ def sweeps(scene: Scene, geometry: ArmGeometry) -> Sweeps:
 
 def sweeps_reference(scene: Scene, geometry: ArmGeometry) -> Sweeps:
     """:func:`sweeps` computed from scratch on the state itself (not cached; for tests)."""
-    i, j = np.triu_indices(scene.n_objects, k=1)
-    pos, r = scene.positions, scene.radii
-    gz = geometry.grasp_height(scene.heights)
-    p, q = pos[i], pos[j]
-    reach = np.full(len(i), geometry.finger_reach)
-    hits, walls = corridor.arm_hits(
-        scene, geometry, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
-    )
     fan = corridor.fan(scene, geometry, np.arange(scene.n_objects))
-    return Sweeps(i, j, np.linalg.norm(q - p, axis=1), hits, walls, fan)
+    return Sweeps(*_pair_sweep(scene, geometry), fan)
 
 
 def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
