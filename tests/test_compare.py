@@ -6,11 +6,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # benchmarks/ is not installed; pytest need not run from the root
-    sys.path.insert(0, str(ROOT))
+from benchmarks import compare  # importable through pyproject's pytest `pythonpath`
 
-from benchmarks import compare  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_parse_defaults_and_quick():

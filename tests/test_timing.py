@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import re
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,7 +87,6 @@ def test_inaccessible_raises():
 
 
 def test_calibration_fit_recovers_known_coefficients():
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not installed
     from benchmarks.calibrate_time_model import fit, report
 
     rng = np.random.default_rng(0)
