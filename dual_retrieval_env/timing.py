@@ -84,9 +84,9 @@ PRE_GRASP = 0.12
 #: Where the motion layer's approach starts, just outside the opening (``motion.ENTRY_Y``).
 ENTRY_Y = capability.ENTRY_Y
 
-#: Features of each kind's linear model, in coefficient order (``const`` is 1).
 _SLOTS = tuple(f"slot{k}" for k in range(places.N_SLOTS))
 _DROPS = tuple(f"drop{k}" for k in range(places.N_SLOTS))
+#: Features of each kind's linear model, in coefficient order (``const`` is 1).
 FEATURES: dict[str, tuple[str, ...]] = {
     "pick": ("const", "entry", "inside", "bearing", "yaw"),
     "standby_pick": ("const", "entry", "inside", "bearing", "yaw"),
@@ -164,6 +164,8 @@ def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
     inside = np.vstack([entry3, pts[1:]])
     side = places.outer_side(scene, robot)
     slot_pt = slot_point(scene, robot, slot, obj)
+    drop, radius = float(standby[2] - z), float(scene.radii[obj])
+    in_slot = [float(slot % places.N_SLOTS == k) for k in range(places.N_SLOTS)]  # one-hot
     return {
         "const": 1.0,
         "path": float(np.linalg.norm(pts[0] - standby) + np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
@@ -173,18 +175,18 @@ def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
         "bearing": _angle(radial, np.array([0.0, 1.0])),
         "outward": math.atan2(side * radial[0], radial[1]),  # signed bearing, + towards the outer side
         "yaw": _angle(approach, radial),
-        "drop": float(standby[2] - z),
+        "drop": drop,
         "depth": float(target[1]),
         "lateral": float(abs(target[0] - base[0])),
         "radius_xy": float(np.linalg.norm(radial)),
         "hops": float(len(path) - 1),
         "slot": math.radians(places.SLOT_ANGLES[slot % places.N_SLOTS]),
         "place_dist": float(np.linalg.norm(slot_pt - standby)),
-        "radius": float(scene.radii[obj]),
-        **{f"slot{k}": float(slot % places.N_SLOTS == k) for k in range(places.N_SLOTS)},
+        "radius": radius,
+        **{f"slot{k}": h for k, h in enumerate(in_slot)},
         # Per-slot slopes: each slot's place is its own joint motion (module docs).
-        **{f"drop{k}": float(slot % places.N_SLOTS == k) * float(standby[2] - z) for k in range(places.N_SLOTS)},
-        **{f"radius{k}": float(slot % places.N_SLOTS == k) * float(scene.radii[obj]) for k in range(places.N_SLOTS)},
+        **{f"drop{k}": h * drop for k, h in enumerate(in_slot)},
+        **{f"radius{k}": h * radius for k, h in enumerate(in_slot)},
     }
 
 
