@@ -1,7 +1,7 @@
 """Where should the two Pandas stand? The layout study behind the default bases.
 
 For every candidate mount (base distance from the opening, base height) it measures
-the arm's capability map at one grasp height (the middle of the sampled objects'),
+the arm's capability map, one per side (``MountKey.side``), at one grasp height (the middle of the sampled objects'),
 then for every base spacing it prints the criterion of :mod:`dual_retrieval_env.layout`:
 the share of the shelf floor both arms can pick, the share one arm can, the share none
 can, and how far apart the arms are at standby (simulator). It looks at no policy's
@@ -106,18 +106,19 @@ def main(argv: list[str] | None = None) -> None:
     for m in tqdm(args.mounts, desc="mounts"):
         front, below = (float(v) for v in m.split(":"))
         by, bz = -front, -below
-        key = MountKey(by, bz, shelf.depth, shelf.height)
-        cmap = load_or_measure(key, args.maps)
-        capability.register(cmap)
+        # One map per side: the slot pedestals stand on each arm's outer side (MountKey.side).
+        cmaps = [load_or_measure(MountKey(by, bz, shelf.depth, shelf.height, side), args.maps) for side in (-1.0, 1.0)]
+        for cmap in cmaps:
+            capability.register(cmap)
         with base_height(bz):
             for s in args.spacings:
                 robots = ((-s / 2, by), (s / 2, by))
-                if cmap.q is not None:  # the other arm at standby, measured for this spacing
+                if all(c.q is not None for c in cmaps):  # the other arm at standby, measured for this spacing
                     probe = Scene(shelf, robots, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
                     for r in range(2):
                         capability_build.measure_clearance(probe, r)
                 cov = floor_coverage(robots, shelf)
-                rows.append((by, bz, s, cov, standby_clearance(robots, bz), cmap.q is not None))
+                rows.append((by, bz, s, cov, standby_clearance(robots, bz), all(c.q is not None for c in cmaps)))
     print(f"Floor spots: centres of a 0.0325 m cylinder on a {0.025} m grid; grasp height {STUDY_Z[0]} m")
     print(
         "| base y | base z | spacing | both arms | one arm | none | standby clearance | other arm at standby checked |"

@@ -44,6 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dual_retrieval_env.scene import outer_side
+
 #: Format version of the map; bump it when the measurement changes.
 VERSION = 2
 #: The approach line starts this far in front of the opening (m, y < 0): a grid row,
@@ -77,19 +79,29 @@ def cache_dir() -> Path:
 
 @dataclass(frozen=True)
 class MountKey:
-    """What a map depends on: the base's distance from the opening and height.
+    """What a map depends on: the base's distance from the opening and height, the shelf, the side.
 
     Attributes:
         base_y: Base y (m, the opening is y = 0).
         base_z: Base height (m, the shelf floor is z = 0).
         depth: Shelf depth (m); the back wall bounds the measured grid.
         height: Shelf height (m); the ceiling can meet the elbow.
+        side: The arm's outer side (-1: -x, +1: +x), where its place-slot pedestals
+            stand (:func:`dual_retrieval_env.scene.outer_side`). The elbow swings out
+            over them when the hand reaches across to the other side, so a map
+            measured for one side is wrong for the other: the two arms of the default
+            layout have one map each.
     """
 
     base_y: float
     base_z: float
     depth: float
     height: float
+    side: float = -1.0
+
+    def __post_init__(self) -> None:
+        if self.side not in (-1.0, 1.0):
+            raise ValueError(f"MountKey.side must be -1 or +1, got {self.side!r}")
 
     def digest(self) -> str:
         """A short stable hash naming the map's file."""
@@ -190,6 +202,21 @@ class CapabilityMap:
         dx, y, z = (np.asarray(a, dtype=float)[..., None] for a in np.broadcast_arrays(dx, y, z))
         return self.can_approach(dx, y, z, self.yaw).any(axis=-1)
 
+    def mirrored(self) -> CapabilityMap:
+        """The map of the other side, mirrored from this one (x -> -x, yaw -> -yaw).
+
+        An approximation for a side nobody measured: the shelf and the slot
+        pedestals mirror exactly, the Panda's links nearly. Postures are dropped
+        (mirroring a joint configuration is not a sign flip of the odd joints alone:
+        the hand sits 45 deg off the flange), so the motion layer seeds its IK as
+        without a map. Needs grids symmetric in x and yaw, as the default ones are.
+        """
+        if not (np.allclose(self.dx, -self.dx[::-1]) and np.allclose(self.yaw, -self.yaw[::-1])):
+            raise ValueError("only a map with grids symmetric in x and yaw can be mirrored")
+        key = MountKey(self.key.base_y, self.key.base_z, self.key.depth, self.key.height, -self.key.side)
+        flip = (slice(None, None, -1), slice(None), slice(None), slice(None, None, -1))
+        return CapabilityMap(key, self.dx, self.y, self.z, self.yaw, self.pose[flip], self.approach[flip])
+
     def save(self, path: str | Path) -> None:
         """Write the map as a compressed ``.npz``."""
         extra = {} if self.q is None else {"q": self.q}
@@ -257,9 +284,12 @@ def register(cmap: CapabilityMap) -> None:
 def for_mount(key: MountKey) -> CapabilityMap:
     """The map of a mount: registered, shipped or cached for it, else a shipped one moved.
 
-    A mount without its own map borrows the shipped map whose base height matches,
-    shifted in y to this base: exact but for where the shelf floor's front edge and
-    the back wall and ceiling stand relative to the base. Measure an exact one with
+    A mount with only the other side's map registered gets it mirrored
+    (:meth:`CapabilityMap.mirrored`). Any other mount without its own map borrows a
+    shipped map whose base height matches, of its own side if there is one (else
+    mirrored), shifted in y to this base: exact but for where
+    the shelf floor's front edge and the back wall and ceiling stand relative to the
+    base. Measure an exact one with
     :func:`dual_retrieval_env.capability_build.build_map` (``python -m
     dual_retrieval_env.capability_build`` prints how long the default's took) and save
     it to :func:`cache_dir` under ``key.filename()``.
@@ -270,20 +300,23 @@ def for_mount(key: MountKey) -> CapabilityMap:
         path = folder / key.filename()
         if path.exists():
             return CapabilityMap.load(path)
-    shipped = sorted(DATA_DIR.glob("capability-*.npz"))
-    maps = [CapabilityMap.load(p) for p in shipped]
+    other = MountKey(key.base_y, key.base_z, key.depth, key.height, -key.side)
+    if other in _REGISTERED:  # e.g. a study measured one side only
+        return _REGISTERED[other].mirrored()
+    maps = [CapabilityMap.load(p) for p in sorted(DATA_DIR.glob("capability-*.npz"))]
     maps = [m for m in maps if abs(m.key.base_z - key.base_z) < 1e-9] or maps
     if not maps:
         raise ValueError(f"no capability map for {key}: run python -m dual_retrieval_env.capability_build")
-    m = maps[0]
+    m = next((m for m in maps if m.key.side == key.side), None) or maps[0].mirrored()
     shift = key.base_y - m.key.base_y
     return CapabilityMap(key, m.dx, m.y + shift, m.z, m.yaw, m.pose, m.approach, m.q)
 
 
 def mount(scene, robot: int, base_z: float | None = None) -> MountKey:
-    """The mount of a scene's robot (its base y, the base height, the shelf's size)."""
+    """The mount of a scene's robot (its base y, the base height, the shelf's size, its side)."""
     z = BASE_Z if base_z is None else base_z
-    return MountKey(float(scene.robots[robot][1]), z, float(scene.shelf.depth), float(scene.shelf.height))
+    shelf = scene.shelf
+    return MountKey(float(scene.robots[robot][1]), z, float(shelf.depth), float(shelf.height), outer_side(scene, robot))
 
 
 @dataclass(frozen=True)

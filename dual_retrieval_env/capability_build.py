@@ -1,7 +1,7 @@
 """Measuring a capability map with the motion layer (needs pybullet).
 
-``python -m dual_retrieval_env.capability_build`` rebuilds the default layout's map
-shipped in ``dual_retrieval_env/data`` (deterministic: the same IK seeds in the same
+``python -m dual_retrieval_env.capability_build`` rebuilds the default layout's maps
+(one per side, ``MountKey.side``) shipped in ``dual_retrieval_env/data`` (deterministic: the same IK seeds in the same
 order give the same grid). :func:`build_map` is what
 :func:`dual_retrieval_env.capability.for_mount` calls for a layout it has no map for.
 
@@ -30,7 +30,10 @@ from dual_retrieval_env.capability import CapabilityMap, MountKey
 #: Horizontal distance from the base axis beyond which no cell is tried (m).
 MAX_REACH = 0.95
 #: Width of the measuring shelf: wide enough that its side walls never meet the arm.
-WIDE = 3.0
+WIDE = 4.0
+#: Base x of the measuring arm, on its side (``side * OFFSET``): a base at x = 0 would
+#: have no side, and the slot pedestals stand on the outer side (``scene.outer_side``).
+OFFSET = 0.5
 
 
 def _empty_world(key: MountKey, robots: tuple[tuple[float, float], ...]):
@@ -40,8 +43,9 @@ def _empty_world(key: MountKey, robots: tuple[tuple[float, float], ...]):
     from dual_retrieval_env.sim import Sim
 
     shelf = Shelf(WIDE, key.depth, key.height)
-    # One object far beyond reach: a scene needs one, the map measures an empty shelf.
-    dummy = SceneObject(WIDE / 2 - 0.05, key.depth - 0.05, 0.02, 0.1)
+    # One object far beyond reach, in the far back corner away from the measured
+    # side: a scene needs one, the map measures an empty shelf.
+    dummy = SceneObject(-key.side * (WIDE / 2 - 0.05), key.depth - 0.05, 0.02, 0.1)
     scene = Scene(shelf, robots, (dummy,), 0)
     sim = Sim(shelf)
     sim.set_scene(scene)
@@ -54,7 +58,8 @@ def _measure(key: MountKey, dx, y, z, yaws) -> tuple[np.ndarray, np.ndarray]:
     from dual_retrieval_env import robots as rb
     from dual_retrieval_env.motion import MotionPlanner
 
-    sim, scene, (arm,) = _empty_world(key, ((0.0, key.base_y),))
+    bx = key.side * OFFSET
+    sim, scene, (arm,) = _empty_world(key, ((bx, key.base_y),))
     try:
         planner = MotionPlanner(sim, [arm])
         planner._prepare(scene)
@@ -68,7 +73,7 @@ def _measure(key: MountKey, dx, y, z, yaws) -> tuple[np.ndarray, np.ndarray]:
                     for j, yj in enumerate(y):
                         if math.hypot(xi, yj - key.base_y) > MAX_REACH:
                             continue
-                        pos = np.array([xi, yj, zk])
+                        pos = np.array([bx + xi, yj, zk])
                         seeds = ([prev] if prev is not None else []) + arm.ik_seeds(pos, quat)
                         for s in seeds:
                             q = arm.ik(pos, quat, seed=s)
@@ -140,34 +145,36 @@ def build_map(
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Rebuild the shipped map of the default layout and its clearance masks."""
-    from dual_retrieval_env.layout import default_mount
+    """Rebuild the shipped maps of the default layout (one per side) and its clearance masks."""
     from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--masks-only", action="store_true", help="keep the map, recompute the clearance masks")
+    ap.add_argument("--masks-only", action="store_true", help="keep the maps, recompute the clearance masks")
     args = ap.parse_args(argv)
-    key = default_mount()
     capability.DATA_DIR.mkdir(exist_ok=True)
-    path = capability.DATA_DIR / key.filename()
-    wall = time.perf_counter()  # reported only
-    if args.masks_only:
-        cmap = CapabilityMap.load(path)
-    else:
-        cmap = build_map(key, workers=args.workers)
-        cmap.save(path)
-    print(
-        f"{path}: pose {cmap.pose.mean():.1%} of cells, approach {cmap.approach.mean():.1%}, "
-        f"{path.stat().st_size / 1024:.0f} kB, {'loaded' if args.masks_only else 'measured'} in "
-        f"{(time.perf_counter() - wall) / 60:.1f} min"
-    )
     scene = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
+    wall = time.perf_counter()  # reported only
     for r in range(scene.num_robots):
+        key = capability.mount(scene, r)
+        path = capability.DATA_DIR / key.filename()
+        start = time.perf_counter()
+        if args.masks_only:
+            cmap = CapabilityMap.load(path)
+        else:
+            cmap = build_map(key, workers=args.workers)
+            cmap.save(path)
+            capability.for_mount.cache_clear()
+        print(
+            f"robot {r} (side {key.side:+.0f}): {path.name}: pose {cmap.pose.mean():.1%} of cells, "
+            f"approach {cmap.approach.mean():.1%}, {path.stat().st_size / 1024:.0f} kB, "
+            f"{'loaded' if args.masks_only else 'measured'} in {(time.perf_counter() - start) / 60:.1f} min"
+        )
         lk = capability.layout_key(scene, r)
         mask = clearance_mask(cmap, lk)
         np.savez_compressed(capability.DATA_DIR / lk.filename(), clear=mask)
         print(f"robot {r}: {1 - mask[cmap.pose].mean():.1%} of the capable cells touch another arm at standby")
+    capability.for_layout.cache_clear()
     print(f"done in {time.perf_counter() - wall:.0f} s")
 
 

@@ -88,10 +88,11 @@ def floor_coverage(
     return Coverage(both, 1.0 - both - none, none, n, grid)
 
 
-def default_mount() -> capability.MountKey:
-    """The mount of the default layout (``DEFAULT_ROBOTS``, ``capability.BASE_Z``, default shelf)."""
-    shelf = Shelf()
+def default_mount(robot: int = 0) -> capability.MountKey:
+    """The mount of a robot of the default layout (``DEFAULT_ROBOTS``, ``capability.BASE_Z``,
+    default shelf); the two robots share it but for the side (``MountKey.side``)."""
     ys = {y for _, y in DEFAULT_ROBOTS}
     if len(ys) != 1:
         raise ValueError("the default robots must share one base y (one mount)")
-    return capability.MountKey(float(ys.pop()), capability.BASE_Z, shelf.depth, shelf.height)
+    probe = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
+    return capability.mount(probe, robot)

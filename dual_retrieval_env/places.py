@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.scene import Scene, outer_side  # noqa: F401  (re-exported: the side is the scene's)
 
 STANDBY_DIST, STANDBY_BEARING, STANDBY_Z = 0.26, 0.0, 0.60
 N_SLOTS = 4
@@ -29,14 +29,6 @@ SLOT_RADIUS = 0.55
 SLOT_ANGLES = (80.0, 105.0, 130.0, 155.0)
 #: Height of the slot pedestals' tops above the shelf floor (m).
 SLOT_TOP_Z = 0.08
-
-
-def outer_side(scene: Scene, robot: int) -> float:
-    """-1 if the robot's outer side is -x (left of centre), +1 otherwise."""
-    x = scene.robots[robot][0]
-    if abs(x) > 1e-9:
-        return math.copysign(1.0, x)
-    return -1.0 if robot % 2 == 0 else 1.0
 
 
 def bearing_dir(side: float, bearing_deg: float) -> np.ndarray:

@@ -46,6 +46,19 @@ MIN_BASE_SEPARATION = 0.30
 _SAMPLER: Callable[..., Scene] | None = None
 
 
+def outer_side(scene: Scene, robot: int) -> float:
+    """-1 if the robot's outer side is -x (left of centre), +1 otherwise.
+
+    The outer side is where a robot's place slots stand (:mod:`dual_retrieval_env.places`),
+    so it decides where the arm's elbow can swing: the capability map is measured per
+    side (:class:`dual_retrieval_env.capability.MountKey`).
+    """
+    x = scene.robots[robot][0]
+    if abs(x) > 1e-9:
+        return math.copysign(1.0, x)
+    return -1.0 if robot % 2 == 0 else 1.0
+
+
 def register_sampler(sampler: Callable[..., Scene]) -> None:
     """Install the function :meth:`Scene.sample` delegates to (``sampling.sample_scene``)."""
     global _SAMPLER

@@ -101,3 +101,38 @@ def test_capability_limits_the_tgraph():
 def test_grasp_heights_the_map_never_measured_are_not_reachable(z):
     m = capability.for_mount(default_mount())
     assert not m.reachable(0.0, 0.2, z).any()
+
+
+def test_each_arm_has_the_map_of_its_own_side():
+    # The slot pedestals stand on each arm's outer side, where the elbow swings when
+    # the hand reaches across: robot 1 must not borrow robot 0's map (it did, and
+    # the T-graph then blocked picks on robot 1's inner side that the arm makes).
+    from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+
+    s = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
+    k0, k1 = capability.mount(s, 0), capability.mount(s, 1)
+    assert (k0.side, k1.side) == (-1.0, 1.0)
+    assert k0.filename() != k1.filename()
+    for k in (k0, k1):
+        assert (capability.DATA_DIR / k.filename()).exists(), "run python -m dual_retrieval_env.capability_build"
+    m0, m1 = capability.for_mount(k0), capability.for_mount(k1)
+    # Nearly mirror images (the Panda's links are nearly symmetric), but not the same.
+    mirrored = m0.mirrored()
+    agree = float((mirrored.pose == m1.pose).mean())
+    assert 0.85 < agree < 0.99
+    assert not np.array_equal(m0.pose, m1.pose)
+
+
+def test_mirrored_map_and_the_side_check():
+    m = capability.for_mount(default_mount())
+    back = m.mirrored().mirrored()
+    assert back.key == m.key and back.q is None
+    np.testing.assert_array_equal(back.pose, m.pose)
+    assert m.mirrored().key.side == -m.key.side
+    with pytest.raises(ValueError, match="side"):
+        MountKey(-0.3, -0.4, 0.5, 0.85, 0.0)
+    # A mount with only the other side registered gets it mirrored.
+    key = MountKey(-0.7, -0.4, 0.5, 0.85, -1.0)
+    capability.register(CapabilityMap(key, m.dx, m.y, m.z, m.yaw, m.pose, m.approach))
+    other = capability.for_mount(MountKey(-0.7, -0.4, 0.5, 0.85, 1.0))
+    np.testing.assert_array_equal(other.pose, m.pose[::-1, :, :, ::-1])

@@ -3,7 +3,7 @@
 Every fast path is checked against the code it replaced, kept as a reference
 (``sweeps_reference``, ``accessible_reference``, ``blocker_order_reference`` and the
 networkx access path), on the states of sampled episodes; and ``Scene.sample`` still
-draws the same scenes as before (digests recorded on commit d707f78).
+draws the same scenes as with the reference access (and as pinned digests record).
 """
 
 from __future__ import annotations
@@ -16,22 +16,25 @@ import numpy as np
 import pytest
 
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
+from dual_retrieval_env import sampling, tgraph
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph import access, blockers, graph
 
-#: sha1 of ``json.dumps(Scene.sample(n, default_rng(seed)).to_dict(), sort_keys=True)``
-#: on commit d707f78 (before the fast paths), first 16 hex digits.
+#: sha1 of ``json.dumps(Scene.sample(n, default_rng(seed)).to_dict(), sort_keys=True)``,
+#: first 16 hex digits, pinned when robot 1 got its own capability map (session 5);
+#: the fast paths were first pinned against commit d707f78, before them, and
+#: :func:`test_sample_draws_what_the_reference_access_draws` checks them in-process.
 SAMPLED = {
     (8, 0): "43260fc319dec8a6",
     (8, 1): "ebe2f3a8ef4991ea",
     (8, 2): "8a49d8d9fab50f2c",
     (8, 3): "7d31b58474febfad",
     (12, 0): "7c250925e18d37e1",
-    (12, 1): "ecb169e2f58c3f69",
+    (12, 1): "53f4d2195f89082c",
     (12, 2): "0a3585bbd8a464f4",
     (12, 3): "9f352fabea40f454",
-    (20, 0): "ce1d3793d2d84ef5",
+    (20, 0): "df62ca4d31e8de4b",
     (20, 1): "180ff5fc0095cc5a",
     (20, 2): "b1eca5b69ffcebcc",
     (20, 3): "68554a10c1deeee3",
@@ -43,6 +46,15 @@ def test_sample_draws_the_same_scenes(n, seed):
     scene = Scene.sample(n, np.random.default_rng(seed))
     digest = hashlib.sha1(json.dumps(scene.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
     assert digest == SAMPLED[(n, seed)]
+
+
+@pytest.mark.parametrize("n, seed", [(12, 1), (20, 2)])
+def test_sample_draws_what_the_reference_access_draws(n, seed, monkeypatch):
+    fast = Scene.sample(n, np.random.default_rng(seed))
+    tgraph.clear_caches()
+    monkeypatch.setattr(sampling.tgraph, "accessible", access.accessible_reference)
+    assert Scene.sample(n, np.random.default_rng(seed)).to_dict() == fast.to_dict()
+    tgraph.clear_caches()
 
 
 def _states(seeds=range(12), steps=6):

@@ -304,3 +304,34 @@ def test_held_grasp_pose_conflicts_like_a_motion(world):
     assert planner.conflict(held, reach1)
     assert not planner.conflict(held, hold1)
     _close(a0.q(), a0.standby_q)
+
+
+def test_a_thin_obstacle_planted_on_a_planned_path_is_caught(world):
+    # Issue 12's quality bar: no check may be skipped that would pass a colliding
+    # motion. A 3 mm plate is planted where the hand passes a fifth of the way
+    # through the pick (in front of the shelf, on the way down from standby). The old
+    # path must now fail the planner's own check, and the new plan must go round the
+    # plate: re-checked 8x finer than planned, no sample touches it.
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0)
+    assert tm.ok, tm.reason
+    pick = tm.actions[0]
+    arm = arms[0]
+    arm.set_q(pick.q[len(pick.q) // 5])
+    hand = sim.link_pose(arm.body, R.HAND_LINK)[0]
+    plate = sim._box_body([(hand, (0.0015, 0.02, 0.02))], (1.0, 0.0, 0.0, 1.0))
+    try:
+        planner.reset(scene)
+        assert not all(planner.valid(arm, q) for q in pick.q), "the plate must lie on the old path"
+        again = planner.plan_task(scene, 0, 0)
+        assert again.ok, again.reason
+        assert not np.allclose(again.actions[0].q[: len(pick.q)], pick.q[: len(again.actions[0].q)])
+        for tr in again.actions:
+            for a, b in zip(tr.q[:-1], tr.q[1:]):
+                for s in np.linspace(0, 1, 8, endpoint=False):
+                    arm.set_q(a + s * (b - a))
+                    assert not sim.closest(arm.body, plate, 0.0), f"{tr.action} passes through the plate"
+    finally:
+        sim._p.removeBody(plate)
+        planner.reset(scene)

@@ -109,9 +109,9 @@ def test_sample_reports_attempts():
         )
 
     scene, attempts = sample(8, 200)
-    assert attempts == 4  # seed 8 rejects its first three draws
+    assert attempts == 5  # seed 8 rejects its first four draws
     assert sample(8, 200) == (scene, attempts)  # reproducible for the seed
     assert sample(8, attempts) == (scene, attempts)
-    with pytest.raises(ValueError, match="in 3 attempts"):
+    with pytest.raises(ValueError, match="in 4 attempts"):
         sample(8, attempts - 1)
     assert sample(0, 200)[1] == 2 and sample(1, 200)[1] == 1
