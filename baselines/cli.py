@@ -8,15 +8,20 @@ policies through :data:`~baselines.registry.POLICY_GROUP`.
 Subcommands:
 
 * ``bench`` -- the paper's experiment: every policy on the same instances, a
-  per-episode CSV, ``summary.json``, ``summary.md`` (Tables I/II) and plots.
-  With no arguments: N = 12, 10 episodes, the four built-in policies, motion
-  ``planned``, output in ``results/``.
+  per-episode CSV (each episode appended as it ends), ``summary.json``,
+  ``summary.md`` (Tables I/II) and plots. With no arguments: N = 12, 10 episodes,
+  the four built-in policies, motion ``planned``, output in ``results/``.
+  ``--resume`` skips the episodes already in the CSV; ``--backend ray`` runs on Ray.
+* ``report DIR`` -- rebuild a results directory's (or a sweep's) reports from its CSV.
+* ``sweep CONFIG`` -- a grid of benches from a TOML file (:mod:`baselines.sweep`).
 * ``run`` -- one episode of one policy, metrics printed as JSON.
 * ``train`` -- train a MaskablePPO allocator (``agents``, the ``rl`` extra).
 
-Bad input (unknown policy, non-positive counts, an unwritable output directory, a
-corrupt scene file, a missing ``agents`` package for ``ppo:PATH``) exits with
-status 2 and a one-line message on stderr.
+Bad input (unknown policy, non-positive counts, an unwritable or locked output
+directory, a corrupt scene file or sweep config, a missing ``agents`` package for
+``ppo:PATH``, a missing ``ray`` for ``--backend ray``) exits with status 2 and a
+one-line message on stderr. An episode that fails for good (after Ray's retries)
+exits with status 1; the episodes finished before it stay in the CSV for ``--resume``.
 """
 
 from __future__ import annotations
@@ -24,10 +29,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
+from typing import Any
 
 from baselines import registry
+from baselines.backends import BACKENDS, BackendUnavailable, JobFailed
+from baselines.results import BenchLock, ResultsError
 from dual_retrieval_env.checks import int_at_least, positive_seconds
 from dual_retrieval_env.env import MOTIONS
 
@@ -66,7 +75,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0, help="benchmark seed (instances derive from it)")
     bench.add_argument("--motion", choices=MOTIONS, default="planned")
     bench.add_argument("--out", type=Path, default=Path("results"), help="output directory")
-    bench.add_argument("--workers", type=_count, default=1, help="parallel processes")
     bench.add_argument("--time-limit", type=positive_seconds, default=200.0, help="TAMP time limit per episode (s)")
     bench.add_argument(
         "--scenes",
@@ -76,7 +84,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="scene JSON files or directories to use instead of sampling",
     )
     bench.add_argument("--max-objects", type=_count, default=None, help="env object slots (default: N)")
-    bench.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    _add_run_options(bench)
+    report = sub.add_parser("report", help="rebuild a results directory's reports from its episodes.csv")
+    report.add_argument("dir", type=Path, metavar="DIR", help="a bench's --out (or a sweep's)")
+    sweep = sub.add_parser("sweep", help="run a grid of benches from a TOML config (examples/sweep.toml)")
+    sweep.add_argument("config", type=Path, metavar="CONFIG", help="the sweep's TOML file")
+    sweep.add_argument("--out", type=Path, default=None, help="results tree (default: the config's out)")
+    _add_run_options(sweep)
     run = sub.add_parser("run", help="run one episode and print its metrics as JSON")
     run.add_argument("--policy", default="greedy", help="built-in name or ppo:PATH")
     run.add_argument("--n-objects", type=_count, default=12)
@@ -94,34 +108,91 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    """Options of how a bench runs (not what it runs): backend, workers, resume, progress."""
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local: this process or a process pool; ray: Ray tasks (pip install -e '.[ray]')",
+    )
+    parser.add_argument(
+        "--workers",
+        type=_count,
+        default=None,
+        help="local: parallel processes (default 1); ray: CPUs of the local Ray instance (default: all)",
+    )
+    parser.add_argument(
+        "--address", default=None, help="ray: the cluster to join (default: $RAY_ADDRESS, else a local instance)"
+    )
+    parser.add_argument("--resume", action="store_true", help="keep episodes.csv and run only the missing episodes")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+@contextmanager
+def _usage_errors(*kinds: type[Exception]) -> Iterator[None]:
+    """Report bad input found below the command line as a usage error.
+
+    Args:
+        kinds: The exceptions that are bad input (default: ValueError and a missing backend).
+    """
+    caught = kinds or (ValueError, BackendUnavailable)
+    try:
+        yield
+    except caught as e:
+        raise UsageError(str(e)) from None
+
+
 def _check_policies(specs: Sequence[str]) -> list[str]:
-    out = []
-    for spec in specs:
-        try:
-            spec = registry.check_policy(spec)
-        except ValueError as e:
-            raise UsageError(str(e)) from None
-        if spec not in out:
-            out.append(spec)
-    return _check_labels(out)
+    with _usage_errors():
+        return registry.check_policies(list(specs))
 
 
 def _check_labels(specs: list[str]) -> list[str]:
     """Refuse two policies that would share one label (their rows would merge)."""
-    seen: dict[str, str] = {}
-    for spec in specs:
-        label = registry.policy_label(spec)
-        if label in seen:
-            raise UsageError(
-                f"policies {seen[label]!r} and {spec!r} would share the label {label!r}; rename a model file"
-            )
-        seen[label] = spec
-    return specs
+    with _usage_errors():
+        return registry.check_labels(specs)
 
 
-def _prepare_out(out: Path) -> None:
+def _make_backend(args: argparse.Namespace):
+    from baselines.backends import make_backend
+
+    with _usage_errors():
+        return make_backend(args.backend, args.workers, args.address)
+
+
+@contextmanager
+def _locked(directories: Sequence[Path], what: str) -> Iterator[None]:
+    """Hold the lock of every directory (:class:`~baselines.results.BenchLock`); a held one is a usage error."""
+    with ExitStack() as stack:
+        try:
+            for d in directories:
+                stack.enter_context(BenchLock(d, what))
+        except ResultsError as e:
+            raise UsageError(str(e)) from None
+        yield
+
+
+def _run_logged(run: Callable[[], Any], out: Path) -> None:
+    """Run a logged bench; on an interruption or a failed episode, say how to resume."""
+    hint = f"the finished episodes are in {out}; rerun with --resume to run the rest"
     try:
-        (out / "scenes").mkdir(parents=True, exist_ok=True)
+        with _usage_errors(ResultsError):  # not ValueError: an episode's own error is a bug, with its traceback
+            run()
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; {hint}", file=sys.stderr)
+        raise
+    except JobFailed as e:
+        raise _Failed(f"{e}; {hint}") from None
+
+
+class _Failed(Exception):
+    """A run that failed (not a usage error): one line on stderr, exit status 1."""
+
+
+def _prepare_out(out: Path, scenes: bool = True) -> None:
+    try:
+        (out / "scenes" if scenes else out).mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"
         probe.write_text("")
         probe.unlink()
@@ -130,28 +201,62 @@ def _prepare_out(out: Path) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """``dual-retrieval bench``: run, report, print the table."""
+    """``dual-retrieval bench``: run (each episode logged as it ends), report from the CSV, print the table."""
     from baselines import evaluate, report
 
     policies = _check_policies(args.policies)
+    backend = _make_backend(args)
     _prepare_out(args.out)
-    try:
+    with _usage_errors():
         if args.scenes:
             instances = evaluate.load_instances(args.scenes, args.seed)
         else:
             instances = evaluate.sample_instances(args.n_objects, args.episodes, args.seed)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
     if args.max_objects is not None and args.max_objects < max(i.n_objects for i in instances):
         raise UsageError(f"--max-objects {args.max_objects} is smaller than the largest scene")
-    evaluate.save_instances(instances, args.out / "scenes")
-    rows = evaluate.run_bench(
-        policies, instances, args.motion, args.time_limit, args.workers, args.max_objects, progress=not args.no_progress
-    )
     title = f"{args.motion} motion, seed {args.seed}, time limit {args.time_limit:g} s"
-    table = report.write_reports(rows, args.out, title)
+    jobs = evaluate.make_jobs(policies, instances, args.motion, args.time_limit, args.max_objects)
+    bench = evaluate.LoggedBench(args.out, jobs, {"title": title, "seed": args.seed})
+    with _locked([args.out], "bench"):
+        evaluate.save_instances(instances, args.out / "scenes")
+        _run_logged(lambda: evaluate.run_logged([bench], backend, args.resume, not args.no_progress), args.out)
+        table = report.rebuild(args.out)
     print(table)
     print(f"results written to {args.out}/ (episodes.csv, summary.json, summary.md, *.png, scenes/)")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``dual-retrieval report DIR``: rebuild the summaries (and the sorted CSV) from ``episodes.csv``."""
+    from baselines import report, sweep
+
+    if not args.dir.is_dir():
+        raise UsageError(f"{args.dir} is not a directory")
+    is_sweep = sweep.is_sweep(args.dir)
+    dirs = [args.dir, *(sweep.cell_dirs(args.dir) if is_sweep else [])]
+    with _locked(dirs, "report"), _usage_errors(ResultsError, sweep.ConfigError):
+        table = sweep.rebuild(args.dir) if is_sweep else report.rebuild(args.dir)
+    print(table)
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``dual-retrieval sweep CONFIG``: every bench of the grid into one results tree, one combined report."""
+    from baselines import sweep
+
+    with _usage_errors():
+        config = sweep.load_config(args.config)
+    out = args.out or config.out
+    backend = _make_backend(args)
+    _prepare_out(out, scenes=False)
+    with _usage_errors():
+        cells = sweep.plan(config, out)
+    with _locked([out, *(c.out for c in cells)], "sweep"):
+        sweep.save_scenes(cells)
+        _run_logged(lambda: sweep.run(config, cells, out, backend, args.resume, not args.no_progress), out)
+        table = sweep.rebuild(out)
+    print(table)
+    print(f"results written to {out}/ (summary.md, summary.json, episodes.csv; one bench directory per cell)")
     return 0
 
 
@@ -173,7 +278,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 #: The built-in subcommands; plug-in ones (``train``) set ``func`` on their parser.
-BUILT_IN = {"bench": cmd_bench, "run": cmd_run}
+BUILT_IN = {"bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep, "run": cmd_run}
 #: Every subcommand: built-in, then those of :data:`~baselines.registry.COMMAND_GROUP`.
 COMMANDS = {**BUILT_IN, **{name: None for name in registry.group(registry.COMMAND_GROUP)}}
 
@@ -191,6 +296,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
+    except _Failed as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

@@ -1,6 +1,9 @@
-"""Benchmark episodes: one (policy, instance) episode and its CSV row.
+"""Benchmark episodes: one (policy, instance) job, its episode and its CSV row.
 
-Each row's ``tamp_time`` is the env's ``planning_time`` plus the policy's own
+A :class:`Job` names one episode of a bench; :func:`run_job` runs it on the env and
+policy of the calling process (created once per process, so every backend of
+:mod:`baselines.backends` -- this process, a process pool, Ray workers -- runs jobs
+the same way). Each row's ``tamp_time`` is the env's ``planning_time`` plus the policy's own
 ``allocation_time`` (module docs of :mod:`baselines.evaluate`, "TAMP time"). The
 episode itself is played by the one episode loop,
 :func:`dual_retrieval_env.episode.play_episode` (re-exported here).
@@ -10,15 +13,27 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from baselines.instances import Instance
+from baselines.registry import policy_label, resolve_policy
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.episode import EpisodeLog, play_episode
 
-__all__ = ["COLUMNS", "EXTRA_KEYS", "ID_KEYS", "METRIC_KEYS", "EpisodeLog", "play_episode", "run_episode"]
+__all__ = [
+    "COLUMNS",
+    "EXTRA_KEYS",
+    "ID_KEYS",
+    "METRIC_KEYS",
+    "EpisodeLog",
+    "Job",
+    "play_episode",
+    "run_episode",
+    "run_job",
+]
 
 #: The numeric keys of the env's ``info["metrics"]``, in the paper's order.
 METRIC_KEYS: tuple[str, ...] = (
@@ -47,6 +62,47 @@ EXTRA_KEYS: tuple[str, ...] = (
 ID_KEYS: tuple[str, ...] = ("policy", "n_objects", "episode", "seed", "scene")
 #: Every CSV column, in order.
 COLUMNS: tuple[str, ...] = ID_KEYS + METRIC_KEYS + EXTRA_KEYS + ("allocation",)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (policy, instance) episode of a benchmark."""
+
+    policy: str
+    instance: Instance
+    motion: str
+    time_limit: float
+    max_objects: int | None = None
+
+    @property
+    def key(self) -> tuple[str, int, int]:
+        """(policy label, N, episode): the row's identity in ``episodes.csv`` (what ``--resume`` skips)."""
+        return policy_label(self.policy), self.instance.n_objects, self.instance.episode
+
+
+_ENVS: dict[tuple, Any] = {}
+_POLICIES: dict[str, Callable] = {}
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run a job on this process's env and policy (created once per process)."""
+    import gymnasium as gym
+
+    import dual_retrieval_env  # noqa: F401 - registers the env id
+
+    max_objects = job.max_objects or job.instance.n_objects
+    key = (job.motion, max_objects)
+    if key not in _ENVS:
+        _ENVS[key] = gym.make(
+            "DualRetrieval-v0",
+            n_objects=min(job.instance.n_objects, max_objects),
+            max_objects=max_objects,
+            motion=job.motion,
+        )
+    if job.policy not in _POLICIES:
+        _POLICIES[job.policy] = resolve_policy(job.policy)
+    row = run_episode(_ENVS[key], _POLICIES[job.policy], job.instance, job.time_limit)
+    return {"policy": policy_label(job.policy), **row}
 
 
 def run_episode(env, policy: Callable, instance: Instance, time_limit: float = float("inf")) -> dict[str, Any]:

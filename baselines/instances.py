@@ -45,8 +45,16 @@ def instance_seed(seed: int, n_objects: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, n_objects, episode]).generate_state(1)[0])
 
 
-def sample_instances(n_objects: Iterable[int], episodes: int, seed: int) -> list[Instance]:
+def sample_instances(
+    n_objects: Iterable[int], episodes: int, seed: int, robots: Sequence[tuple[float, float]] | None = None
+) -> list[Instance]:
     """Sample one scene per (N, episode) with :meth:`Scene.sample`.
+
+    Args:
+        n_objects: The N values.
+        episodes: Instances per N.
+        seed: The benchmark seed (:func:`instance_seed`).
+        robots: The layout: robot base positions (x, y); the default layout if None.
 
     Raises:
         ValueError: If a scene cannot be sampled (e.g. N too large for the shelf).
@@ -55,7 +63,8 @@ def sample_instances(n_objects: Iterable[int], episodes: int, seed: int) -> list
     for n in n_objects:
         for ep in range(episodes):
             s = instance_seed(seed, n, ep)
-            scene = Scene.sample(n, np.random.default_rng(s))
+            kw = {} if robots is None else {"robots": tuple(robots)}
+            scene = Scene.sample(n, np.random.default_rng(s), **kw)
             out.append(Instance(n, ep, s, scene.to_dict(), f"n{n:02d}_ep{ep:03d}.json"))
     return out
 

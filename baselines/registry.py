@@ -107,6 +107,27 @@ def check_policy(spec: str) -> str:
     return spec.lower()
 
 
+def check_policies(specs: list[str] | tuple[str, ...]) -> list[str]:
+    """The normalised specs, duplicates dropped; ``ValueError`` for an unknown one or two sharing a label.
+
+    Two policies with one label (:func:`policy_label`) would merge their rows.
+    """
+    return check_labels(list(dict.fromkeys(map(check_policy, specs))))
+
+
+def check_labels(specs: list[str]) -> list[str]:
+    """``specs`` unchanged; ``ValueError`` if two share a label (their rows would merge)."""
+    seen: dict[str, str] = {}
+    for spec in specs:
+        label = policy_label(spec)
+        if label in seen:
+            raise ValueError(
+                f"policies {seen[label]!r} and {spec!r} would share the label {label!r}; rename a model file"
+            )
+        seen[label] = spec
+    return specs
+
+
 def resolve_policy(spec: str) -> Callable:
     """A policy from its spec: a built-in name, or ``PREFIX:ARGUMENT`` for a plug-in.
 

@@ -19,7 +19,6 @@ Comparisons of a learned allocator with the baselines on the same seeds
 
 from __future__ import annotations
 
-import csv
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -29,6 +28,7 @@ import numpy as np
 
 from baselines.episodes import COLUMNS, EXTRA_KEYS, METRIC_KEYS
 from baselines.paired import paired_comparison, paired_markdown
+from baselines.results import CSV_NAME, ResultsError, read_manifest, read_rows, sort_rows, write_rows
 
 #: Summarised columns: every numeric metric of the env, then the runner's extras.
 SUMMARY_KEYS: tuple[str, ...] = METRIC_KEYS + EXTRA_KEYS
@@ -58,11 +58,8 @@ PLOTS: tuple[tuple[str, str, float, str], ...] = (
 
 
 def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
-    """Write the per-episode rows with the columns of :data:`COLUMNS`."""
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(COLUMNS), extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
+    """Write the per-episode rows with the columns of :data:`COLUMNS`, atomically (:mod:`baselines.results`)."""
+    write_rows(rows, path, COLUMNS)
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -174,7 +171,45 @@ def plot_summary(summary: Sequence[dict[str, Any]], out_dir: str | Path) -> list
 
 
 def write_reports(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: str = "") -> str:
-    """Write episodes.csv, summary.json, paired.json, summary.md and the plots.
+    """Write episodes.csv, then the summaries of :func:`write_summaries`.
+
+    Returns:
+        The Markdown of summary.md.
+    """
+    write_csv(rows, Path(out_dir) / CSV_NAME)
+    return write_summaries(rows, out_dir, title)
+
+
+def rebuild(out_dir: str | Path) -> str:
+    """Rebuild a results directory's reports from its ``episodes.csv`` (``dual-retrieval report``).
+
+    The log is read (a torn last line dropped), sorted in job order -- the policies
+    of ``bench.json``, then N, then episode -- and rewritten atomically, so the final
+    CSV is the same however the bench ran; then the summaries are written from it.
+
+    Returns:
+        The Markdown of summary.md.
+
+    Raises:
+        ResultsError: If the directory has no ``episodes.csv``, no finished episode
+            in it, or a malformed line (the message names it).
+    """
+    out_dir = Path(out_dir)
+    manifest = read_manifest(out_dir) or {}
+    path = out_dir / CSV_NAME
+    if not path.is_file():
+        raise ResultsError(f"no {CSV_NAME} in {out_dir}")
+    raw, _ = read_rows(path)
+    if not raw:
+        raise ResultsError(f"{path} holds no finished episode")
+    raw = sort_rows(raw, manifest.get("policies", ()))
+    write_rows(raw, path)
+    rows = [{k: _parse(v) for k, v in r.items()} for r in raw]
+    return write_summaries(rows, out_dir, manifest.get("title", ""))
+
+
+def write_summaries(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: str = "") -> str:
+    """Write summary.json, paired.json, summary.md and the plots of the rows.
 
     Returns:
         The Markdown of summary.md: the paper's table, then the paired makespan
@@ -182,7 +217,6 @@ def write_reports(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: st
     """
     out_dir = Path(out_dir)
     summary = summarize(rows)
-    write_csv(rows, out_dir / "episodes.csv")
     write_summary_json(summary, out_dir / "summary.json")
     paired = paired_comparison(rows)
     (out_dir / "paired.json").write_text(json.dumps(paired, indent=2))
@@ -195,9 +229,8 @@ def write_reports(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: st
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
-    """Read an episodes CSV back (numbers parsed) for re-reporting."""
-    with open(path, newline="") as f:
-        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    """Read an episodes CSV back (numbers parsed, a torn last line dropped) for re-reporting."""
+    return [{k: _parse(v) for k, v in row.items()} for row in read_rows(path)[0]]
 
 
 def _parse(v: str) -> Any:
