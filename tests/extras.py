@@ -35,4 +35,5 @@ def require(module: str, extra: str, *, module_level: bool = False) -> ModuleTyp
         reason = f"{module} not installed ({e}): pip install -e '.[{extra}]'"
         if os.environ.get(REQUIRE_ENV):
             pytest.fail(f"{reason} [{REQUIRE_ENV} is set]", pytrace=False)
+        print(f"SKIPPED: {reason}")  # in the test's captured output too, not only in pytest's -rs summary
         pytest.skip(reason, allow_module_level=module_level)

@@ -1,4 +1,4 @@
-"""The examples run, so they never rot (train_allocator runs in test_agents.py)."""
+"""The examples run, so they never rot (train_allocator runs in test_agents.py; sweep.toml here)."""
 
 from __future__ import annotations
 
@@ -38,3 +38,13 @@ def test_quickstart(tmp_path, capsys, motion):
     assert "makespan" in out and "success: True" in out
     for png in ("frame_start.png", "frame_end.png", "gantt.png"):
         assert (tmp_path / png).stat().st_size > 5_000
+
+
+def test_sweep_config(tmp_path, capsys):
+    """``examples/sweep.toml`` as shipped (16 tgraph episodes), into a temporary tree."""
+    from baselines.cli import main
+
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(EXAMPLES / "sweep.toml"), "--out", str(out), "--no-progress"]) == 0
+    assert "## wide/tgraph/seed1: layout wide" in capsys.readouterr().out
+    assert (out / "episodes.csv").read_text().count("\n") == 1 + 16
