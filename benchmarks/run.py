@@ -7,7 +7,8 @@ Prints Markdown tables and writes them, with a description of the machine, to
 ``benchmarks/RESULTS.md`` (a full run; ``--out`` to choose, ``--no-write`` to skip). Timings
 are wall clock on a possibly shared machine: read them as orders of magnitude.
 What is measured is described in ``benchmarks/planning.py`` (T-graph, Search,
-motion, TAMP, floor), ``benchmarks/throughput.py`` (steps/s, episodes/s, RSS) and
+motion, TAMP, floor), ``benchmarks/throughput.py`` (steps/s, episodes/s, RSS),
+``benchmarks/backends.py`` (bench episodes/s: serial, process pool, Ray) and
 ``benchmarks/profile_task.py`` (cProfile split of a planned task).
 """
 
@@ -22,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from anywhere
     sys.path.insert(0, str(ROOT))
 
-from benchmarks import planning, profile_task, throughput  # noqa: E402
+from benchmarks import backends, planning, profile_task, throughput  # noqa: E402
 from benchmarks.common import machine, table  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
@@ -48,7 +49,9 @@ def parse(argv=None) -> argparse.Namespace:
         help="Markdown output (default benchmarks/RESULTS.md for a full run; --quick writes only with --out)",
     )
     ap.add_argument("--no-write", action="store_true", help="print only")
-    ap.add_argument("--skip", nargs="*", default=[], choices=["planning", "profile", "throughput", "memory"])
+    ap.add_argument(
+        "--skip", nargs="*", default=[], choices=["planning", "profile", "throughput", "backends", "memory"]
+    )
     return ap.parse_args(argv)
 
 
@@ -128,6 +131,18 @@ def main(argv=None) -> int:
             'vectorization_mode="async")`, masks via `envs.call("action_masks")`, steps summed over '
             "workers (autoreset steps not counted).",
             throughput.throughput_table(rows),
+        )
+
+    if "backends" not in args.skip:
+        log("bench backends ...")
+        rows = backends.throughput(episodes=8, workers=2, log=log)
+        emit(
+            "Bench throughput by backend",
+            "`dual-retrieval bench` jobs (`baselines.evaluate.run_bench`): `search` on 8 instances, tgraph mode, "
+            "N = 12, on 2 cores; rows checked equal to the serial ones. Wall time includes each backend's start-up "
+            "(pool processes and their imports, `ray.init` of a local instance), which dominates: a tgraph episode "
+            "takes tens of milliseconds, less than a worker's start-up.",
+            backends.throughput_table(rows),
         )
 
     if "memory" not in args.skip:

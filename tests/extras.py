@@ -1,6 +1,6 @@
 """Optional extras in the tests: skip with what is missing and how to install it.
 
-The README's test command installs ``.[rl,test]``, so nothing should skip there. Set
+The README's test command installs ``.[rl,ray,test]``, so nothing should skip there. Set
 ``DUAL_RETRIEVAL_REQUIRE_EXTRAS=1`` (e.g. in CI) to make a missing extra fail the
 run instead of skipping quietly. Core modules are imported plainly: a broken core
 import must fail, never skip.
