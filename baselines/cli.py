@@ -233,7 +233,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not args.dir.is_dir():
         raise UsageError(f"{args.dir} is not a directory")
     is_sweep = sweep.is_sweep(args.dir)
-    dirs = [args.dir, *(sweep.cell_dirs(args.dir) if is_sweep else [])]
+    with _usage_errors(ResultsError, sweep.ConfigError):
+        dirs = [args.dir, *(sweep.cell_dirs(args.dir) if is_sweep else [])]
     with _locked(dirs, "report"), _usage_errors(ResultsError, sweep.ConfigError):
         table = sweep.rebuild(args.dir) if is_sweep else report.rebuild(args.dir)
     print(table)

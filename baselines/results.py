@@ -160,6 +160,14 @@ class ResultsLog:
         self.dropped = 0
         if resume and self.path.exists():
             self.rows, self.dropped = read_rows(self.path)
+        elif self.path.exists():
+            # Starting over is the default (as before the log existed): say what it discards.
+            try:
+                earlier = len(read_rows(self.path)[0])
+            except (ResultsError, OSError):
+                earlier = 0  # not an episode log (an older format): replaced all the same
+            if earlier:
+                print(f"note: a new {self.path} replaces {earlier} earlier rows (--resume keeps them)", file=sys.stderr)
         # Rewrite what is kept before appending: a torn tail must not prefix the next row.
         write_rows(self.rows, self.path)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
