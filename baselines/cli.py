@@ -180,14 +180,17 @@ def _run_logged(run: Callable[[], Any], out: Path) -> None:
         with _usage_errors(ResultsError):  # not ValueError: an episode's own error is a bug, with its traceback
             run()
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; {hint}", file=sys.stderr)
-        raise
+        raise _Stopped(f"interrupted; {hint}", 130) from None
     except JobFailed as e:
-        raise _Failed(f"{e}; {hint}") from None
+        raise _Stopped(f"error: {e}; {hint}", 1) from None
 
 
-class _Failed(Exception):
-    """A run that failed (not a usage error): one line on stderr, exit status 1."""
+class _Stopped(Exception):
+    """A run that stopped short (not a usage error): a message on stderr and an exit status."""
+
+    def __init__(self, message: str, status: int) -> None:
+        super().__init__(message)
+        self.status = status
 
 
 def _prepare_out(out: Path, scenes: bool = True) -> None:
@@ -297,9 +300,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
-    except _Failed as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 1
+    except _Stopped as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return e.status
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
