@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from baselines import registry
-from baselines.backends import BACKENDS, BackendUnavailable, JobFailed
+from baselines.backends import BACKENDS, Backend, BackendUnavailable, JobFailed, make_backend
 from baselines.results import BenchLock, ResultsError
 from dual_retrieval_env.checks import int_at_least, positive_seconds
 from dual_retrieval_env.env import MOTIONS
@@ -154,9 +154,8 @@ def _check_labels(specs: list[str]) -> list[str]:
         return registry.check_labels(specs)
 
 
-def _make_backend(args: argparse.Namespace):
-    from baselines.backends import make_backend
-
+def _make_backend(args: argparse.Namespace) -> Backend:
+    """The backend of ``--backend``, ``--workers`` and ``--address`` (checked before any work)."""
     with _usage_errors():
         return make_backend(args.backend, args.workers, args.address)
 
@@ -223,7 +222,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     with _locked([args.out], "bench"):
         evaluate.save_instances(instances, args.out / "scenes")
         _run_logged(lambda: evaluate.run_logged([bench], backend, args.resume, not args.no_progress), args.out)
-        table = report.rebuild(args.out)
+        with _usage_errors(ResultsError):
+            table = report.rebuild(args.out)
     print(table)
     print(f"results written to {args.out}/ (episodes.csv, summary.json, summary.md, *.png, scenes/)")
     return 0
@@ -258,7 +258,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with _locked([out, *(c.out for c in cells)], "sweep"):
         sweep.save_scenes(cells)
         _run_logged(lambda: sweep.run(config, cells, out, backend, args.resume, not args.no_progress), out)
-        table = sweep.rebuild(out)
+        with _usage_errors(ResultsError):
+            table = sweep.rebuild(out)
     print(table)
     print(f"results written to {out}/ (summary.md, summary.json, episodes.csv; one bench directory per cell)")
     return 0
