@@ -1,11 +1,12 @@
 """Bench throughput (episodes/s) of each backend: serial, the local process pool, Ray.
 
 The same jobs on each (``baselines.evaluate.run_bench``): ``search`` on 8 sampled
-instances, tgraph mode, N = 12. Wall time covers everything a user waits for -- the
-pool's process start-up and imports, ``ray.init`` of a local instance -- so at this
-size start-up dominates; the rows are checked equal to the serial ones (timing aside).
+instances at N = 12, in tgraph mode (tens of milliseconds an episode) and in planned
+mode (about a second). Wall time covers everything a user waits for -- the pool's
+process start-up and imports, ``ray.init`` of a local instance -- so start-up
+dominates in tgraph mode; the rows are checked equal to the serial ones (timing aside).
 
-    python -m benchmarks.backends [--episodes 8] [--workers 2]
+    python -m benchmarks.backends [--episodes 8] [--workers 2] [--motions tgraph planned]
 """
 
 from __future__ import annotations
@@ -22,8 +23,20 @@ from benchmarks.common import quiet_stdout
 TIMING = {"planning_time", "planning_time_per_task", "allocation_time", "tamp_time", "tamp_time_per_task"}
 
 
-def throughput(episodes: int = 8, workers: int = 2, n: int = 12, seed: int = 0, log: Callable = print) -> list[dict]:
-    """Time the same bench on each backend; one dict per backend (``backend``, ``episodes``, ``seconds``)."""
+def throughput(
+    episodes: int = 8,
+    workers: int = 2,
+    motions: tuple[str, ...] = ("tgraph", "planned"),
+    n: int = 12,
+    seed: int = 0,
+    log: Callable = print,
+) -> list[dict]:
+    """Time the same bench on each backend, per motion mode.
+
+    Returns:
+        One dict per (motion, backend): ``motion``, ``backend``, ``episodes``,
+        ``seconds``, ``same_rows`` (equal to the serial rows, timing aside).
+    """
     instances = sample_instances([n], episodes, seed)
     backends = {"serial": LocalBackend(1), f"process pool ({workers})": LocalBackend(workers)}
     try:
@@ -32,24 +45,36 @@ def throughput(episodes: int = 8, workers: int = 2, n: int = 12, seed: int = 0, 
         backends[f"ray, local instance ({workers} CPUs)"] = RayBackend(workers)
     except ImportError:
         log("ray is not installed (pip install -e '.[ray]'): no Ray row")
-    out, reference = [], None
-    for name, backend in backends.items():
-        log(f"  {name} ...")
-        t0 = time.perf_counter()
-        with quiet_stdout():
-            rows = run_bench(["search"], instances, "tgraph", progress=False, backend=backend)
-        seconds = time.perf_counter() - t0
-        stripped = [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
-        reference = reference or stripped
-        out.append({"backend": name, "episodes": len(rows), "seconds": seconds, "same_rows": stripped == reference})
+    out = []
+    for motion in motions:
+        reference = None
+        for name, backend in backends.items():
+            log(f"  {motion}, {name} ...")
+            t0 = time.perf_counter()
+            with quiet_stdout():
+                rows = run_bench(["search"], instances, motion, progress=False, backend=backend)
+            seconds = time.perf_counter() - t0
+            stripped = [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+            reference = reference or stripped
+            same = stripped == reference
+            out.append(
+                {"motion": motion, "backend": name, "episodes": len(rows), "seconds": seconds, "same_rows": same}
+            )
     return out
 
 
 def throughput_table(rows: list[dict]) -> tuple[list[str], list[list]]:
     """Header and rows of the Markdown table."""
-    header = ["backend", "episodes", "wall (s), start-up included", "episodes/s", "rows = serial's"]
+    header = ["motion", "backend", "episodes", "wall (s), start-up included", "episodes/s", "rows = serial's"]
     return header, [
-        [r["backend"], r["episodes"], r["seconds"], r["episodes"] / r["seconds"], "yes" if r["same_rows"] else "NO"]
+        [
+            r["motion"],
+            r["backend"],
+            r["episodes"],
+            r["seconds"],
+            r["episodes"] / r["seconds"],
+            "yes" if r["same_rows"] else "NO",
+        ]
         for r in rows
     ]
 
@@ -60,8 +85,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--motions", nargs="+", default=["tgraph", "planned"], choices=["tgraph", "planned"])
     args = ap.parse_args(argv)
-    print(table(*throughput_table(throughput(args.episodes, args.workers))))
+    print(table(*throughput_table(throughput(args.episodes, args.workers, tuple(args.motions)))))
     return 0
 
 

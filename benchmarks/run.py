@@ -138,10 +138,10 @@ def main(argv=None) -> int:
         rows = backends.throughput(episodes=8, workers=2, log=log)
         emit(
             "Bench throughput by backend",
-            "`dual-retrieval bench` jobs (`baselines.evaluate.run_bench`): `search` on 8 instances, tgraph mode, "
-            "N = 12, on 2 cores; rows checked equal to the serial ones. Wall time includes each backend's start-up "
-            "(pool processes and their imports, `ray.init` of a local instance), which dominates: a tgraph episode "
-            "takes tens of milliseconds, less than a worker's start-up.",
+            "`dual-retrieval bench` jobs (`baselines.evaluate.run_bench`): `search` on 8 instances at N = 12, "
+            "tgraph and planned mode, on 2 cores; rows checked equal to the serial ones. Wall time includes each "
+            "backend's start-up (pool processes and their imports, `ray.init` of a local instance), which dominates "
+            "in tgraph mode, where an episode takes tens of milliseconds.",
             backends.throughput_table(rows),
         )
 
