@@ -1,6 +1,6 @@
 """Optional extras in the tests: skip with what is missing and how to install it.
 
-The README's test command installs ``.[rl,test]``, so nothing should skip there. Set
+The README's test command installs ``.[rl,ray,test]``, so nothing should skip there. Set
 ``DUAL_RETRIEVAL_REQUIRE_EXTRAS=1`` (e.g. in CI) to make a missing extra fail the
 run instead of skipping quietly. Core modules are imported plainly: a broken core
 import must fail, never skip.
@@ -35,4 +35,5 @@ def require(module: str, extra: str, *, module_level: bool = False) -> ModuleTyp
         reason = f"{module} not installed ({e}): pip install -e '.[{extra}]'"
         if os.environ.get(REQUIRE_ENV):
             pytest.fail(f"{reason} [{REQUIRE_ENV} is set]", pytrace=False)
+        print(f"SKIPPED: {reason}")  # in the test's captured output too, not only in pytest's -rs summary
         pytest.skip(reason, allow_module_level=module_level)
