@@ -18,6 +18,7 @@ capability map refuses there), ``corridor`` (the map allows the direction, but t
 corridors were hit).
 
     python benchmarks/validate_tgraph.py --scenes 10 --n-objects 12 20 --relocated 0 2 --workers 2
+    python benchmarks/validate_tgraph.py --from-csv A.csv B.csv   # pooled report of stored runs
 
 ``--relocated R`` (0 = the initial state) first relocates R objects by following
 the relocation plan as an episode would: at each step the shorter plan's first
@@ -216,6 +217,33 @@ def report(rows: list[dict]) -> str:
     return "\n".join(lines + [""] + details)
 
 
+def pooled(rows: list[dict]) -> str:
+    """One line over all rows: precision, recall, and the false verdicts by robot and cause."""
+    s = summary(rows)
+    by_robot = collections.Counter(r["robot"] for r in rows if r["M"] and not r["T"])
+    fa_robot = collections.Counter(r["robot"] for r in rows if r["T"] and not r["M"])
+    return (
+        f"pooled over {len(rows)} pairs: precision {s['precision']}, recall {s['recall']}; "
+        f"false blocks by robot {dict(sorted(by_robot.items()))} and cause {dict(sorted(s['false_block'].items()))}; "
+        f"false access by robot {dict(sorted(fa_robot.items()))}"
+    )
+
+
+def read_csv(path: str) -> list[dict]:
+    """Rows written by :func:`write_csv`, with the fields :func:`report` uses typed again."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        for k in ("n_objects", "relocated", "seed", "robot", "obj"):
+            r[k] = int(r[k])
+        for k in ("T", "M", "in_reach"):
+            r[k] = r[k] == "True"
+        r["map_ok"] = {"True": True, "False": False}.get(r["map_ok"])
+        r["relocated_actual"] = int(r["relocated_actual"])
+        r["reason"] = r["reason"] or None
+    return rows
+
+
 def write_csv(rows: list[dict], path: str) -> None:
     """Every pair with its verdicts, one row each."""
     if os.path.dirname(path):
@@ -258,13 +286,24 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="results/validate_tgraph.csv")
+    parser.add_argument(
+        "--from-csv", nargs="+", metavar="CSV", help="report on stored CSVs (pooled over them) instead of measuring"
+    )
     args = parser.parse_args(argv)
+    if args.from_csv:
+        rows = [r for path in args.from_csv for r in read_csv(path)]
+        print(report(rows))
+        for n in sorted({r["n_objects"] for r in rows}):
+            print(f"N={n} {pooled([r for r in rows if r['n_objects'] == n])}")
+        return
     wall = time.perf_counter()
     todo = states(args.scenes, args.n_objects, args.relocated, args.seed)
     jobs = [(s, r) for s in todo for r in range(s.scene.num_robots)]
     rows, cpu = run(jobs, args.workers)
     wall = time.perf_counter() - wall
     print(report(rows))
+    for n in sorted({r["n_objects"] for r in rows}):
+        print(f"N={n} {pooled([r for r in rows if r['n_objects'] == n])}")
     write_csv(rows, args.out)
     print(
         f"\n{len(rows)} pairs in {wall:.0f} s wall ({args.workers} workers): "
