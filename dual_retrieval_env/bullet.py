@@ -40,7 +40,41 @@ with quiet_native_output():
     import pybullet_data
     from pybullet_utils import bullet_client
 
-__all__ = ["bullet_client", "pybullet", "pybullet_data", "quiet_native_output"]
+__all__ = ["bullet_client", "display_available", "pybullet", "pybullet_data", "quiet_native_output"]
+
+
+def display_available() -> bool:
+    """Whether pybullet's GUI can open a window here.
+
+    Why: on Linux pybullet's GUI connection opens an X11 display and, when there is
+    none, exits the whole process with status 1 and no message. So before a GUI
+    connect the X display named by ``DISPLAY`` is opened (and closed) through Xlib
+    with ctypes; an unset ``DISPLAY``, a missing libX11 or a display that does not
+    answer all mean no. Other platforms (macOS, Windows) have a window system.
+    """
+    if not sys.platform.startswith("linux"):
+        return True
+    name = os.environ.get("DISPLAY")
+    if not name:
+        return False
+    import ctypes
+    import ctypes.util
+
+    lib = ctypes.util.find_library("X11")
+    if lib is None:
+        return False
+    try:
+        x11 = ctypes.CDLL(lib)
+    except OSError:
+        return False
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    handle = x11.XOpenDisplay(name.encode())
+    if not handle:
+        return False
+    x11.XCloseDisplay(handle)
+    return True
 
 
 def connection_is_open(client_id: int) -> bool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from dual_retrieval_env.pairs import ActionCodec, as_action
 from dual_retrieval_env.sampling import check_args
 from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
 from dual_retrieval_env.sequencing import Schedule
+from dual_retrieval_env.sim_world import CAMERAS
 from dual_retrieval_env.timeparam import check_scaling
 
 MOTIONS = ("planned", "tgraph")
@@ -81,7 +83,17 @@ class DualRetrievalEnv(gym.Env):
     end-effector speed), ``accel_scaling`` (acceleration and jerk scaling factor in
     (0, 1] over the datasheet limits, as MoveIt's ``max_acceleration_scaling_factor``;
     planned mode only; default 1.0), ``rrt_checks`` (RRTConnect budget in collision checks),
-    ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)).
+    ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)),
+    ``camera`` ("front" | "top" | "side": the ``rgb_array`` camera; "top" looks down
+    into the clutter from under the ceiling, "side" in through the opening from the
+    right).
+
+    ## Rendering
+    ``rgb_array``: frames from the chosen camera (TinyRenderer, no display needed).
+    ``human``: the pybullet GUI. Without a display (Linux: ``DISPLAY`` unset or not
+    answering) the GUI cannot open -- pybullet would exit the process -- so the env
+    warns (naming ``DISPLAY``), runs headless and ``render()`` returns None; this is
+    what Gymnasium's ``check_env`` meets when it makes the env in every render mode.
 
     ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it
     never changes a decision or a reward. It is a
@@ -116,6 +128,7 @@ class DualRetrievalEnv(gym.Env):
         rrt_checks: int = 20000,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 480),
+        camera: str = "front",
     ) -> None:
         check_int("n_objects", n_objects, 2)
         max_objects = n_objects if max_objects is None else max_objects
@@ -128,6 +141,7 @@ class DualRetrievalEnv(gym.Env):
         check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        check_choice("camera", camera, CAMERAS)
         speed = check_scaling("speed", speed)
         accel_scaling = check_scaling("accel_scaling", accel_scaling)
         self.shelf = Shelf(**shelf) if isinstance(shelf, dict) else (shelf or Shelf())
@@ -143,7 +157,8 @@ class DualRetrievalEnv(gym.Env):
         default_penalty = 10.0 if reward == "makespan" else 1.0
         self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else default_penalty)
         self.speed, self.accel_scaling, self.rrt_checks = speed, accel_scaling, int(rrt_checks)
-        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self.render_mode, self.render_size, self.camera = render_mode, tuple(render_size), camera
+        self._gui = render_mode == "human" and _gui_possible()
         self.codec = ActionCodec(max_objects, num_robots)
         self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
@@ -245,14 +260,15 @@ class DualRetrievalEnv(gym.Env):
             self._refresh()
 
     def _make_executor(self, scene: Scene):
-        if self.motion == "tgraph" and self.render_mode != "human":
-            return TGraphExecutor(self.speed, render_size=self.render_size)
+        if self.motion == "tgraph" and not self._gui:
+            return TGraphExecutor(self.speed, render_size=self.render_size, camera=self.camera)
         return PlannedExecutor(
             scene,
             self.speed,
             accel_scaling=self.accel_scaling,
-            gui=self.render_mode == "human",
+            gui=self._gui,
             render_size=self.render_size,
+            camera=self.camera,
             rrt_checks=self.rrt_checks,
         )
 
@@ -312,6 +328,25 @@ class DualRetrievalEnv(gym.Env):
     def schedule(self) -> Schedule:
         """The MMAS schedule of the current episode (for Gantt charts)."""
         return self._schedule
+
+
+def _gui_possible() -> bool:
+    """Whether the pybullet GUI can open; if not, warn (naming DISPLAY) that none will open.
+
+    Why a fallback and not an error: pybullet's GUI connect on a machine without a
+    display exits the process with no message, and Gymnasium's ``check_env`` makes the
+    env in every render mode of ``metadata``, so ``human`` must not fail there.
+    """
+    from dual_retrieval_env.bullet import display_available  # pybullet is imported only now
+
+    if display_available():
+        return True
+    warnings.warn(
+        "render_mode='human' needs a display and there is none (DISPLAY is unset or does not answer): "
+        "the env runs headless (DIRECT) and render() returns None; use render_mode='rgb_array' for frames",
+        stacklevel=3,
+    )
+    return False
 
 
 def _scene_from_options(options: dict[str, Any]) -> Scene:

@@ -72,20 +72,22 @@ class Executor(Protocol):
 
 
 class SceneView:
-    """The one renderer: a DIRECT (or GUI) simulator showing a scene from the fixed camera.
+    """The one renderer: a DIRECT (or GUI) simulator showing a scene from a fixed camera.
 
     Attributes:
+        camera: Which of the fixed cameras frames are taken from (``Sim.render_rgb``).
         sim: The simulator.
         robots: Its arms, re-based and at standby on every :meth:`reset`.
     """
 
-    def __init__(self, scene: Scene, gui: bool = False, render_size=(640, 480)) -> None:
+    def __init__(self, scene: Scene, gui: bool = False, render_size=(640, 480), camera: str = "front") -> None:
         from dual_retrieval_env.robots import make_robots
         from dual_retrieval_env.sim import Sim
 
         self.sim = Sim(scene.shelf, gui=gui)
         self.robots = make_robots(self.sim, scene)
         self.render_size = tuple(render_size)
+        self.camera = camera
 
     def reset(self, scene: Scene) -> None:
         """Show ``scene``, the arms re-based and at standby."""
@@ -97,7 +99,7 @@ class SceneView:
     def frame(self) -> np.ndarray:
         """An RGB frame of what the simulator shows now."""
         width, height = self.render_size
-        return self.sim.render_rgb(width, height)
+        return self.sim.render_rgb(width, height, self.camera)
 
     def close(self) -> None:
         """Disconnect the simulator (idempotent)."""
@@ -107,10 +109,12 @@ class SceneView:
 class TGraphExecutor:
     """Geometry-only execution with the fitted time model."""
 
-    def __init__(self, speed: float, time_model: TimeModel | None = None, render_size=(640, 480)) -> None:
+    def __init__(
+        self, speed: float, time_model: TimeModel | None = None, render_size=(640, 480), camera: str = "front"
+    ) -> None:
         self.speed = speed
         self.time_model = time_model or TimeModel()
-        self._render_size = render_size
+        self._render_size, self._camera = render_size, camera
         self._view: SceneView | None = None  # built lazily, only to render
         self._slots: list[int] = []
 
@@ -142,7 +146,7 @@ class TGraphExecutor:
     def render(self, scene: Scene) -> np.ndarray:
         """A frame of the current scene, arms at standby (starts a DIRECT sim once)."""
         if self._view is None:
-            self._view = SceneView(scene, render_size=self._render_size)
+            self._view = SceneView(scene, render_size=self._render_size, camera=self._camera)
             self._view.reset(scene)
         self._view.sim.set_scene(scene)
         return self._view.frame()
@@ -169,13 +173,14 @@ class PlannedExecutor:
         accel_scaling: float = 1.0,
         gui: bool = False,
         render_size=(640, 480),
+        camera: str = "front",
         rrt_checks: int = 20000,
         seed: int = 0,
         max_approaches: int = 3,
     ) -> None:
         from dual_retrieval_env.motion import MotionPlanner
 
-        self.view = SceneView(scene, gui=gui, render_size=render_size)
+        self.view = SceneView(scene, gui=gui, render_size=render_size, camera=camera)
         self.sim, self.robots = self.view.sim, self.view.robots
         self.planner = MotionPlanner(
             self.sim, self.robots, speed=speed, accel_scaling=accel_scaling, rrt_checks=rrt_checks, seed=seed
@@ -222,7 +227,7 @@ class PlannedExecutor:
         return np.array([r.ee_position() for r in self.robots])
 
     def render(self, scene: Scene) -> np.ndarray:
-        """An RGB frame from the fixed camera."""
+        """An RGB frame from the chosen camera."""
         return self.view.frame()
 
     def close(self) -> None:

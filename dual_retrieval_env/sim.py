@@ -36,6 +36,7 @@ from dual_retrieval_env import bullet
 from dual_retrieval_env.bullet import (  # noqa: F401 - re-exported: the public sim API
     bullet_client,
     connection_is_open,
+    display_available,
     open_connections,
     pybullet,
     pybullet_data,
@@ -43,6 +44,7 @@ from dual_retrieval_env.bullet import (  # noqa: F401 - re-exported: the public 
 )
 from dual_retrieval_env.scene import Shelf
 from dual_retrieval_env.sim_world import (  # noqa: F401 - re-exported constants
+    CAMERAS,
     GROUND_Z,
     OBJECT_RGBA,
     PEDESTAL_HALF,
@@ -55,6 +57,7 @@ from dual_retrieval_env.sim_world import (  # noqa: F401 - re-exported constants
     TARGET_RGBA,
     WALL_THICKNESS,
     WorldBuilder,
+    camera_pose,
 )
 
 _gui_owner: weakref.ref[Sim] | None = None
@@ -79,7 +82,9 @@ class Sim(WorldBuilder):
             gui: Open the pybullet GUI (one per process).
 
         Raises:
-            RuntimeError: If ``gui`` and another live Sim already owns the GUI.
+            RuntimeError: If ``gui`` and another live Sim already owns the GUI, or if
+                there is no display (``DISPLAY`` unset or not answering): pybullet's
+                GUI connect would otherwise exit the process without a message.
         """
         global _gui_owner
         self._client: bullet_client.BulletClient | None = None
@@ -87,6 +92,11 @@ class Sim(WorldBuilder):
         if self.gui:
             if _gui_owner is not None and _gui_owner() is not None and _gui_owner().is_open:
                 raise RuntimeError("pybullet allows one GUI per process: close the other GUI Sim first")
+            if not display_available():
+                raise RuntimeError(
+                    "the pybullet GUI needs a display, and there is none (DISPLAY is unset or does not answer); "
+                    "use render_mode='rgb_array', or set DISPLAY (e.g. run under xvfb-run)"
+                )
         mode = pybullet.GUI if self.gui else pybullet.DIRECT
         with quiet_native_output():
             self._client = bullet_client.BulletClient(connection_mode=mode)
@@ -282,19 +292,25 @@ class Sim(WorldBuilder):
         return [(c[3], c[4], c[8]) for c in pts]
 
     # -- rendering -----------------------------------------------------------------
-    def render_rgb(self, width: int = 640, height: int = 480) -> np.ndarray:
-        """An RGB image from a fixed camera in front of and above the shelf.
+    def render_rgb(self, width: int = 640, height: int = 480, camera: str = "front") -> np.ndarray:
+        """An RGB image from one of the fixed cameras (:data:`CAMERAS`).
+
+        Args:
+            width, height: Image size in pixels.
+            camera: ``"front"`` (in front of and above the opening), ``"top"`` (under
+                the shelf's ceiling, looking down into the clutter) or ``"side"``
+                (from the right of the opening, looking in obliquely).
 
         Returns:
             (height, width, 3) uint8 array (TinyRenderer, works headless).
+
+        Raises:
+            ValueError: If ``camera`` is not one of :data:`CAMERAS`.
         """
+        eye, target, up, fov = camera_pose(self._shelf or Shelf(), camera)
         p = self._p
-        shelf = self._shelf or Shelf()
-        target = [0.0, shelf.depth * 0.45, 0.05]
-        view = p.computeViewMatrix(
-            cameraEyePosition=[0.0, -1.35, 1.15], cameraTargetPosition=target, cameraUpVector=[0, 0, 1]
-        )
-        proj = p.computeProjectionMatrixFOV(fov=60, aspect=width / height, nearVal=0.05, farVal=5.0)
+        view = p.computeViewMatrix(cameraEyePosition=eye, cameraTargetPosition=target, cameraUpVector=up)
+        proj = p.computeProjectionMatrixFOV(fov=fov, aspect=width / height, nearVal=0.01, farVal=5.0)
         img = p.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)
         rgba = np.asarray(img[2], dtype=np.uint8).reshape(height, width, 4)
         return rgba[:, :, :3].copy()

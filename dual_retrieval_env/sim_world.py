@@ -177,3 +177,26 @@ class WorldBuilder:
     def object_body(self, i: int) -> int | None:
         """Body id of object ``i`` or None if it is not in the world."""
         return self.bodies.get(f"object_{i}")
+
+
+#: The fixed cameras of ``Sim.render_rgb`` (the env's ``camera`` argument).
+CAMERAS = ("front", "top", "side")
+
+
+def camera_pose(shelf: Shelf, camera: str) -> tuple[list[float], list[float], list[float], float]:
+    """(eye, target, up vector, vertical fov in deg) of a named camera for ``shelf``.
+
+    The top camera sits just under the ceiling (the ceiling is opaque, and the top
+    of the shelf is closed), image up pointing into the shelf.
+
+    Raises:
+        ValueError: If ``camera`` is not one of :data:`CAMERAS`.
+    """
+    if camera not in CAMERAS:
+        raise ValueError(f"camera must be one of {list(CAMERAS)}, got {camera!r}")
+    d, h = shelf.depth, shelf.height
+    if camera == "front":
+        return [0.0, -1.35, 1.15], [0.0, d * 0.45, 0.05], [0, 0, 1], 60.0
+    if camera == "top":
+        return [0.0, d * 0.5, h - 0.02], [0.0, d * 0.5, 0.0], [0, 1, 0], 60.0
+    return [shelf.width / 2 + 0.75, -0.75, 0.65], [0.0, d * 0.4, 0.1], [0, 0, 1], 50.0

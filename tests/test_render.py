@@ -76,3 +76,61 @@ def test_make_close_cycles_leave_no_connection():
         env.reset(seed=k)
         env.close()
     assert set(open_connections()) == before
+
+
+HEADLESS_SCRIPT = """
+import warnings, gymnasium as gym, dual_retrieval_env
+from gymnasium.utils.env_checker import check_env
+from dual_retrieval_env.sim import Sim
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    env = gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph", render_mode="human")
+    env.reset(seed=0)
+    assert env.render() is None
+    env.close()
+assert any("DISPLAY" in str(w.message) for w in caught), [str(w.message) for w in caught]
+try:
+    Sim(gui=True)
+except RuntimeError as e:
+    assert "DISPLAY" in str(e), e
+else:
+    raise AssertionError("Sim(gui=True) opened without a display")
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    check_env(gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph").unwrapped)
+print("HEADLESS-OK")
+"""
+
+
+def test_human_mode_without_display_warns_and_check_env_survives():
+    """Without DISPLAY the GUI connect would exit the process with status 1: it must not."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    run = subprocess.run([sys.executable, "-c", HEADLESS_SCRIPT], env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "HEADLESS-OK" in run.stdout
+
+
+def test_cameras_differ_and_bad_camera_raises():
+    frames = {}
+    for camera in ("front", "top", "side"):
+        env = gym.make(
+            "DualRetrieval-v0",
+            n_objects=6,
+            motion="tgraph",
+            render_mode="rgb_array",
+            render_size=(160, 120),
+            camera=camera,
+        )
+        try:
+            env.reset(seed=0)
+            frames[camera] = env.render().astype(int)
+        finally:
+            env.close()
+    for a, b in (("front", "top"), ("front", "side"), ("top", "side")):
+        assert np.abs(frames[a] - frames[b]).mean() > 10, f"{a} and {b} give the same image"
+    with pytest.raises(ValueError, match="camera"):
+        gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph", camera="back")
