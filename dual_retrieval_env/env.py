@@ -14,13 +14,14 @@ from dual_retrieval_env.checks import check_choice, check_int
 from dual_retrieval_env.clock import Stopwatch, WallClock
 from dual_retrieval_env.execution import Executor, PlannedExecutor, TGraphExecutor
 from dual_retrieval_env.pairs import ActionCodec, as_action
+from dual_retrieval_env.physics import GRASPS, PhysicsExecutor, PhysicsTally
 from dual_retrieval_env.sampling import check_args
 from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
 from dual_retrieval_env.sequencing import Schedule
 from dual_retrieval_env.sim_world import CAMERAS
 from dual_retrieval_env.timeparam import check_scaling
 
-MOTIONS = ("planned", "tgraph")
+MOTIONS = ("planned", "tgraph", "physics")
 REWARDS = ("makespan", "turn_taking")
 INVALID_ACTIONS = ("penalty", "raise")
 SEQUENCINGS = ("synchronized",)
@@ -129,6 +130,7 @@ class DualRetrievalEnv(gym.Env):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 480),
         camera: str = "front",
+        grasp: str = "friction",
     ) -> None:
         check_int("n_objects", n_objects, 2)
         max_objects = n_objects if max_objects is None else max_objects
@@ -142,6 +144,7 @@ class DualRetrievalEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         check_choice("camera", camera, CAMERAS)
+        check_choice("grasp", grasp, GRASPS)
         speed = check_scaling("speed", speed)
         accel_scaling = check_scaling("accel_scaling", accel_scaling)
         self.shelf = Shelf(**shelf) if isinstance(shelf, dict) else (shelf or Shelf())
@@ -162,7 +165,9 @@ class DualRetrievalEnv(gym.Env):
         self.codec = ActionCodec(max_objects, num_robots)
         self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
+        self.grasp = grasp
         self._executor: Executor | None = None
+        self._physics: PhysicsTally | None = None
         self.scene: Scene | None = None
 
     # -- action encoding -----------------------------------------------------------
@@ -216,19 +221,28 @@ class DualRetrievalEnv(gym.Env):
             self._replans += 1
             self.scene = self.scene.with_failed(robot, obj)
         else:
-            increment = self._schedule.add_task(obj, robot, outcome.durations, outcome.motions)
+            before = self._schedule.makespan
+            self._schedule.add_task(obj, robot, outcome.durations, outcome.motions)
             self._executor.execute(self.scene, obj, robot, outcome)
-            flags["turn_taking"] = self._last_robot not in (-1, robot)
-            self._turn_takings += flags["turn_taking"]
-            self._last_robot = robot
-            # The shared transition (planners simulate the same): failed pairs are retried.
-            self.scene = self.scene.after_relocation(obj)
+            dropped = self._physics is not None and self._physics.after_task(self, obj, robot)
+            if not dropped:
+                flags["turn_taking"] = self._last_robot not in (-1, robot)
+                self._turn_takings += flags["turn_taking"]
+                self._last_robot = robot
+            if self._physics is None:
+                # The shared transition (planners simulate the same): failed pairs are retried.
+                self.scene = self.scene.after_relocation(obj)
+            increment = self._schedule.makespan - before
             reward = -increment if self.reward_mode == "makespan" else float(flags["turn_taking"])
         with self._clock:
             self._refresh()
         terminated = not self.scene.target_present or not self._mask.any()
         self._done = terminated
+        if terminated and self._physics is not None:
+            self._physics.finish(self)
         info = self._info(**flags)
+        if self._physics is not None:
+            info.update(self._physics.info())
         if terminated:
             info["metrics"] = self.metrics()
         return self._observe(), float(reward), terminated, False, info
@@ -252,6 +266,7 @@ class DualRetrievalEnv(gym.Env):
         if self._executor is None:
             self._executor = self._make_executor(scene)
         self._executor.reset(scene)
+        self._physics = PhysicsTally(self._executor) if self.motion == "physics" else None
         self.scene = scene
         self._schedule = Schedule(self.num_robots, self._executor.conflict)
         self._last_robot, self._turn_takings, self._replans = -1, 0, 0
@@ -262,7 +277,8 @@ class DualRetrievalEnv(gym.Env):
     def _make_executor(self, scene: Scene):
         if self.motion == "tgraph" and not self._gui:
             return TGraphExecutor(self.speed, render_size=self.render_size, camera=self.camera)
-        return PlannedExecutor(
+        kind, extra = (PhysicsExecutor, {"grasp": self.grasp}) if self.motion == "physics" else (PlannedExecutor, {})
+        return kind(
             scene,
             self.speed,
             accel_scaling=self.accel_scaling,
@@ -270,6 +286,7 @@ class DualRetrievalEnv(gym.Env):
             render_size=self.render_size,
             camera=self.camera,
             rrt_checks=self.rrt_checks,
+            **extra,
         )
 
     def _refresh(self) -> None:
@@ -310,19 +327,23 @@ class DualRetrievalEnv(gym.Env):
 
     def metrics(self) -> dict[str, Any]:
         """Episode metrics (the paper's measures) so far."""
-        tasks = len(self._schedule.tasks)
-        return {
+        done = [t for k, t in enumerate(self._schedule.tasks) if k not in self._schedule.abandoned]
+        tasks = len(done)
+        metrics = {
             "turn_takings": self._turn_takings,
             "turn_taking_rate": self._turn_takings / (tasks - 1) if tasks > 1 else 0.0,
             "relocated": tasks,
             "replans": self._replans,
-            "success": not self.scene.target_present,
+            "success": not self.scene.target_present and not (self._physics and self._physics.target_lost),
             "planning_time": self._clock.seconds,
             "planning_time_per_task": WallClock(self._clock.total / tasks if tasks else 0.0),
             "makespan": self._schedule.makespan,
             # The public contract's order: (object, robot).
-            "allocation": [(task.obj, task.robot) for task in self._schedule.tasks],
+            "allocation": [(task.obj, task.robot) for task in done],
         }
+        if self._physics is not None:
+            metrics.update(self._physics.metrics())
+        return metrics
 
     @property
     def schedule(self) -> Schedule:

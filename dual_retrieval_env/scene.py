@@ -63,12 +63,18 @@ class Shelf:
 
 @dataclass(frozen=True)
 class SceneObject:
-    """An upright cylinder standing on the shelf floor."""
+    """An upright cylinder standing on the shelf floor: centre (x, y), radius, height (m).
+
+    ``mass`` (kg) and ``friction`` (lateral, Coulomb) are used by ``motion="physics"``
+    only; None: the defaults ``dynamics.DEFAULT_MASS`` / ``DEFAULT_FRICTION``.
+    """
 
     x: float
     y: float
     radius: float
     height: float
+    mass: float | None = None
+    friction: float | None = None
 
 
 @dataclass(frozen=True)
@@ -261,7 +267,7 @@ class Scene:
         d: dict[str, Any] = {
             "shelf": {"width": self.shelf.width, "depth": self.shelf.depth, "height": self.shelf.height},
             "robots": [{"x": x, "y": y} for x, y in self.robots],
-            "objects": [{"x": o.x, "y": o.y, "radius": o.radius, "height": o.height} for o in self.objects],
+            "objects": [_object_dict(o) for o in self.objects],
             "target": self.target,
         }
         if self.removed:
@@ -294,11 +300,9 @@ class Scene:
         objects = []
         for i, o in enumerate(_sequence(d["objects"], "objects")):
             o = _mapping(o, f"objects[{i}]")
-            objects.append(
-                SceneObject(
-                    *(_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in ("x", "y", "radius", "height"))
-                )
-            )
+            size = (_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in ("x", "y", "radius", "height"))
+            extra = {k: _number(o[k], f"objects[{i}].{k}") for k in ("mass", "friction") if o.get(k) is not None}
+            objects.append(SceneObject(*size, **extra))
         target = _integer(d["target"], "target")
         removed = frozenset(_integer(v, "removed[]") for v in _sequence(d.get("removed", []), "removed"))
         failed = set()
@@ -327,6 +331,13 @@ class Scene:
         except OSError as e:
             raise ValueError(f"cannot read scene file {path}: {e.strerror}") from None
         return cls.from_dict(d)
+
+
+def _object_dict(o: SceneObject) -> dict[str, float]:
+    """An object's JSON fields; the optional physics fields only when set (old files stay the same)."""
+    d = {"x": o.x, "y": o.y, "radius": o.radius, "height": o.height}
+    d.update({k: v for k in ("mass", "friction") if (v := getattr(o, k)) is not None})
+    return d
 
 
 def _validate(s: Scene) -> None:  # noqa: C901 - one flat list of field checks
@@ -363,11 +374,18 @@ def _validate(s: Scene) -> None:  # noqa: C901 - one flat list of field checks
             raise ValueError(f"objects[{i}].height must be positive, got {h}")
         if h > s.shelf.height:
             raise ValueError(f"objects[{i}].height {h} exceeds shelf.height {s.shelf.height}")
+        for k in ("mass", "friction"):  # physics mode: a cylinder needs mass, and friction to be held
+            if (v := getattr(o, k)) is not None and not _number(v, f"objects[{i}].{k}") > 0:
+                raise ValueError(f"objects[{i}].{k} must be positive, got {v}")
         if x - r < -hw or x + r > hw or y - r < 0 or y + r > depth:
             raise ValueError(f"objects[{i}] at ({x}, {y}) with radius {r} lies outside the shelf")
+    # Only present cylinders must not overlap: a removed one's spot is a waypoint, and
+    # in physics mode a pushed cylinder may come to stand on it.
     pos = np.array([[o.x, o.y] for o in s.objects], dtype=float)
     rad = np.array([o.radius for o in s.objects], dtype=float)
     d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    gone = [i for i in s.removed if isinstance(i, (int, np.integer)) and 0 <= i < len(s.objects)]
+    d[gone, :] = d[:, gone] = np.inf
     overlap = d < (rad[:, None] + rad[None]) - 1e-9
     np.fill_diagonal(overlap, False)
     if overlap.any():

@@ -107,6 +107,7 @@ class Schedule:
         self.conflict = conflict
         self.steps: list[Step] = []
         self.tasks: list[Pair] = []  # (robot, obj) in execution order
+        self.abandoned: set[int] = set()  # tasks whose object was dropped (physics mode)
         self._robot_free = [0] * num_robots  # first step a robot is free from
         self._shelf_free = 0  # first step at which the next pick may start
 
@@ -119,6 +120,7 @@ class Schedule:
         new = Schedule(self.num_robots, self.conflict)
         new.steps = [Step(dict(s.actions)) for s in self.steps]
         new.tasks = list(self.tasks)
+        new.abandoned = set(self.abandoned)
         new._robot_free = list(self._robot_free)
         new._shelf_free = self._shelf_free
         return new
@@ -214,6 +216,28 @@ class Schedule:
         while len(self.steps) <= step:
             self.steps.append(Step())
         self.steps[step].actions[action.robot] = action
+
+    @property
+    def fixed_steps(self) -> int:
+        """How many leading steps no later task can change (they may be executed now).
+
+        A later task starts no earlier than ``_shelf_free`` (the step after the last
+        carry-out), so every step before it is final.
+        """
+        return self._shelf_free
+
+    def abandon_last(self) -> None:
+        """Forget the last task's actions after its carry-out (its object was dropped).
+
+        Its pick and carry-out stay (they were executed); its place and return, the
+        only actions in the steps from :attr:`fixed_steps` on, are removed, and the
+        robot is free again from there. The task stays in :attr:`tasks`, its index in
+        :attr:`abandoned`, so task indices are never reused.
+        """
+        task, robot = len(self.tasks) - 1, self.tasks[-1].robot
+        del self.steps[self._shelf_free :]
+        self._robot_free[robot] = self._shelf_free
+        self.abandoned.add(task)
 
     def gantt(self) -> list[tuple[int, str, int, float, float]]:
         """Gantt rows (robot, kind, obj, start, end) in seconds, step by step."""

@@ -17,8 +17,10 @@ which horizontal side grasps 0.05-0.2 m above the shelf floor are comfortable ov
 whole shelf depth. Each robot has a side table (top at ``TABLE_Z`` = 0.08 m) holding its place
 slots, outside the shelf on the robot's own side.
 
-Nothing is ever simulated dynamically (``stepSimulation`` is never called): bodies
-are kinematically posed and queried for contacts. Cylinders get a small mass only so
+In ``planned`` and ``tgraph`` mode nothing is simulated dynamically (``stepSimulation``
+is never called): bodies are kinematically posed and queried for contacts.
+``motion="physics"`` steps the same world through the calls of
+:mod:`dual_retrieval_env.sim_dynamics`. Cylinders get a small mass only so
 that Bullet computes their contacts with other static geometry (a carried cylinder
 against the shelf); with mass 0 Bullet skips static-static pairs.
 """
@@ -43,6 +45,7 @@ from dual_retrieval_env.bullet import (  # noqa: F401 - re-exported: the public 
     quiet_native_output,
 )
 from dual_retrieval_env.scene import Shelf
+from dual_retrieval_env.sim_dynamics import DynamicsCalls
 from dual_retrieval_env.sim_world import (  # noqa: F401 - re-exported constants
     CAMERAS,
     GROUND_Z,
@@ -63,7 +66,7 @@ from dual_retrieval_env.sim_world import (  # noqa: F401 - re-exported constants
 _gui_owner: weakref.ref[Sim] | None = None
 
 
-class Sim(WorldBuilder):
+class Sim(WorldBuilder, DynamicsCalls):
     """One pybullet world: named bodies, kinematic posing and collision queries.
 
     Attributes:
