@@ -18,7 +18,16 @@ from baselines.instances import Instance
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.episode import EpisodeLog, play_episode
 
-__all__ = ["COLUMNS", "EXTRA_KEYS", "ID_KEYS", "METRIC_KEYS", "EpisodeLog", "play_episode", "run_episode"]
+__all__ = [
+    "COLUMNS",
+    "EXTRA_KEYS",
+    "ID_KEYS",
+    "METRIC_KEYS",
+    "PHYSICS_KEYS",
+    "EpisodeLog",
+    "play_episode",
+    "run_episode",
+]
 
 #: The numeric keys of the env's ``info["metrics"]``, in the paper's order.
 METRIC_KEYS: tuple[str, ...] = (
@@ -31,6 +40,9 @@ METRIC_KEYS: tuple[str, ...] = (
     "planning_time_per_task",
     "makespan",
 )
+#: The keys ``motion="physics"`` adds to ``info["metrics"]``: columns of physics benches only
+#: (so a planned bench's CSV keeps its columns).
+PHYSICS_KEYS: tuple[str, ...] = ("execution_time", "drops", "displaced", "toppled", "fell")
 #: Columns the runner adds to every row.
 EXTRA_KEYS: tuple[str, ...] = (
     "allocation_time",
@@ -84,6 +96,7 @@ def _row(policy, instance, metrics, allocation_time, time_limit, timed_out, step
     row: dict[str, Any] = {"n_objects": instance.n_objects, "episode": instance.episode, "seed": instance.seed}
     row["scene"] = instance.name
     row.update({k: _number(metrics.get(k, 0)) for k in METRIC_KEYS})
+    row.update({k: _number(metrics[k]) for k in PHYSICS_KEYS if k in metrics})
     tamp = row["planning_time"] + allocation_time
     tasks = row["relocated"]
     row.update(

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.episodes import COLUMNS, EXTRA_KEYS, METRIC_KEYS
+from baselines.episodes import COLUMNS, EXTRA_KEYS, METRIC_KEYS, PHYSICS_KEYS
 from baselines.paired import paired_comparison, paired_markdown
 
 #: Summarised columns: every numeric metric of the env, then the runner's extras.
@@ -49,6 +49,15 @@ TABLE_ROWS: tuple[tuple[str, str, float, bool], ...] = (
     ("Execution time (makespan, s)" + SOLVED_LABEL, "makespan_solved", 1.0, True),
 )
 
+#: Rows a physics bench adds (``motion="physics"``): the simulated execution time beside
+#: the planned makespan, and what the simulation did to the clutter (per episode).
+PHYSICS_ROWS: tuple[tuple[str, str, float, bool], ...] = (
+    ("Execution time (physics, s)" + SOLVED_LABEL, "execution_time_solved", 1.0, True),
+    ("#drops", "drops", 1.0, True),
+    ("#displaced objects", "displaced", 1.0, True),
+    ("#toppled objects", "toppled", 1.0, True),
+)
+
 #: Plots of the paper's Figs. 6 and 7: (file stem, summary key, scale, y label).
 PLOTS: tuple[tuple[str, str, float, str], ...] = (
     ("turn_taking_rate", "turn_taking_rate_solved", 100.0, "Turn-taking rate (%), solved"),
@@ -58,9 +67,10 @@ PLOTS: tuple[tuple[str, str, float, str], ...] = (
 
 
 def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
-    """Write the per-episode rows with the columns of :data:`COLUMNS`."""
+    """Write the per-episode rows with the columns of :data:`COLUMNS` (and the physics ones, if every row has them)."""
     with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(COLUMNS), extrasaction="ignore")
+        physics = [k for k in PHYSICS_KEYS if rows and all(k in r for r in rows)]
+        writer = csv.DictWriter(f, fieldnames=list(COLUMNS[:-1]) + physics + [COLUMNS[-1]], extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
 
@@ -81,7 +91,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     for (policy, n), group in groups.items():
         solved = [r for r in group if is_solved(r)]
         entry: dict[str, Any] = {"policy": policy, "n_objects": n, "episodes": len(group), "solved": len(solved)}
-        for key in SUMMARY_KEYS:
+        for key in SUMMARY_KEYS + tuple(k for k in PHYSICS_KEYS if all(k in r for r in group)):
             entry.update(_mean_std(group, key, key))
             entry.update(_mean_std(solved, key, f"{key}_solved"))
         out.append(entry)
@@ -129,7 +139,8 @@ def markdown_table(summary: Sequence[dict[str, Any]], title: str = "") -> str:
         f"'{SOLVED_LABEL[2:]}' average the solved episodes only (solved per cell: {solved})."
     )
     lines += ["", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for label, key, scale, with_std in TABLE_ROWS:
+    physics = PHYSICS_ROWS if all("execution_time_mean" in e for e in summary) else ()
+    for label, key, scale, with_std in TABLE_ROWS + physics:
         cells = [_cell(index.get((p, n)), key, scale, with_std) for n in ns for p in policies]
         lines.append("| " + " | ".join([label] + cells) + " |")
     return "\n".join(lines) + "\n"

@@ -170,6 +170,19 @@ class PhysicsExecutor(PlannedExecutor):
         self._save()
         return report
 
+    def push(self, obj: int, velocity: tuple[float, float, float]) -> None:
+        """A scripted contact: give object ``obj`` a velocity (m/s) in the simulated state.
+
+        It takes effect when the next steps run (:meth:`advance`), and what it does to
+        the clutter is read back like any other displacement.
+        """
+        body = self.sim.object_body(obj)
+        if body is None:
+            raise ValueError(f"object {obj} has no body in the simulation")
+        self._restore()
+        self.sim.set_base_velocity(body, velocity)
+        self._save()
+
     def render(self, scene: Scene) -> np.ndarray:
         """A frame of the simulated state."""
         self._restore()

@@ -77,6 +77,10 @@ class DynamicsCalls:
         lin, ang = self._hot("getBaseVelocity")(body)
         return np.array(lin), np.array(ang)
 
+    def set_base_velocity(self, body: int, linear: Sequence[float], angular: Sequence[float] = (0, 0, 0)) -> None:
+        """Set a body's linear and angular velocity (``resetBaseVelocity``)."""
+        self._p.resetBaseVelocity(body, list(linear), list(angular))
+
     def touching(self, a: int, b: int, link_b: int | None = None) -> bool:
         """Whether ``a`` and ``b`` (link ``link_b`` of it) touch after the last step."""
         kw = {} if link_b is None else {"linkIndexB": link_b}

@@ -1,0 +1,160 @@
+"""motion="physics": the planned schedule executed with stepSimulation (dual_retrieval_env/physics.py).
+
+Every test runs real PyBullet dynamics; together they take about a minute.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hand_scenes import fig3a
+
+import dual_retrieval_env  # noqa: F401
+from dual_retrieval_env.scene import Scene
+
+pytestmark = pytest.mark.planned
+
+#: Execution in physics takes at most this factor of the planned makespan (tracking
+#: lag and settling; measured about 1.01 on the column scene).
+MAX_FACTOR = 1.3
+#: The column scene, the arms alternating: o1 by robot 0, o3 by robot 1, the target by robot 0.
+ALTERNATING = [(1, 0), (2, 1), (0, 0)]
+
+
+def make(**kw):
+    return gym.make("DualRetrieval-v0", motion="physics", n_objects=7, **kw)
+
+
+def with_object(scene: Scene, i: int, **changes) -> Scene:
+    objects = list(scene.objects)
+    objects[i] = dataclasses.replace(objects[i], **changes)
+    return dataclasses.replace(scene, objects=tuple(objects))
+
+
+def test_column_scene_alternating_arms_succeeds_in_physics():
+    env = make()
+    try:
+        env.reset(seed=0, options={"scene": fig3a()})
+        for obj, robot in ALTERNATING:
+            _, _, terminated, _, info = env.step(env.unwrapped.encode(obj, robot))
+            assert not info["dropped"]
+        assert terminated
+        m = info["metrics"]
+        assert m["success"] and m["allocation"] == ALTERNATING and m["turn_takings"] == 2
+        assert m["drops"] == 0 and m["toppled"] == 0 and m["displaced"] == 0
+        assert m["makespan"] <= m["execution_time"] <= MAX_FACTOR * m["makespan"], m
+        # The objects really stand in their place slots (on the pedestals), not under the floor.
+        ex = env.unwrapped._executor
+        ex._restore()
+        for obj, _ in ALTERNATING:
+            z = ex.sim.get_pose(ex.sim.object_body(obj))[0][2]
+            assert abs(z - (0.08 + fig3a().objects[obj].height / 2)) < 0.01
+    finally:
+        env.close()
+
+
+def test_low_friction_object_slips_is_a_drop_and_the_env_replans():
+    scene = with_object(fig3a(), 1, friction=0.01)
+    env = make()
+    try:
+        env.reset(seed=0, options={"scene": scene})
+        _, _, terminated, _, info = env.step(env.unwrapped.encode(1, 0))
+        assert info["dropped"] and not terminated
+        assert 1 in info["scene"].present, "the dropped object is back in the clutter"
+        assert (0, 1) in info["scene"].failed and not info["action_mask"][env.unwrapped.encode(1, 0)]
+        assert env.unwrapped.metrics()["drops"] == 1 and env.unwrapped.metrics()["replans"] == 1
+        assert env.unwrapped.metrics()["relocated"] == 0
+        o = info["scene"].objects[1]
+        assert (o.x, o.y) != (fig3a().objects[1].x, fig3a().objects[1].y), "its simulated pose is in the scene"
+    finally:
+        env.close()
+
+
+def test_weld_holds_what_friction_cannot():
+    scene = with_object(fig3a(), 1, friction=0.01)
+    env = make(grasp="weld")
+    try:
+        env.reset(seed=0, options={"scene": scene})
+        _, _, _, _, info = env.step(env.unwrapped.encode(1, 0))
+        assert not info["dropped"] and 1 not in info["scene"].present
+    finally:
+        env.close()
+
+
+def push_and_step(scene: Scene, velocity, obj: int = 3):
+    """Reset on ``scene``, push ``obj`` (a scripted contact), relocate o1 with robot 0."""
+    env = make()
+    try:
+        env.reset(seed=0, options={"scene": scene})
+        env.unwrapped._executor.push(obj, velocity)
+        _, _, terminated, _, info = env.step(env.unwrapped.encode(1, 0))
+        return info, {**env.unwrapped.metrics(), "terminated": terminated}
+    finally:
+        env.close()
+
+
+def test_pushed_neighbour_is_displaced_in_info_scene():
+    # A slender cylinder on a grippy floor tips when pushed (friction decelerates its
+    # foot faster than g r / (h / 2)); on a slippery one it slides.
+    scene = with_object(fig3a(), 3, friction=0.2)
+    info, metrics = push_and_step(scene, (-0.3, 0.0, 0.0))
+    before, after = scene.objects[3], info["scene"].objects[3]
+    assert 3 in info["scene"].present
+    assert np.hypot(after.x - before.x, after.y - before.y) > 0.01 and after.x < before.x
+    assert metrics["displaced"] == 1 and metrics["toppled"] == 0
+
+
+def test_toppled_neighbour_is_taken_out_of_play():
+    info, metrics = push_and_step(fig3a(), (-0.6, 0.0, 0.0))
+    assert 3 not in info["scene"].present and metrics["toppled"] == 1
+    assert info["scene"].target_present and not metrics["terminated"], "the episode goes on without it"
+
+
+def test_toppled_target_ends_the_episode_as_a_failure():
+    info, metrics = push_and_step(fig3a(), (-0.6, 0.0, 0.0), obj=0)
+    assert metrics["toppled"] == 1 and metrics["terminated"]
+    assert info["metrics"]["success"] is False
+
+
+def test_same_seed_same_episode_in_physics():
+    runs = []
+    for _ in range(2):
+        env = gym.make("DualRetrieval-v0", motion="physics", n_objects=5)
+        try:
+            obs, info = env.reset(seed=3)
+            done, trace = False, []
+            while not done:
+                a = int(np.flatnonzero(info["action_mask"])[0])
+                obs, r, term, trunc, info = env.step(a)
+                trace.append((a, r, info["execution_time"], info["scene"]))
+                done = term or trunc
+            m = {k: v for k, v in info["metrics"].items() if not k.startswith("planning_time")}
+            runs.append((trace, m, obs["ee_positions"].tolist()))
+        finally:
+            env.close()
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize(
+    "field, value, name",
+    [("mass", -1.0, "objects[1].mass"), ("mass", 0.0, "objects[1].mass"), ("friction", 0.0, "objects[1].friction")],
+)
+def test_bad_physics_parameters_raise_naming_the_field(field, value, name):
+    d = fig3a().to_dict()
+    d["objects"][1][field] = value
+    with pytest.raises(ValueError, match=name.replace("[", r"\[").replace("]", r"\]")):
+        Scene.from_dict(d)
+    d["objects"][1][field] = "heavy"
+    with pytest.raises(ValueError, match=name.replace("[", r"\[").replace("]", r"\]")):
+        Scene.from_dict(d)
+
+
+def test_physics_fields_round_trip_and_bad_grasp_raises():
+    scene = with_object(fig3a(), 2, mass=0.5, friction=0.4)
+    assert Scene.from_dict(scene.to_dict()) == scene
+    assert "mass" not in fig3a().to_dict()["objects"][0], "old files keep their fields"
+    with pytest.raises(ValueError, match="grasp"):
+        make(grasp="glue")
