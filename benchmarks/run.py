@@ -8,7 +8,8 @@ Prints Markdown tables and writes them, with a description of the machine, to
 are wall clock on a possibly shared machine: read them as orders of magnitude.
 What is measured is described in ``benchmarks/planning.py`` (T-graph, Search,
 motion, TAMP, floor), ``benchmarks/throughput.py`` (steps/s, episodes/s, RSS) and
-``benchmarks/profile_task.py`` (cProfile split of a planned task).
+``benchmarks/profile_task.py`` (cProfile split of a planned task) and
+``benchmarks/physics_speed.py`` (the real-time factor of ``motion="physics"`` at N = 20).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from anywhere
     sys.path.insert(0, str(ROOT))
 
-from benchmarks import planning, profile_task, throughput  # noqa: E402
+from benchmarks import physics_speed, planning, profile_task, throughput  # noqa: E402
 from benchmarks.common import machine, table  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
@@ -48,7 +49,7 @@ def parse(argv=None) -> argparse.Namespace:
         help="Markdown output (default benchmarks/RESULTS.md for a full run; --quick writes only with --out)",
     )
     ap.add_argument("--no-write", action="store_true", help="print only")
-    ap.add_argument("--skip", nargs="*", default=[], choices=["planning", "profile", "throughput", "memory"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["planning", "profile", "throughput", "memory", "physics"])
     return ap.parse_args(argv)
 
 
@@ -138,6 +139,17 @@ def main(argv=None) -> int:
             "`VmRSS` from /proc/self/status in a fresh process, N = 12, `env.reset(seed=i)` repeatedly. "
             "The T-graph caches (sweeps, graphs, robot views and plans, each a bounded LRU) hold up to a few thousand entries, so tgraph-mode RSS grows until they are full.",
             throughput.memory_table(rows),
+        )
+
+    if "physics" not in args.skip:
+        log("physics ...")
+        rows = [physics_speed.measure(20, args.seed + k) for k in range(1 if args.quick else 3)]
+        emit(
+            'Physics mode: real-time factor at N = 20 (`motion="physics"`)',
+            "Distance-policy episodes at N = 20 (`benchmarks/physics_speed.py`). RTF = simulated seconds of the "
+            "executed MMAS steps (240 Hz `stepSimulation`) per wall second spent stepping them (objects' "
+            "settling and the reading back included; planning excluded). Target: at least 5 on 2 cores.",
+            physics_speed.rtf_table(rows),
         )
 
     sections.append(f"Total benchmark wall time: {time.perf_counter() - t_start:.0f} s.\n")

@@ -117,6 +117,25 @@ class Dynamics:
         self.time = 0.0
         self.hands = [_Hand(arm.standby_q.copy()) for arm in robots]
         self.radii: dict[int, float] = {}
+        self._sent = [-1.0] * len(robots)  # the finger opening last commanded, per arm
+        # Every pair of an arm's links (the base is -1).
+        self._self_pairs: dict[int, list[tuple[int, int]]] = {}
+        for arm in robots:
+            links = [-1, *sorted(sim.link_parents(arm.body))]
+            self._self_pairs[arm.body] = [(a, b) for a in links for b in links if a < b]
+
+    def self_collisions(self, enable: bool) -> None:
+        """Switch the arms' self-collisions on (planning) or off (stepping).
+
+        Why: the planner checks self-contacts, so the arms are loaded with
+        self-collision, but tracking a planned, self-collision-free trajectory
+        needs none, and Bullet's self-collision pairs cost three quarters of a step
+        (1.6 ms against 0.4 ms at N = 20). Switched back on, the planner's contact
+        queries give what they gave before (``tests/test_physics.py`` compares them
+        over random configurations; planned-mode episodes are unchanged).
+        """
+        for body, pairs in self._self_pairs.items():
+            self.sim.collide_links(body, pairs, enable)
 
     def reset(self, bodies: dict[int, tuple[float, float]], radii: dict[int, float]) -> None:
         """New episode: gravity and time step, every body's friction.
@@ -142,6 +161,9 @@ class Dynamics:
                 lateralFriction=friction,
                 spinningFriction=SPIN_FRICTION,
             )
+            # Resting cylinders sleep (an arm's contact wakes them): a step with 20
+            # awake cylinders costs three times one with them asleep.
+            sim.allow_sleep(body)
         self.time = 0.0
         self.hands = [_Hand(arm.standby_q.copy()) for arm in self.robots]
         for arm in self.robots:
@@ -156,33 +178,44 @@ class Dynamics:
             body_of: Object index -> body id (None if the body is gone).
         """
         result = StepResult(0.0)
-        for r, hand in enumerate(self.hands):
-            if r not in actions:
-                self._drive(r, hand.q, np.zeros(7))
-        for r, a in actions.items():
-            if a.kind == "pick":
-                self.hands[r].opening = tp.pregrasp_opening(self._radius(a))
+        self._start(actions)
         ends = {r: a.motion.duration for r, a in actions.items()}
         done: set[int] = set()
-        t, tick = 0.0, 0
+        tick = 0
         while len(done) < len(actions):
+            t = tick * TIME_STEP  # counted in ticks: no rounding drift over an episode
             for r, a in actions.items():
                 if r not in done:
                     self._command(r, a, t, body_of)
             self.sim.step()
-            t += TIME_STEP
             tick += 1
             if tick % CHECK_EVERY == 0:
                 self._check_drops(actions, result)
-            for r in actions:
-                if r not in done and t >= ends[r] and (self._settled(r) or t >= ends[r] + SETTLE_TIMEOUT):
-                    if not self._settled(r):
-                        result.unsettled.append(r)
-                    done.add(r)
+            done |= {r for r in actions if r not in done and self._finished(r, tick * TIME_STEP, ends[r], result)}
         self._check_drops(actions, result)
-        result.duration = t
-        self.time += t
+        result.duration = tick * TIME_STEP
+        self.time += result.duration
         return result
+
+    def _start(self, actions: dict[int, Action]) -> None:
+        """Idle arms hold their pose; a pick starts with the fingers at the pre-grasp opening."""
+        for r, hand in enumerate(self.hands):
+            if r not in actions:
+                self._drive(r, hand.q, np.zeros(7))
+            elif actions[r].kind == "pick":
+                hand.opening = tp.pregrasp_opening(self.radii[actions[r].obj])
+            self._fingers(r, hand.opening)
+
+    def _finished(self, r: int, t: float, end: float, result: StepResult) -> bool:
+        """Whether robot ``r``'s action is over at ``t``: run, and settled (or out of time)."""
+        if t < end:
+            return False
+        if self._settled(r):
+            return True
+        if t >= end + SETTLE_TIMEOUT:
+            result.unsettled.append(r)
+            return True
+        return False
 
     def settle_objects(self, bodies: list[int], timeout: float = 1.0, speed: float = 0.01) -> float:
         """Step (arms holding) until ``bodies`` move slower than ``speed`` (m/s), at most ``timeout`` s."""
@@ -218,12 +251,14 @@ class Dynamics:
             self._release(r)
         if a.kind == "standby" and tr.carry is None:
             hand.opening = tp.FINGER_MAX_OPENING
-        self._fingers(r, hand.opening)
+        if hand.opening != self._sent[r]:  # a motor keeps its command: send changes only
+            self._fingers(r, hand.opening)
 
     def _drive(self, r: int, q: np.ndarray, qd: np.ndarray) -> None:
         self.sim.drive_joints(self.robots[r].body, ARM_JOINTS, q, qd, PANDA_TORQUE, KP, KD)
 
     def _fingers(self, r: int, opening: float) -> None:
+        self._sent[r] = opening
         body = self.robots[r].body
         for j in FINGER_JOINTS:
             self.sim.drive_joint(body, j, opening, GRASP_FORCE, tp.FINGER_SPEED)
@@ -231,9 +266,6 @@ class Dynamics:
     def _settled(self, r: int) -> bool:
         q, qd = self.sim.joint_states(self.robots[r].body, ARM_JOINTS)
         return bool(np.all(np.abs(q - self.hands[r].q) < SETTLE_Q) and np.all(np.abs(qd) < SETTLE_QD))
-
-    def _radius(self, a: Action) -> float:
-        return self.radii[a.obj]
 
     # -- grasp -----------------------------------------------------------------
     def _in_hand(self, r: int, body: int) -> np.ndarray:

@@ -156,15 +156,19 @@ class PhysicsExecutor(PlannedExecutor):
         upto = len(schedule.steps) if final else schedule.fixed_steps
         wall = time.perf_counter()
         drops: list[tuple[int, str]] = []
-        for k in range(self._done, upto):
-            result = self.dynamics.run_step(schedule.steps[k].actions, self.sim.object_body)
-            self.execution_time += result.duration
-            drops += result.dropped
-        self._done = upto
-        lost_in_shelf = obj is not None and any(o == obj and kind != "place" for o, kind in drops)
-        after = scene if lost_in_shelf or obj is None else scene.after_relocation(obj)
-        bodies = [b for i in after.present if (b := self.sim.object_body(i)) is not None]
-        self.dynamics.settle_objects(bodies)
+        self.dynamics.self_collisions(False)
+        try:
+            for k in range(self._done, upto):
+                result = self.dynamics.run_step(schedule.steps[k].actions, self.sim.object_body)
+                self.execution_time += result.duration
+                drops += result.dropped
+            self._done = upto
+            lost_in_shelf = obj is not None and any(o == obj and kind != "place" for o, kind in drops)
+            after = scene if lost_in_shelf or obj is None else scene.after_relocation(obj)
+            bodies = [b for i in after.present if (b := self.sim.object_body(i)) is not None]
+            self.dynamics.settle_objects(bodies)
+        finally:
+            self.dynamics.self_collisions(True)
         self.wall_time += time.perf_counter() - wall
         report = self._observe(after, [o for o, _ in drops], lost_in_shelf)
         self._save()

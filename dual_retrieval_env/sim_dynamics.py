@@ -38,6 +38,10 @@ class DynamicsCalls:
         """``changeDynamics`` (mass, lateralFriction, spinningFriction, rollingFriction, ...)."""
         self._p.changeDynamics(body, link, **params)
 
+    def allow_sleep(self, body: int) -> None:
+        """Let Bullet put ``body`` to sleep while it rests (a contact wakes it)."""
+        self._p.changeDynamics(body, -1, activationState=self._p.ACTIVATION_STATE_ENABLE_SLEEPING)
+
     def drive_joints(
         self,
         body: int,
@@ -76,6 +80,16 @@ class DynamicsCalls:
         """A body's linear and angular velocity."""
         lin, ang = self._hot("getBaseVelocity")(body)
         return np.array(lin), np.array(ang)
+
+    def link_parents(self, body: int) -> dict[int, int]:
+        """Link index -> its parent link's index (-1: the base)."""
+        return {j: self._p.getJointInfo(body, j)[16] for j in range(self._p.getNumJoints(body))}
+
+    def collide_links(self, body: int, pairs: Sequence[tuple[int, int]], enable: bool) -> None:
+        """Switch collisions between link pairs of ``body`` on or off (``setCollisionFilterPair``)."""
+        fn = self._hot("setCollisionFilterPair")
+        for a, b in pairs:
+            fn(body, body, a, b, int(enable))
 
     def set_base_velocity(self, body: int, linear: Sequence[float], angular: Sequence[float] = (0, 0, 0)) -> None:
         """Set a body's linear and angular velocity (``resetBaseVelocity``)."""

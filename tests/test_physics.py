@@ -158,3 +158,31 @@ def test_physics_fields_round_trip_and_bad_grasp_raises():
     assert "mass" not in fig3a().to_dict()["objects"][0], "old files keep their fields"
     with pytest.raises(ValueError, match="grasp"):
         make(grasp="glue")
+
+
+def test_self_collisions_switched_back_give_the_planner_the_same_contacts():
+    """Stepping switches the arms' self-collisions off (speed); planning must see them as before."""
+    env = make()
+    try:
+        env.reset(seed=0, options={"scene": fig3a()})
+        ex = env.unwrapped._executor
+        arm, rng = ex.robots[0], np.random.default_rng(0)
+        qs = [rng.uniform(arm.lower, arm.upper) for _ in range(150)]
+
+        def contacts():
+            out = []
+            for q in qs:
+                arm.set_q(q)
+                out.append(
+                    sorted((a, la, b, lb, round(d, 6)) for a, la, b, lb, d in ex.sim.contacts_fast([arm.body], 0.004))
+                )
+            return out
+
+        before = contacts()
+        ex.dynamics.self_collisions(False)
+        off = contacts()
+        ex.dynamics.self_collisions(True)
+        assert contacts() == before
+        assert off != before, "switching off changed something (the test can fail)"
+    finally:
+        env.close()
