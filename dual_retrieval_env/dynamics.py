@@ -28,6 +28,7 @@ Choices (documented defaults; ``docs/design.md``, "Physics"):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -105,6 +106,8 @@ class Dynamics:
         weld: Whether a fixed constraint holds the object once the fingers closed (off by default).
         time: Simulated seconds so far this episode.
         radii: Object index -> radius.
+        on_tick: Called with the simulated time after every time step of an MMAS step
+            (e.g. to record frames), or None.
     """
 
     def __init__(self, sim: Sim, robots: list[Panda], weld: bool = False) -> None:
@@ -117,6 +120,7 @@ class Dynamics:
         self.time = 0.0
         self.hands = [_Hand(arm.standby_q.copy()) for arm in robots]
         self.radii: dict[int, float] = {}
+        self.on_tick: Callable[[float], None] | None = None
         self._sent = [-1.0] * len(robots)  # the finger opening last commanded, per arm
         # Every pair of an arm's links (the base is -1).
         self._self_pairs: dict[int, list[tuple[int, int]]] = {}
@@ -189,6 +193,8 @@ class Dynamics:
                     self._command(r, a, t, body_of)
             self.sim.step()
             tick += 1
+            if self.on_tick is not None:
+                self.on_tick(self.time + tick * TIME_STEP)
             if tick % CHECK_EVERY == 0:
                 self._check_drops(actions, result)
             done |= {r for r in actions if r not in done and self._finished(r, tick * TIME_STEP, ends[r], result)}

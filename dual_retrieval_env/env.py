@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +11,7 @@ import numpy as np
 from dual_retrieval_env import observations, tgraph
 from dual_retrieval_env.checks import check_choice, check_int
 from dual_retrieval_env.clock import Stopwatch, WallClock
-from dual_retrieval_env.execution import Executor, PlannedExecutor, TGraphExecutor
+from dual_retrieval_env.execution import Executor, PlannedExecutor, TGraphExecutor, gui_possible
 from dual_retrieval_env.pairs import ActionCodec, as_action
 from dual_retrieval_env.physics import GRASPS, PhysicsExecutor, PhysicsTally
 from dual_retrieval_env.sampling import check_args
@@ -38,6 +37,22 @@ class DualRetrievalEnv(gym.Env):
     distance-based time model prices them (``motion="tgraph"``), and the MMAS
     sequencer overlaps one robot's pick with the other's place. Maximising
     turn-taking (the paper's objective) or minimising makespan are both rewards.
+
+    ## Physics
+    ``motion="physics"`` plans exactly as ``planned`` and executes every MMAS step
+    with ``stepSimulation`` at 240 Hz (:mod:`dual_retrieval_env.physics`): joint
+    position control under the Panda's torque limits, fingers closed under 70 N,
+    objects held by friction (``grasp="weld"``: welded to the hand). A step is
+    executed once no later task can change it. What the simulation does comes
+    back: a **drop** before the object left the shelf fails the task (the object
+    stays where it fell, the pair is marked failed, the T-graph replans,
+    ``info["dropped"]``); a **displaced** object (> 1 cm, > 10 deg) gets its new
+    centre in ``info["scene"]``; a **toppled** one (> 45 deg) cannot be side-grasped
+    and is taken out of play (removed), and a toppled target fails the episode.
+    ``info["execution_time"]`` is the simulated time so far; ``info["metrics"]``
+    adds ``execution_time`` (every executed step, the span ``makespan`` prices),
+    ``drops``, ``displaced``, ``toppled`` and ``fell`` (objects off the shelf).
+    Objects' ``mass`` and ``friction`` come from the scene (defaults 0.3 kg, 0.6).
 
     ## Action Space
     ``Discrete(max_objects * num_robots)``; ``a = robot * max_objects + obj``
@@ -76,7 +91,7 @@ class DualRetrievalEnv(gym.Env):
     ## Arguments
     ``n_objects`` (12), ``max_objects`` (= n_objects), ``num_robots`` (2),
     ``shelf`` (dict or :class:`Shelf`), ``radius_range``, ``height_range``,
-    ``min_gap``, ``motion`` ("planned" | "tgraph"), ``sequencing``
+    ``min_gap``, ``motion`` ("planned" | "tgraph" | "physics"), ``sequencing``
     ("synchronized"), ``reward`` ("makespan" | "turn_taking"), ``invalid_action``
     ("penalty" | "raise"), ``invalid_penalty``, ``speed`` (velocity scaling
     factor in (0, 1] over the Panda datasheet joint velocity limits, as MoveIt's
@@ -87,7 +102,7 @@ class DualRetrievalEnv(gym.Env):
     ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)),
     ``camera`` ("front" | "top" | "side": the ``rgb_array`` camera; "top" looks down
     into the clutter from under the ceiling, "side" in through the opening from the
-    right).
+    right), ``grasp`` ("friction" | "weld"; physics mode only).
 
     ## Rendering
     ``rgb_array``: frames from the chosen camera (TinyRenderer, no display needed).
@@ -105,7 +120,8 @@ class DualRetrievalEnv(gym.Env):
     * v0: initial version: one (object, robot) allocation per step, T-graph access
       masks, MMAS sequencing, ``motion="planned"`` (PyBullet + OMPL) or ``"tgraph"``
       (fitted time model). The layered package of ``docs/design.md`` (issue 11)
-      changed no behaviour of this id.
+      changed no behaviour of this id. ``motion="physics"``, ``camera`` and
+      ``grasp`` (issue 13) were added without changing the other modes.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
@@ -161,7 +177,7 @@ class DualRetrievalEnv(gym.Env):
         self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else default_penalty)
         self.speed, self.accel_scaling, self.rrt_checks = speed, accel_scaling, int(rrt_checks)
         self.render_mode, self.render_size, self.camera = render_mode, tuple(render_size), camera
-        self._gui = render_mode == "human" and _gui_possible()
+        self._gui = render_mode == "human" and gui_possible()
         self.codec = ActionCodec(max_objects, num_robots)
         self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
@@ -349,25 +365,6 @@ class DualRetrievalEnv(gym.Env):
     def schedule(self) -> Schedule:
         """The MMAS schedule of the current episode (for Gantt charts)."""
         return self._schedule
-
-
-def _gui_possible() -> bool:
-    """Whether the pybullet GUI can open; if not, warn (naming DISPLAY) that none will open.
-
-    Why a fallback and not an error: pybullet's GUI connect on a machine without a
-    display exits the process with no message, and Gymnasium's ``check_env`` makes the
-    env in every render mode of ``metadata``, so ``human`` must not fail there.
-    """
-    from dual_retrieval_env.bullet import display_available  # pybullet is imported only now
-
-    if display_available():
-        return True
-    warnings.warn(
-        "render_mode='human' needs a display and there is none (DISPLAY is unset or does not answer): "
-        "the env runs headless (DIRECT) and render() returns None; use render_mode='rgb_array' for frames",
-        stacklevel=3,
-    )
-    return False
 
 
 def _scene_from_options(options: dict[str, Any]) -> Scene:

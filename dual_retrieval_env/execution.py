@@ -12,6 +12,7 @@ and the policies see the same spaces in both modes, and both draw frames with on
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
@@ -250,3 +251,22 @@ def _trajectory(payload: Any):
     return replace(
         before, action="wait", q=before.q[-1:], t=np.zeros(1), hold=0.0, carry=after.carry, carry_drop=after.carry_drop
     )
+
+
+def gui_possible() -> bool:
+    """Whether the pybullet GUI can open; if not, warn (naming DISPLAY) that none will open.
+
+    Why a fallback and not an error: pybullet's GUI connect on a machine without a
+    display exits the process with no message, and Gymnasium's ``check_env`` makes the
+    env in every render mode of ``metadata``, so ``human`` must not fail there.
+    """
+    from dual_retrieval_env.bullet import display_available  # pybullet is imported only now
+
+    if display_available():
+        return True
+    warnings.warn(
+        "render_mode='human' needs a display and there is none (DISPLAY is unset or does not answer): "
+        "the env runs headless (DIRECT) and render() returns None; use render_mode='rgb_array' for frames",
+        stacklevel=4,
+    )
+    return False

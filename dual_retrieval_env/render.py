@@ -53,3 +53,51 @@ def record_episode_gif(env, policy: Callable, path: str | Path, seed: int | None
     log = play_episode(env, policy, seed, on_step=lambda: frames.append(env.render()))
     save_gif(frames, path, fps)
     return log.metrics
+
+
+def record_physics_gif(
+    env, policy: Callable, path: str | Path, seed: int | None = None, every: float = 0.5, fps: int = 4
+) -> dict:
+    """Run one ``motion="physics"`` episode and save what the simulation did as a GIF.
+
+    Frames are taken during execution, every ``every`` simulated seconds (so the
+    GIF plays ``every * fps`` times faster than real time), plus one after the reset.
+
+    Args:
+        env: A ``DualRetrieval-v0`` env made with ``motion="physics"`` and ``render_mode="rgb_array"``.
+        policy: A callable policy.
+        path: Where to write the GIF.
+        seed: Reset seed.
+        every: Simulated seconds between frames.
+        fps: Frames per second of the GIF.
+
+    Returns:
+        The episode's ``info["metrics"]``.
+
+    Raises:
+        ValueError: If the env is not in physics mode.
+    """
+    base = env.unwrapped
+    if base.motion != "physics":
+        raise ValueError(f"record_physics_gif needs motion='physics', the env has motion={base.motion!r}")
+    frames: list[np.ndarray] = []
+    due = [0.0]
+
+    def tick(t: float) -> None:
+        if t >= due[0]:
+            frames.append(base._executor.view.frame())
+            due[0] = t + every
+
+    def hook() -> None:  # after the reset the executor exists: watch its steps
+        if not frames:
+            frames.append(env.render())
+        base._executor.dynamics.on_tick = tick
+
+    try:
+        log = play_episode(env, policy, seed, on_step=hook)
+    finally:
+        if base._executor is not None:
+            base._executor.dynamics.on_tick = None
+    frames.append(env.render())
+    save_gif(frames, path, fps)
+    return log.metrics

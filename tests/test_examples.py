@@ -38,3 +38,18 @@ def test_quickstart(tmp_path, capsys, motion):
     assert "makespan" in out and "success: True" in out
     for png in ("frame_start.png", "frame_end.png", "gantt.png"):
         assert (tmp_path / png).stat().st_size > 5_000
+
+
+@pytest.mark.planned
+def test_physics_episode_gif(tmp_path, capsys):
+    import re
+
+    from PIL import Image
+
+    out = tmp_path / "physics.gif"
+    run_example("physics_episode.py", ["--n-objects", "5", "--seed", "1", "--size", "96", "72", "--out", str(out)])
+    text = capsys.readouterr().out
+    execution = float(re.search(r"execution time \(simulated\): ([0-9.]+) s", text).group(1))
+    assert "success: True" in text and execution > 0
+    # a frame every 0.5 simulated seconds, one after the reset and one at the end
+    assert Image.open(out).n_frames >= int(execution / 0.5)
