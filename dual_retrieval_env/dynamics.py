@@ -168,8 +168,12 @@ class Dynamics:
             # Resting cylinders sleep (an arm's contact wakes them): a step with 20
             # awake cylinders costs three times one with them asleep.
             sim.allow_sleep(body)
+        for hand in self.hands:  # a weld left from an episode cut short
+            if hand.weld is not None:
+                sim.remove_constraint(hand.weld)
         self.time = 0.0
         self.hands = [_Hand(arm.standby_q.copy()) for arm in self.robots]
+        self._sent = [-1.0] * len(self.robots)
         for arm in self.robots:
             arm.reset()
 

@@ -224,6 +224,8 @@ class DualRetrievalEnv(gym.Env):
             raise RuntimeError("the episode has ended; call reset()")
         obj, robot = self.decode(action)
         flags = {"turn_taking": False, "motion_failed": False, "invalid_action": False}
+        if self._physics is not None:
+            self._physics.dropped = False
         if not self._mask[as_action(action)]:
             if self.invalid_action == "raise":
                 raise ValueError(f"action {action} = (object {obj}, robot {robot}) is masked out (not accessible)")
@@ -257,8 +259,6 @@ class DualRetrievalEnv(gym.Env):
         if terminated and self._physics is not None:
             self._physics.finish(self)
         info = self._info(**flags)
-        if self._physics is not None:
-            info.update(self._physics.info())
         if terminated:
             info["metrics"] = self.metrics()
         return self._observe(), float(reward), terminated, False, info
@@ -339,6 +339,7 @@ class DualRetrievalEnv(gym.Env):
             "invalid_action": invalid_action,
             "makespan": self._schedule.makespan,
             "planning_time": self._clock.seconds,
+            **(self._physics.info() if self._physics is not None else {}),
         }
 
     def metrics(self) -> dict[str, Any]:

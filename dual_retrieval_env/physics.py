@@ -125,8 +125,9 @@ class PhysicsExecutor(PlannedExecutor):
         self._forget()
         super().reset(scene)
         bodies = {
-            self.sim.object_body(i): (o.mass or DEFAULT_MASS, o.friction or DEFAULT_FRICTION)
+            body: (o.mass or DEFAULT_MASS, o.friction or DEFAULT_FRICTION)
             for i, o in enumerate(scene.objects)
+            if (body := self.sim.object_body(i)) is not None  # a scene may start with objects removed
         }
         self.dynamics.reset(bodies, {i: o.radius for i, o in enumerate(scene.objects)})
         self._done, self.execution_time, self.wall_time = 0, 0.0, 0.0
@@ -221,6 +222,10 @@ class PhysicsExecutor(PlannedExecutor):
                 moved[i] = (float(pos[0]), float(pos[1]))
                 if i not in drops:
                     report.displaced.append(i)
+        for i in set(drops) - scene.present:  # dropped outside the shelf: gone if it fell off the tables too
+            body = self.sim.object_body(i)
+            if body is not None and self.sim.get_pose(body)[0][2] < FALLEN_Z:
+                self.sim.remove_object(i)
         report.target_lost = scene.target in gone
         report.scene = _updated(scene, moved, gone)
         return report

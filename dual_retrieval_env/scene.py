@@ -267,7 +267,12 @@ class Scene:
         d: dict[str, Any] = {
             "shelf": {"width": self.shelf.width, "depth": self.shelf.depth, "height": self.shelf.height},
             "robots": [{"x": x, "y": y} for x, y in self.robots],
-            "objects": [_object_dict(o) for o in self.objects],
+            # The physics fields only when set, so files without them stay the same.
+            "objects": [
+                {"x": o.x, "y": o.y, "radius": o.radius, "height": o.height}
+                | {k: v for k in ("mass", "friction") if (v := getattr(o, k)) is not None}
+                for o in self.objects
+            ],
             "target": self.target,
         }
         if self.removed:
@@ -333,13 +338,6 @@ class Scene:
         return cls.from_dict(d)
 
 
-def _object_dict(o: SceneObject) -> dict[str, float]:
-    """An object's JSON fields; the optional physics fields only when set (old files stay the same)."""
-    d = {"x": o.x, "y": o.y, "radius": o.radius, "height": o.height}
-    d.update({k: v for k in ("mass", "friction") if (v := getattr(o, k)) is not None})
-    return d
-
-
 def _validate(s: Scene) -> None:  # noqa: C901 - one flat list of field checks
     """Check a scene's invariants; raise ValueError naming the offending field."""
     if not isinstance(s.shelf, Shelf):
@@ -379,8 +377,7 @@ def _validate(s: Scene) -> None:  # noqa: C901 - one flat list of field checks
                 raise ValueError(f"objects[{i}].{k} must be positive, got {v}")
         if x - r < -hw or x + r > hw or y - r < 0 or y + r > depth:
             raise ValueError(f"objects[{i}] at ({x}, {y}) with radius {r} lies outside the shelf")
-    # Only present cylinders must not overlap: a removed one's spot is a waypoint, and
-    # in physics mode a pushed cylinder may come to stand on it.
+    # Only present cylinders must not overlap (in physics a pushed one may stand on a vacated spot).
     pos = np.array([[o.x, o.y] for o in s.objects], dtype=float)
     rad = np.array([o.radius for o in s.objects], dtype=float)
     d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
