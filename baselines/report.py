@@ -189,7 +189,8 @@ def write_reports(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: st
 
     Returns:
         The Markdown of summary.md: the paper's table, then the paired makespan
-        comparison of :mod:`baselines.paired`.
+        comparison of :mod:`baselines.paired` (and, for a physics bench, the paired
+        simulated execution time, also in paired_execution_time.json).
     """
     out_dir = Path(out_dir)
     summary = summarize(rows)
@@ -200,6 +201,11 @@ def write_reports(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: st
     table = markdown_table(summary, title)
     if paired:
         table += "\n" + paired_markdown(paired)
+    if rows and all("execution_time" in r for r in rows):  # a physics bench: the simulated time paired too
+        executed = paired_comparison(rows, key="execution_time")
+        (out_dir / "paired_execution_time.json").write_text(json.dumps(executed, indent=2))
+        if executed:
+            table += "\n" + paired_markdown(executed, key="execution_time")
     (out_dir / "summary.md").write_text(table)
     plot_summary(summary, out_dir)
     return table

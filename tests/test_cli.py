@@ -197,3 +197,15 @@ def test_run_prints_metrics(capsys):
     assert main(["run", "--policy", "search", "--n-objects", "6", "--motion", "tgraph"]) == 0
     row = json.loads(capsys.readouterr().out)
     assert row["policy"] == "search" and row["success"] == 1
+
+
+@pytest.mark.planned
+def test_bench_physics_reports_execution_time_drops_displaced(tmp_path, capsys):
+    args = ["bench", "--policies", "distance", "--n-objects", "5", "--episodes", "1", "--motion", "physics"]
+    assert main(args + ["--no-progress", "--out", str(tmp_path)]) == 0
+    (row,) = read_rows(tmp_path / "episodes.csv")
+    assert float(row["execution_time"]) >= float(row["makespan"]) > 0
+    assert {"drops", "displaced", "toppled"} <= set(row)
+    md = (tmp_path / "summary.md").read_text()
+    for label in ("Execution time (physics, s)", "#drops", "#displaced objects", "#toppled objects"):
+        assert label in md

@@ -100,3 +100,22 @@ def test_agents_summary_and_paired_rate_use_solved_episodes():
     # ppo is faster on the one seed both solved: win rate 1, not 0.5
     assert md.splitlines()[-1].endswith("| 1.00 / 0.00 |")
     assert np.isclose(agents_evaluate.summarize(slow)["makespan"], 10.0)
+
+
+def test_physics_columns_and_rows_only_in_physics_benches(tmp_path):
+    planned = [_row("a", 0, 10.0, 1), _row("b", 0, 12.0, 1)]
+    physics = [
+        {**r, "execution_time": r["makespan"] + 0.5, "drops": 1, "displaced": 2, "toppled": 0, "fell": 0}
+        for r in planned
+    ]
+    (tmp_path / "p").mkdir()
+    (tmp_path / "q").mkdir()
+    report.write_reports(planned, tmp_path / "p")
+    header = (tmp_path / "p" / "episodes.csv").read_text().splitlines()[0].split(",")
+    assert "execution_time" not in header and header == list(COLUMNS)
+    assert "physics" not in (tmp_path / "p" / "summary.md").read_text()
+    md = report.write_reports(physics, tmp_path / "q")
+    header = (tmp_path / "q" / "episodes.csv").read_text().splitlines()[0].split(",")
+    assert header[-6:] == ["execution_time", "drops", "displaced", "toppled", "fell", "allocation"]
+    assert "| Execution time (physics, s), mean over solved | 10.5 (0) | 12.5 (0) |" in md
+    assert "| #drops | 1 (0) | 1 (0) |" in md and "### Paired execution_time" in md
