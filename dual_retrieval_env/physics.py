@@ -101,6 +101,7 @@ class PhysicsExecutor(PlannedExecutor):
         self.dynamics = Dynamics(self.sim, self.robots, weld=grasp == "weld")
         self._state: int | None = None
         self._done = 0
+        self._booked = (0, 0)  # (robot, slot) the last task booked
         self.execution_time = self.wall_time = 0.0
 
     # -- the simulated state between executions -------------------------------
@@ -142,6 +143,7 @@ class PhysicsExecutor(PlannedExecutor):
             self.sim.remove_object(old)
         planner.slots[robot][task.slot] = obj
         planner.placed[robot] += 1
+        self._booked = (robot, task.slot)
         self._save()
 
     def advance(self, schedule: Schedule, scene: Scene, obj: int | None, final: bool = False) -> PhysicsReport:
@@ -165,6 +167,10 @@ class PhysicsExecutor(PlannedExecutor):
                 drops += result.dropped
             self._done = upto
             lost_in_shelf = obj is not None and any(o == obj and kind != "place" for o, kind in drops)
+            if lost_in_shelf:  # the slot was booked for nothing: the object is back in the clutter
+                robot, slot = self._booked
+                self.planner.slots[robot][slot] = None
+                self.planner.placed[robot] -= 1
             after = scene if lost_in_shelf or obj is None else scene.after_relocation(obj)
             bodies = [b for i in after.present if (b := self.sim.object_body(i)) is not None]
             self.dynamics.settle_objects(bodies)
@@ -210,6 +216,8 @@ class PhysicsExecutor(PlannedExecutor):
         gone: set[int] = set()
         for i in sorted(scene.present):
             body, o = self.sim.object_body(i), scene.objects[i]
+            if body is None:
+                raise RuntimeError(f"object {i} is in the scene but has no body in the simulation")
             pos, quat = self.sim.get_pose(body)
             axis = self.sim.matrix_from_quat(quat)[:, 2]
             tilt = math.degrees(math.acos(min(1.0, abs(float(axis[2])))))

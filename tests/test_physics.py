@@ -67,6 +67,11 @@ def test_low_friction_object_slips_is_a_drop_and_the_env_replans():
         assert (0, 1) in info["scene"].failed and not info["action_mask"][env.unwrapped.encode(1, 0)]
         assert env.unwrapped.metrics()["drops"] == 1 and env.unwrapped.metrics()["replans"] == 1
         assert env.unwrapped.metrics()["relocated"] == 0
+        slots = env.unwrapped._executor.planner.slots
+        assert all(1 not in row for row in slots), (
+            "its place slot is free again (it is an obstacle, not a placed object)"
+        )
+        assert env.unwrapped._executor.planner.placed == [0, 0]
         o = info["scene"].objects[1]
         assert (o.x, o.y) != (fig3a().objects[1].x, fig3a().objects[1].y), "its simulated pose is in the scene"
     finally:
