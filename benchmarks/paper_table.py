@@ -5,7 +5,10 @@
 Reads each directory's ``summary.json`` and ``paired.json`` (written by
 ``dual-retrieval bench``) and prints the measures of the paper's Tables I-II per N and
 policy (means over solved episodes where the bench marks them so), then Search's
-paired makespan reduction against every other policy.
+paired makespan reduction against every other policy. A physics bench
+(``--motion physics``) adds the simulated execution time, drops, displaced and
+toppled objects, and Search's paired execution-time reduction beside the paper's
+Table II (``paired_execution_time.json``).
 """
 
 from __future__ import annotations
@@ -30,7 +33,10 @@ PAPER = {
         20: "21.0 / 15.9 / 14.7 / 15.1",
     },
     "makespan": {20: "72.4 / 90.6 / 99.6 / 93.9 (Table II)"},
+    "execution_time": {20: "72.4 / 90.6 / 99.6 / 93.9 (Table II, dynamic simulation)"},
 }
+#: Search's execution-time reduction in the paper's Table II (1 - 72.4 / other).
+PAPER_REDUCTION = {"greedy": 20.1, "distance": 27.3, "random": 22.9}
 ROWS = (
     ("turn-taking rate (%)", "turn_taking_rate", 100.0, "solved"),
     ("#objects relocated", "relocated", 1.0, "solved"),
@@ -39,13 +45,21 @@ ROWS = (
     ("TAMP time per task (s)", "tamp_time_per_task", 1.0, "all"),
     ("makespan (s)", "makespan", 1.0, "solved"),
 )
+#: Rows of a physics bench (``--motion physics``), when its summary has them.
+PHYSICS_ROWS = (
+    ("execution time (s, simulated)", "execution_time", 1.0, "solved"),
+    ("#drops", "drops", 1.0, "all"),
+    ("#displaced objects", "displaced", 1.0, "all"),
+    ("#toppled objects", "toppled", 1.0, "all"),
+)
 
 
-def load(dirs: list[Path]) -> tuple[list[dict], list[dict]]:
+def load(dirs: list[Path], paired_name: str = "paired.json") -> tuple[list[dict], list[dict]]:
     summary, paired = [], []
     for d in dirs:
         summary += json.loads((d / "summary.json").read_text())
-        paired += json.loads((d / "paired.json").read_text())
+        if (d / paired_name).exists():
+            paired += json.loads((d / paired_name).read_text())
     return summary, paired
 
 
@@ -59,7 +73,8 @@ def main(argv: list[str] | None = None) -> None:
     cell = {(s["policy"], s["n_objects"]): s for s in summary}
     print("| measure | N | " + " | ".join(policies) + " | paper: search / greedy / distance / random |")
     print("|---|---|" + "---|" * len(policies) + "---|")
-    for label, key, scale, which in ROWS:
+    physics = PHYSICS_ROWS if all("execution_time_mean" in s for s in summary) else ()
+    for label, key, scale, which in ROWS + physics:
         for k, n in enumerate(ns):
             vals = []
             for p in policies:
@@ -68,7 +83,15 @@ def main(argv: list[str] | None = None) -> None:
                 vals.append("-" if v is None else f"{scale * v:.3g}" if scale * v < 100 else f"{scale * v:.1f}")
             name = f"{label}{', over solved' if which == 'solved' else ''}" if k == 0 else ""
             print(f"| {name} | {n} | " + " | ".join(vals) + f" | {PAPER.get(key, {}).get(n, '')} |")
-    print("\nSearch's makespan reduction against each policy (paired, instances both solved):\n")
+    _reductions("makespan", paired, policies, ns)
+    if physics:
+        _, executed = load(args.dirs, "paired_execution_time.json")
+        _reductions("execution time (simulated)", executed, policies, ns, paper=True)
+
+
+def _reductions(what: str, paired: list[dict], policies: list[str], ns: list[int], paper: bool = False) -> None:
+    """Search's paired reduction of ``what`` against each other policy, per N."""
+    print(f"\nSearch's {what} reduction against each policy (paired, instances both solved):\n")
     others = [p for p in policies if p != "search"]
     print("| N | " + " | ".join(f"vs {o}" for o in others) + " |")
     print("|---|" + "---|" * len(others))
@@ -83,6 +106,7 @@ def main(argv: list[str] | None = None) -> None:
                 if r is None
                 else f"{r['reduction_pct']:.1f} % [{r['ci_low_pct']:.1f}, {r['ci_high_pct']:.1f}], "
                 f"{r['wins']}/{r['ties']}/{r['losses']}, p = {r['sign_p']:.2g}"
+                + (f" (paper {PAPER_REDUCTION[o]} %)" if paper and n == 20 and o in PAPER_REDUCTION else "")
             )
         print(f"| {n} | " + " | ".join(row) + " |")
 
