@@ -202,7 +202,11 @@ def test_run_prints_metrics(capsys):
 @pytest.mark.planned
 def test_bench_physics_reports_execution_time_drops_displaced(tmp_path, capsys):
     args = ["bench", "--policies", "distance", "--n-objects", "5", "--episodes", "1", "--motion", "physics"]
-    assert main(args + ["--no-progress", "--out", str(tmp_path)]) == 0
+    try:
+        assert main(args + ["--no-progress", "--out", str(tmp_path)]) == 0
+    finally:  # the runner keeps one env per (motion, N) for the process: release its pybullet client
+        for key in [k for k in evaluate._ENVS if k[0] == "physics"]:
+            evaluate._ENVS.pop(key).close()
     (row,) = read_rows(tmp_path / "episodes.csv")
     assert float(row["execution_time"]) >= float(row["makespan"]) > 0
     assert {"drops", "displaced", "toppled"} <= set(row)
