@@ -28,7 +28,10 @@ __all__ = [
     "EXTRA_KEYS",
     "ID_KEYS",
     "METRIC_KEYS",
+    "PHYSICS_COLUMNS",
+    "PHYSICS_KEYS",
     "EpisodeLog",
+    "columns_for",
     "Job",
     "play_episode",
     "run_episode",
@@ -46,6 +49,9 @@ METRIC_KEYS: tuple[str, ...] = (
     "planning_time_per_task",
     "makespan",
 )
+#: The keys ``motion="physics"`` adds to ``info["metrics"]``: columns of physics benches only
+#: (so a planned bench's CSV keeps its columns).
+PHYSICS_KEYS: tuple[str, ...] = ("execution_time", "drops", "displaced", "toppled", "fell")
 #: Columns the runner adds to every row.
 EXTRA_KEYS: tuple[str, ...] = (
     "allocation_time",
@@ -62,6 +68,14 @@ EXTRA_KEYS: tuple[str, ...] = (
 ID_KEYS: tuple[str, ...] = ("policy", "n_objects", "episode", "seed", "scene")
 #: Every CSV column, in order.
 COLUMNS: tuple[str, ...] = ID_KEYS + METRIC_KEYS + EXTRA_KEYS + ("allocation",)
+#: The columns of a physics bench's CSV: :data:`COLUMNS` with :data:`PHYSICS_KEYS`
+#: before ``allocation``.
+PHYSICS_COLUMNS: tuple[str, ...] = COLUMNS[:-1] + PHYSICS_KEYS + COLUMNS[-1:]
+
+
+def columns_for(motion: str) -> tuple[str, ...]:
+    """The CSV columns of a bench in ``motion`` mode (:data:`PHYSICS_COLUMNS` for physics)."""
+    return PHYSICS_COLUMNS if motion == "physics" else COLUMNS
 
 
 @dataclass(frozen=True)
@@ -140,6 +154,7 @@ def _row(policy, instance, metrics, allocation_time, time_limit, timed_out, step
     row: dict[str, Any] = {"n_objects": instance.n_objects, "episode": instance.episode, "seed": instance.seed}
     row["scene"] = instance.name
     row.update({k: _number(metrics.get(k, 0)) for k in METRIC_KEYS})
+    row.update({k: _number(metrics[k]) for k in PHYSICS_KEYS if k in metrics})
     tamp = row["planning_time"] + allocation_time
     tasks = row["relocated"]
     row.update(

@@ -41,6 +41,7 @@ from baselines.episodes import (
     METRIC_KEYS,
     EpisodeLog,
     Job,
+    columns_for,
     play_episode,
     run_episode,
     run_job,
@@ -174,7 +175,8 @@ def run_logged(benches: Sequence[LoggedBench], backend: Backend, resume: bool = 
             if resume:
                 _check_same_bench(bench.out, what)
             write_manifest(bench.out, {**bench.manifest, **what})
-            log = stack.enter_context(ResultsLog(bench.out / CSV_NAME, resume=resume))
+            columns = columns_for(what["motion"])
+            log = stack.enter_context(ResultsLog(bench.out / CSV_NAME, resume=resume, columns=columns))
             if log.dropped:
                 print(f"note: dropped a torn last line of {log.path} (its episode runs again)", file=sys.stderr)
             done = log.done

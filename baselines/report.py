@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.episodes import COLUMNS, EXTRA_KEYS, METRIC_KEYS
+from baselines.episodes import COLUMNS, EXTRA_KEYS, METRIC_KEYS, PHYSICS_COLUMNS, PHYSICS_KEYS
 from baselines.paired import paired_comparison, paired_markdown
 from baselines.results import CSV_NAME, ResultsError, read_manifest, read_rows, sort_rows, write_rows
 
@@ -49,6 +49,15 @@ TABLE_ROWS: tuple[tuple[str, str, float, bool], ...] = (
     ("Execution time (makespan, s)" + SOLVED_LABEL, "makespan_solved", 1.0, True),
 )
 
+#: Rows a physics bench adds (``motion="physics"``): the simulated execution time beside
+#: the planned makespan, and what the simulation did to the clutter (per episode).
+PHYSICS_ROWS: tuple[tuple[str, str, float, bool], ...] = (
+    ("Execution time (physics, s)" + SOLVED_LABEL, "execution_time_solved", 1.0, True),
+    ("#drops", "drops", 1.0, True),
+    ("#displaced objects", "displaced", 1.0, True),
+    ("#toppled objects", "toppled", 1.0, True),
+)
+
 #: Plots of the paper's Figs. 6 and 7: (file stem, summary key, scale, y label).
 PLOTS: tuple[tuple[str, str, float, str], ...] = (
     ("turn_taking_rate", "turn_taking_rate_solved", 100.0, "Turn-taking rate (%), solved"),
@@ -58,8 +67,10 @@ PLOTS: tuple[tuple[str, str, float, str], ...] = (
 
 
 def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
-    """Write the per-episode rows with the columns of :data:`COLUMNS`, atomically (:mod:`baselines.results`)."""
-    write_rows(rows, path, COLUMNS)
+    """Write the per-episode rows atomically (:mod:`baselines.results`), with the columns of
+    :data:`COLUMNS`, or :data:`~baselines.episodes.PHYSICS_COLUMNS` if every row has the physics keys."""
+    physics = bool(rows) and all(k in r for r in rows for k in PHYSICS_KEYS)
+    write_rows(rows, path, PHYSICS_COLUMNS if physics else COLUMNS)
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -78,7 +89,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     for (policy, n), group in groups.items():
         solved = [r for r in group if is_solved(r)]
         entry: dict[str, Any] = {"policy": policy, "n_objects": n, "episodes": len(group), "solved": len(solved)}
-        for key in SUMMARY_KEYS:
+        for key in SUMMARY_KEYS + tuple(k for k in PHYSICS_KEYS if all(k in r for r in group)):
             entry.update(_mean_std(group, key, key))
             entry.update(_mean_std(solved, key, f"{key}_solved"))
         out.append(entry)
@@ -126,7 +137,8 @@ def markdown_table(summary: Sequence[dict[str, Any]], title: str = "") -> str:
         f"'{SOLVED_LABEL[2:]}' average the solved episodes only (solved per cell: {solved})."
     )
     lines += ["", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for label, key, scale, with_std in TABLE_ROWS:
+    physics = PHYSICS_ROWS if all("execution_time_mean" in e for e in summary) else ()
+    for label, key, scale, with_std in TABLE_ROWS + physics:
         cells = [_cell(index.get((p, n)), key, scale, with_std) for n in ns for p in policies]
         lines.append("| " + " | ".join([label] + cells) + " |")
     return "\n".join(lines) + "\n"
@@ -203,7 +215,7 @@ def rebuild(out_dir: str | Path) -> str:
     if not raw:
         raise ResultsError(f"{path} holds no finished episode")
     raw = sort_rows(raw, manifest.get("policies", ()))
-    write_rows(raw, path)
+    write_rows(raw, path, list(raw[0]))  # the header read (a physics bench has more columns)
     rows = [{k: _parse(v) for k, v in r.items()} for r in raw]
     return write_summaries(rows, out_dir, manifest.get("title", ""))
 
@@ -213,7 +225,8 @@ def write_summaries(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: 
 
     Returns:
         The Markdown of summary.md: the paper's table, then the paired makespan
-        comparison of :mod:`baselines.paired`.
+        comparison of :mod:`baselines.paired` (and, for a physics bench, the paired
+        simulated execution time, also in paired_execution_time.json).
     """
     out_dir = Path(out_dir)
     summary = summarize(rows)
@@ -223,6 +236,11 @@ def write_summaries(rows: Sequence[dict[str, Any]], out_dir: str | Path, title: 
     table = markdown_table(summary, title)
     if paired:
         table += "\n" + paired_markdown(paired)
+    if rows and all("execution_time" in r for r in rows):  # a physics bench: the simulated time paired too
+        executed = paired_comparison(rows, key="execution_time")
+        (out_dir / "paired_execution_time.json").write_text(json.dumps(executed, indent=2))
+        if executed:
+            table += "\n" + paired_markdown(executed, key="execution_time")
     (out_dir / "summary.md").write_text(table)
     plot_summary(summary, out_dir)
     return table

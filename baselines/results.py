@@ -38,7 +38,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from baselines.episodes import COLUMNS
+from baselines.episodes import COLUMNS, PHYSICS_COLUMNS
 
 __all__ = [
     "CSV_NAME",
@@ -81,7 +81,7 @@ def _line(values: Iterable[Any]) -> str:
     return buf.getvalue()
 
 
-def read_rows(path: str | Path, columns: Sequence[str] = COLUMNS) -> tuple[list[dict[str, str]], int]:
+def read_rows(path: str | Path, columns: Sequence[str] | None = None) -> tuple[list[dict[str, str]], int]:
     """Read an episode log, dropping a torn last line.
 
     Values stay the strings in the file, so rewriting them reproduces the file's
@@ -90,7 +90,8 @@ def read_rows(path: str | Path, columns: Sequence[str] = COLUMNS) -> tuple[list[
 
     Args:
         path: The ``episodes.csv`` to read.
-        columns: The expected header.
+        columns: The expected header; None accepts either bench header
+            (:data:`~baselines.episodes.COLUMNS`, or ``PHYSICS_COLUMNS`` of a physics bench).
 
     Returns:
         The rows, and how many torn lines were dropped (0 or 1).
@@ -108,8 +109,12 @@ def read_rows(path: str | Path, columns: Sequence[str] = COLUMNS) -> tuple[list[
     lines = lines[:-1]
     if not lines:
         return [], torn
-    if next(csv.reader([lines[0]])) != list(columns):
-        raise ResultsError(f"{path}: line 1 is not the episodes.csv header ({len(columns)} columns: {columns[0]}, ...)")
+    header = next(csv.reader([lines[0]]))
+    accepted = [list(columns)] if columns is not None else [list(COLUMNS), list(PHYSICS_COLUMNS)]
+    if header not in accepted:
+        want = accepted[0]
+        raise ResultsError(f"{path}: line 1 is not the episodes.csv header ({len(want)} columns: {want[0]}, ...)")
+    columns = header
     rows = []
     for number, line in enumerate(lines[1:], start=2):
         try:
@@ -152,14 +157,16 @@ class ResultsLog:
         path: The CSV file.
         resume: Keep the rows already there (a torn last line dropped); otherwise
             start a new log with the header only.
+        columns: The header (``episodes.columns_for(motion)``).
     """
 
-    def __init__(self, path: str | Path, resume: bool = False) -> None:
+    def __init__(self, path: str | Path, resume: bool = False, columns: Sequence[str] = COLUMNS) -> None:
         self.path = Path(path)
+        self.columns = tuple(columns)
         self.rows: list[dict[str, str]] = []
         self.dropped = 0
         if resume and self.path.exists():
-            self.rows, self.dropped = read_rows(self.path)
+            self.rows, self.dropped = read_rows(self.path, self.columns)
         elif self.path.exists():
             # Starting over is the default (as before the log existed): say what it discards.
             try:
@@ -169,7 +176,7 @@ class ResultsLog:
             if earlier:
                 print(f"note: a new {self.path} replaces {earlier} earlier rows (--resume keeps them)", file=sys.stderr)
         # Rewrite what is kept before appending: a torn tail must not prefix the next row.
-        write_rows(self.rows, self.path)
+        write_rows(self.rows, self.path, self.columns)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
 
     @property
@@ -179,7 +186,7 @@ class ResultsLog:
 
     def append(self, row: Mapping[str, Any]) -> None:
         """Append one row: a single write, flushed to disk (fsync) before returning."""
-        data = _line(row.get(c, "") for c in COLUMNS).encode()
+        data = _line(row.get(c, "") for c in self.columns).encode()
         while data:  # os.write may write less than asked
             data = data[os.write(self._fd, data) :]
         os.fsync(self._fd)

@@ -8,7 +8,7 @@ seeds. The config (``examples/sweep.toml``)::
     n_objects = [12, 16]              # required: positive ints
     episodes = 10                     # instances per (layout, seed, N); default 10
     seeds = [0, 1]                    # bench seeds; default [0]
-    motions = ["tgraph"]              # "tgraph" / "planned"; default ["planned"]
+    motions = ["tgraph"]              # "tgraph" / "planned" / "physics"; default ["planned"]
     layouts = ["default", "wide"]     # names of layouts; default ["default"]
     time_limit = 200.0                # TAMP time limit per episode (s); default 200
     max_objects = 16                  # env object slots; default: each instance's N
@@ -44,7 +44,7 @@ from typing import Any
 
 from baselines import registry, report
 from baselines.backends import Backend
-from baselines.episodes import COLUMNS
+from baselines.episodes import COLUMNS, PHYSICS_COLUMNS, PHYSICS_KEYS
 from baselines.evaluate import LoggedBench, make_jobs, run_logged, sample_instances, save_instances
 from baselines.instances import Instance
 from baselines.results import CSV_NAME, read_rows, write_rows
@@ -371,5 +371,6 @@ def rebuild(root: str | Path) -> str:
     table = "\n".join(lines)
     (root / "summary.md").write_text(table)
     report.write_summary_json(summaries, root / "summary.json")
-    write_rows(rows, root / CSV_NAME, CELL_KEYS + COLUMNS)
+    physics = any(k in r for r in rows for k in PHYSICS_KEYS)  # physics cells' columns kept (blank elsewhere)
+    write_rows(rows, root / CSV_NAME, CELL_KEYS + (PHYSICS_COLUMNS if physics else COLUMNS))
     return table

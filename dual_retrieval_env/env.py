@@ -11,14 +11,16 @@ import numpy as np
 from dual_retrieval_env import observations, tgraph
 from dual_retrieval_env.checks import check_choice, check_int
 from dual_retrieval_env.clock import Stopwatch, WallClock
-from dual_retrieval_env.execution import Executor, PlannedExecutor, TGraphExecutor
+from dual_retrieval_env.execution import Executor, PlannedExecutor, TGraphExecutor, gui_possible
 from dual_retrieval_env.pairs import ActionCodec, as_action
+from dual_retrieval_env.physics import GRASPS, PhysicsExecutor, PhysicsTally
 from dual_retrieval_env.sampling import check_args
 from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
 from dual_retrieval_env.sequencing import Schedule
+from dual_retrieval_env.sim_world import CAMERAS
 from dual_retrieval_env.timeparam import check_scaling
 
-MOTIONS = ("planned", "tgraph")
+MOTIONS = ("planned", "tgraph", "physics")
 REWARDS = ("makespan", "turn_taking")
 INVALID_ACTIONS = ("penalty", "raise")
 SEQUENCINGS = ("synchronized",)
@@ -35,6 +37,22 @@ class DualRetrievalEnv(gym.Env):
     distance-based time model prices them (``motion="tgraph"``), and the MMAS
     sequencer overlaps one robot's pick with the other's place. Maximising
     turn-taking (the paper's objective) or minimising makespan are both rewards.
+
+    ## Physics
+    ``motion="physics"`` plans exactly as ``planned`` and executes every MMAS step
+    with ``stepSimulation`` at 240 Hz (:mod:`dual_retrieval_env.physics`): joint
+    position control under the Panda's torque limits, fingers closed under 70 N,
+    objects held by friction (``grasp="weld"``: welded to the hand). A step is
+    executed once no later task can change it. What the simulation does comes
+    back: a **drop** before the object left the shelf fails the task (the object
+    stays where it fell, the pair is marked failed, the T-graph replans,
+    ``info["dropped"]``); a **displaced** object (> 1 cm, > 10 deg) gets its new
+    centre in ``info["scene"]``; a **toppled** one (> 45 deg) cannot be side-grasped
+    and is taken out of play (removed), and a toppled target fails the episode.
+    ``info["execution_time"]`` is the simulated time so far; ``info["metrics"]``
+    adds ``execution_time`` (every executed step, the span ``makespan`` prices),
+    ``drops``, ``displaced``, ``toppled`` and ``fell`` (objects off the shelf).
+    Objects' ``mass`` and ``friction`` come from the scene (defaults 0.3 kg, 0.6).
 
     ## Action Space
     ``Discrete(max_objects * num_robots)``; ``a = robot * max_objects + obj``
@@ -73,7 +91,7 @@ class DualRetrievalEnv(gym.Env):
     ## Arguments
     ``n_objects`` (12), ``max_objects`` (= n_objects), ``num_robots`` (2),
     ``shelf`` (dict or :class:`Shelf`), ``radius_range``, ``height_range``,
-    ``min_gap``, ``motion`` ("planned" | "tgraph"), ``sequencing``
+    ``min_gap``, ``motion`` ("planned" | "tgraph" | "physics"), ``sequencing``
     ("synchronized"), ``reward`` ("makespan" | "turn_taking"), ``invalid_action``
     ("penalty" | "raise"), ``invalid_penalty``, ``speed`` (velocity scaling
     factor in (0, 1] over the Panda datasheet joint velocity limits, as MoveIt's
@@ -81,7 +99,17 @@ class DualRetrievalEnv(gym.Env):
     end-effector speed), ``accel_scaling`` (acceleration and jerk scaling factor in
     (0, 1] over the datasheet limits, as MoveIt's ``max_acceleration_scaling_factor``;
     planned mode only; default 1.0), ``rrt_checks`` (RRTConnect budget in collision checks),
-    ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)).
+    ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)),
+    ``camera`` ("front" | "top" | "side": the ``rgb_array`` camera; "top" looks down
+    into the clutter from under the ceiling, "side" in through the opening from the
+    right), ``grasp`` ("friction" | "weld"; physics mode only).
+
+    ## Rendering
+    ``rgb_array``: frames from the chosen camera (TinyRenderer, no display needed).
+    ``human``: the pybullet GUI. Without a display (Linux: ``DISPLAY`` unset or not
+    answering) the GUI cannot open -- pybullet would exit the process -- so the env
+    warns (naming ``DISPLAY``), runs headless and ``render()`` returns None; this is
+    what Gymnasium's ``check_env`` meets when it makes the env in every render mode.
 
     ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it
     never changes a decision or a reward. It is a
@@ -92,7 +120,8 @@ class DualRetrievalEnv(gym.Env):
     * v0: initial version: one (object, robot) allocation per step, T-graph access
       masks, MMAS sequencing, ``motion="planned"`` (PyBullet + OMPL) or ``"tgraph"``
       (fitted time model). The layered package of ``docs/design.md`` (issue 11)
-      changed no behaviour of this id.
+      changed no behaviour of this id. ``motion="physics"``, ``camera`` and
+      ``grasp`` (issue 13) were added without changing the other modes.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
@@ -116,6 +145,8 @@ class DualRetrievalEnv(gym.Env):
         rrt_checks: int = 20000,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 480),
+        camera: str = "front",
+        grasp: str = "friction",
     ) -> None:
         check_int("n_objects", n_objects, 2)
         max_objects = n_objects if max_objects is None else max_objects
@@ -128,6 +159,8 @@ class DualRetrievalEnv(gym.Env):
         check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        check_choice("camera", camera, CAMERAS)
+        check_choice("grasp", grasp, GRASPS)
         speed = check_scaling("speed", speed)
         accel_scaling = check_scaling("accel_scaling", accel_scaling)
         self.shelf = Shelf(**shelf) if isinstance(shelf, dict) else (shelf or Shelf())
@@ -143,11 +176,14 @@ class DualRetrievalEnv(gym.Env):
         default_penalty = 10.0 if reward == "makespan" else 1.0
         self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else default_penalty)
         self.speed, self.accel_scaling, self.rrt_checks = speed, accel_scaling, int(rrt_checks)
-        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self.render_mode, self.render_size, self.camera = render_mode, tuple(render_size), camera
+        self._gui = render_mode == "human" and gui_possible()
         self.codec = ActionCodec(max_objects, num_robots)
         self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
+        self.grasp = grasp
         self._executor: Executor | None = None
+        self._physics: PhysicsTally | None = None
         self.scene: Scene | None = None
 
     # -- action encoding -----------------------------------------------------------
@@ -188,6 +224,8 @@ class DualRetrievalEnv(gym.Env):
             raise RuntimeError("the episode has ended; call reset()")
         obj, robot = self.decode(action)
         flags = {"turn_taking": False, "motion_failed": False, "invalid_action": False}
+        if self._physics is not None:
+            self._physics.dropped = False
         if not self._mask[as_action(action)]:
             if self.invalid_action == "raise":
                 raise ValueError(f"action {action} = (object {obj}, robot {robot}) is masked out (not accessible)")
@@ -201,18 +239,25 @@ class DualRetrievalEnv(gym.Env):
             self._replans += 1
             self.scene = self.scene.with_failed(robot, obj)
         else:
-            increment = self._schedule.add_task(obj, robot, outcome.durations, outcome.motions)
+            before = self._schedule.makespan
+            self._schedule.add_task(obj, robot, outcome.durations, outcome.motions)
             self._executor.execute(self.scene, obj, robot, outcome)
-            flags["turn_taking"] = self._last_robot not in (-1, robot)
-            self._turn_takings += flags["turn_taking"]
-            self._last_robot = robot
-            # The shared transition (planners simulate the same): failed pairs are retried.
-            self.scene = self.scene.after_relocation(obj)
+            dropped = self._physics is not None and self._physics.after_task(self, obj, robot)
+            if not dropped:
+                flags["turn_taking"] = self._last_robot not in (-1, robot)
+                self._turn_takings += flags["turn_taking"]
+                self._last_robot = robot
+            if self._physics is None:
+                # The shared transition (planners simulate the same): failed pairs are retried.
+                self.scene = self.scene.after_relocation(obj)
+            increment = self._schedule.makespan - before
             reward = -increment if self.reward_mode == "makespan" else float(flags["turn_taking"])
         with self._clock:
             self._refresh()
         terminated = not self.scene.target_present or not self._mask.any()
         self._done = terminated
+        if terminated and self._physics is not None:
+            self._physics.finish(self)
         info = self._info(**flags)
         if terminated:
             info["metrics"] = self.metrics()
@@ -237,6 +282,7 @@ class DualRetrievalEnv(gym.Env):
         if self._executor is None:
             self._executor = self._make_executor(scene)
         self._executor.reset(scene)
+        self._physics = PhysicsTally(self._executor) if self.motion == "physics" else None
         self.scene = scene
         self._schedule = Schedule(self.num_robots, self._executor.conflict)
         self._last_robot, self._turn_takings, self._replans = -1, 0, 0
@@ -245,15 +291,18 @@ class DualRetrievalEnv(gym.Env):
             self._refresh()
 
     def _make_executor(self, scene: Scene):
-        if self.motion == "tgraph" and self.render_mode != "human":
-            return TGraphExecutor(self.speed, render_size=self.render_size)
-        return PlannedExecutor(
+        if self.motion == "tgraph" and not self._gui:
+            return TGraphExecutor(self.speed, render_size=self.render_size, camera=self.camera)
+        kind, extra = (PhysicsExecutor, {"grasp": self.grasp}) if self.motion == "physics" else (PlannedExecutor, {})
+        return kind(
             scene,
             self.speed,
             accel_scaling=self.accel_scaling,
-            gui=self.render_mode == "human",
+            gui=self._gui,
             render_size=self.render_size,
+            camera=self.camera,
             rrt_checks=self.rrt_checks,
+            **extra,
         )
 
     def _refresh(self) -> None:
@@ -290,23 +339,28 @@ class DualRetrievalEnv(gym.Env):
             "invalid_action": invalid_action,
             "makespan": self._schedule.makespan,
             "planning_time": self._clock.seconds,
+            **(self._physics.info() if self._physics is not None else {}),
         }
 
     def metrics(self) -> dict[str, Any]:
         """Episode metrics (the paper's measures) so far."""
-        tasks = len(self._schedule.tasks)
-        return {
+        done = [t for k, t in enumerate(self._schedule.tasks) if k not in self._schedule.abandoned]
+        tasks = len(done)
+        metrics = {
             "turn_takings": self._turn_takings,
             "turn_taking_rate": self._turn_takings / (tasks - 1) if tasks > 1 else 0.0,
             "relocated": tasks,
             "replans": self._replans,
-            "success": not self.scene.target_present,
+            "success": not self.scene.target_present and not (self._physics and self._physics.target_lost),
             "planning_time": self._clock.seconds,
             "planning_time_per_task": WallClock(self._clock.total / tasks if tasks else 0.0),
             "makespan": self._schedule.makespan,
             # The public contract's order: (object, robot).
-            "allocation": [(task.obj, task.robot) for task in self._schedule.tasks],
+            "allocation": [(task.obj, task.robot) for task in done],
         }
+        if self._physics is not None:
+            metrics.update(self._physics.metrics())
+        return metrics
 
     @property
     def schedule(self) -> Schedule:

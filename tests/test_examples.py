@@ -48,3 +48,18 @@ def test_sweep_config(tmp_path, capsys):
     assert main(["sweep", str(EXAMPLES / "sweep.toml"), "--out", str(out), "--no-progress"]) == 0
     assert "## wide/tgraph/seed1: layout wide" in capsys.readouterr().out
     assert (out / "episodes.csv").read_text().count("\n") == 1 + 16
+
+
+@pytest.mark.planned
+def test_physics_episode_gif(tmp_path, capsys):
+    import re
+
+    from PIL import Image
+
+    out = tmp_path / "physics.gif"
+    run_example("physics_episode.py", ["--n-objects", "5", "--seed", "1", "--size", "96", "72", "--out", str(out)])
+    text = capsys.readouterr().out
+    execution = float(re.search(r"execution time \(simulated\): ([0-9.]+) s", text).group(1))
+    assert "success: True" in text and execution > 0
+    # a frame every 0.5 simulated seconds, one after the reset and one at the end
+    assert Image.open(out).n_frames >= int(execution / 0.5)

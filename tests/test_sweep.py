@@ -37,7 +37,7 @@ wide = [[-0.40, -0.30], [0.40, -0.30]]
         (("episodes = 2", "episodes = true"), "sweep.episodes: expected a positive int, got True"),
         (("episodes = 2", "episode = 2"), "sweep.episode: unknown key (expected one of: policies,"),
         (('"distance"]', '"nope"]'), "sweep.policies[1]: unknown policy 'nope'"),
-        (('motions = ["tgraph"]', 'motions = ["physics"]'), "sweep.motions[0]: unknown motion mode 'physics'"),
+        (('motions = ["tgraph"]', 'motions = ["teleport"]'), "sweep.motions[0]: unknown motion mode 'teleport'"),
         (('"wide"]', '"narrow"]'), "sweep.layouts[1]: unknown layout 'narrow'; defined: default, wide"),
         (("seeds = [0]", "seeds = [0, 0]"), "sweep.seeds[1]: 0 is listed twice"),
         (("[-0.40, -0.30], [0.40", "[-0.10, -0.30], [0.10"), "layouts.wide: robots[1] stands 0.200 m from robots[0]"),
