@@ -229,6 +229,13 @@ def pooled(rows: list[dict]) -> str:
     )
 
 
+def print_report(rows: list[dict]) -> None:
+    """Print :func:`report`, then the :func:`pooled` line of each N."""
+    print(report(rows))
+    for n in sorted({r["n_objects"] for r in rows}):
+        print(f"N={n} {pooled([r for r in rows if r['n_objects'] == n])}")
+
+
 def read_csv(path: str) -> list[dict]:
     """Rows written by :func:`write_csv`, with the fields :func:`report` uses typed again."""
     with open(path, newline="") as f:
@@ -291,19 +298,14 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     if args.from_csv:
-        rows = [r for path in args.from_csv for r in read_csv(path)]
-        print(report(rows))
-        for n in sorted({r["n_objects"] for r in rows}):
-            print(f"N={n} {pooled([r for r in rows if r['n_objects'] == n])}")
+        print_report([r for path in args.from_csv for r in read_csv(path)])
         return
     wall = time.perf_counter()
     todo = states(args.scenes, args.n_objects, args.relocated, args.seed)
     jobs = [(s, r) for s in todo for r in range(s.scene.num_robots)]
     rows, cpu = run(jobs, args.workers)
     wall = time.perf_counter() - wall
-    print(report(rows))
-    for n in sorted({r["n_objects"] for r in rows}):
-        print(f"N={n} {pooled([r for r in rows if r['n_objects'] == n])}")
+    print_report(rows)
     write_csv(rows, args.out)
     print(
         f"\n{len(rows)} pairs in {wall:.0f} s wall ({args.workers} workers): "

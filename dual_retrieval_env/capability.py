@@ -38,7 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -102,6 +102,10 @@ class MountKey:
     def __post_init__(self) -> None:
         if self.side not in (-1.0, 1.0):
             raise ValueError(f"MountKey.side must be -1 or +1, got {self.side!r}")
+
+    def other_side(self) -> MountKey:
+        """The same mount on the other side (the mirror image's key)."""
+        return replace(self, side=-self.side)
 
     def digest(self) -> str:
         """A short stable hash naming the map's file."""
@@ -213,9 +217,10 @@ class CapabilityMap:
         """
         if not (np.allclose(self.dx, -self.dx[::-1]) and np.allclose(self.yaw, -self.yaw[::-1])):
             raise ValueError("only a map with grids symmetric in x and yaw can be mirrored")
-        key = MountKey(self.key.base_y, self.key.base_z, self.key.depth, self.key.height, -self.key.side)
         flip = (slice(None, None, -1), slice(None), slice(None), slice(None, None, -1))
-        return CapabilityMap(key, self.dx, self.y, self.z, self.yaw, self.pose[flip], self.approach[flip])
+        return CapabilityMap(
+            self.key.other_side(), self.dx, self.y, self.z, self.yaw, self.pose[flip], self.approach[flip]
+        )
 
     def save(self, path: str | Path) -> None:
         """Write the map as a compressed ``.npz``."""
@@ -300,7 +305,7 @@ def for_mount(key: MountKey) -> CapabilityMap:
         path = folder / key.filename()
         if path.exists():
             return CapabilityMap.load(path)
-    other = MountKey(key.base_y, key.base_z, key.depth, key.height, -key.side)
+    other = key.other_side()
     if other in _REGISTERED:  # e.g. a study measured one side only
         return _REGISTERED[other].mirrored()
     maps = [CapabilityMap.load(p) for p in sorted(DATA_DIR.glob("capability-*.npz"))]
