@@ -19,6 +19,14 @@ corridors were hit).
 
     python benchmarks/validate_tgraph.py --scenes 10 --n-objects 12 20 --relocated 0 2 --workers 2
     python benchmarks/validate_tgraph.py --from-csv A.csv B.csv   # pooled report of stored runs
+    python benchmarks/validate_tgraph.py --from-csv A.csv --rejudge-at 9c4e4c7   # a changed T-graph, same states
+
+``--rejudge-at COMMIT`` judges the stored states again with this tree's T-graph and
+keeps their motion verdicts (the motion layer never consults the T-graph), so a
+change of the T-graph is measured on exactly the same pairs. COMMIT is the commit
+whose sampler drew the scenes (the sampler rejects draws with the T-graph, so
+another T-graph draws other scenes from the same seeds); it samples them again in a
+temporary ``git worktree``.
 
 ``--relocated R`` (0 = the initial state) first relocates R objects by following
 the relocation plan as an episode would: at each step the shorter plan's first
@@ -32,11 +40,16 @@ from __future__ import annotations
 import argparse
 import collections
 import csv
+import json
 import multiprocessing as mp
 import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -285,6 +298,62 @@ def run(jobs: list[tuple[State, int]], workers: int) -> tuple[list[dict], float]
     return rows, cpu
 
 
+# -- re-judging stored states with another T-graph ----------------------------------
+_DRAW = """
+import json, sys
+import numpy as np
+from dual_retrieval_env.scene import Scene
+keys = json.loads(sys.argv[1])
+print(json.dumps({f"{n}:{s}": Scene.sample(n, np.random.default_rng(s)).to_dict() for n, s in keys}))
+"""
+
+
+def scenes_at(commit: str, rows: list[dict]) -> dict[tuple[int, int], Scene]:
+    """The scenes of ``rows`` (by N and seed) as ``commit``'s sampler drew them.
+
+    The sampler rejects draws with the T-graph, so a changed T-graph draws other
+    scenes from the same seeds; the stored motion verdicts belong to the old ones.
+    ``commit`` is checked out in a temporary ``git worktree`` and samples there.
+    """
+    root = Path(__file__).resolve().parents[1]
+    keys = sorted({(int(r["n_objects"]), int(r["seed"])) for r in rows})
+    with tempfile.TemporaryDirectory(prefix="rejudge-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", str(tree), commit], check=True)
+        try:
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            out = subprocess.run(
+                [sys.executable, "-c", _DRAW, json.dumps(keys)],
+                env=env,
+                cwd=tree,  # "-c" puts the working directory first on sys.path
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+        finally:
+            subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], check=True)
+    drawn = json.loads(out.strip().splitlines()[-1])
+    return {(n, s): Scene.from_dict(drawn[f"{n}:{s}"]) for n, s in keys}
+
+
+def rejudge(rows: list[dict], scenes: dict[tuple[int, int], Scene]) -> list[dict]:
+    """``rows`` with this tree's T-graph verdict (``T``, ``in_reach``) on each stored state."""
+    states_: dict[tuple, tuple] = {}
+    out = []
+    for row in rows:
+        key = (int(row["n_objects"]), int(row["seed"]), row["removed"] or "")
+        if key not in states_:
+            scene = scenes[key[:2]]
+            for o in map(int, key[2].split()):
+                scene = scene.without(o)
+            robots = range(scene.num_robots)
+            states_[key] = ([tgraph.accessible(scene, r) for r in robots], [tgraph.in_reach(scene, r) for r in robots])
+        access, reach = states_[key]
+        robot, obj = int(row["robot"]), int(row["obj"])
+        out.append({**row, "T": obj in access[robot], "in_reach": bool(reach[robot][obj])})
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=10, help="scenes per N (seeds seed..seed+K-1)")
@@ -296,9 +365,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--from-csv", nargs="+", metavar="CSV", help="report on stored CSVs (pooled over them) instead of measuring"
     )
+    parser.add_argument(
+        "--rejudge-at",
+        metavar="COMMIT",
+        help="with --from-csv: judge the stored states with this tree's T-graph (motion verdicts kept); "
+        "COMMIT is the one whose sampler drew them",
+    )
     args = parser.parse_args(argv)
     if args.from_csv:
-        print_report([r for path in args.from_csv for r in read_csv(path)])
+        rows = [r for path in args.from_csv for r in read_csv(path)]
+        print_report(rejudge(rows, scenes_at(args.rejudge_at, rows)) if args.rejudge_at else rows)
         return
     wall = time.perf_counter()
     todo = states(args.scenes, args.n_objects, args.relocated, args.seed)

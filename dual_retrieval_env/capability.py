@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dual_retrieval_env import kinematics
 from dual_retrieval_env.scene import outer_side
 
 #: Format version of the map; bump it when the measurement changes.
@@ -152,6 +153,38 @@ class CapabilityMap:
             return None
         q = self.q[int(i), int(j), int(k), int(t)]
         return None if np.isnan(q).any() else q.astype(float)
+
+    def arm_points(self, dx, y, z, yaw_deg) -> np.ndarray:
+        """(..., P, 3) the forearm and wrist while the hand holds a grasp, from the grasp point.
+
+        Surface samples of :data:`~dual_retrieval_env.kinematics.FOOTPRINT_LINKS` in the
+        measured posture of the nearest cell (the one :meth:`seed` gives the motion
+        layer's IK), as offsets in world axes from that cell's grasp point: an arm
+        holding a grasp nearby takes nearly the same shape, shifted. NaN where the
+        cell is off the grid or has no posture (or the map stores none).
+        """
+        dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
+        n_pts = len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK
+        out = np.full(dx.shape + (n_pts, 3), np.nan)
+        if self.q is None:
+            return out
+        i, in_x = self._index(self.dx, dx)
+        j, in_y = self._index(self.y, y)
+        t, in_t = self._yaw_index(yaw)
+        k, _ = self._z_cell(z)
+        q = self.q[i, j, k, t].astype(float)
+        ok = in_x & in_y & in_t & ~np.isnan(q).any(axis=-1)
+        base = np.array([0.0, self.key.base_y, self.key.base_z])
+        pts = kinematics.link_points(q[ok]) @ kinematics.BASE_ROTATION.T + base
+        cell = np.stack([self.dx[i[ok]], self.y[j[ok]], self.z[k[ok]]], axis=-1)
+        # Turn the arm about the grasp point from the cell's yaw to the grasp's: a
+        # 5 deg snap moves a forearm 0.2 m behind the hand by 2 cm.
+        wrapped = (yaw[ok] + 180.0) % 360.0 - 180.0
+        turn = np.deg2rad(self.yaw[t[ok]] - wrapped)  # counter-clockwise: yaw turns clockwise from +y
+        c, s = np.cos(turn)[:, None], np.sin(turn)[:, None]
+        rel = pts - cell[:, None, :]
+        out[ok] = np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], axis=-1)
+        return out
 
     def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""

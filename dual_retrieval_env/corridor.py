@@ -259,6 +259,9 @@ class Fan:
             capability maps); ``usable`` is whether any can.
         walls: (O, F) the corridor stays off the walls (False where not usable).
         hits: (O, F, N) objects the corridor touches.
+        grasp_hits: (R, O, F, N) objects each robot's forearm and wrist touch while
+            its hand holds the grasp at the end of the corridor (:func:`grasp_hits`;
+            False where the robot cannot come in along the direction).
     """
 
     angles: np.ndarray
@@ -267,6 +270,12 @@ class Fan:
     by_robot: np.ndarray
     walls: np.ndarray
     hits: np.ndarray
+    grasp_hits: np.ndarray
+
+    def robot_hits(self, robot: int) -> np.ndarray:
+        """(O, F, N) what blocks robot ``robot`` along each corridor: the corridor's
+        hits and its own arm's at the grasp."""
+        return self.hits | self.grasp_hits[robot]
 
     @property
     def usable(self) -> np.ndarray:
@@ -311,14 +320,63 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
         o = oi[k]
         hits[k], walls[k] = arm_hits(scene, geometry, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
     shape = (len(objs), len(angles))
+    walls = walls.reshape(shape)
+    held = np.zeros((scene.num_robots, *shape, scene.n_objects), dtype=bool)
+    for r in range(scene.num_robots):
+        oi, fi = np.nonzero(by_robot[r] & walls)  # pose only where the robot may come in
+        held[r, oi, fi] = grasp_hits(scene, r, np.asarray(objs)[oi], angles[fi], geometry)
     return Fan(
         angles,
         entry.reshape(*shape, 2),
         back.reshape(shape),
         by_robot,
-        walls.reshape(shape),
+        walls,
         hits.reshape(*shape, scene.n_objects),
+        held,
     )
+
+
+def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry) -> np.ndarray:
+    """(K, N) bool: objects the robot's forearm and wrist touch when it grasps ``objs[k]`` along ``angles[k]``.
+
+    The corridor bands follow the hand and a straight wrist; the forearm behind it
+    swings to one side or the other with the arm's posture, which the bands cannot
+    know. The capability map can: its measured posture of the grasp's cell
+    (:meth:`~dual_retrieval_env.capability.CapabilityMap.arm_points`) puts surface
+    samples of the forearm, wrist and flange around the grasp point, and an object
+    is touched when a sample lies inside its cylinder (grown by ``margin``). The
+    object grasped is never its own obstacle. The map was measured without side
+    walls, so a sample inside the shelf's depth and beyond a side wall (less
+    ``margin``) touches the wall: that grasp gets every object as a hit, i.e. it
+    cannot be cleared. Angles are rad from +y (as the fan's).
+    """
+    o = np.asarray(objs, dtype=int)
+    if not len(o):
+        return np.zeros((0, scene.n_objects), dtype=bool)
+    pos, gz = scene.positions[o], geometry.grasp_height(scene.heights[o])
+    cmap = capability.for_robot(scene, robot)
+    rel = cmap.arm_points(pos[:, 0] - scene.robots[robot][0], pos[:, 1], gz, np.rad2deg(angles))
+    pts = rel + np.column_stack([pos, gz])[:, None, :]  # (K, P, 3); NaN rows compare False
+    wall = ((pts[..., 1] > 0.0) & (np.abs(pts[..., 0]) > scene.shelf.width / 2 - geometry.margin)).any(axis=1)
+    # Only samples below the tallest top can touch an object; of the (grasp, object)
+    # pairs, only those whose grown disc meets the samples' bounding box are tested.
+    low = pts[..., 2] < scene.heights.max() + geometry.margin  # False on NaN rows
+    xy = pts[..., :2]
+    lo = np.where(low[..., None], xy, np.inf).min(axis=1)  # (K, 2); +inf: nothing low
+    hi = np.where(low[..., None], xy, -np.inf).max(axis=1)
+    grow = scene.radii + geometry.margin
+    near = (scene.positions[None] > lo[:, None] - grow[None, :, None]).all(-1) & (
+        scene.positions[None] < hi[:, None] + grow[None, :, None]
+    ).all(-1)
+    near[np.arange(len(o)), o] = False
+    hit = np.zeros((len(o), scene.n_objects), dtype=bool)
+    k, n = np.nonzero(near)
+    if len(k):
+        d2 = ((xy[k] - scene.positions[n][:, None, :]) ** 2).sum(axis=-1)  # (pairs, P)
+        inside = (d2 < grow[n][:, None] ** 2) & low[k] & (pts[k, :, 2] < (scene.heights[n] + geometry.margin)[:, None])
+        hit[k, n] = inside.any(axis=1)
+    hit[wall] = True
+    return hit
 
 
 def _bearings(scene: Scene, robot: int, objs: np.ndarray) -> np.ndarray:

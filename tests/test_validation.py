@@ -8,6 +8,7 @@ import pytest
 from dual_retrieval_env import tgraph, validation
 from dual_retrieval_env.execution import PlannedExecutor
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+from dual_retrieval_env.tgraph.graph import sweeps
 from dual_retrieval_env.validation import approaches, motion_feasibility, motion_feasible
 
 ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
@@ -115,3 +116,18 @@ def test_fig3b_o3_is_pickable_by_r1_once_o1_is_out_but_the_target_is_not(planner
     assert motion_feasible(after, 0, 2, planner=planner)
     assert not tgraph.in_reach(scene, 0)[0]
     assert not motion_feasible(scene, 0, 0, planner=planner)
+
+
+def test_a_neighbour_under_the_forearm_blocks_the_grasp_for_both_verdicts(planner):
+    # From sampled scene 206 (N = 20): robot 0 reaches out to an object at x = 0.47;
+    # its forearm then swings over a neighbour 0.27 m away, which no corridor band
+    # touches. The forearm footprint of the map's posture (corridor.grasp_hits)
+    # blocks the pair, as the motion layer does; without the neighbour both grant it.
+    far = SceneObject(0.470, 0.118, 0.039, 0.191)
+    under = SceneObject(0.208, 0.049, 0.037, 0.248)
+    crowded = Scene(Shelf(), ROBOTS, (far, under), 0)
+    alone = Scene(Shelf(), ROBOTS, (far,), 0)
+    fan = sweeps(crowded, tgraph.DEFAULT_GEOMETRY).fan
+    assert fan.grasp_hits[0, 0, :, 1].any() and not fan.hits[0, :, 1][fan.grasp_hits[0, 0, :, 1]].all()
+    assert 0 not in tgraph.accessible(crowded, 0) and not motion_feasible(crowded, 0, 0, planner=planner)
+    assert 0 in tgraph.accessible(alone, 0) and motion_feasible(alone, 0, 0, planner=planner)

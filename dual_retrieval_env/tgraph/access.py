@@ -17,6 +17,7 @@ from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.dijkstra import shortest_path
 from dual_retrieval_env.tgraph.graph import (
+    hop_grasp_clear,
     hop_table,
     robot_node,
     robot_view,
@@ -72,6 +73,8 @@ def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray,
     if scene.removed:
         vacated = ~present
         hops = strict_adjacency(scene, geometry) & hop_table(scene, robot, geometry) & keep[:, None] & keep[None, :]
+        # Walks go through vacated spots only; a hop into a present object ends in its grasp.
+        hops &= ~present[None, :] | hop_grasp_clear(scene, robot, geometry)
         reached = frontier = first & vacated
         while frontier.any():
             frontier = hops[frontier].any(axis=0) & vacated & ~reached
@@ -157,7 +160,7 @@ def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = D
     candidates = [path]
     if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
         fan = sweeps(scene, geometry).fan  # swept once per scene for the T-graph
-        ok = fan.clear[obj] & fan.by_robot[robot, obj]
+        ok = fan.by_robot[robot, obj] & fan.walls[obj] & ~fan.robot_hits(robot)[obj].any(axis=-1)
         candidates += [np.vstack([e, target]) for e in fan.entries[obj][ok]]
     sub = view.subgraph(reached)
     for u in sorted(view.predecessors(obj)):

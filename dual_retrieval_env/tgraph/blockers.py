@@ -125,17 +125,18 @@ class _BlockerSearch:
         base = geometry_of(self.scene)
         fan = sweeps(base, self.geometry).fan
         ok = fan.by_robot[self.robot] & fan.walls
+        hits = fan.robot_hits(self.robot)
         best = ok.copy()
         for key in (
-            (fan.hits & self.present).sum(axis=-1),
+            (hits & self.present).sum(axis=-1),
             yaw_devs(base, self.robot, self.geometry),
-            (fan.hits & self.in_state).sum(axis=-1),
+            (hits & self.in_state).sum(axis=-1),
         ):
             masked = np.where(best, key, np.inf)
             best &= masked == masked.min(axis=1, keepdims=True)
         k = best.argmax(axis=1)  # the first of the remaining ties: the lowest fan index
         objs = np.arange(self.n)
-        left = fan.hits[objs, k] & self.present
+        left = hits[objs, k] & self.present
         bad = (left & ~self.removable).any(axis=1) | left[:, self.goal] | left[:, self.scene.target]
         choices = [
             None

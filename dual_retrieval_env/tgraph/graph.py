@@ -6,7 +6,10 @@ edge clear of all other present objects) and the blocked graph (every wall-clear
 with the objects it sweeps through, its "blockers"), which the minimum-blocker
 search of :mod:`dual_retrieval_env.tgraph.blockers` travels. A robot travels the
 strict graph outward from its node as a directed graph (:func:`robot_view`), using a
-hop only where its wrist can hold the hop's direction (:func:`hop_ok`).
+hop only where its wrist can hold the hop's direction (:func:`hop_ok`) and, into a
+present object, where its forearm clears the other objects at the grasp
+(:func:`hop_grasp_clear`; the entry fan's grasps are checked the same way,
+:func:`corridor.grasp_hits`).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ __all__ = [
     "blocked_graph",
     "build",
     "entry_points",
+    "hop_grasp_clear",
     "hop_ok",
     "hop_table",
     "robot_node",
@@ -111,7 +115,7 @@ def sweeps(scene: Scene, geometry: ArmGeometry) -> Sweeps:
     if base is not scene:
         present = scene.present_mask
         hits = hits & present
-        fan = dataclasses.replace(fan, hits=fan.hits & present)
+        fan = dataclasses.replace(fan, hits=fan.hits & present, grasp_hits=fan.grasp_hits & present)
     return Sweeps(i, j, length, hits, walls, fan)
 
 
@@ -132,9 +136,10 @@ def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
     edge's own entry and length are the first option's.
     """
     fan, objs = swept.fan, np.arange(scene.n_objects)
-    count = fan.hits.sum(axis=-1)
     out = []
     for r in range(scene.num_robots):
+        hits = fan.robot_hits(r)
+        count = hits.sum(axis=-1)
         dev = corridor.yaw_dev(scene, r, fan.angles, objs)
         ok = fan.by_robot[r] & fan.walls
         if not blocked:
@@ -144,19 +149,20 @@ def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
         best = key.argmin(axis=1)
         for o in hit.tolist():
             k = int(best[o])
-            options = _options(fan, dev, ok, key, o) if blocked else ()
+            options = _options(fan.entries, fan.back, hits, dev, ok, key, o) if blocked else ()
             out.append((o, robot_node(scene, r), float(fan.back[o, k]), fan.entries[o, k], options))
     return out
 
 
-def _options(fan: corridor.Fan, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, o: int) -> tuple:
-    """Every usable entry into object ``o``, best first: (blockers, entry, length, dev, fan index)."""
+def _options(entries, back, hits, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, o: int) -> tuple:
+    """Every usable entry into object ``o``, best first: (blockers, entry, length, dev, fan index);
+    ``hits`` are the robot's (:meth:`corridor.Fan.robot_hits`)."""
     ks = [k for k in np.argsort(key[o], kind="stable").tolist() if ok[o, k]]
     return tuple(
         (
-            tuple(np.flatnonzero(fan.hits[o, k]).tolist()),
-            fan.entries[o, k],
-            float(fan.back[o, k]),
+            tuple(np.flatnonzero(hits[o, k]).tolist()),
+            entries[o, k],
+            float(back[o, k]),
             float(dev[o, k]),
             k,
         )
@@ -254,6 +260,9 @@ def robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
     keep = [k for k in range(n) if reach[k] or k not in scene.present]
     failed = {o for r, o in scene.failed if r == robot}
     hop = hop_ok(scene, robot, geometry)
+    # A hop into a present object ends in its grasp, which the forearm must clear too.
+    held = hop_grasp_clear(scene, robot, geometry)
+    present = scene.present_mask
     view = nx.DiGraph()
     view.add_nodes_from([src] + keep)
     for o in graph.neighbors(src):
@@ -261,9 +270,9 @@ def robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
             view.add_edge(src, o, **graph.edges[src, o])
     sub = graph.subgraph(keep)
     for a, b, data in sub.edges(data=True):
-        if hop(a, b):
+        if hop(a, b) and (held[a, b] or not present[b]):
             view.add_edge(a, b, **data)
-        if hop(b, a):
+        if hop(b, a) and (held[b, a] or not present[a]):
             view.add_edge(b, a, **data)
     return view
 
@@ -275,8 +284,9 @@ def strict_robot_edges(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
     The edges :func:`build` adds between robot r's node and object o, as an array.
     """
     fan = sweeps(scene, geometry).fan
-    clear = fan.walls & ~fan.hits.any(axis=-1)  # the strict rule: no present object hit
-    out = (fan.by_robot & clear[None]).any(axis=-1)
+    # The strict rule: no present object hit, by the corridor or the robot's own arm.
+    clear = np.array([fan.walls & ~fan.robot_hits(r).any(axis=-1) for r in range(scene.num_robots)])
+    out = (fan.by_robot & clear).any(axis=-1)
     out.flags.writeable = False
     return out
 
@@ -289,7 +299,7 @@ def strict_entry(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> i
     """
     fan = sweeps(scene, geometry).fan
     dev = yaw_devs(geometry_of(scene), robot, geometry)[obj]
-    count = fan.hits[obj].sum(axis=-1)
+    count = (fan.hits[obj] | fan.grasp_hits[robot, obj]).sum(axis=-1)
     ok = fan.by_robot[robot, obj] & fan.walls[obj] & (count == 0)
     return int(np.where(ok, count * 10.0 + dev, np.inf).argmin())
 
@@ -326,6 +336,24 @@ def _base_hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarr
         capability.layout_key(scene, robot),
         geometry.max_yaw,
     )
+
+
+def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N) bool: ``[u, v]`` the robot's forearm and wrist touch no present object
+    when it grasps v after the hop u -> v (:func:`corridor.grasp_hits`), for every
+    pair :func:`hop_ok` allows (False elsewhere)."""
+    hits = _base_hop_grasp_hits(scene.base, robot, geometry)
+    return hop_table(scene, robot, geometry) & ~(hits & scene.present_mask).any(axis=-1)
+
+
+@scene_cache(maxsize=256)
+def _base_hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N, N) bool: ``[u, v, k]`` the grasp of v after hop u -> v touches k (every object present)."""
+    u, v = np.nonzero(hop_table(base, robot, geometry))
+    d = base.positions[v] - base.positions[u]
+    out = np.zeros((base.n_objects,) * 3, dtype=bool)
+    out[u, v] = corridor.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
+    return out
 
 
 def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, int], bool]:

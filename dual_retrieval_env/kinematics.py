@@ -1,0 +1,115 @@
+"""Forward kinematics of the Franka Panda in numpy, and its lower links as points.
+
+Pure numpy: the T-graph uses it to see where the forearm and wrist are when the
+hand holds a grasp (:meth:`dual_retrieval_env.capability.CapabilityMap.arm_points`),
+without a simulator. The joint origins are ``franka_panda/panda.urdf``'s (the model
+the motion layer loads into pybullet); ``tests/test_kinematics.py`` checks the frames
+against pybullet's on random configurations.
+
+Frames: :func:`link_frames` gives the URDF frame of each arm link (pybullet link
+``i`` is the child of joint ``i``) in the robot's base frame; :data:`BASE_ROTATION`
+turns the base frame to the world's (the base faces +y, ``robots.Panda``).
+
+Points: :func:`link_points` samples each link's collision mesh (the convex hull
+pybullet collides) down to ``POINTS_PER_LINK`` vertices by farthest-point sampling,
+so that the samples spread over the whole surface. The meshes are read from
+``pybullet_data`` (data files only; this module never imports pybullet).
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["BASE_ROTATION", "FOOTPRINT_LINKS", "POINTS_PER_LINK", "link_frames", "link_points", "mesh_vertices"]
+
+#: (xyz, roll) of joints 1-7's origins in their parent frames (every joint axis is z,
+#: every origin's pitch and yaw are 0).
+_ORIGINS = (
+    ((0.0, 0.0, 0.333), 0.0),
+    ((0.0, 0.0, 0.0), -np.pi / 2),
+    ((0.0, -0.316, 0.0), np.pi / 2),
+    ((0.0825, 0.0, 0.0), np.pi / 2),
+    ((-0.0825, 0.384, 0.0), -np.pi / 2),
+    ((0.0, 0.0, 0.0), np.pi / 2),
+    ((0.088, 0.0, 0.0), np.pi / 2),
+)
+
+#: Base frame -> world: the base's local x points along world +y.
+BASE_ROTATION = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+#: pybullet link index -> collision mesh, for the links behind the hand whose place
+#: depends on the arm's posture: the forearm (link 5), wrist (6) and flange (7). The
+#: elbow (link 4) stays well above every object in side grasps.
+FOOTPRINT_LINKS = {4: "link5", 5: "link6", 6: "link7"}
+
+#: Surface samples kept per link (farthest-point sampling of the mesh's vertices).
+POINTS_PER_LINK = 48
+
+
+def _origin(xyz: tuple[float, float, float], roll: float) -> np.ndarray:
+    t = np.eye(4)
+    c, s = np.cos(roll), np.sin(roll)
+    t[:3, :3] = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+    t[:3, 3] = xyz
+    return t
+
+
+_ORIGIN_T = np.stack([_origin(xyz, roll) for xyz, roll in _ORIGINS])
+
+
+def link_frames(q: np.ndarray) -> np.ndarray:
+    """(..., 7, 4, 4) base-frame poses of links 0-6 (panda_link1-7) at joints ``q`` (..., 7)."""
+    q = np.asarray(q, dtype=float)
+    c, s = np.cos(q), np.sin(q)
+    rot = np.zeros(q.shape + (4, 4))
+    rot[..., 0, 0], rot[..., 0, 1], rot[..., 1, 0], rot[..., 1, 1] = c, -s, s, c
+    rot[..., 2, 2] = rot[..., 3, 3] = 1.0
+    out = np.empty(q.shape[:-1] + (7, 4, 4))
+    t = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    for i in range(7):
+        t = t @ _ORIGIN_T[i] @ rot[..., i, :, :]
+        out[..., i, :, :] = t
+    return out
+
+
+def mesh_vertices(name: str) -> np.ndarray:
+    """(V, 3) vertices of a ``franka_panda`` collision mesh in its link frame."""
+    import pybullet_data  # a data package: it gives the path, it does not load pybullet
+
+    path = Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes" / "collision" / f"{name}.obj"
+    rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("v ")]
+    return np.array(rows, dtype=float)
+
+
+def _farthest_points(v: np.ndarray, k: int) -> np.ndarray:
+    """``k`` rows of ``v`` chosen greedily, each farthest from those chosen (deterministic)."""
+    chosen = [int(np.argmin(v[:, 2]))]  # start at the lowest vertex: the end that meets objects
+    d = np.linalg.norm(v - v[chosen[0]], axis=1)
+    for _ in range(min(k, len(v)) - 1):
+        chosen.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(v - v[chosen[-1]], axis=1))
+    return v[chosen]
+
+
+@functools.cache
+def _samples() -> tuple[tuple[int, np.ndarray], ...]:
+    return tuple(
+        (link, _farthest_points(mesh_vertices(name), POINTS_PER_LINK)) for link, name in FOOTPRINT_LINKS.items()
+    )
+
+
+def link_points(q: np.ndarray) -> np.ndarray:
+    """(..., P, 3) base-frame surface samples of :data:`FOOTPRINT_LINKS` at joints ``q`` (..., 7).
+
+    P = ``len(FOOTPRINT_LINKS) * POINTS_PER_LINK``; rows are grouped by link in the
+    order of :data:`FOOTPRINT_LINKS`.
+    """
+    frames = link_frames(q)
+    parts = [
+        pts @ np.swapaxes(frames[..., link, :3, :3], -1, -2) + frames[..., link, None, :3, 3]
+        for link, pts in _samples()
+    ]
+    return np.concatenate(parts, axis=-2)
