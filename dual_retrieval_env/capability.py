@@ -38,7 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -71,6 +71,9 @@ DEFAULT_YAW = tuple(np.arange(-80.0, 80.0 + 1e-9, YAW_STEP))
 BASE_Z = -0.40
 #: Where the shipped maps and masks live.
 DATA_DIR = Path(__file__).with_name("data")
+
+#: Cells whose posed forearm samples :meth:`CapabilityMap.arm_points` keeps (about 7 MiB).
+FOOTPRINT_CACHE = 4096
 
 
 def cache_dir() -> Path:
@@ -140,6 +143,7 @@ class CapabilityMap:
     pose: np.ndarray
     approach: np.ndarray
     q: np.ndarray | None = None
+    _footprints: dict = field(default_factory=dict, init=False, repr=False)  # cell -> arm_points at its yaw
 
     def seed(self, dx: float, y: float, z: float, yaw_deg: float) -> np.ndarray | None:
         """The measured configuration of the nearest cell (nearest height), or None."""
@@ -172,19 +176,34 @@ class CapabilityMap:
         j, in_y = self._index(self.y, y)
         t, in_t = self._yaw_index(yaw)
         k, _ = self._z_cell(z)
-        q = self.q[i, j, k, t].astype(float)
-        ok = in_x & in_y & in_t & ~np.isnan(q).any(axis=-1)
-        base = np.array([0.0, self.key.base_y, self.key.base_z])
-        pts = kinematics.link_points(q[ok]) @ kinematics.BASE_ROTATION.T + base
-        cell = np.stack([self.dx[i[ok]], self.y[j[ok]], self.z[k[ok]]], axis=-1)
+        ok = in_x & in_y & in_t & ~np.isnan(self.q[i, j, k, t]).any(axis=-1)
+        cells = np.ravel_multi_index((i[ok], j[ok], k[ok], t[ok]), self.pose.shape).tolist()
+        rel = self._cell_points(cells)
         # Turn the arm about the grasp point from the cell's yaw to the grasp's: a
         # 5 deg snap moves a forearm 0.2 m behind the hand by 2 cm.
         wrapped = (yaw[ok] + 180.0) % 360.0 - 180.0
         turn = np.deg2rad(self.yaw[t[ok]] - wrapped)  # counter-clockwise: yaw turns clockwise from +y
         c, s = np.cos(turn)[:, None], np.sin(turn)[:, None]
-        rel = pts - cell[:, None, :]
         out[ok] = np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], axis=-1)
         return out
+
+    def _cell_points(self, cells: list[int]) -> np.ndarray:
+        """(len(cells), P, 3) :meth:`arm_points` of capable cells (flat indices) at their own
+        grid point and yaw; posed once per cell and kept (1.7 KiB each, at most
+        ``FOOTPRINT_CACHE`` cells: the cache starts again when full)."""
+        todo = sorted(set(cells) - self._footprints.keys())
+        if len(self._footprints) + len(todo) > FOOTPRINT_CACHE:
+            self._footprints.clear()
+            todo = sorted(set(cells))
+        if todo:
+            i, j, k, t = np.unravel_index(todo, self.pose.shape)
+            base = np.array([0.0, self.key.base_y, self.key.base_z])
+            pts = kinematics.link_points(self.q[i, j, k, t].astype(float)) @ kinematics.BASE_ROTATION.T + base
+            pts -= np.stack([self.dx[i], self.y[j], self.z[k]], axis=-1)[:, None, :]
+            self._footprints.update(zip(todo, pts.astype(np.float32)))
+        if not cells:
+            return np.zeros((0, len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK, 3))
+        return np.stack([self._footprints[c] for c in cells]).astype(float)
 
     def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""

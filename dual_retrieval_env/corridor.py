@@ -356,24 +356,24 @@ def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, g
     pos, gz = scene.positions[o], geometry.grasp_height(scene.heights[o])
     cmap = capability.for_robot(scene, robot)
     rel = cmap.arm_points(pos[:, 0] - scene.robots[robot][0], pos[:, 1], gz, np.rad2deg(angles))
-    pts = rel + np.column_stack([pos, gz])[:, None, :]  # (K, P, 3); NaN rows compare False
-    wall = ((pts[..., 1] > 0.0) & (np.abs(pts[..., 0]) > scene.shelf.width / 2 - geometry.margin)).any(axis=1)
+    # One contiguous (K, P) array per axis: reductions along samples stay fast.
+    x, y, z = (np.ascontiguousarray(rel[..., a]) + c[:, None] for a, c in enumerate((pos[:, 0], pos[:, 1], gz)))
+    wall = ((y > 0.0) & (np.abs(x) > scene.shelf.width / 2 - geometry.margin)).any(axis=1)
     # Only samples below the tallest top can touch an object; of the (grasp, object)
     # pairs, only those whose grown disc meets the samples' bounding box are tested.
-    low = pts[..., 2] < scene.heights.max() + geometry.margin  # False on NaN rows
-    xy = pts[..., :2]
-    lo = np.where(low[..., None], xy, np.inf).min(axis=1)  # (K, 2); +inf: nothing low
-    hi = np.where(low[..., None], xy, -np.inf).max(axis=1)
+    low = z < scene.heights.max() + geometry.margin  # False on NaN rows
     grow = scene.radii + geometry.margin
-    near = (scene.positions[None] > lo[:, None] - grow[None, :, None]).all(-1) & (
-        scene.positions[None] < hi[:, None] + grow[None, :, None]
-    ).all(-1)
+    near = np.ones((len(o), scene.n_objects), dtype=bool)
+    for v, c in ((x, scene.positions[:, 0]), (y, scene.positions[:, 1])):
+        near &= (c[None, :] > np.where(low, v, np.inf).min(axis=1)[:, None] - grow) & (
+            c[None, :] < np.where(low, v, -np.inf).max(axis=1)[:, None] + grow
+        )
     near[np.arange(len(o)), o] = False
     hit = np.zeros((len(o), scene.n_objects), dtype=bool)
     k, n = np.nonzero(near)
     if len(k):
-        d2 = ((xy[k] - scene.positions[n][:, None, :]) ** 2).sum(axis=-1)  # (pairs, P)
-        inside = (d2 < grow[n][:, None] ** 2) & low[k] & (pts[k, :, 2] < (scene.heights[n] + geometry.margin)[:, None])
+        d2 = (x[k] - scene.positions[n, 0, None]) ** 2 + (y[k] - scene.positions[n, 1, None]) ** 2  # (pairs, P)
+        inside = (d2 < grow[n, None] ** 2) & (z[k] < scene.heights[n, None] + geometry.margin)
         hit[k, n] = inside.any(axis=1)
     hit[wall] = True
     return hit
