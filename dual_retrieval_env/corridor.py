@@ -282,11 +282,6 @@ class Fan:
         """(O, F) some robot can come in along the direction."""
         return self.by_robot.any(axis=0)
 
-    @property
-    def clear(self) -> np.ndarray:
-        """(O, F) usable corridors that touch neither walls nor objects."""
-        return self.usable & self.walls & ~self.hits.any(axis=-1)
-
 
 def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
     """Entry corridors of the fan of directions into each of ``objs``.
