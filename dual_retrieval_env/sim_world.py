@@ -51,6 +51,7 @@ class WorldBuilder:
     _tables_for: tuple | None
     _target: int | None
     _p: Any
+    _world_changed: Any  # Sim._world_changed: the collision focus follows body creation and removal
 
     def set_pose(self, body: int, pos: Sequence[float], quat: Sequence[float] = (0, 0, 0, 1)) -> None:
         """Place a body's base."""
@@ -118,11 +119,13 @@ class WorldBuilder:
         vis = p.createVisualShapeArray(
             [p.GEOM_BOX] * len(boxes), halfExtents=half, visualFramePositions=pos, rgbaColors=[list(rgba)] * len(boxes)
         )
-        return p.createMultiBody(baseMass=0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis)
+        body = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis)
+        self._world_changed()
+        return body
 
     def _build_shelf(self, shelf: Shelf) -> None:
         if "shelf" in self.bodies:
-            self._p.removeBody(self.bodies.pop("shelf"))
+            self._remove_body(self.bodies.pop("shelf"))
         w, d, h, t = shelf.width / 2, shelf.depth, shelf.height, WALL_THICKNESS
         boxes = [
             ((0, d / 2, -t / 2), (w + t, d / 2, t / 2)),  # floor
@@ -134,7 +137,7 @@ class WorldBuilder:
         self.bodies["shelf"] = self._box_body(boxes, SHELF_RGBA)
         # The cabinet the shelf stands on, down to the room floor: seen, never in the way.
         if "cabinet" in self.bodies:
-            self._p.removeBody(self.bodies.pop("cabinet"))
+            self._remove_body(self.bodies.pop("cabinet"))
         cabinet = ((0, d / 2, (GROUND_Z - t) / 2), (w + t, d / 2, (-t - GROUND_Z) / 2))
         self.bodies["cabinet"] = self._box_body([cabinet], SHELF_RGBA, collide=False)
         self._shelf = shelf
@@ -147,7 +150,7 @@ class WorldBuilder:
         """
 
         for name in [n for n in self.bodies if n.startswith(("table_", "stand_"))]:
-            self._p.removeBody(self.bodies.pop(name))
+            self._remove_body(self.bodies.pop(name))
         self._tables_for = scene.robots
         half_h = (TABLE_Z - ROBOT_BASE_Z) / 2
         for r in range(scene.num_robots):
@@ -167,11 +170,16 @@ class WorldBuilder:
             baseMass=0.1, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis
         )
         self._object_dims[i] = (o.radius, o.height)
+        self._world_changed()
+
+    def _remove_body(self, body: int) -> None:
+        self._p.removeBody(body)
+        self._world_changed(removed=body)
 
     def remove_object(self, i: int) -> None:
         """Delete object ``i``'s body if it exists."""
         if i in self._object_dims:
-            self._p.removeBody(self.bodies.pop(f"object_{i}"))
+            self._remove_body(self.bodies.pop(f"object_{i}"))
             del self._object_dims[i]
 
     def object_body(self, i: int) -> int | None:

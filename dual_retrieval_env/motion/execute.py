@@ -84,9 +84,17 @@ class Execution:
                 arm.set_q(tr.q[0])
                 if tr.carry in carried:
                     arm.attach(carried[tr.carry], tr.carry_drop)
-            for t in np.union1d(a.t, b.t):
-                arm_a.set_q(a.at(t))
-                arm_b.set_q(b.at(t))
+            times = np.union1d(a.t, b.t)
+            qa, qb = a.at_times(times), b.at_times(times)
+            # An arm that holds its pose (a wait, or an action already over) is not
+            # re-posed: the same joint values give the same world.
+            moved_a = np.r_[True, np.any(qa[1:] != qa[:-1], axis=1)]
+            moved_b = np.r_[True, np.any(qb[1:] != qb[:-1], axis=1)]
+            for i in range(len(times)):
+                if moved_a[i]:
+                    arm_a.set_q(qa[i])
+                if moved_b[i]:
+                    arm_b.set_q(qb[i])
                 if self._arms_touch(arm_a, arm_b):
                     return True
             return False

@@ -17,7 +17,7 @@ from dual_retrieval_env import capability
 from dual_retrieval_env import robots as rb
 from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.motion.execute import Execution
-from dual_retrieval_env.motion.segments import Segments
+from dual_retrieval_env.motion.segments import Segments, first_hit
 from dual_retrieval_env.motion.trajectory import (
     ENTRY_Y,
     LIFT,
@@ -155,6 +155,7 @@ class MotionPlanner(Segments, Execution):
         except PlanningFailed as e:
             reason = str(e)
         finally:
+            self.sim.unfocus_collisions()  # dynamics (physics mode) and other callers see the default filters
             for r in self.robots:
                 r.reset()
         self.sim.sync_objects(scene, keep=self._in_slots())
@@ -227,7 +228,7 @@ class MotionPlanner(Segments, Execution):
         q_entry = self._ik(arm, pts3[0], quats[0], "entry", free, seed=q_grasp if entry_seed is None else entry_seed)
         way_in = self._polyline(arm, pts3, quats, q_entry, free, "approach")
         q_pre = way_in[-1]
-        if not all(near(q) for q in self.densify(q_pre, q_grasp)):
+        if first_hit(near, self.densify(q_pre, q_grasp))[0] is not None:
             raise PlanningFailed("collision: grasp approach")
         sb = arm.standby_q
         pick = np.concatenate(

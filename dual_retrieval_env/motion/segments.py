@@ -18,7 +18,46 @@ from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.rrt import rrt_connect
 from dual_retrieval_env.sim import Sim
 
-__all__ = ["Segments"]
+__all__ = ["COARSE_STRIDE", "Segments", "first_hit"]
+
+#: Every how many samples the coarse pass of :func:`first_hit` checks a segment.
+COARSE_STRIDE = 8
+
+
+def first_hit(
+    check: Callable[[np.ndarray], bool], pts: np.ndarray, stride: int = COARSE_STRIDE
+) -> tuple[int | None, int]:
+    """A sample failing ``check``, found coarse to fine, and the queries made.
+
+    The same verdict as checking ``pts`` one by one in order, over the same samples
+    (the resolution is unchanged): a coarse pass checks every ``stride``-th sample in
+    order and stops at its first hit; without one, the other samples are checked in
+    order, the last sample last (so a valid segment leaves the arm where the in-order
+    scan leaves it), and a hit there is the first in order. A collision spanning
+    ``stride`` samples or more is found in about ``hit / stride`` queries instead of
+    ``hit + 1``; a valid segment costs ``len(pts)``, as before. RRTConnect's edges do
+    not use it: its budget counts the in-order scan's checks, which only the in-order
+    scan knows.
+
+    Args:
+        check: Validity of one configuration.
+        pts: (K, 7) samples in path order.
+        stride: Coarse spacing in samples.
+
+    Returns:
+        (index of a failing sample, or None if there is none; number of ``check`` calls).
+    """
+    n, queries = len(pts), 0
+    for c in range(stride - 1, n - 1, stride):
+        queries += 1
+        if not check(pts[c]):
+            return c, queries
+    for j in range(n):
+        if j % stride != stride - 1 or j == n - 1:  # the coarse samples passed already
+            queries += 1
+            if not check(pts[j]):
+                return j, queries
+    return None, queries
 
 
 class Segments:
@@ -47,6 +86,10 @@ class Segments:
         arm.set_q(q)
         carried = arm.attached
         bodies = [arm.body] if carried is None else [arm.body, carried]
+        # Only pairs with the arm or its load are read below, so the broadphase need not
+        # pair anything else, nor the arm's always-touching links (the same contacts
+        # read, at about half the query's cost; undone at the end of plan_task).
+        self.sim.focus_collisions(bodies, SELF_SKIP)
         for a, la, b, lb, d in self.sim.contacts_fast(bodies, margin=MARGIN):
             if b in self._skip or b == ignore or (carried is not None and {a, b} == {arm.body, carried}):
                 continue
@@ -65,8 +108,19 @@ class Segments:
         s = np.arange(1, n + 1)[:, None] / n
         return q0 + s * (q1 - q0)
 
-    def _straight(self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray) -> np.ndarray | None:
+    def _straight(
+        self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray, lazy: bool = True
+    ) -> np.ndarray | None:
+        """The dense samples of q0 -> q1 (q0 excluded) if all pass ``check``, else None.
+
+        ``lazy``: coarse to fine (:func:`first_hit`), the same verdict in fewer queries
+        on colliding segments. RRTConnect's edges are checked in order instead (its
+        budget counts the checks, so the same count keeps its search, hence its path,
+        the same).
+        """
         pts = self.densify(q0, q1)
+        if lazy:
+            return pts if first_hit(check, pts)[0] is None else None
         return pts if all(check(q) for q in pts) else None
 
     def _path(self, waypoints: list[np.ndarray]) -> np.ndarray:
@@ -88,7 +142,7 @@ class Segments:
         if path is None:
             raise PlanningFailed(f"collision: straight and rrt failed ({key})")
         dense = self._path(path)
-        if not all(check(q) for q in dense[1:-1]):
+        if first_hit(check, dense[1:-1])[0] is not None:
             raise PlanningFailed(f"collision: rrt path invalid when densified ({key})")
         return dense
 
@@ -106,7 +160,7 @@ class Segments:
             arm.lower,
             arm.upper,
             check,
-            lambda a, b: self._straight(check, a, b) is not None,
+            lambda a, b: self._straight(check, a, b, lazy=False) is not None,
             q0,
             q1,
             seed=seed,
@@ -159,7 +213,7 @@ class Segments:
         for k in range(len(pts3) - 1):
             if k > 0 and not np.allclose(quats[k], quats[k - 1]):  # turn the hand at the waypoint
                 out.append(self._ik(arm, pts3[k], quats[k], what, check, seed=out[-1]))
-                if not all(check(q) for q in self.densify(out[-2], out[-1])):
+                if first_hit(check, self.densify(out[-2], out[-1]))[0] is not None:
                     raise PlanningFailed(f"collision: {what} turn")
             out += self._line(arm, pts3[k], pts3[k + 1], quats[k], out[-1], check, what)
         return out

@@ -68,6 +68,10 @@ class Trajectory:
         """Configuration at ``time_s`` (linear interpolation, last pose held)."""
         return np.array([np.interp(time_s, self.t, self.q[:, j]) for j in range(self.q.shape[1])])
 
+    def at_times(self, times: np.ndarray) -> np.ndarray:
+        """(len(times), 7) configurations at ``times``: row i equals ``at(times[i])``."""
+        return np.column_stack([np.interp(times, self.t, self.q[:, j]) for j in range(self.q.shape[1])])
+
 
 @dataclass(frozen=True)
 class TaskMotion:

@@ -1,0 +1,192 @@
+"""The motion layer's fast paths give the verdicts of the plain checks (issue 12).
+
+* :func:`~dual_retrieval_env.motion.segments.first_hit` (coarse-to-fine segment
+  checks) reports a collision exactly when the dense in-order scan does, at the same
+  first sample, and RRTConnect's budget still counts the in-order scan's checks;
+* the broadphase focus (:meth:`Sim.focus_collisions`) leaves the moving bodies'
+  contacts unchanged, and :meth:`Sim.unfocus_collisions` restores Bullet's filters;
+* the vectorised conflict sampling (:meth:`Trajectory.at_times`) equals ``at``.
+"""
+
+import numpy as np
+import pytest
+
+from dual_retrieval_env import robots as R
+from dual_retrieval_env.motion import MARGIN, SELF_SKIP, MotionPlanner, Trajectory
+from dual_retrieval_env.motion.segments import first_hit
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+from dual_retrieval_env.sim import Sim
+
+OBJS = (
+    SceneObject(-0.2, 0.30, 0.03, 0.22),
+    SceneObject(0.25, 0.25, 0.035, 0.22),
+    SceneObject(0.05, 0.10, 0.03, 0.21),
+    SceneObject(-0.05, 0.35, 0.03, 0.20),
+)
+
+
+@pytest.fixture(scope="module")
+def world():
+    scene = Scene(Shelf(), DEFAULT_ROBOTS, OBJS, 1)
+    sim = Sim(scene.shelf)
+    arms = [R.Panda(sim, r, scene.robots[r]) for r in range(2)]
+    planner = MotionPlanner(sim, arms)
+    planner.reset(scene)
+    yield sim, arms, planner, scene
+    sim.close()
+
+
+def _in_order(check, pts):
+    """The reference: index of the first failing sample, checked one by one in order."""
+    return next((i for i, q in enumerate(pts) if not check(q)), None)
+
+
+@pytest.mark.parametrize("stride", [1, 2, 3, 8])
+def test_first_hit_gives_the_in_order_verdict_on_any_pattern(stride):
+    rng = np.random.default_rng(stride)
+    for _ in range(400):
+        n = int(rng.integers(1, 40))
+        ok = rng.random(n) > rng.choice([0.0, 0.05, 0.3, 0.9])
+        calls = []
+
+        def check(q, ok=ok, calls=calls):
+            calls.append(int(q[0]))
+            return bool(ok[int(q[0])])
+
+        pts = np.arange(n, dtype=float)[:, None] * np.ones((1, 7))
+        hit, queries = first_hit(check, pts, stride)
+        assert (hit is None) == bool(ok.all()) and queries == len(calls)
+        assert len(set(calls)) == len(calls)  # no sample checked twice
+        if hit is None:
+            assert sorted(calls) == list(range(n)) and calls[-1] == n - 1  # all, the last one last
+        else:
+            assert not ok[hit] and calls[-1] == hit  # stops at the hit
+            if hit % stride != stride - 1 or hit == n - 1:  # found by the fine pass: the first in order
+                assert hit == int(np.flatnonzero(~ok)[0])
+
+
+def _random_segments(planner, arm, pick_q, rng, count):
+    """Random joint segments (q0, q1, dense samples) around a planned pick, many through the shelf."""
+    for _ in range(count):
+        a = np.clip(pick_q[rng.integers(len(pick_q))] + rng.normal(0, 0.2, 7), arm.lower, arm.upper)
+        b = np.clip(pick_q[rng.integers(len(pick_q))] + rng.normal(0, 0.2, 7), arm.lower, arm.upper)
+        yield a, b, planner.densify(a, b)
+
+
+def test_coarse_to_fine_verdicts_equal_the_dense_in_order_check_with_planted_obstacles(world):
+    # Thin plates planted on random segments (3 mm, where the hand passes at one
+    # random sample): the coarse pass steps over them, so only the fine pass can see
+    # them, and it must, at the same first sample as the in-order scan.
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0)
+    assert tm.ok, tm.reason
+    arm, rng = arms[0], np.random.default_rng(0)
+    planner._prepare(scene)
+    check = lambda q: planner.valid(arm, q)
+    hits = plates_hit = 0
+    for _, _, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 60):
+        plate = None
+        if rng.random() < 0.5:
+            arm.set_q(pts[rng.integers(len(pts))])
+            hand = sim.link_pose(arm.body, R.HAND_LINK)[0]
+            plate = sim._box_body([(hand, (0.0015, 0.02, 0.02))], (1.0, 0.0, 0.0, 1.0))
+        try:
+            expected = _in_order(check, pts)
+            for stride in (4, 8):
+                hit, queries = first_hit(check, pts, stride)
+                assert (hit is None) == (expected is None)
+                assert hit is None or not check(pts[hit])
+                assert queries <= (len(pts) if expected is None else expected + 1 + stride * len(pts))
+            hits += expected is not None
+            plates_hit += plate is not None and expected is not None
+        finally:
+            if plate is not None:
+                sim._remove_body(plate)
+    assert hits >= 20 and plates_hit >= 10  # the test saw collisions, planted ones among them
+    planner.reset(scene)
+
+
+def test_rrt_edges_are_checked_in_order(world):
+    # RRTConnect's budget counts checks: its edges must cost what the in-order scan
+    # costs, so that its search, hence its path, stays the same.
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0)
+    arm, rng = arms[0], np.random.default_rng(1)
+    planner._prepare(scene)
+    check = lambda q: planner.valid(arm, q)
+    for q0, q1, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 20):
+        expected = _in_order(check, pts)
+        c0 = sim.counters["collision"]
+        assert (planner._straight(check, q0, q1, lazy=False) is None) == (expected is not None)
+        assert sim.counters["collision"] - c0 == (len(pts) if expected is None else expected + 1)
+    planner.reset(scene)
+
+
+def _contacts(sim, bodies):
+    return sorted((a, la, b, lb, round(d, 7)) for a, la, b, lb, d in sim.contacts_fast(bodies, margin=MARGIN))
+
+
+def test_focus_leaves_the_moving_bodies_contacts_unchanged(world):
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0)
+    arm, rng = arms[0], np.random.default_rng(2)
+    planner._prepare(scene)
+    carried = sim.object_body(2)
+    qs = [q + rng.normal(0, 0.1, 7) for tr in tm.actions for q in tr.q[::7]]
+    seen = 0
+    for k, q in enumerate(qs):
+        bodies = [arm.body] if k % 2 else [arm.body, carried]
+        if k % 2 == 0:
+            arm.set_q(q)
+            arm.attach(carried, 0.05)
+        sim.unfocus_collisions()
+        arm.set_q(q)
+        plain = _contacts(sim, bodies)
+        sim.focus_collisions(bodies, SELF_SKIP)
+        focused = _contacts(sim, bodies)
+        # the always-touching link pairs are the only contacts the focus drops
+        plain = [c for c in plain if not (c[0] == c[2] == arm.body and (c[1], c[3]) in SELF_SKIP)]
+        assert focused == plain, q
+        seen += len(plain) > 0
+        arm.release()
+    sim.unfocus_collisions()
+    assert seen > 5
+    planner.reset(scene)
+
+
+def test_unfocus_restores_the_default_filters(world):
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    a, b = sim.object_body(0), sim.object_body(3)
+    shelf, table = sim.bodies["shelf"], sim.bodies["table_0"]
+    pa = sim.get_pose(a)
+    try:
+        sim.set_pose(a, sim.get_pose(b)[0] + [0.01, 0, 0])  # two cylinders overlapping
+        sim.set_pose(table, (0.0, 0.25, 0.0))  # slot pedestals through the shelf floor (static-static)
+
+        def pairs():
+            sim._p.performCollisionDetection()
+            return {(c[1], c[2]) for c in sim._p.getContactPoints()}
+
+        before = pairs()
+        assert (a, b) in before or (b, a) in before  # dynamic pairs collide by default
+        assert not {(shelf, table), (table, shelf)} & before  # static pairs do not
+        sim.focus_collisions([arms[0].body])
+        assert not {(a, b), (b, a)} & pairs()  # nothing but the arm's pairs under the focus
+        sim.unfocus_collisions()
+        assert pairs() == before
+    finally:
+        sim.set_pose(a, *pa)
+        planner.reset(scene)  # rebuilds the tables at their place
+
+
+def test_conflict_sampling_at_times_equals_at():
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        t = np.unique(np.r_[0.0, np.sort(rng.random(int(rng.integers(1, 30)))) * 3])
+        tr = Trajectory(0, "pick", 0, rng.normal(size=(len(t), 7)), t)
+        times = np.union1d(t, rng.random(50) * 4)
+        np.testing.assert_array_equal(tr.at_times(times), np.array([tr.at(x) for x in times]))
