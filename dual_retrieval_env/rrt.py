@@ -43,6 +43,14 @@ def _vec(s, dim: int) -> np.ndarray:
     return np.array([s[j] for j in range(dim)])
 
 
+def _over(checks: Callable[[], int], tighten: Callable[[], bool] | None, base: int, limit: int) -> bool:
+    """Whether more than ``limit`` checks were made since ``base``, the count made exact as far as needed."""
+    while checks() - base > limit:
+        if tighten is None or not tighten():
+            return True
+    return False
+
+
 def rrt_connect(
     lower: Sequence[float],
     upper: Sequence[float],
@@ -54,8 +62,19 @@ def rrt_connect(
     seed: int,
     checks: Callable[[], int],
     budget: int,
+    tighten: Callable[[], bool] | None = None,
+    new_phase: Callable[[], None] | None = None,
 ) -> list[np.ndarray] | None:
     """Plan q0 -> q1 with RRTConnect, then simplify.
+
+    ``checks`` may over-count (a lazy segment check that stopped early may report the
+    checks the in-order scan would at most have made) if ``tighten`` is given: it
+    lowers the count towards the exact one by one step and returns False once it is
+    exact. The budget is then judged on the exact count, tightened only when the
+    upper bound exceeds it, so planning stops exactly where it would with the exact
+    count. ``new_phase`` is called before planning and before simplifying (the
+    count's slack from before must no longer be tightened away: each phase's budget
+    is measured from its own start).
 
     Args:
         lower: Joint lower limits.
@@ -67,6 +86,8 @@ def rrt_connect(
         seed: Per-query seed (any non-negative int).
         checks: Returns the running count of validity checks.
         budget: Checks allowed for planning before giving up.
+        tighten: Makes ``checks()`` exact one step at a time (None: it is exact).
+        new_phase: Marks the start of planning and of simplification.
 
     Returns:
         Waypoints from q0 to q1 (simplified), or None if the budget ran out.
@@ -88,11 +109,15 @@ def rrt_connect(
         start[j], goal[j] = float(q0[j]), float(q1[j])
     ss.setStartAndGoalStates(start, goal)
     ss.setPlanner(og.RRTConnect(si))
+    if new_phase is not None:
+        new_phase()
     c0 = checks()
-    solved = ss.solve(ob.PlannerTerminationCondition(lambda: checks() - c0 > budget))
+    solved = ss.solve(ob.PlannerTerminationCondition(lambda: _over(checks, tighten, c0, budget)))
     if not solved or not ss.haveExactSolutionPath():
         return None
+    if new_phase is not None:
+        new_phase()
     c1 = checks()
-    ss.simplifySolution(ob.PlannerTerminationCondition(lambda: checks() - c1 > SIMPLIFY_CHECKS))
+    ss.simplifySolution(ob.PlannerTerminationCondition(lambda: _over(checks, tighten, c1, SIMPLIFY_CHECKS)))
     path = ss.getSolutionPath()
     return [_vec(path.getState(i), dim) for i in range(path.getStateCount())]

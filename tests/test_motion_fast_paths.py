@@ -13,7 +13,7 @@ import pytest
 
 from dual_retrieval_env import robots as R
 from dual_retrieval_env.motion import MARGIN, SELF_SKIP, MotionPlanner, Trajectory
-from dual_retrieval_env.motion.segments import first_hit
+from dual_retrieval_env.motion.segments import LazyBudget, first_hit
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 from dual_retrieval_env.sim import Sim
 
@@ -107,20 +107,78 @@ def test_coarse_to_fine_verdicts_equal_the_dense_in_order_check_with_planted_obs
     planner.reset(scene)
 
 
-def test_rrt_edges_are_checked_in_order(world):
-    # RRTConnect's budget counts checks: its edges must cost what the in-order scan
-    # costs, so that its search, hence its path, stays the same.
+def test_the_rrt_budget_counts_the_checks_of_the_in_order_scan(world):
+    # RRTConnect's budget counts checks: coarse-to-fine edges must be counted as the
+    # in-order scan counts them (up to its first colliding sample): never less, and
+    # exactly once tightened, so that its search, hence its path, stays the same.
     sim, arms, planner, scene = world
     planner.reset(scene)
     tm = planner.plan_task(scene, 0, 0)
     arm, rng = arms[0], np.random.default_rng(1)
     planner._prepare(scene)
     check = lambda q: planner.valid(arm, q)
-    for q0, q1, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 20):
-        expected = _in_order(check, pts)
-        c0 = sim.counters["collision"]
-        assert (planner._straight(check, q0, q1, lazy=False) is None) == (expected is not None)
-        assert sim.counters["collision"] - c0 == (len(pts) if expected is None else expected + 1)
+    segments = [pts for _, _, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 40)]
+    firsts = [_in_order(check, pts) for pts in segments]  # the reference, before the meter counts
+    inorder = [len(pts) if f is None else f + 1 for pts, f in zip(segments, firsts)]
+    meter = LazyBudget(sim)
+    meter.new_phase()
+    m0, c0 = meter.count(), sim.counters["collision"]
+    for pts, first, n in zip(segments, firsts, inorder):
+        before = meter.count()
+        assert meter.edge_ok(check, pts) == (first is None)
+        assert meter.count() - before >= n  # an upper bound while pending
+    lazy_queries = sim.counters["collision"] - c0
+    assert lazy_queries < sum(inorder)  # the point: fewer queries
+    while meter.tighten():
+        pass
+    assert meter.count() - m0 == sum(inorder)  # exact once tightened
+    assert sim.counters["collision"] - c0 <= sum(inorder) + len(segments) * 8  # tightening is bounded by the scan
+    planner.reset(scene)
+
+
+def test_rrt_with_lazy_edges_plans_the_path_of_in_order_edges(world):
+    # The whole query, budget binding included: lazy edges (coarse to fine, exact
+    # count) and in-order edges give the same path, for a generous and a tight budget.
+    from dual_retrieval_env.rrt import rrt_connect
+
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    planner._prepare(scene)
+    arm = arms[0]
+    check = lambda q: planner.valid(arm, q)
+    q0 = arm.standby_q
+    q1 = planner.plan_task(scene, 0, 0).actions[0].q[-1]
+    planner._prepare(scene)
+    counter = lambda: sim.counters["collision"]
+    for budget in (20000, 300):
+        plain = rrt_connect(
+            arm.lower,
+            arm.upper,
+            check,
+            lambda a, b: planner._straight(check, a, b, lazy=False) is not None,
+            q0,
+            q1,
+            seed=7,
+            checks=counter,
+            budget=budget,
+        )
+        meter = LazyBudget(sim)
+        lazy = rrt_connect(
+            arm.lower,
+            arm.upper,
+            check,
+            lambda a, b, meter=meter: meter.edge_ok(check, planner.densify(a, b)),
+            q0,
+            q1,
+            seed=7,
+            checks=meter.count,
+            budget=budget,
+            tighten=meter.tighten,
+            new_phase=meter.new_phase,
+        )
+        assert (plain is None) == (lazy is None), budget
+        if plain is not None:
+            np.testing.assert_array_equal(np.array(plain), np.array(lazy))
     planner.reset(scene)
 
 

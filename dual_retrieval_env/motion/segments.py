@@ -18,7 +18,7 @@ from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.rrt import rrt_connect
 from dual_retrieval_env.sim import Sim
 
-__all__ = ["COARSE_STRIDE", "Segments", "first_hit"]
+__all__ = ["COARSE_STRIDE", "LazyBudget", "Segments", "first_hit"]
 
 #: Every how many samples the coarse pass of :func:`first_hit` checks a segment.
 COARSE_STRIDE = 8
@@ -35,9 +35,8 @@ def first_hit(
     order, the last sample last (so a valid segment leaves the arm where the in-order
     scan leaves it), and a hit there is the first in order. A collision spanning
     ``stride`` samples or more is found in about ``hit / stride`` queries instead of
-    ``hit + 1``; a valid segment costs ``len(pts)``, as before. RRTConnect's edges do
-    not use it: its budget counts the in-order scan's checks, which only the in-order
-    scan knows.
+    ``hit + 1``; a valid segment costs ``len(pts)``, as before. RRTConnect's budget
+    counts the in-order scan's checks: :class:`LazyBudget` keeps that count.
 
     Args:
         check: Validity of one configuration.
@@ -58,6 +57,60 @@ def first_hit(
             if not check(pts[j]):
                 return j, queries
     return None, queries
+
+
+class LazyBudget:
+    """Coarse-to-fine edge checks for RRTConnect, with the in-order scan's check count.
+
+    RRTConnect's budget counts validity checks, so its search depends on how many the
+    in-order scan of each colliding edge makes (up to its first colliding sample).
+    An edge is checked by :func:`first_hit`; when the coarse pass found the hit, the
+    first colliding sample in order is not known yet, and :meth:`count` counts the
+    hit's index + 1 (an upper bound). Only when the bound exceeds the budget does
+    :meth:`tighten` find the exact first sample of a pending edge (checking the
+    samples before the hit in order, which the in-order scan would have checked too),
+    so the budget stops the search exactly where the in-order count stops it.
+
+    Attributes:
+        sim: The simulator whose collision counter the count builds on.
+    """
+
+    def __init__(self, sim: Sim, stride: int = COARSE_STRIDE) -> None:
+        self.sim, self.stride = sim, stride
+        self._offset = 0  # in-order count (bound) minus queries made, over all edges
+        self._pending: list[tuple[Callable[[np.ndarray], bool], np.ndarray, int]] = []
+
+    def count(self) -> int:
+        """Checks so far, as the in-order scans would have made them (an upper bound while edges are pending)."""
+        return self.sim.counters["collision"] + self._offset
+
+    def new_phase(self) -> None:
+        """Freeze the slack so far: later tightening only concerns edges checked from now on."""
+        self._pending = []
+
+    def edge_ok(self, check: Callable[[np.ndarray], bool], pts: np.ndarray) -> bool:
+        """Whether every sample of an edge passes ``check`` (the in-order verdict)."""
+        hit, queries = first_hit(check, pts, self.stride)
+        bound = len(pts) if hit is None else hit + 1
+        self._offset += bound - queries
+        if hit is not None and hit % self.stride == self.stride - 1 and hit != len(pts) - 1:
+            self._pending.append((check, pts, hit))  # found by the coarse pass: maybe not the first
+        return hit is None
+
+    def tighten(self) -> bool:
+        """Make one pending edge's count exact; False if none is pending (the count is exact)."""
+        if not self._pending:
+            return False
+        check, pts, hit = self._pending.pop()
+        first, extra = hit, 0
+        for k in range(hit):
+            if k % self.stride != self.stride - 1:  # the coarse samples before the hit passed
+                extra += 1
+                if not check(pts[k]):
+                    first = k
+                    break
+        self._offset += (first + 1) - (hit + 1) - extra
+        return True
 
 
 class Segments:
@@ -114,9 +167,7 @@ class Segments:
         """The dense samples of q0 -> q1 (q0 excluded) if all pass ``check``, else None.
 
         ``lazy``: coarse to fine (:func:`first_hit`), the same verdict in fewer queries
-        on colliding segments. RRTConnect's edges are checked in order instead (its
-        budget counts the checks, so the same count keeps its search, hence its path,
-        the same).
+        on colliding segments; else one by one in order (the reference).
         """
         pts = self.densify(q0, q1)
         if lazy:
@@ -155,17 +206,19 @@ class Segments:
 
     def _rrt_connect(self, arm: Panda, check, q0, q1, key: str) -> list[np.ndarray] | None:
         seed = int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode()))
-        counter = lambda: self.sim.counters["collision"]  # the budget counts checks, not seconds
+        meter = LazyBudget(self.sim)  # the budget counts checks, not seconds
         return rrt_connect(
             arm.lower,
             arm.upper,
             check,
-            lambda a, b: self._straight(check, a, b, lazy=False) is not None,
+            lambda a, b: meter.edge_ok(check, self.densify(a, b)),
             q0,
             q1,
             seed=seed,
-            checks=counter,
+            checks=meter.count,
             budget=self.rrt_checks,
+            tighten=meter.tighten,
+            new_phase=meter.new_phase,
         )
 
     def _ik(self, arm: Panda, pos, quat, what: str, check, seed=None) -> np.ndarray:
