@@ -18,8 +18,10 @@ Figures, per side:
 * tgraph mode, N = 12 and 20: a random masked policy (seeded) plays whole episodes
   for ``--seconds``; steps/s counts resets in the time; reset (ms) is one
   ``env.reset(seed=)`` (sampling included), step (ms) one ``env.step``;
-* planned mode, N = 12: ``info["metrics"]["planning_time_per_task"]`` (the TAMP
-  time per task) of ``--tamp-episodes`` random-policy episodes.
+* planned mode, N = 12 and 20 (``--planned-n``): ``info["metrics"]["planning_time_per_task"]``
+  (the TAMP time per task) of ``--tamp-episodes`` random-policy episodes, and their
+  env steps/s (wall time of the episodes, resets included; the sequencer's
+  arm-against-arm checks count here, not in the TAMP time).
 
 Ratios are new / old speed: for times, old time / new time (above 1: faster).
 """
@@ -85,28 +87,33 @@ def planned(n, episodes, seed):
     with quiet():
         env = gym.make("DualRetrieval-v0", n_objects=n, motion="planned")
     rng = np.random.default_rng(seed)
-    per_task, tasks = [], 0
+    per_task, tasks, steps, wall = [], 0, 0, 0.0
     for e in range(episodes):
+        t0 = time.perf_counter()
         with quiet():
             _, info = env.reset(seed=seed + e)
         for _ in range(4 * n + 4):
             a = int(rng.choice(np.flatnonzero(info["action_mask"])))
             with quiet():
                 _, _, term, trunc, info = env.step(a)
+            steps += 1
             if term or trunc:
                 break
+        wall += time.perf_counter() - t0
         m = info.get("metrics")
         if m:
             per_task.append(float(m["planning_time_per_task"]))
             tasks += int(m["relocated"])
     env.close()
-    return {"tamp_per_task_s": float(np.mean(per_task)) if per_task else None, "tasks": tasks}
+    return {"tamp_per_task_s": float(np.mean(per_task)) if per_task else None, "tasks": tasks,
+            "steps_per_s": steps / wall if wall else None}
 
 out = {"file": dual_retrieval_env.__file__}
 for n in job["n"]:
     out[f"tgraph_{n}"] = tgraph(n, job["seconds"], job["seed"])
 if job["tamp_episodes"]:
-    out["planned_12"] = planned(12, job["tamp_episodes"], job["seed"])
+    for n in job.get("planned_n", [12]):
+        out[f"planned_{n}"] = planned(n, job["tamp_episodes"], job["seed"])
 print("@@" + json.dumps(out))
 """
 
@@ -121,7 +128,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--reps", type=int, default=None, help="repetitions per side (3; quick 2)")
     ap.add_argument("--seconds", type=float, default=None, help="timed seconds per tgraph figure (10; quick 3)")
     ap.add_argument("--n-objects", type=int, nargs="+", default=[12, 20], help="tgraph-mode N values")
-    ap.add_argument("--tamp-episodes", type=int, default=None, help="planned episodes at N = 12 (2; quick 1; 0 skips)")
+    ap.add_argument("--tamp-episodes", type=int, default=None, help="planned episodes per N (2; quick 1; 0 skips)")
+    ap.add_argument("--planned-n", type=int, nargs="+", default=[12, 20], help="planned-mode N values")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     args.reps = args.reps or (2 if args.quick else 3)
@@ -157,8 +165,11 @@ def figures(result: dict) -> dict[str, float | None]:
             out[f"tgraph N={n} steps/s (resets incl.)"] = val["steps_per_s"]
             out[f"tgraph N={n} reset (ms)"] = val["reset_ms"]
             out[f"tgraph N={n} step (ms)"] = val["step_ms"]
-        elif key == "planned_12":
-            out["planned N=12 TAMP / task (s)"] = val["tamp_per_task_s"]
+        elif key.startswith("planned_"):
+            n = key.split("_")[1]
+            out[f"planned N={n} TAMP / task (s)"] = val["tamp_per_task_s"]
+            if "steps_per_s" in val:
+                out[f"planned N={n} steps/s (resets incl.)"] = val["steps_per_s"]
     return out
 
 
@@ -206,7 +217,13 @@ def main(argv: list[str] | None = None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="compare-baseline-"))
     tree = tmp / "tree"
     _git("worktree", "add", "--detach", str(tree), sha)
-    job = {"n": args.n_objects, "seconds": args.seconds, "seed": args.seed, "tamp_episodes": args.tamp_episodes}
+    job = {
+        "n": args.n_objects,
+        "seconds": args.seconds,
+        "seed": args.seed,
+        "tamp_episodes": args.tamp_episodes,
+        "planned_n": args.planned_n,
+    }
     old, new = [], []
     try:
         for rep in range(args.reps):
