@@ -188,7 +188,7 @@ class Sim(WorldBuilder, DynamicsCalls):
     # -- kinematic state -----------------------------------------------------------
     def get_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         """A body's base position and quaternion (x, y, z, w)."""
-        pos, quat = self._p.getBasePositionAndOrientation(body)
+        pos, quat = self._hot("getBasePositionAndOrientation")(body)
         return np.array(pos), np.array(quat)
 
     def joint_info(self, body: int) -> list[dict[str, Any]]:
@@ -221,11 +221,11 @@ class Sim(WorldBuilder, DynamicsCalls):
 
     def get_joints(self, body: int, joints: Sequence[int]) -> np.ndarray:
         """Current joint positions."""
-        return np.array([s[0] for s in self._p.getJointStates(body, list(joints))])
+        return np.array([s[0] for s in self._hot("getJointStates")(body, list(joints))])
 
     def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World position and quaternion of a link frame (forward kinematics)."""
-        s = self._p.getLinkState(body, link, computeForwardKinematics=True)
+        s = self._hot("getLinkState")(body, link, computeForwardKinematics=True)
         return np.array(s[4]), np.array(s[5])
 
     def inverse_kinematics(
@@ -396,7 +396,7 @@ class Sim(WorldBuilder, DynamicsCalls):
     def closest(self, a: int, b: int, distance: float, link_a: int | None = None) -> list[tuple[int, int, float]]:
         """Pairs (linkA, linkB, d) of bodies ``a`` and ``b`` closer than ``distance``."""
         kw = {} if link_a is None else {"linkIndexA": link_a}
-        pts = self._p.getClosestPoints(a, b, distance, **kw)
+        pts = self._hot("getClosestPoints")(a, b, distance, **kw)
         return [(c[3], c[4], c[8]) for c in pts]
 
     # -- rendering -----------------------------------------------------------------

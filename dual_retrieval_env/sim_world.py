@@ -52,10 +52,11 @@ class WorldBuilder:
     _target: int | None
     _p: Any
     _world_changed: Any  # Sim._world_changed: the collision focus follows body creation and removal
+    _hot: Any  # Sim._hot: a pybullet function bound to the client (posing is on the planner's hot path)
 
     def set_pose(self, body: int, pos: Sequence[float], quat: Sequence[float] = (0, 0, 0, 1)) -> None:
         """Place a body's base."""
-        self._p.resetBasePositionAndOrientation(body, list(pos), list(quat))
+        self._hot("resetBasePositionAndOrientation")(body, list(pos), list(quat))
 
     def set_scene(self, scene: Scene, keep: Iterable[int] | None = None) -> None:
         """Make the world show ``scene``: shelf, tables, present cylinders.
