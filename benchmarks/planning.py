@@ -137,12 +137,13 @@ def unit_costs(env, checked=(), loops: int = 300) -> tuple[float, float]:
     out of reach, as in planning), from the first ``Panda.ik_seeds`` seed, alternating
     the null-space and the plain variant as ``Panda.ik`` does. Collision: the arm is
     moved outside the timer through configurations of the episode's planned
-    trajectories (``checked``: (robot, q) pairs; a few IK seeds if empty); only
+    trajectories (``checked``: (robot, q) pairs; a few IK seeds if empty), with the
+    broadphase focused on that arm as ``MotionPlanner.valid`` focuses it; only
     ``contacts_fast`` (the query ``MotionPlanner.valid`` makes per configuration)
     is timed.
     """
     from dual_retrieval_env import robots as rb
-    from dual_retrieval_env.motion import MARGIN
+    from dual_retrieval_env.motion import MARGIN, SELF_SKIP
 
     ex = env.unwrapped._executor
     sim, arm, scene = ex.sim, ex.robots[0], env.unwrapped.scene
@@ -170,9 +171,11 @@ def unit_costs(env, checked=(), loops: int = 300) -> tuple[float, float]:
     for k in range(loops * 3):
         r, q = qs[k % len(qs)]
         ex.robots[r].set_q(q)
+        sim.focus_collisions([ex.robots[r].body], SELF_SKIP)
         t0 = time.perf_counter()
         sim.contacts_fast([ex.robots[r].body], margin=MARGIN)
         t_col += time.perf_counter() - t0
+    sim.unfocus_collisions()
     for a in ex.robots:
         a.reset()
     return t_ik / loops, t_col / (loops * 3)

@@ -25,10 +25,10 @@ from benchmarks.common import quiet_stdout, sample_scene
 
 #: pybullet is called through ``BulletClient`` (functools.partial), which cProfile
 #: cannot see, so a C call's time shows up as the own time of the thin ``sim.py``
-#: wrapper that makes it; OMPL's C++ ``solve`` likewise shows up in ``_rrt_connect``.
+#: wrapper that makes it; OMPL's C++ ``solve`` likewise shows up in ``rrt.rrt_connect``.
 IK = {("sim.py", "inverse_kinematics")}
 COLLISION = {("sim.py", "contacts_fast"), ("sim.py", "contacts"), ("sim.py", "closest")}
-OMPL = {("motion.py", "_rrt_connect")}
+OMPL = {("rrt.py", "rrt_connect")}
 CATEGORIES = (
     "pybullet IK",
     "pybullet collision queries",
@@ -59,8 +59,8 @@ def _classify(stats: pstats.Stats) -> dict[str, float]:
     return out
 
 
-def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1):
-    """Profile the first ``tasks`` plan_task calls of a search-policy episode.
+def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str = "search"):
+    """Profile the first ``tasks`` plan_task calls of an episode of ``policy_name``.
 
     Returns ``(shares, total_seconds, task_motions, stats)``; the env runs unprofiled
     except inside ``plan_task``.
@@ -87,7 +87,7 @@ def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1):
         return tm
 
     planner.plan_task = profiled
-    policy = make_policy("search")
+    policy = make_policy(policy_name)
     policy.reset(seed=seed)
     try:
         for _ in range(4 * n_objects):
@@ -117,16 +117,21 @@ def main() -> None:
     ap.add_argument("--n-objects", type=int, default=12)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tasks", type=int, default=1, help="plan_task calls to profile")
+    ap.add_argument("--policy", default="search", help="the episode's policy (search; random meets more failures)")
     ap.add_argument("--top", type=int, default=15, help="also print the top functions by own time")
     args = ap.parse_args()
     from benchmarks.common import table
 
-    shares, total, motions, stats = profile(args.n_objects, args.seed, args.tasks)
+    shares, total, motions, stats = profile(args.n_objects, args.seed, args.tasks, args.policy)
     for tm in motions:
         print(
             f"task (obj {tm.obj}, robot {tm.robot}): ok={tm.ok} rrt={tm.used_rrt} ik={tm.ik_calls} "
             f"collision={tm.collision_checks} planning_time={tm.planning_time:.3f} s"
         )
+    print(
+        f"{len(motions)} plan_task calls: {sum(tm.collision_checks for tm in motions):,} collision queries, "
+        f"{sum(tm.ik_calls for tm in motions):,} IK calls, {sum(tm.used_rrt for tm in motions)} with RRT"
+    )
     print(table(*profile_table(shares, total)))
     if args.top:
         stats.sort_stats("tottime").print_stats(args.top)
