@@ -112,7 +112,6 @@ class Sim(WorldBuilder, DynamicsCalls):
         self._world_version = 0  # bumped whenever a body is created or removed (sim_world)
         self._focus_key: tuple | None = None  # (moving bodies, world version, body count) in force
         self._filters: dict[tuple[int, int], tuple[int, int]] = {}  # (body, link) -> (group, mask) set by focus
-        self._colliders: dict[int, list[tuple[int, bool]]] = {}  # body -> [(link, static)], per world version
         self._pairs_off: set[tuple[int, int, int]] = set()  # (body, link a, link b) switched off by focus
         self._robots: list[int] = []  # bodies loaded by load_robot (arms with self-collision)
         self._shelf: Shelf | None = None
@@ -324,19 +323,19 @@ class Sim(WorldBuilder, DynamicsCalls):
             self._filters = {k: v for k, v in self._filters.items() if k[0] != removed}
             self._pairs_off = {k for k in self._pairs_off if k[0] != removed}
         self._world_version += 1
-        self._colliders = {}
         self._focus_key = None
 
     def _live_colliders(self) -> dict[int, list[tuple[int, bool]]]:
-        """Per live body, its links (base -1 included) and whether each is massless."""
+        """Per live body, its links (base -1 included) and whether each is massless.
+
+        Read afresh every time (a few dozen calls, twice or three times per task):
+        pybullet may give a removed body's id to a new one, so nothing cached about a
+        body id can be trusted, and a wrong "massless" would restore a wrong default.
+        """
         p = self._hot
-        live = [p("getBodyUniqueId")(i) for i in range(p("getNumBodies")())]
         info = p("getDynamicsInfo")
-        for b in live:
-            if b not in self._colliders:
-                links = range(-1, p("getNumJoints")(b))
-                self._colliders[b] = [(link, info(b, link)[0] == 0.0) for link in links]
-        return {b: self._colliders[b] for b in live}
+        live = [p("getBodyUniqueId")(i) for i in range(p("getNumBodies")())]
+        return {b: [(link, info(b, link)[0] == 0.0) for link in range(-1, p("getNumJoints")(b))] for b in live}
 
     def focus_collisions(self, moving: Sequence[int], unread_self_pairs: Iterable[tuple[int, int]] = ()) -> None:
         """Let the broadphase pair only colliders of ``moving`` with the rest of the world.
