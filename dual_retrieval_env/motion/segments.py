@@ -18,7 +18,99 @@ from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.rrt import rrt_connect
 from dual_retrieval_env.sim import Sim
 
-__all__ = ["Segments"]
+__all__ = ["COARSE_STRIDE", "LazyBudget", "Segments", "first_hit"]
+
+#: Every how many samples the coarse pass of :func:`first_hit` checks a segment.
+COARSE_STRIDE = 8
+
+
+def first_hit(
+    check: Callable[[np.ndarray], bool], pts: np.ndarray, stride: int = COARSE_STRIDE
+) -> tuple[int | None, int]:
+    """A sample failing ``check``, found coarse to fine, and the queries made.
+
+    The same verdict as checking ``pts`` one by one in order, over the same samples
+    (the resolution is unchanged): a coarse pass checks every ``stride``-th sample in
+    order and stops at its first hit; without one, the other samples are checked in
+    order, the last sample last (so a valid segment leaves the arm where the in-order
+    scan leaves it), and a hit there is the first in order. A collision spanning
+    ``stride`` samples or more is found in about ``hit / stride`` queries instead of
+    ``hit + 1``; a valid segment costs ``len(pts)``, as before. RRTConnect's budget
+    counts the in-order scan's checks: :class:`LazyBudget` keeps that count.
+
+    Args:
+        check: Validity of one configuration.
+        pts: (K, 7) samples in path order.
+        stride: Coarse spacing in samples.
+
+    Returns:
+        (index of a failing sample, or None if there is none; number of ``check`` calls).
+    """
+    n, queries = len(pts), 0
+    for c in range(stride - 1, n - 1, stride):
+        queries += 1
+        if not check(pts[c]):
+            return c, queries
+    for j in range(n):
+        if j % stride != stride - 1 or j == n - 1:  # the coarse samples passed already
+            queries += 1
+            if not check(pts[j]):
+                return j, queries
+    return None, queries
+
+
+class LazyBudget:
+    """Coarse-to-fine edge checks for RRTConnect, with the in-order scan's check count.
+
+    RRTConnect's budget counts validity checks, so its search depends on how many the
+    in-order scan of each colliding edge makes (up to its first colliding sample).
+    An edge is checked by :func:`first_hit`; when the coarse pass found the hit, the
+    first colliding sample in order is not known yet, and :meth:`count` counts the
+    hit's index + 1 (an upper bound). Only when the bound exceeds the budget does
+    :meth:`tighten` find the exact first sample of a pending edge (checking the
+    samples before the hit in order, which the in-order scan would have checked too),
+    so the budget stops the search exactly where the in-order count stops it.
+
+    Attributes:
+        sim: The simulator whose collision counter the count builds on.
+    """
+
+    def __init__(self, sim: Sim, stride: int = COARSE_STRIDE) -> None:
+        self.sim, self.stride = sim, stride
+        self._offset = 0  # in-order count (bound) minus queries made, over all edges
+        self._pending: list[tuple[Callable[[np.ndarray], bool], np.ndarray, int]] = []
+
+    def count(self) -> int:
+        """Checks so far, as the in-order scans would have made them (an upper bound while edges are pending)."""
+        return self.sim.counters["collision"] + self._offset
+
+    def new_phase(self) -> None:
+        """Freeze the slack so far: later tightening only concerns edges checked from now on."""
+        self._pending = []
+
+    def edge_ok(self, check: Callable[[np.ndarray], bool], pts: np.ndarray) -> bool:
+        """Whether every sample of an edge passes ``check`` (the in-order verdict)."""
+        hit, queries = first_hit(check, pts, self.stride)
+        bound = len(pts) if hit is None else hit + 1
+        self._offset += bound - queries
+        if hit is not None and hit % self.stride == self.stride - 1 and hit != len(pts) - 1:
+            self._pending.append((check, pts, hit))  # found by the coarse pass: maybe not the first
+        return hit is None
+
+    def tighten(self) -> bool:
+        """Make one pending edge's count exact; False if none is pending (the count is exact)."""
+        if not self._pending:
+            return False
+        check, pts, hit = self._pending.pop()
+        first, extra = hit, 0
+        for k in range(hit):
+            if k % self.stride != self.stride - 1:  # the coarse samples before the hit passed
+                extra += 1
+                if not check(pts[k]):
+                    first = k
+                    break
+        self._offset += (first + 1) - (hit + 1) - extra
+        return True
 
 
 class Segments:
@@ -47,6 +139,10 @@ class Segments:
         arm.set_q(q)
         carried = arm.attached
         bodies = [arm.body] if carried is None else [arm.body, carried]
+        # Only pairs with the arm or its load are read below, so the broadphase need not
+        # pair anything else, nor the arm's always-touching links (the same contacts
+        # read, at about half the query's cost; undone at the end of plan_task).
+        self.sim.focus_collisions(bodies, SELF_SKIP)
         for a, la, b, lb, d in self.sim.contacts_fast(bodies, margin=MARGIN):
             if b in self._skip or b == ignore or (carried is not None and {a, b} == {arm.body, carried}):
                 continue
@@ -65,8 +161,17 @@ class Segments:
         s = np.arange(1, n + 1)[:, None] / n
         return q0 + s * (q1 - q0)
 
-    def _straight(self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray) -> np.ndarray | None:
+    def _straight(
+        self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray, lazy: bool = True
+    ) -> np.ndarray | None:
+        """The dense samples of q0 -> q1 (q0 excluded) if all pass ``check``, else None.
+
+        ``lazy``: coarse to fine (:func:`first_hit`), the same verdict in fewer queries
+        on colliding segments; else one by one in order (the reference).
+        """
         pts = self.densify(q0, q1)
+        if lazy:
+            return pts if first_hit(check, pts)[0] is None else None
         return pts if all(check(q) for q in pts) else None
 
     def _path(self, waypoints: list[np.ndarray]) -> np.ndarray:
@@ -88,7 +193,7 @@ class Segments:
         if path is None:
             raise PlanningFailed(f"collision: straight and rrt failed ({key})")
         dense = self._path(path)
-        if not all(check(q) for q in dense[1:-1]):
+        if first_hit(check, dense[1:-1])[0] is not None:
             raise PlanningFailed(f"collision: rrt path invalid when densified ({key})")
         return dense
 
@@ -101,17 +206,19 @@ class Segments:
 
     def _rrt_connect(self, arm: Panda, check, q0, q1, key: str) -> list[np.ndarray] | None:
         seed = int(zlib.crc32(f"{self.seed}:{arm.index}:{key}".encode()))
-        counter = lambda: self.sim.counters["collision"]  # the budget counts checks, not seconds
+        meter = LazyBudget(self.sim)  # the budget counts checks, not seconds
         return rrt_connect(
             arm.lower,
             arm.upper,
             check,
-            lambda a, b: self._straight(check, a, b) is not None,
+            lambda a, b: meter.edge_ok(check, self.densify(a, b)),
             q0,
             q1,
             seed=seed,
-            checks=counter,
+            checks=meter.count,
             budget=self.rrt_checks,
+            tighten=meter.tighten,
+            new_phase=meter.new_phase,
         )
 
     def _ik(self, arm: Panda, pos, quat, what: str, check, seed=None) -> np.ndarray:
@@ -159,7 +266,7 @@ class Segments:
         for k in range(len(pts3) - 1):
             if k > 0 and not np.allclose(quats[k], quats[k - 1]):  # turn the hand at the waypoint
                 out.append(self._ik(arm, pts3[k], quats[k], what, check, seed=out[-1]))
-                if not all(check(q) for q in self.densify(out[-2], out[-1])):
+                if first_hit(check, self.densify(out[-2], out[-1]))[0] is not None:
                     raise PlanningFailed(f"collision: {what} turn")
             out += self._line(arm, pts3[k], pts3[k + 1], quats[k], out[-1], check, what)
         return out
