@@ -121,17 +121,32 @@ def quiet_stdout():
         os.close(saved)
 
 
-def sample_scene(n: int, seed: int, tries: int = 3):
+#: The shelf of the scale rows (N = 40, 60): twice the default width (2.20 m), with
+#: the default depth, height and arm layout. The depth stays 0.50 m because the Pandas
+#: reach no deeper; a longer shelf is how a bigger store of clutter grows, and it keeps
+#: the object density of the default shelf at N = 20 (N = 40) and N = 30 (N = 60).
+SCALE_SHELF_WIDTH = 2.20
+
+
+def scale_shelf():
+    """The :class:`~dual_retrieval_env.scene.Shelf` of the scale rows (``SCALE_SHELF_WIDTH`` wide)."""
+    from dual_retrieval_env.scene import Shelf
+
+    return Shelf(width=SCALE_SHELF_WIDTH)
+
+
+def sample_scene(n: int, seed: int, tries: int = 3, shelf=None):
     """A sampled scene of ``n`` objects, or (None, reason) when sampling gives up.
 
     Tries seeds ``seed, seed + 1000, ...`` so one unlucky draw does not hide N.
+    ``shelf``: a :class:`~dual_retrieval_env.scene.Shelf` (the default shelf if None).
     """
     from dual_retrieval_env.scene import Scene
 
     reason = None
     for k in range(tries):
         try:
-            return Scene.sample(n, np.random.default_rng(seed + 1000 * k)), None
+            return Scene.sample(n, np.random.default_rng(seed + 1000 * k), shelf=shelf), None
         except ValueError as e:
             reason = str(e)
     return None, reason

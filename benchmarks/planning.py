@@ -39,6 +39,7 @@ class NResult:
     """Everything measured at one N."""
 
     n: int
+    shelf: Any = None  # a Shelf; None: the default shelf
     scenes: int = 0
     na: str | None = None  # why nothing could be measured
     build: list[float] = field(default_factory=list)
@@ -61,6 +62,11 @@ class NResult:
     unit_ik: float | None = None
     unit_collision: float | None = None
     checked: list = field(default_factory=list)  # (robot, q) samples of planned trajectories
+
+    @property
+    def label(self) -> str:
+        """N, with the shelf width when it is not the default shelf."""
+        return str(self.n) if self.shelf is None else f"{self.n} ({self.shelf.width:.2f} m shelf)"
 
 
 def time_build(scene, reps: int = 3) -> float:
@@ -88,7 +94,7 @@ def run_episode(scene, res: NResult, seed: int) -> Any:
     Returns the env (still open) so the caller can time unit queries on its Sim.
     """
     with quiet_stdout():
-        env = gym.make("DualRetrieval-v0", n_objects=scene.n_objects, motion="planned")
+        env = gym.make("DualRetrieval-v0", n_objects=scene.n_objects, motion="planned", shelf=scene.shelf)
         obs, info = env.reset(seed=seed, options={"scene": scene})
     planner = env.unwrapped._executor.planner
     sim = planner.sim
@@ -178,12 +184,12 @@ def unit_costs(env, checked=(), loops: int = 300) -> tuple[float, float]:
     return t_ik / loops, t_col / (loops * 3)
 
 
-def bench_n(n: int, n_scenes: int, n_episodes: int, seed: int = 0, log=print) -> NResult:
-    """All planning measurements at one N."""
-    res = NResult(n)
+def bench_n(n: int, n_scenes: int, n_episodes: int, seed: int = 0, log=print, shelf=None) -> NResult:
+    """All planning measurements at one N (in ``shelf``, a Shelf; None: the default shelf)."""
+    res = NResult(n, shelf)
     scenes = []
     for k in range(n_scenes):
-        scene, reason = sample_scene(n, seed + k, tries=1 if k else 2)
+        scene, reason = sample_scene(n, seed + k, tries=1 if k else 2, shelf=shelf)
         if scene is None:
             if not scenes:
                 res.na = f"Scene.sample failed: {reason}"
@@ -198,14 +204,16 @@ def bench_n(n: int, n_scenes: int, n_episodes: int, seed: int = 0, log=print) ->
         res.generated.append(generated)
         res.expanded.append(expanded)
         res.search_none += alloc is None
-    log(f"  N={n}: T-graph and Search done on {len(scenes)} scenes")
+    log(f"  N={res.label}: T-graph and Search done on {len(scenes)} scenes")
     env = None
     for k, scene in enumerate(scenes[:n_episodes]):
         if env is not None:
             env.close()
         t0 = time.perf_counter()
         env = run_episode(scene, res, seed + k)
-        log(f"  N={n}: planned episode {k + 1}/{min(n_episodes, len(scenes))} in {time.perf_counter() - t0:.1f} s")
+        log(
+            f"  N={res.label}: planned episode {k + 1}/{min(n_episodes, len(scenes))} in {time.perf_counter() - t0:.1f} s"
+        )
     if env is not None:
         res.unit_ik, res.unit_collision = unit_costs(env, res.checked)
         env.close()
@@ -233,14 +241,14 @@ def speed_table(results: list[NResult]) -> tuple[list[str], list[list[Any]]]:
     rows = []
     for r in results:
         if r.na:
-            rows.append([str(r.n), "0 (see note)"] + [NA] * 10)
+            rows.append([r.label, "0 (see note)"] + [NA] * 10)
             continue
         tamp = mean(r.tamp)
-        paper = PAPER_TAMP.get(r.n)
+        paper = PAPER_TAMP.get(r.n) if r.shelf is None else None  # the paper's shelf only
         ratio = f"{paper / tamp:.0f}x" if paper and tamp else NA
         rows.append(
             [
-                str(r.n),
+                r.label,
                 str(r.scenes),
                 ms(mean(r.build)),
                 ms(mean(r.search)),
@@ -260,8 +268,8 @@ def speed_table(results: list[NResult]) -> tuple[list[str], list[list[Any]]]:
 
 def notes(results: list[NResult]) -> list[str]:
     """One line per N that could not be (fully) measured."""
-    out = [f"- N = {r.n}: n/a -- {r.na}" for r in results if r.na]
-    out += [f"- N = {r.n}: {r.episode_na}" for r in results if not r.na and r.episode_na]
+    out = [f"- N = {r.label}: n/a -- {r.na}" for r in results if r.na]
+    out += [f"- N = {r.label}: {r.episode_na}" for r in results if not r.na and r.episode_na]
     return out
 
 
@@ -284,13 +292,13 @@ def floor_table(results: list[NResult]) -> tuple[list[str], list[list[Any]]]:
     rows = []
     for r in results:
         if r.na or not r.motion:
-            rows.append([str(r.n)] + [NA] * 9)
+            rows.append([r.label] + [NA] * 9)
             continue
         total = float(np.sum(r.motion))
         floor = r.ik * r.unit_ik + r.collision * r.unit_collision
         rows.append(
             [
-                str(r.n),
+                r.label,
                 f"{len(r.motion)} ({r.motion_failed})",
                 fmt(total),
                 r.ik,

@@ -25,11 +25,13 @@ if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from anywhere
     sys.path.insert(0, str(ROOT))
 
 from benchmarks import backends, physics_speed, planning, profile_task, throughput  # noqa: E402
-from benchmarks.common import machine, table  # noqa: E402
+from benchmarks.common import SCALE_SHELF_WIDTH, machine, scale_shelf, table  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 FULL_N = (8, 12, 16, 20, 30, 40)
 QUICK_N = (8, 12, 20)
+#: N of the scale rows, sampled in the wider shelf (``benchmarks.common.scale_shelf``).
+SCALE_N = (40, 60)
 
 
 def log(msg: str) -> None:
@@ -40,6 +42,13 @@ def parse(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer N values and episodes (< 2 min)")
     ap.add_argument("--n-objects", type=int, nargs="+", default=None, help=f"N values (default {FULL_N})")
+    ap.add_argument(
+        "--scale-n",
+        type=int,
+        nargs="*",
+        default=None,
+        help=f"N values sampled in the {SCALE_SHELF_WIDTH:.2f} m scale shelf (default {SCALE_N}; quick: none)",
+    )
     ap.add_argument("--scenes", type=int, default=None, help="scenes per N for T-graph and Search (10; quick 3)")
     ap.add_argument("--episodes", type=int, default=None, help="planned episodes per N (3; quick 1)")
     ap.add_argument("--seed", type=int, default=0)
@@ -62,6 +71,7 @@ def parse(argv=None) -> argparse.Namespace:
 def main(argv=None) -> int:
     args = parse(argv)
     ns = args.n_objects or (QUICK_N if args.quick else FULL_N)
+    scale_ns = args.scale_n if args.scale_n is not None else (() if args.quick else SCALE_N)
     n_scenes = args.scenes or (3 if args.quick else 10)
     n_eps = args.episodes or (1 if args.quick else 3)
     t_start = time.perf_counter()
@@ -71,13 +81,16 @@ def main(argv=None) -> int:
         f"`python benchmarks/run.py{' --quick' if args.quick else ''}` on {info['date']}.\n",
         f"- Machine: {info['nproc']} cores ({info['cpu']}), {info['platform']}, shared and noisy",
         f"- Python {info['python']}; {info['packages']}",
-        f"- N = {', '.join(map(str, ns))}; {n_scenes} scenes per N for T-graph and Search; "
+        f"- N = {', '.join(map(str, ns))}"
+        + (f", and {', '.join(map(str, scale_ns))} in a {SCALE_SHELF_WIDTH:.2f} m shelf" if scale_ns else "")
+        + f"; {n_scenes} scenes per N for T-graph and Search; "
         f"{n_eps} planned-mode Search episode(s) per N (seed {args.seed})\n",
     ]
 
     if "planning" not in args.skip:
         log("planning speed ...")
         results = [planning.bench_n(n, n_scenes, n_eps, args.seed, log=log) for n in ns]
+        results += [planning.bench_n(n, n_scenes, n_eps, args.seed, log=log, shelf=scale_shelf()) for n in scale_ns]
         sections += [
             "## Planning speed against N\n",
             "T-graph build: cold build (no cache), mean over scenes. Search: "
@@ -85,7 +98,10 @@ def main(argv=None) -> int:
             "`MotionPlanner.plan_task` call of the planned episodes (failed pairs included; RRT calls = "
             'calls that needed RRTConnect). TAMP / task: `info["metrics"]["planning_time_per_task"]` '
             "of a Search episode in planned mode (motion planning + T-graph replanning; the policy's "
-            "own compute is the next column). Paper: Table II, Search.\n",
+            "own compute is the next column). Paper: Table II, Search. Rows marked with a shelf width "
+            f"were sampled in a {SCALE_SHELF_WIDTH:.2f} m wide shelf (twice the default width; default depth, "
+            "height and arm layout): the default shelf cannot hold N = 60, and N = 40 in it is close to "
+            "the densest packing the sampler reaches.\n",
             table(*planning.speed_table(results)),
             *(["", *planning.notes(results)] if planning.notes(results) else []),
             "\n## The floor: pybullet queries and their unit cost\n",
@@ -131,11 +147,17 @@ def main(argv=None) -> int:
         rows = throughput.throughput(args.quick, log=log)
         emit(
             "Env throughput",
-            "Random masked actions, whole episodes, N = 12. Vector: `gym.make_vec(..., num_envs=2, "
-            'vectorization_mode="async")`, masks via `envs.call("action_masks")`, steps summed over '
-            "workers (autoreset steps not counted).",
+            "Random masked actions, whole episodes, resets included, N = 12 (`benchmarks/throughput.py`). "
+            "2 independent processes: two single envs at once, steps summed (the most two cores give, no "
+            'lockstep). Vector: `gym.make_vec(..., num_envs=2, vectorization_mode="async")`, masks from '
+            '`infos["action_mask"]` (one pipe round trip per step) or `envs.call("action_masks")` (two, as '
+            "MaskablePPO), steps summed over workers (autoreset steps not counted). The tgraph rows alternate "
+            "and are summed over repetitions; x 1 env: steps/s over the 1-env row of the same mode.",
             throughput.throughput_table(rows),
         )
+        if note := throughput.ceiling_note(rows):
+            sections.insert(len(sections) - 1, note + "\n")
+            print(note, flush=True)
 
     if "backends" not in args.skip:
         log("bench backends ...")

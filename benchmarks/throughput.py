@@ -1,11 +1,27 @@
 """Env throughput (steps/s, episodes/s) and resident memory after many resets.
 
-Throughput: random masked actions (the policy costs nothing), whole episodes, for
-one env and for a 2-worker ``gym.make_vec(..., vectorization_mode="async")``. In the
-vector env, masks come from ``envs.call("action_masks")``; after an episode ends
-the next vector step of that worker is an autoreset step (its mask is empty, any
-action goes), which is not counted as a step. Each measurement runs until both a
-minimum number of episodes and a minimum wall time are reached, or a time cap.
+Throughput: random masked actions (the policy costs nothing), whole episodes, resets
+included, for
+
+* one env;
+* two envs in two independent processes, side by side (no lockstep): what two cores
+  of this machine give at best, whatever the vectorisation;
+* a 2-worker ``gym.make_vec(..., vectorization_mode="async")``, masks read from
+  ``infos["action_mask"]`` (one pipe round trip per step, as a Gymnasium user does)
+  and from ``envs.call("action_masks")`` (a second round trip per step, as
+  sb3-contrib's MaskablePPO does with ``env_method``). After an episode ends the next
+  vector step of that worker is an autoreset step (its mask is empty, any action
+  goes), which is not counted as a step; its reset is in the wall time.
+
+A vector env steps its workers in lockstep: a vector step lasts as long as its
+slowest worker, so a worker that resets (several steps' worth of sampling) holds the
+other one idle. :func:`lockstep_ceiling` prices that from the single env's own step
+and reset times: the speed-up a lockstep 2-worker vector env would reach on two
+perfect cores with free inter-process communication.
+
+Each measurement runs until both a minimum number of episodes and a minimum wall
+time are reached, or a time cap. The tgraph rows run ``reps`` times, alternating,
+and their steps and seconds are summed, so the ratios are side by side.
 
 Memory: ``VmRSS`` after 1, 100 and 1,000 resets (tgraph mode) and after 1 and 100
 resets (planned mode), each in a fresh subprocess (``python -m
@@ -20,6 +36,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -31,21 +48,49 @@ from benchmarks.common import quiet_stdout, rss_mb
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def single(motion: str, n: int, min_episodes: int, min_seconds: float, cap_seconds: float, seed: int = 0) -> dict:
-    """Steps/s and episodes/s of one env."""
+def _child_env() -> dict[str, str]:
+    """The environment of a benchmark subprocess: this tree first on ``PYTHONPATH``."""
+    return {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def single(
+    motion: str,
+    n: int,
+    min_episodes: int,
+    min_seconds: float,
+    cap_seconds: float,
+    seed: int = 0,
+    record: bool = False,
+    ready: Callable[[], None] | None = None,
+) -> dict:
+    """Steps/s and episodes/s of one env.
+
+    With ``record``, ``"costs"`` lists every step's wall time (s), the episode's
+    reset added to its first step: what a vector worker spends between two replies.
+    ``ready`` is called after the warm-up, before the timer starts (a start barrier).
+    """
     with quiet_stdout():
         env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
         env.reset(seed=seed)  # connect / warm up outside the timer
+    if ready is not None:
+        ready()
     rng = np.random.default_rng(seed)
     steps = episodes = 0
+    costs: list[float] = []
     t0 = time.perf_counter()
     try:
         while True:
+            t_reset = time.perf_counter()
             _, info = env.reset(seed=seed + episodes + 1)
+            t_last = t_reset
             while True:
                 a = int(rng.choice(np.flatnonzero(info["action_mask"])))
                 _, _, term, trunc, info = env.step(a)
                 steps += 1
+                if record:
+                    now = time.perf_counter()
+                    costs.append(now - t_last)
+                    t_last = now
                 if term or trunc:
                     break
             episodes += 1
@@ -54,23 +99,77 @@ def single(motion: str, n: int, min_episodes: int, min_seconds: float, cap_secon
                 break
     finally:
         env.close()
-    return {"steps": steps, "episodes": episodes, "seconds": dt}
+    out = {"steps": steps, "episodes": episodes, "seconds": dt}
+    if record:
+        out["costs"] = costs
+    return out
 
 
-def vector(motion: str, n: int, min_episodes: int, min_seconds: float, cap_seconds: float, seed: int = 0) -> dict:
-    """Steps/s and episodes/s of a 2-worker async vector env (steps summed over workers)."""
+def independent(motion: str, n: int, min_episodes: int, min_seconds: float, cap_seconds: float, seed: int = 0) -> dict:
+    """Two single envs in two processes at once (different seeds), steps summed.
+
+    The wall time is the longer of the two runs: this is the most two processes
+    get out of the machine, with no lockstep and no pipes between them. Both start
+    timing together: each reports ``ready`` after its warm-up and waits for ``go``.
+    """
+    procs = []
+    for k in range(2):
+        cmd = [sys.executable, "-m", "benchmarks.throughput", "--single", motion, str(n)]
+        cmd += [str(min_episodes), str(min_seconds), str(cap_seconds), str(seed + 100_000 * k)]
+        procs.append(
+            subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT, env=_child_env())
+        )
+    for p in procs:
+        if p.stdout.readline().strip() != "ready":
+            raise RuntimeError("benchmark child did not start")
+    for p in procs:
+        p.stdin.write("go\n")
+        p.stdin.flush()
+    rows = []
+    for p in procs:
+        out, _ = p.communicate(timeout=cap_seconds + 120)
+        if p.returncode != 0:
+            raise RuntimeError(f"benchmark child failed with exit code {p.returncode}")
+        rows.append(json.loads(out.strip().splitlines()[-1]))
+    return {
+        "steps": sum(r["steps"] for r in rows),
+        "episodes": sum(r["episodes"] for r in rows),
+        "seconds": max(r["seconds"] for r in rows),
+    }
+
+
+def vector(
+    motion: str,
+    n: int,
+    min_episodes: int,
+    min_seconds: float,
+    cap_seconds: float,
+    seed: int = 0,
+    masks: str = "info",
+) -> dict:
+    """Steps/s and episodes/s of a 2-worker async vector env (steps summed over workers).
+
+    ``masks``: ``"info"`` reads ``infos["action_mask"]`` of the last step (one round
+    trip per step); ``"call"`` asks ``envs.call("action_masks")`` before every step
+    (two round trips, as sb3-contrib's MaskablePPO does).
+    """
+    if masks not in ("info", "call"):
+        raise ValueError(f"masks must be 'info' or 'call', got {masks!r}")
     with quiet_stdout():
         envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode="async", n_objects=n, motion=motion)
-        envs.reset(seed=seed)
+        _, infos = envs.reset(seed=seed)
     rng = np.random.default_rng(seed)
     steps = episodes = 0
     t0 = time.perf_counter()
     try:
         while True:
-            masks = np.stack(envs.call("action_masks"))
-            live = masks.any(axis=1)  # an empty mask: this worker's next step is an autoreset
-            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks])
-            _, _, term, trunc, _ = envs.step(actions)
+            if masks == "call":
+                mask = np.stack(envs.call("action_masks"))
+            else:  # a worker whose episode just ended has an empty mask in its terminal info
+                mask = infos["action_mask"] & infos["_action_mask"][:, None]
+            live = mask.any(axis=1)  # an empty mask: this worker's next step is an autoreset
+            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
+            _, _, term, trunc, infos = envs.step(actions)
             steps += int(live.sum())
             episodes += int(np.sum((term | trunc) & live))
             dt = time.perf_counter() - t0
@@ -81,27 +180,72 @@ def vector(motion: str, n: int, min_episodes: int, min_seconds: float, cap_secon
     return {"steps": steps, "episodes": episodes, "seconds": dt}
 
 
-def throughput(quick: bool, log=print) -> list[dict]:
-    """All throughput measurements (N = 12)."""
-    out = []
-    plans = [
-        ("tgraph", "1 env", single, (20, 2.0, 10.0) if quick else (200, 10.0, 30.0)),
-        ("tgraph", "2-worker async", vector, (20, 2.0, 10.0) if quick else (200, 10.0, 30.0)),
-        ("planned", "1 env", single, (1, 1.0, 15.0) if quick else (3, 20.0, 60.0)),
-        ("planned", "2-worker async", vector, (2, 1.0, 20.0) if quick else (4, 20.0, 60.0)),
+def lockstep_ceiling(costs: list[float]) -> float | None:
+    """Speed-up of an ideal lockstep 2-worker vector env over one env.
+
+    Worker A takes the first half of ``costs`` (one env's per-step wall times, resets
+    on the first step of each episode), worker B the second half, step k against
+    step k; a vector step lasts ``max`` of the two. Two perfect cores and free pipes
+    assumed, so only the imbalance between the workers' steps is priced.
+    """
+    h = len(costs) // 2
+    if h == 0:
+        return None
+    a, b = np.asarray(costs[:h]), np.asarray(costs[h : 2 * h])
+    return float(2 * np.concatenate([a, b]).mean() / np.maximum(a, b).mean())
+
+
+def _merge(runs: list[dict]) -> dict:
+    """Steps, episodes and seconds summed over repetitions."""
+    return {k: sum(r[k] for r in runs) for k in ("steps", "episodes", "seconds")}
+
+
+def throughput(quick: bool, log=print, reps: int | None = None) -> list[dict]:
+    """All throughput measurements (N = 12); the tgraph rows alternate ``reps`` times."""
+    reps = reps or (1 if quick else 2)
+    tg = (20, 2.0, 10.0) if quick else (100, 5.0, 15.0)
+    kinds = [
+        ("1 env", lambda *a: single(*a, record=True)),
+        ("2 independent processes", independent),
+        ("2-worker async, infos masks", vector),
+        ("2-worker async, call masks", lambda *a: vector(*a, masks="call")),
     ]
-    for motion, kind, fn, (eps, lo, cap) in plans:
-        r = fn(motion, 12, eps, lo, cap)
-        r.update(motion=motion, kind=kind, n=12)
-        log(f"  throughput {motion} {kind}: {r['steps']} steps, {r['episodes']} episodes in {r['seconds']:.1f} s")
+    runs: dict[str, list[dict]] = {k: [] for k, _ in kinds}
+    for rep in range(reps):
+        for kind, fn in kinds:
+            r = fn("tgraph", 12, *tg, rep)
+            log(f"  throughput tgraph {kind} (rep {rep + 1}/{reps}): {r['steps']} steps in {r['seconds']:.1f} s")
+            runs[kind].append(r)
+    out = []
+    base = None
+    for kind, _ in kinds:
+        r = _merge(runs[kind])
+        r.update(motion="tgraph", kind=kind, n=12)
+        if kind == "1 env":
+            base = r["steps"] / r["seconds"]
+            r["ceiling"] = lockstep_ceiling([c for run in runs[kind] for c in run["costs"]])
+        r["ratio"] = r["steps"] / r["seconds"] / base
+        out.append(r)
+    planned = [
+        ("1 env", single, (1, 1.0, 15.0) if quick else (3, 20.0, 60.0)),
+        ("2-worker async, infos masks", vector, (2, 1.0, 20.0) if quick else (4, 20.0, 60.0)),
+    ]
+    for kind, fn, (eps, lo, cap) in planned:
+        r = fn("planned", 12, eps, lo, cap)
+        r.update(motion="planned", kind=kind, n=12)
+        log(f"  throughput planned {kind}: {r['steps']} steps, {r['episodes']} episodes in {r['seconds']:.1f} s")
+        if kind == "1 env":
+            base = r["steps"] / r["seconds"]
+        r["ratio"] = r["steps"] / r["seconds"] / base
         out.append(r)
     return out
 
 
 def throughput_table(rows: list[dict]):
+    """Header and rows of the throughput table."""
     from benchmarks.common import fmt
 
-    header = ["motion", "env", "N", "steps", "episodes", "wall (s)", "steps/s", "episodes/s"]
+    header = ["motion", "env", "N", "steps", "episodes", "wall (s)", "steps/s", "episodes/s", "x 1 env"]
     body = [
         [
             r["motion"],
@@ -112,10 +256,22 @@ def throughput_table(rows: list[dict]):
             fmt(r["seconds"]),
             fmt(r["steps"] / r["seconds"]),
             fmt(r["episodes"] / r["seconds"]),
+            f"{r['ratio']:.2f}x",
         ]
         for r in rows
     ]
     return header, body
+
+
+def ceiling_note(rows: list[dict]) -> str:
+    """The sentence under the table: the lockstep ceiling from the single env's step times."""
+    c = next((r.get("ceiling") for r in rows if r["motion"] == "tgraph" and r["kind"] == "1 env"), None)
+    if c is None:
+        return ""
+    return (
+        f"Lockstep ceiling (tgraph, from the 1-env run's step and reset times, `lockstep_ceiling`): an ideal "
+        f"2-worker lockstep vector env would reach {c:.2f}x one env on two perfect cores with free pipes."
+    )
 
 
 # -- memory ---------------------------------------------------------------------------
@@ -142,8 +298,7 @@ def memory(quick: bool, log=print) -> list[dict]:
     out = []
     for motion, counts in jobs:
         cmd = [sys.executable, "-m", "benchmarks.throughput", "--memory", motion, *map(str, counts)]
-        env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=900)
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=_child_env(), timeout=900)
         if proc.returncode != 0:
             out.append({"motion": motion, "error": proc.stderr.strip().splitlines()[-1:] or ["failed"]})
             continue
@@ -176,8 +331,19 @@ def memory_table(rows: list[dict]):
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="memory child process (used by benchmarks/run.py)")
-    ap.add_argument("--memory", nargs="+", required=True, metavar=("MODE", "COUNT"))
+    ap = argparse.ArgumentParser(description="child processes of benchmarks/run.py (memory, independent envs)")
+    group = ap.add_mutually_exclusive_group(required=True)
+    group.add_argument("--memory", nargs="+", metavar=("MODE", "COUNT"))
+    group.add_argument("--single", nargs=6, metavar=("MODE", "N", "EPISODES", "MIN_S", "CAP_S", "SEED"))
     a = ap.parse_args()
-    result = _memory_child(a.memory[0], [int(c) for c in a.memory[1:]])
+    if a.memory:
+        result = _memory_child(a.memory[0], [int(c) for c in a.memory[1:]])
+    else:
+        m, n, eps, lo, cap, seed = a.single
+
+        def barrier() -> None:
+            print("ready", flush=True)
+            sys.stdin.readline()
+
+        result = single(m, int(n), int(eps), float(lo), float(cap), int(seed), ready=barrier)
     print(json.dumps(result))

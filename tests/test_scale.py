@@ -1,0 +1,79 @@
+"""Issue 12, scale and throughput benches: N = 40 and 60 in the wider shelf, the lockstep ceiling."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dual_retrieval_env  # noqa: F401  (registers the id)
+from baselines import make_policy
+from benchmarks import planning, throughput
+from benchmarks.common import SCALE_SHELF_WIDTH, scale_shelf
+from dual_retrieval_env import Scene, Shelf
+
+
+def _search_episode(n: int, motion: str, seed: int = 0) -> dict:
+    """One Search episode in the scale shelf, passed through the env's own ``shelf`` argument."""
+    env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion, shelf={"width": SCALE_SHELF_WIDTH})
+    try:
+        obs, info = env.reset(seed=seed)
+        assert info["scene"].shelf == scale_shelf() and info["scene"].n_objects == n
+        policy = make_policy("search")
+        policy.reset(seed=seed)
+        while True:
+            obs, _, term, trunc, info = env.step(policy(obs, info))
+            if term or trunc:
+                return info["metrics"] if term else {}
+    finally:
+        env.close()
+
+
+def test_scale_shelf_is_the_default_shelf_twice_as_wide():
+    assert scale_shelf() == Shelf(width=2.20, depth=Shelf().depth, height=Shelf().height)
+    assert Shelf() == Shelf(1.10, 0.50, 0.85)  # the default every published figure uses
+
+
+@pytest.mark.parametrize(("n", "seed"), [(40, 0), (40, 1), (60, 0), (60, 1)])
+def test_scale_shelf_samples_large_n(n, seed):
+    scene = Scene.sample(n, np.random.default_rng(seed), shelf=scale_shelf())
+    assert scene.n_objects == n and scene.shelf == scale_shelf()
+    assert scene == Scene.sample(n, np.random.default_rng(seed), shelf=scale_shelf())  # the seed decides
+
+
+def test_default_shelf_cannot_hold_60():
+    with pytest.raises(ValueError, match="n_objects=60"):
+        Scene.sample(60, np.random.default_rng(0), max_attempts=3)
+
+
+@pytest.mark.parametrize("n", [40, 60])
+def test_scale_shelf_runs_in_tgraph_mode(n):
+    metrics = _search_episode(n, "tgraph")
+    assert metrics["success"] and metrics["relocated"] >= 2
+    assert _search_episode(n, "tgraph")["allocation"] == metrics["allocation"]
+
+
+def test_scale_shelf_runs_in_planned_mode_at_60():
+    metrics = _search_episode(60, "planned")
+    assert metrics["success"] and metrics["relocated"] >= 2
+
+
+def test_scale_rows_are_labelled_with_their_shelf():
+    rows = [planning.NResult(40, na="x"), planning.NResult(60, scale_shelf(), na="y")]
+    assert [r.label for r in rows] == ["40", "60 (2.20 m shelf)"]
+    _, body = planning.speed_table(rows)
+    assert [row[0] for row in body] == ["40", "60 (2.20 m shelf)"]
+    assert planning.notes(rows) == ["- N = 40: n/a -- x", "- N = 60 (2.20 m shelf): n/a -- y"]
+
+
+def test_lockstep_ceiling_prices_the_imbalance():
+    assert throughput.lockstep_ceiling([0.002] * 10) == pytest.approx(2.0)  # equal steps: two cores' worth
+    # Worker A resets (12 ms) while B steps (2 ms), then the other way round: the
+    # vector step lasts 12 ms both times, 14 ms of work per 12 ms of wall.
+    assert throughput.lockstep_ceiling([0.012, 0.002, 0.002, 0.012]) == pytest.approx(2 * 0.007 / 0.012)
+    assert throughput.lockstep_ceiling([0.01]) is None
+
+
+def test_vector_bench_refuses_unknown_mask_source():
+    with pytest.raises(ValueError, match="masks"):
+        throughput.vector("tgraph", 8, 1, 0.0, 1.0, masks="obs")
