@@ -65,8 +65,10 @@ def single(
 ) -> dict:
     """Steps/s and episodes/s of one env.
 
-    With ``record``, ``"costs"`` lists every step's wall time (s), the episode's
-    reset added to its first step: what a vector worker spends between two replies.
+    With ``record``, ``"steps_cpu"`` lists every step's CPU time (s) and
+    ``"resets_cpu"`` the reset's CPU time on the first step of each episode (0
+    elsewhere): a step plus its reset is what a vector worker spends between two
+    replies. CPU time, not wall time, so other jobs on the machine do not inflate it.
     ``ready`` is called after the warm-up, before the timer starts (a start barrier).
     """
     with quiet_stdout():
@@ -76,21 +78,24 @@ def single(
         ready()
     rng = np.random.default_rng(seed)
     steps = episodes = 0
-    costs: list[float] = []
+    steps_cpu: list[float] = []
+    resets_cpu: list[float] = []
     t0 = time.perf_counter()
     try:
         while True:
-            t_reset = time.perf_counter()
+            c_reset = time.process_time()
             _, info = env.reset(seed=seed + episodes + 1)
-            t_last = t_reset
+            c_last = time.process_time()
+            reset_cost = c_last - c_reset
             while True:
                 a = int(rng.choice(np.flatnonzero(info["action_mask"])))
                 _, _, term, trunc, info = env.step(a)
                 steps += 1
                 if record:
-                    now = time.perf_counter()
-                    costs.append(now - t_last)
-                    t_last = now
+                    now = time.process_time()
+                    steps_cpu.append(now - c_last)
+                    resets_cpu.append(reset_cost)
+                    c_last, reset_cost = now, 0.0
                 if term or trunc:
                     break
             episodes += 1
@@ -101,7 +106,7 @@ def single(
         env.close()
     out = {"steps": steps, "episodes": episodes, "seconds": dt}
     if record:
-        out["costs"] = costs
+        out.update(steps_cpu=steps_cpu, resets_cpu=resets_cpu)
     return out
 
 
@@ -183,9 +188,9 @@ def vector(
 def lockstep_ceiling(costs: list[float]) -> float | None:
     """Speed-up of an ideal lockstep 2-worker vector env over one env.
 
-    Worker A takes the first half of ``costs`` (one env's per-step wall times, resets
-    on the first step of each episode), worker B the second half, step k against
-    step k; a vector step lasts ``max`` of the two. Two perfect cores and free pipes
+    Worker A takes the first half of ``costs`` (one env's per-step costs, resets on
+    the first step of each episode), worker B the second half, step k against step
+    k; a vector step lasts ``max`` of the two. Two perfect cores and free pipes
     assumed, so only the imbalance between the workers' steps is priced.
     """
     h = len(costs) // 2
@@ -223,7 +228,11 @@ def throughput(quick: bool, log=print, reps: int | None = None) -> list[dict]:
         r.update(motion="tgraph", kind=kind, n=12)
         if kind == "1 env":
             base = r["steps"] / r["seconds"]
-            r["ceiling"] = lockstep_ceiling([c for run in runs[kind] for c in run["costs"]])
+            steps_cpu = np.concatenate([run["steps_cpu"] for run in runs[kind]])
+            resets_cpu = np.concatenate([run["resets_cpu"] for run in runs[kind]])
+            r["ceiling"] = lockstep_ceiling(list(steps_cpu + resets_cpu))
+            r["ceiling_free_resets"] = lockstep_ceiling(list(steps_cpu))
+            r["reset_share"] = float(resets_cpu.sum() / (steps_cpu.sum() + resets_cpu.sum()))
         r["ratio"] = r["steps"] / r["seconds"] / base
         out.append(r)
     planned = [
@@ -265,12 +274,14 @@ def throughput_table(rows: list[dict]):
 
 def ceiling_note(rows: list[dict]) -> str:
     """The sentence under the table: the lockstep ceiling from the single env's step times."""
-    c = next((r.get("ceiling") for r in rows if r["motion"] == "tgraph" and r["kind"] == "1 env"), None)
-    if c is None:
+    r = next((r for r in rows if r["motion"] == "tgraph" and r["kind"] == "1 env"), None)
+    if r is None or r.get("ceiling") is None:
         return ""
     return (
-        f"Lockstep ceiling (tgraph, from the 1-env run's step and reset times, `lockstep_ceiling`): an ideal "
-        f"2-worker lockstep vector env would reach {c:.2f}x one env on two perfect cores with free pipes."
+        f"Lockstep ceiling (tgraph, `lockstep_ceiling` on the 1-env run's per-step CPU times): an ideal 2-worker "
+        f"lockstep vector env (two perfect cores, free pipes) would reach {r['ceiling']:.2f}x one env; "
+        f"resets are {100 * r['reset_share']:.0f} % of the CPU time, and with free resets the ceiling would be "
+        f"{r['ceiling_free_resets']:.2f}x (the steps' own spread)."
     )
 
 
