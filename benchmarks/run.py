@@ -177,7 +177,9 @@ def main(argv=None) -> int:
         emit(
             "Memory (resident set size)",
             "`VmRSS` from /proc/self/status in a fresh process, N = 12, `env.reset(seed=i)` repeatedly. "
-            "The T-graph caches (sweeps, graphs, robot views and plans, each a bounded LRU) hold up to a few thousand entries, so tgraph-mode RSS grows until they are full.",
+            "The T-graph caches (sweeps, graphs, robot views and plans, each a bounded LRU in `memo.scene_cache`) "
+            "hold up to 4,096 states each, so tgraph-mode RSS grows until they are full (the largest fill at about "
+            "1,000-2,000 resets at N = 12) and then levels off; the issue-12 target is at most 150 MiB after 1,000.",
             throughput.memory_table(rows),
         )
 

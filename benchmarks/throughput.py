@@ -23,7 +23,7 @@ Each measurement runs until both a minimum number of episodes and a minimum wall
 time are reached, or a time cap. The tgraph rows run ``reps`` times, alternating,
 and their steps and seconds are summed, so the ratios are side by side.
 
-Memory: ``VmRSS`` after 1, 100 and 1,000 resets (tgraph mode) and after 1 and 100
+Memory: ``VmRSS`` after 1, 100, 1,000 and 4,000 resets (tgraph mode) and after 1 and 100
 resets (planned mode), each in a fresh subprocess (``python -m
 benchmarks.throughput --memory MODE COUNTS``) so earlier benchmarks do not pollute it.
 """
@@ -231,8 +231,11 @@ def throughput(quick: bool, log=print, reps: int | None = None) -> list[dict]:
             steps_cpu = np.concatenate([run["steps_cpu"] for run in runs[kind]])
             resets_cpu = np.concatenate([run["resets_cpu"] for run in runs[kind]])
             r["ceiling"] = lockstep_ceiling(list(steps_cpu + resets_cpu))
+            r["ceiling_quarter_resets"] = lockstep_ceiling(list(steps_cpu + resets_cpu / 4))
             r["ceiling_free_resets"] = lockstep_ceiling(list(steps_cpu))
             r["reset_share"] = float(resets_cpu.sum() / (steps_cpu.sum() + resets_cpu.sum()))
+            r["step_cpu_ms"] = 1e3 * float(steps_cpu.mean())
+            r["reset_cpu_ms"] = 1e3 * float(resets_cpu[resets_cpu > 0].mean()) if resets_cpu.any() else 0.0
         r["ratio"] = r["steps"] / r["seconds"] / base
         out.append(r)
     planned = [
@@ -279,16 +282,34 @@ def ceiling_note(rows: list[dict]) -> str:
         return ""
     return (
         f"Lockstep ceiling (tgraph, `lockstep_ceiling` on the 1-env run's per-step CPU times): an ideal 2-worker "
-        f"lockstep vector env (two perfect cores, free pipes) would reach {r['ceiling']:.2f}x one env; "
-        f"resets are {100 * r['reset_share']:.0f} % of the CPU time, and with free resets the ceiling would be "
-        f"{r['ceiling_free_resets']:.2f}x (the steps' own spread)."
+        f"lockstep vector env (two perfect cores, free pipes) would reach {r['ceiling']:.2f}x one env. A step "
+        f"costs {r['step_cpu_ms']:.2f} ms of CPU and a reset {r['reset_cpu_ms']:.1f} ms (resets are "
+        f"{100 * r['reset_share']:.0f} % of the CPU time); with resets 4x cheaper the ceiling would be "
+        f"{r['ceiling_quarter_resets']:.2f}x, with free resets {r['ceiling_free_resets']:.2f}x (the steps' own spread)."
     )
 
 
 # -- memory ---------------------------------------------------------------------------
+def _cache_fill() -> dict[str, int]:
+    """Entries held by every registered scene cache (``memo.scene_cache``) that holds any."""
+    from dual_retrieval_env import memo
+
+    fill = {f"{c.__wrapped__.__module__}.{c.__wrapped__.__qualname__}": c.cache_info() for c in memo._REGISTERED}
+    return {k: f"{i.currsize}/{i.maxsize}" for k, i in fill.items() if i.currsize}
+
+
 def _memory_child(motion: str, counts: list[int], n: int = 12) -> dict:
-    """In this process: RSS (MiB) before the env and after each count of resets."""
-    out = {"motion": motion, "start": rss_mb(), "after": {}}
+    """In this process: RSS (MiB) before the env and after each count of resets.
+
+    Also the live objects the garbage collector tracks and the scene caches' fill
+    after each count, and RSS after ``memo.clear()`` at the end (what the caches held
+    that the allocator gives back).
+    """
+    import gc
+
+    from dual_retrieval_env import memo
+
+    out = {"motion": motion, "start": rss_mb(), "after": {}, "gc_objects": {}, "caches": {}}
     with quiet_stdout():
         env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
         done = 0
@@ -298,14 +319,20 @@ def _memory_child(motion: str, counts: list[int], n: int = 12) -> dict:
                 env.reset(seed=done)
                 done += 1
             out["after"][str(c)] = rss_mb()
+            out["gc_objects"][str(c)] = len(gc.get_objects())
+            out["caches"][str(c)] = _cache_fill()
         out["seconds"] = time.perf_counter() - t0
+        memo.clear()
+        gc.collect()
+        out["after_clear"] = {"rss": rss_mb(), "gc_objects": len(gc.get_objects())}
         env.close()
     return out
 
 
 def memory(quick: bool, log=print) -> list[dict]:
     """RSS after many resets, each mode in a fresh subprocess."""
-    jobs = [("tgraph", [1, 100, 1000]), ("planned", [1, 100] if not quick else [1, 20])]
+    # tgraph: 4,000 resets too, by when the largest LRU caches (4,096 states) are full and RSS levels off.
+    jobs = [("tgraph", [1, 100, 1000] + ([] if quick else [4000])), ("planned", [1, 100] if not quick else [1, 20])]
     out = []
     for motion, counts in jobs:
         cmd = [sys.executable, "-m", "benchmarks.throughput", "--memory", motion, *map(str, counts)]
@@ -322,7 +349,7 @@ def memory(quick: bool, log=print) -> list[dict]:
 def memory_table(rows: list[dict]):
     from benchmarks.common import NA, fmt
 
-    counts = ["1", "20", "100", "1000"]
+    counts = ["1", "20", "100", "1000", "4000"]
     header = (
         ["motion", "RSS before env (MiB)"] + [f"after {c} resets (MiB)" for c in counts] + ["growth 1 -> last (MiB)"]
     )

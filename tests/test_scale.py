@@ -77,3 +77,24 @@ def test_lockstep_ceiling_prices_the_imbalance():
 def test_vector_bench_refuses_unknown_mask_source():
     with pytest.raises(ValueError, match="masks"):
         throughput.vector("tgraph", 8, 1, 0.0, 1.0, masks="obs")
+
+
+def test_ceiling_note_names_the_figures():
+    row = {"motion": "tgraph", "kind": "1 env", "ceiling": 1.31, "ceiling_quarter_resets": 1.55}
+    row.update(ceiling_free_resets=1.71, reset_share=0.47, step_cpu_ms=2.27, reset_cpu_ms=15.3)
+    note = throughput.ceiling_note([row])
+    assert "1.31x one env" in note and "2.27 ms" in note and "15.3 ms" in note and "47 %" in note
+    assert "1.55x" in note and "1.71x" in note
+    assert throughput.ceiling_note([{"motion": "planned", "kind": "1 env"}]) == ""
+
+
+def test_vector_diag_reports_busy_workers_and_their_threads():
+    from benchmarks import vector_diag
+
+    b = vector_diag.busy(8, 0.5)
+    assert b["steps"] > 0 and len(b["busy"]) == len(b["threads"]) == 3  # two workers and the main process
+    assert all(0.0 <= f <= 1.5 for f in b["busy"]) and all(len(t) >= 1 for t in b["threads"])
+    costs = vector_diag.per_step_costs(8, number=20)
+    assert costs["reply bytes"] > costs["scene bytes"] > 0 and all(v > 0 for v in costs.values())
+    with pytest.raises(ValueError, match="seconds"):
+        vector_diag.main(["--seconds", "0"])

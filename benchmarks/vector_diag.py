@@ -1,0 +1,123 @@
+"""Where a 2-worker async vector env's time goes (tgraph mode): the issue-12 diagnosis.
+
+    python -m benchmarks.vector_diag            # N = 12, 8 s of vector steps
+
+Prints, for one ``gym.make_vec(..., num_envs=2, vectorization_mode="async")`` run with
+masks from ``infos["action_mask"]``:
+
+* how busy each worker and the main process were (CPU seconds from
+  ``/proc/<pid>/stat`` over the wall time): lockstep idles a worker while the other
+  one resets;
+* the threads of each process and their CPU seconds (an idle BLAS pool thread shows
+  ~0 s: no oversubscription);
+
+and, for one env in this process, what a vector step adds per worker: pickling the
+step's reply (the ``info`` dict with its ``Scene`` snapshot), writing the observation
+to shared memory, and the main process's unpickling and info merging.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pickle
+import time
+import timeit
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import VectorEnv
+from gymnasium.vector.utils import create_shared_memory, write_to_shared_memory
+
+import dual_retrieval_env  # noqa: F401  (registers the id)
+from benchmarks.common import quiet_stdout
+
+
+def cpu_seconds(pid: int, tid: int | None = None) -> float:
+    """User + system CPU seconds of a process (or one of its threads)."""
+    path = f"/proc/{pid}/stat" if tid is None else f"/proc/{pid}/task/{tid}/stat"
+    with open(path) as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def thread_cpu(pid: int) -> list[float]:
+    """CPU seconds of every thread of ``pid``."""
+    return [round(cpu_seconds(pid, int(t)), 2) for t in sorted(os.listdir(f"/proc/{pid}/task"), key=int)]
+
+
+def busy(n: int, seconds: float, seed: int = 0) -> dict:
+    """Busy fractions and threads of the workers and the main process over a vector run."""
+    with quiet_stdout():
+        envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode="async", n_objects=n, motion="tgraph")
+        _, infos = envs.reset(seed=seed)
+    pids = [p.pid for p in envs.processes] + [os.getpid()]
+    rng = np.random.default_rng(seed)
+    c0, steps, t0 = [cpu_seconds(p) for p in pids], 0, time.perf_counter()
+    try:
+        while time.perf_counter() - t0 < seconds:
+            mask = infos["action_mask"] & infos["_action_mask"][:, None]
+            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
+            _, _, _, _, infos = envs.step(actions)
+            steps += int(mask.any(axis=1).sum())
+        wall = time.perf_counter() - t0
+        c1 = [cpu_seconds(p) for p in pids]
+        threads = [thread_cpu(p) for p in pids]
+    finally:
+        envs.close()
+    return {"wall": wall, "steps": steps, "busy": [(b - a) / wall for a, b in zip(c0, c1)], "threads": threads}
+
+
+def per_step_costs(n: int, seed: int = 3, number: int = 2000) -> dict:
+    """Microseconds per step of the vector env's own work around one env's step."""
+    with quiet_stdout():
+        env = gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph")
+    obs, info = env.reset(seed=seed)
+    obs, reward, term, trunc, info = env.step(int(np.flatnonzero(info["action_mask"])[0]))
+    shm = create_shared_memory(env.observation_space, n=2)
+    reply = ((None, reward, term, trunc, info), True)  # what the worker pipes back
+    blob = pickle.dumps(reply)
+    merger = VectorEnv()
+    merger.num_envs = 2
+
+    def merge() -> None:
+        infos: dict = {}
+        for i in range(2):
+            infos = merger._add_info(infos, info, i)
+
+    def us(fn) -> float:
+        return 1e6 * timeit.timeit(fn, number=number) / number
+
+    out = {
+        "reply bytes": len(blob),
+        "scene bytes": len(pickle.dumps(info["scene"])),
+        "worker: pickle reply (us)": us(lambda: pickle.dumps(reply)),
+        "worker: of which the Scene (us)": us(lambda: pickle.dumps(info["scene"])),
+        "worker: observation to shared memory (us)": us(
+            lambda: write_to_shared_memory(env.observation_space, 0, obs, shm)
+        ),
+        "main: unpickle one reply (us)": us(lambda: pickle.loads(blob)),
+        "main: merge two infos (us)": us(merge),
+    }
+    env.close()
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-objects", type=int, default=12)
+    ap.add_argument("--seconds", type=float, default=8.0)
+    args = ap.parse_args(argv)
+    if args.seconds <= 0:
+        raise ValueError(f"--seconds must be positive, got {args.seconds}")
+    b = busy(args.n_objects, args.seconds)
+    print(f"2-worker async, N = {args.n_objects}: {b['steps']} steps in {b['wall']:.1f} s, load {os.getloadavg()}")
+    for name, frac, th in zip(("worker 0", "worker 1", "main"), b["busy"], b["threads"]):
+        print(f"  {name}: busy {100 * frac:.0f} % of the wall time; threads' CPU s {th}")
+    for k, v in per_step_costs(args.n_objects).items():
+        print(f"  {k}: {v:,.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
