@@ -319,6 +319,7 @@ def _memory_child(motion: str, counts: list[int], n: int = 12) -> dict:
                 env.reset(seed=done)
                 done += 1
             out["after"][str(c)] = rss_mb()
+            gc.collect()  # count live objects, not garbage awaiting collection
             out["gc_objects"][str(c)] = len(gc.get_objects())
             out["caches"][str(c)] = _cache_fill()
         out["seconds"] = time.perf_counter() - t0
