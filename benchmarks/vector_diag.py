@@ -14,6 +14,12 @@ masks from ``infos["action_mask"]``:
 and, for one env in this process, what a vector step adds per worker: pickling the
 step's reply (the ``info`` dict with its ``Scene`` snapshot), writing the observation
 to shared memory, and the main process's unpickling and info merging.
+
+With ``--pool``, the experiment behind the diagnosis: one env and the 2-worker async
+vector env, alternating, both resetting from scenes sampled before the timer
+(``options={"scene": ...}``, T-graph caches cleared after sampling), so a reset costs
+little more than a step. If resets are what holds the lockstep back, the vector env's
+ratio over one env rises towards the machine's own two-process ceiling.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from gymnasium.vector.utils import create_shared_memory, write_to_shared_memory
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
 from benchmarks.common import quiet_stdout
+from dual_retrieval_env import Scene, memo
 
 
 def cpu_seconds(pid: int, tid: int | None = None) -> float:
@@ -103,10 +110,80 @@ def per_step_costs(n: int, seed: int = 3, number: int = 2000) -> dict:
     return out
 
 
+class PoolReset(gym.Wrapper):
+    """Resets from a fixed list of scenes, in turn (an explicit ``options["scene"]`` wins)."""
+
+    def __init__(self, env: gym.Env, scenes: list[Scene], offset: int = 0) -> None:
+        super().__init__(env)
+        if not scenes:
+            raise ValueError("PoolReset needs at least one scene")
+        self.scenes, self.k = scenes, offset
+
+    def reset(self, *, seed=None, options=None):
+        if options and options.get("scene") is not None:
+            return self.env.reset(seed=seed, options=options)
+        scene, self.k = self.scenes[self.k % len(self.scenes)], self.k + 1
+        return self.env.reset(seed=seed, options={**(options or {}), "scene": scene})
+
+
+def _pool_single(n: int, scenes: list[Scene], seconds: float, seed: int) -> float:
+    """Steps/s of one env resetting from ``scenes``."""
+    with quiet_stdout():
+        env = PoolReset(gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph"), scenes)
+        _, info = env.reset(seed=seed)
+    rng, steps, t0 = np.random.default_rng(seed), 0, time.perf_counter()
+    try:
+        while time.perf_counter() - t0 < seconds:
+            _, _, term, trunc, info = env.step(int(rng.choice(np.flatnonzero(info["action_mask"]))))
+            steps += 1
+            if term or trunc:
+                _, info = env.reset()
+    finally:
+        env.close()
+    return steps / (time.perf_counter() - t0)
+
+
+def _pool_vector(n: int, scenes: list[Scene], seconds: float, seed: int) -> float:
+    """Steps/s (summed over workers) of a 2-worker async vector env resetting from ``scenes``."""
+    with quiet_stdout():
+        envs = gym.make_vec(
+            "DualRetrieval-v0",
+            num_envs=2,
+            vectorization_mode="async",
+            n_objects=n,
+            motion="tgraph",
+            # Both workers walk the same pool (their actions, hence their episodes, differ).
+            wrappers=[lambda e: PoolReset(e, scenes)],
+        )
+        _, infos = envs.reset(seed=seed)
+    rng, steps, t0 = np.random.default_rng(seed), 0, time.perf_counter()
+    try:
+        while time.perf_counter() - t0 < seconds:
+            mask = infos["action_mask"] & infos["_action_mask"][:, None]
+            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
+            _, _, _, _, infos = envs.step(actions)
+            steps += int(mask.any(axis=1).sum())
+    finally:
+        envs.close()
+    return steps / (time.perf_counter() - t0)
+
+
+def pooled(n: int, seconds: float, reps: int = 2, pool: int = 200, seed: int = 0) -> dict:
+    """Steps/s of one env and of the async vector env, both resetting from a pre-sampled pool."""
+    scenes = [Scene.sample(n, np.random.default_rng(seed + k)) for k in range(pool)]
+    memo.clear()  # neither side starts with the sampler's T-graphs (forked workers would inherit them)
+    single, vector = [], []
+    for rep in range(reps):
+        single.append(_pool_single(n, scenes, seconds, seed + rep))
+        vector.append(_pool_vector(n, scenes, seconds, seed + rep))
+    return {"single": float(np.mean(single)), "vector": float(np.mean(vector))}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-objects", type=int, default=12)
     ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--pool", action="store_true", help="also: one env vs the vector env, resets from a pool")
     args = ap.parse_args(argv)
     if args.seconds <= 0:
         raise ValueError(f"--seconds must be positive, got {args.seconds}")
@@ -116,6 +193,12 @@ def main(argv=None) -> int:
         print(f"  {name}: busy {100 * frac:.0f} % of the wall time; threads' CPU s {th}")
     for k, v in per_step_costs(args.n_objects).items():
         print(f"  {k}: {v:,.0f}")
+    if args.pool:
+        p = pooled(args.n_objects, args.seconds)
+        print(
+            f"resets from a pre-sampled pool, alternating, load {os.getloadavg()}: 1 env {p['single']:.0f} steps/s, "
+            f"2-worker async {p['vector']:.0f} steps/s ({p['vector'] / p['single']:.2f}x)"
+        )
     return 0
 
 

@@ -107,3 +107,18 @@ def test_memory_child_reports_cache_fill_and_rss_after_clearing():
     used, size = map(int, fill.split("/"))
     assert 0 < used <= size == 4096
     assert out["after_clear"]["rss"] > 0 and out["after_clear"]["gc_objects"] < out["gc_objects"]["2"]
+
+
+def test_pool_reset_walks_its_scenes_and_yields_to_an_explicit_scene():
+    from benchmarks.vector_diag import PoolReset
+
+    scenes = [Scene.sample(6, np.random.default_rng(k)) for k in range(2)]
+    env = PoolReset(gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph"), scenes)
+    try:
+        got = [env.reset(seed=k)[1]["scene"] for k in range(3)]
+        assert got == [scenes[0], scenes[1], scenes[0]]
+        assert env.reset(options={"scene": scenes[1]})[1]["scene"] == scenes[1]
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="at least one scene"):
+        PoolReset(gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph"), [])
