@@ -110,6 +110,29 @@ def single(
     return out
 
 
+def _start_single(motion: str, n: int, episodes: int, lo: float, cap: float, seed: int) -> subprocess.Popen:
+    """A ``--single`` child (this module's CLI) that waits for ``go`` on stdin after its warm-up."""
+    cmd = [sys.executable, "-m", "benchmarks.throughput", "--single", motion, str(n)]
+    cmd += [str(episodes), str(lo), str(cap), str(seed)]
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT, env=_child_env())
+
+
+def _wait_ready(p: subprocess.Popen) -> None:
+    """Read the child's stdout up to its ``ready`` line (other output is skipped)."""
+    for line in p.stdout:
+        if line.strip() == "ready":
+            return
+    raise RuntimeError(f"benchmark child exited before its warm-up ended (exit code {p.wait()})")
+
+
+def _result(p: subprocess.Popen, timeout: float) -> dict:
+    """The JSON result on the child's last stdout line."""
+    out, _ = p.communicate(timeout=timeout)
+    if p.returncode != 0:
+        raise RuntimeError(f"benchmark child failed with exit code {p.returncode}")
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def independent(motion: str, n: int, min_episodes: int, min_seconds: float, cap_seconds: float, seed: int = 0) -> dict:
     """Two single envs in two processes at once (different seeds), steps summed.
 
@@ -117,25 +140,19 @@ def independent(motion: str, n: int, min_episodes: int, min_seconds: float, cap_
     get out of the machine, with no lockstep and no pipes between them. Both start
     timing together: each reports ``ready`` after its warm-up and waits for ``go``.
     """
-    procs = []
-    for k in range(2):
-        cmd = [sys.executable, "-m", "benchmarks.throughput", "--single", motion, str(n)]
-        cmd += [str(min_episodes), str(min_seconds), str(cap_seconds), str(seed + 100_000 * k)]
-        procs.append(
-            subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT, env=_child_env())
-        )
-    for p in procs:
-        if p.stdout.readline().strip() != "ready":
-            raise RuntimeError("benchmark child did not start")
-    for p in procs:
-        p.stdin.write("go\n")
-        p.stdin.flush()
-    rows = []
-    for p in procs:
-        out, _ = p.communicate(timeout=cap_seconds + 120)
-        if p.returncode != 0:
-            raise RuntimeError(f"benchmark child failed with exit code {p.returncode}")
-        rows.append(json.loads(out.strip().splitlines()[-1]))
+    procs = [_start_single(motion, n, min_episodes, min_seconds, cap_seconds, seed + 100_000 * k) for k in range(2)]
+    try:
+        for p in procs:
+            _wait_ready(p)
+        for p in procs:
+            p.stdin.write("go\n")
+            p.stdin.flush()
+        rows = [_result(p, cap_seconds + 120) for p in procs]
+    finally:
+        for p in procs:  # never leave a child behind, whatever failed
+            if p.poll() is None:
+                p.kill()
+                p.wait()
     return {
         "steps": sum(r["steps"] for r in rows),
         "episodes": sum(r["episodes"] for r in rows),

@@ -122,3 +122,8 @@ def test_pool_reset_walks_its_scenes_and_yields_to_an_explicit_scene():
         env.close()
     with pytest.raises(ValueError, match="at least one scene"):
         PoolReset(gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph"), [])
+
+
+def test_independent_runs_two_children_and_sums_them():
+    r = throughput.independent("tgraph", 6, 1, 0.0, 2.0)
+    assert r["episodes"] >= 2 and r["steps"] >= r["episodes"] and r["seconds"] > 0
