@@ -1,13 +1,29 @@
 """Env throughput (steps/s, episodes/s) and resident memory after many resets.
 
-Throughput: random masked actions (the policy costs nothing), whole episodes, for
-one env and for a 2-worker ``gym.make_vec(..., vectorization_mode="async")``. In the
-vector env, masks come from ``envs.call("action_masks")``; after an episode ends
-the next vector step of that worker is an autoreset step (its mask is empty, any
-action goes), which is not counted as a step. Each measurement runs until both a
-minimum number of episodes and a minimum wall time are reached, or a time cap.
+Throughput: random masked actions (the policy costs nothing), whole episodes, resets
+included, for
 
-Memory: ``VmRSS`` after 1, 100 and 1,000 resets (tgraph mode) and after 1 and 100
+* one env;
+* two envs in two independent processes, side by side (no lockstep): what two cores
+  of this machine give at best, whatever the vectorisation;
+* a 2-worker ``gym.make_vec(..., vectorization_mode="async")``, masks read from
+  ``infos["action_mask"]`` (one pipe round trip per step, as a Gymnasium user does)
+  and from ``envs.call("action_masks")`` (a second round trip per step, as
+  sb3-contrib's MaskablePPO does with ``env_method``). After an episode ends the next
+  vector step of that worker is an autoreset step (its mask is empty, any action
+  goes), which is not counted as a step; its reset is in the wall time.
+
+A vector env steps its workers in lockstep: a vector step lasts as long as its
+slowest worker, so a worker that resets (several steps' worth of sampling) holds the
+other one idle. :func:`lockstep_ceiling` prices that from the single env's own step
+and reset times: the speed-up a lockstep 2-worker vector env would reach on two
+perfect cores with free inter-process communication.
+
+Each measurement runs until both a minimum number of episodes and a minimum wall
+time are reached, or a time cap. The tgraph rows run ``reps`` times, alternating,
+and their steps and seconds are summed, so the ratios are side by side.
+
+Memory: ``VmRSS`` after 1, 100, 1,000 and 4,000 resets (tgraph mode) and after 1 and 100
 resets (planned mode), each in a fresh subprocess (``python -m
 benchmarks.throughput --memory MODE COUNTS``) so earlier benchmarks do not pollute it.
 """
@@ -20,6 +36,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -31,21 +48,54 @@ from benchmarks.common import quiet_stdout, rss_mb
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def single(motion: str, n: int, min_episodes: int, min_seconds: float, cap_seconds: float, seed: int = 0) -> dict:
-    """Steps/s and episodes/s of one env."""
+def _child_env() -> dict[str, str]:
+    """The environment of a benchmark subprocess: this tree first on ``PYTHONPATH``."""
+    return {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def single(
+    motion: str,
+    n: int,
+    min_episodes: int,
+    min_seconds: float,
+    cap_seconds: float,
+    seed: int = 0,
+    record: bool = False,
+    ready: Callable[[], None] | None = None,
+) -> dict:
+    """Steps/s and episodes/s of one env.
+
+    With ``record``, ``"steps_cpu"`` lists every step's CPU time (s) and
+    ``"resets_cpu"`` the reset's CPU time on the first step of each episode (0
+    elsewhere): a step plus its reset is what a vector worker spends between two
+    replies. CPU time, not wall time, so other jobs on the machine do not inflate it.
+    ``ready`` is called after the warm-up, before the timer starts (a start barrier).
+    """
     with quiet_stdout():
         env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
         env.reset(seed=seed)  # connect / warm up outside the timer
+    if ready is not None:
+        ready()
     rng = np.random.default_rng(seed)
     steps = episodes = 0
+    steps_cpu: list[float] = []
+    resets_cpu: list[float] = []
     t0 = time.perf_counter()
     try:
         while True:
+            c_reset = time.process_time()
             _, info = env.reset(seed=seed + episodes + 1)
+            c_last = time.process_time()
+            reset_cost = c_last - c_reset
             while True:
                 a = int(rng.choice(np.flatnonzero(info["action_mask"])))
                 _, _, term, trunc, info = env.step(a)
                 steps += 1
+                if record:
+                    now = time.process_time()
+                    steps_cpu.append(now - c_last)
+                    resets_cpu.append(reset_cost)
+                    c_last, reset_cost = now, 0.0
                 if term or trunc:
                     break
             episodes += 1
@@ -54,23 +104,94 @@ def single(motion: str, n: int, min_episodes: int, min_seconds: float, cap_secon
                 break
     finally:
         env.close()
-    return {"steps": steps, "episodes": episodes, "seconds": dt}
+    out = {"steps": steps, "episodes": episodes, "seconds": dt}
+    if record:
+        out.update(steps_cpu=steps_cpu, resets_cpu=resets_cpu)
+    return out
 
 
-def vector(motion: str, n: int, min_episodes: int, min_seconds: float, cap_seconds: float, seed: int = 0) -> dict:
-    """Steps/s and episodes/s of a 2-worker async vector env (steps summed over workers)."""
+def _start_single(motion: str, n: int, episodes: int, lo: float, cap: float, seed: int) -> subprocess.Popen:
+    """A ``--single`` child (this module's CLI) that waits for ``go`` on stdin after its warm-up."""
+    cmd = [sys.executable, "-m", "benchmarks.throughput", "--single", motion, str(n)]
+    cmd += [str(episodes), str(lo), str(cap), str(seed)]
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=ROOT, env=_child_env())
+
+
+def _wait_ready(p: subprocess.Popen) -> None:
+    """Read the child's stdout up to its ``ready`` line (other output is skipped)."""
+    for line in p.stdout:
+        if line.strip() == "ready":
+            return
+    raise RuntimeError(f"benchmark child exited before its warm-up ended (exit code {p.wait()})")
+
+
+def _result(p: subprocess.Popen, timeout: float) -> dict:
+    """The JSON result on the child's last stdout line."""
+    out, _ = p.communicate(timeout=timeout)
+    if p.returncode != 0:
+        raise RuntimeError(f"benchmark child failed with exit code {p.returncode}")
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def independent(motion: str, n: int, min_episodes: int, min_seconds: float, cap_seconds: float, seed: int = 0) -> dict:
+    """Two single envs in two processes at once (different seeds), steps summed.
+
+    The wall time is the longer of the two runs: this is the most two processes
+    get out of the machine, with no lockstep and no pipes between them. Both start
+    timing together: each reports ``ready`` after its warm-up and waits for ``go``.
+    """
+    procs = [_start_single(motion, n, min_episodes, min_seconds, cap_seconds, seed + 100_000 * k) for k in range(2)]
+    try:
+        for p in procs:
+            _wait_ready(p)
+        for p in procs:
+            p.stdin.write("go\n")
+            p.stdin.flush()
+        rows = [_result(p, cap_seconds + 120) for p in procs]
+    finally:
+        for p in procs:  # never leave a child behind, whatever failed
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return {
+        "steps": sum(r["steps"] for r in rows),
+        "episodes": sum(r["episodes"] for r in rows),
+        "seconds": max(r["seconds"] for r in rows),
+    }
+
+
+def vector(
+    motion: str,
+    n: int,
+    min_episodes: int,
+    min_seconds: float,
+    cap_seconds: float,
+    seed: int = 0,
+    masks: str = "info",
+) -> dict:
+    """Steps/s and episodes/s of a 2-worker async vector env (steps summed over workers).
+
+    ``masks``: ``"info"`` reads ``infos["action_mask"]`` of the last step (one round
+    trip per step); ``"call"`` asks ``envs.call("action_masks")`` before every step
+    (two round trips, as sb3-contrib's MaskablePPO does).
+    """
+    if masks not in ("info", "call"):
+        raise ValueError(f"masks must be 'info' or 'call', got {masks!r}")
     with quiet_stdout():
         envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode="async", n_objects=n, motion=motion)
-        envs.reset(seed=seed)
+        _, infos = envs.reset(seed=seed)
     rng = np.random.default_rng(seed)
     steps = episodes = 0
     t0 = time.perf_counter()
     try:
         while True:
-            masks = np.stack(envs.call("action_masks"))
-            live = masks.any(axis=1)  # an empty mask: this worker's next step is an autoreset
-            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks])
-            _, _, term, trunc, _ = envs.step(actions)
+            if masks == "call":
+                mask = np.stack(envs.call("action_masks"))
+            else:  # a worker whose episode just ended has an empty mask in its terminal info
+                mask = infos["action_mask"] & infos["_action_mask"][:, None]
+            live = mask.any(axis=1)  # an empty mask: this worker's next step is an autoreset
+            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
+            _, _, term, trunc, infos = envs.step(actions)
             steps += int(live.sum())
             episodes += int(np.sum((term | trunc) & live))
             dt = time.perf_counter() - t0
@@ -81,27 +202,79 @@ def vector(motion: str, n: int, min_episodes: int, min_seconds: float, cap_secon
     return {"steps": steps, "episodes": episodes, "seconds": dt}
 
 
-def throughput(quick: bool, log=print) -> list[dict]:
-    """All throughput measurements (N = 12)."""
-    out = []
-    plans = [
-        ("tgraph", "1 env", single, (20, 2.0, 10.0) if quick else (200, 10.0, 30.0)),
-        ("tgraph", "2-worker async", vector, (20, 2.0, 10.0) if quick else (200, 10.0, 30.0)),
-        ("planned", "1 env", single, (1, 1.0, 15.0) if quick else (3, 20.0, 60.0)),
-        ("planned", "2-worker async", vector, (2, 1.0, 20.0) if quick else (4, 20.0, 60.0)),
+def lockstep_ceiling(costs: list[float]) -> float | None:
+    """Speed-up of an ideal lockstep 2-worker vector env over one env.
+
+    Worker A takes the first half of ``costs`` (one env's per-step costs, resets on
+    the first step of each episode), worker B the second half, step k against step
+    k; a vector step lasts ``max`` of the two. Two perfect cores and free pipes
+    assumed, so only the imbalance between the workers' steps is priced.
+    """
+    h = len(costs) // 2
+    if h == 0:
+        return None
+    a, b = np.asarray(costs[:h]), np.asarray(costs[h : 2 * h])
+    return float(2 * np.concatenate([a, b]).mean() / np.maximum(a, b).mean())
+
+
+def _merge(runs: list[dict]) -> dict:
+    """Steps, episodes and seconds summed over repetitions."""
+    return {k: sum(r[k] for r in runs) for k in ("steps", "episodes", "seconds")}
+
+
+def throughput(quick: bool, log=print, reps: int | None = None) -> list[dict]:
+    """All throughput measurements (N = 12); the tgraph rows alternate ``reps`` times."""
+    reps = reps or (1 if quick else 2)
+    tg = (20, 2.0, 10.0) if quick else (100, 5.0, 15.0)
+    kinds = [
+        ("1 env", lambda *a: single(*a, record=True)),
+        ("2 independent processes", independent),
+        ("2-worker async, infos masks", vector),
+        ("2-worker async, call masks", lambda *a: vector(*a, masks="call")),
     ]
-    for motion, kind, fn, (eps, lo, cap) in plans:
-        r = fn(motion, 12, eps, lo, cap)
-        r.update(motion=motion, kind=kind, n=12)
-        log(f"  throughput {motion} {kind}: {r['steps']} steps, {r['episodes']} episodes in {r['seconds']:.1f} s")
+    runs: dict[str, list[dict]] = {k: [] for k, _ in kinds}
+    for rep in range(reps):
+        for kind, fn in kinds:
+            r = fn("tgraph", 12, *tg, rep)
+            log(f"  throughput tgraph {kind} (rep {rep + 1}/{reps}): {r['steps']} steps in {r['seconds']:.1f} s")
+            runs[kind].append(r)
+    out = []
+    base = None
+    for kind, _ in kinds:
+        r = _merge(runs[kind])
+        r.update(motion="tgraph", kind=kind, n=12)
+        if kind == "1 env":
+            base = r["steps"] / r["seconds"]
+            steps_cpu = np.concatenate([run["steps_cpu"] for run in runs[kind]])
+            resets_cpu = np.concatenate([run["resets_cpu"] for run in runs[kind]])
+            r["ceiling"] = lockstep_ceiling(list(steps_cpu + resets_cpu))
+            r["ceiling_quarter_resets"] = lockstep_ceiling(list(steps_cpu + resets_cpu / 4))
+            r["ceiling_free_resets"] = lockstep_ceiling(list(steps_cpu))
+            r["reset_share"] = float(resets_cpu.sum() / (steps_cpu.sum() + resets_cpu.sum()))
+            r["step_cpu_ms"] = 1e3 * float(steps_cpu.mean())
+            r["reset_cpu_ms"] = 1e3 * float(resets_cpu[resets_cpu > 0].mean()) if resets_cpu.any() else 0.0
+        r["ratio"] = r["steps"] / r["seconds"] / base
+        out.append(r)
+    planned = [
+        ("1 env", single, (1, 1.0, 15.0) if quick else (3, 20.0, 60.0)),
+        ("2-worker async, infos masks", vector, (2, 1.0, 20.0) if quick else (4, 20.0, 60.0)),
+    ]
+    for kind, fn, (eps, lo, cap) in planned:
+        r = fn("planned", 12, eps, lo, cap)
+        r.update(motion="planned", kind=kind, n=12)
+        log(f"  throughput planned {kind}: {r['steps']} steps, {r['episodes']} episodes in {r['seconds']:.1f} s")
+        if kind == "1 env":
+            base = r["steps"] / r["seconds"]
+        r["ratio"] = r["steps"] / r["seconds"] / base
         out.append(r)
     return out
 
 
 def throughput_table(rows: list[dict]):
+    """Header and rows of the throughput table."""
     from benchmarks.common import fmt
 
-    header = ["motion", "env", "N", "steps", "episodes", "wall (s)", "steps/s", "episodes/s"]
+    header = ["motion", "env", "N", "steps", "episodes", "wall (s)", "steps/s", "episodes/s", "x 1 env"]
     body = [
         [
             r["motion"],
@@ -112,16 +285,48 @@ def throughput_table(rows: list[dict]):
             fmt(r["seconds"]),
             fmt(r["steps"] / r["seconds"]),
             fmt(r["episodes"] / r["seconds"]),
+            f"{r['ratio']:.2f}x",
         ]
         for r in rows
     ]
     return header, body
 
 
+def ceiling_note(rows: list[dict]) -> str:
+    """The sentence under the table: the lockstep ceiling from the single env's step times."""
+    r = next((r for r in rows if r["motion"] == "tgraph" and r["kind"] == "1 env"), None)
+    if r is None or r.get("ceiling") is None:
+        return ""
+    return (
+        f"Lockstep ceiling (tgraph, `lockstep_ceiling` on the 1-env run's per-step CPU times): an ideal 2-worker "
+        f"lockstep vector env (two perfect cores, free pipes) would reach {r['ceiling']:.2f}x one env. A step "
+        f"costs {r['step_cpu_ms']:.2f} ms of CPU and a reset {r['reset_cpu_ms']:.1f} ms (resets are "
+        f"{100 * r['reset_share']:.0f} % of the CPU time); with resets 4x cheaper the ceiling would be "
+        f"{r['ceiling_quarter_resets']:.2f}x, with free resets {r['ceiling_free_resets']:.2f}x (the steps' own spread)."
+    )
+
+
 # -- memory ---------------------------------------------------------------------------
+def _cache_fill() -> dict[str, int]:
+    """Entries held by every registered scene cache (``memo.scene_cache``) that holds any."""
+    from dual_retrieval_env import memo
+
+    fill = {f"{c.__wrapped__.__module__}.{c.__wrapped__.__qualname__}": c.cache_info() for c in memo._REGISTERED}
+    return {k: f"{i.currsize}/{i.maxsize}" for k, i in fill.items() if i.currsize}
+
+
 def _memory_child(motion: str, counts: list[int], n: int = 12) -> dict:
-    """In this process: RSS (MiB) before the env and after each count of resets."""
-    out = {"motion": motion, "start": rss_mb(), "after": {}}
+    """In this process: RSS (MiB) before the env and after each count of resets.
+
+    Also the live objects the garbage collector tracks and the scene caches' fill
+    after each count, and RSS after ``memo.clear()`` at the end (what the caches held
+    that the allocator gives back).
+    """
+    import gc
+
+    from dual_retrieval_env import memo
+
+    out = {"motion": motion, "start": rss_mb(), "after": {}, "gc_objects": {}, "caches": {}}
     with quiet_stdout():
         env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
         done = 0
@@ -131,19 +336,25 @@ def _memory_child(motion: str, counts: list[int], n: int = 12) -> dict:
                 env.reset(seed=done)
                 done += 1
             out["after"][str(c)] = rss_mb()
+            gc.collect()  # count live objects, not garbage awaiting collection
+            out["gc_objects"][str(c)] = len(gc.get_objects())
+            out["caches"][str(c)] = _cache_fill()
         out["seconds"] = time.perf_counter() - t0
+        memo.clear()
+        gc.collect()
+        out["after_clear"] = {"rss": rss_mb(), "gc_objects": len(gc.get_objects())}
         env.close()
     return out
 
 
 def memory(quick: bool, log=print) -> list[dict]:
     """RSS after many resets, each mode in a fresh subprocess."""
-    jobs = [("tgraph", [1, 100, 1000]), ("planned", [1, 100] if not quick else [1, 20])]
+    # tgraph: 4,000 resets too, by when the largest LRU caches (4,096 states) are full and RSS levels off.
+    jobs = [("tgraph", [1, 100, 1000] + ([] if quick else [4000])), ("planned", [1, 100] if not quick else [1, 20])]
     out = []
     for motion, counts in jobs:
         cmd = [sys.executable, "-m", "benchmarks.throughput", "--memory", motion, *map(str, counts)]
-        env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=900)
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=_child_env(), timeout=900)
         if proc.returncode != 0:
             out.append({"motion": motion, "error": proc.stderr.strip().splitlines()[-1:] or ["failed"]})
             continue
@@ -156,7 +367,7 @@ def memory(quick: bool, log=print) -> list[dict]:
 def memory_table(rows: list[dict]):
     from benchmarks.common import NA, fmt
 
-    counts = ["1", "20", "100", "1000"]
+    counts = ["1", "20", "100", "1000", "4000"]
     header = (
         ["motion", "RSS before env (MiB)"] + [f"after {c} resets (MiB)" for c in counts] + ["growth 1 -> last (MiB)"]
     )
@@ -176,8 +387,19 @@ def memory_table(rows: list[dict]):
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description="memory child process (used by benchmarks/run.py)")
-    ap.add_argument("--memory", nargs="+", required=True, metavar=("MODE", "COUNT"))
+    ap = argparse.ArgumentParser(description="child processes of benchmarks/run.py (memory, independent envs)")
+    group = ap.add_mutually_exclusive_group(required=True)
+    group.add_argument("--memory", nargs="+", metavar=("MODE", "COUNT"))
+    group.add_argument("--single", nargs=6, metavar=("MODE", "N", "EPISODES", "MIN_S", "CAP_S", "SEED"))
     a = ap.parse_args()
-    result = _memory_child(a.memory[0], [int(c) for c in a.memory[1:]])
+    if a.memory:
+        result = _memory_child(a.memory[0], [int(c) for c in a.memory[1:]])
+    else:
+        m, n, eps, lo, cap, seed = a.single
+
+        def barrier() -> None:
+            print("ready", flush=True)
+            sys.stdin.readline()
+
+        result = single(m, int(n), int(eps), float(lo), float(cap), int(seed), ready=barrier)
     print(json.dumps(result))
