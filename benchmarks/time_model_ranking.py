@@ -18,6 +18,11 @@ Kendall tau (tau-b) between the two makespan orderings is reported, for the fitt
 model and for the old distance model, plus how much planned makespan the model's
 best assignment loses to the planned best (regret).
 
+The disagreement is then taken apart: the planned durations are also sequenced
+without the conflict predicate ("unchecked"), so tau(fitted, unchecked) measures the
+model's durations alone and tau(unchecked, planned) what arm-vs-arm serialisation
+reorders, with the makespan it adds per assignment ("serialised").
+
     python benchmarks/time_model_ranking.py --instances 10 --n-objects 20 --workers 2
 
 Tasks are planned once per (position in the sequence, robot, slot) and shared by
@@ -134,15 +139,17 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                     memo[key] = ex.conflict(a, b)
                 return memo[key]
 
-            planned, kept = [], []
+            planned, free, kept = [], [], []
             for rs in assigns:
                 outs = [plans[(k, r, sl % places.N_SLOTS)] for k, (r, sl) in enumerate(zip(rs, _slots(rs)))]
                 if not all(o.ok for o in outs):
                     continue
-                sched = Schedule(scene.num_robots, conflict)
+                sched, unchecked = Schedule(scene.num_robots, conflict), Schedule(scene.num_robots)
                 for o, r, out in zip(seq, rs, outs):
                     sched.add_task(o, r, out.durations, out.motions)
+                    unchecked.add_task(o, r, out.durations)
                 planned.append(sched.makespan)
+                free.append(unchecked.makespan)
                 kept.append(rs)
         finally:
             ex.close()
@@ -155,6 +162,7 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
         "assignments": kept,
         "feasible": len(assigns),
         "planned": planned,
+        "free": free,
         "fitted": fitted,
         "old": old,
         "seconds": time.perf_counter() - t0,
@@ -197,22 +205,32 @@ def main(argv: list[str] | None = None) -> None:
                     bar.update()
     bar.close()
     print(
-        "\n| seed | objects | feasible | scored | planned best (s) | tau fitted | tau old | regret fitted (s) | regret old (s) | s |"
+        "\n| seed | objects | feasible | scored | planned best (s) | tau fitted | tau old | regret fitted (s) "
+        "| regret old (s) | tau fitted / unchecked | tau unchecked / planned | serialised (s) | s |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    taus, taus_old, reg, reg_old = [], [], [], []
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    taus, taus_old, reg, reg_old, t_dur, t_conf, waits = [], [], [], [], [], [], []
     for r in results:
-        p = np.array(r["planned"])
+        p, f = np.array(r["planned"]), np.array(r["free"])
         t, to = tau(r["fitted"], p), tau(r["old"], p)
         rf, ro = p[int(np.argmin(r["fitted"]))] - p.min(), p[int(np.argmin(r["old"]))] - p.min()
         taus.append(t), taus_old.append(to), reg.append(rf), reg_old.append(ro)
+        # The two sources of disagreement apart: the model's durations against the
+        # planned ones (both unchecked), and arm-vs-arm serialisation (planned with and
+        # without the conflict predicate).
+        t_dur.append(tau(r["fitted"], f)), t_conf.append(tau(f, p)), waits.append(float(np.mean(p - f)))
         print(
             f"| {r['seed']} | {len(r['seq'])} | {r['feasible']} | {len(p)} | {p.min():.2f} | {t:.3f} | {to:.3f} | "
-            f"{rf:.2f} | {ro:.2f} | {r['seconds']:.0f} |"
+            f"{rf:.2f} | {ro:.2f} | {t_dur[-1]:.3f} | {t_conf[-1]:.3f} | {waits[-1]:.2f} | {r['seconds']:.0f} |"
         )
     print(
         f"\nKendall tau fitted: mean {np.nanmean(taus):.3f}, median {np.nanmedian(taus):.3f}; "
         f"old: mean {np.nanmean(taus_old):.3f}, median {np.nanmedian(taus_old):.3f}"
+    )
+    print(
+        f"apart: model vs planned durations without conflict checks, tau mean {np.nanmean(t_dur):.3f}; "
+        f"planned without vs with conflict checks, tau mean {np.nanmean(t_conf):.3f}; "
+        f"conflicts add {np.mean(waits):.2f} s of planned makespan per assignment on average"
     )
     print(f"regret of the model's best (planned s): fitted mean {np.mean(reg):.2f}, old mean {np.mean(reg_old):.2f}")
     print(f"wall time {time.perf_counter() - t0:.0f} s ({args.workers} workers)")
