@@ -371,7 +371,7 @@ def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, g
         inside = (d2 < grow[n, None] ** 2) & (z[k] < scene.heights[n, None] + geometry.margin)
         hit[k, n] = inside.any(axis=1)
     hit[wall] = True
-    return hit
+    return hit & scene.present_mask  # an absent object touches nothing
 
 
 def _bearings(scene: Scene, robot: int, objs: np.ndarray) -> np.ndarray:

@@ -110,6 +110,8 @@ def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z
 def _acceptable(scene: Scene) -> bool:
     """Paper assumption (iii): neither trivial nor infeasible."""
     robots = range(scene.num_robots)
+    if tgraph.entry_access(scene, scene.target).any():
+        return False  # trivial, seen from the target's own entry fan (most rejected draws)
     access = [tgraph.accessible(scene, r) for r in robots]
     if any(scene.target in a for a in access):
         return False  # trivial

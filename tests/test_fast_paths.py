@@ -80,8 +80,22 @@ def test_sweeps_match_a_sweep_of_each_state():
         fast, ref = graph.sweeps(state, G), graph.sweeps_reference(state, G)
         for name in ("i", "j", "length", "hits", "walls"):
             assert np.array_equal(getattr(fast, name), getattr(ref, name)), name
-        for name in ("angles", "entries", "back", "by_robot", "walls", "hits"):
+        for name in ("angles", "entries", "back", "by_robot", "walls", "hits", "grasp_hits"):
             assert np.array_equal(getattr(fast.fan, name), getattr(ref.fan, name)), name
+
+
+def test_entry_access_is_access_straight_from_the_robot_node():
+    for state in STATES:
+        for o in sorted(state.present):
+            direct = access.entry_access(state, o)
+            for r in range(state.num_robots):
+                if not state.removed:  # nothing vacated: the same set
+                    assert direct[r] == (o in access.accessible(state, r))
+                elif direct[r]:  # a subset of it otherwise
+                    assert o in access.accessible(state, r)
+        for u in state.removed:  # a relocated object is nobody's to pick
+            assert not access.entry_access(state, u).any()
+    assert any(state.removed for state in STATES)  # both branches ran
 
 
 def test_accessible_matches_the_robot_view():

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 from dual_retrieval_env import memo
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
-from dual_retrieval_env.tgraph.access import access_path, accessible, approach_paths, approach_points
+from dual_retrieval_env.tgraph.access import access_path, accessible, approach_paths, approach_points, entry_access
 from dual_retrieval_env.tgraph.blockers import blocker_order, plans, relocation_plan, strict_plan
 from dual_retrieval_env.tgraph.graph import OBJECT_COST, build, entry_points, hop_ok, robot_node
 
@@ -63,6 +63,7 @@ __all__ = [
     "approach_points",
     "build",
     "clear_caches",
+    "entry_access",
     "entry_points",
     "in_reach",
     "plans",

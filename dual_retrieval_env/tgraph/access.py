@@ -12,6 +12,7 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 
+from dual_retrieval_env import corridor
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
@@ -27,7 +28,7 @@ from dual_retrieval_env.tgraph.graph import (
     sweeps,
 )
 
-__all__ = ["access_path", "accessible", "approach_paths", "approach_points"]
+__all__ = ["access_path", "accessible", "approach_paths", "approach_points", "entry_access"]
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -57,6 +58,27 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     robot's own edges are needed (the sampler's trivial-draw test).
     """
     return set(np.flatnonzero(_reach(scene, robot, geometry)[0]).tolist())
+
+
+def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+    """(R,) bool: which robots can pick ``obj`` straight from their node, along a clear
+    entry of the fan (no vacated spot on the way).
+
+    A subset of :func:`accessible`, and the same with nothing vacated, computed from
+    the fan into ``obj`` alone (no corridor of another object is swept): the sampler
+    rejects trivial draws with it before sweeping the whole scene.
+    """
+    out = np.zeros(scene.num_robots, dtype=bool)
+    if obj not in scene.present:
+        return out
+    fan = corridor.fan(scene, geometry, np.array([obj]))
+    present = scene.present_mask
+    for r in range(scene.num_robots):
+        if (r, obj) in scene.failed or not in_reach(scene, r, geometry)[obj]:
+            continue
+        blocked = (fan.robot_hits(r)[0] & present).any(axis=-1)
+        out[r] = bool((fan.by_robot[r, 0] & fan.walls[0] & ~blocked).any())
+    return out
 
 
 @scene_cache(maxsize=4096)
