@@ -132,11 +132,14 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                         plans[key] = ex.plan(states[k], seq[k], r)
             ex.sim.sync_objects(scene)  # every body exists, as when the env sequences a task
             memo: dict[tuple[int, int], bool] = {}
+            checks: dict[tuple[str, str], list[int]] = {}  # kinds -> [checks, conflicts]
 
             def conflict(a, b):
                 key = (id(a.motion), id(b.motion))
                 if key not in memo:
                     memo[key] = ex.conflict(a, b)
+                    tally = checks.setdefault(tuple(sorted((a.kind, b.kind))), [0, 0])
+                    tally[0], tally[1] = tally[0] + 1, tally[1] + int(memo[key])
                 return memo[key]
 
             planned, free, kept = [], [], []
@@ -164,6 +167,7 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
         "planned": planned,
         "free": free,
         "fitted": fitted,
+        "checks": checks,
         "old": old,
         "seconds": time.perf_counter() - t0,
         "plans": len(plans),
@@ -231,6 +235,15 @@ def main(argv: list[str] | None = None) -> None:
         f"apart: model vs planned durations without conflict checks, tau mean {np.nanmean(t_dur):.3f}; "
         f"planned without vs with conflict checks, tau mean {np.nanmean(t_conf):.3f}; "
         f"conflicts add {np.mean(waits):.2f} s of planned makespan per assignment on average"
+    )
+    tallies: dict[tuple[str, str], list[int]] = {}
+    for r in results:
+        for kinds, (n, c) in r["checks"].items():
+            t = tallies.setdefault(kinds, [0, 0])
+            t[0], t[1] = t[0] + n, t[1] + c
+    print(
+        "conflict checks by action kinds (conflicting / checked): "
+        + ", ".join(f"{a}-{b} {c}/{n}" for (a, b), (n, c) in sorted(tallies.items()))
     )
     print(f"regret of the model's best (planned s): fitted mean {np.mean(reg):.2f}, old mean {np.mean(reg_old):.2f}")
     print(f"wall time {time.perf_counter() - t0:.0f} s ({args.workers} workers)")
