@@ -58,18 +58,19 @@ from baselines.search import DEFAULT_MAX_NODES, Allocation, PlanChain, PlannedPo
 from baselines.turn import Turn
 from dual_retrieval_env.pairs import ActionCodec
 from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.sequencing import Schedule
-from dual_retrieval_env.timing import TimeModel
+from dual_retrieval_env.sequencing import ConflictFn, Schedule
+from dual_retrieval_env.timing import TimeModel, actions_conflict, task_motions
 
-#: An executed task: (object, robot, durations of pick, standby, place, standby).
-Task = tuple[int, int, tuple[float, ...]]
+#: An executed task: (object, robot, durations of pick, standby, place, standby), and
+#: optionally its motion payloads (:func:`timing.task_motions`) for the conflict rule.
+Task = tuple
 
 
-def replay(num_robots: int, tasks: Sequence[Task]) -> Schedule:
-    """The MMAS schedule (no conflicts) of ``tasks`` in order."""
-    schedule = Schedule(num_robots)
-    for obj, robot, durations in tasks:
-        schedule.add_task(obj, robot, durations)
+def replay(num_robots: int, tasks: Sequence[Task], conflict: ConflictFn | None = None) -> Schedule:
+    """The MMAS schedule of ``tasks`` in order (no conflicts, or ``conflict``)."""
+    schedule = Schedule(num_robots, conflict)
+    for obj, robot, durations, *motions in tasks:
+        schedule.add_task(obj, robot, durations, motions[0] if motions else None)
     return schedule
 
 
@@ -81,16 +82,25 @@ class MakespanCost:
         prefix: Tasks already executed, in order, with their durations.
         time_model: Durations of the tasks; the default :class:`TimeModel` if None.
         speed: The speed factor of the durations.
+        scene: The episode's scene: its bases give tgraph mode's conflict rule
+            (:func:`timing.actions_conflict`), so the predicted makespan is the one
+            tgraph mode executes. None: no conflicts.
     """
 
     def __init__(
-        self, num_robots: int, prefix: Sequence[Task] = (), time_model: TimeModel | None = None, speed: float = 1.0
+        self,
+        num_robots: int,
+        prefix: Sequence[Task] = (),
+        time_model: TimeModel | None = None,
+        speed: float = 1.0,
+        scene: Scene | None = None,
     ) -> None:
         self.time_model = time_model or TimeModel()
         self.speed = float(speed)
-        self.start = replay(num_robots, prefix)
-        self.slots = tuple(sum(1 for _, r, _ in prefix if r == k) for k in range(num_robots))
-        self._durations: dict[tuple[int, int, int, int], tuple[float, ...]] = {}
+        self.conflict = None if scene is None else (lambda a, b: actions_conflict(scene, a, b))
+        self.start = replay(num_robots, prefix, self.conflict)
+        self.slots = tuple(sum(1 for t in prefix if t[1] == k) for k in range(num_robots))
+        self._durations: dict[tuple[int, int, int, int], tuple] = {}  # -> (durations, motions)
 
     def initial(self, chain: PlanChain, root: int) -> tuple[float, tuple[Schedule, tuple[int, ...]]]:
         """The executed prefix's makespan; the state is (schedule, slots)."""
@@ -104,11 +114,14 @@ class MakespanCost:
         obj = chain.next_object(root, depth)
         key = (root, depth, robot, slots[robot])
         if key not in self._durations:
-            self._durations[key] = self.time_model.task_durations(
-                chain.state(root, depth), obj, robot, slots[robot], self.speed
+            state_ = chain.state(root, depth)
+            self._durations[key] = (
+                self.time_model.task_durations(state_, obj, robot, slots[robot], self.speed),
+                task_motions(state_, obj, robot),
             )
         schedule = schedule.copy()
-        schedule.add_task(obj, robot, self._durations[key])
+        durations, motions = self._durations[key]
+        schedule.add_task(obj, robot, durations, motions)
         slots = slots[:robot] + (slots[robot] + 1,) + slots[robot + 1 :]
         return schedule.makespan, (schedule, slots)
 
@@ -140,7 +153,7 @@ def makespan_allocation(
         predicted makespan of the whole episode (prefix included). None when no goal
         was found within ``max_nodes``.
     """
-    cost = MakespanCost(scene.num_robots, prefix, time_model, speed)
+    cost = MakespanCost(scene.num_robots, prefix, time_model, speed, scene)
     return uniform_cost_search(scene, cost, plans, max_nodes)
 
 
@@ -201,14 +214,14 @@ class MakespanSearchPolicy(PlannedPolicy):
         if pending is not None:
             before, obj, robot = pending
             if scene.removed == before.removed | {obj} and obj not in before.removed:
-                slot = sum(1 for _, r, _ in self.executed if r == robot)
+                slot = sum(1 for t in self.executed if t[1] == robot)
                 try:
                     durations = self.time_model.task_durations(before, obj, robot, slot, self.speed)
                 except ValueError:  # not accessible under the T-graph: unknown durations
                     self._known = False
                 else:
-                    self.executed.append((obj, robot, durations))
-        if self._known and scene.removed != frozenset(o for o, _, _ in self.executed):
+                    self.executed.append((obj, robot, durations, task_motions(before, obj, robot)))
+        if self._known and scene.removed != frozenset(t[0] for t in self.executed):
             self._known = False
 
     def _search(self, turn: Turn) -> tuple[Allocation | None, int, int]:

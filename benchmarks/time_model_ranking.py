@@ -21,7 +21,10 @@ best assignment loses to the planned best (regret).
 The disagreement is then taken apart: the planned durations are also sequenced
 without the conflict predicate ("unchecked"), so tau(fitted, unchecked) measures the
 model's durations alone and tau(unchecked, planned) what arm-vs-arm serialisation
-reorders, with the makespan it adds per assignment ("serialised").
+reorders, with the makespan it adds per assignment ("serialised"). Last, tgraph mode
+as the env runs it: the fitted durations sequenced with the tgraph executor's
+conflict rule (:func:`dual_retrieval_env.timing.pick_conflict`), whose precision and
+recall against the planned conflict checks of the same assignments are printed too.
 
     python benchmarks/time_model_ranking.py --instances 10 --n-objects 20 --workers 2
 
@@ -49,7 +52,7 @@ if str(ROOT) not in sys.path:  # `python benchmarks/<script>.py` from anywhere; 
 from dual_retrieval_env import places, tgraph  # noqa: E402
 from dual_retrieval_env.scene import Scene  # noqa: E402
 from dual_retrieval_env.sequencing import Schedule  # noqa: E402
-from dual_retrieval_env.timing import TimeModel  # noqa: E402
+from dual_retrieval_env.timing import TimeModel, pick_conflict, pick_entry_x  # noqa: E402
 
 
 def search_sequence(n_objects: int, seed: int) -> tuple[Scene, list[int]]:
@@ -102,6 +105,48 @@ def model_makespan(model: TimeModel, scene: Scene, seq: list[int], robots: tuple
     return schedule.makespan
 
 
+def tgraph_makespan(scene: Scene, seq: list[int], robots: tuple[int, ...]) -> float:
+    """The makespan tgraph mode gives: its executor's durations and conflict rule, as the env sequences."""
+    from dual_retrieval_env.execution import TGraphExecutor
+
+    ex, s = TGraphExecutor(1.0), scene
+    ex.reset(scene)
+    schedule = Schedule(scene.num_robots, ex.conflict)
+    for o, r in zip(seq, robots):
+        out = ex.plan(s, o, r)
+        schedule.add_task(o, r, out.durations, out.motions)
+        ex.execute(s, o, r, out)
+        s = s.without(o)
+    return schedule.makespan
+
+
+class ConflictLog:
+    """The planned conflict predicate, memoised, with a log of its checks.
+
+    ``checks`` counts (checked, conflicting) per pair of action kinds; ``rule`` lists
+    (:func:`timing.pick_conflict`'s verdict, the planned verdict) for every pick
+    checked against the other robot's place or return from its slot.
+    """
+
+    def __init__(self, executor, scene: Scene, states: list[Scene]) -> None:
+        self.executor, self.scene, self.states = executor, scene, states
+        self.memo: dict[tuple[int, int], bool] = {}
+        self.checks: dict[tuple[str, str], list[int]] = {}
+        self.rule: list[tuple[bool, bool]] = []
+
+    def __call__(self, a, b) -> bool:
+        key = (id(a.motion), id(b.motion))
+        if key not in self.memo:
+            hit = self.memo[key] = bool(self.executor.conflict(a, b))
+            tally = self.checks.setdefault(tuple(sorted((a.kind, b.kind))), [0, 0])
+            tally[0], tally[1] = tally[0] + 1, tally[1] + int(hit)
+            pick, other = (a, b) if a.kind == "pick" else (b, a)
+            if pick.kind == "pick" and other.kind in ("place", "standby"):
+                x = pick_entry_x(self.states[pick.task], pick.obj, pick.robot)
+                self.rule.append((pick_conflict(self.scene, pick.robot, other.robot, x), hit))
+        return self.memo[key]
+
+
 def instance(job: tuple[int, int, int, int, int]) -> dict | None:
     """Score every feasible assignment of one instance; None if its sequence is unfit."""
     from benchmarks.common import quiet_stdout
@@ -131,17 +176,7 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                         ex.planner.placed = [sl if i == r else 0 for i in range(scene.num_robots)]
                         plans[key] = ex.plan(states[k], seq[k], r)
             ex.sim.sync_objects(scene)  # every body exists, as when the env sequences a task
-            memo: dict[tuple[int, int], bool] = {}
-            checks: dict[tuple[str, str], list[int]] = {}  # kinds -> [checks, conflicts]
-
-            def conflict(a, b):
-                key = (id(a.motion), id(b.motion))
-                if key not in memo:
-                    memo[key] = ex.conflict(a, b)
-                    tally = checks.setdefault(tuple(sorted((a.kind, b.kind))), [0, 0])
-                    tally[0], tally[1] = tally[0] + 1, tally[1] + int(memo[key])
-                return memo[key]
-
+            conflict = ConflictLog(ex, scene, states)
             planned, free, kept = [], [], []
             for rs in assigns:
                 outs = [plans[(k, r, sl % places.N_SLOTS)] for k, (r, sl) in enumerate(zip(rs, _slots(rs)))]
@@ -158,6 +193,7 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
             ex.close()
     fitted = [model_makespan(TimeModel(), scene, seq, rs) for rs in kept]
     old = [model_makespan(TimeModel(coefficients=None), scene, seq, rs) for rs in kept]
+    with_rule = [tgraph_makespan(scene, seq, rs) for rs in kept]
     return {
         "n_objects": n_objects,
         "seed": seed,
@@ -167,7 +203,9 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
         "planned": planned,
         "free": free,
         "fitted": fitted,
-        "checks": checks,
+        "checks": conflict.checks,
+        "rule": conflict.rule,
+        "with_rule": with_rule,
         "old": old,
         "seconds": time.perf_counter() - t0,
         "plans": len(plans),
@@ -213,7 +251,7 @@ def main(argv: list[str] | None = None) -> None:
         "| regret old (s) | tau fitted / unchecked | tau unchecked / planned | serialised (s) | s |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    taus, taus_old, reg, reg_old, t_dur, t_conf, waits = [], [], [], [], [], [], []
+    taus, taus_old, reg, reg_old, t_dur, t_conf, waits, t_rule, reg_rule = [], [], [], [], [], [], [], [], []
     for r in results:
         p, f = np.array(r["planned"]), np.array(r["free"])
         t, to = tau(r["fitted"], p), tau(r["old"], p)
@@ -223,6 +261,7 @@ def main(argv: list[str] | None = None) -> None:
         # planned ones (both unchecked), and arm-vs-arm serialisation (planned with and
         # without the conflict predicate).
         t_dur.append(tau(r["fitted"], f)), t_conf.append(tau(f, p)), waits.append(float(np.mean(p - f)))
+        t_rule.append(tau(r["with_rule"], p)), reg_rule.append(p[int(np.argmin(r["with_rule"]))] - p.min())
         print(
             f"| {r['seed']} | {len(r['seq'])} | {r['feasible']} | {len(p)} | {p.min():.2f} | {t:.3f} | {to:.3f} | "
             f"{rf:.2f} | {ro:.2f} | {t_dur[-1]:.3f} | {t_conf[-1]:.3f} | {waits[-1]:.2f} | {r['seconds']:.0f} |"
@@ -244,6 +283,17 @@ def main(argv: list[str] | None = None) -> None:
     print(
         "conflict checks by action kinds (conflicting / checked): "
         + ", ".join(f"{a}-{b} {c}/{n}" for (a, b), (n, c) in sorted(tallies.items()))
+    )
+    pairs = [v for r in results for v in r["rule"]]
+    tp = sum(a and b for a, b in pairs)
+    pred, real = sum(a for a, _ in pairs), sum(b for _, b in pairs)
+    print(
+        f"conflict rule (timing.pick_conflict) on the planned pick-place / pick-return checks: "
+        f"precision {tp}/{pred} ({100 * tp / max(pred, 1):.1f} %), recall {tp}/{real} ({100 * tp / max(real, 1):.1f} %)"
+    )
+    print(
+        f"tgraph mode as the env runs it (fitted durations + the conflict rule): tau mean {np.nanmean(t_rule):.3f}, "
+        f"median {np.nanmedian(t_rule):.3f}; regret mean {np.mean(reg_rule):.2f} s"
     )
     print(f"regret of the model's best (planned s): fitted mean {np.mean(reg):.2f}, old mean {np.mean(reg_old):.2f}")
     print(f"wall time {time.perf_counter() - t0:.0f} s ({args.workers} workers)")

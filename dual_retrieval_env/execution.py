@@ -21,7 +21,7 @@ import numpy as np
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.sequencing import Action, Hold
-from dual_retrieval_env.timing import TimeModel
+from dual_retrieval_env.timing import TimeModel, actions_conflict, task_motions
 
 
 @dataclass(frozen=True)
@@ -118,17 +118,20 @@ class TGraphExecutor:
         self._render_size, self._camera = render_size, camera
         self._view: SceneView | None = None  # built lazily, only to render
         self._slots: list[int] = []
+        self._scene: Scene | None = None
 
     def reset(self, scene: Scene) -> None:
         """Start a new episode on ``scene``."""
         self._slots = [0] * scene.num_robots
+        self._scene = scene  # the bases, for the conflict rule
         if self._view is not None:
             self._view.reset(scene)
 
     def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
-        """Durations of task (obj, robot) from the time model."""
+        """Durations of task (obj, robot) from the time model; the pick's payload is its
+        entry x (:func:`timing.pick_entry_x`), for :meth:`conflict`."""
         durations = self.time_model.task_durations(scene, obj, robot, self._slots[robot], self.speed)
-        return TaskOutcome(True, None, durations)
+        return TaskOutcome(True, None, durations, task_motions(scene, obj, robot))
 
     def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
         """Nothing moves; only the robot's next place slot advances."""
@@ -137,8 +140,9 @@ class TGraphExecutor:
             self._view.sim.set_scene(scene.without(obj))
 
     def conflict(self, a: Action, b: Action) -> bool:
-        """Never: no arm motions, hence no arm-against-arm conflicts."""
-        return False
+        """The time model's rule (:func:`timing.pick_conflict`): a pick and the other
+        robot's place or return from its slot, when the pick enters on that robot's side."""
+        return actions_conflict(self._scene, a, b)
 
     def ee_positions(self, scene: Scene) -> np.ndarray:
         """Every robot is at its standby point when a decision is made."""

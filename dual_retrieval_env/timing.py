@@ -190,6 +190,49 @@ def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
     }
 
 
+def pick_entry_x(scene: Scene, obj: int, robot: int) -> float | None:
+    """The x (m) at which a pick of ``obj`` by ``robot`` enters, in front of the opening:
+    the T-graph access path's entry point (None if ``obj`` is not accessible)."""
+    path = tgraph.access_path(scene, robot, obj)
+    return None if path is None else float(path[0, 0])
+
+
+def pick_conflict(scene: Scene, picker: int, other: int, entry_x: float) -> bool:
+    """tgraph mode's arm-vs-arm conflict rule: may a pick by ``picker`` entering at
+    ``entry_x`` (:func:`pick_entry_x`) not share a step with a place of ``other``, or
+    with its return from the place slot?
+
+    In planned mode those are the motions the sequencer serialises most (a pick
+    beside the other arm's place or return; two standbys rarely collide, and a pick
+    never meets the other arm's carry-out, which the shelf rule already keeps
+    apart). They collide when the picking arm comes in on the other arm's side of the
+    opening, where that arm turns between its standby pose and its slots: here, when
+    the entry point is nearer in x to the other robot's base than to the picker's.
+    ``python benchmarks/time_model_ranking.py`` prints the rule's precision and
+    recall against the planned conflict checks, and how the model ranks with it.
+    """
+    own, them = scene.robots[picker][0], scene.robots[other][0]
+    return abs(entry_x - them) < abs(entry_x - own)
+
+
+def task_motions(scene: Scene, obj: int, robot: int) -> tuple[float | None, None, None, None]:
+    """The motion payloads tgraph mode gives a task's four actions: the pick's entry x
+    (:func:`pick_entry_x`), nothing for the others; :func:`actions_conflict` reads them."""
+    return (pick_entry_x(scene, obj, robot), None, None, None)
+
+
+def actions_conflict(scene: Scene, a, b) -> bool:
+    """:func:`pick_conflict` for two sequencer actions whose payloads are :func:`task_motions`'.
+
+    Only a pick beside the other robot's place or standby can conflict; a pick without
+    a payload (its entry unknown) never does.
+    """
+    pick, other = (a, b) if a.kind == "pick" else (b, a)
+    if pick.kind != "pick" or other.kind not in ("place", "standby") or pick.motion is None:
+        return False
+    return pick_conflict(scene, pick.robot, other.robot, pick.motion)
+
+
 def task_features(
     scene: Scene, obj: int, robot: int, slot: int, features: Mapping[str, tuple[str, ...]] | None = None
 ) -> dict[str, np.ndarray]:

@@ -17,22 +17,23 @@ from baselines.cli import DEFAULT_POLICIES, main
 from baselines.makespan import MakespanSearchPolicy, replay
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.timing import TimeModel
+from dual_retrieval_env.timing import TimeModel, actions_conflict, task_motions
 
 MODEL = TimeModel()
 
 
 def model_makespan(scene: Scene, tasks, prefix=()) -> float | None:
-    """Time-model MMAS makespan of ``tasks`` (after ``prefix``); None if infeasible."""
-    slots = [sum(1 for _, r, _ in prefix if r == k) for k in range(scene.num_robots)]
-    timed = list(prefix)
+    """Time-model MMAS makespan of ``tasks`` (after ``prefix``), with tgraph mode's
+    conflict rule; None if infeasible."""
+    slots = [sum(1 for t in prefix if t[1] == k) for k in range(scene.num_robots)]
+    timed, first = list(prefix), scene
     for obj, r in tasks:
         if obj not in tgraph.accessible(scene, r):
             return None
-        timed.append((obj, r, MODEL.task_durations(scene, obj, r, slots[r], 1.0)))
+        timed.append((obj, r, MODEL.task_durations(scene, obj, r, slots[r], 1.0), task_motions(scene, obj, r)))
         slots[r] += 1
         scene = scene.after_relocation(obj)
-    return replay(scene.num_robots, timed).makespan
+    return replay(scene.num_robots, timed, lambda a, b: actions_conflict(first, a, b)).makespan
 
 
 def brute_force(scene: Scene, prefix=()) -> float:
@@ -105,7 +106,7 @@ def test_policy_follows_its_allocation():
     tasks = play(policy, fig3a())
     assert tasks == policy.allocation.tasks == [(1, 0), (2, 1), (0, 0)]
     assert policy.stats["searches"] == 1 and policy.stats["nodes_expanded"] >= 4
-    assert [(o, r) for o, r, _ in policy.executed] == tasks[:-1]  # the last one is never seen done
+    assert [(t[0], t[1]) for t in policy.executed] == tasks[:-1]  # the last one is never seen done
 
 
 def test_policy_replans_from_the_executed_prefix():
