@@ -72,9 +72,6 @@ BASE_Z = -0.40
 #: Where the shipped maps and masks live.
 DATA_DIR = Path(__file__).with_name("data")
 
-#: Cells whose posed forearm samples :meth:`CapabilityMap.arm_points` keeps (about 7 MiB).
-FOOTPRINT_CACHE = 4096
-
 
 def cache_dir() -> Path:
     """Directory of maps and masks measured by the user (``$DUAL_RETRIEVAL_CACHE`` or ~/.cache)."""
@@ -143,7 +140,7 @@ class CapabilityMap:
     pose: np.ndarray
     approach: np.ndarray
     q: np.ndarray | None = None
-    _footprints: dict = field(default_factory=dict, init=False, repr=False)  # cell -> arm_points at its yaw
+    _footprints: dict = field(default_factory=dict, init=False, repr=False)  # every cell's posed samples
 
     def seed(self, dx: float, y: float, z: float, yaw_deg: float) -> np.ndarray | None:
         """The measured configuration of the nearest cell (nearest height), or None."""
@@ -189,21 +186,22 @@ class CapabilityMap:
 
     def _cell_points(self, cells: list[int]) -> np.ndarray:
         """(len(cells), P, 3) :meth:`arm_points` of capable cells (flat indices) at their own
-        grid point and yaw; posed once per cell and kept (1.7 KiB each, at most
-        ``FOOTPRINT_CACHE`` cells: the cache starts again when full)."""
-        todo = sorted(set(cells) - self._footprints.keys())
-        if len(self._footprints) + len(todo) > FOOTPRINT_CACHE:
-            self._footprints.clear()
-            todo = sorted(set(cells))
-        if todo:
-            i, j, k, t = np.unravel_index(todo, self.pose.shape)
+        grid point and yaw. Every capable cell is posed once, on first use (about 0.3 s
+        and 15 MiB per map, float16: 0.25 mm steps at the arm's 0.6 m reach)."""
+        if not self._footprints:
+            flat = np.flatnonzero(~np.isnan(self.q).any(axis=-1).ravel())
+            i, j, k, t = np.unravel_index(flat, self.pose.shape)
             base = np.array([0.0, self.key.base_y, self.key.base_z])
-            pts = kinematics.link_points(self.q[i, j, k, t].astype(float)) @ kinematics.BASE_ROTATION.T + base
-            pts -= np.stack([self.dx[i], self.y[j], self.z[k]], axis=-1)[:, None, :]
-            self._footprints.update(zip(todo, pts.astype(np.float32)))
-        if not cells:
-            return np.zeros((0, len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK, 3))
-        return np.stack([self._footprints[c] for c in cells]).astype(float)
+            pts = np.empty((len(flat), len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK, 3), np.float16)
+            for s in range(0, len(flat), 2048):  # in chunks: the float64 intermediate stays small
+                c = slice(s, s + 2048)
+                posed = kinematics.link_points(self.q[i[c], j[c], k[c], t[c]].astype(float))
+                posed = posed @ kinematics.BASE_ROTATION.T + base
+                pts[c] = posed - np.stack([self.dx[i[c]], self.y[j[c]], self.z[k[c]]], axis=-1)[:, None, :]
+            row = np.full(self.pose.size, -1)
+            row[flat] = np.arange(len(flat))
+            self._footprints.update(row=row, points=pts)
+        return self._footprints["points"][self._footprints["row"][np.asarray(cells, dtype=int)]].astype(float)
 
     def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""
