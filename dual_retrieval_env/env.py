@@ -34,8 +34,10 @@ class DualRetrievalEnv(gym.Env):
     allocation game. Each step the agent chooses one relocation task, an
     (object, robot) pair; the T-graph (ORP) tells which objects each robot can
     pick, the motion layer plans the arm motions (``motion="planned"``) or a
-    distance-based time model prices them (``motion="tgraph"``), and the MMAS
-    sequencer overlaps one robot's pick with the other's place. Maximising
+    fitted time model prices them (``motion="tgraph"``), and the MMAS
+    sequencer overlaps one robot's pick with the other's place unless their motions
+    would collide (planned: the arms' trajectories; tgraph: the time model's rule,
+    ``timing.pick_conflict``). Maximising
     turn-taking (the paper's objective) or minimising makespan are both rewards.
 
     ## Physics
@@ -121,7 +123,11 @@ class DualRetrievalEnv(gym.Env):
       masks, MMAS sequencing, ``motion="planned"`` (PyBullet + OMPL) or ``"tgraph"``
       (fitted time model). The layered package of ``docs/design.md`` (issue 11)
       changed no behaviour of this id. ``motion="physics"``, ``camera`` and
-      ``grasp`` (issue 13) were added without changing the other modes.
+      ``grasp`` (issue 13) were added without changing the other modes. Session 6
+      (issue 10) changed the T-graph (the forearm's grasp footprint: fewer pairs
+      accessible, other sampled scenes for some seeds) and tgraph mode's makespans
+      (arm-vs-arm conflicts serialised by the time model's rule); spaces and info
+      keys are unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
