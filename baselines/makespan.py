@@ -114,10 +114,10 @@ class MakespanCost:
         obj = chain.next_object(root, depth)
         key = (root, depth, robot, slots[robot])
         if key not in self._durations:
-            state_ = chain.state(root, depth)
+            scene_at = chain.state(root, depth)
             self._durations[key] = (
-                self.time_model.task_durations(state_, obj, robot, slots[robot], self.speed),
-                task_motions(state_, obj, robot),
+                self.time_model.task_durations(scene_at, obj, robot, slots[robot], self.speed),
+                task_motions(scene_at, obj, robot),
             )
         schedule = schedule.copy()
         durations, motions = self._durations[key]

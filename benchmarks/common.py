@@ -7,6 +7,7 @@ import datetime as _dt
 import os
 import platform
 import sys
+import time
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -150,3 +151,24 @@ def sample_scene(n: int, seed: int, tries: int = 3, shelf=None):
         except ValueError as e:
             reason = str(e)
     return None, reason
+
+
+def vector_masks(infos: dict) -> np.ndarray:
+    """(workers, A) action masks of a vector env's last step; a worker whose episode just
+    ended has an empty row (its terminal info has no mask; its next step autoresets)."""
+    return infos["action_mask"] & infos["_action_mask"][:, None]
+
+
+def random_legal(masks: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One uniformly random legal action per row of ``masks`` (0 for an empty row)."""
+    return np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks])
+
+
+def play_vector(envs, infos: dict, rng: np.random.Generator, seconds: float) -> tuple[int, float]:
+    """Random legal actions on a vector env for ``seconds``: (live worker steps, wall s)."""
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        masks = vector_masks(infos)
+        _, _, _, _, infos = envs.step(random_legal(masks, rng))
+        steps += int(masks.any(axis=1).sum())
+    return steps, time.perf_counter() - t0

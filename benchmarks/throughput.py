@@ -43,7 +43,7 @@ import gymnasium as gym
 import numpy as np
 
 import dual_retrieval_env  # noqa: F401
-from benchmarks.common import quiet_stdout, rss_mb
+from benchmarks.common import quiet_stdout, random_legal, rss_mb, vector_masks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -187,11 +187,10 @@ def vector(
         while True:
             if masks == "call":
                 mask = np.stack(envs.call("action_masks"))
-            else:  # a worker whose episode just ended has an empty mask in its terminal info
-                mask = infos["action_mask"] & infos["_action_mask"][:, None]
+            else:
+                mask = vector_masks(infos)
             live = mask.any(axis=1)  # an empty mask: this worker's next step is an autoreset
-            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
-            _, _, term, trunc, infos = envs.step(actions)
+            _, _, term, trunc, infos = envs.step(random_legal(mask, rng))
             steps += int(live.sum())
             episodes += int(np.sum((term | trunc) & live))
             dt = time.perf_counter() - t0

@@ -36,7 +36,7 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import create_shared_memory, write_to_shared_memory
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
-from benchmarks.common import quiet_stdout
+from benchmarks.common import play_vector, quiet_stdout
 from dual_retrieval_env import Scene, memo
 
 
@@ -60,14 +60,9 @@ def busy(n: int, seconds: float, seed: int = 0) -> dict:
         _, infos = envs.reset(seed=seed)
     pids = [p.pid for p in envs.processes] + [os.getpid()]
     rng = np.random.default_rng(seed)
-    c0, steps, t0 = [cpu_seconds(p) for p in pids], 0, time.perf_counter()
+    c0 = [cpu_seconds(p) for p in pids]
     try:
-        while time.perf_counter() - t0 < seconds:
-            mask = infos["action_mask"] & infos["_action_mask"][:, None]
-            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
-            _, _, _, _, infos = envs.step(actions)
-            steps += int(mask.any(axis=1).sum())
-        wall = time.perf_counter() - t0
+        steps, wall = play_vector(envs, infos, rng, seconds)
         c1 = [cpu_seconds(p) for p in pids]
         threads = [thread_cpu(p) for p in pids]
     finally:
@@ -156,16 +151,11 @@ def _pool_vector(n: int, scenes: list[Scene], seconds: float, seed: int) -> floa
             wrappers=[lambda e: PoolReset(e, scenes)],
         )
         _, infos = envs.reset(seed=seed)
-    rng, steps, t0 = np.random.default_rng(seed), 0, time.perf_counter()
     try:
-        while time.perf_counter() - t0 < seconds:
-            mask = infos["action_mask"] & infos["_action_mask"][:, None]
-            actions = np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in mask])
-            _, _, _, _, infos = envs.step(actions)
-            steps += int(mask.any(axis=1).sum())
+        steps, wall = play_vector(envs, infos, np.random.default_rng(seed), seconds)
     finally:
         envs.close()
-    return steps / (time.perf_counter() - t0)
+    return steps / wall
 
 
 def pooled(n: int, seconds: float, reps: int = 2, pool: int = 200, seed: int = 0) -> dict:

@@ -277,6 +277,13 @@ class Fan:
         hits and its own arm's at the grasp."""
         return self.hits | self.grasp_hits[robot]
 
+    def clear(self, robot: int, obj: int | slice = slice(None)) -> np.ndarray:
+        """(O, F), or (F,) for one ``obj``: the strict rule's entries for ``robot``: it
+        can come in along the direction, off the walls, and nothing present blocks it
+        (:meth:`robot_hits`)."""
+        blocked = (self.hits[obj] | self.grasp_hits[robot, obj]).any(axis=-1)
+        return self.by_robot[robot, obj] & self.walls[obj] & ~blocked
+
     @property
     def usable(self) -> np.ndarray:
         """(O, F) some robot can come in along the direction."""

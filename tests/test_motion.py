@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from motion_world import motion_world
 
 from dual_retrieval_env import motion
 from dual_retrieval_env import robots as R
@@ -26,13 +27,7 @@ OBJS = (
 
 @pytest.fixture(scope="module")
 def world():
-    scene = Scene(Shelf(), ROBOTS, OBJS, 1)
-    sim = Sim(scene.shelf)
-    arms = [R.Panda(sim, r, scene.robots[r]) for r in range(2)]
-    planner = MotionPlanner(sim, arms)
-    planner.reset(scene)
-    yield sim, arms, planner, scene
-    sim.close()
+    yield from motion_world(Scene(Shelf(), ROBOTS, OBJS, 1))
 
 
 def _fine_collisions(sim, arms, tm, scene, sub=4):

@@ -10,12 +10,12 @@
 
 import numpy as np
 import pytest
+from motion_world import motion_world
 
 from dual_retrieval_env import robots as R
-from dual_retrieval_env.motion import MARGIN, SELF_SKIP, MotionPlanner, Trajectory
+from dual_retrieval_env.motion import MARGIN, SELF_SKIP, Trajectory
 from dual_retrieval_env.motion.segments import LazyBudget, first_hit
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
-from dual_retrieval_env.sim import Sim
 
 OBJS = (
     SceneObject(-0.2, 0.30, 0.03, 0.22),
@@ -27,13 +27,7 @@ OBJS = (
 
 @pytest.fixture(scope="module")
 def world():
-    scene = Scene(Shelf(), DEFAULT_ROBOTS, OBJS, 1)
-    sim = Sim(scene.shelf)
-    arms = [R.Panda(sim, r, scene.robots[r]) for r in range(2)]
-    planner = MotionPlanner(sim, arms)
-    planner.reset(scene)
-    yield sim, arms, planner, scene
-    sim.close()
+    yield from motion_world(Scene(Shelf(), DEFAULT_ROBOTS, OBJS, 1))
 
 
 def _in_order(check, pts):

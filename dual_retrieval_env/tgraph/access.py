@@ -71,13 +71,10 @@ def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     out = np.zeros(scene.num_robots, dtype=bool)
     if obj not in scene.present:
         return out
-    fan = corridor.fan(scene, geometry, np.array([obj]))
-    present = scene.present_mask
+    fan = corridor.fan(scene, geometry, np.array([obj]))  # its hits are the present objects'
     for r in range(scene.num_robots):
-        if (r, obj) in scene.failed or not in_reach(scene, r, geometry)[obj]:
-            continue
-        blocked = (fan.robot_hits(r)[0] & present).any(axis=-1)
-        out[r] = bool((fan.by_robot[r, 0] & fan.walls[0] & ~blocked).any())
+        if (r, obj) not in scene.failed and in_reach(scene, r, geometry)[obj]:
+            out[r] = bool(fan.clear(r, 0).any())
     return out
 
 
@@ -128,15 +125,23 @@ def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFA
     """Waypoints (K, 2) from the robot's entry point to ``obj`` through vacated spots.
 
     The shortest such path; the motion layer approaches along its last segment.
-    None when ``obj`` is not accessible to ``robot``.
+    None when ``obj`` is not accessible to ``robot``. Cached (the time model and the
+    tgraph executor's conflict payload both ask for it): the array is read-only.
     """
+    return _access_path(scene, robot, obj, geometry)
+
+
+@scene_cache(maxsize=4096)
+def _access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> np.ndarray | None:
     succ, vacated, first, hops = _reach(scene, robot, geometry)
     if not succ[obj]:
         return None
     hops_path = [robot_node(scene, robot), obj] if not vacated.any() else _shortest(scene, robot, obj, geometry)
     fan = sweeps(scene, geometry).fan
     entry = fan.entries[hops_path[1], strict_entry(scene, robot, hops_path[1], geometry)]
-    return np.vstack([entry, scene.positions[hops_path[1:]]])
+    path = np.vstack([entry, scene.positions[hops_path[1:]]])
+    path.flags.writeable = False  # shared through the cache
+    return path
 
 
 def _shortest(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> list[int]:
@@ -182,7 +187,7 @@ def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = D
     candidates = [path]
     if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
         fan = sweeps(scene, geometry).fan  # swept once per scene for the T-graph
-        ok = fan.by_robot[robot, obj] & fan.walls[obj] & ~fan.robot_hits(robot)[obj].any(axis=-1)
+        ok = fan.clear(robot, obj)
         candidates += [np.vstack([e, target]) for e in fan.entries[obj][ok]]
     sub = view.subgraph(reached)
     for u in sorted(view.predecessors(obj)):

@@ -285,8 +285,7 @@ def strict_robot_edges(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
     """
     fan = sweeps(scene, geometry).fan
     # The strict rule: no present object hit, by the corridor or the robot's own arm.
-    clear = np.array([fan.walls & ~fan.robot_hits(r).any(axis=-1) for r in range(scene.num_robots)])
-    out = (fan.by_robot & clear).any(axis=-1)
+    out = np.array([fan.clear(r).any(axis=-1) for r in range(scene.num_robots)])
     out.flags.writeable = False
     return out
 
@@ -299,9 +298,7 @@ def strict_entry(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> i
     """
     fan = sweeps(scene, geometry).fan
     dev = yaw_devs(geometry_of(scene), robot, geometry)[obj]
-    count = (fan.hits[obj] | fan.grasp_hits[robot, obj]).sum(axis=-1)
-    ok = fan.by_robot[robot, obj] & fan.walls[obj] & (count == 0)
-    return int(np.where(ok, count * 10.0 + dev, np.inf).argmin())
+    return int(np.where(fan.clear(robot, obj), dev, np.inf).argmin())
 
 
 @scene_cache(maxsize=256)
