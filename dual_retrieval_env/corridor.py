@@ -290,13 +290,19 @@ class Fan:
         return self.by_robot.any(axis=0)
 
 
-def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
+def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray, clear_only: bool = False) -> Fan:
     """Entry corridors of the fan of directions into each of ``objs``.
 
     The hand may enter the opening along any direction within ``max_approach`` of
     +y (VFH-like). The corridors depend only on the object and the direction, so
     they are tested once for all robots; only directions some robot can come in
     along (its capability map) are tested.
+
+    Args:
+        clear_only: Pose the forearm (``grasp_hits``) only where the corridor itself
+            touches nothing: :meth:`Fan.clear` is unchanged, but elsewhere the
+            ``grasp_hits`` are left False (so blocker counts are not). The sampler's
+            trivial-draw test needs only :meth:`Fan.clear`.
     """
     angles = np.deg2rad(np.arange(-geometry.max_approach, geometry.max_approach + 1e-9, geometry.fan_step))
     pos = scene.positions
@@ -325,7 +331,10 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
     walls = walls.reshape(shape)
     held = np.zeros((scene.num_robots, *shape, scene.n_objects), dtype=bool)
     for r in range(scene.num_robots):
-        oi, fi = np.nonzero(by_robot[r] & walls)  # pose only where the robot may come in
+        may = by_robot[r] & walls  # pose only where the robot may come in
+        if clear_only:
+            may &= ~hits.reshape(*shape, scene.n_objects).any(axis=-1)
+        oi, fi = np.nonzero(may)
         held[r, oi, fi] = grasp_hits(scene, r, np.asarray(objs)[oi], angles[fi], geometry)
     return Fan(
         angles,

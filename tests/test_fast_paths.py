@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
-from dual_retrieval_env import sampling, tgraph
+from dual_retrieval_env import corridor, sampling, tgraph
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph import access, blockers, graph
@@ -96,6 +96,19 @@ def test_entry_access_is_access_straight_from_the_robot_node():
         for u in state.removed:  # a relocated object is nobody's to pick
             assert not access.entry_access(state, u).any()
     assert any(state.removed for state in STATES)  # both branches ran
+
+
+def test_a_fan_posing_only_clear_corridors_clears_the_same_entries():
+    posed_fewer = False
+    for state in STATES:
+        objs = np.array(sorted(state.present))
+        full = corridor.fan(state, G, objs)
+        lean = corridor.fan(state, G, objs, clear_only=True)
+        for r in range(state.num_robots):
+            assert np.array_equal(lean.clear(r), full.clear(r))
+        assert not (lean.grasp_hits & ~full.grasp_hits).any()
+        posed_fewer |= bool((full.grasp_hits & ~lean.grasp_hits).any())
+    assert posed_fewer  # blocked corridors were skipped somewhere
 
 
 def test_accessible_matches_the_robot_view():

@@ -71,7 +71,8 @@ def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     out = np.zeros(scene.num_robots, dtype=bool)
     if obj not in scene.present:
         return out
-    fan = corridor.fan(scene, geometry, np.array([obj]))  # its hits are the present objects'
+    # Its hits are the present objects'; only clear corridors need the forearm posed.
+    fan = corridor.fan(scene, geometry, np.array([obj]), clear_only=True)
     for r in range(scene.num_robots):
         if (r, obj) not in scene.failed and in_reach(scene, r, geometry)[obj]:
             out[r] = bool(fan.clear(r, 0).any())
