@@ -4,7 +4,8 @@
     python benchmarks/run.py --quick    # fewer N and episodes (< 2 min)
 
 Prints Markdown tables and writes them, with a description of the machine, to
-``benchmarks/RESULTS.md`` (a full run; ``--out`` to choose, ``--no-write`` to skip). Timings
+``benchmarks/RESULTS.md`` (a full run; ``--out`` to choose, ``--no-write`` to skip),
+between its begin / end marker lines: the hand-written sections after them stay. Timings
 are wall clock on a possibly shared machine: read them as orders of magnitude.
 What is measured is described in ``benchmarks/planning.py`` (T-graph, Search,
 motion, TAMP, floor), ``benchmarks/throughput.py`` (steps/s, episodes/s, RSS),
@@ -197,9 +198,33 @@ def main(argv=None) -> int:
     sections.append(f"Total benchmark wall time: {time.perf_counter() - t_start:.0f} s.\n")
     out = args.out or (None if args.quick else RESULTS)
     if out is not None and not args.no_write:
-        out.write_text("\n".join(sections))
+        write_generated(out, "\n".join(sections))
         log(f"written to {out}")
     return 0
+
+
+#: The lines around what a run writes into an existing results file: the hand-written
+#: sections after them (measurements of single changes, with their commands) stay.
+BEGIN = "<!-- benchmarks/run.py: begin (generated; a full run replaces up to the end marker) -->"
+END = "<!-- benchmarks/run.py: end -->"
+
+
+def write_generated(path: Path, text: str) -> None:
+    """Write ``text`` between the :data:`BEGIN` and :data:`END` lines of ``path``.
+
+    A new file gets the markers. An existing file keeps everything outside them; one
+    without both markers is not overwritten (``ValueError``: choose ``--out``).
+    """
+    block = f"{BEGIN}\n{text.rstrip()}\n{END}\n"
+    if not path.exists():
+        path.write_text(block)
+        return
+    old = path.read_text()
+    start, end = old.find(BEGIN), old.find(END)
+    if start < 0 or end < start:
+        raise ValueError(f"{path} has no {BEGIN!r} ... {END!r} block to replace; pass --out")
+    rest = old[end + len(END) :].lstrip("\n")
+    path.write_text(old[:start] + block + ("\n" + rest if rest else ""))
 
 
 if __name__ == "__main__":
