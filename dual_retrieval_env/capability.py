@@ -165,43 +165,69 @@ class CapabilityMap:
         cell is off the grid or has no posture (or the map stores none).
         """
         dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
+        axes = self.arm_axes(dx.ravel(), y.ravel(), z.ravel(), yaw.ravel())
+        return np.stack(axes, axis=-1).reshape(dx.shape + (axes[0].shape[-1], 3))
+
+    def arm_axes(self, dx, y, z, yaw_deg, origin=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`arm_points` of K queries (1-D) as one contiguous (K, P) array per axis.
+
+        Args:
+            origin: (3, K) added to the offsets (each axis's row to its array), e.g.
+                the grasp points, for the samples in world coordinates: the same sums
+                as adding them to :meth:`arm_points`, without the interleaved copies
+                (:func:`~dual_retrieval_env.corridor.grasp_hits` reduces along samples).
+        """
+        dx, y, z, yaw_deg = (np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg))
         n_pts = len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK
-        out = np.full(dx.shape + (n_pts, 3), np.nan)
         if self.q is None:
-            return out
+            return tuple(np.full((len(dx), n_pts), np.nan) for _ in range(3))
         i, in_x = self._index(self.dx, dx)
         j, in_y = self._index(self.y, y)
-        t, in_t = self._yaw_index(yaw)
+        t, in_t = self._yaw_index(yaw_deg)
         k, _ = self._z_cell(z)
-        ok = in_x & in_y & in_t & ~np.isnan(self.q[i, j, k, t]).any(axis=-1)
-        cells = np.ravel_multi_index((i[ok], j[ok], k[ok], t[ok]), self.pose.shape).tolist()
-        rel = self._cell_points(cells)
+        rows = self._footprint_rows()[np.ravel_multi_index((i, j, k, t), self.pose.shape)]
+        ok = in_x & in_y & in_t & (rows >= 0)  # a row: the cell has a posture
+        every = bool(ok.all())
+        sel = slice(None) if every else ok
+        rx, ry, rz = (a[rows[sel]].astype(float) for a in self._footprints["points"])
         # Turn the arm about the grasp point from the cell's yaw to the grasp's: a
         # 5 deg snap moves a forearm 0.2 m behind the hand by 2 cm.
-        wrapped = (yaw[ok] + 180.0) % 360.0 - 180.0
-        turn = np.deg2rad(self.yaw[t[ok]] - wrapped)  # counter-clockwise: yaw turns clockwise from +y
+        wrapped = (yaw_deg[sel] + 180.0) % 360.0 - 180.0
+        turn = np.deg2rad(self.yaw[t[sel]] - wrapped)  # counter-clockwise: yaw turns clockwise from +y
         c, s = np.cos(turn)[:, None], np.sin(turn)[:, None]
-        out[ok] = np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], axis=-1)
+        axes = [c * rx - s * ry, s * rx + c * ry, rz]
+        if origin is not None:
+            for a, o in zip(axes, origin):
+                a += np.asarray(o, dtype=float)[sel][:, None]
+        if every:
+            return tuple(axes)
+        out = tuple(np.full((len(dx), n_pts), np.nan) for _ in range(3))
+        for dst, src in zip(out, axes):
+            dst[ok] = src
         return out
 
-    def _cell_points(self, cells: list[int]) -> np.ndarray:
-        """(len(cells), P, 3) :meth:`arm_points` of capable cells (flat indices) at their own
-        grid point and yaw. Every capable cell is posed once, on first use (about 0.3 s
-        and 15 MiB per map, float16: 0.25 mm steps at the arm's 0.6 m reach)."""
+    def _footprint_rows(self) -> np.ndarray:
+        """Per flat cell, its row of posed samples (-1: no posture). Every capable cell's
+        samples are posed once, on first use (about 0.3 s and 15 MiB per map, float16:
+        0.25 mm steps at the arm's 0.6 m reach), as offsets from the cell's own grid
+        point at its own yaw, one (cells, P) array per axis."""
         if not self._footprints:
             flat = np.flatnonzero(~np.isnan(self.q).any(axis=-1).ravel())
             i, j, k, t = np.unravel_index(flat, self.pose.shape)
             base = np.array([0.0, self.key.base_y, self.key.base_z])
-            pts = np.empty((len(flat), len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK, 3), np.float16)
+            n_pts = len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK
+            pts = tuple(np.empty((len(flat), n_pts), np.float16) for _ in range(3))
             for s in range(0, len(flat), 2048):  # in chunks: the float64 intermediate stays small
                 c = slice(s, s + 2048)
                 posed = kinematics.link_points(self.q[i[c], j[c], k[c], t[c]].astype(float))
                 posed = posed @ kinematics.BASE_ROTATION.T + base
-                pts[c] = posed - np.stack([self.dx[i[c]], self.y[j[c]], self.z[k[c]]], axis=-1)[:, None, :]
+                rel = posed - np.stack([self.dx[i[c]], self.y[j[c]], self.z[k[c]]], axis=-1)[:, None, :]
+                for a in range(3):
+                    pts[a][c] = rel[..., a]
             row = np.full(self.pose.size, -1)
             row[flat] = np.arange(len(flat))
             self._footprints.update(row=row, points=pts)
-        return self._footprints["points"][self._footprints["row"][np.asarray(cells, dtype=int)]].astype(float)
+        return self._footprints["row"]
 
     def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""

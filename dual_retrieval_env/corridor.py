@@ -366,9 +366,10 @@ def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, g
         return np.zeros((0, scene.n_objects), dtype=bool)
     pos, gz = scene.positions[o], geometry.grasp_height(scene.heights[o])
     cmap = capability.for_robot(scene, robot)
-    rel = cmap.arm_points(pos[:, 0] - scene.robots[robot][0], pos[:, 1], gz, np.rad2deg(angles))
-    # One contiguous (K, P) array per axis: reductions along samples stay fast.
-    x, y, z = (np.ascontiguousarray(rel[..., a]) + c[:, None] for a, c in enumerate((pos[:, 0], pos[:, 1], gz)))
+    # One contiguous (K, P) array per axis, in world coordinates: reductions along samples stay fast.
+    x, y, z = cmap.arm_axes(
+        pos[:, 0] - scene.robots[robot][0], pos[:, 1], gz, np.rad2deg(angles), origin=(pos[:, 0], pos[:, 1], gz)
+    )
     wall = ((y > 0.0) & (np.abs(x) > scene.shelf.width / 2 - geometry.margin)).any(axis=1)
     # Only samples below the tallest top can touch an object; of the (grasp, object)
     # pairs, only those whose grown disc meets the samples' bounding box are tested.
