@@ -141,6 +141,7 @@ class CapabilityMap:
     approach: np.ndarray
     q: np.ndarray | None = None
     _footprints: dict = field(default_factory=dict, init=False, repr=False)  # every cell's posed samples
+    _majorities: dict = field(default_factory=dict, init=False, repr=False)  # per grid, the vote of each square
 
     def seed(self, dx: float, y: float, z: float, yaw_deg: float) -> np.ndarray | None:
         """The measured configuration of the nearest cell (nearest height), or None."""
@@ -245,6 +246,13 @@ class CapabilityMap:
         k = np.abs(z[..., None] - self.z).argmin(axis=-1)
         return k, (z >= self.z[0] - Z_TOLERANCE) & (z <= self.z[-1] + Z_TOLERANCE)
 
+    def _fractional(self, dx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fractional grid indices of (dx, y), rounded so that a point on a grid line
+        (up to float error) is on it."""
+        fx = np.round((dx - self.dx[0]) / (self.dx[1] - self.dx[0]), 6)
+        fy = np.round((y - self.y[0]) / (self.y[1] - self.y[0]), 6)
+        return fx, fy
+
     def _corners(self, dx: np.ndarray, y: np.ndarray):
         """The four grid cells around each (dx, y) point, as (i, j, on_grid) index arrays.
 
@@ -252,30 +260,58 @@ class CapabilityMap:
         votes as a point between them. Each axis's two neighbours are computed once
         (the lookups run thousands of times per episode).
         """
-        # Rounded so that a point on a grid line (up to float error) is on it.
-        fx = np.round((dx - self.dx[0]) / (self.dx[1] - self.dx[0]), 6)
-        fy = np.round((y - self.y[0]) / (self.y[1] - self.y[0]), 6)
+        fx, fy = self._fractional(dx, y)
         xs = [_neighbour(ix, len(self.dx)) for ix in (np.floor(fx), np.ceil(fx))]
         ys = [_neighbour(iy, len(self.y)) for iy in (np.floor(fy), np.ceil(fy))]
         for i, in_x in xs:
             for j, in_y in ys:
                 yield i, j, in_x & in_y
 
-    def _lookup(self, grid: np.ndarray, dx, y, z, yaw_deg) -> np.ndarray:
-        """Majority of the four cells around (dx, y), at the nearest height and yaw cell."""
+    def _lookup(self, name: str, dx, y, z, yaw_deg) -> np.ndarray:
+        """Majority of the four cells around (dx, y) of grid ``name``, at the nearest height and yaw cell.
+
+        A point strictly inside a grid square reads its square's vote, counted once per
+        grid (:meth:`_majority`); a point on a grid line (up to the rounding of
+        :meth:`_corners`) repeats its cells, so it is counted from them directly.
+        """
+        grid = getattr(self, name)
         dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
         t, in_t = self._yaw_index(yaw)
         k, in_z = self._z_cell(z)
-        votes = sum(ok & grid[i, j, k, t] for i, j, ok in self._corners(dx, y))
-        return in_t & in_z & (votes >= MAJORITY)
+        fx, fy = self._fractional(dx, y)
+        x0, y0 = np.floor(fx), np.floor(fy)
+        nx, ny = len(self.dx), len(self.y)
+        # Squares from the one left of / below the grid (-1) to the one right of / above it.
+        inside = (x0 >= -1) & (x0 <= nx - 1) & (y0 >= -1) & (y0 <= ny - 1)
+        i = np.clip(x0, -1, nx - 1).astype(int) + 1
+        j = np.clip(y0, -1, ny - 1).astype(int) + 1
+        out = np.asarray(inside & self._majority(name)[i, j, k, t])
+        on_line = (fx == x0) | (fy == y0)
+        if on_line.any():
+            kl, tl = k[on_line], t[on_line]
+            votes = sum(ok & grid[a, b, kl, tl] for a, b, ok in self._corners(dx[on_line], y[on_line]))
+            out[on_line] = votes >= MAJORITY
+        return in_t & in_z & out
+
+    def _majority(self, name: str) -> np.ndarray:
+        """(X + 1, Y + 1, Z, T) bool: the four-corner vote of every grid square reaches
+        ``MAJORITY`` (square (a, b) has corners a - 1, a along x and b - 1, b along y;
+        corners off the grid vote no). Computed once per grid."""
+        if name not in self._majorities:
+            grid = getattr(self, name)
+            pad = np.zeros((grid.shape[0] + 2, grid.shape[1] + 2) + grid.shape[2:], dtype=np.int8)
+            pad[1:-1, 1:-1] = grid
+            votes = pad[:-1, :-1] + pad[:-1, 1:] + pad[1:, :-1] + pad[1:, 1:]
+            self._majorities[name] = votes >= MAJORITY
+        return self._majorities[name]
 
     def can_pose(self, dx, y, z, yaw_deg) -> np.ndarray:
         """Bool array: the hand can hold a grasp pose at base-relative (dx, y, z) and yaw."""
-        return self._lookup(self.pose, dx, y, z, yaw_deg)
+        return self._lookup("pose", dx, y, z, yaw_deg)
 
     def can_approach(self, dx, y, z, yaw_deg) -> np.ndarray:
         """Bool array: as :meth:`can_pose`, and the hand comes in straight along the yaw."""
-        return self._lookup(self.approach, dx, y, z, yaw_deg)
+        return self._lookup("approach", dx, y, z, yaw_deg)
 
     def reachable(self, dx, y, z) -> np.ndarray:
         """Bool array: some yaw of the grid approaches (dx, y, z) (:meth:`can_approach`)."""
