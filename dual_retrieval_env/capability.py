@@ -35,20 +35,42 @@ blocked pairs the arm could pick.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from dual_retrieval_env import kinematics
-from dual_retrieval_env.scene import outer_side
+from dual_retrieval_env.capability_keys import BASE_Z, VERSION, LayoutKey, MountKey, layout_key, mount
 
-#: Format version of the map; bump it when the measurement changes.
-VERSION = 2
+__all__ = [
+    "BASE_Z",
+    "DATA_DIR",
+    "DEFAULT_DX",
+    "DEFAULT_Y",
+    "DEFAULT_YAW",
+    "DEFAULT_Z",
+    "ENTRY_Y",
+    "GRID_STEP",
+    "MAJORITY",
+    "VERSION",
+    "YAW_STEP",
+    "Z_TOLERANCE",
+    "CapabilityMap",
+    "LayoutKey",
+    "MountKey",
+    "approach_from_pose",
+    "cache_dir",
+    "for_layout",
+    "for_mount",
+    "for_robot",
+    "layout_key",
+    "mount",
+    "register",
+]
+
 #: The approach line starts this far in front of the opening (m, y < 0): a grid row,
 #: with the fingertips (7 mm past the grasp point) just outside the shelf.
 ENTRY_Y = -0.025
@@ -66,9 +88,6 @@ Z_TOLERANCE = 0.02
 #: Of the four x-y cells around a point, this many must be capable (module docs).
 MAJORITY = 2
 DEFAULT_YAW = tuple(np.arange(-80.0, 80.0 + 1e-9, YAW_STEP))
-#: Default height of the arms' bases (m, the shelf floor is z = 0): their stands' tops.
-#: Chosen by ``python benchmarks/layout_study.py`` (see :mod:`dual_retrieval_env.layout`).
-BASE_Z = -0.40
 #: Where the shipped maps and masks live.
 DATA_DIR = Path(__file__).with_name("data")
 
@@ -76,46 +95,6 @@ DATA_DIR = Path(__file__).with_name("data")
 def cache_dir() -> Path:
     """Directory of maps and masks measured by the user (``$DUAL_RETRIEVAL_CACHE`` or ~/.cache)."""
     return Path(os.environ.get("DUAL_RETRIEVAL_CACHE", Path.home() / ".cache" / "dual-retrieval-env"))
-
-
-@dataclass(frozen=True)
-class MountKey:
-    """What a map depends on: the base's distance from the opening and height, the shelf, the side.
-
-    Attributes:
-        base_y: Base y (m, the opening is y = 0).
-        base_z: Base height (m, the shelf floor is z = 0).
-        depth: Shelf depth (m); the back wall bounds the measured grid.
-        height: Shelf height (m); the ceiling can meet the elbow.
-        side: The arm's outer side (-1: -x, +1: +x), where its place-slot pedestals
-            stand (:func:`dual_retrieval_env.scene.outer_side`). The elbow swings out
-            over them when the hand reaches across to the other side, so a map
-            measured for one side is wrong for the other: the two arms of the default
-            layout have one map each.
-    """
-
-    base_y: float
-    base_z: float
-    depth: float
-    height: float
-    side: float = -1.0
-
-    def __post_init__(self) -> None:
-        if self.side not in (-1.0, 1.0):
-            raise ValueError(f"MountKey.side must be -1 or +1, got {self.side!r}")
-
-    def other_side(self) -> MountKey:
-        """The same mount on the other side (the mirror image's key)."""
-        return replace(self, side=-self.side)
-
-    def digest(self) -> str:
-        """A short stable hash naming the map's file."""
-        text = json.dumps({"v": VERSION, **{k: round(v, 4) for k, v in self.__dict__.items()}}, sort_keys=True)
-        return hashlib.sha1(text.encode()).hexdigest()[:12]
-
-    def filename(self) -> str:
-        """File name of the map for this mount."""
-        return f"capability-{self.digest()}.npz"
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,7 +119,6 @@ class CapabilityMap:
     pose: np.ndarray
     approach: np.ndarray
     q: np.ndarray | None = None
-    _footprints: dict = field(default_factory=dict, init=False, repr=False)  # every cell's posed samples
     _majorities: dict = field(default_factory=dict, init=False, repr=False)  # per grid, the vote of each square
 
     def seed(self, dx: float, y: float, z: float, yaw_deg: float) -> np.ndarray | None:
@@ -156,79 +134,14 @@ class CapabilityMap:
         q = self.q[int(i), int(j), int(k), int(t)]
         return None if np.isnan(q).any() else q.astype(float)
 
-    def arm_points(self, dx, y, z, yaw_deg) -> np.ndarray:
-        """(..., P, 3) the forearm and wrist while the hand holds a grasp, from the grasp point.
-
-        Surface samples of :data:`~dual_retrieval_env.kinematics.FOOTPRINT_LINKS` in the
-        measured posture of the nearest cell (the one :meth:`seed` gives the motion
-        layer's IK), as offsets in world axes from that cell's grasp point: an arm
-        holding a grasp nearby takes nearly the same shape, shifted. NaN where the
-        cell is off the grid or has no posture (or the map stores none).
-        """
-        dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
-        axes = self.arm_axes(dx.ravel(), y.ravel(), z.ravel(), yaw.ravel())
-        return np.stack(axes, axis=-1).reshape(dx.shape + (axes[0].shape[-1], 3))
-
-    def arm_axes(self, dx, y, z, yaw_deg, origin=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`arm_points` of K queries (1-D) as one contiguous (K, P) array per axis.
-
-        Args:
-            origin: (3, K) added to the offsets (each axis's row to its array), e.g.
-                the grasp points, for the samples in world coordinates: the same sums
-                as adding them to :meth:`arm_points`, without the interleaved copies
-                (:func:`~dual_retrieval_env.corridor.grasp_hits` reduces along samples).
-        """
-        dx, y, z, yaw_deg = (np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg))
-        n_pts = len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK
-        if self.q is None:
-            return tuple(np.full((len(dx), n_pts), np.nan) for _ in range(3))
-        i, in_x = self._index(self.dx, dx)
-        j, in_y = self._index(self.y, y)
-        t, in_t = self._yaw_index(yaw_deg)
+    def cells(self, dx, y, z, yaw_deg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The nearest cell of each query (the height nearest ``z``), as the flat index
+        into the grids; whether it lies on the x, y and yaw grid; its yaw index."""
+        i, in_x = self._index(self.dx, np.asarray(dx, dtype=float))
+        j, in_y = self._index(self.y, np.asarray(y, dtype=float))
+        t, in_t = self._yaw_index(np.asarray(yaw_deg, dtype=float))
         k, _ = self._z_cell(z)
-        rows = self._footprint_rows()[np.ravel_multi_index((i, j, k, t), self.pose.shape)]
-        ok = in_x & in_y & in_t & (rows >= 0)  # a row: the cell has a posture
-        every = bool(ok.all())
-        sel = slice(None) if every else ok
-        rx, ry, rz = (a[rows[sel]].astype(float) for a in self._footprints["points"])
-        # Turn the arm about the grasp point from the cell's yaw to the grasp's: a
-        # 5 deg snap moves a forearm 0.2 m behind the hand by 2 cm.
-        wrapped = (yaw_deg[sel] + 180.0) % 360.0 - 180.0
-        turn = np.deg2rad(self.yaw[t[sel]] - wrapped)  # counter-clockwise: yaw turns clockwise from +y
-        c, s = np.cos(turn)[:, None], np.sin(turn)[:, None]
-        axes = [c * rx - s * ry, s * rx + c * ry, rz]
-        if origin is not None:
-            for a, o in zip(axes, origin):
-                a += np.asarray(o, dtype=float)[sel][:, None]
-        if every:
-            return tuple(axes)
-        out = tuple(np.full((len(dx), n_pts), np.nan) for _ in range(3))
-        for dst, src in zip(out, axes):
-            dst[ok] = src
-        return out
-
-    def _footprint_rows(self) -> np.ndarray:
-        """Per flat cell, its row of posed samples (-1: no posture). Every capable cell's
-        samples are posed once, on first use (about 0.3 s and 15 MiB per map, float16:
-        0.25 mm steps at the arm's 0.6 m reach), as offsets from the cell's own grid
-        point at its own yaw, one (cells, P) array per axis."""
-        if not self._footprints:
-            flat = np.flatnonzero(~np.isnan(self.q).any(axis=-1).ravel())
-            i, j, k, t = np.unravel_index(flat, self.pose.shape)
-            base = np.array([0.0, self.key.base_y, self.key.base_z])
-            n_pts = len(kinematics.FOOTPRINT_LINKS) * kinematics.POINTS_PER_LINK
-            pts = tuple(np.empty((len(flat), n_pts), np.float16) for _ in range(3))
-            for s in range(0, len(flat), 2048):  # in chunks: the float64 intermediate stays small
-                c = slice(s, s + 2048)
-                posed = kinematics.link_points(self.q[i[c], j[c], k[c], t[c]].astype(float))
-                posed = posed @ kinematics.BASE_ROTATION.T + base
-                rel = posed - np.stack([self.dx[i[c]], self.y[j[c]], self.z[k[c]]], axis=-1)[:, None, :]
-                for a in range(3):
-                    pts[a][c] = rel[..., a]
-            row = np.full(self.pose.size, -1)
-            row[flat] = np.arange(len(flat))
-            self._footprints.update(row=row, points=pts)
-        return self._footprints["row"]
+        return np.ravel_multi_index((i, j, k, t), self.pose.shape), in_x & in_y & in_t, t
 
     def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""
@@ -427,43 +340,6 @@ def for_mount(key: MountKey) -> CapabilityMap:
     m = next((m for m in maps if m.key.side == key.side), None) or maps[0].mirrored()
     shift = key.base_y - m.key.base_y
     return CapabilityMap(key, m.dx, m.y + shift, m.z, m.yaw, m.pose, m.approach, m.q)
-
-
-def mount(scene, robot: int, base_z: float | None = None) -> MountKey:
-    """The mount of a scene's robot (its base y, the base height, the shelf's size, its side)."""
-    z = BASE_Z if base_z is None else base_z
-    shelf = scene.shelf
-    return MountKey(float(scene.robots[robot][1]), z, float(shelf.depth), float(shelf.height), outer_side(scene, robot))
-
-
-@dataclass(frozen=True)
-class LayoutKey:
-    """One arm in a layout: its mount, its base x and where the other arms stand.
-
-    The other arms wait at standby while this one picks, so a pose that would touch
-    one of them is not capable in this layout (:func:`for_layout`).
-    """
-
-    mount: MountKey
-    base_x: float
-    others: tuple[tuple[float, float], ...]
-
-    def filename(self) -> str:
-        """File name of the layout's clearance mask."""
-        text = json.dumps(
-            {
-                "m": self.mount.digest(),
-                "x": round(self.base_x, 4),
-                "o": [[round(a, 4), round(b, 4)] for a, b in self.others],
-            }
-        )
-        return f"clearance-{hashlib.sha1(text.encode()).hexdigest()[:12]}.npz"
-
-
-def layout_key(scene, robot: int) -> LayoutKey:
-    """The :class:`LayoutKey` of a scene's robot."""
-    others = tuple((float(x), float(y)) for r, (x, y) in enumerate(scene.robots) if r != robot)
-    return LayoutKey(mount(scene, robot), float(scene.robots[robot][0]), others)
 
 
 @lru_cache(maxsize=32)

@@ -1,7 +1,7 @@
 """Forward kinematics of the Franka Panda in numpy, and its lower links as points.
 
 Pure numpy: the T-graph uses it to see where the forearm and wrist are when the
-hand holds a grasp (:meth:`dual_retrieval_env.capability.CapabilityMap.arm_points`),
+hand holds a grasp (:func:`dual_retrieval_env.footprint.arm_points`),
 without a simulator. The joint origins are ``franka_panda/panda.urdf``'s (the model
 the motion layer loads into pybullet); ``tests/test_kinematics.py`` checks the frames
 against pybullet's on random configurations.

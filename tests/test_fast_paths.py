@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
-from dual_retrieval_env import corridor, sampling, tgraph
+from dual_retrieval_env import entry_fan, sampling, tgraph
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph import access, blockers, graph
@@ -102,8 +102,8 @@ def test_a_fan_posing_only_clear_corridors_clears_the_same_entries():
     posed_fewer = False
     for state in STATES:
         objs = np.array(sorted(state.present))
-        full = corridor.fan(state, G, objs)
-        lean = corridor.fan(state, G, objs, clear_only=True)
+        full = entry_fan.fan(state, G, objs)
+        lean = entry_fan.fan(state, G, objs, clear_only=True)
         for r in range(state.num_robots):
             assert np.array_equal(lean.clear(r), full.clear(r))
         assert not (lean.grasp_hits & ~full.grasp_hits).any()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dual_retrieval_env import capability, corridor, kinematics
+from dual_retrieval_env import capability, corridor, entry_fan, footprint, kinematics
 from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 from dual_retrieval_env.sim import Sim
@@ -47,15 +47,15 @@ def test_arm_points_follow_the_maps_posture_and_turn_with_the_yaw():
     s = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
     cmap = capability.for_robot(s, 0)
     dx, y, z = 0.3, 0.30, 0.19
-    at_cell = cmap.arm_points(dx, y, z, 20.0)
+    at_cell = footprint.arm_points(cmap, dx, y, z, 20.0)
     assert not np.isnan(at_cell).any()
     assert at_cell[:, 2].min() < -0.10  # the wrist hangs below the grasp axis (module docs)
     # 3 deg off the cell's yaw: the same posture, turned 3 deg about the grasp point.
-    off = cmap.arm_points(dx, y, z, 23.0)
+    off = footprint.arm_points(cmap, dx, y, z, 23.0)
     a = np.deg2rad(-3.0)
     turned = at_cell[:, :2] @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
     assert np.allclose(off[:, :2], turned, atol=1e-9)
-    assert np.isnan(cmap.arm_points(dx, y, z, 175.0)).all()  # off the yaw grid
+    assert np.isnan(footprint.arm_points(cmap, dx, y, z, 175.0)).all()  # off the yaw grid
 
 
 def test_grasp_hits_find_an_object_under_the_forearm_and_not_one_beside_it():
@@ -64,13 +64,13 @@ def test_grasp_hits_find_an_object_under_the_forearm_and_not_one_beside_it():
     g = corridor.DEFAULT_GEOMETRY
     z = float(g.grasp_height(0.2))
     bx = base.robots[0][0]
-    rel = cmap.arm_points(0.0 - bx, 0.3, z, 0.0)
+    rel = footprint.arm_points(cmap, 0.0 - bx, 0.3, z, 0.0)
     low = rel[rel[:, 2] < 0.2 - z - 0.01]  # samples below a 0.2 m object's top
     spot = low[np.argmin(low[:, 2])][:2] + (0.0, 0.3)  # under the lowest sample
     clear = (0.45, 0.05)  # far from every sample
     for where, expected in ((spot, True), (clear, False)):
         objs = (SceneObject(0.0, 0.3, 0.03, 0.2), SceneObject(float(where[0]), float(where[1]), 0.025, 0.2))
         s = Scene(Shelf(), DEFAULT_ROBOTS, objs, 0)
-        hits = corridor.grasp_hits(s, 0, np.array([0]), np.array([0.0]), g)
+        hits = entry_fan.grasp_hits(s, 0, np.array([0]), np.array([0.0]), g)
         assert bool(hits[0, 1]) is expected
         assert not hits[0, 0]  # never its own obstacle

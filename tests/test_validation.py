@@ -121,7 +121,7 @@ def test_fig3b_o3_is_pickable_by_r1_once_o1_is_out_but_the_target_is_not(planner
 def test_a_neighbour_under_the_forearm_blocks_the_grasp_for_both_verdicts(planner):
     # From sampled scene 206 (N = 20): robot 0 reaches out to an object at x = 0.47;
     # its forearm then swings over a neighbour 0.27 m away, which no corridor band
-    # touches. The forearm footprint of the map's posture (corridor.grasp_hits)
+    # touches. The forearm footprint of the map's posture (entry_fan.grasp_hits)
     # blocks the pair, as the motion layer does; without the neighbour both grant it.
     far = SceneObject(0.470, 0.118, 0.039, 0.191)
     under = SceneObject(0.208, 0.049, 0.037, 0.248)

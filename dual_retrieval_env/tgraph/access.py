@@ -12,7 +12,7 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env import corridor
+from dual_retrieval_env import entry_fan
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
@@ -72,7 +72,7 @@ def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     if obj not in scene.present:
         return out
     # Its hits are the present objects'; only clear corridors need the forearm posed.
-    fan = corridor.fan(scene, geometry, np.array([obj]), clear_only=True)
+    fan = entry_fan.fan(scene, geometry, np.array([obj]), clear_only=True)
     for r in range(scene.num_robots):
         if (r, obj) not in scene.failed and in_reach(scene, r, geometry)[obj]:
             out[r] = bool(fan.clear(r, 0).any())

@@ -9,7 +9,7 @@ strict graph outward from its node as a directed graph (:func:`robot_view`), usi
 hop only where its wrist can hold the hop's direction (:func:`hop_ok`) and, into a
 present object, where its forearm clears the other objects at the grasp
 (:func:`hop_grasp_clear`; the entry fan's grasps are checked the same way,
-:func:`corridor.grasp_hits`).
+:func:`entry_fan.grasp_hits`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env import capability, corridor
+from dual_retrieval_env import capability, corridor, entry_fan
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
@@ -66,7 +66,7 @@ class Sweeps:
     length: np.ndarray  # (E,)
     hits: np.ndarray  # (E, N)
     walls: np.ndarray  # (E,)
-    fan: corridor.Fan  # entry corridors into every object
+    fan: entry_fan.Fan  # entry corridors into every object
 
 
 def geometry_of(scene: Scene) -> Scene:
@@ -94,9 +94,9 @@ def _object_pairs(base: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
 
 
 @scene_cache(maxsize=256)
-def _entry_fan(base: Scene, geometry: ArmGeometry) -> corridor.Fan:
+def _entry_fan(base: Scene, geometry: ArmGeometry) -> entry_fan.Fan:
     """The entry fan into every object, every object present."""
-    return corridor.fan(base, geometry, np.arange(base.n_objects))
+    return entry_fan.fan(base, geometry, np.arange(base.n_objects))
 
 
 @scene_cache(maxsize=512)
@@ -121,7 +121,7 @@ def sweeps(scene: Scene, geometry: ArmGeometry) -> Sweeps:
 
 def sweeps_reference(scene: Scene, geometry: ArmGeometry) -> Sweeps:
     """:func:`sweeps` computed from scratch on the state itself (not cached; for tests)."""
-    fan = corridor.fan(scene, geometry, np.arange(scene.n_objects))
+    fan = entry_fan.fan(scene, geometry, np.arange(scene.n_objects))
     return Sweeps(*_pair_sweep(scene, geometry), fan)
 
 
@@ -156,7 +156,7 @@ def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
 
 def _options(entries, back, hits, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, o: int) -> tuple:
     """Every usable entry into object ``o``, best first: (blockers, entry, length, dev, fan index);
-    ``hits`` are the robot's (:meth:`corridor.Fan.robot_hits`)."""
+    ``hits`` are the robot's (:meth:`entry_fan.Fan.robot_hits`)."""
     ks = [k for k in np.argsort(key[o], kind="stable").tolist() if ok[o, k]]
     return tuple(
         (
@@ -337,7 +337,7 @@ def _base_hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarr
 
 def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, N) bool: ``[u, v]`` the robot's forearm and wrist touch no present object
-    when it grasps v after the hop u -> v (:func:`corridor.grasp_hits`), for every
+    when it grasps v after the hop u -> v (:func:`entry_fan.grasp_hits`), for every
     pair :func:`hop_ok` allows (False elsewhere)."""
     hits = _base_hop_grasp_hits(scene.base, robot, geometry)
     return hop_table(scene, robot, geometry) & ~(hits & scene.present_mask).any(axis=-1)
@@ -349,7 +349,7 @@ def _base_hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.n
     u, v = np.nonzero(hop_table(base, robot, geometry))
     d = base.positions[v] - base.positions[u]
     out = np.zeros((base.n_objects,) * 3, dtype=bool)
-    out[u, v] = corridor.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
+    out[u, v] = entry_fan.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
     return out
 
 
