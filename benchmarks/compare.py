@@ -18,6 +18,10 @@ Figures, per side:
 * tgraph mode, N = 12 and 20: a random masked policy (seeded) plays whole episodes
   for ``--seconds``; steps/s counts resets in the time; reset (ms) is one
   ``env.reset(seed=)`` (sampling included), step (ms) one ``env.step``;
+* Search, N = 20 (``--search-n``): ``baselines.search_allocation`` on the initial
+  scene of ``--search-scenes`` sampled scenes, each with a cold T-graph cache
+  (``tgraph.clear_caches()``), so the T-graphs of the states it visits count (the
+  issue's "Search" figure, as ``benchmarks/planning.py`` measures it), mean ms;
 * planned mode, N = 12 and 20 (``--planned-n``): ``info["metrics"]["planning_time_per_task"]``
   (the TAMP time per task) of ``--tamp-episodes`` random-policy episodes, and their
   env steps/s (wall time of the episodes, resets included; the sequencer's
@@ -108,9 +112,25 @@ def planned(n, episodes, seed):
     return {"tamp_per_task_s": float(np.mean(per_task)) if per_task else None, "tasks": tasks,
             "steps_per_s": steps / wall if wall else None}
 
+def search(n, scenes, seed):
+    from baselines import search_allocation
+    from dual_retrieval_env import tgraph as tg
+    from dual_retrieval_env.scene import Scene
+    states = [Scene.sample(n, np.random.default_rng(seed + k)) for k in range(scenes)]
+    search_allocation(states[0])  # imports and maps warm outside the timer
+    total = 0.0
+    for s in states:
+        tg.clear_caches()  # cold: the T-graphs of the states it visits are built inside
+        t0 = time.perf_counter()
+        search_allocation(s)
+        total += time.perf_counter() - t0
+    return {"ms": 1e3 * total / scenes}
+
 out = {"file": dual_retrieval_env.__file__}
 for n in job["n"]:
     out[f"tgraph_{n}"] = tgraph(n, job["seconds"], job["seed"])
+for n in job.get("search_n", []):
+    out[f"search_{n}"] = search(n, job["search_scenes"], job["seed"])
 if job["tamp_episodes"]:
     for n in job.get("planned_n", [12]):
         out[f"planned_{n}"] = planned(n, job["tamp_episodes"], job["seed"])
@@ -130,6 +150,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--n-objects", type=int, nargs="+", default=[12, 20], help="tgraph-mode N values")
     ap.add_argument("--tamp-episodes", type=int, default=None, help="planned episodes per N (2; quick 1; 0 skips)")
     ap.add_argument("--planned-n", type=int, nargs="+", default=[12, 20], help="planned-mode N values")
+    ap.add_argument("--search-n", type=int, nargs="*", default=[20], help="N values of the cold Search figure")
+    ap.add_argument("--search-scenes", type=int, default=10, help="scenes per Search figure")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     args.reps = args.reps or (2 if args.quick else 3)
@@ -165,6 +187,8 @@ def figures(result: dict) -> dict[str, float | None]:
             out[f"tgraph N={n} steps/s (resets incl.)"] = val["steps_per_s"]
             out[f"tgraph N={n} reset (ms)"] = val["reset_ms"]
             out[f"tgraph N={n} step (ms)"] = val["step_ms"]
+        elif key.startswith("search_"):
+            out[f"Search N={key.split('_')[1]} cold (ms)"] = val["ms"]
         elif key.startswith("planned_"):
             n = key.split("_")[1]
             out[f"planned N={n} TAMP / task (s)"] = val["tamp_per_task_s"]
@@ -223,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "tamp_episodes": args.tamp_episodes,
         "planned_n": args.planned_n,
+        "search_n": args.search_n,
+        "search_scenes": args.search_scenes,
     }
     old, new = [], []
     try:

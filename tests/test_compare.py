@@ -42,6 +42,10 @@ def test_tiny_run_against_head():
             "0",
             "--n-objects",
             "8",
+            "--search-n",
+            "8",
+            "--search-scenes",
+            "1",
         ],
         cwd=ROOT,
         capture_output=True,
@@ -52,5 +56,6 @@ def test_tiny_run_against_head():
     out = proc.stdout
     assert "compare-baseline-" in out and str(ROOT / "dual_retrieval_env") in out  # each side imports its own tree
     assert "| tgraph N=8 steps/s (resets incl.) |" in out
+    assert "| Search N=8 cold (ms) |" in out
     worktrees = subprocess.run(["git", "worktree", "list"], cwd=ROOT, capture_output=True, text=True).stdout
     assert "compare-baseline-" not in worktrees  # the temporary worktree is gone
