@@ -111,6 +111,22 @@ def test_a_fan_posing_only_clear_corridors_clears_the_same_entries():
     assert posed_fewer  # blocked corridors were skipped somewhere
 
 
+def test_hop_grasp_clear_is_every_hops_own_grasp_test():
+    blocked = 0
+    for state in STATES[::2]:
+        n = state.n_objects
+        for r in range(state.num_robots):
+            table = graph.hop_table(state, r, G)
+            u, v = np.nonzero(table)
+            d = state.positions[v] - state.positions[u]
+            hits = entry_fan.grasp_hits(state, r, v, np.arctan2(d[:, 0], d[:, 1]), G)  # present objects only
+            expected = np.zeros((n, n), dtype=bool)
+            expected[u, v] = ~hits.any(axis=1)
+            assert np.array_equal(graph.hop_grasp_clear(state, r, G), expected)
+            blocked += int((~expected[u, v]).sum())
+    assert blocked  # some hop's grasp is blocked
+
+
 def test_accessible_matches_the_robot_view():
     for state in STATES:
         for r in range(state.num_robots):

@@ -340,17 +340,22 @@ def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarr
     when it grasps v after the hop u -> v (:func:`entry_fan.grasp_hits`), for every
     pair :func:`hop_ok` allows (False elsewhere)."""
     hits = _base_hop_grasp_hits(scene.base, robot, geometry)
-    return hop_table(scene, robot, geometry) & ~(hits & scene.present_mask).any(axis=-1)
+    present = np.packbits(scene.present_mask)  # the hits' bit order; padding bits are 0 in both
+    return hop_table(scene, robot, geometry) & ~(hits & present).any(axis=-1)
 
 
 @scene_cache(maxsize=256)
 def _base_hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    """(N, N, N) bool: ``[u, v, k]`` the grasp of v after hop u -> v touches k (every object present)."""
+    """(N, N, ceil(N / 8)) uint8: bit k of ``[u, v]`` (``np.packbits`` order) is set when the
+    grasp of v after hop u -> v touches k (every object present). Packed: 28 KiB per
+    geometry and robot at N = 60 instead of 216 KiB, for 256 cached geometries."""
     u, v = np.nonzero(hop_table(base, robot, geometry))
     d = base.positions[v] - base.positions[u]
     out = np.zeros((base.n_objects,) * 3, dtype=bool)
     out[u, v] = entry_fan.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
-    return out
+    packed = np.packbits(out, axis=-1)
+    packed.flags.writeable = False  # shared through the cache
+    return packed
 
 
 def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, int], bool]:
