@@ -19,7 +19,7 @@ import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
 from dual_retrieval_env import entry_fan, sampling, tgraph
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
 from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.tgraph import access, blockers, graph
+from dual_retrieval_env.tgraph import access, blockers, graph, hops
 
 #: sha1 of ``json.dumps(Scene.sample(n, default_rng(seed)).to_dict(), sort_keys=True)``,
 #: first 16 hex digits, pinned when robot 1 got its own capability map (session 5);
@@ -116,13 +116,15 @@ def test_hop_grasp_clear_is_every_hops_own_grasp_test():
     for state in STATES[::2]:
         n = state.n_objects
         for r in range(state.num_robots):
-            table = graph.hop_table(state, r, G)
-            u, v = np.nonzero(table)
+            swept = graph.sweeps(state, G)
+            edge = np.zeros((n, n), dtype=bool)
+            edge[swept.i[swept.walls], swept.j[swept.walls]] = True  # pairs a T-graph edge may join
+            u, v = np.nonzero(hops.hop_table(state, r, G) & (edge | edge.T))
             d = state.positions[v] - state.positions[u]
             hits = entry_fan.grasp_hits(state, r, v, np.arctan2(d[:, 0], d[:, 1]), G)  # present objects only
             expected = np.zeros((n, n), dtype=bool)
             expected[u, v] = ~hits.any(axis=1)
-            assert np.array_equal(graph.hop_grasp_clear(state, r, G), expected)
+            assert np.array_equal(hops.hop_grasp_clear(state, r, G), expected)
             blocked += int((~expected[u, v]).sum())
     assert blocked  # some hop's grasp is blocked
 

@@ -10,7 +10,7 @@ from r's node reaches o whose inner nodes are all vacated spots, o is within r's
 reach, (r, o) has not failed in motion planning, and the arm can hold every hop's
 direction: a side grasp keeps the hand's yaw along the direction of travel, and the
 robot's measured capability map (:mod:`dual_retrieval_env.capability`) says where it
-can hold which yaw (:func:`~dual_retrieval_env.tgraph.graph.hop_ok`). So a robot
+can hold which yaw (:func:`~dual_retrieval_env.tgraph.hops.hop_ok`). So a robot
 travels its view of the graph outward, as a directed graph.
 
 Relocation plans (minimum constraint removal)
@@ -39,7 +39,9 @@ which its own robot can execute by construction; with neither, the robot has no 
 Modules, each importing only those above it in this list:
 
 * :mod:`~dual_retrieval_env.tgraph.graph`: corridor sweeps, the strict and blocked
-  graphs, robot views, the wrist's hop table;
+  graphs;
+* :mod:`~dual_retrieval_env.tgraph.hops`: the wrist's hop table, the hops' grasps,
+  robot views;
 * :mod:`~dual_retrieval_env.tgraph.access`: access queries and approach paths;
 * :mod:`~dual_retrieval_env.tgraph.blockers`: the minimum-blocker search, its replay,
   the strict fallback: relocation plans.
@@ -51,7 +53,8 @@ from dual_retrieval_env import memo
 from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.access import access_path, accessible, approach_paths, approach_points, entry_access
 from dual_retrieval_env.tgraph.blockers import blocker_order, plans, relocation_plan, strict_plan
-from dual_retrieval_env.tgraph.graph import OBJECT_COST, build, entry_points, hop_ok, robot_node
+from dual_retrieval_env.tgraph.graph import OBJECT_COST, build, entry_points, robot_node
+from dual_retrieval_env.tgraph.hops import hop_ok
 
 __all__ = [
     "ArmGeometry",

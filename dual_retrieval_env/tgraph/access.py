@@ -1,7 +1,7 @@
 """Access queries: what a robot can pick now, and along which approach paths.
 
 Robot r can pick object o (access) when a path from r's node in its view of the
-T-graph (:func:`dual_retrieval_env.tgraph.graph.robot_view`) reaches o whose inner
+T-graph (:func:`dual_retrieval_env.tgraph.hops.robot_view`) reaches o whose inner
 nodes are all vacated spots, and (r, o) has not failed in motion planning. The
 motion layer approaches along such a path's last segment (:func:`access_path`), or
 along any other clear one (:func:`approach_paths`).
@@ -17,16 +17,8 @@ from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.dijkstra import shortest_path
-from dual_retrieval_env.tgraph.graph import (
-    hop_grasp_clear,
-    hop_table,
-    robot_node,
-    robot_view,
-    strict_adjacency,
-    strict_entry,
-    strict_robot_edges,
-    sweeps,
-)
+from dual_retrieval_env.tgraph.graph import robot_node, strict_adjacency, strict_entry, strict_robot_edges, sweeps
+from dual_retrieval_env.tgraph.hops import hop_grasp_clear, hop_table, robot_view
 
 __all__ = ["access_path", "accessible", "approach_paths", "approach_points", "entry_access"]
 
@@ -52,7 +44,7 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     nodes are all vacated waypoints, it is within reach, and (robot, object) has not
     failed in motion planning.
 
-    The same set as travelling :func:`~dual_retrieval_env.tgraph.graph.robot_view`
+    The same set as travelling :func:`~dual_retrieval_env.tgraph.hops.robot_view`
     (:func:`accessible_reference`, which the tests compare), computed on the strict
     T-graph's edge arrays: no graph is built, and with nothing vacated only the
     robot's own edges are needed (the sampler's trivial-draw test).

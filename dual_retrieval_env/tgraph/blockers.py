@@ -17,17 +17,8 @@ from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.access import accessible
 from dual_retrieval_env.tgraph.dijkstra import shortest_path
-from dual_retrieval_env.tgraph.graph import (
-    OBJECT_COST,
-    blocked_graph,
-    geometry_of,
-    hop_ok,
-    hop_table,
-    robot_node,
-    robot_view,
-    sweeps,
-    yaw_devs,
-)
+from dual_retrieval_env.tgraph.graph import OBJECT_COST, blocked_graph, geometry_of, robot_node, sweeps, yaw_devs
+from dual_retrieval_env.tgraph.hops import hop_ok, hop_table, robot_view
 
 __all__ = ["blocker_order", "plans", "relocation_plan", "strict_plan"]
 

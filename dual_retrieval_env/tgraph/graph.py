@@ -1,28 +1,23 @@
-"""The T-graph itself: corridor sweeps, the strict and the blocked graph, robot views.
+"""The T-graph itself: corridor sweeps, the strict and the blocked graph.
 
 Pure geometry (numpy, networkx). Every candidate corridor of a scene is swept once
 (:func:`sweeps`) and serves both graphs: the strict T-graph (:func:`build`, every
 edge clear of all other present objects) and the blocked graph (every wall-clear edge
 with the objects it sweeps through, its "blockers"), which the minimum-blocker
-search of :mod:`dual_retrieval_env.tgraph.blockers` travels. A robot travels the
-strict graph outward from its node as a directed graph (:func:`robot_view`), using a
-hop only where its wrist can hold the hop's direction (:func:`hop_ok`) and, into a
-present object, where its forearm clears the other objects at the grasp
-(:func:`hop_grasp_clear`; the entry fan's grasps are checked the same way,
-:func:`entry_fan.grasp_hits`).
+search of :mod:`dual_retrieval_env.tgraph.blockers` travels. How a robot travels the
+strict graph (the hops its wrist can hold, its view) is :mod:`dual_retrieval_env.tgraph.hops`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env import capability, corridor, entry_fan
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
+from dual_retrieval_env import corridor, entry_fan
+from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry
 from dual_retrieval_env.memo import scene_cache
 from dual_retrieval_env.scene import Scene
 
@@ -31,16 +26,13 @@ __all__ = [
     "blocked_graph",
     "build",
     "entry_points",
-    "hop_grasp_clear",
-    "hop_ok",
-    "hop_table",
     "robot_node",
-    "robot_view",
     "strict_adjacency",
     "strict_entry",
     "strict_robot_edges",
-    "yaw_devs",
     "sweeps",
+    "wall_clear_pairs",
+    "yaw_devs",
 ]
 
 #: Path cost of one present object; lengths (m) only break ties between equal counts.
@@ -245,38 +237,6 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
     return _strict_graph(scene, geometry)
 
 
-@scene_cache(maxsize=512)
-def robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
-    """The T-graph as robot ``robot`` travels it (cached): directed, outward from its node.
-
-    Only its own robot node and the objects it can pick; a hop u -> v only where
-    the wrist can hold the hop's direction (:func:`hop_ok`); no edge to an object
-    whose motion failed for this robot (the paper invalidates that robot-object edge).
-    """
-    graph = build(scene, geometry)
-    reach = in_reach(scene, robot, geometry)
-    src, n = robot_node(scene, robot), scene.n_objects
-    # Present objects out of reach cannot be picked, so they cannot be on its path.
-    keep = [k for k in range(n) if reach[k] or k not in scene.present]
-    failed = {o for r, o in scene.failed if r == robot}
-    hop = hop_ok(scene, robot, geometry)
-    # A hop into a present object ends in its grasp, which the forearm must clear too.
-    held = hop_grasp_clear(scene, robot, geometry)
-    present = scene.present_mask
-    view = nx.DiGraph()
-    view.add_nodes_from([src] + keep)
-    for o in graph.neighbors(src):
-        if o in view and o not in failed:
-            view.add_edge(src, o, **graph.edges[src, o])
-    sub = graph.subgraph(keep)
-    for a, b, data in sub.edges(data=True):
-        if hop(a, b) and (held[a, b] or not present[b]):
-            view.add_edge(a, b, **data)
-        if hop(b, a) and (held[b, a] or not present[a]):
-            view.add_edge(b, a, **data)
-    return view
-
-
 @scene_cache(maxsize=4096)
 def strict_robot_edges(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
     """(R, N) bool: the strict T-graph's robot-object edges (some clear, usable entry).
@@ -319,78 +279,13 @@ def strict_adjacency(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
     return out
 
 
-def hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    """(N, N) bool: ``hop_table[u, v]`` is :func:`hop_ok` ``(u, v)`` (cached per geometry)."""
-    return _base_hop_table(scene.base, robot, geometry)
-
-
-@scene_cache(maxsize=1024)
-def _base_hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    # A first cache on the scene's geometry spares the key building of the second.
-    return _hop_table(
-        scene.positions.tobytes(),
-        geometry.grasp_height(scene.heights).tobytes(),
-        capability.layout_key(scene, robot),
-        geometry.max_yaw,
-    )
-
-
-def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    """(N, N) bool: ``[u, v]`` the robot's forearm and wrist touch no present object
-    when it grasps v after the hop u -> v (:func:`entry_fan.grasp_hits`), for every
-    pair :func:`hop_ok` allows (False elsewhere)."""
-    hits = _base_hop_grasp_hits(scene.base, robot, geometry)
-    present = np.packbits(scene.present_mask)  # the hits' bit order; padding bits are 0 in both
-    return hop_table(scene, robot, geometry) & ~(hits & present).any(axis=-1)
-
-
 @scene_cache(maxsize=256)
-def _base_hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    """(N, N, ceil(N / 8)) uint8: bit k of ``[u, v]`` (``np.packbits`` order) is set when the
-    grasp of v after hop u -> v touches k (every object present). Packed: 28 KiB per
-    geometry and robot at N = 60 instead of 216 KiB, for 256 cached geometries."""
-    u, v = np.nonzero(hop_table(base, robot, geometry))
-    d = base.positions[v] - base.positions[u]
-    out = np.zeros((base.n_objects,) * 3, dtype=bool)
-    out[u, v] = entry_fan.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
-    packed = np.packbits(out, axis=-1)
-    packed.flags.writeable = False  # shared through the cache
-    return packed
-
-
-def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, int], bool]:
-    """``ok(u, v)``: the robot can move the hand straight from object u's spot to v's.
-
-    A side grasp holds the hand's yaw along the direction of travel, so the hand
-    must be able to hold that yaw at u, half-way and at v (the robot's capability
-    map, at v's grasp height). Without this, a bent access path through a vacated
-    spot could approach an object sideways or from behind, which the arm cannot do
-    (it showed as grasp-pose collisions in motion planning).
-    """
-    table = hop_table(scene, robot, geometry)
-    return lambda u, v: bool(table[u, v])
-
-
-@scene_cache(maxsize=256)
-def _hop_table(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, max_yaw: float | None) -> np.ndarray:
-    """(N, N) bool: the hand can hold hop u -> v's yaw at u, half-way and at v
-    (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
-
-    Keyed by the positions, not the scene, so every state of an episode shares it.
-    """
-    pos = np.frombuffer(positions).reshape(-1, 2)
-    gz = np.frombuffer(grasp_z)
-    cmap = capability.for_layout(layout)
-    base = (layout.base_x, layout.mount.base_y)
-    d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
-    yaw = np.rad2deg(np.arctan2(d[..., 0], d[..., 1]))
-    z = np.broadcast_to(gz[None, :], yaw.shape)
-    ok = np.ones(yaw.shape, dtype=bool)
-    for s in (0.0, 0.5, 1.0):
-        pt = pos[:, None, :] + s * d
-        ok &= cmap.can_pose(pt[..., 0] - base[0], pt[..., 1], z, yaw)
-    if max_yaw is not None:
-        bearing = pos - np.asarray(base, dtype=float)
-        ok &= corridor.within_yaw(d, bearing[None, :, :], max_yaw)  # at v
-        ok &= corridor.within_yaw(d, bearing[:, None, :], max_yaw)  # at u
-    return ok
+def wall_clear_pairs(base: Scene, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N) bool, symmetric: the object pairs whose corridor stays off the walls (the
+    only pairs a T-graph edge may join, in any state of the geometry)."""
+    swept = sweeps(base, geometry)
+    out = np.zeros((base.n_objects,) * 2, dtype=bool)
+    out[swept.i[swept.walls], swept.j[swept.walls]] = True
+    out |= out.T
+    out.flags.writeable = False
+    return out

@@ -1,0 +1,136 @@
+"""How a robot travels the T-graph: the hops its wrist can hold, the grasps they end in, its view.
+
+Pure geometry (numpy, networkx). A robot travels the strict graph
+(:mod:`dual_retrieval_env.tgraph.graph`) outward from its node as a directed graph
+(:func:`robot_view`), using a hop only where its wrist can hold the hop's direction
+(:func:`hop_ok`, the capability map at u, half-way and at v) and, into a present
+object, where its forearm clears the other objects at the grasp
+(:func:`hop_grasp_clear`; the entry fan's grasps are checked the same way,
+:func:`dual_retrieval_env.entry_fan.grasp_hits`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import networkx as nx
+import numpy as np
+
+from dual_retrieval_env import capability, corridor, entry_fan
+from dual_retrieval_env.corridor import ArmGeometry, in_reach
+from dual_retrieval_env.memo import scene_cache
+from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.tgraph.graph import build, robot_node, wall_clear_pairs
+
+__all__ = ["hop_grasp_clear", "hop_ok", "hop_table", "robot_view"]
+
+
+@scene_cache(maxsize=512)
+def robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
+    """The T-graph as robot ``robot`` travels it (cached): directed, outward from its node.
+
+    Only its own robot node and the objects it can pick; a hop u -> v only where
+    the wrist can hold the hop's direction (:func:`hop_ok`); no edge to an object
+    whose motion failed for this robot (the paper invalidates that robot-object edge).
+    """
+    graph = build(scene, geometry)
+    reach = in_reach(scene, robot, geometry)
+    src, n = robot_node(scene, robot), scene.n_objects
+    # Present objects out of reach cannot be picked, so they cannot be on its path.
+    keep = [k for k in range(n) if reach[k] or k not in scene.present]
+    failed = {o for r, o in scene.failed if r == robot}
+    hop = hop_ok(scene, robot, geometry)
+    # A hop into a present object ends in its grasp, which the forearm must clear too.
+    held = hop_grasp_clear(scene, robot, geometry)
+    present = scene.present_mask
+    view = nx.DiGraph()
+    view.add_nodes_from([src] + keep)
+    for o in graph.neighbors(src):
+        if o in view and o not in failed:
+            view.add_edge(src, o, **graph.edges[src, o])
+    sub = graph.subgraph(keep)
+    for a, b, data in sub.edges(data=True):
+        if hop(a, b) and (held[a, b] or not present[b]):
+            view.add_edge(a, b, **data)
+        if hop(b, a) and (held[b, a] or not present[a]):
+            view.add_edge(b, a, **data)
+    return view
+
+
+def hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N) bool: ``hop_table[u, v]`` is :func:`hop_ok` ``(u, v)`` (cached per geometry)."""
+    return _base_hop_table(scene.base, robot, geometry)
+
+
+@scene_cache(maxsize=1024)
+def _base_hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    # A first cache on the scene's geometry spares the key building of the second.
+    return _hop_table(
+        scene.positions.tobytes(),
+        geometry.grasp_height(scene.heights).tobytes(),
+        capability.layout_key(scene, robot),
+        geometry.max_yaw,
+    )
+
+
+def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N) bool: ``[u, v]`` the robot's forearm and wrist touch no present object
+    when it grasps v after the hop u -> v (:func:`entry_fan.grasp_hits`), for every
+    pair :func:`hop_ok` allows whose corridor stays off the walls (False elsewhere: no
+    T-graph edge joins any other pair, so no other grasp is posed)."""
+    hits = _base_hop_grasp_hits(scene.base, robot, geometry)
+    present = np.packbits(scene.present_mask)  # the hits' bit order; padding bits are 0 in both
+    posed = hop_table(scene, robot, geometry) & wall_clear_pairs(scene.base, geometry)
+    return posed & ~(hits & present).any(axis=-1)
+
+
+@scene_cache(maxsize=256)
+def _base_hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N, ceil(N / 8)) uint8: bit k of ``[u, v]`` (``np.packbits`` order) is set when the
+    grasp of v after hop u -> v touches k (every object present; wall-clear hops only). Packed: 28 KiB per
+    geometry and robot at N = 60 instead of 216 KiB, for 256 cached geometries."""
+    u, v = np.nonzero(hop_table(base, robot, geometry) & wall_clear_pairs(base, geometry))
+    d = base.positions[v] - base.positions[u]
+    out = np.zeros((base.n_objects,) * 3, dtype=bool)
+    out[u, v] = entry_fan.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
+    packed = np.packbits(out, axis=-1)
+    packed.flags.writeable = False  # shared through the cache
+    return packed
+
+
+def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, int], bool]:
+    """``ok(u, v)``: the robot can move the hand straight from object u's spot to v's.
+
+    A side grasp holds the hand's yaw along the direction of travel, so the hand
+    must be able to hold that yaw at u, half-way and at v (the robot's capability
+    map, at v's grasp height). Without this, a bent access path through a vacated
+    spot could approach an object sideways or from behind, which the arm cannot do
+    (it showed as grasp-pose collisions in motion planning).
+    """
+    table = hop_table(scene, robot, geometry)
+    return lambda u, v: bool(table[u, v])
+
+
+@scene_cache(maxsize=256)
+def _hop_table(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, max_yaw: float | None) -> np.ndarray:
+    """(N, N) bool: the hand can hold hop u -> v's yaw at u, half-way and at v
+    (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
+
+    Keyed by the positions, not the scene, so every state of an episode shares it.
+    """
+    pos = np.frombuffer(positions).reshape(-1, 2)
+    gz = np.frombuffer(grasp_z)
+    cmap = capability.for_layout(layout)
+    base = (layout.base_x, layout.mount.base_y)
+    d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
+    yaw = np.rad2deg(np.arctan2(d[..., 0], d[..., 1]))
+    z = np.broadcast_to(gz[None, :], yaw.shape)
+    ok = np.ones(yaw.shape, dtype=bool)
+    for s in (0.0, 0.5, 1.0):
+        pt = pos[:, None, :] + s * d
+        ok &= cmap.can_pose(pt[..., 0] - base[0], pt[..., 1], z, yaw)
+    if max_yaw is not None:
+        bearing = pos - np.asarray(base, dtype=float)
+        ok &= corridor.within_yaw(d, bearing[None, :, :], max_yaw)  # at v
+        ok &= corridor.within_yaw(d, bearing[:, None, :], max_yaw)  # at u
+    return ok
