@@ -310,14 +310,16 @@ def _replay(scene: Scene, robot: int, order: list[int], geometry: ArmGeometry) -
         if nxt is None:
             # Scored on the state after the relocation, failed pairs retried as the env does.
             retried = state.clear_failed()
-            options = [
-                (len(o), a, o)
-                for a in sorted(acc)
-                if (o := blocker_order(retried, robot, geometry, gone=frozenset({a})))
-            ]
-            if not options:
+            best: tuple[int, int, list[int]] | None = None  # (length, object, path): the lowest index of the shortest
+            for a in sorted(acc):
+                o = blocker_order(retried, robot, geometry, gone=frozenset({a}))
+                if o and (best is None or len(o) < best[0]):
+                    best = (len(o), a, o)
+                    if len(o) == 1:
+                        break  # the target alone: no later object can do better, and ties go to the lower index
+            if best is None:
                 return None
-            _, nxt, remaining = min(options, key=lambda t: t[:2])
+            _, nxt, remaining = best
             remaining = list(remaining)
         else:
             remaining.remove(nxt)
