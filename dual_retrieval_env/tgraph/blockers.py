@@ -240,11 +240,16 @@ def blocker_order(
     blocker sets (edges and their walls do not change), and every entry direction
     of a robot edge is kept, so the answer is the same as for the scene without them.
     """
-    goal = scene.target if goal is None else goal
+    return list(_blocker_order(scene, robot, geometry, scene.target if goal is None else goal, gone))
+
+
+@scene_cache(maxsize=4096)
+def _blocker_order(scene: Scene, robot: int, geometry: ArmGeometry, goal: int, gone: frozenset[int]) -> tuple[int, ...]:
+    # Replays of different states meet the same stuck states and ask the same lookahead.
     search = _BlockerSearch(scene, robot, geometry, goal, gone)
     adjacency = _adjacency(geometry_of(scene), geometry)
     path = search.shortest(adjacency)
-    return [] if path is None else search.order(None, path, adjacency)
+    return () if path is None else tuple(search.order(None, path, adjacency))
 
 
 def blocker_order_reference(
