@@ -176,6 +176,7 @@ class _BlockerSearch:
         # The same float operations as weight(), element by element.
         weights = (length + OBJECT_COST * (0.5 * (self.cost[a] + self.cost[b]) + left.sum(axis=1))).tolist()
         bad_l, hop = bad.tolist(), self.hop_table.tolist()
+        entry = self._robot_hops()
 
         def neighbours(v: int):
             for u, e in succ[v]:
@@ -183,23 +184,27 @@ class _BlockerSearch:
                     if bad_l[e] or not hop[v][u]:
                         continue
                     cost = weights[e]
-                elif (cost := self._robot_hop(v, u)) is None:
+                elif v == src:  # a robot edge: out of its own node only, into u
+                    if (cost := entry[u]) is None:
+                        continue
+                elif u != src or (cost := entry[v]) is None:  # back into its node, or another robot's
                     continue
                 yield u, cost
 
         return shortest_path(src, goal, neighbours)
 
-    def _robot_hop(self, v: int, u: int) -> float | None:
-        """:meth:`weight` of a hop between an object and a robot node."""
-        if self.src not in (u, v):
-            return None  # another robot's node
-        obj = u if v == self.src else v
-        if self.stuck[obj] or obj in self.failed:
-            return None
-        option = self._entry_choices()[obj]
-        if option is None:
-            return None
-        return option[2] + OBJECT_COST * (0.5 * self.cost[obj] + len(option[0]))
+    def _robot_hops(self) -> list[float | None]:
+        """Per object, :meth:`weight` of the hop between it and the robot's node (None
+        where the search may not take it), as Python floats (the same values)."""
+        choices = self._entry_choices()
+        stuck = self.stuck.tolist()
+        out: list[float | None] = []
+        for obj, option in enumerate(choices):
+            if option is None or stuck[obj] or obj in self.failed:
+                out.append(None)
+            else:
+                out.append(option[2] + OBJECT_COST * (0.5 * float(self.cost[obj]) + len(option[0])))
+        return out
 
     def order(self, graph: nx.Graph | None, path: list[int], adjacency: tuple | None = None) -> list[int]:
         """The objects ``path`` touches, in the order met, its own present nodes included.
