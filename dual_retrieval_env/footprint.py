@@ -53,20 +53,22 @@ def _store(cmap: CapabilityMap) -> _Store:
     i, j, k, t = np.unravel_index(flat, cmap.pose.shape)
     base = np.array([0.0, cmap.key.base_y, cmap.key.base_z])
     pts = tuple(np.empty((len(flat), POINTS), np.float16) for _ in range(3))
-    for s in range(0, len(flat), 2048):  # in chunks: the float64 intermediate stays small
-        c = slice(s, s + 2048)
+    bounds = np.empty((len(flat), LINKS, 4))
+    for s in range(0, len(flat), 512):  # in chunks: the float64 intermediates stay small
+        c = slice(s, s + 512)
         posed = kinematics.link_points(cmap.q[i[c], j[c], k[c], t[c]].astype(float))
         posed = posed @ kinematics.BASE_ROTATION.T + base
         rel = posed - np.stack([cmap.dx[i[c]], cmap.y[j[c]], cmap.z[k[c]]], axis=-1)[:, None, :]
         for a in range(3):
             pts[a][c] = rel[..., a]
-    # The bounds of the stored (rounded) samples, per link.
-    x, y, z = (a.astype(float).reshape(len(flat), LINKS, -1) for a in pts)
-    cx, cy = (x.min(axis=2) + x.max(axis=2)) / 2, (y.min(axis=2) + y.max(axis=2)) / 2
-    radius = np.sqrt(((x - cx[..., None]) ** 2 + (y - cy[..., None]) ** 2).max(axis=2)) if len(flat) else cx
+        # The bounds of the stored (rounded) samples, per link.
+        x, y, z = (a[c].astype(float).reshape(-1, LINKS, kinematics.POINTS_PER_LINK) for a in pts)
+        cx, cy = (x.min(axis=2) + x.max(axis=2)) / 2, (y.min(axis=2) + y.max(axis=2)) / 2
+        radius = np.sqrt(((x - cx[..., None]) ** 2 + (y - cy[..., None]) ** 2).max(axis=2))
+        bounds[c] = np.stack([cx, cy, radius, z.min(axis=2)], axis=-1)
     row = np.full(cmap.pose.size, -1)
     row[flat] = np.arange(len(flat))
-    return _Store(row, pts, np.stack([cx, cy, radius, z.min(axis=2)], axis=-1))
+    return _Store(row, pts, bounds)
 
 
 @dataclass(frozen=True)
