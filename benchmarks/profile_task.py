@@ -28,6 +28,8 @@ from benchmarks.common import quiet_stdout, sample_scene
 #: wrapper that makes it; OMPL's C++ ``solve`` likewise shows up in ``rrt.rrt_connect``.
 IK = {("sim.py", "inverse_kinematics")}
 COLLISION = {("sim.py", "contacts_fast"), ("sim.py", "contacts"), ("sim.py", "closest")}
+#: The distance queries of clearance certificates (``--certify``): getClosestPoints, getAABB.
+COLLISION |= {("sim_clearance.py", "pair_distances"), ("sim_clearance.py", "link_aabbs")}
 OMPL = {("rrt.py", "rrt_connect")}
 CATEGORIES = (
     "pybullet IK",
@@ -59,8 +61,10 @@ def _classify(stats: pstats.Stats) -> dict[str, float]:
     return out
 
 
-def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str = "search"):
+def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str = "search", certify: bool = False):
     """Profile the first ``tasks`` plan_task calls of an episode of ``policy_name``.
+
+    ``certify``: with clearance-certified samples (``MotionPlanner.certify``).
 
     Returns ``(shares, total_seconds, task_motions, stats)``; the env runs unprofiled
     except inside ``plan_task``.
@@ -72,8 +76,11 @@ def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str
         env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="planned")
         obs, info = env.reset(seed=seed, options={"scene": scene})
     planner = env.unwrapped._executor.planner
+    if certify:
+        planner.certify = True
     prof = cProfile.Profile()
     original, motions = planner.plan_task, []
+    evals0 = planner.sim.counters["clearance"]
 
     def profiled(*a, **kw):
         if len(motions) >= tasks:
@@ -96,11 +103,12 @@ def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str
             obs, _, term, trunc, info = env.step(policy(obs, info))
             if term or trunc:
                 break
+        evals = planner.sim.counters["clearance"] - evals0  # (after the profiled tasks: a bound)
     finally:
         env.close()
     stats = pstats.Stats(prof)
     shares = _classify(stats)
-    return shares, sum(shares.values()), motions, stats
+    return shares, sum(shares.values()), motions, stats, evals
 
 
 def profile_table(shares: dict[str, float], total: float) -> tuple[list[str], list[list[str]]]:
@@ -119,10 +127,11 @@ def main() -> None:
     ap.add_argument("--tasks", type=int, default=1, help="plan_task calls to profile")
     ap.add_argument("--policy", default="search", help="the episode's policy (search; random meets more failures)")
     ap.add_argument("--top", type=int, default=15, help="also print the top functions by own time")
+    ap.add_argument("--certify", action="store_true", help="with clearance-certified samples (motion/clearance.py)")
     args = ap.parse_args()
     from benchmarks.common import table
 
-    shares, total, motions, stats = profile(args.n_objects, args.seed, args.tasks, args.policy)
+    shares, total, motions, stats, evals = profile(args.n_objects, args.seed, args.tasks, args.policy, args.certify)
     for tm in motions:
         print(
             f"task (obj {tm.obj}, robot {tm.robot}): ok={tm.ok} rrt={tm.used_rrt} ik={tm.ik_calls} "
@@ -131,6 +140,7 @@ def main() -> None:
     print(
         f"{len(motions)} plan_task calls: {sum(tm.collision_checks for tm in motions):,} collision queries, "
         f"{sum(tm.ik_calls for tm in motions):,} IK calls, {sum(tm.used_rrt for tm in motions)} with RRT"
+        + (f", {evals:,} clearance distance evaluations" if args.certify else "")
     )
     print(table(*profile_table(shares, total)))
     if args.top:

@@ -14,6 +14,14 @@ sampled so that no point of the arm moves more than ``STEP`` = 2 * MARGIN betwee
 samples (``LEVER`` bounds each joint's lever arm), so a segment whose samples are
 all valid is valid in between as well.
 
+What the contact query enforces (``python -m benchmarks.clearance_probe contacts``):
+Bullet reports a pair of compound colliders only where the children's AABBs overlap,
+so a pair closer than ``MARGIN`` is seen only when its AABBs overlap (a cylinder
+2.9 mm from the hand, or 0.5 mm from a box body, is not reported and passes); the
+rule above is the verdict of the reported contacts. Raising the contact breaking
+threshold makes some of those pairs reported (arm against cylinder), so it would
+change verdicts; it is left at Bullet's default.
+
 Determinism: no wall clock enters any result. OMPL is reseeded with a seed derived
 from (seed, robot, object, segment) right before each fresh ``SimpleSetup``, and it
 terminates on a budget of validity checks, not on time. ``planning_time`` is reported
@@ -28,8 +36,10 @@ Franka Hand's finger speed.
 
 Modules: :mod:`~dual_retrieval_env.motion.trajectory` (what the layer produces, its
 constants), :mod:`~dual_retrieval_env.motion.segments` (validity, joint segments, RRT,
-Cartesian lines), :mod:`~dual_retrieval_env.motion.execute` (execution and arm-arm
-conflicts), :mod:`~dual_retrieval_env.motion.planner` (:class:`MotionPlanner`: tasks).
+Cartesian lines), :mod:`~dual_retrieval_env.motion.clearance` (clearance-certified
+samples: the same verdicts in fewer contact queries, off by default),
+:mod:`~dual_retrieval_env.motion.execute` (execution and arm-arm conflicts),
+:mod:`~dual_retrieval_env.motion.planner` (:class:`MotionPlanner`: tasks).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ from dual_retrieval_env import capability
 from dual_retrieval_env import robots as rb
 from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.motion.execute import Execution
-from dual_retrieval_env.motion.segments import Segments, first_hit
+from dual_retrieval_env.motion.segments import Segments, certified_hit
 from dual_retrieval_env.motion.trajectory import (
     ENTRY_Y,
     LIFT,
@@ -47,6 +47,7 @@ class MotionPlanner(Segments, Execution):
         grasp_time: float | None = None,
         rrt_checks: int = 20000,
         seed: int = 0,
+        certify: bool = False,
     ) -> None:
         """Build a planner over the arms of ``sim``.
 
@@ -61,6 +62,9 @@ class MotionPlanner(Segments, Execution):
                 None: finger travel / Franka Hand finger speed (:mod:`timeparam`).
             rrt_checks: Bound on the validity checks of one RRTConnect query.
             seed: Feeds the per-query OMPL seeds.
+            certify: Clearance-certified samples on straight segments (the same
+                verdicts in fewer contact queries, but slower here: see
+                :mod:`~dual_retrieval_env.motion.clearance`).
 
         Raises:
             ValueError: If a scaling factor is outside (0, 1] or grasp_time < 0.
@@ -70,7 +74,7 @@ class MotionPlanner(Segments, Execution):
         self.accel_scaling = tp.check_scaling("accel_scaling", accel_scaling)
         if grasp_time is not None and not (np.isfinite(grasp_time) and grasp_time >= 0):
             raise ValueError(f"grasp_time must be None or a non-negative number, got {grasp_time!r}")
-        self.grasp_time, self.rrt_checks, self.seed = grasp_time, rrt_checks, seed
+        self.grasp_time, self.rrt_checks, self.seed, self.certify = grasp_time, rrt_checks, seed, certify
         self.slots: list[list[int | None]] = [[None] * rb.N_SLOTS for _ in robots]
         self.placed = [0] * len(robots)
         self._rrt = False
@@ -99,6 +103,8 @@ class MotionPlanner(Segments, Execution):
         for r in self.robots:
             r.reset()
         self._skip = {b for i in self._in_slots() if (b := self.sim.object_body(i)) is not None}
+        if self._clearance is not None:
+            self._clearance.reset()
 
     # -- timing --------------------------------------------------------------------
     def _traj(
@@ -204,8 +210,8 @@ class MotionPlanner(Segments, Execution):
         self._prepare(scene)
         arm, o = self.robots[robot], scene.objects[obj]
         body = self.sim.object_body(obj)
-        free = lambda q: self.valid(arm, q)
-        near = lambda q: self.valid(arm, q, ignore=body)
+        free = self._check(arm)
+        near = self._check(arm, ignore=body)
         arm.set_fingers(tp.pregrasp_opening(o.radius))
         z = rb.grasp_height(o.height)
         dirs = np.diff(path, axis=0)
@@ -228,7 +234,7 @@ class MotionPlanner(Segments, Execution):
         q_entry = self._ik(arm, pts3[0], quats[0], "entry", free, seed=q_grasp if entry_seed is None else entry_seed)
         way_in = self._polyline(arm, pts3, quats, q_entry, free, "approach")
         q_pre = way_in[-1]
-        if first_hit(near, self.densify(q_pre, q_grasp))[0] is not None:
+        if certified_hit(near, self.densify(q_pre, q_grasp))[0] is not None:
             raise PlanningFailed("collision: grasp approach")
         sb = arm.standby_q
         pick = np.concatenate(
@@ -240,7 +246,7 @@ class MotionPlanner(Segments, Execution):
         drop = z - o.height / 2
         arm.attach(body, drop)
         shelf = self.sim.bodies["shelf"]
-        lifting = lambda q: self.valid(arm, q, carry_free=shelf)
+        lifting = self._check(arm, carry_free=shelf)
         q_lift = self._ik(arm, gpos + [0, 0, LIFT], gquat, "lift", near, seed=q_grasp)
         out1 = self._checked(lifting, q_grasp, q_lift, "collision: lift")
         back3 = np.vstack([gpos + [0, 0, LIFT], pts3[::-1] + [0, 0, LIFT]])
@@ -268,7 +274,7 @@ class MotionPlanner(Segments, Execution):
         ppos, pquat = arm.grasp_pose(o.__class__(sx, sy, o.radius, o.height), a)
         ppos[2] += TABLE_Z
         pedestal = self.sim.bodies[f"table_{arm.index}"]
-        lowering = lambda q: self.valid(arm, q, carry_free=pedestal)
+        lowering = self._check(arm, carry_free=pedestal)
         arm.set_q(arm.standby_q)
         q_above = self._ik(arm, ppos + [0, 0, LIFT], pquat, "place", free)
         q_pre = self._ik(arm, ppos - PRE * np.r_[a, 0] + [0, 0, LIFT], pquat, "preplace", free, seed=q_above)
@@ -283,7 +289,7 @@ class MotionPlanner(Segments, Execution):
         )
         arm.release()
         ignore = self.sim.object_body(obj)
-        empty = lambda q: self.valid(arm, q, ignore=ignore)
+        empty = self._check(arm, ignore=ignore)
         back = np.concatenate(
             [
                 q_put[None],

@@ -13,12 +13,13 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dual_retrieval_env.motion.clearance import EPS, Check, Clearance
 from dual_retrieval_env.motion.trajectory import LEVER, LINE_TOL, MARGIN, SELF_SKIP, STEP, PlanningFailed
 from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.rrt import rrt_connect
 from dual_retrieval_env.sim import Sim
 
-__all__ = ["COARSE_STRIDE", "LazyBudget", "Segments", "first_hit"]
+__all__ = ["COARSE_STRIDE", "LazyBudget", "Segments", "certified_hit", "first_hit"]
 
 #: Every how many samples the coarse pass of :func:`first_hit` checks a segment.
 COARSE_STRIDE = 8
@@ -56,6 +57,57 @@ def first_hit(
             queries += 1
             if not check(pts[j]):
                 return j, queries
+    return None, queries
+
+
+def certified_hit(
+    check: Callable[[np.ndarray], bool], pts: np.ndarray, stride: int = COARSE_STRIDE
+) -> tuple[int | None, int]:
+    """A sample of ``pts`` failing ``check``, or None: the verdict of checking every sample.
+
+    Coarse to fine as :func:`first_hit`: every ``stride``-th sample is checked first,
+    plainly (a colliding segment costs what it cost); then, at each other sample not
+    yet known valid, a distance query is tried first: if it certifies the sample, it
+    certifies every sample within its budget as well; else the sample is checked.
+    After a failed certificate with clearance c, the next attempt waits until the arm
+    has moved ``MARGIN + EPS + STEP - c``, since no clearance can grow faster than
+    that (the samples in between are checked). A valid segment leaves the arm at its
+    last sample. Falls back to ``first_hit`` for a ``check`` without certificates.
+
+    Returns:
+        (index of a failing sample or None; plain ``check`` calls made).
+    """
+    if not getattr(check, "certifies", False):
+        return first_hit(check, pts, stride)
+    certify = check.certify
+    n, queries = len(pts), 0
+    known = np.zeros(n, dtype=bool)  # certified or checked valid
+    motion = np.abs(np.diff(pts, axis=0)) @ LEVER  # lever-arm motion between consecutive samples
+    travel = np.concatenate([[0.0], np.cumsum(motion)])  # along the segment, from sample 0
+    failed = (0.0, -np.inf)  # (travel, needed travel) of the last failed certificate
+    memo: dict = {}  # self-pair distances measured on this segment
+
+    def visit(i: int) -> bool:
+        nonlocal queries, failed
+        if abs(travel[i] - failed[0]) >= failed[1]:
+            budget, world = certify(pts[i], memo)
+            if budget is not None:
+                known[:] |= budget.covers(pts)
+                return True
+            failed = (travel[i], MARGIN + EPS + STEP - world)
+        queries += 1
+        known[i] = check(pts[i])
+        return known[i]
+
+    for c in range(stride - 1, n - 1, stride):
+        queries += 1
+        if not check(pts[c]):
+            return c, queries
+        known[c] = True
+    for j in range(n):
+        if not known[j] and not visit(j):
+            return j, queries
+    check.arm.set_q(pts[-1])
     return None, queries
 
 
@@ -127,6 +179,19 @@ class Segments:
     seed: int
     _rrt: bool  # an RRT query ran during the current task
     _skip: set[int]  # bodies the checks ignore (objects already in place slots)
+    certify: bool = False  # clearance-certified samples on straight segments (off: measured slower)
+    _clearance: Clearance | None = None  # distance queries of the certified checks (per planner)
+
+    def _check(self, arm: Panda, ignore: int | None = None, carry_free: int | None = None) -> Check:
+        """:meth:`valid` of ``arm`` under these exclusions; with :attr:`certify`, with clearance certificates.
+
+        The certificates (:mod:`~dual_retrieval_env.motion.clearance`) give the same
+        verdicts in far fewer contact queries, but each costs several distance queries
+        (``benchmarks/clearance_probe.py``): off by default.
+        """
+        if self.certify and self._clearance is None:
+            self._clearance = Clearance(self.sim)
+        return Check(self.valid, self._clearance if self.certify else None, arm, ignore, carry_free, self._skip)
 
     def valid(self, arm: Panda, q: np.ndarray, ignore: int | None = None, carry_free: int | None = None) -> bool:
         """Whether ``arm`` at ``q`` (with its carried object) is collision-free.
@@ -166,12 +231,13 @@ class Segments:
     ) -> np.ndarray | None:
         """The dense samples of q0 -> q1 (q0 excluded) if all pass ``check``, else None.
 
-        ``lazy``: coarse to fine (:func:`first_hit`), the same verdict in fewer queries
-        on colliding segments; else one by one in order (the reference).
+        ``lazy``: coarse to fine, with clearance certificates where ``check`` has them
+        (:func:`certified_hit`), the same verdict in
+        fewer queries; else one by one in order (the reference).
         """
         pts = self.densify(q0, q1)
         if lazy:
-            return pts if first_hit(check, pts)[0] is None else None
+            return pts if certified_hit(check, pts)[0] is None else None
         return pts if all(check(q) for q in pts) else None
 
     def _path(self, waypoints: list[np.ndarray]) -> np.ndarray:
@@ -193,7 +259,7 @@ class Segments:
         if path is None:
             raise PlanningFailed(f"collision: straight and rrt failed ({key})")
         dense = self._path(path)
-        if first_hit(check, dense[1:-1])[0] is not None:
+        if certified_hit(check, dense[1:-1])[0] is not None:
             raise PlanningFailed(f"collision: rrt path invalid when densified ({key})")
         return dense
 
@@ -266,7 +332,7 @@ class Segments:
         for k in range(len(pts3) - 1):
             if k > 0 and not np.allclose(quats[k], quats[k - 1]):  # turn the hand at the waypoint
                 out.append(self._ik(arm, pts3[k], quats[k], what, check, seed=out[-1]))
-                if first_hit(check, self.densify(out[-2], out[-1]))[0] is not None:
+                if certified_hit(check, self.densify(out[-2], out[-1]))[0] is not None:
                     raise PlanningFailed(f"collision: {what} turn")
             out += self._line(arm, pts3[k], pts3[k + 1], quats[k], out[-1], check, what)
         return out
