@@ -116,16 +116,21 @@ def lever(samples: int = 400, seed: int = 0) -> list[str]:
     ]
 
 
-def ab(n_objects: int = 20, seed: int = 0, tasks: int = 10, reps: int = 3) -> list[str]:
-    """Replay the unloaded straight segments of the first ``tasks`` plans: plain against certified."""
+def ab(n_objects: int = 20, seed: int = 0, tasks: int = 10, reps: int = 3, reach: float | None = None) -> list[str]:
+    """Replay the unloaded straight segments of the first ``tasks`` plans: plain against certified.
+
+    ``reach``: the certificates' ``REACH`` (m) for this run (None: the module's).
+    """
     from dual_retrieval_env import robots as R
-    from dual_retrieval_env.motion import MotionPlanner
+    from dual_retrieval_env.motion import MotionPlanner, clearance
     from dual_retrieval_env.motion import segments as S
     from dual_retrieval_env.sim import Sim
 
     scene, reason = sample_scene(n_objects, seed)
     if scene is None:
         raise ValueError(reason)
+    if reach is not None:
+        clearance.REACH = reach
     sim = Sim(scene.shelf)
     arms = R.make_robots(sim, scene)
     planner = MotionPlanner(sim, arms, certify=True)
@@ -177,7 +182,7 @@ def ab(n_objects: int = 20, seed: int = 0, tasks: int = 10, reps: int = 3) -> li
     sim.close()
     a, b = min(plain_s), min(cert_s)
     return [
-        f"N = {n_objects}, seed {seed}: {len(done)} plan_task calls, {len(recorded)} unloaded straight segments "
+        f"N = {n_objects}, seed {seed}, REACH {clearance.REACH} m: {len(done)} plan_task calls, {len(recorded)} unloaded straight segments "
         f"({sum(plain)} valid), {reps} alternating replays, same verdicts",
         f"contact queries: plain {counts['plain queries']:,}; certified {counts['certified queries']:,} "
         f"+ {counts['distance evaluations']:,} distance evaluations",
@@ -195,13 +200,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tasks", type=int, default=10)
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reach", type=float, default=None, help="ab: the certificates' REACH (m)")
     args = ap.parse_args()
     if "contacts" in args.parts:
         print("\n".join(contacts()))
     if "lever" in args.parts:
         print("\n".join(lever()))
     if "ab" in args.parts:
-        print("\n".join(ab(args.n_objects, args.seed, args.tasks, args.reps)))
+        print("\n".join(ab(args.n_objects, args.seed, args.tasks, args.reps, args.reach)))
 
 
 if __name__ == "__main__":
