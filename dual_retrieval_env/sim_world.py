@@ -51,7 +51,7 @@ class WorldBuilder:
     _tables_for: tuple | None
     _target: int | None
     _p: Any
-    _world_changed: Any  # Sim._world_changed: the collision focus follows body creation and removal
+    _world_changed: Any  # FocusCalls._world_changed: the collision focus follows body creation and removal
     _hot: Any  # Sim._hot: a pybullet function bound to the client (posing is on the planner's hot path)
 
     def set_pose(self, body: int, pos: Sequence[float], quat: Sequence[float] = (0, 0, 0, 1)) -> None:
