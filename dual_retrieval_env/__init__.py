@@ -37,6 +37,8 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="dual_retrieval_env.env:DualRetrievalEnv",
+        # gym.make_vec(..., vectorization_mode="vector_entry_point", workers=W): K = num_envs / W envs per process.
+        vector_entry_point="dual_retrieval_env.vector:BatchedVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
         disable_env_checker=False,
     )
