@@ -151,7 +151,9 @@ def main(argv=None) -> int:
             "2 independent processes: two single envs at once, steps summed (the most two cores give, no "
             'lockstep). Vector: `gym.make_vec(..., num_envs=2, vectorization_mode="async")`, masks from '
             '`infos["action_mask"]` (one pipe round trip per step) or `envs.call("action_masks")` (two, as '
-            "MaskablePPO), steps summed over workers (autoreset steps not counted). The tgraph rows alternate "
+            "MaskablePPO). Batched: `BatchedVectorEnv` (`dual_retrieval_env/vector.py`), 2 workers holding K envs "
+            'each (`gym.make_vec(..., num_envs=2 * K, vectorization_mode="vector_entry_point", workers=2)`), masks '
+            "from infos or its `action_masks()`. Steps summed over envs (autoreset steps not counted). The tgraph rows alternate "
             "and are summed over repetitions; x 1 env: steps/s over the 1-env row of the same mode.",
             throughput.throughput_table(rows),
         )

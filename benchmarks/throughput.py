@@ -11,13 +11,17 @@ included, for
   and from ``envs.call("action_masks")`` (a second round trip per step, as
   sb3-contrib's MaskablePPO does with ``env_method``). After an episode ends the next
   vector step of that worker is an autoreset step (its mask is empty, any action
-  goes), which is not counted as a step; its reset is in the wall time.
+  goes), which is not counted as a step; its reset is in the wall time;
+* the batched vector env (:class:`dual_retrieval_env.vector.BatchedVectorEnv`) with 2
+  workers and K = 1, 2, 4, 8 envs per worker, masks the same two ways
+  (``benchmarks/vector_bench.py``).
 
 A vector env steps its workers in lockstep: a vector step lasts as long as its
 slowest worker, so a worker that resets (several steps' worth of sampling) holds the
 other one idle. :func:`lockstep_ceiling` prices that from the single env's own step
 and reset times: the speed-up a lockstep 2-worker vector env would reach on two
-perfect cores with free inter-process communication.
+perfect cores with free inter-process communication (with ``per_worker=K``, for K
+envs per worker).
 
 Each measurement runs until both a minimum number of episodes and a minimum wall
 time are reached, or a time cap. The tgraph rows run ``reps`` times, alternating,
@@ -43,7 +47,9 @@ import gymnasium as gym
 import numpy as np
 
 import dual_retrieval_env  # noqa: F401
-from benchmarks.common import quiet_stdout, random_legal, rss_mb, vector_masks
+from benchmarks import vector_bench
+from benchmarks.common import quiet_stdout, rss_mb
+from benchmarks.vector_bench import vector
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -160,60 +166,22 @@ def independent(motion: str, n: int, min_episodes: int, min_seconds: float, cap_
     }
 
 
-def vector(
-    motion: str,
-    n: int,
-    min_episodes: int,
-    min_seconds: float,
-    cap_seconds: float,
-    seed: int = 0,
-    masks: str = "info",
-) -> dict:
-    """Steps/s and episodes/s of a 2-worker async vector env (steps summed over workers).
-
-    ``masks``: ``"info"`` reads ``infos["action_mask"]`` of the last step (one round
-    trip per step); ``"call"`` asks ``envs.call("action_masks")`` before every step
-    (two round trips, as sb3-contrib's MaskablePPO does).
-    """
-    if masks not in ("info", "call"):
-        raise ValueError(f"masks must be 'info' or 'call', got {masks!r}")
-    with quiet_stdout():
-        envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode="async", n_objects=n, motion=motion)
-        _, infos = envs.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    steps = episodes = 0
-    t0 = time.perf_counter()
-    try:
-        while True:
-            if masks == "call":
-                mask = np.stack(envs.call("action_masks"))
-            else:
-                mask = vector_masks(infos)
-            live = mask.any(axis=1)  # an empty mask: this worker's next step is an autoreset
-            _, _, term, trunc, infos = envs.step(random_legal(mask, rng))
-            steps += int(live.sum())
-            episodes += int(np.sum((term | trunc) & live))
-            dt = time.perf_counter() - t0
-            if (episodes >= min_episodes and dt >= min_seconds) or dt >= cap_seconds:
-                break
-    finally:
-        envs.close()
-    return {"steps": steps, "episodes": episodes, "seconds": dt}
-
-
-def lockstep_ceiling(costs: list[float]) -> float | None:
+def lockstep_ceiling(costs: list[float], per_worker: int = 1) -> float | None:
     """Speed-up of an ideal lockstep 2-worker vector env over one env.
 
-    Worker A takes the first half of ``costs`` (one env's per-step costs, resets on
-    the first step of each episode), worker B the second half, step k against step
-    k; a vector step lasts ``max`` of the two. Two perfect cores and free pipes
-    assumed, so only the imbalance between the workers' steps is priced.
+    ``costs`` (one env's per-step costs, resets on the first step of each episode) is
+    cut into ``2 * per_worker`` consecutive streams, one per env: worker A holds the
+    first ``per_worker`` streams, worker B the others, and a worker's share of vector
+    step k is the sum of its streams' k-th costs; a vector step lasts ``max`` of the
+    two shares. Two perfect cores and free pipes assumed, so only the imbalance
+    between the workers' shares is priced.
     """
-    h = len(costs) // 2
-    if h == 0:
+    length = len(costs) // (2 * per_worker)
+    if length == 0:
         return None
-    a, b = np.asarray(costs[:h]), np.asarray(costs[h : 2 * h])
-    return float(2 * np.concatenate([a, b]).mean() / np.maximum(a, b).mean())
+    streams = np.asarray(costs[: 2 * per_worker * length]).reshape(2, per_worker, length)
+    a, b = streams.sum(axis=1)
+    return float((a.sum() + b.sum()) / np.maximum(a, b).sum())
 
 
 def _merge(runs: list[dict]) -> dict:
@@ -228,8 +196,7 @@ def throughput(quick: bool, log=print, reps: int | None = None) -> list[dict]:
     kinds = [
         ("1 env", lambda *a: single(*a, record=True)),
         ("2 independent processes", independent),
-        ("2-worker async, infos masks", vector),
-        ("2-worker async, call masks", lambda *a: vector(*a, masks="call")),
+        *vector_bench.kinds(),
     ]
     runs: dict[str, list[dict]] = {k: [] for k, _ in kinds}
     for rep in range(reps):
@@ -249,6 +216,7 @@ def throughput(quick: bool, log=print, reps: int | None = None) -> list[dict]:
             r["ceiling"] = lockstep_ceiling(list(steps_cpu + resets_cpu))
             r["ceiling_quarter_resets"] = lockstep_ceiling(list(steps_cpu + resets_cpu / 4))
             r["ceiling_free_resets"] = lockstep_ceiling(list(steps_cpu))
+            r["ceiling_per_worker"] = {k: lockstep_ceiling(list(steps_cpu + resets_cpu), k) for k in (2, 4, 8)}
             r["reset_share"] = float(resets_cpu.sum() / (steps_cpu.sum() + resets_cpu.sum()))
             r["step_cpu_ms"] = 1e3 * float(steps_cpu.mean())
             r["reset_cpu_ms"] = 1e3 * float(resets_cpu[resets_cpu > 0].mean()) if resets_cpu.any() else 0.0
@@ -302,7 +270,14 @@ def ceiling_note(rows: list[dict]) -> str:
         f"costs {r['step_cpu_ms']:.2f} ms of CPU and a reset {r['reset_cpu_ms']:.1f} ms (resets are "
         f"{100 * r['reset_share']:.0f} % of the CPU time); with resets 4x cheaper the ceiling would be "
         f"{r['ceiling_quarter_resets']:.2f}x, with free resets {r['ceiling_free_resets']:.2f}x (the steps' own spread)."
+        + _per_worker_note(r.get("ceiling_per_worker") or {})
     )
+
+
+def _per_worker_note(ceilings: dict[int, float | None]) -> str:
+    """The ceilings of a batched vector env with K envs per worker (``lockstep_ceiling(..., K)``)."""
+    figures = ", ".join(f"K = {k} {c:.2f}x" for k, c in ceilings.items() if c is not None)
+    return f" With K envs per worker (each env a stretch of that run), resets included: {figures}." if figures else ""
 
 
 # -- memory ---------------------------------------------------------------------------

@@ -72,6 +72,11 @@ def test_lockstep_ceiling_prices_the_imbalance():
     # vector step lasts 12 ms both times, 14 ms of work per 12 ms of wall.
     assert throughput.lockstep_ceiling([0.012, 0.002, 0.002, 0.012]) == pytest.approx(2 * 0.007 / 0.012)
     assert throughput.lockstep_ceiling([0.01]) is None
+    # Two envs per worker: A holds the streams [12, 2] and [2, 2], B [2, 12] and [2, 2];
+    # the shares are A (14, 4), B (4, 14): 36 ms of work in 28 ms.
+    costs = [0.012, 0.002, 0.002, 0.002, 0.002, 0.012, 0.002, 0.002]
+    assert throughput.lockstep_ceiling(costs, per_worker=2) == pytest.approx(0.036 / 0.028)
+    assert throughput.lockstep_ceiling([0.01] * 3, per_worker=2) is None
 
 
 def test_vector_bench_refuses_unknown_mask_source():
@@ -79,12 +84,26 @@ def test_vector_bench_refuses_unknown_mask_source():
         throughput.vector("tgraph", 8, 1, 0.0, 1.0, masks="obs")
 
 
+def test_vector_bench_rows_run_the_batched_env():
+    from benchmarks import vector_bench
+
+    labels = [label for label, _ in vector_bench.kinds((2,))]
+    assert labels[2:] == [
+        "2-worker batched, 2 per worker, infos masks",
+        "2-worker batched, 2 per worker, action_masks()",
+    ]
+    r = vector_bench.vector("tgraph", 6, 2, 0.0, 20.0, masks="call", per_worker=2)
+    assert r["episodes"] >= 2 and r["steps"] >= r["episodes"]
+
+
 def test_ceiling_note_names_the_figures():
     row = {"motion": "tgraph", "kind": "1 env", "ceiling": 1.31, "ceiling_quarter_resets": 1.55}
     row.update(ceiling_free_resets=1.71, reset_share=0.47, step_cpu_ms=2.27, reset_cpu_ms=15.3)
     note = throughput.ceiling_note([row])
     assert "1.31x one env" in note and "2.27 ms" in note and "15.3 ms" in note and "47 %" in note
-    assert "1.55x" in note and "1.71x" in note
+    assert "1.55x" in note and "1.71x" in note and "K envs per worker" not in note
+    row["ceiling_per_worker"] = {2: 1.4, 4: 1.52}
+    assert "K = 2 1.40x, K = 4 1.52x." in throughput.ceiling_note([row])
     assert throughput.ceiling_note([{"motion": "planned", "kind": "1 env"}]) == ""
 
 
