@@ -3,7 +3,8 @@
 * ``per_worker=None``: ``gym.make_vec(..., num_envs=2, vectorization_mode="async")``, one
   env per worker process (Gymnasium's ``AsyncVectorEnv``);
 * ``per_worker=K``: ``gym.make_vec(..., num_envs=2 * K, vectorization_mode="vector_entry_point",
-  workers=2)``, :class:`dual_retrieval_env.vector.BatchedVectorEnv` with K envs per worker.
+  workers=2)``, :class:`dual_retrieval_env.vector.BatchedVectorEnv` with K envs per worker
+  (``prefetch=False``: without its scene prefetch).
 
 Masks from ``infos["action_mask"]`` of the last step (``masks="info"``: one round trip
 per vector step) or asked before every step (``masks="call"``: a second round trip, as
@@ -24,9 +25,11 @@ from benchmarks.common import quiet_stdout, random_legal, vector_masks
 
 #: Envs per worker of the batched rows (2 workers each).
 PER_WORKER = (1, 2, 4, 8)
+#: The K of the row without scene prefetch (``BatchedVectorEnv(prefetch=False)``).
+NO_PREFETCH = 4
 
 
-def make(motion: str, n: int, per_worker: int | None):
+def make(motion: str, n: int, per_worker: int | None, prefetch: bool = True):
     """Gymnasium's 2-worker async vector env (``per_worker=None``) or the batched one, K envs per worker."""
     if per_worker is None:
         return gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode="async", n_objects=n, motion=motion)
@@ -35,6 +38,7 @@ def make(motion: str, n: int, per_worker: int | None):
         num_envs=2 * per_worker,
         vectorization_mode="vector_entry_point",
         workers=2,
+        prefetch=prefetch,
         n_objects=n,
         motion=motion,
     )
@@ -49,6 +53,7 @@ def vector(
     seed: int = 0,
     masks: str = "info",
     per_worker: int | None = None,
+    prefetch: bool = True,
 ) -> dict:
     """Steps/s and episodes/s of a 2-worker vector env (steps summed over its envs).
 
@@ -57,7 +62,7 @@ def vector(
     if masks not in ("info", "call"):
         raise ValueError(f"masks must be 'info' or 'call', got {masks!r}")
     with quiet_stdout():
-        envs = make(motion, n, per_worker)
+        envs = make(motion, n, per_worker, prefetch)
         _, infos = envs.reset(seed=seed)
     ask = getattr(envs, "action_masks", None) or (lambda: np.stack(envs.call("action_masks")))
     rng = np.random.default_rng(seed)
@@ -87,8 +92,15 @@ def kinds(per_worker=PER_WORKER) -> list[tuple]:
     for k in per_worker:
         for masks, what in (("info", "infos masks"), ("call", "action_masks()")):
             out.append((f"2-worker batched, {k} per worker, {what}", _batched(k, masks)))
+    if NO_PREFETCH in per_worker:  # what the scene prefetch adds
+        out.append(
+            (
+                f"2-worker batched, {NO_PREFETCH} per worker, infos masks, no prefetch",
+                _batched(NO_PREFETCH, "info", False),
+            )
+        )
     return out
 
 
-def _batched(k: int, masks: str):
-    return lambda *a: vector(*a, masks=masks, per_worker=k)
+def _batched(k: int, masks: str, prefetch: bool = True):
+    return lambda *a: vector(*a, masks=masks, per_worker=k, prefetch=prefetch)

@@ -207,13 +207,22 @@ class DualRetrievalEnv(gym.Env):
             raise RuntimeError("call reset() before action_masks()")
         return self._mask.copy()
 
+    def sample_scene(self) -> Scene:
+        """The scene an unseeded :meth:`reset` samples, drawn from ``self.np_random``.
+
+        ``reset(options={"scene": env.sample_scene()})`` is the same episode as
+        ``reset()``: :class:`~dual_retrieval_env.vector.BatchedVectorEnv`'s workers sample
+        the next scene while they would wait for the other workers.
+        """
+        return Scene.sample(self.n_objects, self.np_random, shelf=self.shelf, **self.sample_kwargs)
+
     # -- gym API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode on a sampled scene or ``options["scene"]``."""
         super().reset(seed=seed)
         scene = _scene_from_options(options) if options and options.get("scene") is not None else None
         if scene is None:
-            scene = Scene.sample(self.n_objects, self.np_random, shelf=self.shelf, **self.sample_kwargs)
+            scene = self.sample_scene()
         elif scene.n_objects > self.max_objects or scene.num_robots != self.num_robots:
             raise ValueError(
                 f"scene has {scene.n_objects} objects and {scene.num_robots} robots; this env holds at most "

@@ -40,11 +40,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, create_shared_memory, iterate, read_from_shared_memory
 
 from dual_retrieval_env.checks import check_choice, check_int
+from dual_retrieval_env.env_batch import EnvBatch, make_env
 
 #: Start methods that do not copy the parent's state (threads, pybullet clients) into a worker.
 CONTEXTS = ("forkserver", "spawn")
-#: The commands :meth:`BatchedVectorEnv.call` may not run in the envs (they have their own methods).
-RESERVED = ("reset", "step", "close", "set_wrapper_attr")
 
 
 def split(num_envs: int, workers: int | None = None) -> list[range]:
@@ -65,79 +64,6 @@ def split(num_envs: int, workers: int | None = None) -> list[range]:
     return [range(w * k, (w + 1) * k) for w in range(workers)]
 
 
-class EnvBatch:
-    """K envs stepped one after the other, with a vector env's autoreset: a worker's core.
-
-    In-process and pipe-free, so a worker process and a test share it. Results come
-    back per env, in order, exactly as each env returned them.
-
-    Args:
-        envs: the envs (already made).
-        autoreset_mode: what ``step`` does after an episode ends (Gymnasium's modes).
-    """
-
-    def __init__(self, envs: Sequence[gym.Env], autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP) -> None:
-        self.envs = list(envs)
-        self.mode = AutoresetMode(autoreset_mode)
-        self.autoreset = [False] * len(self.envs)
-
-    def reset(self, seeds: Sequence[int | None], options: dict | None, mask: Sequence[bool]) -> list[tuple]:
-        """``(obs, info)`` of each env whose ``mask`` entry is True, ``(None, {})`` for the others."""
-        out = []
-        for j, (env, seed, on) in enumerate(zip(self.envs, seeds, mask)):
-            if on:
-                self.autoreset[j] = False
-                out.append(env.reset(seed=seed, options=options))
-            else:
-                out.append((None, {}))
-        return out
-
-    def step(self, actions: Sequence[Any]) -> list[tuple]:
-        """``(obs, reward, terminated, truncated, info)`` of each env, autoresets included."""
-        out = []
-        for j, (env, action) in enumerate(zip(self.envs, actions)):
-            if self.mode == AutoresetMode.NEXT_STEP and self.autoreset[j]:
-                obs, info = env.reset()
-                result = (obs, 0.0, False, False, info)
-            else:
-                if self.mode == AutoresetMode.DISABLED and self.autoreset[j]:
-                    raise RuntimeError(f"env {j} has ended (autoreset_mode=DISABLED): reset it with reset_mask")
-                result = env.step(action)
-                if self.mode == AutoresetMode.SAME_STEP and (result[2] or result[3]):
-                    obs, info = env.reset()
-                    result = (obs, *result[1:4], {"final_info": result[4], "final_obs": result[0], **info})
-            self.autoreset[j] = bool(result[2] or result[3])
-            out.append(result)
-        return out
-
-    def call(self, name: str, args: tuple = (), kwargs: dict | None = None) -> list[Any]:
-        """Each env's ``name`` (called with ``args``, ``kwargs`` when it is a method)."""
-        if name in RESERVED:
-            raise ValueError(f"call({name!r}): use the vector env's own {name}() instead")
-        out = []
-        for env in self.envs:
-            attr = env.get_wrapper_attr(name)
-            out.append(attr(*args, **(kwargs or {})) if callable(attr) else attr)
-        return out
-
-    def set_attr(self, name: str, values: Sequence[Any]) -> None:
-        """Set ``name`` to ``values[j]`` on env ``j``."""
-        for env, value in zip(self.envs, values):
-            env.set_wrapper_attr(name, value)
-
-    def close(self) -> None:
-        """Close every env."""
-        for env in self.envs:
-            env.close()
-
-
-def make_env(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> gym.Env:
-    """One env as ``gym.make_vec(..., vectorization_mode="sync")`` makes it (same wrappers)."""
-    if max_episode_steps is not None:
-        env_kwargs = {**env_kwargs, "max_episode_steps": max_episode_steps}
-    return gym.make(env_id, **env_kwargs)
-
-
 def _write(view: Any, i: int, value: Any) -> None:
     """Write one env's observation into row ``i`` of the shared batch (numpy views made once)."""
     if isinstance(view, dict):
@@ -150,21 +76,25 @@ def _write(view: Any, i: int, value: Any) -> None:
         view[i] = value
 
 
-def _worker(pipe, parent_pipe, block: range, spec: tuple, shm, space: gym.Space, mode: AutoresetMode) -> None:
+def _worker(pipe, parent_pipe, block: range, spec: tuple, shm, space: gym.Space, modes: tuple) -> None:
     """A worker process: makes its envs, then serves commands until ``close``.
 
     Every command gets exactly one reply, ``(True, payload)`` or ``(False, (exception,
     traceback text))``, so the main process's pipes never fall out of step; observations
-    go to the shared batch (rows ``block``), the rest through the pipe.
+    go to the shared batch (rows ``block``), the rest through the pipe. While no command
+    waits, the worker prefetches its envs' next scenes, one at a time
+    (:meth:`EnvBatch.prefetch`).
     """
     parent_pipe.close()
     views = read_from_shared_memory(space, shm, n=spec[3])
     batch = None
     try:
-        batch = EnvBatch([make_env(*spec[:3]) for _ in block], mode)
+        batch = EnvBatch([make_env(*spec[:3]) for _ in block], *modes)
         pipe.send((True, None))
         handlers = {"step": batch.step, "reset": batch.reset, "call": batch.call, "set_attr": batch.set_attr}
         while True:
+            if not pipe.poll() and batch.prefetch():
+                continue  # idle time used; look at the pipe again
             command, data = pipe.recv()
             if command == "close":
                 break
@@ -216,6 +146,8 @@ class BatchedVectorEnv(VectorEnv):
         autoreset_mode: Gymnasium's ``AutoresetMode`` (``NEXT_STEP`` by default, as
             ``AsyncVectorEnv``).
         copy: ``reset`` and ``step`` return a copy of the shared observation batch.
+        prefetch: workers sample their envs' next scenes while they wait (the same
+            episodes; :mod:`dual_retrieval_env.env_batch`).
         env_id: the registered id each worker makes.
         max_episode_steps: the ``TimeLimit`` (``make_vec`` passes the registration's).
         **env_kwargs: the env's own arguments (``n_objects``, ``motion``, ...).
@@ -231,6 +163,7 @@ class BatchedVectorEnv(VectorEnv):
         context: str = "forkserver",
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         copy: bool = True,
+        prefetch: bool = True,
         env_id: str = "DualRetrieval-v0",
         max_episode_steps: int | None = None,
         **env_kwargs: Any,
@@ -256,7 +189,8 @@ class BatchedVectorEnv(VectorEnv):
         self.pipes, self.processes = [], []
         for w, block in enumerate(self.blocks):
             parent, child = ctx.Pipe()
-            args = (child, parent, block, spec, shm, self.single_observation_space, self.autoreset_mode)
+            modes = (self.autoreset_mode, prefetch)
+            args = (child, parent, block, spec, shm, self.single_observation_space, modes)
             proc = ctx.Process(target=_worker, name=f"BatchedVectorEnv-{w}", args=args, daemon=True)
             proc.start()
             child.close()

@@ -8,7 +8,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
-from dual_retrieval_env.vector import BatchedVectorEnv, EnvBatch, split
+from dual_retrieval_env.env_batch import EnvBatch
+from dual_retrieval_env.vector import BatchedVectorEnv, split
 
 KW = dict(n_objects=6, motion="tgraph")
 
@@ -199,3 +200,41 @@ def test_env_batch_is_the_workers_core_in_process():
             batch.call("reset")
     finally:
         batch.close()
+
+
+def rng_state(batch):
+    return [env.unwrapped.np_random.bit_generator.state for env in batch.envs]
+
+
+def test_prefetched_scenes_give_the_same_episodes():
+    """Prefetching at every chance changes no step: scenes, rewards, ends, masks equal a plain batch's."""
+    plain = EnvBatch([gym.make("DualRetrieval-v0", **KW) for _ in range(2)], prefetch=False)
+    eager = EnvBatch([gym.make("DualRetrieval-v0", **KW) for _ in range(2)])
+    try:
+        a, b = plain.reset([4, 5], None, [True, True]), eager.reset([4, 5], None, [True, True])
+        rng, ends, used = np.random.default_rng(4), 0, 0
+        for _ in range(40):
+            assert not plain.prefetch()
+            while eager.prefetch():
+                pass
+            assert all(p is not None for p in eager.pending)
+            masks = [info["action_mask"] for *_, info in a]
+            actions = [rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks]
+            a, b = plain.step(actions), eager.step(actions)
+            used += sum(p is None for p in eager.pending)  # a reset took its scene
+            for x, y in zip(a, b):
+                assert_same(list(x), list(y))
+            ends += sum(bool(r[2] or r[3]) for r in a)
+        assert ends >= 2 and used >= 2
+        eager.prefetch()
+        assert eager.call("action_masks") and eager.pending[0] is not None  # read-only: the scene stays
+        eager.call("np_random_seed")  # may read the generator: forget the scenes, restore its state
+        assert eager.pending == [None, None] and rng_state(eager) == rng_state(plain)
+        eager.prefetch()
+        eager.set_attr("invalid_penalty", [1.0, 1.0])
+        assert eager.pending == [None, None] and rng_state(eager) == rng_state(plain)
+        eager.prefetch()
+        assert_same(list(plain.reset([9, None], None, [True, True])), list(eager.reset([9, None], None, [True, True])))
+    finally:
+        plain.close()
+        eager.close()
