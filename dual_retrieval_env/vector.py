@@ -27,108 +27,19 @@ per-env episodes as ``vectorization_mode="sync"`` with the same ``num_envs``.
 
 from __future__ import annotations
 
-import multiprocessing
-import os
-import traceback
-from collections.abc import Sequence
+import functools
 from copy import deepcopy
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space, create_shared_memory, iterate, read_from_shared_memory
+from gymnasium.vector.utils import batch_space, iterate
 
-from dual_retrieval_env.checks import check_choice, check_int
-from dual_retrieval_env.env_batch import EnvBatch, make_env
+from dual_retrieval_env.checks import check_choice
+from dual_retrieval_env.env_batch import make_env
+from dual_retrieval_env.pool import CONTEXTS, WorkerPool, split
 
-#: Start methods that do not copy the parent's state (threads, pybullet clients) into a worker.
-CONTEXTS = ("forkserver", "spawn")
-
-
-def split(num_envs: int, workers: int | None = None) -> list[range]:
-    """The env indices each worker holds: ``workers`` consecutive blocks of ``num_envs / workers``.
-
-    ``workers=None``: the largest divisor of ``num_envs`` that is at most the CPU count.
-
-    Raises:
-        ValueError: when an argument is not a positive integer or ``workers`` does not divide ``num_envs``.
-    """
-    check_int("num_envs", num_envs, 1)
-    if workers is None:
-        workers = max(w for w in range(1, min(num_envs, os.cpu_count() or 1) + 1) if num_envs % w == 0)
-    check_int("workers", workers, 1)
-    if num_envs % workers:
-        raise ValueError(f"num_envs ({num_envs}) must be a multiple of workers ({workers})")
-    k = num_envs // workers
-    return [range(w * k, (w + 1) * k) for w in range(workers)]
-
-
-def _write(view: Any, i: int, value: Any) -> None:
-    """Write one env's observation into row ``i`` of the shared batch (numpy views made once)."""
-    if isinstance(view, dict):
-        for key, v in view.items():
-            _write(v, i, value[key])
-    elif isinstance(view, tuple):
-        for v, x in zip(view, value):
-            _write(v, i, x)
-    else:
-        view[i] = value
-
-
-def _worker(pipe, parent_pipe, block: range, spec: tuple, shm, space: gym.Space, modes: tuple) -> None:
-    """A worker process: makes its envs, then serves commands until ``close``.
-
-    Every command gets exactly one reply, ``(True, payload)`` or ``(False, (exception,
-    traceback text))``, so the main process's pipes never fall out of step; observations
-    go to the shared batch (rows ``block``), the rest through the pipe. While no command
-    waits, the worker prefetches its envs' next scenes, one at a time
-    (:meth:`EnvBatch.prefetch`).
-    """
-    parent_pipe.close()
-    views = read_from_shared_memory(space, shm, n=spec[3])
-    batch = None
-    try:
-        batch = EnvBatch([make_env(*spec[:3]) for _ in block], *modes)
-        pipe.send((True, None))
-        handlers = {"step": batch.step, "reset": batch.reset, "call": batch.call, "set_attr": batch.set_attr}
-        while True:
-            if not pipe.poll() and batch.prefetch():
-                continue  # idle time used; look at the pipe again
-            command, data = pipe.recv()
-            if command == "close":
-                break
-            try:
-                payload = handlers[command](*data)
-                if command in ("step", "reset"):  # observations to the shared batch, the rest to the pipe
-                    for j, r in zip(block, payload):
-                        if r[0] is not None:
-                            _write(views, j, r[0])
-                    payload = [r[1:] for r in payload]
-                pipe.send((True, payload))
-            except Exception as e:  # the main process re-raises it
-                _send_error(pipe, e)
-    except Exception as e:  # env construction failed
-        _send_error(pipe, e)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if batch is not None:
-            batch.close()
-        try:
-            pipe.send((True, None))  # close's acknowledgement
-        except OSError:
-            pass  # the main process has gone
-        pipe.close()
-
-
-def _send_error(pipe, error: Exception) -> None:
-    """Reply with ``error`` and its traceback (a ``RuntimeError`` naming it when it does not pickle)."""
-    trace = traceback.format_exc()
-    try:
-        pipe.send((False, (error, trace)))
-    except Exception:
-        pipe.send((False, (RuntimeError(repr(error)), trace)))
+__all__ = ["BatchedVectorEnv", "split"]
 
 
 class BatchedVectorEnv(VectorEnv):
@@ -168,77 +79,29 @@ class BatchedVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         **env_kwargs: Any,
     ) -> None:
-        self.blocks = split(num_envs, workers)
+        split(num_envs, workers)  # bad num_envs / workers fail before any env is made
         check_choice("context", context, CONTEXTS)
         modes = [m.value for m in AutoresetMode]
         check_choice("autoreset_mode", getattr(autoreset_mode, "value", autoreset_mode), modes)
-        self.num_envs, self.workers, self.copy = num_envs, len(self.blocks), copy
+        self.num_envs, self.copy = num_envs, copy
         self.autoreset_mode = AutoresetMode(autoreset_mode)
-        spec = (env_id, max_episode_steps, env_kwargs, num_envs)
+        factory = functools.partial(make_env, env_id, max_episode_steps, env_kwargs)
         # Spaces and metadata from an env made here: the env connects no pybullet client before its first reset.
-        probe = make_env(*spec[:3])
+        probe = factory()
         self.metadata = {**probe.metadata, "autoreset_mode": self.autoreset_mode}
         self.render_mode = probe.render_mode
         self.single_action_space, self.single_observation_space = probe.action_space, probe.observation_space
         probe.close()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
-        ctx = multiprocessing.get_context(context)
-        shm = create_shared_memory(self.single_observation_space, n=num_envs, ctx=ctx)
-        self.observations = read_from_shared_memory(self.single_observation_space, shm, n=num_envs)
-        self.pipes, self.processes = [], []
-        for w, block in enumerate(self.blocks):
-            parent, child = ctx.Pipe()
-            modes = (self.autoreset_mode, prefetch)
-            args = (child, parent, block, spec, shm, self.single_observation_space, modes)
-            proc = ctx.Process(target=_worker, name=f"BatchedVectorEnv-{w}", args=args, daemon=True)
-            proc.start()
-            child.close()
-            self.pipes.append(parent)
-            self.processes.append(proc)
-        try:
-            self._gather()  # every worker has made its envs (or the first failure is raised)
-        except BaseException:
-            self.close(terminate=True)
-            raise
-
-    # -- the protocol: one command to every worker, one reply from each ---------------
-    def _send(self, command: str, per_worker: Sequence[Any]) -> None:
-        if self.closed:
-            raise gym.error.ClosedEnvironmentError("the BatchedVectorEnv is closed")
-        for pipe, data in zip(self.pipes, per_worker):
-            pipe.send((command, data))
-
-    def _gather(self) -> list[Any]:
-        """Every worker's reply; the first worker error is raised once all have replied."""
-        replies = [self._recv(w) for w in range(self.workers)]
-        for w, (ok, payload) in enumerate(replies):
-            if not ok:
-                error, trace = payload
-                if hasattr(error, "add_note"):  # Python >= 3.11
-                    error.add_note(f"in worker {w} of {self.workers}:\n{trace}")
-                raise error
-        return [payload for _, payload in replies]
-
-    def _recv(self, w: int) -> tuple[bool, Any]:
-        try:
-            return self.pipes[w].recv()
-        except (EOFError, OSError):
-            self.processes[w].join(5)
-            raise RuntimeError(
-                f"worker {w} of the BatchedVectorEnv exited (exit code {self.processes[w].exitcode}); with "
-                "forkserver or spawn a script must create vector envs under `if __name__ == '__main__':`"
-            ) from None
-
-    def _flat(self, replies: list[list[Any]]) -> list[Any]:
-        return [r for reply in replies for r in reply]
-
-    def _batch(self, values: Sequence[Any]) -> list[list[Any]]:
-        """``values`` (one per env) cut into the workers' blocks."""
-        return [[values[i] for i in block] for block in self.blocks]
+        self.pool = WorkerPool(
+            [factory] * num_envs, workers, self.single_observation_space, context, self.autoreset_mode, prefetch
+        )
+        self.workers, self.processes = self.pool.workers, self.pool.processes
 
     def _obs(self):
-        return deepcopy(self.observations) if self.copy else self.observations
+        shared = self.pool.observations
+        return deepcopy(shared) if self.copy else shared
 
     # -- the VectorEnv API ------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -256,17 +119,15 @@ class BatchedVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
             if not mask.any():
                 raise ValueError("options['reset_mask'] resets no env")
-        per_worker = [(s, options, m) for s, m in zip(self._batch(list(seeds)), self._batch(list(mask)))]
-        self._send("reset", per_worker)
+        per_worker = [(s, options, m) for s, m in zip(self.pool.cut(list(seeds)), self.pool.cut(list(mask)))]
         infos: dict[str, Any] = {}
-        for i, (info,) in enumerate(self._flat(self._gather())):
+        for i, (info,) in enumerate(self.pool.request("reset", per_worker)):
             infos = self._add_info(infos, info, i)
         return self._obs(), infos
 
     def step(self, actions):
         """Step every env (an ended episode's env resets instead, ``NEXT_STEP``)."""
-        self._send("step", [(a,) for a in self._batch(list(iterate(self.action_space, actions)))])
-        results = self._flat(self._gather())
+        results = self.pool.request("step", [(a,) for a in self.pool.cut(list(iterate(self.action_space, actions)))])
         infos: dict[str, Any] = {}
         for i, (_, _, _, info) in enumerate(results):
             infos = self._add_info(infos, info, i)
@@ -275,8 +136,7 @@ class BatchedVectorEnv(VectorEnv):
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
         """Each env's ``name``, called with the arguments when it is a method (one round trip)."""
-        self._send("call", [(name, args, kwargs)] * self.workers)
-        return tuple(self._flat(self._gather()))
+        return tuple(self.pool.request("call", [(name, args, kwargs)] * self.workers))
 
     def get_attr(self, name: str) -> tuple[Any, ...]:
         """Each env's attribute ``name``."""
@@ -288,8 +148,7 @@ class BatchedVectorEnv(VectorEnv):
             values = [values] * self.num_envs
         if len(values) != self.num_envs:
             raise ValueError(f"set_attr needs {self.num_envs} values, got {len(values)}")
-        self._send("set_attr", [(name, v) for v in self._batch(list(values))])
-        self._gather()
+        self.pool.request("set_attr", [(name, v) for v in self.pool.cut(list(values))])
 
     def action_masks(self) -> np.ndarray:
         """``(num_envs, n)`` bool: each env's ``action_masks()`` (sb3-contrib's ``MaskablePPO`` asks for it)."""
@@ -311,21 +170,5 @@ class BatchedVectorEnv(VectorEnv):
 
     def close_extras(self, terminate: bool = False, timeout: float = 30.0) -> None:
         """Stop the workers (they close their envs); ``terminate`` kills them instead."""
-        for pipe, proc in zip(self.pipes, self.processes):
-            if not terminate and proc.is_alive():
-                try:
-                    pipe.send(("close", None))
-                    if pipe.poll(timeout):
-                        pipe.recv()
-                except (BrokenPipeError, EOFError, OSError):
-                    pass  # the worker has gone already
-            pipe.close()
-        for proc in self.processes:
-            proc.join(0 if terminate else timeout)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join()
-
-    def __del__(self) -> None:
-        if not getattr(self, "closed", True) and hasattr(self, "processes"):
-            self.close(terminate=True)
+        if hasattr(self, "pool"):
+            self.pool.close(terminate, timeout)
