@@ -20,8 +20,9 @@ __all__ = ["EVAL_SEED", "TrainConfig", "VEC_ENVS"]
 
 #: First reset seed of the held-out evaluation scenes used during training.
 EVAL_SEED = 10_000
-#: How the training envs run: in subprocesses, in this process, or by ``n_envs``.
-VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy")
+#: How the training envs run: one per subprocess, in this process, several per subprocess
+#: (``envs_per_worker``, :class:`agents.batched.BatchedVecEnv`), or by ``n_envs`` and ``envs_per_worker``.
+VEC_ENVS: tuple[str, ...] = ("auto", "subproc", "dummy", "batched")
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,10 @@ class TrainConfig:
         net_arch: Hidden layer sizes of the policy and of the value MLP.
         learning_rate, n_steps, batch_size, n_epochs, gamma, gae_lambda, ent_coef:
             MaskablePPO hyperparameters (``n_steps`` per env per rollout).
-        vec_env: ``"subproc"``, ``"dummy"`` or ``"auto"`` (subproc when ``n_envs > 1``).
+        vec_env: ``"subproc"``, ``"dummy"``, ``"batched"`` or ``"auto"`` (batched when
+            ``envs_per_worker > 1``, else subproc when ``n_envs > 1``, else dummy).
+        envs_per_worker: training envs per worker process of the batched vector env
+            (``n_envs / envs_per_worker`` workers; a divisor of ``n_envs``).
         progress_bar: SB3's progress bar (needs tqdm and rich; skipped with a
             warning when rich is missing).
         verbose: SB3 verbosity.
@@ -76,6 +80,7 @@ class TrainConfig:
     gae_lambda: float = 0.95
     ent_coef: float = 0.01
     vec_env: str = "auto"
+    envs_per_worker: int = 1
     progress_bar: bool = True
     verbose: int = 0
     env_kwargs: dict[str, Any] | None = field(default=None, hash=False)
@@ -100,12 +105,15 @@ class TrainConfig:
             ("eval_freq", 0),
             ("eval_episodes", 0),
             ("checkpoint_freq", 0),
+            ("envs_per_worker", 1),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
         if self.vec_env not in VEC_ENVS:
-            raise ValueError(f"vec_env must be 'auto', 'subproc' or 'dummy', got {self.vec_env!r}")
+            raise ValueError(f"vec_env must be one of {list(VEC_ENVS)}, got {self.vec_env!r}")
+        if self.vec_kind == "batched" and self.n_envs % self.envs_per_worker:
+            raise ValueError(f"n_envs ({self.n_envs}) must be a multiple of envs_per_worker ({self.envs_per_worker})")
         if self.max_wall_time is not None and not self.max_wall_time > 0:
             raise ValueError(f"max_wall_time must be positive, got {self.max_wall_time!r}")
         if not self.reward_scale > 0:
@@ -119,9 +127,16 @@ class TrainConfig:
         return kwargs
 
     @property
+    def vec_kind(self) -> str:
+        """How the training envs run: ``"subproc"``, ``"dummy"`` or ``"batched"`` (``vec_env`` resolved)."""
+        if self.vec_env != "auto":
+            return self.vec_env
+        return "batched" if self.envs_per_worker > 1 else "subproc" if self.n_envs > 1 else "dummy"
+
+    @property
     def use_subproc(self) -> bool:
-        """Whether the training envs run in subprocesses."""
-        return self.vec_env == "subproc" or (self.vec_env == "auto" and self.n_envs > 1)
+        """Whether the training envs run in subprocesses (one or several per process)."""
+        return self.vec_kind != "dummy"
 
     def hyperparameters(self) -> dict[str, Any]:
         """MaskablePPO's hyperparameters as run (the batch no larger than a rollout)."""

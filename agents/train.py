@@ -49,6 +49,13 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--max-objects", type=_positive, default=None, help="env object slots (default: N)")
     p.add_argument("--timesteps", type=_positive, default=200_000, help="env steps in total")
     p.add_argument("--n-envs", type=_positive, default=2, help="parallel training envs (subprocesses)")
+    p.add_argument(
+        "--envs-per-worker",
+        type=_positive,
+        default=1,
+        metavar="K",
+        help="training envs per worker process (K > 1: a batched vector env of n-envs / K workers)",
+    )
     p.add_argument("--motion", choices=MOTIONS, default="tgraph")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/x"), help="output directory")
@@ -93,6 +100,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         n_objects=args.n_objects,
         timesteps=args.timesteps,
         n_envs=args.n_envs,
+        envs_per_worker=args.envs_per_worker,
         motion=args.motion,
         seed=args.seed,
         out=args.out,

@@ -34,7 +34,10 @@ Design choices (kept deliberately simple):
 * **Parallelism.** ``n_envs`` envs in ``SubprocVecEnv`` workers (SB3's default
   ``forkserver`` start method on Linux, so no PyBullet client is ever forked; a
   script calling :func:`train` needs the usual ``if __name__ == "__main__":``
-  guard). Torch runs single-threaded in the learner; the cores go to the envs.
+  guard), or, with ``envs_per_worker = K > 1``, K envs per worker process in
+  :class:`agents.batched.BatchedVecEnv` (the batched vector env's workers, also
+  ``forkserver``: one round trip per worker per step, scenes prefetched while idle).
+  Torch runs single-threaded in the learner; the cores go to the envs.
   ``max_wall_time`` stops a run after a wall-clock budget (the model is saved).
 
 Outputs under ``out``: ``model.zip`` (final), ``best_model.zip``,
@@ -88,7 +91,7 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
 
     import torch
     from sb3_contrib import MaskablePPO
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.callbacks import make_callbacks
 
@@ -103,7 +106,7 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
         eval_env.close()
         raise ValueError(f"cannot write to {out}: {e.strerror or e}") from None
     fns = [make_env_fn(kwargs, config.reward_scale) for _ in range(config.n_envs)]
-    venv = SubprocVecEnv(fns) if config.use_subproc else DummyVecEnv(fns)
+    venv = _vec_env(config, fns)
     torch.set_num_threads(1)  # small MLP, and the env workers want the other cores
     progress_bar = config.progress_bar
     if progress_bar and not _progress_available():
@@ -148,6 +151,17 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
     return out / "model.zip"
 
 
+def _vec_env(config: TrainConfig, fns: list):
+    """The training envs: ``SubprocVecEnv``, ``DummyVecEnv`` or K per worker (``BatchedVecEnv``)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if config.vec_kind == "batched":
+        from agents.batched import BatchedVecEnv
+
+        return BatchedVecEnv(fns, workers=config.n_envs // config.envs_per_worker)
+    return SubprocVecEnv(fns) if config.vec_kind == "subproc" else DummyVecEnv(fns)
+
+
 def _record(config: TrainConfig, kwargs: dict[str, Any]) -> dict[str, Any]:
     """What ``config.json`` says about the run before it starts."""
     return {
@@ -157,7 +171,8 @@ def _record(config: TrainConfig, kwargs: dict[str, Any]) -> dict[str, Any]:
         "seed": config.seed,
         "timesteps": config.timesteps,
         "n_envs": config.n_envs,
-        "vec_env": "subproc" if config.use_subproc else "dummy",
+        "vec_env": config.vec_kind,
+        "envs_per_worker": config.envs_per_worker if config.vec_kind == "batched" else 1,
         "reward_scale": config.reward_scale,
         "max_wall_time": config.max_wall_time,
         "eval_freq": config.eval_freq,

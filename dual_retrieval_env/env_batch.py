@@ -97,9 +97,16 @@ class EnvBatch:
         return self.envs[j].reset(seed=seed, options=options)
 
     # -- the vector env's commands ----------------------------------------------------
-    def reset(self, seeds: Sequence[int | None], options: dict | None, mask: Sequence[bool]) -> list[tuple]:
-        """``(obs, info)`` of each env whose ``mask`` entry is True, ``(None, {})`` for the others."""
-        return [self._reset(j, seed, options) if on else (None, {}) for j, (seed, on) in enumerate(zip(seeds, mask))]
+    def reset(self, seeds: Sequence[int | None], options: dict | list | None, mask: Sequence[bool]) -> list[tuple]:
+        """``(obs, info)`` of each env whose ``mask`` entry is True, ``(None, {})`` for the others.
+
+        ``options``: one dict for every env, or a list of one per env (SB3's ``set_options``).
+        """
+        each = options if isinstance(options, list) else [options] * len(self.envs)
+        return [
+            self._reset(j, seed, opts) if on else (None, {})
+            for j, (seed, opts, on) in enumerate(zip(seeds, each, mask))
+        ]
 
     def step(self, actions: Sequence[Any]) -> list[tuple]:
         """``(obs, reward, terminated, truncated, info)`` of each env, autoresets included."""
@@ -119,23 +126,38 @@ class EnvBatch:
             out.append(result)
         return out
 
-    def call(self, name: str, args: tuple = (), kwargs: dict | None = None) -> list[Any]:
-        """Each env's ``name`` (called with ``args``, ``kwargs`` when it is a method)."""
+    def call(
+        self, name: str, args: tuple = (), kwargs: dict | None = None, mask: Sequence[bool] | None = None
+    ) -> list[Any]:
+        """Each env's ``name`` (called with ``args``, ``kwargs`` when it is a method; None where ``mask`` is False)."""
         if name in RESERVED:
             raise ValueError(f"call({name!r}): use the vector env's own {name}() instead")
         if name not in READ_ONLY:
             self.forget()
         out = []
-        for env in self.envs:
+        for j, env in enumerate(self.envs):
+            if mask is not None and not mask[j]:
+                out.append(None)
+                continue
             attr = env.get_wrapper_attr(name)
             out.append(attr(*args, **(kwargs or {})) if callable(attr) else attr)
         return out
 
-    def set_attr(self, name: str, values: Sequence[Any]) -> None:
-        """Set ``name`` to ``values[j]`` on env ``j``."""
+    def set_attr(self, name: str, values: Sequence[Any], mask: Sequence[bool] | None = None) -> None:
+        """Set ``name`` to ``values[j]`` on env ``j`` (only where ``mask`` is True, if given)."""
         self.forget()
-        for env, value in zip(self.envs, values):
-            env.set_wrapper_attr(name, value)
+        for j, (env, value) in enumerate(zip(self.envs, values)):
+            if mask is None or mask[j]:
+                env.set_wrapper_attr(name, value)
+
+    def is_wrapped(self, wrapper: type[gym.Wrapper]) -> list[bool]:
+        """Whether each env is wrapped in ``wrapper`` (SB3's ``env_is_wrapped``)."""
+        out = []
+        for env in self.envs:
+            while isinstance(env, gym.Wrapper) and not isinstance(env, wrapper):
+                env = env.env
+            out.append(isinstance(env, wrapper))
+        return out
 
     def close(self) -> None:
         """Close every env."""

@@ -2,7 +2,7 @@
 
 :class:`WorkerPool` starts ``workers`` processes; each makes its block of envs (its own
 pybullet DIRECT clients) into an :class:`~dual_retrieval_env.env_batch.EnvBatch` and
-serves ``step``, ``reset``, ``call`` and ``set_attr`` for all of them at once, so a
+serves ``step``, ``reset``, ``call``, ``set_attr`` and ``is_wrapped`` for all of them at once, so a
 vector step costs one pipe round trip per worker, not per env. Every command gets
 exactly one reply, a worker's error included, so the pipes never fall out of step.
 Start methods are ``forkserver`` or ``spawn``: ``fork`` would copy the parent's
@@ -73,7 +73,13 @@ def _worker(pipe, parent_pipe, block: range, fns: list, shm, space: gym.Space, m
     try:
         batch = EnvBatch([fn() for fn in fns], *modes[:2])
         pipe.send((True, None))
-        handlers = {"step": batch.step, "reset": batch.reset, "call": batch.call, "set_attr": batch.set_attr}
+        handlers = {
+            "step": batch.step,
+            "reset": batch.reset,
+            "call": batch.call,
+            "set_attr": batch.set_attr,
+            "is_wrapped": batch.is_wrapped,
+        }
         while True:
             if not pipe.poll() and batch.prefetch():
                 continue  # idle time used; look at the pipe again

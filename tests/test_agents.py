@@ -30,22 +30,13 @@ N = 5
 def trained(tmp_path_factory) -> Path:
     """A few hundred steps on two SubprocVecEnv workers, with eval and checkpoints."""
     out = tmp_path_factory.mktemp("run")
-    path = train(
-        n_objects=N,
-        timesteps=256,
-        n_envs=2,
-        n_steps=64,
-        batch_size=64,
-        n_epochs=2,
-        seed=0,
-        out=out,
-        eval_freq=128,
-        eval_episodes=2,
-        checkpoint_freq=128,
-        vec_env="subproc",
-        progress_bar=False,
-    )
-    return path
+    return tiny_train(out, timesteps=256, n_steps=64, n_epochs=2, eval_freq=128, eval_episodes=2, vec_env="subproc")
+
+
+def tiny_train(out: Path, **options) -> Path:
+    """A short training run at N objects (``options`` override the small defaults)."""
+    defaults = dict(n_objects=N, n_envs=2, batch_size=64, seed=0, checkpoint_freq=128, progress_bar=False)
+    return train(**{**defaults, "out": out, **options})
 
 
 def test_training_writes_model_checkpoints_logs(trained: Path) -> None:
@@ -224,3 +215,70 @@ def test_example_runs_with_tiny_budget(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert "| ppo |" in r.stdout and "| random-masked |" in r.stdout
     assert (tmp_path / "ex" / "model.zip").is_file()
+
+
+def test_batched_vec_env_gives_the_dummy_vec_envs_episodes() -> None:
+    """K = 2 envs per worker, SB3's API: obs, rewards, dones, infos and reset_infos equal DummyVecEnv's."""
+    from sb3_contrib.common.maskable.utils import get_action_masks
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.batched import BatchedVecEnv
+    from agents.train import make_env_fn
+
+    fns = [make_env_fn({"n_objects": N, "motion": "tgraph"}, 0.1) for _ in range(4)]
+    dummy, batched = DummyVecEnv(fns), BatchedVecEnv(fns, workers=2)
+    try:
+        assert batched.workers == 2 and batched.num_envs == 4
+        assert batched.env_is_wrapped(Monitor) == [True] * 4 and batched.get_attr("n_objects", [1, 3]) == [N, N]
+        for venv in (dummy, batched):
+            venv.seed(11)
+        o1, o2 = dummy.reset(), batched.reset()
+        rng, dones = np.random.default_rng(0), 0
+        for _ in range(30):
+            for k in o1:
+                np.testing.assert_array_equal(o1[k], o2[k])
+            masks = get_action_masks(batched)
+            np.testing.assert_array_equal(masks, get_action_masks(dummy))
+            actions = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+            for venv in (dummy, batched):
+                venv.step_async(actions)
+            (o1, r1, d1, i1), (o2, r2, d2, i2) = dummy.step_wait(), batched.step_wait()
+            np.testing.assert_array_equal(r1, r2)
+            np.testing.assert_array_equal(d1, d2)
+            for a, b in zip(i1, i2):
+                assert a.keys() == b.keys() and a["makespan"] == b["makespan"]
+                if "terminal_observation" in a:
+                    for k in a["terminal_observation"]:
+                        np.testing.assert_array_equal(a["terminal_observation"][k], b["terminal_observation"][k])
+                    assert a["episode"]["r"] == b["episode"]["r"] and a["is_success"] == b["is_success"]
+            assert [x["scene"] for x in dummy.reset_infos] == [x["scene"] for x in batched.reset_infos]
+            dones += int(d1.sum())
+        assert dones >= 2
+        batched.set_attr("reward_scale", 1.0, indices=[0])
+        assert batched.get_attr("reward_scale") == [1.0, 0.1, 0.1, 0.1]
+        assert batched.env_method("decode", 1, indices=2) == [(1, 0)]
+    finally:
+        dummy.close()
+        batched.close()
+
+
+def test_training_with_envs_per_worker(tmp_path: Path) -> None:
+    from agents.config import TrainConfig
+
+    with pytest.raises(ValueError, match="multiple of envs_per_worker"):
+        TrainConfig(n_envs=3, envs_per_worker=2).validate()
+    assert TrainConfig(n_envs=4, envs_per_worker=2).vec_kind == "batched"
+    assert TrainConfig(n_envs=2).vec_kind == "subproc" and TrainConfig(n_envs=1).vec_kind == "dummy"
+    path = tiny_train(
+        tmp_path / "run",
+        timesteps=128,
+        n_envs=4,
+        envs_per_worker=2,
+        n_steps=32,
+        n_epochs=1,
+        eval_freq=0,
+        checkpoint_freq=0,
+    )
+    cfg = json.loads((path.parent / "config.json").read_text())
+    assert cfg["vec_env"] == "batched" and cfg["envs_per_worker"] == 2 and cfg["trained_timesteps"] >= 128
