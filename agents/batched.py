@@ -19,6 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from dual_retrieval_env.pool import WorkerPool
@@ -32,7 +33,8 @@ class BatchedVecEnv(VecEnv):
         workers: worker processes; a divisor of ``len(env_fns)`` (None: the largest one
             up to the CPU count).
         context: ``"forkserver"`` (default) or ``"spawn"``.
-        prefetch: workers sample their envs' next scenes while they wait.
+        prefetch: workers sample their envs' next scenes while they wait (not for envs
+            whose wrappers change their resets, such as ``agents.envs.SeedCycle``).
 
     Raises:
         ValueError: when ``workers`` does not divide the number of envs (or is not positive).
@@ -48,7 +50,8 @@ class BatchedVecEnv(VecEnv):
         probe = env_fns[0]()  # spaces here: the env connects no pybullet client before its first reset
         spaces = (probe.observation_space, probe.action_space)
         probe.close()
-        self.pool = WorkerPool(env_fns, workers, spaces[0], context, AutoresetMode.SAME_STEP, prefetch)
+        # Monitor's reset passes seeds and options through: its envs may prefetch scenes.
+        self.pool = WorkerPool(env_fns, workers, spaces[0], context, AutoresetMode.SAME_STEP, prefetch, (Monitor,))
         self.workers, self._actions = self.pool.workers, None
         super().__init__(len(env_fns), *spaces)  # asks the envs' render_mode
 

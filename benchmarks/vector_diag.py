@@ -1,6 +1,7 @@
 """Where a 2-worker async vector env's time goes (tgraph mode): the issue-12 diagnosis.
 
     python -m benchmarks.vector_diag            # N = 12, 8 s of vector steps
+    python -m benchmarks.vector_diag --per-worker 4   # also the batched env, 4 envs per worker
 
 Prints, for one ``gym.make_vec(..., num_envs=2, vectorization_mode="async")`` run with
 masks from ``infos["action_mask"]``:
@@ -11,6 +12,7 @@ masks from ``infos["action_mask"]``:
 * the threads of each process and their CPU seconds (an idle BLAS pool thread shows
   ~0 s: no oversubscription);
 
+(with ``--per-worker K``, the same for the batched vector env, K envs per worker);
 and, for one env in this process, what a vector step adds per worker: pickling the
 step's reply (the ``info`` dict with its ``Scene`` snapshot), writing the observation
 to shared memory, and the main process's unpickling and info merging.
@@ -37,6 +39,7 @@ from gymnasium.vector.utils import create_shared_memory, write_to_shared_memory
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
 from benchmarks.common import play_vector, quiet_stdout
+from benchmarks.vector_bench import make as make_vector
 from dual_retrieval_env import Scene, memo
 
 
@@ -53,10 +56,13 @@ def thread_cpu(pid: int) -> list[float]:
     return [round(cpu_seconds(pid, int(t)), 2) for t in sorted(os.listdir(f"/proc/{pid}/task"), key=int)]
 
 
-def busy(n: int, seconds: float, seed: int = 0) -> dict:
-    """Busy fractions and threads of the workers and the main process over a vector run."""
+def busy(n: int, seconds: float, seed: int = 0, per_worker: int | None = None) -> dict:
+    """Busy fractions and threads of the workers and the main process over a vector run.
+
+    ``per_worker=K``: the batched vector env with K envs per worker (``benchmarks.vector_bench.make``).
+    """
     with quiet_stdout():
-        envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode="async", n_objects=n, motion="tgraph")
+        envs = make(n, per_worker)
         _, infos = envs.reset(seed=seed)
     pids = [p.pid for p in envs.processes] + [os.getpid()]
     rng = np.random.default_rng(seed)
@@ -68,6 +74,11 @@ def busy(n: int, seconds: float, seed: int = 0) -> dict:
     finally:
         envs.close()
     return {"wall": wall, "steps": steps, "busy": [(b - a) / wall for a, b in zip(c0, c1)], "threads": threads}
+
+
+def make(n: int, per_worker: int | None):
+    """The 2-worker vector env of the diagnosis (tgraph mode)."""
+    return make_vector("tgraph", n, per_worker)
 
 
 def per_step_costs(n: int, seed: int = 3, number: int = 2000) -> dict:
@@ -169,18 +180,27 @@ def pooled(n: int, seconds: float, reps: int = 2, pool: int = 200, seed: int = 0
     return {"single": float(np.mean(single)), "vector": float(np.mean(vector))}
 
 
+def _print_busy(n: int, seconds: float, per_worker: int | None) -> None:
+    b = busy(n, seconds, per_worker=per_worker)
+    what = "2-worker async" if per_worker is None else f"2-worker batched, {per_worker} per worker"
+    print(f"{what}, N = {n}: {b['steps']} steps in {b['wall']:.1f} s, load {os.getloadavg()}")
+    for name, frac, th in zip(("worker 0", "worker 1", "main"), b["busy"], b["threads"]):
+        print(f"  {name}: busy {100 * frac:.0f} % of the wall time; threads' CPU s {th}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-objects", type=int, default=12)
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--pool", action="store_true", help="also: one env vs the vector env, resets from a pool")
+    ap.add_argument(
+        "--per-worker", type=int, nargs="*", default=[], metavar="K", help="also: the batched env, K per worker"
+    )
     args = ap.parse_args(argv)
     if args.seconds <= 0:
         raise ValueError(f"--seconds must be positive, got {args.seconds}")
-    b = busy(args.n_objects, args.seconds)
-    print(f"2-worker async, N = {args.n_objects}: {b['steps']} steps in {b['wall']:.1f} s, load {os.getloadavg()}")
-    for name, frac, th in zip(("worker 0", "worker 1", "main"), b["busy"], b["threads"]):
-        print(f"  {name}: busy {100 * frac:.0f} % of the wall time; threads' CPU s {th}")
+    for k in [None, *args.per_worker]:
+        _print_busy(args.n_objects, args.seconds, k)
     for k, v in per_step_costs(args.n_objects).items():
         print(f"  {k}: {v:,.0f}")
     if args.pool:

@@ -127,7 +127,8 @@ class DualRetrievalEnv(gym.Env):
       (issue 10) changed the T-graph (the forearm's grasp footprint: fewer pairs
       accessible, other sampled scenes for some seeds) and tgraph mode's makespans
       (arm-vs-arm conflicts serialised by the time model's rule); spaces and info
-      keys are unchanged.
+      keys are unchanged. Session 7 added :meth:`sample_scene` and the registration's
+      ``vector_entry_point`` (:mod:`dual_retrieval_env.vector`); episodes are unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}

@@ -23,11 +23,29 @@ from typing import Any
 
 import gymnasium as gym
 from gymnasium.vector import AutoresetMode
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 
 #: Env methods a vector env has its own methods for, refused by :meth:`EnvBatch.call`.
 RESERVED = ("reset", "step", "close", "set_wrapper_attr")
 #: Calls that neither read nor draw from an env's generator: they keep a prefetched scene.
 READ_ONLY = frozenset({"action_masks", "encode", "decode", "metrics", "render", "schedule", "spec"})
+#: Wrappers whose ``reset`` passes seed and options through unchanged (``gym.make``'s own).
+PASS_THROUGH: tuple[type, ...] = (TimeLimit, OrderEnforcing, PassiveEnvChecker)
+
+
+def resets_through(env: gym.Env, trusted: Sequence[type] = ()) -> bool:
+    """Whether ``env.reset()`` is its unwrapped env's reset: no wrapper in between changes it.
+
+    A wrapper that does not override ``reset``, or is exactly one of :data:`PASS_THROUGH`
+    or ``trusted``, passes; any other (one that seeds its resets, say) does not, and
+    prefetching a scene for it would start another episode than its reset would.
+    """
+    known = PASS_THROUGH + tuple(trusted)
+    while isinstance(env, gym.Wrapper):
+        if type(env).reset is not gym.Wrapper.reset and type(env) not in known:
+            return False
+        env = env.env
+    return True
 
 
 def make_env(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> gym.Env:
@@ -43,8 +61,10 @@ class EnvBatch:
     Args:
         envs: the envs (already made).
         autoreset_mode: what ``step`` does after an episode ends (Gymnasium's modes).
-        prefetch: whether :meth:`prefetch` samples next scenes (envs without
-            ``unwrapped.sample_scene`` are never prefetched).
+        prefetch: whether :meth:`prefetch` samples next scenes (never for an env
+            without ``unwrapped.sample_scene`` or whose wrappers change its reset,
+            :func:`resets_through`).
+        trusted: wrapper types known to pass resets through (e.g. SB3's ``Monitor``).
     """
 
     def __init__(
@@ -52,6 +72,7 @@ class EnvBatch:
         envs: Sequence[gym.Env],
         autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
         prefetch: bool = True,
+        trusted: Sequence[type] = (),
     ) -> None:
         self.envs = list(envs)
         self.mode = AutoresetMode(autoreset_mode)
@@ -59,7 +80,9 @@ class EnvBatch:
         self.started = [False] * len(self.envs)  # np_random exists once an env has been reset
         # Env j's prefetched (scene or the sampler's error, generator state before the draw), or None.
         self.pending: list[tuple[Any, dict] | None] = [None] * len(self.envs)
-        self.can_prefetch = [prefetch and hasattr(env.unwrapped, "sample_scene") for env in self.envs]
+        self.can_prefetch = [
+            prefetch and hasattr(env.unwrapped, "sample_scene") and resets_through(env, trusted) for env in self.envs
+        ]
 
     # -- prefetching ------------------------------------------------------------------
     def prefetch(self) -> bool:

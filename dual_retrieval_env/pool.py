@@ -68,10 +68,10 @@ def _worker(pipe, parent_pipe, block: range, fns: list, shm, space: gym.Space, m
     (:meth:`EnvBatch.prefetch`).
     """
     parent_pipe.close()
-    views = read_from_shared_memory(space, shm, n=modes[2])
     batch = None
     try:
-        batch = EnvBatch([fn() for fn in fns], *modes[:2])
+        views = read_from_shared_memory(space, shm, n=modes[3])
+        batch = EnvBatch([fn() for fn in fns], *modes[:3])
         pipe.send((True, None))
         handlers = {
             "step": batch.step,
@@ -134,6 +134,7 @@ class WorkerPool:
         context: ``"forkserver"`` or ``"spawn"``.
         autoreset_mode: the workers' autoreset.
         prefetch: whether the workers prefetch scenes while they wait.
+        trusted: wrapper types that pass resets through (:func:`~dual_retrieval_env.env_batch.resets_through`).
 
     Raises:
         ValueError: bad ``workers`` or ``context``; whatever a worker raised making its envs.
@@ -147,6 +148,7 @@ class WorkerPool:
         context: str = "forkserver",
         autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
         prefetch: bool = True,
+        trusted: Sequence[type] = (),
     ) -> None:
         self.blocks = split(len(env_fns), workers)
         check_choice("context", context, CONTEXTS)
@@ -158,7 +160,7 @@ class WorkerPool:
         for w, block in enumerate(self.blocks):
             parent, child = ctx.Pipe()
             fns = [CloudpickleWrapper(env_fns[i]) for i in block]
-            args = (child, parent, block, fns, shm, space, (autoreset_mode, prefetch, len(env_fns)))
+            args = (child, parent, block, fns, shm, space, (autoreset_mode, prefetch, tuple(trusted), len(env_fns)))
             proc = ctx.Process(target=_worker, name=f"WorkerPool-{w}", args=args, daemon=True)
             proc.start()
             child.close()
@@ -205,8 +207,9 @@ class WorkerPool:
         except (EOFError, OSError):
             self.processes[w].join(5)
             raise RuntimeError(
-                f"worker {w} of the worker pool exited (exit code {self.processes[w].exitcode}); with "
-                "forkserver or spawn a script must create vector envs under `if __name__ == '__main__':`"
+                f"worker {w} of the worker pool exited (exit code {self.processes[w].exitcode}) before replying; "
+                "its traceback is on stderr (with forkserver or spawn, a script must create vector envs under "
+                "`if __name__ == '__main__':`)"
             ) from None
 
     def close(self, terminate: bool = False, timeout: float = 30.0) -> None:

@@ -7,7 +7,10 @@ resets holds the others idle (issue 12: 0.96x one env with two workers).
 :class:`BatchedVectorEnv` gives each worker K envs and one command per vector step:
 the worker steps its K envs one after the other and sends one reply. A worker's
 share of a vector step is then a sum of K step costs, whose spread relative to its
-mean shrinks as K grows, and the pipe round trip is paid once per K env steps.
+mean shrinks as K grows, and the pipe round trip is paid once per K env steps. While
+no command waits, a worker samples its envs' next scenes (the scene prefetch of
+:mod:`dual_retrieval_env.env_batch`), so resets cost little inside the lockstep.
+The processes, pipes and shared observations are :class:`~dual_retrieval_env.pool.WorkerPool`'s.
 
 Reached the Gymnasium way (the registration's ``vector_entry_point``)::
 
@@ -15,7 +18,9 @@ Reached the Gymnasium way (the registration's ``vector_entry_point``)::
 
 Gymnasium 1.4's ``make_vec`` refuses ``vector_kwargs`` in ``vector_entry_point`` mode
 and passes every keyword to the entry point, so ``workers`` (and ``context``,
-``autoreset_mode``, ``copy``) are keywords of the call; the others go to each env.
+``autoreset_mode``, ``copy``, ``prefetch``) are keywords of the call; the others go to
+each env. A script must create the env under ``if __name__ == "__main__":`` (the
+workers start by ``forkserver`` or ``spawn``).
 
 Semantics are Gymnasium's vector envs': ``reset(seed=s)`` seeds env ``i`` with
 ``s + i`` (or a list, or ``None``), ``options["reset_mask"]`` resets a subset,

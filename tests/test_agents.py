@@ -258,6 +258,7 @@ def test_batched_vec_env_gives_the_dummy_vec_envs_episodes() -> None:
         batched.set_attr("reward_scale", 1.0, indices=[0])
         assert batched.get_attr("reward_scale") == [1.0, 0.1, 0.1, 0.1]
         assert batched.env_method("decode", 1, indices=2) == [(1, 0)]
+        assert batched.env_method("action_masks", indices=[3])[0].shape == (2 * N,)
     finally:
         dummy.close()
         batched.close()
@@ -282,3 +283,16 @@ def test_training_with_envs_per_worker(tmp_path: Path) -> None:
     )
     cfg = json.loads((path.parent / "config.json").read_text())
     assert cfg["vec_env"] == "batched" and cfg["envs_per_worker"] == 2 and cfg["trained_timesteps"] >= 128
+
+
+def test_seed_cycle_envs_are_not_prefetched() -> None:
+    """SeedCycle seeds its resets, so a prefetched scene would start another episode."""
+    from stable_baselines3.common.monitor import Monitor
+
+    from agents.train import make_env_fn
+    from dual_retrieval_env.env_batch import EnvBatch
+
+    kwargs = {"n_objects": N, "motion": "tgraph"}
+    batch = EnvBatch([make_env_fn(kwargs, seeds=[1, 2])(), make_env_fn(kwargs)()], trusted=(Monitor,))
+    assert batch.can_prefetch == [False, True]
+    batch.close()

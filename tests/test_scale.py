@@ -110,9 +110,10 @@ def test_ceiling_note_names_the_figures():
 def test_vector_diag_reports_busy_workers_and_their_threads():
     from benchmarks import vector_diag
 
-    b = vector_diag.busy(8, 0.5)
-    assert b["steps"] > 0 and len(b["busy"]) == len(b["threads"]) == 3  # two workers and the main process
-    assert all(0.0 <= f <= 1.5 for f in b["busy"]) and all(len(t) >= 1 for t in b["threads"])
+    for per_worker in (None, 2):  # Gymnasium's async env, the batched one
+        b = vector_diag.busy(8, 0.5, per_worker=per_worker)
+        assert b["steps"] > 0 and len(b["busy"]) == len(b["threads"]) == 3  # two workers and the main process
+        assert all(0.0 <= f <= 1.5 for f in b["busy"]) and all(len(t) >= 1 for t in b["threads"])
     costs = vector_diag.per_step_costs(8, number=20)
     assert costs["reply bytes"] > costs["scene bytes"] > 0 and all(v > 0 for v in costs.values())
     with pytest.raises(ValueError, match="seconds"):

@@ -8,7 +8,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
-from dual_retrieval_env.env_batch import EnvBatch
+from dual_retrieval_env.env_batch import EnvBatch, resets_through
 from dual_retrieval_env.vector import BatchedVectorEnv, split
 
 KW = dict(n_objects=6, motion="tgraph")
@@ -238,3 +238,22 @@ def test_prefetched_scenes_give_the_same_episodes():
     finally:
         plain.close()
         eager.close()
+
+
+class Reseeding(gym.Wrapper):
+    """A wrapper whose reset is not its env's (it picks the seed)."""
+
+    def reset(self, *, seed=None, options=None):
+        return self.env.reset(seed=123 if seed is None else seed, options=options)
+
+
+def test_only_envs_whose_wrappers_pass_resets_through_are_prefetched():
+    env = gym.make("DualRetrieval-v0", **KW)
+    assert resets_through(env) and resets_through(gym.wrappers.RecordEpisodeStatistics(env)) is False
+    assert not resets_through(Reseeding(env)) and resets_through(Reseeding(env), trusted=(Reseeding,))
+    assert resets_through(gym.Wrapper(env))  # overrides nothing
+    batch = EnvBatch([Reseeding(env), env])
+    batch.reset([None, 1], None, [True, True])
+    assert batch.can_prefetch == [False, True] and batch.prefetch() and not batch.prefetch()
+    assert batch.pending[0] is None and batch.pending[1] is not None
+    batch.close()
