@@ -72,6 +72,11 @@ def test_lockstep_ceiling_prices_the_imbalance():
     # vector step lasts 12 ms both times, 14 ms of work per 12 ms of wall.
     assert throughput.lockstep_ceiling([0.012, 0.002, 0.002, 0.012]) == pytest.approx(2 * 0.007 / 0.012)
     assert throughput.lockstep_ceiling([0.01]) is None
+    # Two envs per worker: A holds the streams [12, 2] and [2, 2], B [2, 12] and [2, 2];
+    # the shares are A (14, 4), B (4, 14): 36 ms of work in 28 ms.
+    costs = [0.012, 0.002, 0.002, 0.002, 0.002, 0.012, 0.002, 0.002]
+    assert throughput.lockstep_ceiling(costs, per_worker=2) == pytest.approx(0.036 / 0.028)
+    assert throughput.lockstep_ceiling([0.01] * 3, per_worker=2) is None
 
 
 def test_vector_bench_refuses_unknown_mask_source():
@@ -79,21 +84,36 @@ def test_vector_bench_refuses_unknown_mask_source():
         throughput.vector("tgraph", 8, 1, 0.0, 1.0, masks="obs")
 
 
+def test_vector_bench_rows_run_the_batched_env():
+    from benchmarks import vector_bench
+
+    labels = [label for label, _ in vector_bench.kinds((2,))]
+    assert labels[2:] == [
+        "2-worker batched, 2 per worker, infos masks",
+        "2-worker batched, 2 per worker, action_masks()",
+    ]
+    r = vector_bench.vector("tgraph", 6, 2, 0.0, 20.0, masks="call", per_worker=2)
+    assert r["episodes"] >= 2 and r["steps"] >= r["episodes"]
+
+
 def test_ceiling_note_names_the_figures():
     row = {"motion": "tgraph", "kind": "1 env", "ceiling": 1.31, "ceiling_quarter_resets": 1.55}
     row.update(ceiling_free_resets=1.71, reset_share=0.47, step_cpu_ms=2.27, reset_cpu_ms=15.3)
     note = throughput.ceiling_note([row])
     assert "1.31x one env" in note and "2.27 ms" in note and "15.3 ms" in note and "47 %" in note
-    assert "1.55x" in note and "1.71x" in note
+    assert "1.55x" in note and "1.71x" in note and "K envs per worker" not in note
+    row["ceiling_per_worker"] = {2: 1.4, 4: 1.52}
+    assert "K = 2 1.40x, K = 4 1.52x." in throughput.ceiling_note([row])
     assert throughput.ceiling_note([{"motion": "planned", "kind": "1 env"}]) == ""
 
 
 def test_vector_diag_reports_busy_workers_and_their_threads():
     from benchmarks import vector_diag
 
-    b = vector_diag.busy(8, 0.5)
-    assert b["steps"] > 0 and len(b["busy"]) == len(b["threads"]) == 3  # two workers and the main process
-    assert all(0.0 <= f <= 1.5 for f in b["busy"]) and all(len(t) >= 1 for t in b["threads"])
+    for per_worker in (None, 2):  # Gymnasium's async env, the batched one
+        b = vector_diag.busy(8, 0.5, per_worker=per_worker)
+        assert b["steps"] > 0 and len(b["busy"]) == len(b["threads"]) == 3  # two workers and the main process
+        assert all(0.0 <= f <= 1.5 for f in b["busy"]) and all(len(t) >= 1 for t in b["threads"])
     costs = vector_diag.per_step_costs(8, number=20)
     assert costs["reply bytes"] > costs["scene bytes"] > 0 and all(v > 0 for v in costs.values())
     with pytest.raises(ValueError, match="seconds"):
