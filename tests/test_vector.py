@@ -100,6 +100,20 @@ def test_masks_are_each_envs_action_masks(shared):
         *_, infos = shared.step(legal(infos, rng))
 
 
+def test_masks_cost_no_round_trip_until_a_call_may_change_an_env(shared, monkeypatch):
+    _, infos = shared.reset(seed=4)
+    *_, infos = shared.step(legal(infos, np.random.default_rng(4)))
+    requests = []
+    real = shared.pool.request
+    monkeypatch.setattr(shared.pool, "request", lambda *a: requests.append(a[0]) or real(*a))
+    expected = np.stack(shared.call("action_masks"))  # read-only: the cached masks stay
+    np.testing.assert_array_equal(shared.action_masks(), expected)
+    assert requests == ["call"]  # the call above; action_masks() itself asked no worker
+    shared.set_attr("invalid_penalty", 10.0)  # may change an env: the envs are asked again
+    np.testing.assert_array_equal(shared.action_masks(), expected)
+    assert requests == ["call", "set_attr", "call"]
+
+
 def test_next_step_autoreset_resets_instead_of_stepping(shared):
     """After an episode ends, that env's next step is its reset: reward 0, a fresh episode's info."""
     _, infos = shared.reset(seed=2)
