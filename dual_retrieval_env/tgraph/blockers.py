@@ -62,9 +62,10 @@ class _BlockerSearch:
         self.removable = present & np.any([in_reach(scene, r, geometry) for r in range(scene.num_robots)], axis=0)
         # An object whose motion failed for every robot stays put until failures are
         # retried, so the path must go around it rather than through it.
-        for k in range(self.n):
-            if all((r, k) in scene.failed for r in range(scene.num_robots)):
-                self.removable[k] = self.own[k] = False
+        if scene.failed:  # (most states have none)
+            for k in range(self.n):
+                if all((r, k) in scene.failed for r in range(scene.num_robots)):
+                    self.removable[k] = self.own[k] = False
         self.failed = {o for r, o in scene.failed if r == robot}
         self.hop_ok = hop_ok(scene, robot, geometry)
         self.hop_table = hop_table(scene, robot, geometry)
@@ -129,12 +130,12 @@ class _BlockerSearch:
         objs = np.arange(self.n)
         left = hits[objs, k] & self.present
         bad = (left & ~self.removable).any(axis=1) | left[:, self.goal] | left[:, self.scene.target]
-        choices = [
-            None
-            if bad[o] or not ok[o].any()
-            else (np.flatnonzero(left[o]).tolist(), fan.entries[o, k[o]], float(fan.back[o, k[o]]))
-            for o in range(self.n)
-        ]
+        usable = (~bad & ok.any(axis=1)).tolist()
+        blockers: list[list[int]] = [[] for _ in range(self.n)]
+        for o, b in zip(*(a.tolist() for a in np.nonzero(left))):  # row by row, ascending: flatnonzero's order
+            blockers[o].append(b)
+        entries, back = fan.entries[objs, k], fan.back[objs, k].tolist()
+        choices = [(blockers[o], entries[o], back[o]) if usable[o] else None for o in range(self.n)]
         self._entries["all"] = choices
         return choices
 
