@@ -59,6 +59,16 @@ def test_first_hit_gives_the_in_order_verdict_on_any_pattern(stride):
                 assert hit == int(np.flatnonzero(~ok)[0])
 
 
+def _planned_pick(world, seed):
+    """(sim, arm 0, planner, scene, the task motion of object 0, rng), the world prepared for another task."""
+    sim, arms, planner, scene = world
+    planner.reset(scene)
+    tm = planner.plan_task(scene, 0, 0)
+    assert tm.ok, tm.reason
+    planner._prepare(scene)
+    return sim, arms[0], planner, scene, tm, np.random.default_rng(seed)
+
+
 def _random_segments(planner, arm, pick_q, rng, count):
     """Random joint segments (q0, q1, dense samples) around a planned pick, many through the shelf."""
     for _ in range(count):
@@ -71,12 +81,7 @@ def test_coarse_to_fine_verdicts_equal_the_dense_in_order_check_with_planted_obs
     # Thin plates planted on random segments (3 mm, where the hand passes at one
     # random sample): the coarse pass steps over them, so only the fine pass can see
     # them, and it must, at the same first sample as the in-order scan.
-    sim, arms, planner, scene = world
-    planner.reset(scene)
-    tm = planner.plan_task(scene, 0, 0)
-    assert tm.ok, tm.reason
-    arm, rng = arms[0], np.random.default_rng(0)
-    planner._prepare(scene)
+    sim, arm, planner, scene, tm, rng = _planned_pick(world, 0)
     check = lambda q: planner.valid(arm, q)
     hits = plates_hit = 0
     for _, _, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 60):
@@ -105,11 +110,7 @@ def test_the_rrt_budget_counts_the_checks_of_the_in_order_scan(world):
     # RRTConnect's budget counts checks: coarse-to-fine edges must be counted as the
     # in-order scan counts them (up to its first colliding sample): never less, and
     # exactly once tightened, so that its search, hence its path, stays the same.
-    sim, arms, planner, scene = world
-    planner.reset(scene)
-    tm = planner.plan_task(scene, 0, 0)
-    arm, rng = arms[0], np.random.default_rng(1)
-    planner._prepare(scene)
+    sim, arm, planner, scene, tm, rng = _planned_pick(world, 1)
     check = lambda q: planner.valid(arm, q)
     segments = [pts for _, _, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 40)]
     firsts = [_in_order(check, pts) for pts in segments]  # the reference, before the meter counts
@@ -181,11 +182,7 @@ def _contacts(sim, bodies):
 
 
 def test_focus_leaves_the_moving_bodies_contacts_unchanged(world):
-    sim, arms, planner, scene = world
-    planner.reset(scene)
-    tm = planner.plan_task(scene, 0, 0)
-    arm, rng = arms[0], np.random.default_rng(2)
-    planner._prepare(scene)
+    sim, arm, planner, scene, tm, rng = _planned_pick(world, 2)
     carried = sim.object_body(2)
     qs = [q + rng.normal(0, 0.1, 7) for tr in tm.actions for q in tr.q[::7]]
     seen = 0
@@ -245,16 +242,6 @@ def test_conflict_sampling_at_times_equals_at():
 
 
 # -- clearance certificates (motion/clearance.py) -------------------------------------
-
-
-def _planned_pick(world, seed):
-    """(sim, arm 0, planner, scene, the task motion of object 0, rng), the world prepared for another task."""
-    sim, arms, planner, scene = world
-    planner.reset(scene)
-    tm = planner.plan_task(scene, 0, 0)
-    assert tm.ok, tm.reason
-    planner._prepare(scene)
-    return sim, arms[0], planner, scene, tm, np.random.default_rng(seed)
 
 
 def _certifying(planner, arm, **exclusions):
