@@ -125,13 +125,10 @@ class CapabilityMap:
         """The measured configuration of the nearest cell (nearest height), or None."""
         if self.q is None:
             return None
-        i, in_x = self._index(self.dx, np.asarray(dx, float))
-        j, in_y = self._index(self.y, np.asarray(y, float))
-        t, in_t = self._yaw_index(np.asarray(yaw_deg, float))
-        k, _ = self._z_cell(z)
-        if not (in_x and in_y and in_t):
+        cell, on_grid, _ = self.cells(dx, y, z, yaw_deg)
+        if not on_grid:
             return None
-        q = self.q[int(i), int(j), int(k), int(t)]
+        q = self.q[np.unravel_index(int(cell), self.pose.shape)]
         return None if np.isnan(q).any() else q.astype(float)
 
     def cells(self, dx, y, z, yaw_deg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
