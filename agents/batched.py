@@ -22,7 +22,6 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from dual_retrieval_env.env_batch import READ_ONLY
 from dual_retrieval_env.pool import WorkerPool
 
 
@@ -54,9 +53,6 @@ class BatchedVecEnv(VecEnv):
         # Monitor's reset passes seeds and options through: its envs may prefetch scenes.
         self.pool = WorkerPool(env_fns, workers, spaces[0], context, AutoresetMode.SAME_STEP, prefetch, (Monitor,))
         self.workers, self._actions = self.pool.workers, None
-        # Each env's mask as its last reset or step reported it (the reset's after an
-        # autoreset), so MaskablePPO's env_method("action_masks") costs no round trip.
-        self._masks: list[np.ndarray | None] = [None] * len(env_fns)
         super().__init__(len(env_fns), *spaces)  # asks the envs' render_mode
 
     def _obs(self):
@@ -74,7 +70,6 @@ class BatchedVecEnv(VecEnv):
         options = [o or None for o in self._options]
         per_worker = [(s, o, [True] * len(s)) for s, o in zip(self.pool.cut(self._seeds), self.pool.cut(options))]
         self.reset_infos = [info for (info,) in self.pool.request("reset", per_worker)]
-        self._masks = [info.get("action_mask") for info in self.reset_infos]
         self._reset_seeds()
         self._reset_options()
         return self._obs()
@@ -92,9 +87,6 @@ class BatchedVecEnv(VecEnv):
                 info = dict(info)
                 final, last_obs = info.pop("final_info"), info.pop("final_obs")
                 self.reset_infos[i], info = info, {**final, "terminal_observation": last_obs}
-                self._masks[i] = self.reset_infos[i].get("action_mask")
-            else:
-                self._masks[i] = info.get("action_mask")
             info["TimeLimit.truncated"] = truncated and not terminated
             infos.append(info)
         return self._obs(), rewards, dones, infos
@@ -106,7 +98,6 @@ class BatchedVecEnv(VecEnv):
         return self.env_method(attr_name, indices=indices)
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        self._masks = [None] * self.num_envs
         per_worker = zip(self.pool.cut([value] * self.num_envs), self.pool.cut(self._mask(indices)))
         self.pool.request("set_attr", [(attr_name, v, m) for v, m in per_worker])
 
@@ -118,13 +109,11 @@ class BatchedVecEnv(VecEnv):
         """
         chosen = self._indices(indices)
         if method_name == "action_masks" and not method_args and not method_kwargs:
-            if all(self._masks[i] is not None for i in chosen):
-                return [self._masks[i].copy() for i in chosen]
-        elif method_name not in READ_ONLY:
-            self._masks = [None] * self.num_envs  # the call may change an env's state
+            if (masks := self.pool.masks(chosen)) is not None:  # (WorkerPool.masks)
+                return masks
         per_worker = [(method_name, method_args, method_kwargs, m) for m in self.pool.cut(self._mask(indices))]
         out = self.pool.request("call", per_worker)
-        return [out[i] for i in self._indices(indices)]
+        return [out[i] for i in chosen]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         out = self.pool.request("is_wrapped", [(wrapper_class,)] * self.workers)

@@ -22,7 +22,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import CloudpickleWrapper, create_shared_memory, read_from_shared_memory
 
 from dual_retrieval_env.checks import check_choice, check_int
-from dual_retrieval_env.env_batch import EnvBatch
+from dual_retrieval_env.env_batch import READ_ONLY, EnvBatch
 
 #: Start methods that do not copy the parent's state (threads, pybullet clients) into a worker.
 CONTEXTS = ("forkserver", "spawn")
@@ -157,6 +157,9 @@ class WorkerPool:
         shm = create_shared_memory(space, n=len(env_fns), ctx=ctx)
         self.observations = read_from_shared_memory(space, shm, n=len(env_fns))
         self.pipes, self.processes = [], []
+        # Each env's mask as its last reset or step reported it (info["action_mask"]):
+        # None where unknown, or where a call may have changed the env since (masks()).
+        self._masks: list[Any] = [None] * len(env_fns)
         for w, block in enumerate(self.blocks):
             parent, child = ctx.Pipe()
             fns = [CloudpickleWrapper(env_fns[i]) for i in block]
@@ -188,7 +191,29 @@ class WorkerPool:
         for pipe, data in zip(self.pipes, per_worker):
             pipe.send((command, data))
         replies = self._gather()
-        return None if command == "set_attr" else [r for reply in replies for r in reply]
+        out = None if command == "set_attr" else [r for reply in replies for r in reply]
+        self._remember_masks(command, per_worker, out)
+        return out
+
+    def _remember_masks(self, command: str, per_worker: Sequence[tuple], out: list | None) -> None:
+        """Keep the masks a ``step`` or ``reset`` reported; forget them all after a command
+        that may change an env (``set_attr``, a ``call`` outside :data:`READ_ONLY`)."""
+        if command == "step":  # (reward, terminated, truncated, info); after an autoreset, the reset's info
+            self._masks = [r[3].get("action_mask") for r in out]
+        elif command == "reset":  # (info,) per env, for the envs of each worker's mask
+            chosen = [on for data in per_worker for on in data[2]]
+            for i, ((info,), on) in enumerate(zip(out, chosen)):
+                if on:
+                    self._masks[i] = info.get("action_mask")
+        elif command == "set_attr" or (command == "call" and per_worker[0][0] not in READ_ONLY):
+            self._masks = [None] * len(self._masks)
+
+    def masks(self, indices: Sequence[int]) -> list[Any] | None:
+        """The action masks of envs ``indices`` as their last reset or step reported them
+        (``info["action_mask"]``, which is ``action_masks()`` of that state; no round
+        trip), or None when any of them is unknown (ask the envs instead)."""
+        chosen = [self._masks[i] for i in indices]
+        return None if any(m is None for m in chosen) else [m.copy() for m in chosen]
 
     def _gather(self) -> list[Any]:
         """Every worker's reply; the first worker error is raised once all have replied."""

@@ -41,7 +41,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, iterate
 
 from dual_retrieval_env.checks import check_choice
-from dual_retrieval_env.env_batch import READ_ONLY, make_env
+from dual_retrieval_env.env_batch import make_env
 from dual_retrieval_env.pool import CONTEXTS, WorkerPool, split
 
 __all__ = ["BatchedVectorEnv", "split"]
@@ -103,9 +103,6 @@ class BatchedVectorEnv(VectorEnv):
             [factory] * num_envs, workers, self.single_observation_space, context, self.autoreset_mode, prefetch
         )
         self.workers, self.processes = self.pool.workers, self.pool.processes
-        # Each env's mask as its last reset or step reported it (info["action_mask"]), so
-        # action_masks() costs no round trip; None where a call may have changed an env.
-        self._masks: list[np.ndarray | None] = [None] * num_envs
 
     def _obs(self):
         shared = self.pool.observations
@@ -131,8 +128,6 @@ class BatchedVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         for i, (info,) in enumerate(self.pool.request("reset", per_worker)):
             infos = self._add_info(infos, info, i)
-            if mask[i]:
-                self._masks[i] = info.get("action_mask")
         return self._obs(), infos
 
     def step(self, actions):
@@ -141,14 +136,11 @@ class BatchedVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         for i, (_, _, _, info) in enumerate(results):
             infos = self._add_info(infos, info, i)
-            self._masks[i] = info.get("action_mask")
         rewards, terms, truncs = (np.array([r[k] for r in results], dtype=t) for k, t in enumerate((float, bool, bool)))
         return self._obs(), rewards, terms, truncs, infos
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
         """Each env's ``name``, called with the arguments when it is a method (one round trip)."""
-        if name not in READ_ONLY:
-            self._masks = [None] * self.num_envs  # the call may change an env's state
         return tuple(self.pool.request("call", [(name, args, kwargs)] * self.workers))
 
     def get_attr(self, name: str) -> tuple[Any, ...]:
@@ -161,7 +153,6 @@ class BatchedVectorEnv(VectorEnv):
             values = [values] * self.num_envs
         if len(values) != self.num_envs:
             raise ValueError(f"set_attr needs {self.num_envs} values, got {len(values)}")
-        self._masks = [None] * self.num_envs
         self.pool.request("set_attr", [(name, v) for v in self.pool.cut(list(values))])
 
     def action_masks(self) -> np.ndarray:
@@ -171,9 +162,8 @@ class BatchedVectorEnv(VectorEnv):
         ``action_masks()`` of that state): no round trip to the workers. After a call
         that may have changed an env, the envs are asked.
         """
-        if any(m is None for m in self._masks):
-            return np.stack(self.call("action_masks"))
-        return np.stack(self._masks)
+        masks = self.pool.masks(range(self.num_envs))  # (WorkerPool.masks)
+        return np.stack(self.call("action_masks") if masks is None else masks)
 
     def render(self) -> tuple[Any, ...]:
         """Each env's frame."""
