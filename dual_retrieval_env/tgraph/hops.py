@@ -80,16 +80,25 @@ def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarr
     T-graph edge joins any other pair, so no other grasp is posed)."""
     hits = _base_hop_grasp_hits(scene.base, robot, geometry)
     present = np.packbits(scene.present_mask)  # the hits' bit order; padding bits are 0 in both
-    posed = hop_table(scene, robot, geometry) & wall_clear_pairs(scene.base, geometry)
-    return posed & ~(hits & present).any(axis=-1)
+    return _posed_hops(scene.base, robot, geometry) & ~(hits & present).any(axis=-1)
+
+
+@scene_cache(maxsize=256)
+def _posed_hops(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    """(N, N) bool: the hops whose grasps are posed: :func:`hop_ok` allows them and their
+    corridor stays off the walls."""
+    out = hop_table(base, robot, geometry) & wall_clear_pairs(base, geometry)
+    out.flags.writeable = False  # shared through the cache
+    return out
 
 
 @scene_cache(maxsize=256)
 def _base_hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, N, ceil(N / 8)) uint8: bit k of ``[u, v]`` (``np.packbits`` order) is set when the
-    grasp of v after hop u -> v touches k (every object present; wall-clear hops only). Packed: 28 KiB per
-    geometry and robot at N = 60 instead of 216 KiB, for 256 cached geometries."""
-    u, v = np.nonzero(hop_table(base, robot, geometry) & wall_clear_pairs(base, geometry))
+    grasp of v after hop u -> v touches k (every object present; :func:`_posed_hops` only).
+    Packed: 28 KiB per geometry and robot at N = 60 instead of 216 KiB, for 256 cached
+    geometries."""
+    u, v = np.nonzero(_posed_hops(base, robot, geometry))
     d = base.positions[v] - base.positions[u]
     out = np.zeros((base.n_objects,) * 3, dtype=bool)
     out[u, v] = entry_fan.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
