@@ -47,16 +47,26 @@ def first_hit(
     Returns:
         (index of a failing sample, or None if there is none; number of ``check`` calls).
     """
-    n, queries = len(pts), 0
-    for c in range(stride - 1, n - 1, stride):
-        queries += 1
-        if not check(pts[c]):
-            return c, queries
+    n = len(pts)
+    hit, queries = _coarse_pass(check, pts, stride)
+    if hit is not None:
+        return hit, queries
     for j in range(n):
         if j % stride != stride - 1 or j == n - 1:  # the coarse samples passed already
             queries += 1
             if not check(pts[j]):
                 return j, queries
+    return None, queries
+
+
+def _coarse_pass(check: Callable[[np.ndarray], bool], pts: np.ndarray, stride: int) -> tuple[int | None, int]:
+    """Every ``stride``-th sample but the last, in order, up to the first failing one:
+    (its index or None; the queries made). The first pass of both fine passes below."""
+    queries = 0
+    for c in range(stride - 1, len(pts) - 1, stride):
+        queries += 1
+        if not check(pts[c]):
+            return c, queries
     return None, queries
 
 
@@ -80,7 +90,7 @@ def certified_hit(
     if not getattr(check, "certifies", False):
         return first_hit(check, pts, stride)
     certify = check.certify
-    n, queries = len(pts), 0
+    n = len(pts)
     known = np.zeros(n, dtype=bool)  # certified or checked valid
     motion = np.abs(np.diff(pts, axis=0)) @ LEVER  # lever-arm motion between consecutive samples
     travel = np.concatenate([[0.0], np.cumsum(motion)])  # along the segment, from sample 0
@@ -99,11 +109,10 @@ def certified_hit(
         known[i] = check(pts[i])
         return known[i]
 
-    for c in range(stride - 1, n - 1, stride):
-        queries += 1
-        if not check(pts[c]):
-            return c, queries
-        known[c] = True
+    hit, queries = _coarse_pass(check, pts, stride)
+    if hit is not None:
+        return hit, queries
+    known[stride - 1 : n - 1 : stride] = True
     for j in range(n):
         if not known[j] and not visit(j):
             return j, queries
