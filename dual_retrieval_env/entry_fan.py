@@ -106,11 +106,9 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray, clear_only: bool 
     shape = (len(objs), len(angles))
     walls = walls.reshape(shape)
     held = np.zeros((scene.num_robots, *shape, scene.n_objects), dtype=bool)
+    posable = walls & ~hits.reshape(*shape, scene.n_objects).any(axis=-1) if clear_only else walls
     for r in range(scene.num_robots):
-        may = by_robot[r] & walls  # pose only where the robot may come in
-        if clear_only:
-            may &= ~hits.reshape(*shape, scene.n_objects).any(axis=-1)
-        oi, fi = np.nonzero(may)
+        oi, fi = np.nonzero(by_robot[r] & posable)  # pose only where the robot may come in
         held[r, oi, fi] = grasp_hits(scene, r, np.asarray(objs)[oi], angles[fi], geometry)
     return Fan(
         angles,
