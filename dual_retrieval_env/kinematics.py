@@ -23,7 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BASE_ROTATION", "FOOTPRINT_LINKS", "POINTS_PER_LINK", "link_frames", "link_points", "mesh_vertices"]
+__all__ = [
+    "BASE_ROTATION",
+    "COLLISION_MESHES",
+    "FOOTPRINT_LINKS",
+    "POINTS_PER_LINK",
+    "all_link_frames",
+    "link_frames",
+    "link_points",
+    "mesh_vertices",
+]
 
 #: (xyz, roll) of joints 1-7's origins in their parent frames (every joint axis is z,
 #: every origin's pitch and yaw are 0).
@@ -72,6 +81,62 @@ def link_frames(q: np.ndarray) -> np.ndarray:
     for i in range(7):
         t = t @ _ORIGIN_T[i] @ rot[..., i, :, :]
         out[..., i, :, :] = t
+    return out
+
+
+#: The fixed frames after joint 7: flange (panda_link8) 0.107 m along z, then the hand
+#: turned -45 deg about z; the fingers 0.0584 m in front of the hand, sliding along
+#: its +y (left) and -y (right) by the finger travel; the grasp frame 0.105 m in front.
+_FLANGE = 0.107
+_HAND_YAW = -np.pi / 4
+_FINGER_Z = 0.0584
+_GRASP_Z = 0.105
+
+#: pybullet link index (-1 = the base) -> (collision mesh, its yaw in the link frame)
+#: of every arm link that collides (panda_link8 and the grasp frame have no shape; the
+#: right finger's mesh is the left one's turned half a turn, as in the URDF).
+COLLISION_MESHES = {
+    -1: ("link0", 0.0),
+    0: ("link1", 0.0),
+    1: ("link2", 0.0),
+    2: ("link3", 0.0),
+    3: ("link4", 0.0),
+    4: ("link5", 0.0),
+    5: ("link6", 0.0),
+    6: ("link7", 0.0),
+    8: ("hand", 0.0),
+    9: ("finger", 0.0),
+    10: ("finger", np.pi),
+}
+
+
+def _rz(yaw: float, z: float = 0.0) -> np.ndarray:
+    t = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    t[:2, :2] = [[c, -s], [s, c]]
+    t[2, 3] = z
+    return t
+
+
+def all_link_frames(q: np.ndarray, opening: float) -> np.ndarray:
+    """(..., 13, 4, 4) base-frame URDF frames of pybullet links -1..11 (row = link + 1).
+
+    Rows 1-7 are :func:`link_frames`; row 0 is the base (identity), 8 the flange, 9 the
+    hand, 10 and 11 the left and right fingers at ``opening`` (each finger's travel),
+    12 the grasp frame (pybullet's ``EE_LINK`` 11).
+    """
+    arm = link_frames(q)
+    out = np.empty(arm.shape[:-3] + (13, 4, 4))
+    out[..., 0, :, :] = np.eye(4)
+    out[..., 1:8, :, :] = arm
+    out[..., 8, :, :] = arm[..., 6, :, :] @ _rz(0.0, _FLANGE)
+    hand = out[..., 8, :, :] @ _rz(_HAND_YAW)
+    out[..., 9, :, :] = hand
+    for row, sign in ((10, 1.0), (11, -1.0)):
+        slide = _rz(0.0, _FINGER_Z)
+        slide[1, 3] = sign * opening
+        out[..., row, :, :] = hand @ slide
+    out[..., 12, :, :] = hand @ _rz(0.0, _GRASP_Z)
     return out
 
 

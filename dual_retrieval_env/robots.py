@@ -207,6 +207,11 @@ class Panda:
         """Body id of the carried object, or None."""
         return None if self._attached is None else self._attached[0]
 
+    @property
+    def attachment(self) -> tuple[int, np.ndarray, np.ndarray] | None:
+        """The carried object and its pose in the grasp frame (body, position, quaternion), or None."""
+        return self._attached
+
     def attach(self, body: int, drop: float | None = None) -> None:
         """Rigidly attach ``body`` to the hand.
 

@@ -55,3 +55,42 @@ class ClearanceCalls:
         if link_b is not None:
             kw["linkIndexB"] = link_b
         return [(c[3], c[4], c[8]) for c in self._hot("getClosestPoints")(a, b, distance, **kw)]
+
+    def collision_primitives(self, body: int) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+        """World-frame collision shapes of ``body``: (kind, centre, rotation, dimensions).
+
+        kind "box": dimensions are the half extents; "cylinder": (radius, half height),
+        its axis the rotation's third column; "sphere": (radius,). A body with links, or
+        any other shape (a mesh, a capsule), is given as the world AABB of each of its
+        collision links, as a box: the AABB holds the shape, so every distance measured
+        to it is a lower bound on the distance to the shape.
+        """
+        p = self._hot
+        data = p("getCollisionShapeData")
+        if p("getNumJoints")(body) == 0:
+            pos, orn = p("getBasePositionAndOrientation")(body)
+            out = []
+            for shape in data(body, -1):
+                kind, dims, local_pos, local_orn = shape[2], shape[3], shape[5], shape[6]
+                if kind not in _PRIMITIVES:
+                    break
+                wpos, worn = p("multiplyTransforms")(pos, orn, local_pos, local_orn)
+                rot = np.asarray(p("getMatrixFromQuaternion")(worn), dtype=float).reshape(3, 3)
+                out.append((_PRIMITIVES[kind], np.asarray(wpos, dtype=float), rot, _dimensions(kind, dims)))
+            else:
+                return out
+        aabbs = self.link_aabbs(body, self.collision_links(body))
+        return [("box", (lo + hi) / 2, np.eye(3), (hi - lo) / 2) for lo, hi in aabbs]
+
+
+#: pybullet geometry type -> kind, for the shapes given exactly.
+_PRIMITIVES = {3: "box", 4: "cylinder", 2: "sphere"}  # GEOM_BOX, GEOM_CYLINDER, GEOM_SPHERE
+
+
+def _dimensions(kind: int, dims: Sequence[float]) -> np.ndarray:
+    """pybullet's dimensions of a primitive as the kind's (half extents; radius, half height; radius)."""
+    if kind == 3:
+        return np.asarray(dims[:3], dtype=float) / 2
+    if kind == 4:
+        return np.array([dims[1], dims[0] / 2])
+    return np.array([dims[0]])
