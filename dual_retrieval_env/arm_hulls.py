@@ -154,12 +154,61 @@ def support_bound(table: np.ndarray, index: np.ndarray, u: np.ndarray) -> np.nda
 
 
 def self_pairs(skip: frozenset[tuple[int, int]]) -> list[tuple[int, int]]:
-    """Link pairs (rows of :func:`hull_model`) pybullet reports and the rule reads, ``skip`` left out."""
+    """Link pairs (rows of :func:`hull_model`) pybullet reports and the rule reads, that can touch.
+
+    Left out: ``skip``, parent and child, and the pairs :func:`_apart` proves never touch.
+    """
     links = hull_model().links
     out = []
     for i, a in enumerate(links):
         for j in range(i + 1, len(links)):
             b = links[j]
-            if PARENT.get(b) != a and PARENT.get(a) != b and (a, b) not in skip:
+            if PARENT.get(b) != a and PARENT.get(a) != b and (a, b) not in skip and not _apart(a, b):
                 out.append((i, j))
     return out
+
+
+#: A pair proven apart keeps at least this gap (m) at every joint value.
+APART = 0.01
+
+
+@functools.cache
+def _apart(a: int, b: int) -> bool:
+    """Whether links ``a`` < ``b`` stay ``APART`` over the one joint between them.
+
+    Only pairs whose relative pose depends on one arm joint (link 6's hull against the
+    hand: joint 7) or on the finger travel alone (link 7 against a finger) are tried.
+    The joint is swept in steps of ``dq``; at each value the separating-axis gap over
+    fixed directions bounds the distance from below, and between values no point of
+    ``b`` moves more than ``lever * dq / 2`` relative to ``a``.
+    """
+    m = hull_model()
+    joints = [j for j in range(a + 1, min(b, 6) + 1)]
+    fingers = b in (9, 10)
+    if len(joints) + fingers != 1:
+        return False
+    rng = np.random.default_rng(0)
+    dirs = rng.normal(size=(200, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    q = np.zeros((1, 7))
+    if fingers:
+        values, dq, lever = np.linspace(0.0, 0.04, 161), 0.04 / 160, 1.0
+        frames = np.stack([kinematics.all_link_frames(q, v)[0] for v in values])
+    else:
+        j = joints[0]
+        lo, hi = -np.pi, np.pi
+        values = np.linspace(lo, hi, 1257)
+        dq = (hi - lo) / 1256
+        qs = np.zeros((len(values), 7))
+        qs[:, j] = values
+        frames = kinematics.all_link_frames(qs, 0.04)
+        rel = np.linalg.inv(frames[0, j + 1]) @ frames[0, b + 1]  # b in joint j's child frame
+        vb = m.verts[m.index(b)] @ rel[:3, :3].T + rel[:3, 3]
+        lever = float(np.hypot(vb[:, 0], vb[:, 1]).max())
+    ia, ib = m.index(a), m.index(b)
+    fa, fb = frames[:, a + 1], frames[:, b + 1]
+    va = np.einsum("kij,vj->kvi", fa[:, :3, :3], m.verts[ia]) + fa[:, None, :3, 3]
+    vb = np.einsum("kij,vj->kvi", fb[:, :3, :3], m.verts[ib]) + fb[:, None, :3, 3]
+    pa, pb = va @ dirs.T, vb @ dirs.T
+    gap = np.maximum(pb.min(axis=1) - pa.max(axis=1), pa.min(axis=1) - pb.max(axis=1)).max(axis=1)
+    return bool(gap.min() - lever * dq / 2 > APART)
