@@ -1,12 +1,17 @@
-"""Separating-axis certificates against the plain contact check, on a real planned episode.
+"""Separation certificates against the plain contact check, on real planned episodes.
 
-Every straight segment the planner checks (``first_hit``) is also given to
-:class:`~dual_retrieval_env.motion.separation.Separation`; every sample is then checked
-plainly as well, so the probe counts certified samples, false certificates (certified
-but rejected by the plain check: must be 0) and the certifier's time per sample.
-The planner's own verdicts and episodes are untouched (the certifier is not wired in).
+Two measurements (both print one line each):
 
-    python -m benchmarks.separation_probe --n-objects 20 --steps 3 --seeds 1
+1. ``verdicts``: every segment the planner checks in fine (``first_hit`` after a
+   passing coarse pass, at least ``MIN_CERTIFIED`` samples) is given to the planner's
+   :class:`~dual_retrieval_env.motion.separation.Separation` and every sample is
+   checked plainly as well: certified samples, false certificates (certified but
+   rejected by the plain check: must be 0) and the certifier's time per sample.
+2. ``ab``: each such fine pass run twice, with and without certificates, in
+   alternating order, on the spot: the same verdicts, the contact queries and the
+   seconds of each.
+
+    python -m benchmarks.separation_probe verdicts ab --n-objects 20 --steps 3 --seeds 2
 """
 
 from __future__ import annotations
@@ -18,61 +23,110 @@ import gymnasium as gym
 import numpy as np
 
 import dual_retrieval_env  # noqa: F401
-from dual_retrieval_env.motion import planner as planner_module
 from dual_retrieval_env.motion import segments
-from dual_retrieval_env.motion.separation import Separation
+
+#: The planner's own fine-pass function (the probes patch ``segments.first_hit``).
+FIRST_HIT = segments.first_hit
+
+
+def _record(n_objects: int, steps: int, seeds: int, visit) -> None:
+    """Run planned episodes (random masked actions) and call ``visit(check, pts)`` on every
+    segment ``first_hit`` checks in fine (its coarse pass passed), before the planner's own
+    call. The probe's queries are taken off the collision counter again, so RRTConnect's
+    budget, and the episodes, are the planner's."""
+    first_hit = segments.first_hit
+
+    def spy(check, pts, stride=segments.COARSE_STRIDE, clear=None):
+        if getattr(check, "cleared", None) is not None and len(pts) >= segments.MIN_CERTIFIED:
+            sim = check.arm.sim
+            count = sim.counters["collision"]
+            if segments._coarse_pass(check, pts, stride)[0] is None:
+                visit(check, pts)
+            sim.counters["collision"] = count
+        return first_hit(check, pts, stride, clear)
+
+    segments.first_hit = spy
+    try:
+        for seed in range(seeds):
+            env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="planned")
+            env.reset(seed=seed)
+            rng = np.random.default_rng(seed)
+            for _ in range(steps):
+                mask = env.unwrapped.action_masks()
+                _, _, term, trunc, _ = env.step(int(rng.choice(np.flatnonzero(mask))))
+                if term or trunc:
+                    break
+            env.close()
+    finally:
+        segments.first_hit = first_hit
+
+
+def verdicts(n_objects: int, steps: int, seeds: int) -> str:
+    """Certified samples, false certificates and the certifier's cost (see the module docs)."""
+    stats = {"samples": 0, "certified": 0, "false": 0, "carried": 0, "certified_carried": 0, "seconds": 0.0}
+
+    def visit(check, pts):
+        arm, sep = check.arm, check._separation
+        t = time.perf_counter()
+        ok = sep.clear(arm, pts, check._excluded(), check._carry_free)
+        stats["seconds"] += time.perf_counter() - t
+        plain = np.array([check(q) for q in pts])
+        stats["samples"] += len(pts)
+        stats["certified"] += int(ok.sum())
+        stats["false"] += int((ok & ~plain).sum())
+        if arm.attached is not None:
+            stats["carried"] += len(pts)
+            stats["certified_carried"] += int(ok.sum())
+
+    _record(n_objects, steps, seeds, visit)
+    n = max(stats["samples"], 1)
+    return (
+        f"N = {n_objects}, {seeds} seed(s) x {steps} steps: {n} samples of fine passes, certified "
+        f"{stats['certified']} ({100 * stats['certified'] / n:.1f} %), false certificates {stats['false']}, "
+        f"carrying {stats['carried']} (certified {stats['certified_carried']}), "
+        f"certifier {1e6 * stats['seconds'] / n:.1f} us per sample"
+    )
+
+
+def ab(n_objects: int, steps: int, seeds: int) -> str:
+    """Each fine pass timed plain and certified, in alternating order (see the module docs)."""
+    seconds, queries, segs, same = {True: 0.0, False: 0.0}, {True: 0, False: 0}, [0], [True]
+
+    def visit(check, pts):
+        sim = check.arm.sim
+        out = {}
+        order = (False, True) if segs[0] % 2 else (True, False)
+        for certified in order:
+            clear = None if certified else np.zeros(len(pts), dtype=bool)
+            c0 = sim.counters["collision"]
+            t = time.perf_counter()
+            out[certified] = FIRST_HIT(check, pts, clear=clear)[0]
+            seconds[certified] += time.perf_counter() - t
+            queries[certified] += sim.counters["collision"] - c0
+        same[0] &= out[True] == out[False]
+        segs[0] += 1
+
+    _record(n_objects, steps, seeds, visit)
+    assert same[0], "verdicts differ"
+    a, b = seconds[False], seconds[True]
+    return (
+        f"N = {n_objects}, {seeds} seed(s) x {steps} steps: {segs[0]} fine passes, same verdicts; queries plain "
+        f"{queries[False]:,}, certified {queries[True]:,}; seconds plain {a:.3f}, certified {b:.3f}: "
+        f"{a / max(b, 1e-9):.2f}x"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("parts", nargs="*", default=["verdicts"], choices=["verdicts", "ab"])
     ap.add_argument("--n-objects", type=int, default=20)
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--seeds", type=int, default=1)
     args = ap.parse_args()
-    stats = {"samples": 0, "certified": 0, "false": 0, "carried": 0, "certified_carried": 0, "seconds": 0.0}
-    sep: dict[int, Separation] = {}
-    plan_task, first_hit = planner_module.MotionPlanner.plan_task, segments.first_hit
-
-    def probed_plan_task(self, *a, **k):
-        if 0 not in sep or sep[0].sim is not self.sim:
-            sep[0] = Separation(self.sim, self.robots)
-        sep[0].reset()
-        return plan_task(self, *a, **k)
-
-    def probed_first_hit(check, pts, stride=segments.COARSE_STRIDE):
-        arm = check.arm
-        excluded = frozenset(check._skip) | ({check._ignore} if check._ignore is not None else frozenset())
-        t = time.perf_counter()
-        ok = sep[0].clear(arm, pts, excluded, check._carry_free)
-        stats["seconds"] += time.perf_counter() - t
-        for q, c in zip(pts, ok):
-            valid = check(q)
-            stats["samples"] += 1
-            stats["certified"] += bool(c)
-            stats["false"] += bool(c and not valid)
-            if arm.attached is not None:
-                stats["carried"] += 1
-                stats["certified_carried"] += bool(c)
-        return first_hit(check, pts, stride)
-
-    planner_module.MotionPlanner.plan_task = probed_plan_task
-    segments.first_hit = probed_first_hit
-    for seed in range(args.seeds):
-        env = gym.make("DualRetrieval-v0", n_objects=args.n_objects, motion="planned")
-        env.reset(seed=seed)
-        rng = np.random.default_rng(seed)
-        for _ in range(args.steps):
-            mask = env.unwrapped.action_masks()
-            _, _, term, trunc, _ = env.step(int(rng.choice(np.flatnonzero(mask))))
-            if term or trunc:
-                break
-        env.close()
-    n = max(stats["samples"], 1)
-    print(
-        f"samples {stats['samples']}, certified {stats['certified']} ({100 * stats['certified'] / n:.1f} %), "
-        f"false certificates {stats['false']}, carrying {stats['carried']} (certified {stats['certified_carried']}), "
-        f"certifier {1e6 * stats['seconds'] / n:.1f} us per sample"
-    )
+    if "verdicts" in args.parts:
+        print(verdicts(args.n_objects, args.steps, args.seeds))
+    if "ab" in args.parts:
+        print(ab(args.n_objects, args.steps, args.seeds))
 
 
 if __name__ == "__main__":

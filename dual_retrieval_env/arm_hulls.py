@@ -24,7 +24,6 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from dual_retrieval_env import kinematics
 
@@ -74,7 +73,9 @@ def _yawed(v: np.ndarray, yaw: float) -> np.ndarray:
 
 @functools.cache
 def hull_model() -> HullModel:
-    """The Panda's hull model (built once per process from the meshes)."""
+    """The Panda's hull model (built once per process from the meshes: about 0.2 s)."""
+    from scipy.spatial import ConvexHull  # here: only the planned mode needs scipy
+
     hulls = []
     for mesh, yaw in kinematics.COLLISION_MESHES.values():
         v = _yawed(kinematics.mesh_vertices(mesh), yaw)
@@ -188,17 +189,17 @@ def _apart(a: int, b: int) -> bool:
     if len(joints) + fingers != 1:
         return False
     rng = np.random.default_rng(0)
-    dirs = rng.normal(size=(200, 3))
+    dirs = rng.normal(size=(100, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     q = np.zeros((1, 7))
     if fingers:
-        values, dq, lever = np.linspace(0.0, 0.04, 161), 0.04 / 160, 1.0
+        values, dq, lever = np.linspace(0.0, 0.04, 41), 0.04 / 40, 1.0
         frames = np.stack([kinematics.all_link_frames(q, v)[0] for v in values])
     else:
         j = joints[0]
         lo, hi = -np.pi, np.pi
-        values = np.linspace(lo, hi, 1257)
-        dq = (hi - lo) / 1256
+        values = np.linspace(lo, hi, 315)
+        dq = (hi - lo) / 314
         qs = np.zeros((len(values), 7))
         qs[:, j] = values
         frames = kinematics.all_link_frames(qs, 0.04)

@@ -10,24 +10,19 @@
 
 import numpy as np
 import pytest
-from motion_world import motion_world
+from motion_world import CLUTTER, CLUTTER_SCENE, motion_world, planned_pick, random_segments
 
 from dual_retrieval_env import robots as R
 from dual_retrieval_env.motion import MARGIN, SELF_SKIP, Trajectory
 from dual_retrieval_env.motion.segments import LazyBudget, first_hit
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+from dual_retrieval_env.scene import DEFAULT_ROBOTS, Shelf
 
-OBJS = (
-    SceneObject(-0.2, 0.30, 0.03, 0.22),
-    SceneObject(0.25, 0.25, 0.035, 0.22),
-    SceneObject(0.05, 0.10, 0.03, 0.21),
-    SceneObject(-0.05, 0.35, 0.03, 0.20),
-)
+OBJS = CLUTTER
 
 
 @pytest.fixture(scope="module")
 def world():
-    yield from motion_world(Scene(Shelf(), DEFAULT_ROBOTS, OBJS, 1))
+    yield from motion_world(CLUTTER_SCENE)
 
 
 def _in_order(check, pts):
@@ -59,32 +54,14 @@ def test_first_hit_gives_the_in_order_verdict_on_any_pattern(stride):
                 assert hit == int(np.flatnonzero(~ok)[0])
 
 
-def _planned_pick(world, seed):
-    """(sim, arm 0, planner, scene, the task motion of object 0, rng), the world prepared for another task."""
-    sim, arms, planner, scene = world
-    planner.reset(scene)
-    tm = planner.plan_task(scene, 0, 0)
-    assert tm.ok, tm.reason
-    planner._prepare(scene)
-    return sim, arms[0], planner, scene, tm, np.random.default_rng(seed)
-
-
-def _random_segments(planner, arm, pick_q, rng, count):
-    """Random joint segments (q0, q1, dense samples) around a planned pick, many through the shelf."""
-    for _ in range(count):
-        a = np.clip(pick_q[rng.integers(len(pick_q))] + rng.normal(0, 0.2, 7), arm.lower, arm.upper)
-        b = np.clip(pick_q[rng.integers(len(pick_q))] + rng.normal(0, 0.2, 7), arm.lower, arm.upper)
-        yield a, b, planner.densify(a, b)
-
-
 def test_coarse_to_fine_verdicts_equal_the_dense_in_order_check_with_planted_obstacles(world):
     # Thin plates planted on random segments (3 mm, where the hand passes at one
     # random sample): the coarse pass steps over them, so only the fine pass can see
     # them, and it must, at the same first sample as the in-order scan.
-    sim, arm, planner, scene, tm, rng = _planned_pick(world, 0)
+    sim, arm, planner, scene, tm, rng = planned_pick(world, 0)
     check = lambda q: planner.valid(arm, q)
     hits = plates_hit = 0
-    for _, _, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 60):
+    for _, _, pts in random_segments(planner, arm, tm.actions[0].q, rng, 60):
         plate = None
         if rng.random() < 0.5:
             arm.set_q(pts[rng.integers(len(pts))])
@@ -110,9 +87,9 @@ def test_the_rrt_budget_counts_the_checks_of_the_in_order_scan(world):
     # RRTConnect's budget counts checks: coarse-to-fine edges must be counted as the
     # in-order scan counts them (up to its first colliding sample): never less, and
     # exactly once tightened, so that its search, hence its path, stays the same.
-    sim, arm, planner, scene, tm, rng = _planned_pick(world, 1)
+    sim, arm, planner, scene, tm, rng = planned_pick(world, 1)
     check = lambda q: planner.valid(arm, q)
-    segments = [pts for _, _, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 40)]
+    segments = [pts for _, _, pts in random_segments(planner, arm, tm.actions[0].q, rng, 40)]
     firsts = [_in_order(check, pts) for pts in segments]  # the reference, before the meter counts
     inorder = [len(pts) if f is None else f + 1 for pts, f in zip(segments, firsts)]
     meter = LazyBudget(sim)
@@ -182,7 +159,7 @@ def _contacts(sim, bodies):
 
 
 def test_focus_leaves_the_moving_bodies_contacts_unchanged(world):
-    sim, arm, planner, scene, tm, rng = _planned_pick(world, 2)
+    sim, arm, planner, scene, tm, rng = planned_pick(world, 2)
     carried = sim.object_body(2)
     qs = [q + rng.normal(0, 0.1, 7) for tr in tm.actions for q in tr.q[::7]]
     seen = 0
@@ -269,14 +246,14 @@ def test_certified_samples_pass_the_plain_check_with_plates_planted_near_them(wo
     # segment verdict must be the in-order scan's.
     from dual_retrieval_env.motion.segments import certified_hit
 
-    sim, arm, planner, scene, tm, rng = _planned_pick(world, 4 + carrying)
+    sim, arm, planner, scene, tm, rng = planned_pick(world, 4 + carrying)
     if carrying:
         arm.set_q(tm.actions[1].q[0])
         arm.attach(sim.object_body(0), 0.05)
     check = _certifying(planner, arm, ignore=None if carrying else sim.object_body(0))
     certified = hits = 0
     try:
-        for _, _, pts in _random_segments(planner, arm, tm.actions[0].q, rng, 40):
+        for _, _, pts in random_segments(planner, arm, tm.actions[0].q, rng, 40):
             plate = _plate_near(sim, arm, pts[rng.integers(len(pts))], rng) if rng.random() < 0.5 else None
             planner._clearance.reset()  # the world changed
             try:
@@ -305,7 +282,7 @@ def test_the_clearance_is_never_above_get_closest_points(world):
     # over every pair the check reads (capped at REACH): never above it.
     from dual_retrieval_env.motion.clearance import REACH
 
-    sim, arm, planner, scene, tm, rng = _planned_pick(world, 6)
+    sim, arm, planner, scene, tm, rng = planned_pick(world, 6)
     target = sim.object_body(0)
     check = _certifying(planner, arm, ignore=target)
     bodies = [b for b in sim.live_bodies() if b not in (arm.body, target)]

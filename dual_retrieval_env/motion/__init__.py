@@ -14,6 +14,13 @@ sampled so that no point of the arm moves more than ``STEP`` = 2 * MARGIN betwee
 samples (``LEVER`` bounds each joint's lever arm), so a segment whose samples are
 all valid is valid in between as well.
 
+Most samples are far from everything: the separation certificates
+(:mod:`~dual_retrieval_env.motion.separation`) prove that from the arm's convex hulls
+in numpy, a whole segment at a time, and only the samples they cannot prove are
+queried. A certified sample is one the query would pass, so the verdicts are the
+query's (``tests/test_separation.py``); ``MotionPlanner(separation=False)`` queries
+every sample.
+
 What the contact query enforces (``python -m benchmarks.clearance_probe contacts``):
 Bullet reports a pair of compound colliders only where the children's AABBs overlap,
 so a pair closer than ``MARGIN`` is seen only when its AABBs overlap (a cylinder
@@ -38,6 +45,8 @@ Modules: :mod:`~dual_retrieval_env.motion.trajectory` (what the layer produces, 
 constants), :mod:`~dual_retrieval_env.motion.segments` (validity, joint segments, RRT,
 Cartesian lines), :mod:`~dual_retrieval_env.motion.clearance` (clearance-certified
 samples: the same verdicts in fewer contact queries, off by default),
+:mod:`~dual_retrieval_env.motion.separation` and :mod:`~dual_retrieval_env.motion.shapes`
+(separation certificates, on by default),
 :mod:`~dual_retrieval_env.motion.execute` (execution and arm-arm conflicts),
 :mod:`~dual_retrieval_env.motion.planner` (:class:`MotionPlanner`: tasks).
 """

@@ -234,14 +234,24 @@ class Check:
     """The validity of one arm's configurations under one exclusion rule, and its certificates.
 
     Calling it is :meth:`~dual_retrieval_env.motion.segments.Segments.valid`; :meth:`certify`
-    measures a clearance budget instead (see the module docs).
+    measures a clearance budget instead (see the module docs); :meth:`cleared` asks the
+    separation certificates (:mod:`~dual_retrieval_env.motion.separation`) which samples
+    of a segment the call would pass.
     """
 
     def __init__(
-        self, valid: Callable[..., bool], clearance: Clearance | None, arm: Panda, ignore, carry_free, skip
+        self,
+        valid: Callable[..., bool],
+        clearance: Clearance | None,
+        arm: Panda,
+        ignore,
+        carry_free,
+        skip,
+        separation=None,
     ) -> None:
         self._valid, self._clearance, self.arm = valid, clearance, arm
         self._ignore, self._carry_free, self._skip = ignore, carry_free, skip
+        self._separation = separation
 
     @property
     def certifies(self) -> bool:
@@ -251,10 +261,19 @@ class Check:
     def __call__(self, q: np.ndarray) -> bool:
         return self._valid(self.arm, q, ignore=self._ignore, carry_free=self._carry_free)
 
+    def cleared(self, pts: np.ndarray) -> np.ndarray | None:
+        """(K,) samples of ``pts`` that calling would certainly pass, or None without certificates."""
+        if self._separation is None or len(pts) == 0:
+            return None
+        return self._separation.clear(self.arm, pts, self._excluded(), self._carry_free)
+
+    def _excluded(self) -> frozenset[int]:
+        """Bodies no pair is read with: the skipped ones and the ignored one."""
+        return frozenset(self._skip) | ({self._ignore} if self._ignore is not None else frozenset())
+
     def certify(self, q: np.ndarray, memo: dict | None = None) -> tuple[Budget | None, float]:
         """A clearance budget at ``q`` (None if ``q`` is not certified) and the world clearance.
 
         ``memo``: self-pair distances measured earlier on the same segment (see :meth:`Clearance.budget`).
         """
-        excluded = set(self._skip) | ({self._ignore} if self._ignore is not None else set())
-        return self._clearance.budget(self.arm, q, excluded, self._carry_free, memo)
+        return self._clearance.budget(self.arm, q, set(self._excluded()), self._carry_free, memo)

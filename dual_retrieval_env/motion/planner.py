@@ -18,6 +18,7 @@ from dual_retrieval_env import robots as rb
 from dual_retrieval_env import timeparam as tp
 from dual_retrieval_env.motion.execute import Execution
 from dual_retrieval_env.motion.segments import Segments, certified_hit
+from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import (
     ENTRY_Y,
     LIFT,
@@ -48,6 +49,7 @@ class MotionPlanner(Segments, Execution):
         rrt_checks: int = 20000,
         seed: int = 0,
         certify: bool = False,
+        separation: bool = True,
     ) -> None:
         """Build a planner over the arms of ``sim``.
 
@@ -65,6 +67,9 @@ class MotionPlanner(Segments, Execution):
             certify: Clearance-certified samples on straight segments (the same
                 verdicts in fewer contact queries, but slower here: see
                 :mod:`~dual_retrieval_env.motion.clearance`).
+            separation: Separation-certified samples on straight segments and RRT
+                edges (:mod:`~dual_retrieval_env.motion.separation`): the same verdicts
+                with far fewer contact queries. False: every sample is queried.
 
         Raises:
             ValueError: If a scaling factor is outside (0, 1] or grasp_time < 0.
@@ -75,6 +80,7 @@ class MotionPlanner(Segments, Execution):
         if grasp_time is not None and not (np.isfinite(grasp_time) and grasp_time >= 0):
             raise ValueError(f"grasp_time must be None or a non-negative number, got {grasp_time!r}")
         self.grasp_time, self.rrt_checks, self.seed, self.certify = grasp_time, rrt_checks, seed, certify
+        self._separation = Separation(sim, robots) if separation else None
         self.slots: list[list[int | None]] = [[None] * rb.N_SLOTS for _ in robots]
         self.placed = [0] * len(robots)
         self._rrt = False
@@ -105,6 +111,8 @@ class MotionPlanner(Segments, Execution):
         self._skip = {b for i in self._in_slots() if (b := self.sim.object_body(i)) is not None}
         if self._clearance is not None:
             self._clearance.reset()
+        if self._separation is not None:
+            self._separation.reset()
 
     # -- timing --------------------------------------------------------------------
     def _traj(

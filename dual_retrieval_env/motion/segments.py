@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dual_retrieval_env.motion.clearance import EPS, Check, Clearance
+from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import LEVER, LINE_TOL, MARGIN, SELF_SKIP, STEP, PlanningFailed
 from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.rrt import rrt_connect
@@ -26,7 +27,10 @@ COARSE_STRIDE = 8
 
 
 def first_hit(
-    check: Callable[[np.ndarray], bool], pts: np.ndarray, stride: int = COARSE_STRIDE
+    check: Callable[[np.ndarray], bool],
+    pts: np.ndarray,
+    stride: int = COARSE_STRIDE,
+    clear: np.ndarray | None = None,
 ) -> tuple[int | None, int]:
     """A sample failing ``check``, found coarse to fine, and the queries made.
 
@@ -39,31 +43,59 @@ def first_hit(
     ``hit + 1``; a valid segment costs ``len(pts)``, as before. RRTConnect's budget
     counts the in-order scan's checks: :class:`LazyBudget` keeps that count.
 
+    Samples ``clear`` certifies pass without a query: they are samples ``check``
+    passes, so the verdict and the hit found are the same. When not given, the fine
+    pass asks ``check.cleared`` (the separation certificates) once the coarse pass
+    has passed: a colliding segment is mostly found by the coarse pass, for which a
+    certificate would not pay.
+
     Args:
         check: Validity of one configuration.
         pts: (K, 7) samples in path order.
         stride: Coarse spacing in samples.
+        clear: (K,) samples known to pass; None: ask ``check.cleared`` if it has it.
 
     Returns:
         (index of a failing sample, or None if there is none; number of ``check`` calls).
     """
     n = len(pts)
-    hit, queries = _coarse_pass(check, pts, stride)
+    hit, queries = _coarse_pass(check, pts, stride, clear)
     if hit is not None:
         return hit, queries
+    if clear is None:  # asked only now: a colliding segment is mostly found by the coarse pass
+        clear = _cleared(check, pts)
     for j in range(n):
-        if j % stride != stride - 1 or j == n - 1:  # the coarse samples passed already
+        if (j % stride != stride - 1 or j == n - 1) and not clear[j]:  # the coarse samples passed already
             queries += 1
             if not check(pts[j]):
                 return j, queries
+    if n and clear[n - 1]:  # the in-order scan leaves the arm at the last sample
+        check.arm.set_q(pts[n - 1])
     return None, queries
 
 
-def _coarse_pass(check: Callable[[np.ndarray], bool], pts: np.ndarray, stride: int) -> tuple[int | None, int]:
+#: Segments shorter than this are checked plainly: a certificate costs about a millisecond.
+MIN_CERTIFIED = 32
+
+
+def _cleared(check: Callable[[np.ndarray], bool], pts: np.ndarray) -> np.ndarray:
+    """(K,) the samples ``check`` certifies without a query (none if it has no certificates
+    or the segment is shorter than ``MIN_CERTIFIED``)."""
+    cleared = getattr(check, "cleared", None)
+    clear = cleared(pts) if cleared is not None and len(pts) >= MIN_CERTIFIED else None
+    return np.zeros(len(pts), dtype=bool) if clear is None else clear
+
+
+def _coarse_pass(
+    check: Callable[[np.ndarray], bool], pts: np.ndarray, stride: int, clear: np.ndarray | None = None
+) -> tuple[int | None, int]:
     """Every ``stride``-th sample but the last, in order, up to the first failing one:
-    (its index or None; the queries made). The first pass of both fine passes below."""
+    (its index or None; the queries made). The first pass of both fine passes below;
+    samples ``clear`` certifies pass without a query."""
     queries = 0
     for c in range(stride - 1, len(pts) - 1, stride):
+        if clear is not None and clear[c]:
+            continue
         queries += 1
         if not check(pts[c]):
             return c, queries
@@ -162,7 +194,7 @@ class LazyBudget:
         """Make one pending edge's count exact; False if none is pending (the count is exact)."""
         if not self._pending:
             return False
-        check, pts, hit = self._pending.pop()
+        check, pts, hit = self._pending.pop()  # (found by the coarse pass: no certificate was asked)
         first, extra = hit, 0
         for k in range(hit):
             if k % self.stride != self.stride - 1:  # the coarse samples before the hit passed
@@ -190,6 +222,7 @@ class Segments:
     _skip: set[int]  # bodies the checks ignore (objects already in place slots)
     certify: bool = False  # clearance-certified samples on straight segments (off: measured slower)
     _clearance: Clearance | None = None  # distance queries of the certified checks (per planner)
+    _separation: Separation | None = None  # separation certificates of straight segments (None: off)
 
     def _check(self, arm: Panda, ignore: int | None = None, carry_free: int | None = None) -> Check:
         """:meth:`valid` of ``arm`` under these exclusions; with :attr:`certify`, with clearance certificates.
@@ -200,7 +233,8 @@ class Segments:
         """
         if self.certify and self._clearance is None:
             self._clearance = Clearance(self.sim)
-        return Check(self.valid, self._clearance if self.certify else None, arm, ignore, carry_free, self._skip)
+        clearance = self._clearance if self.certify else None
+        return Check(self.valid, clearance, arm, ignore, carry_free, self._skip, self._separation)
 
     def valid(self, arm: Panda, q: np.ndarray, ignore: int | None = None, carry_free: int | None = None) -> bool:
         """Whether ``arm`` at ``q`` (with its carried object) is collision-free.
