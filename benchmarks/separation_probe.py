@@ -94,6 +94,8 @@ def ab(n_objects: int, steps: int, seeds: int) -> str:
 
     def visit(check, pts):
         sim = check.arm.sim
+        if not segs[0]:  # one-time costs (the hull model, numba's compiled kernel) are not timed
+            FIRST_HIT(check, pts)
         out = {}
         order = (False, True) if segs[0] % 2 else (True, False)
         for certified in order:
@@ -116,9 +118,52 @@ def ab(n_objects: int, steps: int, seeds: int) -> str:
     )
 
 
+def episodes(n_objects: int, steps: int, seeds: int, reps: int = 2) -> str:
+    """Whole planned episodes with and without certificates, alternating, in one process.
+
+    The same seeds and random masked actions on both sides (the same episodes: the
+    certificates change no verdict); CPU seconds of ``env.step`` (planning, timing,
+    execution) per step, the best of ``reps`` per side.
+    """
+    from dual_retrieval_env.motion import MotionPlanner
+
+    defaults = MotionPlanner.__init__.__kwdefaults__
+    best = {True: np.inf, False: np.inf}
+    steps_made = {}
+    try:
+        for rep in range(reps):
+            for certified in (True, False) if rep % 2 else (False, True):
+                defaults["separation"] = certified
+                seconds, made = 0.0, 0
+                for seed in range(seeds):
+                    env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="planned")
+                    env.reset(seed=seed)
+                    env.unwrapped.action_masks()
+                    rng = np.random.default_rng(seed)
+                    for _ in range(steps):
+                        mask = env.unwrapped.action_masks()
+                        t = time.process_time()
+                        _, _, term, trunc, _ = env.step(int(rng.choice(np.flatnonzero(mask))))
+                        seconds += time.process_time() - t
+                        made += 1
+                        if term or trunc:
+                            break
+                    env.close()
+                best[certified] = min(best[certified], seconds)
+                steps_made[certified] = made
+    finally:
+        defaults["separation"] = True
+    assert steps_made[True] == steps_made[False]
+    a, b = best[False], best[True]
+    return (
+        f"N = {n_objects}, {seeds} seed(s) x {steps} steps ({steps_made[True]} made), best of {reps}: CPU s per step "
+        f"plain {a / steps_made[True]:.3f}, certified {b / steps_made[True]:.3f}: {a / b:.2f}x"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("parts", nargs="*", default=["verdicts"], choices=["verdicts", "ab"])
+    ap.add_argument("parts", nargs="*", default=["verdicts"], choices=["verdicts", "ab", "episodes"])
     ap.add_argument("--n-objects", type=int, default=20)
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--seeds", type=int, default=1)
@@ -127,6 +172,8 @@ def main() -> None:
         print(verdicts(args.n_objects, args.steps, args.seeds))
     if "ab" in args.parts:
         print(ab(args.n_objects, args.steps, args.seeds))
+    if "episodes" in args.parts:
+        print(episodes(args.n_objects, args.steps, args.seeds))
 
 
 if __name__ == "__main__":

@@ -141,13 +141,15 @@ def support_bound(table: np.ndarray, index: np.ndarray, u: np.ndarray) -> np.nda
         (T, A) bounds on ``max_v (v - centre) . u``.
     """
     n = table.shape[-1]
-    mag = np.abs(u)
-    axis = mag.argmax(axis=-1)
-    major = np.take_along_axis(u, axis[..., None], axis=-1)[..., 0]
-    face = 2 * axis + (major < 0)
+    x, y, z = u[..., 0], u[..., 1], u[..., 2]
+    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
+    on_x = (ax >= ay) & (ax >= az)  # the major axis (the first of equals)
+    on_y = ~on_x & (ay >= az)
+    major = np.where(on_x, x, np.where(on_y, y, z))
+    face = np.where(on_x, 0, np.where(on_y, 2, 4)) + (major < 0)
     # The two other coordinates in increasing axis order, over the major one's magnitude.
-    first = np.where(axis == 0, u[..., 1], u[..., 0])
-    second = np.where(axis == 2, u[..., 1], u[..., 2])
+    first = np.where(on_x, y, x)
+    second = np.where(on_x | on_y, z, y)
     scale = np.abs(major)
     ia = np.clip(((first / scale + 1.0) * (n / 2)).astype(int), 0, n - 1)
     ib = np.clip(((second / scale + 1.0) * (n / 2)).astype(int), 0, n - 1)

@@ -116,7 +116,9 @@ def test_certified_samples_pass_the_plain_check_with_thin_plates_planted(world, 
     excluded = frozenset(planner._skip) | ({body} if not carrying else frozenset())
     carry_free = sim.bodies["shelf"] if carrying else None
     certified = free = planted_seen = 0
-    for _, _, pts in random_segments(planner, arm, qs, rng, 40):
+    for i, (_, b, pts) in enumerate(random_segments(planner, arm, qs, rng, 40)):
+        if i % 2:  # a polyline with a corner, as a densified RRT path is
+            pts = np.concatenate([pts, planner.densify(b, qs[rng.integers(len(qs))])])
         plate = None
         if rng.random() < 0.5:
             arm.set_q(pts[rng.integers(len(pts))])

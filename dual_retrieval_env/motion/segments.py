@@ -356,8 +356,10 @@ class Segments:
         d = np.asarray(p1, float) - np.asarray(p0, float)
         dd = max(float(d @ d), 1e-12)
         worst = 0.0
-        for q in pts:
-            if not check(q):
+        for q, clear in zip(pts, _cleared(check, pts)):
+            if clear:  # certified: only the pose is needed, for the hand's position
+                arm.set_q(q)
+            elif not check(q):
                 raise PlanningFailed(f"collision: {what}")
             e = arm.ee_position() - p0
             worst = max(worst, float(np.linalg.norm(e - np.clip(e @ d / dd, 0.0, 1.0) * d)))

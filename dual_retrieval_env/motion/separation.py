@@ -1,8 +1,7 @@
 """Separation certificates: the samples of a segment far from everything, without pybullet.
 
 Why: a straight segment is checked at every dense sample with one pose and one contact
-query (about 60 µs each), and most samples are nowhere near an obstacle
-(``benchmarks/separation_probe.py``: 93 % of them on planned episodes). If a moving
+query, and most samples are nowhere near an obstacle. If a moving
 hull and an obstacle are farther apart than the check asks (``MARGIN``, plus
 pybullet's collision margins, :data:`~dual_retrieval_env.arm_hulls.HULL_MARGIN` per
 hull, plus :data:`SLACK` for rounding), pybullet's reported distance is above
@@ -24,12 +23,14 @@ only for the pairs that bound cannot clear, the separating-axis test over a few
 candidate axes (the obstacle's axes, the piece's principal axes, the direction between
 their closest points). Separation along a unit axis never exceeds the distance.
 
-Between samples: no point of the arm or its load moves more than ``LEVER . |q - q'|``
-from q to q' (the bound the ``STEP`` guarantee rests on; a pair's relative motion is
-bounded by the same sum), so a surplus s at q certifies every q' with
-``LEVER . |q - q'| < s``. :meth:`Separation.clear` evaluates every
-:data:`EVERY`-th sample, certifies the samples their surpluses cover, and evaluates
-the rest one by one.
+Between samples: from one sample to the next no point of the arm or its load moves
+more than ``LEVER . |dq|`` (the bound the ``STEP`` guarantee rests on), and a pair's
+relative motion is bounded by the same sum over the joints that move it; so a surplus
+s at a sample certifies every sample within s of lever-arm travel along the path
+(:func:`_covered`). :meth:`Separation.clear` evaluates every :data:`EVERY`-th
+sample, certifies the samples their surpluses cover, and evaluates the rest.
+``python -m benchmarks.separation_probe verdicts ab`` measures the certified share
+and the speed of the fine passes (``benchmarks/RESULTS.md``).
 
 Certified samples are samples the plain check passes; the others are checked as
 before, so verdicts and episodes do not change (``tests/test_separation.py``).
@@ -52,9 +53,10 @@ __all__ = ["CAP", "EVERY", "GROUPS", "SLACK", "Separation"]
 #: 0.05 mm of the hull's true distance minus its margin (``tests/test_separation.py``).
 SLACK = 5e-4
 #: Largest surplus (m) measured: obstacles farther than this from the segment are not read.
-CAP = 0.06
+#: Enough for the first pass's spacing: a sample is at most EVERY / 2 steps of STEP from one evaluated.
+CAP = 0.03
 #: Every how many samples the first pass evaluates the surplus.
-EVERY = 6
+EVERY = 3
 #: Surplus columns: the pairs moved by joints g.. for g = 0..6, and by none (7).
 GROUPS = 8
 
@@ -192,15 +194,11 @@ class Separation:
 
     # -- the certificate ---------------------------------------------------------------
     def clear(self, arm: Panda, pts: np.ndarray, excluded: frozenset[int], carry_free: int | None) -> np.ndarray:
-        """(K,) which samples of ``pts`` (K, 7) the plain check is certain to pass (module docs)."""
+        """(K,) which samples of ``pts`` (K, 7, in path order) the plain check is certain to pass (module docs)."""
         k = len(pts)
         first = np.unique(np.r_[np.arange(0, k, EVERY), k - 1])
         s = self.surplus(arm, pts[first], excluded, carry_free)  # (E, GROUPS)
-        # Lever-arm motion from each evaluated sample to each sample, of the joints from g on.
-        c = np.abs(pts[None, :, :] - pts[first][:, None, :]) * LEVER
-        motion = np.concatenate([np.cumsum(c[..., ::-1], axis=-1)[..., ::-1], np.zeros(c.shape[:2] + (1,))], axis=-1)
-        ok = (s[:, None, :] > motion).any(axis=0).all(axis=-1)
-        ok[first] = (s > 0).all(axis=1)
+        ok = _covered(pts, first, s)
         rest = np.setdiff1d(np.flatnonzero(~ok), first)
         if len(rest):
             ok[rest] = (self.surplus(arm, pts[rest], excluded, carry_free) > 0).all(axis=1)
@@ -217,13 +215,14 @@ class Separation:
         """
         self.evaluated += len(pts)
         links, load = self._moving(arm, pts)
+        families = self._obstacles(arm, excluded, carry_free)
         out = self._self_surplus(links)
         pad = CAP + MARGIN + SLACK + 2 * HULL_MARGIN
         for piece in [links] if load is None else [links, load]:
             reach = _reach(piece)[None, :, None]
             lo = (piece.centre - reach).min(axis=0) - pad  # (P, 3) each piece's swept box
             hi = (piece.centre + reach).max(axis=0) + pad
-            for family in self._obstacles(arm, excluded, carry_free):
+            for family in families:
                 if not len(family):
                     continue
                 half = family.half_extent()
@@ -284,6 +283,24 @@ class Separation:
             cols = self._group == group
             out[:, group] = np.minimum(CAP, (d[:, cols] - thr).min(axis=1))
         return out
+
+
+def _covered(pts: np.ndarray, first: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(K,) the samples the surpluses ``s`` (E, GROUPS) at samples ``first`` certify.
+
+    The arm moves along the path from sample to sample, so between samples i and j no
+    point moves (relative to a pair's other member, for group g) more than the
+    lever-arm travel along the path over joints g.. (``LEVER`` per joint); each sample
+    is compared with the nearest evaluated sample on either side, per group.
+    """
+    step = np.abs(np.diff(pts, axis=0)) * LEVER  # (K - 1, 7)
+    by_group = np.concatenate([np.cumsum(step[:, ::-1], axis=1)[:, ::-1], np.zeros((len(step), 1))], axis=1)
+    travel = np.concatenate([np.zeros((1, GROUPS)), np.cumsum(by_group, axis=0)])  # (K, GROUPS)
+    left = np.searchsorted(first, np.arange(len(pts)), side="right") - 1
+    right = np.minimum(left + 1, len(first) - 1)
+    near_left = s[left] > np.abs(travel - travel[first[left]])
+    near_right = s[right] > np.abs(travel[first[right]] - travel)
+    return (near_left | near_right).all(axis=1)
 
 
 def _reach(piece: Shapes) -> np.ndarray:
