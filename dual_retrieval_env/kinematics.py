@@ -26,7 +26,9 @@ import numpy as np
 __all__ = [
     "BASE_ROTATION",
     "COLLISION_MESHES",
+    "FIXED_FRAMES",
     "FOOTPRINT_LINKS",
+    "ORIGIN_FRAMES",
     "POINTS_PER_LINK",
     "all_link_frames",
     "link_frames",
@@ -116,6 +118,13 @@ def _rz(yaw: float, z: float = 0.0) -> np.ndarray:
     t[:2, :2] = [[c, -s], [s, c]]
     t[2, 3] = z
     return t
+
+
+#: Joints 1-7's origin frames (4, 4) in their parents (the compiled kinematics' input).
+ORIGIN_FRAMES = _ORIGIN_T
+#: The fixed frames after joint 7: flange in link 7, hand in flange, a finger's base
+#: (before its travel along y) in the hand, grasp frame in the hand.
+FIXED_FRAMES = np.stack([_rz(0.0, _FLANGE), _rz(_HAND_YAW), _rz(0.0, _FINGER_Z), _rz(0.0, _GRASP_Z)])
 
 
 def all_link_frames(q: np.ndarray, opening: float) -> np.ndarray:

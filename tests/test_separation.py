@@ -177,3 +177,28 @@ def test_planned_tasks_are_the_same_with_and_without_certificates(world):
         for ta, tb in zip(a.actions, b.actions):
             assert np.array_equal(ta.q, tb.q) and np.array_equal(ta.t, tb.t)
     assert sum(t.collision_checks for t in plans[True]) < 0.5 * sum(t.collision_checks for t in plans[False])
+
+
+@pytest.mark.parametrize("carrying", [False, True])
+def test_the_compiled_surplus_is_the_numpy_surplus(world, carrying):
+    # The kernel is the numpy computation written as loops: the same bounds, to rounding.
+    pytest.importorskip("numba")
+    sim, arm, planner, scene, tm, rng = planned_pick(world, 7 + carrying)
+    body = sim.object_body(0)
+    if carrying:
+        arm.set_q(tm.actions[1].q[0])
+        arm.attach(body, R.grasp_height(CLUTTER[0].height) - CLUTTER[0].height / 2)
+    excluded = frozenset(planner._skip) | (frozenset() if carrying else {body})
+    carry_free = sim.bodies["shelf"] if carrying else None
+    sep = Separation(sim, planner.robots)
+    qs = np.concatenate([tr.q for tr in tm.actions[:2]])
+    near = 0
+    for _, _, pts in random_segments(planner, arm, qs, rng, 12):
+        compiled = sep._surplus_compiled(arm, pts, excluded, carry_free)
+        reference = sep.surplus_numpy(arm, pts, excluded, carry_free)
+        assert compiled.shape == reference.shape
+        np.testing.assert_allclose(compiled, reference, atol=1e-9)
+        near += int((reference < 0.03).any(axis=1).sum())
+    assert near > 50  # many samples near an obstacle or a self pair: the bounds were compared, not the cap
+    arm.release()
+    planner.reset(scene)

@@ -74,8 +74,9 @@ def first_hit(
     return None, queries
 
 
-#: Segments shorter than this are checked plainly: a certificate costs about a millisecond.
-MIN_CERTIFIED = 32
+#: Segments shorter than this are checked plainly: asking for certificates has a fixed
+#: cost (about 0.1 ms compiled, 0.6 ms in numpy) that a few queries do not repay.
+MIN_CERTIFIED = 16
 
 
 def _cleared(check: Callable[[np.ndarray], bool], pts: np.ndarray) -> np.ndarray:
@@ -114,13 +115,15 @@ def certified_hit(
     After a failed certificate with clearance c, the next attempt waits until the arm
     has moved ``MARGIN + EPS + STEP - c``, since no clearance can grow faster than
     that (the samples in between are checked). A valid segment leaves the arm at its
-    last sample. Falls back to ``first_hit`` for a ``check`` without certificates.
+    last sample. For a ``check`` without these certificates it is :func:`first_hit`, with
+    the separation certificates asked before the coarse pass: the callers' segments are
+    expected valid (RRT edges, mostly colliding, ask after it).
 
     Returns:
         (index of a failing sample or None; plain ``check`` calls made).
     """
     if not getattr(check, "certifies", False):
-        return first_hit(check, pts, stride)
+        return first_hit(check, pts, stride, _cleared(check, pts))
     certify = check.certify
     n = len(pts)
     known = np.zeros(n, dtype=bool)  # certified or checked valid

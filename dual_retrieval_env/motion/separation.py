@@ -29,14 +29,21 @@ relative motion is bounded by the same sum over the joints that move it; so a su
 s at a sample certifies every sample within s of lever-arm travel along the path
 (:func:`_covered`). :meth:`Separation.clear` evaluates every :data:`EVERY`-th
 sample, certifies the samples their surpluses cover, and evaluates the rest.
-``python -m benchmarks.separation_probe verdicts ab`` measures the certified share
-and the speed of the fine passes (``benchmarks/RESULTS.md``).
+``python -m benchmarks.separation_probe verdicts ab episodes`` measures the certified
+share, the speed of the fine passes and of whole planned steps (``benchmarks/RESULTS.md``).
+
+The surplus is computed by compiled loops (:mod:`~dual_retrieval_env.motion.separation_kernel`,
+numba) where numba is installed, else by :meth:`Separation.surplus_numpy`, the same
+computation in numpy (slower per call: about 0.6 ms before the first sample) and the
+reference the loops are tested against.
 
 Certified samples are samples the plain check passes; the others are checked as
 before, so verdicts and episodes do not change (``tests/test_separation.py``).
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -59,6 +66,17 @@ CAP = 0.03
 EVERY = 3
 #: Surplus columns: the pairs moved by joints g.. for g = 0..6, and by none (7).
 GROUPS = 8
+
+
+@functools.cache
+def _kernel():
+    """The compiled kernel's module, or None without numba (imported on first use: numba
+    takes about 0.5 s and some 60 MiB to load, which tgraph-mode runs never need)."""
+    try:
+        from dual_retrieval_env.motion import separation_kernel
+    except ImportError:  # numba is a dependency; this is the fallback
+        return None
+    return separation_kernel
 
 
 def _empty(kind: str, margin: float) -> Shapes:
@@ -88,6 +106,7 @@ class Separation:
     def __init__(self, sim: Sim, robots: list[Panda]) -> None:
         self.sim, self.robots = sim, robots
         self._model: HullModel | None = None
+        self._consts: tuple | None = None
         self._cache: dict[tuple, list[Shapes]] = {}
         self._carried: int | None = None
         self.certified = self.evaluated = 0
@@ -114,6 +133,14 @@ class Separation:
         key = (arm.index, excluded, carry_free)
         if key not in self._cache:
             self._cache[key] = self._gather(arm, excluded, carry_free)
+        return self._cache[key]
+
+    def _packed(self, arm: Panda, excluded: frozenset[int], carry_free: int | None) -> tuple:
+        """The obstacles as the compiled kernel's arrays (cached with them)."""
+        families = self._obstacles(arm, excluded, carry_free)
+        key = (arm.index, excluded, carry_free, "packed")
+        if key not in self._cache:
+            self._cache[key] = _kernel().pack_obstacles(*families)
         return self._cache[key]
 
     def _gather(self, arm: Panda, excluded: frozenset[int], carry_free: int | None) -> list[Shapes]:
@@ -214,6 +241,47 @@ class Separation:
         whose lever-arm motion over joints g.. from it is below column g, for every g.
         """
         self.evaluated += len(pts)
+        if _kernel() is not None:
+            return self._surplus_compiled(arm, pts, excluded, carry_free)
+        return self.surplus_numpy(arm, pts, excluded, carry_free)
+
+    def _surplus_compiled(self, arm: Panda, pts: np.ndarray, excluded: frozenset[int], carry_free) -> np.ndarray:
+        """:meth:`surplus` by the compiled kernel (its inputs packed once per planner and world)."""
+        kern, m = _kernel(), self.model
+        if self._consts is None:
+            self._consts = (
+                (kinematics.ORIGIN_FRAMES, kinematics.FIXED_FRAMES, kinematics.BASE_ROTATION),
+                (m.rows.astype(np.int64), m.centre, m.radius, m.axes, m.table),
+                np.concatenate([self._self, self._group[:, None]], axis=1).astype(np.int64),
+                (
+                    MARGIN + SLACK + HULL_MARGIN,
+                    MARGIN + SLACK,
+                    2 * HULL_MARGIN + SLACK,
+                    HULL_MARGIN,
+                    CAP,
+                    float(GROUPS),
+                ),
+            )
+        fk, model, pairs, consts = self._consts
+        boxes, cyls, hulls, aabb = self._packed(arm, excluded, carry_free)
+        load = kern.pack_load(None, None, 0.0, 0.0)
+        if arm.attached is not None:
+            body, rel_pos, rel_quat = arm.attachment
+            shape = self._load_shape(body)
+            if shape is None:
+                raise ValueError(f"the carried body {body} is not one cylinder at its origin")
+            radius, hz, rel_rot = shape
+            load = kern.pack_load(
+                np.asarray(rel_pos, float), np.asarray(Sim.matrix_from_quat(rel_quat)) @ rel_rot, radius, hz
+            )
+        opening = float(self.sim.get_joints(arm.body, FINGER_JOINTS)[0])
+        q = np.ascontiguousarray(pts, dtype=float).reshape(-1, 7)
+        return kern.surplus(
+            q, opening, arm.base.astype(float), fk, model, boxes, cyls, hulls, aabb, load, pairs, consts
+        )
+
+    def surplus_numpy(self, arm: Panda, pts: np.ndarray, excluded: frozenset[int], carry_free) -> np.ndarray:
+        """:meth:`surplus` in numpy: the reference the compiled kernel is tested against, and its fallback."""
         links, load = self._moving(arm, pts)
         families = self._obstacles(arm, excluded, carry_free)
         out = self._self_surplus(links)
