@@ -8,7 +8,7 @@ from motion_world import CLUTTER, CLUTTER_SCENE, motion_world, planned_pick, ran
 
 from dual_retrieval_env import arm_hulls, kinematics
 from dual_retrieval_env import robots as R
-from dual_retrieval_env.motion import MotionPlanner
+from dual_retrieval_env.motion import MotionPlanner, Trajectory
 from dual_retrieval_env.motion.segments import first_hit
 from dual_retrieval_env.motion.separation import SLACK, Separation
 
@@ -201,4 +201,50 @@ def test_the_compiled_surplus_is_the_numpy_surplus(world, carrying):
         near += int((reference < 0.03).any(axis=1).sum())
     assert near > 50  # many samples near an obstacle or a self pair: the bounds were compared, not the cap
     arm.release()
+    planner.reset(scene)
+
+
+def test_arms_certified_apart_do_not_touch_and_conflicts_are_unchanged(world):
+    sim, arms, planner, scene = world
+    a0, a1 = arms
+    planner.reset(scene)
+    tm0 = planner.plan_task(scene, 0, 0)
+    tm1 = planner.plan_task(scene, 1, 1)
+    assert tm0.ok and tm1.ok
+    plain = MotionPlanner(sim, arms, separation=False)
+    # Robot 1 reaching to where robot 0's hand is at the end of its pick (test_motion's case).
+    a0.set_q(tm0.actions[0].q[-1])
+    target = a0.ee_position()
+    a0.reset()
+    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
+    dense = planner._path([a1.standby_q, q1])
+    reach = Trajectory(1, "pick", 1, dense, np.linspace(0.0, 1.0, len(dense)))
+    # Sample level: random pairs of configurations around both arms' motions, some touching.
+    rng = np.random.default_rng(11)
+    q0s = np.concatenate([tr.q for tr in tm0.actions])
+    q1s = np.concatenate([tr.q for tr in tm1.actions] + [reach.q])
+    pick_end = tm0.actions[0].q[-1]
+    qa = np.concatenate([q0s[rng.integers(len(q0s), size=300)], np.repeat(pick_end[None], len(reach.q), 0)])
+    qb = np.concatenate([q1s[rng.integers(len(q1s), size=300)], reach.q])
+    apart = planner._separation.apart(a0, qa, a1, qb)
+    touching = 0
+    for q_a, q_b, ok in zip(qa, qb, apart):
+        a0.set_q(q_a)
+        a1.set_q(q_b)
+        touch = plain._arms_touch(a0, a1)
+        assert not (ok and touch), "arms certified apart touch"
+        touching += touch
+    a0.reset()
+    a1.reset()
+    assert apart.mean() > 0.3 and touching > 0
+    # Whole checks: the same verdicts, both ways, with fewer queries.
+    verdicts = {True: [], False: []}
+    queries = {}
+    for certified, pl in ((True, planner), (False, plain)):
+        c0 = sim.counters["collision"]
+        verdicts[certified] = [pl.conflict(x, y) for x in tm0.actions for y in (*tm1.actions, reach)]
+        queries[certified] = sim.counters["collision"] - c0
+    assert verdicts[True] == verdicts[False]
+    assert any(verdicts[True]) and not all(verdicts[True])
+    assert queries[True] < queries[False]
     planner.reset(scene)

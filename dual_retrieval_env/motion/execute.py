@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dual_retrieval_env import robots as rb
+from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import TaskMotion, Trajectory
 from dual_retrieval_env.robots import Panda
 from dual_retrieval_env.scene import Scene
@@ -35,6 +36,7 @@ class Execution:
     robots: list[Panda]
     slots: list[list[int | None]]
     placed: list[int]
+    _separation: Separation | None
 
     def execute(self, scene: Scene, task: TaskMotion, on_sample: Callable[[], None] | None = None) -> None:
         """Move the bodies along the task's trajectories.
@@ -70,7 +72,8 @@ class Execution:
         """Whether two robots' actions started together collide (arm vs arm).
 
         Both are sampled at the union of their time stamps; the shorter holds its
-        last pose. Carried objects count as part of their arm.
+        last pose. Carried objects count as part of their arm. Samples at which the
+        arms' bounding spheres are apart are certified and not queried.
         """
         if a.robot == b.robot:
             raise ValueError("conflict() compares two different robots")
@@ -86,15 +89,17 @@ class Execution:
                     arm.attach(carried[tr.carry], tr.carry_drop)
             times = np.union1d(a.t, b.t)
             qa, qb = a.at_times(times), b.at_times(times)
-            # An arm that holds its pose (a wait, or an action already over) is not
-            # re-posed: the same joint values give the same world.
-            moved_a = np.r_[True, np.any(qa[1:] != qa[:-1], axis=1)]
-            moved_b = np.r_[True, np.any(qb[1:] != qb[:-1], axis=1)]
-            for i in range(len(times)):
-                if moved_a[i]:
+            # Samples the separation certificates prove apart are not queried; an arm
+            # that holds its pose (a wait, or an action already over) is not re-posed.
+            apart = self._apart(arm_a, qa, arm_b, qb)
+            posed_a = posed_b = None
+            for i in np.flatnonzero(~apart):
+                if posed_a is None or np.any(qa[i] != posed_a):
                     arm_a.set_q(qa[i])
-                if moved_b[i]:
+                    posed_a = qa[i]
+                if posed_b is None or np.any(qb[i] != posed_b):
                     arm_b.set_q(qb[i])
+                    posed_b = qb[i]
                 if self._arms_touch(arm_a, arm_b):
                     return True
             return False
@@ -103,6 +108,12 @@ class Execution:
                 arm.reset()
             for i, (p, q) in saved.items():
                 self.sim.set_pose(carried[i], p, q)
+
+    def _apart(self, arm_a: Panda, qa: np.ndarray, arm_b: Panda, qb: np.ndarray) -> np.ndarray:
+        """(T,) samples certified apart (:meth:`Separation.apart`); none without certificates."""
+        if self._separation is None:
+            return np.zeros(len(qa), dtype=bool)
+        return self._separation.apart(arm_a, qa, arm_b, qb)
 
     def _arms_touch(self, arm_a: Panda, arm_b: Panda) -> bool:
         self.sim.counters["collision"] += 1

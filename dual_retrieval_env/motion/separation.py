@@ -219,6 +219,26 @@ class Separation:
             return None
         return float(dims[0]), float(dims[1]), np.asarray(Sim.matrix_from_quat(quat)).T @ rot
 
+    # -- two moving arms ---------------------------------------------------------------
+    def apart(self, arm_a: Panda, qa: np.ndarray, arm_b: Panda, qb: np.ndarray) -> np.ndarray:
+        """(T,) the time samples at which two arms, with their loads, certainly do not touch.
+
+        The arms at ``qa[t]`` and ``qb[t]`` (T, 7): every pair of bounding spheres (links,
+        and a carried cylinder's) farther apart than the pair's collision margins (plus
+        :data:`SLACK`) cannot be reported as penetrating by pybullet. Bounding spheres
+        only: the arms of a conflict check are mostly far apart.
+        """
+        centres, radii, margins = [], [], []
+        for arm, q in ((arm_a, qa), (arm_b, qb)):
+            links, load = self._moving(arm, q)
+            pieces = [links] if load is None else [links, load]
+            centres.append(np.concatenate([p.centre for p in pieces], axis=1))
+            radii.append(np.concatenate([_reach(p) for p in pieces]))
+            margins.append(np.concatenate([np.full(len(p.size), p.margin) for p in pieces]))
+        to = centres[0][:, :, None] - centres[1][:, None, :]
+        gap = np.sqrt((to * to).sum(axis=-1)) - radii[0][:, None] - radii[1][None, :]
+        return (gap > margins[0][:, None] + margins[1][None, :] + SLACK).all(axis=(1, 2))
+
     # -- the certificate ---------------------------------------------------------------
     def clear(self, arm: Panda, pts: np.ndarray, excluded: frozenset[int], carry_free: int | None) -> np.ndarray:
         """(K,) which samples of ``pts`` (K, 7, in path order) the plain check is certain to pass (module docs)."""
