@@ -31,7 +31,10 @@ COLLISION = {("sim.py", "contacts_fast"), ("sim.py", "contacts"), ("sim.py", "cl
 #: The distance queries of clearance certificates (``--certify``): getClosestPoints, getAABB.
 COLLISION |= {("sim_clearance.py", "pair_distances"), ("sim_clearance.py", "link_aabbs")}
 OMPL = {("rrt.py", "rrt_connect")}
+#: The separation certificates (motion/separation.py and its kernel, shapes, hull model).
+SEPARATION = {"separation.py", "separation_kernel.py", "shapes.py", "arm_hulls.py"}
 CATEGORIES = (
+    "separation certificates (numba kernel, numpy around it)",
     "pybullet IK",
     "pybullet collision queries",
     "other pybullet calls (joint resets, FK, poses)",
@@ -52,6 +55,8 @@ def _classify(stats: pstats.Stats) -> dict[str, float]:
             out["pybullet collision queries"] += tottime
         elif key in OMPL:
             out["OMPL (C++ own time)"] += tottime
+        elif key[0] in SEPARATION:
+            out["separation certificates (numba kernel, numpy around it)"] += tottime
         elif filename.endswith("dual_retrieval_env/sim.py") or (filename == "~" and "pybullet" in name):
             out["other pybullet calls (joint resets, FK, poses)"] += tottime
         elif filename.endswith("bullet_client.py") or (filename.endswith("inspect.py") and name == "isbuiltin"):
@@ -67,7 +72,8 @@ def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str
     ``certify``: with clearance-certified samples (``MotionPlanner.certify``).
 
     Returns ``(shares, total_seconds, task_motions, stats)``; the env runs unprofiled
-    except inside ``plan_task``.
+    except inside ``plan_task``, and the separation certificates' one-time costs (the
+    hull model, loading numba's compiled kernel) are paid before the first profiled task.
     """
     scene, reason = sample_scene(n_objects, seed)
     if scene is None:
@@ -78,6 +84,10 @@ def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str
     planner = env.unwrapped._executor.planner
     if certify:
         planner.certify = True
+    if planner._separation is not None:  # one-time costs (the hull model, numba's load) before profiling
+        arm = planner.robots[0]
+        planner._separation.surplus(arm, arm.standby_q[None], frozenset(), None)
+        planner._separation.reset()
     prof = cProfile.Profile()
     original, motions = planner.plan_task, []
     evals0 = planner.sim.counters["clearance"]

@@ -1,6 +1,6 @@
 """Separation certificates against the plain contact check, on real planned episodes.
 
-Two measurements (both print one line each):
+Four measurements (each prints one line):
 
 1. ``verdicts``: every segment the planner checks in fine (``first_hit`` after a
    passing coarse pass, at least ``MIN_CERTIFIED`` samples) is given to the planner's
@@ -10,8 +10,13 @@ Two measurements (both print one line each):
 2. ``ab``: each such fine pass run twice, with and without certificates, in
    alternating order, on the spot: the same verdicts, the contact queries and the
    seconds of each.
+3. ``kernel``: the compiled surplus against the numpy one on the same fine passes: the
+   largest difference, the cost per sample of each, and the first call's time
+   (numba's compilation on a fresh checkout, its load from the disk cache after).
+4. ``episodes``: whole planned episodes with and without certificates (see
+   :func:`episodes`).
 
-    python -m benchmarks.separation_probe verdicts ab --n-objects 20 --steps 3 --seeds 2
+    python -m benchmarks.separation_probe verdicts ab kernel episodes --n-objects 20 --steps 4 --seeds 2
 """
 
 from __future__ import annotations
@@ -118,6 +123,66 @@ def ab(n_objects: int, steps: int, seeds: int) -> str:
     )
 
 
+def kernel(n_objects: int, steps: int, seeds: int) -> str:
+    """The compiled surplus against the numpy one on the fine passes: agreement and cost."""
+    stats = {"n": 0, "calls": 0, "diff": 0.0, "numpy": 0.0, "compiled": 0.0}
+
+    def visit(check, pts):
+        arm, sep = check.arm, check._separation
+        excluded, free = check._excluded(), check._carry_free
+        t = time.perf_counter()
+        reference = sep.surplus_numpy(arm, pts, excluded, free)
+        stats["numpy"] += time.perf_counter() - t
+        t = time.perf_counter()
+        compiled = sep._surplus_compiled(arm, pts, excluded, free)
+        stats["compiled"] += time.perf_counter() - t
+        stats["diff"] = max(stats["diff"], float(np.abs(compiled - reference).max()))
+        stats["n"] += len(pts)
+        stats["calls"] += 1
+
+    _record(n_objects, steps, seeds, visit)
+    n = max(stats["n"], 1)
+    return (
+        f"N = {n_objects}: {stats['calls']} fine passes, {n} samples: max |compiled - numpy| {stats['diff']:.1e}; "
+        f"us per sample numpy {1e6 * stats['numpy'] / n:.1f}, compiled {1e6 * stats['compiled'] / n:.1f}; "
+        f"first call in a fresh process: {_first_call(cache=None):.1f} s with an empty numba cache (compiling), "
+        f"{_first_call(cache=_CACHE):.1f} s with a warm one"
+    )
+
+
+_CACHE = None  # a numba cache directory shared by the two warm-cache runs of _first_call
+_FIRST_CALL = """
+import time
+t = time.perf_counter()
+import numpy as np
+from dual_retrieval_env.motion.separation import Separation
+from dual_retrieval_env.robots import Panda
+from dual_retrieval_env.sim import Sim
+sim = Sim()
+arm = Panda(sim, 0, (0.3, -0.4))
+sep = Separation(sim, [arm])
+sep.model
+t = time.perf_counter()
+sep._surplus_compiled(arm, np.tile(arm.standby_q, (4, 1)), frozenset(), None)
+print(time.perf_counter() - t)
+"""
+
+
+def _first_call(cache: str | None) -> float:
+    """Seconds of the first compiled surplus in a new process (numba's cache: a fresh temporary one if None)."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    global _CACHE
+    if cache is None or _CACHE is None:
+        _CACHE = tempfile.mkdtemp(prefix="numba-cache-")
+    env = dict(os.environ, NUMBA_CACHE_DIR=_CACHE)
+    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def episodes(n_objects: int, steps: int, seeds: int, reps: int = 2) -> str:
     """Whole planned episodes with and without certificates, alternating, in one process.
 
@@ -163,7 +228,7 @@ def episodes(n_objects: int, steps: int, seeds: int, reps: int = 2) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("parts", nargs="*", default=["verdicts"], choices=["verdicts", "ab", "episodes"])
+    ap.add_argument("parts", nargs="*", default=["verdicts"], choices=["verdicts", "ab", "kernel", "episodes"])
     ap.add_argument("--n-objects", type=int, default=20)
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--seeds", type=int, default=1)
@@ -172,6 +237,8 @@ def main() -> None:
         print(verdicts(args.n_objects, args.steps, args.seeds))
     if "ab" in args.parts:
         print(ab(args.n_objects, args.steps, args.seeds))
+    if "kernel" in args.parts:
+        print(kernel(args.n_objects, args.steps, args.seeds))
     if "episodes" in args.parts:
         print(episodes(args.n_objects, args.steps, args.seeds))
 
