@@ -45,8 +45,9 @@ Modules: :mod:`~dual_retrieval_env.motion.trajectory` (what the layer produces, 
 constants), :mod:`~dual_retrieval_env.motion.segments` (validity, joint segments, RRT,
 Cartesian lines), :mod:`~dual_retrieval_env.motion.clearance` (clearance-certified
 samples: the same verdicts in fewer contact queries, off by default),
-:mod:`~dual_retrieval_env.motion.separation` and :mod:`~dual_retrieval_env.motion.shapes`
-(separation certificates, on by default),
+:mod:`~dual_retrieval_env.motion.separation`, :mod:`~dual_retrieval_env.motion.shapes`
+and :mod:`~dual_retrieval_env.motion.separation_kernel` (separation certificates, on by
+default; the kernel is the same computation compiled with numba),
 :mod:`~dual_retrieval_env.motion.execute` (execution and arm-arm conflicts),
 :mod:`~dual_retrieval_env.motion.planner` (:class:`MotionPlanner`: tasks).
 """

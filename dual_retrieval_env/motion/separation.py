@@ -56,8 +56,8 @@ from dual_retrieval_env.sim import Sim
 
 __all__ = ["CAP", "EVERY", "GROUPS", "SLACK", "Separation"]
 
-#: Rounding slack (m) on top of the margins: pybullet's distances were measured within
-#: 0.05 mm of the hull's true distance minus its margin (``tests/test_separation.py``).
+#: Rounding slack (m) on top of the margins: pybullet reports a hull's true distance less
+#: its margin to within half of this (``test_pybullet_reports_a_hulls_distance_less_its_margin``).
 SLACK = 5e-4
 #: Largest surplus (m) measured: obstacles farther than this from the segment are not read.
 #: Enough for the first pass's spacing: a sample is at most EVERY / 2 steps of STEP from one evaluated.
