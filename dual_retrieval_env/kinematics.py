@@ -138,14 +138,15 @@ def all_link_frames(q: np.ndarray, opening: float) -> np.ndarray:
     out = np.empty(arm.shape[:-3] + (13, 4, 4))
     out[..., 0, :, :] = np.eye(4)
     out[..., 1:8, :, :] = arm
-    out[..., 8, :, :] = arm[..., 6, :, :] @ _rz(0.0, _FLANGE)
-    hand = out[..., 8, :, :] @ _rz(_HAND_YAW)
+    flange, hand_in_flange, finger_base, grasp = FIXED_FRAMES
+    out[..., 8, :, :] = arm[..., 6, :, :] @ flange
+    hand = out[..., 8, :, :] @ hand_in_flange
     out[..., 9, :, :] = hand
     for row, sign in ((10, 1.0), (11, -1.0)):
-        slide = _rz(0.0, _FINGER_Z)
+        slide = finger_base.copy()
         slide[1, 3] = sign * opening
         out[..., row, :, :] = hand @ slide
-    out[..., 12, :, :] = hand @ _rz(0.0, _GRASP_Z)
+    out[..., 12, :, :] = hand @ grasp
     return out
 
 

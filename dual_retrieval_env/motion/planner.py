@@ -67,9 +67,9 @@ class MotionPlanner(Segments, Execution):
             certify: Clearance-certified samples on straight segments (the same
                 verdicts in fewer contact queries, but slower here: see
                 :mod:`~dual_retrieval_env.motion.clearance`).
-            separation: Separation-certified samples on straight segments and RRT
-                edges (:mod:`~dual_retrieval_env.motion.separation`): the same verdicts
-                with far fewer contact queries. False: every sample is queried.
+            separation: Separation certificates (:mod:`~dual_retrieval_env.motion.separation`)
+                on segments, RRT edges, Cartesian lines and arm-arm conflict checks: the
+                same verdicts with far fewer contact queries. False: every sample is queried.
 
         Raises:
             ValueError: If a scaling factor is outside (0, 1] or grasp_time < 0.

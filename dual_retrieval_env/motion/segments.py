@@ -225,13 +225,14 @@ class Segments:
     _skip: set[int]  # bodies the checks ignore (objects already in place slots)
     certify: bool = False  # clearance-certified samples on straight segments (off: measured slower)
     _clearance: Clearance | None = None  # distance queries of the certified checks (per planner)
-    _separation: Separation | None = None  # separation certificates of straight segments (None: off)
+    _separation: Separation | None = None  # separation certificates (None: off), handed to every Check
 
     def _check(self, arm: Panda, ignore: int | None = None, carry_free: int | None = None) -> Check:
-        """:meth:`valid` of ``arm`` under these exclusions; with :attr:`certify`, with clearance certificates.
+        """:meth:`valid` of ``arm`` under these exclusions, with the planner's separation certificates.
 
-        The certificates (:mod:`~dual_retrieval_env.motion.clearance`) give the same
-        verdicts in far fewer contact queries, but each costs several distance queries
+        With :attr:`certify`, also with clearance certificates
+        (:mod:`~dual_retrieval_env.motion.clearance`): the same verdicts in far fewer
+        contact queries, but each costs several distance queries
         (``benchmarks/clearance_probe.py``): off by default.
         """
         if self.certify and self._clearance is None:

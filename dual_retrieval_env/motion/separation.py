@@ -100,7 +100,6 @@ class Separation:
         sim: The simulator.
         robots: Every arm (the others are obstacles of each).
         model: The arm's hull model.
-        certified, evaluated: Samples certified, and surplus evaluations made.
     """
 
     def __init__(self, sim: Sim, robots: list[Panda]) -> None:
@@ -109,7 +108,7 @@ class Separation:
         self._consts: tuple | None = None
         self._cache: dict[tuple, list[Shapes]] = {}
         self._carried: int | None = None
-        self.certified = self.evaluated = 0
+        self._loads: dict[tuple, tuple] = {}  # (body, its pose in the grasp frame) -> the load's shape
 
     @property
     def model(self) -> HullModel:
@@ -124,7 +123,7 @@ class Separation:
 
     def reset(self) -> None:
         """Forget the obstacles (a new task: bodies were re-posed, added or removed)."""
-        self._cache, self._carried = {}, None
+        self._cache, self._carried, self._loads = {}, None, {}
 
     # -- obstacles -------------------------------------------------------------------
     def _obstacles(self, arm: Panda, excluded: frozenset[int], carry_free: int | None) -> list[Shapes]:
@@ -168,42 +167,52 @@ class Separation:
 
     def _posed_arm(self, arm: Panda) -> list[tuple]:
         """An arm's hulls where it stands, as rows (bounding centre, rotation, size, link, free)."""
-        q = self.sim.get_joints(arm.body, ARM_JOINTS)
-        rot, pos = self._frames(arm, q, float(self.sim.get_joints(arm.body, FINGER_JOINTS)[0]))
-        m = self.model
-        rot, pos = rot[m.rows], pos[m.rows]
-        centre = (rot @ m.centre[:, :, None])[..., 0] + pos
-        return [(centre[i], rot[i], [m.radius[i], 0.0, 0.0], i, False) for i in range(len(m.links))]
+        q = self.sim.get_joints(arm.body, ARM_JOINTS)[None]
+        links = self._hulls(*self._frames(arm, q, float(self.sim.get_joints(arm.body, FINGER_JOINTS)[0])))
+        return [(links.centre[0, i], links.rot[0, i], links.size[i], i, False) for i in range(len(links.size))]
 
     # -- moving pieces -----------------------------------------------------------------
-    def _moving(self, arm: Panda, pts: np.ndarray) -> tuple[Shapes, Shapes | None]:
-        """The arm's hulls and its load, posed at every sample (centres (K, P, 3))."""
+    def _hulls(self, rot: np.ndarray, pos: np.ndarray) -> Shapes:
+        """The arm's hulls at world link frames ``rot`` (K, 13, 3, 3), ``pos`` (K, 13, 3) (centres (K, L, 3))."""
         m = self.model
-        rot, pos = self._frames(arm, pts, float(self.sim.get_joints(arm.body, FINGER_JOINTS)[0]))
         lrot, lpos = rot[:, m.rows], pos[:, m.rows]
         centre = (lrot @ m.centre[:, :, None])[..., 0] + lpos
         size = np.stack([m.radius, np.zeros_like(m.radius), np.zeros_like(m.radius)], axis=1)
-        links = Shapes("hull", centre, lrot, size, np.arange(len(m.links)), np.zeros(len(m.links), bool), HULL_MARGIN)
-        if arm.attached is None:
+        return Shapes("hull", centre, lrot, size, np.arange(len(m.links)), np.zeros(len(m.links), bool), HULL_MARGIN)
+
+    def _moving(self, arm: Panda, pts: np.ndarray) -> tuple[Shapes, Shapes | None]:
+        """The arm's hulls and its load, posed at every sample (centres (K, P, 3))."""
+        rot, pos = self._frames(arm, pts, float(self.sim.get_joints(arm.body, FINGER_JOINTS)[0]))
+        links, load = self._hulls(rot, pos), self._load(arm)
+        if load is None:
             return links, None
-        body, rel_pos, rel_quat = arm.attachment
-        shape = self._load_shape(body)
-        if shape is None:
-            raise ValueError(f"the carried body {body} is not one cylinder at its origin")
-        radius, hz, rel_rot = shape
+        rel_pos, rel_rot, radius, hz = load
         ee_rot, ee_pos = rot[:, EE_LINK + 1], pos[:, EE_LINK + 1]
-        load_rot = ee_rot @ (np.asarray(Sim.matrix_from_quat(rel_quat)) @ rel_rot)
-        load_c = ee_rot @ np.asarray(rel_pos, float) + ee_pos
-        load = Shapes(
-            "cylinder",
-            load_c[:, None],
-            load_rot[:, None],
-            np.array([[radius, hz, 0.0]]),
-            np.zeros(1, int),
-            np.ones(1, bool),
-            0.0,
-        )
-        return links, load
+        size = np.array([[radius, hz, 0.0]])
+        shape = Shapes(
+            "cylinder", (ee_rot @ rel_pos + ee_pos)[:, None], (ee_rot @ rel_rot)[:, None], size,
+            np.zeros(1, int), np.ones(1, bool), 0.0,
+        )  # fmt: skip
+        return links, shape
+
+    def _load(self, arm: Panda) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+        """The carried cylinder in the grasp frame: (centre, rotation, radius, half height), or None.
+
+        Raises:
+            ValueError: If the carried body is not one cylinder at its origin.
+        """
+        if arm.attached is None:
+            return None
+        body, rel_pos, rel_quat = arm.attachment
+        key = (body, *np.asarray(rel_pos, float), *np.asarray(rel_quat, float))
+        if key not in self._loads:
+            shape = self._load_shape(body)
+            if shape is None:
+                raise ValueError(f"the carried body {body} is not one cylinder at its origin")
+            radius, hz, rel_rot = shape
+            rot = np.asarray(Sim.matrix_from_quat(rel_quat)) @ rel_rot
+            self._loads[key] = (np.asarray(rel_pos, float), rot, radius, hz)
+        return self._loads[key]
 
     def _load_shape(self, body: int) -> tuple[float, float, np.ndarray] | None:
         """(radius, half height, its rotation in the body frame) of a carried cylinder.
@@ -249,7 +258,6 @@ class Separation:
         rest = np.setdiff1d(np.flatnonzero(~ok), first)
         if len(rest):
             ok[rest] = (self.surplus(arm, pts[rest], excluded, carry_free) > 0).all(axis=1)
-        self.certified += int(ok.sum())
         return ok
 
     def surplus(self, arm: Panda, pts: np.ndarray, excluded: frozenset[int], carry_free: int | None) -> np.ndarray:
@@ -260,7 +268,6 @@ class Separation:
         joint). All positive: the plain check passes the sample; and a sample q'
         whose lever-arm motion over joints g.. from it is below column g, for every g.
         """
-        self.evaluated += len(pts)
         if _kernel() is not None:
             return self._surplus_compiled(arm, pts, excluded, carry_free)
         return self.surplus_numpy(arm, pts, excluded, carry_free)
@@ -284,16 +291,8 @@ class Separation:
             )
         fk, model, pairs, consts = self._consts
         boxes, cyls, hulls, aabb = self._packed(arm, excluded, carry_free)
-        load = kern.pack_load(None, None, 0.0, 0.0)
-        if arm.attached is not None:
-            body, rel_pos, rel_quat = arm.attachment
-            shape = self._load_shape(body)
-            if shape is None:
-                raise ValueError(f"the carried body {body} is not one cylinder at its origin")
-            radius, hz, rel_rot = shape
-            load = kern.pack_load(
-                np.asarray(rel_pos, float), np.asarray(Sim.matrix_from_quat(rel_quat)) @ rel_rot, radius, hz
-            )
+        carried = self._load(arm)
+        load = kern.pack_load(None, None, 0.0, 0.0) if carried is None else kern.pack_load(*carried)
         opening = float(self.sim.get_joints(arm.body, FINGER_JOINTS)[0])
         q = np.ascontiguousarray(pts, dtype=float).reshape(-1, 7)
         return kern.surplus(
