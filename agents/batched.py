@@ -1,8 +1,8 @@
 """An SB3 ``VecEnv`` over the batched env's workers: K training envs per process.
 
-:class:`BatchedVecEnv` runs on :class:`dual_retrieval_env.pool.WorkerPool`, the
-transport of :class:`dual_retrieval_env.vector.BatchedVectorEnv` (the same worker
-core, :class:`~dual_retrieval_env.env_batch.EnvBatch`, with its scene prefetch), and
+:class:`BatchedVecEnv` runs on :class:`dual_retrieval_env.vector.pool.WorkerPool`, the
+transport of :class:`dual_retrieval_env.vector.vector_env.BatchedVectorEnv` (the same worker
+core, :class:`~dual_retrieval_env.vector.env_batch.EnvBatch`, with its scene prefetch), and
 speaks SB3's vector API: autoreset on the same step (``info["terminal_observation"]``,
 ``reset_infos``, ``info["TimeLimit.truncated"]``), ``seed`` / ``set_options`` for the
 next reset, ``env_method`` (MaskablePPO's ``env_method("action_masks")`` is answered
@@ -22,7 +22,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from dual_retrieval_env.pool import WorkerPool
+from dual_retrieval_env.vector.pool import WorkerPool
 
 
 class BatchedVecEnv(VecEnv):

@@ -28,10 +28,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from baselines.report import comparison_table, summarize_episodes
+from baselines.bench.report import comparison_table, summarize_episodes
 from dual_retrieval_env.episode import play_episode
 
-#: The one reporting module's (:mod:`baselines.report`) names, where callers found them.
+#: The one reporting module's (:mod:`baselines.bench.report`) names, where callers found them.
 summarize, markdown_table = summarize_episodes, comparison_table
 
 #: First reset seed of the held-out test scenes.

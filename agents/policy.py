@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from agents.extra import require_rl
-from baselines.base import Bookkeeping
+from baselines.policies.base import Bookkeeping
 
 
 class AgentPolicy(Bookkeeping):

@@ -17,8 +17,8 @@ from agents.config import EVAL_SEED, TrainConfig
 from agents.envs import AllocatorWrapper, SeedCycle, make_env_fn
 from agents.extra import MissingExtraError, require_rl
 from agents.trainer import train
-from dual_retrieval_env.checks import int_at_least
 from dual_retrieval_env.env import MOTIONS
+from dual_retrieval_env.world.checks import int_at_least
 
 __all__ = [
     "EVAL_SEED",

@@ -2,7 +2,7 @@
 plus "makespan" (:class:`MakespanSearchPolicy`: Search's tree, minimising the
 time-model makespan instead of the missed turn-takings) and "search-tt" (Search
 maximising turn-taking alone, which may relocate more objects; see
-:mod:`baselines.search`).
+:mod:`baselines.policies.search`).
 
 Every policy is a callable object::
 
@@ -17,12 +17,12 @@ the action mask, the last robot and the end-effector positions); they are pure
 
 from __future__ import annotations
 
-from baselines.base import AllocationPolicy
-from baselines.makespan import MakespanSearchPolicy, makespan_allocation
-from baselines.online import DistancePolicy, GreedyPolicy, RandomPolicy
-from baselines.registry import POLICIES, POLICY_NAMES, make_policy, resolve_policy
-from baselines.search import Allocation, SearchPolicy, search_allocation, uniform_cost_search
-from baselines.turn import Turn
+from baselines.policies.base import AllocationPolicy
+from baselines.policies.makespan import MakespanSearchPolicy, makespan_allocation
+from baselines.policies.online import DistancePolicy, GreedyPolicy, RandomPolicy
+from baselines.policies.registry import POLICIES, POLICY_NAMES, make_policy, resolve_policy
+from baselines.policies.search import Allocation, SearchPolicy, search_allocation, uniform_cost_search
+from baselines.policies.turn import Turn
 
 __all__ = [
     "Allocation",

@@ -2,8 +2,8 @@
 
 It lives in :mod:`baselines`, the top of the layers it drives (``docs/design.md``);
 commands from other packages (``train``, from :mod:`agents`) are found through the
-entry point group :data:`~baselines.registry.COMMAND_GROUP`, and ``PREFIX:PATH``
-policies through :data:`~baselines.registry.POLICY_GROUP`.
+entry point group :data:`~baselines.policies.registry.COMMAND_GROUP`, and ``PREFIX:PATH``
+policies through :data:`~baselines.policies.registry.POLICY_GROUP`.
 
 Subcommands:
 
@@ -13,7 +13,7 @@ Subcommands:
   the four built-in policies, motion ``planned``, output in ``results/``.
   ``--resume`` skips the episodes already in the CSV; ``--backend ray`` runs on Ray.
 * ``report DIR`` -- rebuild a results directory's (or a sweep's) reports from its CSV.
-* ``sweep CONFIG`` -- a grid of benches from a TOML file (:mod:`baselines.sweep`).
+* ``sweep CONFIG`` -- a grid of benches from a TOML file (:mod:`baselines.bench.sweep`).
 * ``run`` -- one episode of one policy, metrics printed as JSON.
 * ``train`` -- train a MaskablePPO allocator (``agents``, the ``rl`` extra).
 
@@ -34,11 +34,11 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
-from baselines import registry
-from baselines.backends import BACKENDS, Backend, BackendUnavailable, JobFailed, make_backend
-from baselines.results import BenchLock, ResultsError
-from dual_retrieval_env.checks import int_at_least, positive_seconds
+from baselines.bench.backends import BACKENDS, Backend, BackendUnavailable, JobFailed, make_backend
+from baselines.bench.results import BenchLock, ResultsError
+from baselines.policies import registry
 from dual_retrieval_env.env import MOTIONS
+from dual_retrieval_env.world.checks import int_at_least, positive_seconds
 
 PROG = "dual-retrieval"
 DEFAULT_POLICIES = ("search", "greedy", "distance", "random")
@@ -162,7 +162,7 @@ def _make_backend(args: argparse.Namespace) -> Backend:
 
 @contextmanager
 def _locked(directories: Sequence[Path], what: str) -> Iterator[None]:
-    """Hold the lock of every directory (:class:`~baselines.results.BenchLock`); a held one is a usage error."""
+    """Hold the lock of every directory (:class:`~baselines.bench.results.BenchLock`); a held one is a usage error."""
     with ExitStack() as stack:
         try:
             for d in directories:
@@ -204,24 +204,24 @@ def _prepare_out(out: Path, scenes: bool = True) -> None:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``dual-retrieval bench``: run (each episode logged as it ends), report from the CSV, print the table."""
-    from baselines import evaluate, report
+    from baselines.bench import report, runner
 
     policies = _check_policies(args.policies)
     backend = _make_backend(args)
     _prepare_out(args.out)
     with _usage_errors():
         if args.scenes:
-            instances = evaluate.load_instances(args.scenes, args.seed)
+            instances = runner.load_instances(args.scenes, args.seed)
         else:
-            instances = evaluate.sample_instances(args.n_objects, args.episodes, args.seed)
+            instances = runner.sample_instances(args.n_objects, args.episodes, args.seed)
     if args.max_objects is not None and args.max_objects < max(i.n_objects for i in instances):
         raise UsageError(f"--max-objects {args.max_objects} is smaller than the largest scene")
     title = f"{args.motion} motion, seed {args.seed}, time limit {args.time_limit:g} s"
-    jobs = evaluate.make_jobs(policies, instances, args.motion, args.time_limit, args.max_objects)
-    bench = evaluate.LoggedBench(args.out, jobs, {"title": title, "seed": args.seed})
+    jobs = runner.make_jobs(policies, instances, args.motion, args.time_limit, args.max_objects)
+    bench = runner.LoggedBench(args.out, jobs, {"title": title, "seed": args.seed})
     with _locked([args.out], "bench"):
-        evaluate.save_instances(instances, args.out / "scenes")
-        _run_logged(lambda: evaluate.run_logged([bench], backend, args.resume, not args.no_progress), args.out)
+        runner.save_instances(instances, args.out / "scenes")
+        _run_logged(lambda: runner.run_logged([bench], backend, args.resume, not args.no_progress), args.out)
         with _usage_errors(ResultsError):
             table = report.rebuild(args.out)
     print(table)
@@ -231,7 +231,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """``dual-retrieval report DIR``: rebuild the summaries (and the sorted CSV) from ``episodes.csv``."""
-    from baselines import report, sweep
+    from baselines.bench import report, sweep
 
     if not args.dir.is_dir():
         raise UsageError(f"{args.dir} is not a directory")
@@ -246,7 +246,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``dual-retrieval sweep CONFIG``: every bench of the grid into one results tree, one combined report."""
-    from baselines import sweep
+    from baselines.bench import sweep
 
     with _usage_errors():
         config = sweep.load_config(args.config)
@@ -267,24 +267,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``dual-retrieval run``: one episode, metrics as JSON on stdout."""
-    from baselines import evaluate
+    from baselines.bench import runner
 
     [spec] = _check_policies([args.policy])
     try:
         if args.scene is not None:
-            [instance] = evaluate.load_instances([args.scene], args.seed)
+            [instance] = runner.load_instances([args.scene], args.seed)
         else:
-            [instance] = evaluate.sample_instances([args.n_objects], 1, args.seed)
+            [instance] = runner.sample_instances([args.n_objects], 1, args.seed)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    row = evaluate.run_job(evaluate.Job(spec, instance, args.motion, float("inf")))
+    row = runner.run_job(runner.Job(spec, instance, args.motion, float("inf")))
     print(json.dumps(row, indent=2))
     return 0
 
 
 #: The built-in subcommands; plug-in ones (``train``) set ``func`` on their parser.
 BUILT_IN = {"bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep, "run": cmd_run}
-#: Every subcommand: built-in, then those of :data:`~baselines.registry.COMMAND_GROUP`.
+#: Every subcommand: built-in, then those of :data:`~baselines.policies.registry.COMMAND_GROUP`.
 COMMANDS = {**BUILT_IN, **{name: None for name in registry.group(registry.COMMAND_GROUP)}}
 
 

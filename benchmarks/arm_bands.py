@@ -4,7 +4,7 @@ Puts one Panda in side-grasp poses (hand horizontal, approaching +y, fingers
 closing along x) at a few points of the shelf, and reads each link's collision
 bounds (pybullet's world AABBs, exact for the hand and fingers, which are axis-aligned
 in these poses) relative to the grasp point, from the mesh vertices themselves. Prints them beside the values
-:class:`dual_retrieval_env.corridor.ArmGeometry` uses.
+:class:`dual_retrieval_env.tgraph.corridor.ArmGeometry` uses.
 
     python benchmarks/arm_bands.py
 """
@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dual_retrieval_env import robots as rb
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
-from dual_retrieval_env.robots import Panda
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.motion import robots as rb
+from dual_retrieval_env.motion.robots import Panda
+from dual_retrieval_env.sim.client import Sim
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY as G
+from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
 
 POINTS = (
     (0.0, 0.15, 0.19),

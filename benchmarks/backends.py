@@ -1,6 +1,6 @@
 """Bench throughput (episodes/s) of each backend: serial, the local process pool, Ray.
 
-The same jobs on each (``baselines.evaluate.run_bench``): ``search`` on 8 sampled
+The same jobs on each (``baselines.bench.runner.run_bench``): ``search`` on 8 sampled
 instances at N = 12, in tgraph mode (tens of milliseconds an episode) and in planned
 mode (about a second). Wall time covers everything a user waits for -- the pool's
 process start-up and imports, ``ray.init`` of a local instance -- so start-up
@@ -15,8 +15,8 @@ import argparse
 import time
 from collections.abc import Callable
 
-from baselines.backends import LocalBackend, RayBackend
-from baselines.evaluate import run_bench, sample_instances
+from baselines.bench.backends import LocalBackend, RayBackend
+from baselines.bench.runner import run_bench, sample_instances
 from benchmarks.common import quiet_stdout
 
 #: Wall-clock columns, left out when rows are compared.

@@ -3,12 +3,12 @@
 Runs planned-mode episodes (``motion="planned"``) with the ``distance`` and
 ``random`` policies, records every executed task's four planned action durations
 (pick, standby after pick, place, standby after place) next to the scene it was
-planned on, fits :func:`dual_retrieval_env.timing.task_features` -> duration per
+planned on, fits :func:`dual_retrieval_env.mmas.time_model.task_features` -> duration per
 kind by least squares on one half of the instances (an instance is one
 (n_objects, seed) scene; both policies' episodes of it fall in the same half) and
 reports on the other half: n, Pearson r, mean error (model - planned), mean
 absolute error, mean planned and mean model duration. The fitted coefficients are
-printed as a ``DEFAULT_COEFFICIENTS`` literal for ``timing.py`` and saved as JSON.
+printed as a ``DEFAULT_COEFFICIENTS`` literal for ``time_model.py`` and saved as JSON.
 
     python benchmarks/calibrate_time_model.py --episodes 40 --n-objects 12 20 --workers 2
 
@@ -31,13 +31,13 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `python benchmarks/<script>.py` from anywhere; workers import benchmarks
     sys.path.insert(0, str(ROOT))
 
-from dual_retrieval_env import timing  # noqa: E402
-from dual_retrieval_env.scene import Scene  # noqa: E402
-from dual_retrieval_env.sequencing import TASK_ACTIONS  # noqa: E402
-from dual_retrieval_env.timeparam import close_time, open_time  # noqa: E402
+from dual_retrieval_env.arm.time_parameterisation import close_time, open_time  # noqa: E402
+from dual_retrieval_env.mmas import time_model  # noqa: E402
+from dual_retrieval_env.mmas.schedule import TASK_ACTIONS  # noqa: E402
+from dual_retrieval_env.world.scene import Scene  # noqa: E402
 
 POLICIES = ("distance", "random")
-KIND_NAMES = timing.KINDS  # pick, standby_pick, place, standby_place
+KIND_NAMES = time_model.KINDS  # pick, standby_pick, place, standby_place
 
 
 # -- data --------------------------------------------------------------------------------
@@ -128,25 +128,25 @@ def collect(n_objects: list[int], episodes: int, seed: int, workers: int) -> lis
 
 
 def features(rows: list[dict], names=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Per kind, the (n, F) matrix of :func:`timing.task_features`; and the (n, 4) gripper times."""
+    """Per kind, the (n, F) matrix of :func:`time_model.task_features`; and the (n, 4) gripper times."""
     feats, grip = [], []
     for r in rows:
         scene = Scene.from_dict(r["scene"])
-        feats.append(timing.task_features(scene, r["obj"], r["robot"], r["slot"], names))
+        feats.append(time_model.task_features(scene, r["obj"], r["robot"], r["slot"], names))
         rad = float(scene.radii[r["obj"]])
         grip.append((close_time(rad), 0.0, open_time(rad), 0.0))
-    return {k: np.array([f[k] for f in feats]) for k in (names or timing.FEATURES)}, np.array(grip)
+    return {k: np.array([f[k] for f in feats]) for k in (names or time_model.FEATURES)}, np.array(grip)
 
 
 def fit_model(rows: list[dict], train: np.ndarray, names=None) -> dict[str, dict[str, float]]:
     """Per kind, least-squares coefficients of the movement time (duration - gripper time)."""
-    names = names or timing.FEATURES
+    names = names or time_model.FEATURES
     X, grip = features(rows, names)
     Y = np.array([r["durations"] for r in rows]) - grip
     return {k: dict(zip(names[k], (float(v) for v in fit(X[k][train], Y[train, i])))) for i, k in enumerate(KIND_NAMES)}
 
 
-def predict(model: timing.TimeModel, rows: list[dict]) -> np.ndarray:
+def predict(model: time_model.TimeModel, rows: list[dict]) -> np.ndarray:
     """(n, 4) model durations of the recorded tasks at speed 1."""
     return np.array(
         [model.task_durations(Scene.from_dict(r["scene"]), r["obj"], r["robot"], r["slot"], 1.0) for r in rows]
@@ -220,8 +220,8 @@ def main(argv: list[str] | None = None) -> None:
     Y = np.array([r["durations"] for r in rows])
     train = split(rows, args.seed)
     coefs = fit_model(rows, train)
-    legacy = timing.TimeModel(coefficients=None)
-    P_new, P_old = predict(timing.TimeModel(coefficients=coefs), rows), predict(legacy, rows)
+    legacy = time_model.TimeModel(coefficients=None)
+    P_new, P_old = predict(time_model.TimeModel(coefficients=coefs), rows), predict(legacy, rows)
     old = {k: report(P_old[~train, i], Y[~train, i]) for i, k in enumerate(KIND_NAMES)}
     fitted = {k: report(P_new[train, i], Y[train, i]) for i, k in enumerate(KIND_NAMES)}
     held = {k: report(P_new[~train, i], Y[~train, i]) for i, k in enumerate(KIND_NAMES)}

@@ -28,9 +28,9 @@ from benchmarks.common import sample_scene
 
 def contacts() -> list[str]:
     """Reported contacts and getClosestPoints at planted gaps (box body, arm hand)."""
-    from dual_retrieval_env import robots as R
-    from dual_retrieval_env.scene import DEFAULT_ROBOTS, Shelf
-    from dual_retrieval_env.sim import Sim
+    from dual_retrieval_env.motion import robots as R
+    from dual_retrieval_env.sim.client import Sim
+    from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Shelf
 
     out = []
     with Sim(Shelf()) as sim:
@@ -71,10 +71,10 @@ def contacts() -> list[str]:
 
 def lever(samples: int = 400, seed: int = 0) -> list[str]:
     """Largest distance of distal mesh vertices (+ the largest load) from each joint axis."""
-    from dual_retrieval_env import kinematics as K
-    from dual_retrieval_env import robots as R
+    from dual_retrieval_env.arm import kinematics as K
     from dual_retrieval_env.motion import LEVER
-    from dual_retrieval_env.sim import Sim
+    from dual_retrieval_env.motion import robots as R
+    from dual_retrieval_env.sim.client import Sim
 
     scene, _ = sample_scene(12, seed)
     names = {0: "link1", 1: "link2", 2: "link3", 3: "link4", 4: "link5", 5: "link6", 6: "link7"}
@@ -121,10 +121,10 @@ def ab(n_objects: int = 20, seed: int = 0, tasks: int = 10, reps: int = 3, reach
 
     ``reach``: the certificates' ``REACH`` (m) for this run (None: the module's).
     """
-    from dual_retrieval_env import robots as R
     from dual_retrieval_env.motion import MotionPlanner, clearance
+    from dual_retrieval_env.motion import robots as R
     from dual_retrieval_env.motion import segments as S
-    from dual_retrieval_env.sim import Sim
+    from dual_retrieval_env.sim.client import Sim
 
     scene, reason = sample_scene(n_objects, seed)
     if scene is None:

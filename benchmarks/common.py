@@ -130,8 +130,8 @@ SCALE_SHELF_WIDTH = 2.20
 
 
 def scale_shelf():
-    """The :class:`~dual_retrieval_env.scene.Shelf` of the scale rows (``SCALE_SHELF_WIDTH`` wide)."""
-    from dual_retrieval_env.scene import Shelf
+    """The :class:`~dual_retrieval_env.world.scene.Shelf` of the scale rows (``SCALE_SHELF_WIDTH`` wide)."""
+    from dual_retrieval_env.world.scene import Shelf
 
     return Shelf(width=SCALE_SHELF_WIDTH)
 
@@ -140,9 +140,9 @@ def sample_scene(n: int, seed: int, tries: int = 3, shelf=None):
     """A sampled scene of ``n`` objects, or (None, reason) when sampling gives up.
 
     Tries seeds ``seed, seed + 1000, ...`` so one unlucky draw does not hide N.
-    ``shelf``: a :class:`~dual_retrieval_env.scene.Shelf` (the default shelf if None).
+    ``shelf``: a :class:`~dual_retrieval_env.world.scene.Shelf` (the default shelf if None).
     """
-    from dual_retrieval_env.scene import Scene
+    from dual_retrieval_env.world.scene import Scene
 
     reason = None
     for k in range(tries):

@@ -115,7 +115,7 @@ def planned(n, episodes, seed):
 def search(n, scenes, seed):
     from baselines import search_allocation
     from dual_retrieval_env import tgraph as tg
-    from dual_retrieval_env.scene import Scene
+    from dual_retrieval_env import Scene
     states = [Scene.sample(n, np.random.default_rng(seed + k)) for k in range(scenes)]
     search_allocation(states[0])  # imports and maps warm outside the timer
     total = 0.0

@@ -21,9 +21,15 @@ import numpy as np
 from tqdm import tqdm
 
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.execution import PlannedExecutor
+from dual_retrieval_env.mmas.executors import PlannedExecutor
 from dual_retrieval_env.sampling import sample_scene_with_attempts
-from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, DEFAULT_ROBOTS, Shelf
+from dual_retrieval_env.world.scene import (
+    DEFAULT_HEIGHT_RANGE,
+    DEFAULT_MIN_GAP,
+    DEFAULT_RADIUS_RANGE,
+    DEFAULT_ROBOTS,
+    Shelf,
+)
 
 
 def first_task(scene) -> tuple[int, int] | None:

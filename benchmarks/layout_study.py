@@ -2,7 +2,7 @@
 
 For every candidate mount (base distance from the opening, base height) it measures
 the arm's capability map, one per side (``MountKey.side``), at one grasp height (the middle of the sampled objects'),
-then for every base spacing it prints the criterion of :mod:`dual_retrieval_env.layout`:
+then for every base spacing it prints the criterion of :mod:`dual_retrieval_env.calibration.layout`:
 the share of the shelf floor both arms can pick, the share one arm can, the share none
 can, and how far apart the arms are at standby (simulator). It looks at no policy's
 result. The chosen layout has the largest share both arms pick among those that leave
@@ -27,10 +27,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from dual_retrieval_env import capability, capability_build, tgraph
-from dual_retrieval_env.capability import CapabilityMap, MountKey
-from dual_retrieval_env.layout import floor_coverage
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.arm import capability
+from dual_retrieval_env.arm.capability import CapabilityMap, MountKey
+from dual_retrieval_env.calibration import capability_maps
+from dual_retrieval_env.calibration.layout import floor_coverage
+from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
 
 STUDY_Z = (0.19,)
 DEFAULT_MOUNTS = ("0.2:0.5", "0.3:0.5", "0.4:0.5", "0.2:0.4", "0.3:0.4", "0.4:0.4", "0.2:0.3", "0.3:0.3")
@@ -57,9 +59,9 @@ def base_height(z: float):
 
 def standby_clearance(robots, base_z: float) -> float:
     """Smallest distance (m) between the two arms at standby, from the simulator."""
-    from dual_retrieval_env.robots import Panda
-    from dual_retrieval_env.scene import Scene, SceneObject
-    from dual_retrieval_env.sim import Sim
+    from dual_retrieval_env.motion.robots import Panda
+    from dual_retrieval_env.sim.client import Sim
+    from dual_retrieval_env.world.scene import Scene, SceneObject
 
     shelf = Shelf()
     scene = Scene(shelf, robots, (SceneObject(0.0, 0.45, 0.03, 0.2),), 0)
@@ -76,7 +78,7 @@ def load_or_measure(key: MountKey, folder: Path) -> CapabilityMap:
     The shipped map of the default mount is used as is: it stores the arm's postures,
     so the coverage also accounts for the other arm waiting at standby.
     """
-    from dual_retrieval_env.capability_build import build_map
+    from dual_retrieval_env.calibration.capability_maps import build_map
 
     shipped = capability.DATA_DIR / key.filename()
     if shipped.exists():
@@ -116,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
                 if all(c.q is not None for c in cmaps):  # the other arm at standby, measured for this spacing
                     probe = Scene(shelf, robots, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
                     for r in range(2):
-                        capability_build.measure_clearance(probe, r)
+                        capability_maps.measure_clearance(probe, r)
                 cov = floor_coverage(robots, shelf)
                 rows.append((by, bz, s, cov, standby_clearance(robots, bz), all(c.q is not None for c in cmaps)))
     print(f"Floor spots: centres of a 0.0325 m cylinder on a {0.025} m grid; grasp height {STUDY_Z[0]} m")

@@ -148,8 +148,8 @@ def unit_costs(env, checked=(), loops: int = 300) -> tuple[float, float]:
     ``contacts_fast`` (the query ``MotionPlanner.valid`` makes per configuration)
     is timed.
     """
-    from dual_retrieval_env import robots as rb
     from dual_retrieval_env.motion import MARGIN, SELF_SKIP
+    from dual_retrieval_env.motion import robots as rb
 
     ex = env.unwrapped._executor
     sim, arm, scene = ex.sim, ex.robots[0], env.unwrapped.scene

@@ -57,7 +57,7 @@ def _classify(stats: pstats.Stats) -> dict[str, float]:
             out["OMPL (C++ own time)"] += tottime
         elif key[0] in SEPARATION:
             out["separation certificates (numba kernel, numpy around it)"] += tottime
-        elif filename.endswith("dual_retrieval_env/sim.py") or (filename == "~" and "pybullet" in name):
+        elif filename.endswith("dual_retrieval_env/sim/client.py") or (filename == "~" and "pybullet" in name):
             out["other pybullet calls (joint resets, FK, poses)"] += tottime
         elif filename.endswith("bullet_client.py") or (filename.endswith("inspect.py") and name == "isbuiltin"):
             out["BulletClient attribute lookup"] += tottime

@@ -152,7 +152,7 @@ def main(argv=None) -> int:
             "2 independent processes: two single envs at once, steps summed (the most two cores give, no "
             'lockstep). Vector: `gym.make_vec(..., num_envs=2, vectorization_mode="async")`, masks from '
             '`infos["action_mask"]` (one pipe round trip per step) or `envs.call("action_masks")` (two, as '
-            "MaskablePPO). Batched: `BatchedVectorEnv` (`dual_retrieval_env/vector.py`), 2 workers holding K envs "
+            "MaskablePPO). Batched: `BatchedVectorEnv` (`dual_retrieval_env/vector/vector_env.py`), 2 workers holding K envs "
             'each (`gym.make_vec(..., num_envs=2 * K, vectorization_mode="vector_entry_point", workers=2)`), masks '
             "from infos or its `action_masks()`. Steps summed over envs (autoreset steps not counted). The tgraph rows alternate "
             "and are summed over repetitions; x 1 env: steps/s over the 1-env row of the same mode.",
@@ -167,7 +167,7 @@ def main(argv=None) -> int:
         rows = backends.throughput(episodes=8, workers=2, log=log)
         emit(
             "Bench throughput by backend",
-            "`dual-retrieval bench` jobs (`baselines.evaluate.run_bench`): `search` on 8 instances at N = 12, "
+            "`dual-retrieval bench` jobs (`baselines.bench.runner.run_bench`): `search` on 8 instances at N = 12, "
             "tgraph and planned mode, on 2 cores; rows checked equal to the serial ones. Wall time includes each "
             "backend's start-up (pool processes and their imports, `ray.init` of a local instance), which dominates "
             "in tgraph mode, where an episode takes tens of milliseconds.",

@@ -156,8 +156,8 @@ import time
 t = time.perf_counter()
 import numpy as np
 from dual_retrieval_env.motion.separation import Separation
-from dual_retrieval_env.robots import Panda
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.motion.robots import Panda
+from dual_retrieval_env.sim.client import Sim
 sim = Sim()
 arm = Panda(sim, 0, (0.3, -0.4))
 sep = Separation(sim, [arm])

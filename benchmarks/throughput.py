@@ -12,7 +12,7 @@ included, for
   sb3-contrib's MaskablePPO does with ``env_method``). After an episode ends the next
   vector step of that worker is an autoreset step (its mask is empty, any action
   goes), which is not counted as a step; its reset is in the wall time;
-* the batched vector env (:class:`dual_retrieval_env.vector.BatchedVectorEnv`) with 2
+* the batched vector env (:class:`dual_retrieval_env.vector.vector_env.BatchedVectorEnv`) with 2
   workers and K = 1, 2, 4, 8 envs per worker, masks the same two ways
   (``benchmarks/vector_bench.py``).
 
@@ -283,7 +283,7 @@ def _per_worker_note(ceilings: dict[int, float | None]) -> str:
 # -- memory ---------------------------------------------------------------------------
 def _cache_fill() -> dict[str, int]:
     """Entries held by every registered scene cache (``memo.scene_cache``) that holds any."""
-    from dual_retrieval_env import memo
+    from dual_retrieval_env.world import memo
 
     fill = {f"{c.__wrapped__.__module__}.{c.__wrapped__.__qualname__}": c.cache_info() for c in memo._REGISTERED}
     return {k: f"{i.currsize}/{i.maxsize}" for k, i in fill.items() if i.currsize}
@@ -298,7 +298,7 @@ def _memory_child(motion: str, counts: list[int], n: int = 12) -> dict:
     """
     import gc
 
-    from dual_retrieval_env import memo
+    from dual_retrieval_env.world import memo
 
     out = {"motion": motion, "start": rss_mb(), "after": {}, "gc_objects": {}, "caches": {}}
     with quiet_stdout():

@@ -5,10 +5,10 @@ object sequence of Search (``make_policy("search")`` played in tgraph mode) is
 fixed, and EVERY robot assignment of it that the T-graph allows (each object
 accessible to its robot at its turn) is scored twice:
 
-* tgraph: the MMAS makespan (:class:`~dual_retrieval_env.sequencing.Schedule`, no
-  conflicts) of the :class:`~dual_retrieval_env.timing.TimeModel` durations, as
-  ``baselines/makespan.py`` scores an allocation;
-* planned: every task planned by a :class:`~dual_retrieval_env.execution.PlannedExecutor`
+* tgraph: the MMAS makespan (:class:`~dual_retrieval_env.mmas.schedule.Schedule`, no
+  conflicts) of the :class:`~dual_retrieval_env.mmas.time_model.TimeModel` durations, as
+  ``baselines/policies/makespan.py`` scores an allocation;
+* planned: every task planned by a :class:`~dual_retrieval_env.mmas.executors.PlannedExecutor`
   on the same state (the scene without the earlier objects; place slot = the
   robot's count of earlier tasks, as in the env), sequenced with the arm-vs-arm
   conflict predicate as the env does in planned mode.
@@ -23,7 +23,7 @@ without the conflict predicate ("unchecked"), so tau(fitted, unchecked) measures
 model's durations alone and tau(unchecked, planned) what arm-vs-arm serialisation
 reorders, with the makespan it adds per assignment ("serialised"). Last, tgraph mode
 as the env runs it: the fitted durations sequenced with the tgraph executor's
-conflict rule (:func:`dual_retrieval_env.timing.pick_conflict`), whose precision and
+conflict rule (:func:`dual_retrieval_env.mmas.time_model.pick_conflict`), whose precision and
 recall against the planned conflict checks of the same assignments are printed too.
 
     python benchmarks/time_model_ranking.py --instances 10 --n-objects 20 --workers 2
@@ -49,10 +49,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `python benchmarks/<script>.py` from anywhere; workers import benchmarks
     sys.path.insert(0, str(ROOT))
 
-from dual_retrieval_env import places, tgraph  # noqa: E402
-from dual_retrieval_env.scene import Scene  # noqa: E402
-from dual_retrieval_env.sequencing import Schedule  # noqa: E402
-from dual_retrieval_env.timing import TimeModel, pick_conflict, pick_entry_x  # noqa: E402
+from dual_retrieval_env import tgraph  # noqa: E402
+from dual_retrieval_env.mmas.schedule import Schedule  # noqa: E402
+from dual_retrieval_env.mmas.time_model import TimeModel, pick_conflict, pick_entry_x  # noqa: E402
+from dual_retrieval_env.world import places  # noqa: E402
+from dual_retrieval_env.world.scene import Scene  # noqa: E402
 
 
 def search_sequence(n_objects: int, seed: int) -> tuple[Scene, list[int]]:
@@ -107,7 +108,7 @@ def model_makespan(model: TimeModel, scene: Scene, seq: list[int], robots: tuple
 
 def tgraph_makespan(scene: Scene, seq: list[int], robots: tuple[int, ...]) -> float:
     """The makespan tgraph mode gives: its executor's durations and conflict rule, as the env sequences."""
-    from dual_retrieval_env.execution import TGraphExecutor
+    from dual_retrieval_env.mmas.executors import TGraphExecutor
 
     ex, s = TGraphExecutor(1.0), scene
     ex.reset(scene)
@@ -150,7 +151,7 @@ class ConflictLog:
 def instance(job: tuple[int, int, int, int, int]) -> dict | None:
     """Score every feasible assignment of one instance; None if its sequence is unfit."""
     from benchmarks.common import quiet_stdout
-    from dual_retrieval_env.execution import PlannedExecutor
+    from dual_retrieval_env.mmas.executors import PlannedExecutor
 
     n_objects, seed, max_len, max_assign, min_assign = job
     t0 = time.perf_counter()

@@ -54,9 +54,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from dual_retrieval_env import corridor, tgraph
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.tgraph import corridor
 from dual_retrieval_env.validation import motion_feasibility
+from dual_retrieval_env.world.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,7 @@ def _planner(scene: Scene):
     """This process's motion planner, built once and reset with ``scene``."""
     global _EXECUTOR
     if _EXECUTOR is None:
-        from dual_retrieval_env.execution import PlannedExecutor
+        from dual_retrieval_env.mmas.executors import PlannedExecutor
 
         _EXECUTOR = PlannedExecutor(scene, speed=1.0)
     _EXECUTOR.reset(scene)
@@ -302,7 +303,7 @@ def run(jobs: list[tuple[State, int]], workers: int) -> tuple[list[dict], float]
 _DRAW = """
 import json, sys
 import numpy as np
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.world.scene import Scene
 keys = json.loads(sys.argv[1])
 print(json.dumps({f"{n}:{s}": Scene.sample(n, np.random.default_rng(s)).to_dict() for n, s in keys}))
 """

@@ -3,7 +3,7 @@
 * ``per_worker=None``: ``gym.make_vec(..., num_envs=2, vectorization_mode="async")``, one
   env per worker process (Gymnasium's ``AsyncVectorEnv``);
 * ``per_worker=K``: ``gym.make_vec(..., num_envs=2 * K, vectorization_mode="vector_entry_point",
-  workers=2)``, :class:`dual_retrieval_env.vector.BatchedVectorEnv` with K envs per worker
+  workers=2)``, :class:`dual_retrieval_env.vector.vector_env.BatchedVectorEnv` with K envs per worker
   (``prefetch=False``: without its scene prefetch).
 
 Masks from ``infos["action_mask"]`` of the last step (``masks="info"``: one round trip

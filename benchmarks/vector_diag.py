@@ -40,7 +40,8 @@ from gymnasium.vector.utils import create_shared_memory, write_to_shared_memory
 import dual_retrieval_env  # noqa: F401  (registers the id)
 from benchmarks.common import play_vector, quiet_stdout
 from benchmarks.vector_bench import make as make_vector
-from dual_retrieval_env import Scene, memo
+from dual_retrieval_env import Scene
+from dual_retrieval_env.world import memo
 
 
 def cpu_seconds(pid: int, tid: int | None = None) -> float:

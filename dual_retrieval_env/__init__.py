@@ -9,8 +9,8 @@ root: the world layer does not import the planning layer, see ``docs/design.md``
 
 from gymnasium.envs.registration import register, registry
 
-from dual_retrieval_env import scene as _scene
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.world import scene as _scene
+from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
 
 __all__ = ["DualRetrievalEnv", "ENV_ID", "MAX_EPISODE_STEPS", "Scene", "SceneObject", "Shelf"]
 __version__ = "0.1.0"
@@ -38,7 +38,7 @@ if ENV_ID not in registry:
         id=ENV_ID,
         entry_point="dual_retrieval_env.env:DualRetrievalEnv",
         # gym.make_vec(..., vectorization_mode="vector_entry_point", workers=W): K = num_envs / W envs per process.
-        vector_entry_point="dual_retrieval_env.vector:BatchedVectorEnv",
+        vector_entry_point="dual_retrieval_env.vector.vector_env:BatchedVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
         disable_env_checker=False,
     )

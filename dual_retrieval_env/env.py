@@ -9,16 +9,16 @@ import gymnasium as gym
 import numpy as np
 
 from dual_retrieval_env import observations, tgraph
-from dual_retrieval_env.checks import check_choice, check_int
-from dual_retrieval_env.clock import Stopwatch, WallClock
-from dual_retrieval_env.execution import Executor, PlannedExecutor, TGraphExecutor, gui_possible
-from dual_retrieval_env.pairs import ActionCodec, as_action
-from dual_retrieval_env.physics import GRASPS, PhysicsExecutor, PhysicsTally
+from dual_retrieval_env.arm.time_parameterisation import check_scaling
+from dual_retrieval_env.mmas.executors import Executor, PlannedExecutor, TGraphExecutor, gui_possible
+from dual_retrieval_env.mmas.physics import GRASPS, PhysicsExecutor, PhysicsTally
+from dual_retrieval_env.mmas.schedule import Schedule
 from dual_retrieval_env.sampling import check_args
-from dual_retrieval_env.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
-from dual_retrieval_env.sequencing import Schedule
-from dual_retrieval_env.sim_world import CAMERAS
-from dual_retrieval_env.timeparam import check_scaling
+from dual_retrieval_env.sim.bodies import CAMERAS
+from dual_retrieval_env.world.checks import check_choice, check_int
+from dual_retrieval_env.world.pairs import ActionCodec, as_action
+from dual_retrieval_env.world.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
+from dual_retrieval_env.world.wall_clock import Stopwatch, WallClock
 
 MOTIONS = ("planned", "tgraph", "physics")
 REWARDS = ("makespan", "turn_taking")
@@ -42,7 +42,7 @@ class DualRetrievalEnv(gym.Env):
 
     ## Physics
     ``motion="physics"`` plans exactly as ``planned`` and executes every MMAS step
-    with ``stepSimulation`` at 240 Hz (:mod:`dual_retrieval_env.physics`): joint
+    with ``stepSimulation`` at 240 Hz (:mod:`dual_retrieval_env.mmas.physics`): joint
     position control under the Panda's torque limits, fingers closed under 70 N,
     objects held by friction (``grasp="weld"``: welded to the hand). A step is
     executed once no later task can change it. What the simulation does comes
@@ -115,7 +115,7 @@ class DualRetrievalEnv(gym.Env):
 
     ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it
     never changes a decision or a reward. It is a
-    :class:`~dual_retrieval_env.clock.WallClock` float, equal to any other, so
+    :class:`~dual_retrieval_env.world.wall_clock.WallClock` float, equal to any other, so
     same-seed comparisons of infos are exact everywhere else.
 
     ## Version History
@@ -128,7 +128,7 @@ class DualRetrievalEnv(gym.Env):
       accessible, other sampled scenes for some seeds) and tgraph mode's makespans
       (arm-vs-arm conflicts serialised by the time model's rule); spaces and info
       keys are unchanged. Session 7 added :meth:`sample_scene` and the registration's
-      ``vector_entry_point`` (:mod:`dual_retrieval_env.vector`); episodes are unchanged.
+      ``vector_entry_point`` (:mod:`dual_retrieval_env.vector.vector_env`); episodes are unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
@@ -195,7 +195,7 @@ class DualRetrievalEnv(gym.Env):
 
     # -- action encoding -----------------------------------------------------------
     def encode(self, obj: int, robot: int) -> int:
-        """The action relocating ``obj`` by ``robot`` (:class:`~dual_retrieval_env.pairs.ActionCodec`)."""
+        """The action relocating ``obj`` by ``robot`` (:class:`~dual_retrieval_env.world.pairs.ActionCodec`)."""
         return self.codec.encode(obj, robot)
 
     def decode(self, action: int) -> tuple[int, int]:
@@ -212,7 +212,7 @@ class DualRetrievalEnv(gym.Env):
         """The scene an unseeded :meth:`reset` samples, drawn from ``self.np_random``.
 
         ``reset(options={"scene": env.sample_scene()})`` is the same episode as
-        ``reset()``: :class:`~dual_retrieval_env.vector.BatchedVectorEnv`'s workers sample
+        ``reset()``: :class:`~dual_retrieval_env.vector.vector_env.BatchedVectorEnv`'s workers sample
         the next scene while they would wait for the other workers.
         """
         return Scene.sample(self.n_objects, self.np_random, shelf=self.shelf, **self.sample_kwargs)

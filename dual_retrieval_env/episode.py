@@ -1,7 +1,7 @@
 """The one episode loop: a policy plays an env from reset to the end.
 
 Every harness plays its episodes through :func:`play_episode`: the benchmark runner
-(:mod:`baselines.episodes`), the learner's evaluation (:mod:`agents.evaluate`), GIF
+(:mod:`baselines.bench.jobs`), the learner's evaluation (:mod:`agents.evaluate`), GIF
 recording (:func:`dual_retrieval_env.render.record_episode_gif`) and the benchmark
 scripts. A policy is any ``policy(obs, info) -> action`` callable; one with a
 ``reset(seed=...)`` method is reseeded with the episode's seed first.

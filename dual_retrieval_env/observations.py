@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import gymnasium as gym
 import numpy as np
 
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.world.scene import Scene
 
 #: Bound on any coordinate in the observation (m); the shelf is ~1 m wide.
 _COORD = 5.0

@@ -11,10 +11,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.world.scene import Scene
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dual_retrieval_env.sequencing import Schedule
+    from dual_retrieval_env.mmas.schedule import Schedule
 
 #: One colour per robot (the paper draws r1 red and r2 blue).
 ROBOT_COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple")

@@ -15,9 +15,10 @@ import math
 
 import numpy as np
 
-from dual_retrieval_env import capability, tgraph
-from dual_retrieval_env.checks import check_int
-from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.arm import capability
+from dual_retrieval_env.world.checks import check_int
+from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
 
 #: Densest packing of equal discs in the plane; beyond it no placement exists.
 _HEX_DENSITY = math.pi / (2 * math.sqrt(3))

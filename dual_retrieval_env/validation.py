@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dual_retrieval_env.capability import ENTRY_Y
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.arm.capability import ENTRY_Y
+from dual_retrieval_env.world.scene import Scene
 
 __all__ = [
     "FAN_LENGTH",
@@ -176,8 +176,8 @@ def motion_feasibility(
     own = planner is None
     if own:  # local imports: they start pybullet
         from dual_retrieval_env.motion import MotionPlanner
-        from dual_retrieval_env.robots import make_robots
-        from dual_retrieval_env.sim import Sim
+        from dual_retrieval_env.motion.robots import make_robots
+        from dual_retrieval_env.sim.client import Sim
 
         sim = Sim(scene.shelf)
         planner = MotionPlanner(sim, make_robots(sim, scene), speed=1.0)

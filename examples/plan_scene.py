@@ -11,7 +11,7 @@ import numpy as np
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.plots import plot_scene
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.world.scene import Scene
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.no_motion:
         return
 
-    from dual_retrieval_env.execution import PlannedExecutor
+    from dual_retrieval_env.mmas.executors import PlannedExecutor
 
     robot = min((r for r in range(scene.num_robots) if plans[r]), key=lambda r: len(plans[r]))
     obj = plans[robot][0]

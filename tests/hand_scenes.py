@@ -12,8 +12,8 @@ import itertools
 import numpy as np
 
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.pairs import ActionCodec
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+from dual_retrieval_env.world.pairs import ActionCodec
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 TALL = 0.22  # taller than the hand's lowest point (blocks the hand corridor), and high enough
 # to be grasped anywhere in the shelf (the capability map: low grasps fail near the bases)

@@ -6,10 +6,10 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from dual_retrieval_env import robots as R
 from dual_retrieval_env.motion import MotionPlanner
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.motion import robots as R
+from dual_retrieval_env.sim.client import Sim
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 #: Four cylinders in the default shelf, reachable from the front: the scene of the
 #: motion fast-path and certificate tests.

@@ -290,7 +290,7 @@ def test_seed_cycle_envs_are_not_prefetched() -> None:
     from stable_baselines3.common.monitor import Monitor
 
     from agents.train import make_env_fn
-    from dual_retrieval_env.env_batch import EnvBatch
+    from dual_retrieval_env.vector.env_batch import EnvBatch
 
     kwargs = {"n_objects": N, "motion": "tgraph"}
     batch = EnvBatch([make_env_fn(kwargs, seeds=[1, 2])(), make_env_fn(kwargs)()], trusted=(Monitor,))

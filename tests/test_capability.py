@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dual_retrieval_env import capability, tgraph
-from dual_retrieval_env.capability import CapabilityMap, MountKey, approach_from_pose
-from dual_retrieval_env.layout import default_mount, floor_coverage
-from dual_retrieval_env.scene import DEFAULT_ROBOTS
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.arm import capability
+from dual_retrieval_env.arm.capability import CapabilityMap, MountKey, approach_from_pose
+from dual_retrieval_env.calibration.layout import default_mount, floor_coverage
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS
 
 KEY = MountKey(-0.3, -0.4, 0.5, 0.85)
 DX = np.round(np.arange(-0.2, 0.2001, 0.05), 3)
@@ -70,7 +71,9 @@ def test_digest_names_the_mount():
 
 def test_default_layout_map_ships_with_the_package():
     key = default_mount()
-    assert (capability.DATA_DIR / key.filename()).exists(), "run python -m dual_retrieval_env.capability_build"
+    assert (capability.DATA_DIR / key.filename()).exists(), (
+        "run python -m dual_retrieval_env.calibration.capability_maps"
+    )
     m = capability.for_mount(key)
     assert m.z.tolist() == list(capability.DEFAULT_Z)
     assert 0.2 < m.approach.mean() < m.pose.mean() <= 1.0
@@ -89,7 +92,7 @@ def test_default_layout_both_arms_pick_most_of_the_floor():
 
 def test_capability_limits_the_tgraph():
     # An object far to the right is out of robot 0's map but inside robot 1's.
-    from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+    from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
 
     s = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.50, 0.45, 0.03, 0.2), SceneObject(0.0, 0.3, 0.03, 0.2)), 1)
     reach0, reach1 = tgraph.in_reach(s, 0), tgraph.in_reach(s, 1)
@@ -107,14 +110,16 @@ def test_each_arm_has_the_map_of_its_own_side():
     # The slot pedestals stand on each arm's outer side, where the elbow swings when
     # the hand reaches across: robot 1 must not borrow robot 0's map (it did, and
     # the T-graph then blocked picks on robot 1's inner side that the arm makes).
-    from dual_retrieval_env.scene import Scene, SceneObject, Shelf
+    from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
 
     s = Scene(Shelf(), DEFAULT_ROBOTS, (SceneObject(0.0, 0.3, 0.03, 0.2),), 0)
     k0, k1 = capability.mount(s, 0), capability.mount(s, 1)
     assert (k0.side, k1.side) == (-1.0, 1.0)
     assert k0.filename() != k1.filename()
     for k in (k0, k1):
-        assert (capability.DATA_DIR / k.filename()).exists(), "run python -m dual_retrieval_env.capability_build"
+        assert (capability.DATA_DIR / k.filename()).exists(), (
+            "run python -m dual_retrieval_env.calibration.capability_maps"
+        )
     m0, m1 = capability.for_mount(k0), capability.for_mount(k1)
     # Nearly mirror images (the Panda's links are nearly symmetric), but not the same.
     mirrored = m0.mirrored()

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines import episodes, evaluate, report
+from baselines.bench import jobs, report, runner
 from baselines.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +47,7 @@ def test_bench_writes_every_report(tiny_bench, capsys):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert sorted(p.name for p in (out / "scenes").iterdir()) == ["n05_ep000.json", "n05_ep001.json"]
     rows = read_rows(out / "episodes.csv")
-    assert list(rows[0]) == list(evaluate.COLUMNS)
+    assert list(rows[0]) == list(runner.COLUMNS)
     assert [(r["policy"], r["episode"]) for r in rows] == [
         (p, str(e)) for p in ("search", "greedy", "distance", "random") for e in range(2)
     ]
@@ -65,7 +65,7 @@ def test_summary_json_has_mean_and_std_of_every_metric(tiny_bench):
     rows = read_rows(tiny_bench / "episodes.csv")
     for s in summary:
         mine = [r for r in rows if r["policy"] == s["policy"]]
-        for key in evaluate.METRIC_KEYS:
+        for key in runner.METRIC_KEYS:
             values = np.array([float(r[key]) for r in mine])
             assert s[f"{key}_mean"] == pytest.approx(values.mean()), key
             assert s[f"{key}_std"] == pytest.approx(values.std()), key
@@ -142,9 +142,9 @@ def test_bad_input_exits_2(tmp_path, capsys, extra, message):
 
 
 def test_policy_labels_name_the_run_and_must_be_unique(tmp_path, capsys):
-    assert evaluate.policy_label("ppo:runs/a/model.zip") == "ppo:a/model"
-    assert evaluate.policy_label("ppo:models/ppo12.zip") == "ppo:ppo12"
-    assert evaluate.policy_label("search") == "search"
+    assert runner.policy_label("ppo:runs/a/model.zip") == "ppo:a/model"
+    assert runner.policy_label("ppo:models/ppo12.zip") == "ppo:ppo12"
+    assert runner.policy_label("search") == "search"
     from baselines.cli import UsageError, _check_labels
 
     assert _check_labels(["ppo:a/model.zip", "ppo:b/model.zip", "search"]) == [
@@ -205,8 +205,8 @@ def test_bench_physics_reports_execution_time_drops_displaced(tmp_path, capsys):
     try:
         assert main(args + ["--no-progress", "--out", str(tmp_path)]) == 0
     finally:  # the runner keeps one env per (motion, N) for the process: release its pybullet client
-        for key in [k for k in episodes._ENVS if k[0] == "physics"]:
-            episodes._ENVS.pop(key).close()
+        for key in [k for k in jobs._ENVS if k[0] == "physics"]:
+            jobs._ENVS.pop(key).close()
     (row,) = read_rows(tmp_path / "episodes.csv")
     assert float(row["execution_time"]) >= float(row["makespan"]) > 0
     assert {"drops", "displaced", "toppled"} <= set(row)

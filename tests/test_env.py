@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import dual_retrieval_env  # noqa: F401  (registers the id)
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.env import DualRetrievalEnv
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.world.scene import Scene
 
 MODES = ["tgraph", pytest.param("planned", marks=pytest.mark.planned)]
 
@@ -178,7 +178,7 @@ def test_vector_env_runs_whole_episodes(mode):
 
 
 def column_scene() -> Scene:
-    from dual_retrieval_env.scene import DEFAULT_ROBOTS, SceneObject, Shelf
+    from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, SceneObject, Shelf
 
     ys = (0.10, 0.23, 0.36)
     return Scene(Shelf(), DEFAULT_ROBOTS, tuple(SceneObject(0.0, y, 0.03, 0.22) for y in ys), target=2)
@@ -207,7 +207,7 @@ def test_alternating_beats_one_robot_on_a_column(motion):
 
 
 def test_motion_failure_masks_the_pair_until_the_next_relocation(monkeypatch):
-    from dual_retrieval_env.execution import TaskOutcome
+    from dual_retrieval_env.mmas.executors import TaskOutcome
 
     env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph").unwrapped
     obs, info = env.reset(seed=4)

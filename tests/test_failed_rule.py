@@ -13,7 +13,7 @@ from hand_scenes import fig3a
 
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import search_allocation
-from baselines.search import PlanChain
+from baselines.policies.search import PlanChain
 from dual_retrieval_env import tgraph
 
 

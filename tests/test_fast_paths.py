@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
-from dual_retrieval_env import entry_fan, sampling, tgraph
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY as G
-from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.tgraph import access, blockers, graph, hops
+from dual_retrieval_env import sampling, tgraph
+from dual_retrieval_env.tgraph import access, blockers, entry_fan, graph, hops
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY as G
+from dual_retrieval_env.world.scene import Scene
 
 #: sha1 of ``json.dumps(Scene.sample(n, default_rng(seed)).to_dict(), sort_keys=True)``,
 #: first 16 hex digits, pinned when robot 1 got its own capability map (session 5);
@@ -174,7 +174,7 @@ def test_search_adjacency_is_the_blocked_graphs():
 
 
 def test_capability_lookup_matches_the_four_corner_vote():
-    from dual_retrieval_env import capability
+    from dual_retrieval_env.arm import capability
 
     cmap = capability.for_robot(STATES[0], 0)
     rng = np.random.default_rng(0)

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dual_retrieval_env import capability, corridor, entry_fan, footprint, kinematics
-from dual_retrieval_env.robots import Panda
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.arm import capability, footprint, kinematics
+from dual_retrieval_env.motion.robots import Panda
+from dual_retrieval_env.sim.client import Sim
+from dual_retrieval_env.tgraph import corridor, entry_fan
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 
 @pytest.fixture(scope="module")

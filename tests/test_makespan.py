@@ -14,10 +14,10 @@ import baselines
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import make_policy, makespan_allocation, search_allocation
 from baselines.cli import DEFAULT_POLICIES, main
-from baselines.makespan import MakespanSearchPolicy, replay
+from baselines.policies.makespan import MakespanSearchPolicy, replay
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.timing import TimeModel, actions_conflict, task_motions
+from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task_motions
+from dual_retrieval_env.world.scene import Scene
 
 MODEL = TimeModel()
 

@@ -5,11 +5,11 @@ import pytest
 from motion_world import motion_world
 
 from dual_retrieval_env import motion
-from dual_retrieval_env import robots as R
-from dual_retrieval_env import timeparam as tp
+from dual_retrieval_env.arm import time_parameterisation as tp
 from dual_retrieval_env.motion import MotionPlanner, Trajectory
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.motion import robots as R
+from dual_retrieval_env.sim.client import Sim
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 
@@ -280,8 +280,8 @@ def test_conflict_detects_arm_against_arm(world):
 
 def test_held_grasp_pose_conflicts_like_a_motion(world):
     """A wait's held pose (sequencing.Hold) is checked as a one-sample trajectory."""
-    from dual_retrieval_env.execution import _trajectory
-    from dual_retrieval_env.sequencing import Hold
+    from dual_retrieval_env.mmas.executors import _trajectory
+    from dual_retrieval_env.mmas.schedule import Hold
 
     sim, arms, planner, scene = world
     a0, a1 = arms

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from motion_world import CLUTTER, CLUTTER_SCENE, motion_world, planned_pick, random_segments
 
-from dual_retrieval_env import robots as R
 from dual_retrieval_env.motion import MARGIN, SELF_SKIP, Trajectory
+from dual_retrieval_env.motion import robots as R
 from dual_retrieval_env.motion.segments import LazyBudget, first_hit
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Shelf
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Shelf
 
 OBJS = CLUTTER
 
@@ -111,7 +111,7 @@ def test_the_rrt_budget_counts_the_checks_of_the_in_order_scan(world):
 def test_rrt_with_lazy_edges_plans_the_path_of_in_order_edges(world):
     # The whole query, budget binding included: lazy edges (coarse to fine, exact
     # count) and in-order edges give the same path, for a generous and a tight budget.
-    from dual_retrieval_env.rrt import rrt_connect
+    from dual_retrieval_env.motion.rrt import rrt_connect
 
     sim, arms, planner, scene = world
     planner.reset(scene)
@@ -310,7 +310,7 @@ def test_the_contact_query_reports_no_positive_distance():
     # breaking threshold, while getClosestPoints sees it. A raised threshold does add
     # arm-cylinder pairs (it would change verdicts). The threshold is a process-wide
     # global in Bullet: it is put back to Bullet's 0.02 (physics tests run after this).
-    from dual_retrieval_env.sim import Sim
+    from dual_retrieval_env.sim.client import Sim
 
     with Sim(Shelf()) as sim:
         p = sim._p

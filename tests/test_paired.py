@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from baselines.paired import paired_comparison, paired_markdown
+from baselines.bench.paired import paired_comparison, paired_markdown
 
 
 def rows(values: dict[str, list[float]], n: int = 12, failed: dict[str, set[int]] | None = None):
@@ -29,7 +29,7 @@ def test_reduction_ci_and_wins_on_identical_instances():
 
 
 def test_sign_test_matches_the_binomial_tail():
-    from baselines.paired import sign_test
+    from baselines.bench.paired import sign_test
 
     assert sign_test(10, 2) == pytest.approx(2 * (1 + 12 + 66) / 4096)
     assert sign_test(3, 3) == 1.0 and sign_test(0, 0) == 1.0

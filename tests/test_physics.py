@@ -1,4 +1,4 @@
-"""motion="physics": the planned schedule executed with stepSimulation (dual_retrieval_env/physics.py).
+"""motion="physics": the planned schedule executed with stepSimulation (dual_retrieval_env/mmas/physics.py).
 
 Every test runs real PyBullet dynamics; together they take about a minute.
 """
@@ -13,7 +13,7 @@ import pytest
 from hand_scenes import fig3a
 
 import dual_retrieval_env  # noqa: F401
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.world.scene import Scene
 
 pytestmark = pytest.mark.planned
 

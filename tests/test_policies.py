@@ -13,7 +13,7 @@ import baselines
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import make_policy, search_allocation
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.world.scene import Scene
 
 
 def turn_takings(robots) -> int:
@@ -123,7 +123,7 @@ def test_search_chain_keeps_the_previous_plan_when_replanning_comes_up_empty(mon
     # Replanning can come up empty (the minimum-blocker replay is a heuristic): here
     # every recomputed plan is empty, as if the replay got stuck after the first
     # relocation. The chain continues with the rest of the previous plan.
-    import baselines.search as search_module
+    import baselines.policies.search as search_module
 
     scene = fig3a()
     plans = tgraph.plans(scene)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from extras import require
 from tiny_bench import BENCH, TOTAL, rows_of, strip
 
-from baselines.backends import FAULTS_ENV
+from baselines.bench.backends import FAULTS_ENV
 from baselines.cli import main
 
 

@@ -9,7 +9,7 @@ from extras import require
 
 import dual_retrieval_env  # noqa: F401
 from dual_retrieval_env.render import record_episode_gif, save_png
-from dual_retrieval_env.sim import open_connections
+from dual_retrieval_env.sim.client import open_connections
 
 
 def first_valid(obs, info):
@@ -81,7 +81,7 @@ def test_make_close_cycles_leave_no_connection():
 HEADLESS_SCRIPT = """
 import warnings, gymnasium as gym, dual_retrieval_env
 from gymnasium.utils.env_checker import check_env
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.sim.client import Sim
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     env = gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph", render_mode="human")

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from agents import evaluate as agents_evaluate
-from baselines import report
-from baselines.evaluate import COLUMNS
-from baselines.paired import paired_comparison
+from baselines.bench import report
+from baselines.bench.paired import paired_comparison
+from baselines.bench.runner import COLUMNS
 
 
 def _row(policy: str, episode: int, makespan: float, success: int) -> dict:

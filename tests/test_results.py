@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 from tiny_bench import BENCH, TIMING, TOTAL, rows_of, strip
 
-from baselines import results
-from baselines.backends import FAULTS_ENV
+from baselines.bench import results
+from baselines.bench.backends import FAULTS_ENV
+from baselines.bench.runner import COLUMNS
 from baselines.cli import main
-from baselines.evaluate import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -116,7 +116,7 @@ def test_second_bench_on_a_locked_directory_exits_2(tmp_path, capsys):
         [
             sys.executable,
             "-c",
-            "import sys, time; from baselines.results import BenchLock; "
+            "import sys, time; from baselines.bench.results import BenchLock; "
             f"BenchLock({str(out)!r}).acquire(); print('locked', flush=True); time.sleep(120)",
         ],
         cwd=ROOT,

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from dual_retrieval_env import robots as R
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.motion import robots as R
+from dual_retrieval_env.sim.client import Sim
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 

@@ -10,7 +10,7 @@ import pytest
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.sampling import sample_scene_with_attempts
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, Shelf
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, Shelf
 
 GOOD = {
     "shelf": {"width": 1.1, "depth": 0.5, "height": 0.85},

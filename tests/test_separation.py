@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from motion_world import CLUTTER, CLUTTER_SCENE, motion_world, planned_pick, random_segments
 
-from dual_retrieval_env import arm_hulls, kinematics
-from dual_retrieval_env import robots as R
+from dual_retrieval_env.arm import hulls, kinematics
 from dual_retrieval_env.motion import MotionPlanner, Trajectory
+from dual_retrieval_env.motion import robots as R
 from dual_retrieval_env.motion.segments import first_hit
 from dual_retrieval_env.motion.separation import SLACK, Separation
 
@@ -41,12 +41,12 @@ def test_all_link_frames_match_pybullet_for_every_link(world):
 
 
 def test_support_tables_bound_every_hulls_support_from_above():
-    m = arm_hulls.hull_model()
+    m = hulls.hull_model()
     rng = np.random.default_rng(1)
     index = rng.integers(0, len(m.links), 20000)
     u = rng.normal(size=(20000, 3, 3))
     u /= np.linalg.norm(u, axis=-1, keepdims=True)
-    bound = arm_hulls.support_bound(m.table, index, u)
+    bound = hulls.support_bound(m.table, index, u)
     exact = np.einsum("tvi,tai->tav", m.verts[index] - m.centre[index][:, None], u).max(axis=-1)
     assert (bound >= exact - 1e-12).all()
     assert (bound - exact).mean() < 0.004  # tight enough to certify anything
@@ -57,7 +57,7 @@ def test_pybullet_reports_a_hulls_distance_less_its_margin(world):
     # true distance minus HULL_MARGIN, to within SLACK.
     sim, arms, _, _ = world
     arm, p = arms[0], sim._p
-    m = arm_hulls.hull_model()
+    m = hulls.hull_model()
     plate = sim._box_body([((0.0, 0.0, 0.0), (0.2, 0.2, 0.01))], (1.0, 0.0, 0.0, 1.0))
     rng = np.random.default_rng(2)
     try:
@@ -72,7 +72,7 @@ def test_pybullet_reports_a_hulls_distance_less_its_margin(world):
             gap = float(rng.uniform(0.002, 0.03))
             sim.set_pose(plate, (low[0], low[1], low[2] - gap - 0.01))
             d = min(c[8] for c in p.getClosestPoints(arm.body, plate, 0.1, linkIndexA=m.links[i]))
-            assert abs(gap - arm_hulls.HULL_MARGIN - d) < SLACK / 2
+            assert abs(gap - hulls.HULL_MARGIN - d) < SLACK / 2
     finally:
         sim._remove_body(plate)
         arm.reset()

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dual_retrieval_env.sequencing import Hold, Schedule
+from dual_retrieval_env.mmas.schedule import Hold, Schedule
 
 UNIT = (1.0, 1.0, 1.0, 1.0)
 

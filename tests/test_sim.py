@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
-from dual_retrieval_env.sim import Sim, open_connections
+from dual_retrieval_env.sim.client import Sim, open_connections
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 

@@ -11,7 +11,7 @@ import json
 import pytest
 from tiny_bench import rows_of, strip
 
-from baselines import sweep
+from baselines.bench import sweep
 from baselines.cli import main
 
 GOOD = """

@@ -18,8 +18,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dual_retrieval_env import capability, tgraph
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.arm import capability
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 R, H = 0.03, 0.22
 #: The hand derivations below were made for bases at x = +-0.30 (the default before

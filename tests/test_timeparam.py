@@ -5,7 +5,7 @@ from itertools import pairwise
 import numpy as np
 import pytest
 
-from dual_retrieval_env import timeparam as tp
+from dual_retrieval_env.arm import time_parameterisation as tp
 
 TOL = 1.01  # 1 % on finite-difference accelerations
 

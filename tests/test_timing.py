@@ -1,4 +1,4 @@
-"""Tests of the per-kind fitted time model of ``motion="tgraph"`` (dual_retrieval_env.timing)."""
+"""Tests of the per-kind fitted time model of ``motion="tgraph"`` (dual_retrieval_env.mmas.time_model)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ import re
 import numpy as np
 import pytest
 
-from dual_retrieval_env import tgraph, timing
-from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.timeparam import close_time
-from dual_retrieval_env.timing import DEFAULT_COEFFICIENTS, FEATURES, KINDS, TimeModel
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.arm.time_parameterisation import close_time
+from dual_retrieval_env.mmas import time_model
+from dual_retrieval_env.mmas.time_model import DEFAULT_COEFFICIENTS, FEATURES, KINDS, TimeModel
+from dual_retrieval_env.world.scene import Scene
 
 
 def _scenes(k: int = 6, n: int = 12):
@@ -25,7 +26,7 @@ def test_coefficients_cover_the_features():
 
 def test_documented_constants_match():
     """The module docs' table lists every kind's coefficients as they are in the code."""
-    doc = timing.__doc__
+    doc = time_model.__doc__
     for kind in KINDS:
         # A kind's row, and the continuation lines ("   | ...") under it.
         row = re.search(rf"^\s*{kind}\s*\|(.*(?:\n\s+\|.*)*)", doc, re.MULTILINE)
@@ -53,7 +54,7 @@ def test_durations_increase_with_the_path_in_the_shelf():
     assert DEFAULT_COEFFICIENTS["pick"]["inside"] > 0 and DEFAULT_COEFFICIENTS["standby_pick"]["inside"] > 0
     scene = _scenes(1)[0]
     o = min(tgraph.accessible(scene, 0))
-    g = timing.geometry(scene, o, 0, 0)
+    g = time_model.geometry(scene, o, 0, 0)
     base = model.movement(g)
     longer = model.movement({**g, "inside": g["inside"] + 0.2})
     assert longer[0] > base[0] and longer[1] > base[1]
@@ -75,7 +76,7 @@ def test_legacy_distance_model():
     o = min(tgraph.accessible(scene, 0))
     old = TimeModel(coefficients=None)
     d = old.task_durations(scene, o, 0, 0, 1.0)
-    g = timing.geometry(scene, o, 0, 0)
+    g = time_model.geometry(scene, o, 0, 0)
     assert d[1] == pytest.approx(g["path"] / 0.6) and d[0] == pytest.approx(d[1] + old.grasp_time)
 
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from dual_retrieval_env import tgraph, validation
-from dual_retrieval_env.execution import PlannedExecutor
-from dual_retrieval_env.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
+from dual_retrieval_env.mmas.executors import PlannedExecutor
 from dual_retrieval_env.tgraph.graph import sweeps
 from dual_retrieval_env.validation import approaches, motion_feasibility, motion_feasible
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)
 OBJS = (

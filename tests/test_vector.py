@@ -1,4 +1,4 @@
-"""The batched async vector env (dual_retrieval_env.vector): Gymnasium's semantics, K envs per worker."""
+"""The batched async vector env (dual_retrieval_env.vector.vector_env): Gymnasium's semantics, K envs per worker."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
-from dual_retrieval_env.env_batch import EnvBatch, resets_through
-from dual_retrieval_env.vector import BatchedVectorEnv, split
+from dual_retrieval_env.vector.env_batch import EnvBatch, resets_through
+from dual_retrieval_env.vector.vector_env import BatchedVectorEnv, split
 
 KW = dict(n_objects=6, motion="tgraph")
 

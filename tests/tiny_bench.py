@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from baselines import results
+from baselines.bench import results
 
 BENCH = ["bench", "--policies", "search", "distance", "--n-objects", "12", "--episodes", "3"]
 BENCH += ["--motion", "tgraph", "--no-progress"]

@@ -34,7 +34,7 @@ from (seed, robot, object, segment) right before each fresh ``SimpleSetup``, and
 terminates on a budget of validity checks, not on time. ``planning_time`` is reported
 but never used.
 
-Durations are a real Panda's (:mod:`dual_retrieval_env.timeparam`): each dense path is
+Durations are a real Panda's (:mod:`dual_retrieval_env.arm.time_parameterisation`): each dense path is
 timed rest to rest under the datasheet velocity, acceleration and jerk limits, with
 ``speed`` and ``accel_scaling`` as MoveIt's velocity and acceleration scaling factors,
 stopping at every corner of the collision-checked polyline so the executed path is
@@ -48,7 +48,7 @@ samples: the same verdicts in fewer contact queries, off by default),
 :mod:`~dual_retrieval_env.motion.separation`, :mod:`~dual_retrieval_env.motion.shapes`
 and :mod:`~dual_retrieval_env.motion.separation_kernel` (separation certificates, on by
 default; the kernel is the same computation compiled with numba),
-:mod:`~dual_retrieval_env.motion.execute` (execution and arm-arm conflicts),
+:mod:`~dual_retrieval_env.motion.kinematic_execution` (execution and arm-arm conflicts),
 :mod:`~dual_retrieval_env.motion.planner` (:class:`MotionPlanner`: tasks).
 """
 

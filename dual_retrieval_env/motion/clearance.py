@@ -9,7 +9,7 @@ same assumption the ``STEP`` guarantee rests on), so every q with
 ``LEVER . |q - q_k| <= d - MARGIN - EPS`` keeps a clearance of at least ``MARGIN``
 and passes the validity check without a query.
 
-The distance comes from ``getClosestPoints`` (:mod:`dual_retrieval_env.sim_clearance`:
+The distance comes from ``getClosestPoints`` (:mod:`dual_retrieval_env.sim.clearance`:
 the contact query of the check reports a positive distance only where the colliders'
 AABBs overlap, so a missing pair bounds nothing),
 over exactly the pairs the check reads (the same exclusions as
@@ -42,9 +42,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dual_retrieval_env.motion.robots import Panda
 from dual_retrieval_env.motion.trajectory import LEVER, MARGIN, SELF_SKIP
-from dual_retrieval_env.robots import Panda
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.sim.client import Sim
 
 __all__ = ["EPS", "REACH", "Budget", "Check", "Clearance"]
 

@@ -2,9 +2,9 @@
 
 :class:`MotionPlanner` is the motion layer's entry point (module docs of
 :mod:`dual_retrieval_env.motion`): it plans a task's four actions along the T-graph's
-approach path (:meth:`~MotionPlanner.plan_task`), times them (:mod:`~dual_retrieval_env.timeparam`),
+approach path (:meth:`~MotionPlanner.plan_task`), times them (:mod:`~dual_retrieval_env.arm.time_parameterisation`),
 and, through its bases, checks segments (:class:`~dual_retrieval_env.motion.segments.Segments`)
-and executes tasks (:class:`~dual_retrieval_env.motion.execute.Execution`).
+and executes tasks (:class:`~dual_retrieval_env.motion.kinematic_execution.Execution`).
 """
 
 from __future__ import annotations
@@ -13,10 +13,11 @@ import time
 
 import numpy as np
 
-from dual_retrieval_env import capability
-from dual_retrieval_env import robots as rb
-from dual_retrieval_env import timeparam as tp
-from dual_retrieval_env.motion.execute import Execution
+from dual_retrieval_env.arm import capability
+from dual_retrieval_env.arm import time_parameterisation as tp
+from dual_retrieval_env.motion import robots as rb
+from dual_retrieval_env.motion.kinematic_execution import Execution
+from dual_retrieval_env.motion.robots import Panda
 from dual_retrieval_env.motion.segments import Segments, certified_hit
 from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import (
@@ -28,9 +29,8 @@ from dual_retrieval_env.motion.trajectory import (
     TaskMotion,
     Trajectory,
 )
-from dual_retrieval_env.robots import Panda
-from dual_retrieval_env.scene import Scene
-from dual_retrieval_env.sim import TABLE_Z, Sim
+from dual_retrieval_env.sim.client import TABLE_Z, Sim
+from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["MotionPlanner"]
 

@@ -14,11 +14,11 @@ from collections.abc import Callable
 import numpy as np
 
 from dual_retrieval_env.motion.clearance import EPS, Check, Clearance
+from dual_retrieval_env.motion.robots import Panda
+from dual_retrieval_env.motion.rrt import rrt_connect
 from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import LEVER, LINE_TOL, MARGIN, SELF_SKIP, STEP, PlanningFailed
-from dual_retrieval_env.robots import Panda
-from dual_retrieval_env.rrt import rrt_connect
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.sim.client import Sim
 
 __all__ = ["COARSE_STRIDE", "LazyBudget", "Segments", "certified_hit", "first_hit"]
 

@@ -3,17 +3,17 @@
 Why: a straight segment is checked at every dense sample with one pose and one contact
 query, and most samples are nowhere near an obstacle. If a moving
 hull and an obstacle are farther apart than the check asks (``MARGIN``, plus
-pybullet's collision margins, :data:`~dual_retrieval_env.arm_hulls.HULL_MARGIN` per
+pybullet's collision margins, :data:`~dual_retrieval_env.arm.hulls.HULL_MARGIN` per
 hull, plus :data:`SLACK` for rounding), pybullet's reported distance is above
 ``MARGIN`` and the plain check passes that pair. A sample where every pair the check
 reads is that far apart is *certified*: the plain check would pass it, so it is not
 queried.
 
-The moving set is the arm's collision hulls (:mod:`dual_retrieval_env.arm_hulls`,
+The moving set is the arm's collision hulls (:mod:`dual_retrieval_env.arm.hulls`,
 posed by numpy forward kinematics) and the cylinder it carries. The obstacles are what
 the check reads, with the same exclusions as
 :meth:`~dual_retrieval_env.motion.segments.Segments.valid`: every other body's
-collision shapes (:meth:`~dual_retrieval_env.sim.Sim.collision_primitives`) and the
+collision shapes (:meth:`~dual_retrieval_env.sim.client.Sim.collision_primitives`) and the
 other arms' hulls; self pairs need only be apart (the rule forbids penetration there).
 
 How a sample's *surplus* (its clearance beyond each pair's threshold, capped at
@@ -47,12 +47,12 @@ import functools
 
 import numpy as np
 
-from dual_retrieval_env import kinematics
-from dual_retrieval_env.arm_hulls import HULL_MARGIN, HullModel, hull_model, self_pairs
+from dual_retrieval_env.arm import kinematics
+from dual_retrieval_env.arm.hulls import HULL_MARGIN, HullModel, hull_model, self_pairs
+from dual_retrieval_env.motion.robots import ARM_JOINTS, EE_LINK, FINGER_JOINTS, Panda
 from dual_retrieval_env.motion.shapes import Shapes, gap, unit
 from dual_retrieval_env.motion.trajectory import LEVER, MARGIN, SELF_SKIP
-from dual_retrieval_env.robots import ARM_JOINTS, EE_LINK, FINGER_JOINTS, Panda
-from dual_retrieval_env.sim import Sim
+from dual_retrieval_env.sim.client import Sim
 
 __all__ = ["CAP", "EVERY", "GROUPS", "SLACK", "Separation"]
 

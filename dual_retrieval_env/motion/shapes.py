@@ -7,7 +7,7 @@ side of a smaller distance:
 
 * closest points on boxes and solid cylinders are exact;
 * a hull's support along an axis is bounded from above by its support table
-  (:func:`~dual_retrieval_env.arm_hulls.support_bound`), so the interval it spans is
+  (:func:`~dual_retrieval_env.arm.hulls.support_bound`), so the interval it spans is
   never too narrow;
 * :func:`gap` is the widest separation of two intervals over the axes tried, and the
   separation of two sets along a unit axis never exceeds their distance.
@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dual_retrieval_env.arm_hulls import HullModel, support_bound
+from dual_retrieval_env.arm.hulls import HullModel, support_bound
 
 __all__ = ["Shapes", "gap", "unit"]
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dual_retrieval_env import capability
+from dual_retrieval_env.arm import capability
 
 # The package (motion/__init__.py) re-exports these names; its __all__ is the list.
 

@@ -5,11 +5,11 @@ node per object, relocated objects included (their spots become free waypoints),
 plus one node per robot at its entry point in front of the opening. An edge (i, j)
 means the end-effector, carrying an object, can move along the segment i-j without
 touching any other present object or the shelf walls (the corridor surrogate of
-:mod:`dual_retrieval_env.corridor`). Robot r can pick object o (access) when a path
+:mod:`dual_retrieval_env.tgraph.corridor`). Robot r can pick object o (access) when a path
 from r's node reaches o whose inner nodes are all vacated spots, o is within r's
 reach, (r, o) has not failed in motion planning, and the arm can hold every hop's
 direction: a side grasp keeps the hand's yaw along the direction of travel, and the
-robot's measured capability map (:mod:`dual_retrieval_env.capability`) says where it
+robot's measured capability map (:mod:`dual_retrieval_env.arm.capability`) says where it
 can hold which yaw (:func:`~dual_retrieval_env.tgraph.hops.hop_ok`). So a robot
 travels its view of the graph outward, as a directed graph.
 
@@ -49,12 +49,12 @@ Modules, each importing only those above it in this list:
 
 from __future__ import annotations
 
-from dual_retrieval_env import memo
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.access import access_path, accessible, approach_paths, approach_points, entry_access
 from dual_retrieval_env.tgraph.blockers import blocker_order, plans, relocation_plan, strict_plan
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.graph import OBJECT_COST, build, entry_points, robot_node
 from dual_retrieval_env.tgraph.hops import hop_ok
+from dual_retrieval_env.world import memo
 
 __all__ = [
     "ArmGeometry",

@@ -12,13 +12,13 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env import entry_fan
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
-from dual_retrieval_env.memo import scene_cache
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.tgraph import entry_fan
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.dijkstra import shortest_path
 from dual_retrieval_env.tgraph.graph import robot_node, strict_adjacency, strict_entry, strict_robot_edges, sweeps
 from dual_retrieval_env.tgraph.hops import hop_grasp_clear, hop_table, robot_view
+from dual_retrieval_env.world.memo import scene_cache
+from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["access_path", "accessible", "approach_paths", "approach_points", "entry_access"]
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
-from dual_retrieval_env.memo import scene_cache
-from dual_retrieval_env.scene import Scene
 from dual_retrieval_env.tgraph.access import accessible
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.dijkstra import shortest_path
 from dual_retrieval_env.tgraph.graph import OBJECT_COST, blocked_graph, geometry_of, robot_node, sweeps, yaw_devs
 from dual_retrieval_env.tgraph.hops import hop_ok, hop_table, robot_view
+from dual_retrieval_env.world.memo import scene_cache
+from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["blocker_order", "plans", "relocation_plan", "strict_plan"]
 

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env import corridor, entry_fan
-from dual_retrieval_env.corridor import DEFAULT_GEOMETRY, ArmGeometry
-from dual_retrieval_env.memo import scene_cache
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.tgraph import corridor, entry_fan
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry
+from dual_retrieval_env.world.memo import scene_cache
+from dual_retrieval_env.world.scene import Scene
 
 __all__ = [
     "OBJECT_COST",

@@ -6,7 +6,7 @@ Pure geometry (numpy, networkx). A robot travels the strict graph
 (:func:`hop_ok`, the capability map at u, half-way and at v) and, into a present
 object, where its forearm clears the other objects at the grasp
 (:func:`hop_grasp_clear`; the entry fan's grasps are checked the same way,
-:func:`dual_retrieval_env.entry_fan.grasp_hits`).
+:func:`dual_retrieval_env.tgraph.entry_fan.grasp_hits`).
 """
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ from collections.abc import Callable
 import networkx as nx
 import numpy as np
 
-from dual_retrieval_env import capability, corridor, entry_fan
-from dual_retrieval_env.corridor import ArmGeometry, in_reach
-from dual_retrieval_env.memo import scene_cache
-from dual_retrieval_env.scene import Scene
+from dual_retrieval_env.arm import capability
+from dual_retrieval_env.tgraph import corridor, entry_fan
+from dual_retrieval_env.tgraph.corridor import ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.graph import build, robot_node, wall_clear_pairs
+from dual_retrieval_env.world.memo import scene_cache
+from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["hop_grasp_clear", "hop_ok", "hop_table", "robot_view"]
 

@@ -1,0 +1,232 @@
+"""Makespan search: uniform-cost search over allocations for the MMAS makespan.
+
+The paper's Search (:mod:`baselines.policies.search`) maximises turn-taking as a proxy for
+the makespan. :class:`MakespanSearchPolicy` searches the *same tree* -- two initial
+nodes, one per robot's relocation plan; a child relocates the node's next planned
+object, recomputed with :func:`~dual_retrieval_env.tgraph.relocation_plan` for the
+node's initial robot, by each robot that can access it -- but its cost is the
+makespan itself:
+
+    g(n) = makespan of the MMAS schedule (:class:`~dual_retrieval_env.mmas.schedule.Schedule`)
+           of the tasks executed so far followed by the node's tasks,
+
+with the durations of the geometry-only :class:`~dual_retrieval_env.mmas.time_model.TimeModel`
+(the one ``motion="tgraph"`` executes with), at ``speed`` (default 1.0), place slot =
+the number of tasks that robot has already done. A task's durations depend only on
+the node's scene (fixed by the initial robot and the depth), the robot and its
+slot, so they are memoised per (initial robot, depth, robot, slot).
+
+Optimality. An added task never shortens a schedule, so g never decreases along a
+path; with the goal check on expansion (as in Search), the first goal expanded has
+the minimal time-model makespan over every allocation of the tree. Ties go to the
+node generated first. In ``motion="tgraph"`` the env uses exactly this time model and
+sequencer, so the episode makespan equals ``Allocation.cost`` when no replanning
+happens, and it is never larger than Search's (whose allocation lies in the same
+tree). In ``motion="planned"`` the real trajectory durations differ and the
+sequencer may serialise colliding actions, so the model's optimum is an estimate.
+
+Node state. Each node stores its schedule; a child forks the parent's schedule
+(:meth:`Schedule.copy`, copying only the steps and counters) and appends one task. Profiled
+on the deepest of 400 sampled N = 16/20 scenes (7 tasks, 77 nodes): 25 ms per
+search with forks against 36 ms when every node replays its task list; most of the
+time goes to the time model's access paths (memoised) and the T-graph queries, so
+the search costs about 1.5x Search's per-episode TAMP time in the benchmark.
+
+The tree is the paper's (narrow) one: the next object always comes from the node's
+initial robot's plan. A wider tree (the next object of *either* robot's current
+plan) is not implemented: the state would depend on the whole set of removed
+objects, not on (initial robot, depth), so the shared tree code and its memoisation
+would not carry over. An exhaustive check on the 90 tgraph benchmark scenes
+(N = 12/16/20, 30 each) found the wider tree shorter in only 2 of them (by 1.35 s
+and 0.06 s), since the sampled plans are short (2-3 tasks on average).
+
+Replanning mid-episode. The policy records the tasks it sees executed (the object
+of its last action has left the shelf) with their time-model durations on the
+scene they were executed in. A replan starts from a schedule replaying those tasks,
+so g is the predicted makespan of the whole episode and the place slots continue
+where they are. If the record does not explain the scene (e.g. the policy joined an
+episode already under way), the executed prefix is unknown and the replan starts
+from an empty schedule (slots 0).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from baselines.policies.search import DEFAULT_MAX_NODES, Allocation, PlanChain, PlannedPolicy, uniform_cost_search
+from baselines.policies.turn import Turn
+from dual_retrieval_env.mmas.schedule import ConflictFn, Schedule
+from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task_motions
+from dual_retrieval_env.world.pairs import ActionCodec
+from dual_retrieval_env.world.scene import Scene
+
+#: An executed task: (object, robot, durations of pick, standby, place, standby), and
+#: optionally its motion payloads (:func:`timing.task_motions`) for the conflict rule.
+Task = tuple
+
+
+def replay(num_robots: int, tasks: Sequence[Task], conflict: ConflictFn | None = None) -> Schedule:
+    """The MMAS schedule of ``tasks`` in order (no conflicts, or ``conflict``)."""
+    schedule = Schedule(num_robots, conflict)
+    for obj, robot, durations, *motions in tasks:
+        schedule.add_task(obj, robot, durations, motions[0] if motions else None)
+    return schedule
+
+
+class MakespanCost:
+    """The MMAS makespan under the time model, as a :class:`~baselines.policies.search.CostModel`.
+
+    Args:
+        num_robots: Number of robots.
+        prefix: Tasks already executed, in order, with their durations.
+        time_model: Durations of the tasks; the default :class:`TimeModel` if None.
+        speed: The speed factor of the durations.
+        scene: The episode's scene: its bases give tgraph mode's conflict rule
+            (:func:`timing.actions_conflict`), so the predicted makespan is the one
+            tgraph mode executes. None: no conflicts.
+    """
+
+    def __init__(
+        self,
+        num_robots: int,
+        prefix: Sequence[Task] = (),
+        time_model: TimeModel | None = None,
+        speed: float = 1.0,
+        scene: Scene | None = None,
+    ) -> None:
+        self.time_model = time_model or TimeModel()
+        self.speed = float(speed)
+        self.conflict = None if scene is None else (lambda a, b: actions_conflict(scene, a, b))
+        self.start = replay(num_robots, prefix, self.conflict)
+        self.slots = tuple(sum(1 for t in prefix if t[1] == k) for k in range(num_robots))
+        self._durations: dict[tuple[int, int, int, int], tuple] = {}  # -> (durations, motions)
+
+    def initial(self, chain: PlanChain, root: int) -> tuple[float, tuple[Schedule, tuple[int, ...]]]:
+        """The executed prefix's makespan; the state is (schedule, slots)."""
+        return self.start.makespan, (self.start, self.slots)
+
+    def child(
+        self, chain: PlanChain, root: int, depth: int, g: float, state: tuple[Schedule, tuple[int, ...]], robot: int
+    ) -> tuple[float, tuple[Schedule, tuple[int, ...]]]:
+        """Fork the schedule and append the node's next object done by ``robot``."""
+        schedule, slots = state
+        obj = chain.next_object(root, depth)
+        key = (root, depth, robot, slots[robot])
+        if key not in self._durations:
+            scene_at = chain.state(root, depth)
+            self._durations[key] = (
+                self.time_model.task_durations(scene_at, obj, robot, slots[robot], self.speed),
+                task_motions(scene_at, obj, robot),
+            )
+        schedule = schedule.copy()
+        durations, motions = self._durations[key]
+        schedule.add_task(obj, robot, durations, motions)
+        slots = slots[:robot] + (slots[robot] + 1,) + slots[robot + 1 :]
+        return schedule.makespan, (schedule, slots)
+
+    def value(self, g: float) -> float:
+        """The makespan itself."""
+        return g
+
+
+def makespan_allocation(
+    scene: Scene,
+    plans: Sequence[Sequence[int]] | None = None,
+    prefix: Sequence[Task] = (),
+    time_model: TimeModel | None = None,
+    speed: float = 1.0,
+    max_nodes: int = DEFAULT_MAX_NODES,
+) -> tuple[Allocation | None, int, int]:
+    """Uniform-cost search for the allocation of minimal time-model makespan.
+
+    Args:
+        scene: The current scene (removed objects and failed pairs included).
+        plans: Each robot's relocation plan O^r_R; computed with the T-graph if None.
+        prefix: Tasks already executed this episode, in order, with their durations.
+        time_model: The duration model; the default :class:`TimeModel` if None.
+        speed: The speed factor of the durations.
+        max_nodes: Bound on generated nodes.
+
+    Returns:
+        ``(allocation, nodes_generated, nodes_expanded)``; ``allocation.cost`` is the
+        predicted makespan of the whole episode (prefix included). None when no goal
+        was found within ``max_nodes``.
+    """
+    cost = MakespanCost(scene.num_robots, prefix, time_model, speed, scene)
+    return uniform_cost_search(scene, cost, plans, max_nodes)
+
+
+class MakespanSearchPolicy(PlannedPolicy):
+    """Plan the makespan-minimal allocation up front, then emit it task by task.
+
+    Replans like :class:`~baselines.policies.search.SearchPolicy` (after a motion failure, an
+    unexpected scene, or a masked next action) and uses Greedy when the search fails
+    or exceeds ``max_nodes``. Replans start from the executed tasks (module docs).
+
+    Args:
+        max_nodes: Bound on generated nodes per search.
+        speed: Speed factor of the time-model durations.
+        time_model: The duration model; the default :class:`TimeModel` if None.
+
+    Attributes:
+        stats: As SearchPolicy's (``nodes_generated``, ``nodes_expanded``,
+            ``searches``, ``replans``, ``search_time``, ``greedy_turns``).
+        allocation: The last allocation found; ``cost`` is its predicted makespan.
+        executed: The executed tasks recorded so far, with their durations.
+    """
+
+    name = "makespan"
+
+    def __init__(
+        self, max_nodes: int = DEFAULT_MAX_NODES, speed: float = 1.0, time_model: TimeModel | None = None
+    ) -> None:
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed!r}")
+        self.speed = float(speed)
+        self.time_model = time_model or TimeModel()
+        super().__init__(max_nodes)
+
+    def _reset_episode(self) -> None:
+        super()._reset_episode()
+        self.executed: list[Task] = []
+        self._known = True  # whether ``executed`` explains the scene's removed objects
+        self._pending: tuple[Scene, int, int] | None = None
+
+    def __call__(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> int:
+        """The action for this turn, remembered to see next turn whether it was executed."""
+        action = super().__call__(obs, info)
+        scene: Scene = info["scene"]
+        codec = ActionCodec(len(info["action_mask"]) // scene.num_robots, scene.num_robots)
+        obj, robot = codec.decode(action)
+        self._pending = (scene, obj, robot)
+        return action
+
+    def choose(self, turn: Turn) -> int:
+        self._record(turn.scene)
+        return super().choose(turn)
+
+    def _record(self, scene: Scene) -> None:
+        """Append the last action's task to ``executed`` if it has been carried out."""
+        pending, self._pending = self._pending, None
+        if not scene.removed:  # a new episode (or nothing executed yet)
+            self.executed, self._known, pending = [], True, None
+        if pending is not None:
+            before, obj, robot = pending
+            if scene.removed == before.removed | {obj} and obj not in before.removed:
+                slot = sum(1 for t in self.executed if t[1] == robot)
+                try:
+                    durations = self.time_model.task_durations(before, obj, robot, slot, self.speed)
+                except ValueError:  # not accessible under the T-graph: unknown durations
+                    self._known = False
+                else:
+                    self.executed.append((obj, robot, durations, task_motions(before, obj, robot)))
+        if self._known and scene.removed != frozenset(t[0] for t in self.executed):
+            self._known = False
+
+    def _search(self, turn: Turn) -> tuple[Allocation | None, int, int]:
+        prefix = self.executed if self._known else ()
+        return makespan_allocation(turn.scene, turn.plans, prefix, self.time_model, self.speed, self.max_nodes)
+
+    def __repr__(self) -> str:
+        return f"MakespanSearchPolicy(max_nodes={self.max_nodes}, speed={self.speed})"

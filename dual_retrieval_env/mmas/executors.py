@@ -1,0 +1,276 @@
+"""The two ways a relocation task is carried out: geometry only, or planned arms.
+
+``TGraphExecutor`` (``motion="tgraph"``) takes durations from the fitted
+:class:`~dual_retrieval_env.mmas.time_model.TimeModel`; nothing moves and no simulator is
+started until a frame is rendered. ``PlannedExecutor`` (``motion="planned"``)
+plans the pick / standby / place / standby joint trajectories with the motion
+layer, moves the PyBullet bodies along them, and supplies the arm-against-arm
+conflict predicate to the sequencer. Both implement :class:`Executor`, so the env
+and the policies see the same spaces in both modes, and both draw frames with one
+:class:`SceneView` (a simulator showing the scene, the arms at standby).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from dual_retrieval_env import tgraph
+from dual_retrieval_env.mmas.schedule import Action, Hold
+from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task_motions
+from dual_retrieval_env.world.scene import Scene
+
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What planning one task produced.
+
+    Attributes:
+        ok: Whether motions were found (always True in tgraph mode).
+        reason: Why planning failed, else None.
+        durations: Durations of pick, standby, place, standby (s).
+        motions: Per-action motion payloads for the conflict predicate, or None.
+        collision_checks: Collision queries spent.
+        used_rrt: Whether RRTConnect was needed.
+        task_motion: The motion layer's full result (planned mode), for execution.
+    """
+
+    ok: bool
+    reason: str | None
+    durations: tuple[float, ...] = ()
+    motions: tuple[Any, ...] | None = None
+    collision_checks: int = 0
+    used_rrt: bool = False
+    task_motion: Any = None
+
+
+class Executor(Protocol):
+    """How the env carries out a relocation task (``motion="tgraph"`` or ``"planned"``)."""
+
+    def reset(self, scene: Scene) -> None:
+        """Start a new episode on ``scene``."""
+
+    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
+        """Durations (and motions) of task (obj, robot), or why it cannot be done."""
+
+    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+        """Carry out a planned task (``outcome.ok``)."""
+
+    def conflict(self, a: Action, b: Action) -> bool:
+        """Whether two robots' actions started together collide (the sequencer's predicate)."""
+
+    def ee_positions(self, scene: Scene) -> np.ndarray:
+        """(R, 3) end-effector positions at decision time."""
+
+    def render(self, scene: Scene) -> np.ndarray:
+        """An RGB frame of the current state."""
+
+    def close(self) -> None:
+        """Release the simulator, if any (idempotent)."""
+
+
+class SceneView:
+    """The one renderer: a DIRECT (or GUI) simulator showing a scene from a fixed camera.
+
+    Attributes:
+        camera: Which of the fixed cameras frames are taken from (``Sim.render_rgb``).
+        sim: The simulator.
+        robots: Its arms, re-based and at standby on every :meth:`reset`.
+    """
+
+    def __init__(self, scene: Scene, gui: bool = False, render_size=(640, 480), camera: str = "front") -> None:
+        from dual_retrieval_env.motion.robots import make_robots
+        from dual_retrieval_env.sim.client import Sim
+
+        self.sim = Sim(scene.shelf, gui=gui)
+        self.robots = make_robots(self.sim, scene)
+        self.render_size = tuple(render_size)
+        self.camera = camera
+
+    def reset(self, scene: Scene) -> None:
+        """Show ``scene``, the arms re-based and at standby."""
+        self.sim.set_scene(scene)
+        for r, arm in enumerate(self.robots):
+            arm.set_base(scene.robots[r])
+            arm.reset()
+
+    def frame(self) -> np.ndarray:
+        """An RGB frame of what the simulator shows now."""
+        width, height = self.render_size
+        return self.sim.render_rgb(width, height, self.camera)
+
+    def close(self) -> None:
+        """Disconnect the simulator (idempotent)."""
+        self.sim.close()
+
+
+class TGraphExecutor:
+    """Geometry-only execution with the fitted time model."""
+
+    def __init__(
+        self, speed: float, time_model: TimeModel | None = None, render_size=(640, 480), camera: str = "front"
+    ) -> None:
+        self.speed = speed
+        self.time_model = time_model or TimeModel()
+        self._render_size, self._camera = render_size, camera
+        self._view: SceneView | None = None  # built lazily, only to render
+        self._slots: list[int] = []
+        self._scene: Scene | None = None
+
+    def reset(self, scene: Scene) -> None:
+        """Start a new episode on ``scene``."""
+        self._slots = [0] * scene.num_robots
+        self._scene = scene  # the bases, for the conflict rule
+        if self._view is not None:
+            self._view.reset(scene)
+
+    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
+        """Durations of task (obj, robot) from the time model; the pick's payload is its
+        entry x (:func:`timing.pick_entry_x`), for :meth:`conflict`."""
+        durations = self.time_model.task_durations(scene, obj, robot, self._slots[robot], self.speed)
+        return TaskOutcome(True, None, durations, task_motions(scene, obj, robot))
+
+    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+        """Nothing moves; only the robot's next place slot advances."""
+        self._slots[robot] += 1
+        if self._view is not None:
+            self._view.sim.set_scene(scene.without(obj))
+
+    def conflict(self, a: Action, b: Action) -> bool:
+        """The time model's rule (:func:`timing.pick_conflict`): a pick and the other
+        robot's place or return from its slot, when the pick enters on that robot's side."""
+        return actions_conflict(self._scene, a, b)
+
+    def ee_positions(self, scene: Scene) -> np.ndarray:
+        """Every robot is at its standby point when a decision is made."""
+        return np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
+
+    def render(self, scene: Scene) -> np.ndarray:
+        """A frame of the current scene, arms at standby (starts a DIRECT sim once)."""
+        if self._view is None:
+            self._view = SceneView(scene, render_size=self._render_size, camera=self._camera)
+            self._view.reset(scene)
+        self._view.sim.set_scene(scene)
+        return self._view.frame()
+
+    def close(self) -> None:
+        """Release the render sim if one was started."""
+        if self._view is not None:
+            self._view.close()
+            self._view = None
+
+
+class PlannedExecutor:
+    """PyBullet execution: planned, collision-checked arm motions.
+
+    ``speed`` and ``accel_scaling`` are the velocity and acceleration scaling
+    factors in (0, 1] over the Panda datasheet limits (see :mod:`timeparam`).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        speed: float,
+        *,
+        accel_scaling: float = 1.0,
+        gui: bool = False,
+        render_size=(640, 480),
+        camera: str = "front",
+        rrt_checks: int = 20000,
+        seed: int = 0,
+        max_approaches: int = 3,
+    ) -> None:
+        from dual_retrieval_env.motion import MotionPlanner
+
+        self.view = SceneView(scene, gui=gui, render_size=render_size, camera=camera)
+        self.sim, self.robots = self.view.sim, self.view.robots
+        self.planner = MotionPlanner(
+            self.sim, self.robots, speed=speed, accel_scaling=accel_scaling, rrt_checks=rrt_checks, seed=seed
+        )
+        self.max_approaches = max_approaches
+
+    def reset(self, scene: Scene) -> None:
+        """Re-pose bodies for a new episode (URDFs are not reloaded)."""
+        self.planner.reset(scene)
+
+    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
+        """Plan the four motions of task (obj, robot), trying clear approaches in turn.
+
+        The approaches come from :func:`tgraph.approach_paths` (the hand follows each
+        at the grasp height, most arm-friendly first); at most ``max_approaches`` are
+        tried, and the failure reason is the first one's. A pair the T-graph blocks
+        is tried once, straight in along the robot's bearing.
+        """
+        paths = tgraph.approach_paths(scene, robot, obj)[: self.max_approaches] or [None]
+        checks, used_rrt, first = 0, False, None
+        for path in paths:
+            motion = self.planner.plan_task(scene, obj, robot, approach_path=path)
+            checks += motion.collision_checks
+            used_rrt |= motion.used_rrt
+            if motion.ok:
+                durations = tuple(a.duration for a in motion.actions)
+                return TaskOutcome(True, None, durations, tuple(motion.actions), checks, used_rrt, motion)
+            first = first or motion.reason
+        return TaskOutcome(False, first, collision_checks=checks, used_rrt=used_rrt)
+
+    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+        """Move the bodies along the planned trajectories."""
+        self.planner.execute(scene, outcome.task_motion)
+
+    def conflict(self, a: Action, b: Action) -> bool:
+        """Arm-against-arm collision of two actions started together (a wait: its held pose)."""
+        ta, tb = _trajectory(a.motion), _trajectory(b.motion)
+        if ta is None or tb is None:
+            return False
+        return self.planner.conflict(ta, tb)
+
+    def ee_positions(self, scene: Scene) -> np.ndarray:
+        """Current end-effector positions."""
+        return np.array([r.ee_position() for r in self.robots])
+
+    def render(self, scene: Scene) -> np.ndarray:
+        """An RGB frame from the chosen camera."""
+        return self.view.frame()
+
+    def close(self) -> None:
+        """Disconnect the simulator (idempotent)."""
+        self.view.close()
+
+
+def _trajectory(payload: Any):
+    """The trajectory the conflict check samples: a :class:`Hold` becomes its held pose.
+
+    A held pose is a trajectory of one sample, the last configuration of the action
+    before the wait, carrying what the action after it carries at its start (the
+    object stays in the hand between the pick and the carry-out standby).
+    """
+    if not isinstance(payload, Hold):
+        return payload
+    before, after = payload.before, payload.after
+    if before is None or after is None:
+        return None
+    return replace(
+        before, action="wait", q=before.q[-1:], t=np.zeros(1), hold=0.0, carry=after.carry, carry_drop=after.carry_drop
+    )
+
+
+def gui_possible() -> bool:
+    """Whether the pybullet GUI can open; if not, warn (naming DISPLAY) that none will open.
+
+    Why a fallback and not an error: pybullet's GUI connect on a machine without a
+    display exits the process with no message, and Gymnasium's ``check_env`` makes the
+    env in every render mode of ``metadata``, so ``human`` must not fail there.
+    """
+    from dual_retrieval_env.sim.bullet import display_available  # pybullet is imported only now
+
+    if display_available():
+        return True
+    warnings.warn(
+        "render_mode='human' needs a display and there is none (DISPLAY is unset or does not answer): "
+        "the env runs headless (DIRECT) and render() returns None; use render_mode='rgb_array' for frames",
+        stacklevel=4,
+    )
+    return False

@@ -1,0 +1,270 @@
+"""The arm's corridor surrogate: which present objects a moving arm would touch.
+
+Pure geometry (numpy, no simulator), used by :mod:`dual_retrieval_env.tgraph`.
+A corridor is the 2-D band the arm sweeps while the end-effector moves along a
+segment; :func:`arm_hits` says which present objects and whether the walls it meets.
+
+The corridor stands in for the real arm, so its width depends on what sweeps at each
+height. The numbers in :class:`ArmGeometry` come from the collision meshes of
+``franka_panda`` in ``pybullet_data``: ``python benchmarks/arm_bands.py`` poses the
+arm in side grasps and prints every one from the mesh vertices, beside the value used.
+
+* The hand (``hand.obj``) spans 0.104 m either side of the grasp point along the
+  finger axis and 0.032 m below the grasp axis; its front face is 0.039 m behind the
+  grasp point (``finger_reach``) and its back end 0.131 m behind.
+* Only the fingers go further: their tips end 7 mm past the grasp point
+  (``finger_tip``), each finger 0.026 m thick along the closing axis.
+* The wrist (link 6) begins 0.161 m behind the grasp point and hangs to 0.138 m below
+  the grasp axis, 0.05-0.08 m to either side; the forearm (link 5) behind it swings
+  0.11-0.15 m to one side, depending on the pose. ``wrist_half_width`` = 0.10 m covers
+  link 6 and the forearm's narrowest poses; the T-graph's precision and recall against
+  the motion layer (``benchmarks/validate_tgraph.py``) are the check of that choice.
+
+Three bands sweep each segment. Each is a swept box with flat ends (a hand's face,
+not a round cap: a cap would reach 0.07 m past the hand's face and block the object
+behind the one being picked):
+
+* the fingers and the carried cylinder, the whole segment up to ``finger_tip`` past
+  the grasp point: half-width carried radius + finger thickness (only the radius for
+  an obstacle below the hand);
+* the hand body, from its face (``finger_reach`` behind the grasp point) back to the
+  start: half-width 0.104 m, for obstacles taller than the hand's lowest point
+  (shorter ones pass under the hand);
+* the hanging wrist, from ``wrist_setback`` behind the grasp point back: half-width
+  ``wrist_half_width``, for every obstacle (it hangs lower than any object top).
+
+The carried object on edge (i, j) is one of its endpoints, so the edge takes the
+larger endpoint radius and the lower endpoint grasp height (conservative, and it
+keeps the graph independent of which object is carried, so it is built once per
+scene). Vacated nodes keep their former object's size for this rule, which makes
+relocating an object never remove an edge. Side and back walls bound the bands on
+the part of the segment inside the shelf.
+
+Where an arm can grasp at all, and from which directions, is not a hand-set limit
+here: it is the robot's measured capability map (:mod:`dual_retrieval_env.arm.capability`),
+read by :func:`in_reach` and :func:`approach_ok`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dual_retrieval_env.arm import capability
+from dual_retrieval_env.world.memo import scene_cache
+from dual_retrieval_env.world.scene import Scene
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """Panda dimensions used by the corridor surrogate (metres, see module docs).
+
+    Attributes:
+        hand_half_width: Half the hand's extent along the finger axis (hand.obj y).
+        finger_width: A finger's thickness along the closing axis (finger.obj y).
+        finger_reach: Distance from the grasp point back to the hand body
+            (0.105 grasp target - 0.066 hand.obj z max); only fingers sweep there.
+        wrist_drop: Lowest point of the hand below the grasp axis (hand.obj x).
+        wrist_setback: Distance behind the grasp point where the hanging wrist and
+            forearm begin (link 6's front).
+        wrist_half_width: Half-width of the wrist and forearm (links 6 and 5).
+        grasp_below_top: The grasp axis sits this far below an object's top.
+        margin: Safety margin added to every clearance.
+        entry_offset: The robot node lies this far in front of the opening (y < 0).
+        finger_tip: How far the fingertips reach past the grasp point (m).
+        max_yaw: Optional extra wrist limit (deg): approaches and hops at most this
+            far off the base-to-object bearing. None (default) leaves it to the
+            capability map; hand-derived tests use it to allow radial approaches only.
+        max_approach: Largest angle (deg) of an entry direction from +y.
+        fan_step: Angular step (deg) of the entry-direction fan.
+    """
+
+    hand_half_width: float = 0.104
+    finger_width: float = 0.026
+    finger_reach: float = 0.039
+    wrist_drop: float = 0.032
+    wrist_setback: float = 0.160
+    wrist_half_width: float = 0.10
+    grasp_below_top: float = 0.025
+    margin: float = 0.002
+    entry_offset: float = 0.10
+    finger_tip: float = 0.007
+    max_yaw: float | None = None
+    max_approach: float = 80.0
+    fan_step: float = 10.0
+
+    def grasp_height(self, height: np.ndarray | float) -> np.ndarray | float:
+        """Height of the grasp axis for an object of the given height."""
+        return np.maximum(np.asarray(height) - self.grasp_below_top, 0.5 * np.asarray(height))
+
+
+DEFAULT_GEOMETRY = ArmGeometry()
+
+
+def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
+    """(N,) bool: objects the robot's side grasp can reach from some direction.
+
+    From the robot's measured capability map (:mod:`dual_retrieval_env.arm.capability`):
+    some yaw of the map approaches the object's grasp point straight from the opening.
+    """
+    return _base_in_reach(scene.base, robot, geometry)
+
+
+@scene_cache(maxsize=1024)
+def _base_in_reach(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+    # A first cache on the scene's geometry spares the key building of the second.
+    gz = geometry.grasp_height(scene.heights)
+    return _in_reach(scene.positions.tobytes(), gz.tobytes(), capability.layout_key(scene, robot))
+
+
+@scene_cache(maxsize=1024)
+def _in_reach(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey) -> np.ndarray:
+    # Keyed by the geometry, not the scene, so every state of an episode shares it.
+    pos = np.frombuffer(positions).reshape(-1, 2)
+    out = capability.for_layout(layout).reachable(pos[:, 0] - layout.base_x, pos[:, 1], np.frombuffer(grasp_z))
+    out.flags.writeable = False
+    return out
+
+
+def approach_ok(
+    scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry = DEFAULT_GEOMETRY
+) -> np.ndarray:
+    """(len(objs), F) bool: the robot can come straight in along each direction (rad from +y)."""
+    cmap = capability.for_robot(scene, robot)
+    pos = scene.positions[objs]
+    gz = geometry.grasp_height(scene.heights[objs])
+    return cmap.can_approach(
+        (pos[:, 0] - scene.robots[robot][0])[:, None], pos[:, 1][:, None], gz[:, None], np.rad2deg(angles)[None, :]
+    )
+
+
+def _segment_frames(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each point c[k] in each segment's frame: (along (E, K) m from p, |across| (E, K) m, length (E,))."""
+    d = q - p
+    length = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    unit = d / length[:, None]
+    w = c[None, :, :] - p[:, None, :]
+    along = np.einsum("ekj,ej->ek", w, unit)
+    across = np.abs(w[..., 0] * unit[:, None, 1] - w[..., 1] * unit[:, None, 0])
+    return along, across, length
+
+
+def _box_hits(along, across, start, end, half, rad) -> np.ndarray:
+    """(E, K) bool: circles of radius ``rad`` meet the flat-ended band [start, end] x [-half, half].
+
+    ``start``/``end`` (E,) are distances along the segment, ``half`` the band's
+    half-width (scalar or (E, 1)), ``rad`` (1, K) or (E, K) the circles' radii.
+    The band is a swept box, so its ends are flat (a hand's face, not a round cap).
+    """
+    ex = np.maximum(np.maximum(start[:, None] - along, along - end[:, None]), 0.0)
+    ey = np.maximum(across - half, 0.0)
+    return ex * ex + ey * ey < rad * rad
+
+
+def _wall_clear(scene: Scene, p: np.ndarray, q: np.ndarray, half: np.ndarray | float) -> np.ndarray:
+    """(E,) bool: a band of half-width ``half`` along p-q stays off the walls."""
+    d = q - p
+    norm = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    half_x, half_y = half * np.abs(d[:, 1]) / norm, half * np.abs(d[:, 0]) / norm
+    # Only the part inside the shelf (y >= 0) meets the walls; clip the segment there.
+    dy = np.where(np.abs(d[:, 1]) > 1e-12, d[:, 1], 1e-12)
+    t0 = np.clip(-p[:, 1] / dy, 0.0, 1.0)
+    p_in = np.where((p[:, 1] < 0)[:, None], p + t0[:, None] * d, p)
+    q_in = np.where((q[:, 1] < 0)[:, None], p + t0[:, None] * d, q)
+    hw, depth = scene.shelf.width / 2, scene.shelf.depth
+    ok = np.ones(len(p), dtype=bool)
+    for pt in (p_in, q_in):
+        ok &= (pt[:, 0] - half_x >= -hw) & (pt[:, 0] + half_x <= hw) & (pt[:, 1] + half_y <= depth)
+    return ok
+
+
+def _trim_params(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters (lo, hi) of segment p-q shortened by trim_p and trim_q at its ends.
+
+    A segment shorter than both trims shrinks to its middle point.
+    """
+    length = np.maximum(np.linalg.norm(q - p, axis=1), 1e-12)
+    a, b = trim_p / length, 1.0 - trim_q / length
+    mid = 0.5 * (a + b)
+    return np.where(a < b, a, mid), np.where(a < b, b, mid)
+
+
+def arm_hits(
+    scene: Scene, geometry: ArmGeometry, p, q, skip, carried_r, grasp_z, trim_p, trim_q
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which present objects the arm touches sweeping each segment p[e]-q[e].
+
+    Three bands (module docs): the fingers and the carried cylinder sweep the whole
+    segment; the hand body, which starts ``finger_reach`` behind the grasp point,
+    sweeps the trimmed segment, and only where an obstacle is taller than the hand's
+    lowest point; the hanging wrist trails ``wrist_setback`` behind it.
+
+    Args:
+        scene: The scene (its present objects are the obstacles).
+        geometry: Arm geometry.
+        p, q: (E, 2) segment ends.
+        skip: Arrays of (E,) object indices that are not obstacles of their edge
+            (the endpoints themselves).
+        carried_r: (E,) radius of the carried cylinder.
+        grasp_z: (E,) grasp height.
+        trim_p, trim_q: (E,) how far the grasp point stops short of p and of q
+            (non-zero at the grasped end).
+
+    Returns:
+        ``(hits, walls)``: hits (E, N) bool over all object indices (absent objects
+        never hit), walls (E,) bool, True when the bands stay off the walls.
+    """
+    lo, hi = _trim_params(p, q, trim_p, trim_q)
+    # The wrist trails the grasp point by wrist_setback at whichever end is grasped.
+    setback = geometry.wrist_setback
+    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, setback, 0.0), np.where(trim_q > 0, setback, 0.0))
+    d = q - p
+    hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
+    # Both bands against the walls in one vectorised call.
+    e = len(p)
+    margin = geometry.margin
+    half = np.concatenate([carried_r + geometry.finger_width + margin, np.full(e, geometry.hand_half_width + margin)])
+    clear = _wall_clear(scene, np.vstack([p, hp]), np.vstack([q, hq]), half)
+    walls = clear[:e] & clear[e:]
+    present = np.flatnonzero(scene.present_mask)
+    c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
+    along, across, length = _segment_frames(p, q, c)
+    tall = hk[None, :] >= (grasp_z - geometry.wrist_drop - margin)[:, None]
+    # Fingers (and the carried cylinder between them): the whole segment, ending
+    # finger_tip past the grasp point; only the cylinder for obstacles below the hand.
+    tip = np.where(trim_q > 0, geometry.finger_tip, 0.0)
+    tip_p = np.where(trim_p > 0, geometry.finger_tip, 0.0)
+    fingers = carried_r[:, None] + np.where(tall, geometry.finger_width, 0.0)
+    clearance = margin + rk[None, :]
+    hit = _box_hits(along, across, -tip_p, length + tip, fingers, clearance)
+    hit |= tall & _box_hits(along, across, lo * length, hi * length, geometry.hand_half_width, clearance)
+    hit |= _box_hits(along, across, wlo * length, whi * length, geometry.wrist_half_width, clearance)
+    for col in skip:  # the endpoints themselves are not obstacles
+        hit &= present[None, :] != col[:, None]
+    hits = np.zeros((e, scene.n_objects), dtype=bool)
+    hits[:, present] = hit
+    return hits, walls
+
+
+def bearings(scene: Scene, robot: int, objs: np.ndarray) -> np.ndarray:
+    """(len(objs), 2) the robot's base-to-object vectors."""
+    return scene.positions[objs] - np.asarray(scene.robots[robot], dtype=float)
+
+
+def within_yaw(heading: np.ndarray, bearing: np.ndarray, max_yaw: float) -> np.ndarray:
+    """The one wrist-yaw limit test: ``heading`` at most ``max_yaw`` deg off ``bearing``.
+
+    Both are 2-D vectors on the last axis (any length, broadcast over the others);
+    a zero vector fails unless the other is zero too.
+    """
+    dot = np.einsum("...k,...k->...", heading, bearing)
+    norms = np.linalg.norm(heading, axis=-1) * np.linalg.norm(bearing, axis=-1)
+    return dot >= np.cos(np.deg2rad(max_yaw)) * np.maximum(norms, 1e-12)
+
+
+def yaw_dev(scene: Scene, robot: int, angles: np.ndarray, objs: np.ndarray) -> np.ndarray:
+    """(len(objs), F) angle between each direction and the robot's base-to-object bearing."""
+    vec = bearings(scene, robot, objs)
+    bearing = np.arctan2(vec[:, 0], vec[:, 1])
+    return np.abs(np.angle(np.exp(1j * (angles[None, :] - bearing[:, None]))))

@@ -1,0 +1,188 @@
+"""K envs stepped in turn with a vector env's autoreset: the core of a batched vector env's worker.
+
+In-process and pipe-free (:mod:`dual_retrieval_env.vector.vector_env` runs one :class:`EnvBatch`
+per worker process; tests run it directly). Results come back per env, in env order,
+exactly as each env returned them.
+
+**Scene prefetch.** In tgraph mode a reset costs ~9 steps of CPU, almost all of it
+sampling the scene (:meth:`DualRetrievalEnv.sample_scene`). A lockstep worker that
+resets holds the others back, while a worker that has replied waits for them with
+nothing to do. :meth:`EnvBatch.prefetch` uses that wait: it samples the scene an env's
+next unseeded reset would sample, from the env's own ``np_random``, and keeps it with
+the generator's state from before the draw. The reset then starts from that scene
+(``options={"scene": ...}``, the same episode). Whatever else could see or move the
+generator first restores its state and drops the scene: a seeded reset, ``set_attr``,
+and any ``call`` but the read-only ones of :data:`READ_ONLY`. So prefetching changes
+when the work is done, never what the envs do.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+from gymnasium.vector import AutoresetMode
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+
+#: Env methods a vector env has its own methods for, refused by :meth:`EnvBatch.call`.
+RESERVED = ("reset", "step", "close", "set_wrapper_attr")
+#: Calls that neither read nor draw from an env's generator: they keep a prefetched scene.
+READ_ONLY = frozenset({"action_masks", "encode", "decode", "metrics", "render", "schedule", "spec"})
+#: Wrappers whose ``reset`` passes seed and options through unchanged (``gym.make``'s own).
+PASS_THROUGH: tuple[type, ...] = (TimeLimit, OrderEnforcing, PassiveEnvChecker)
+
+
+def resets_through(env: gym.Env, trusted: Sequence[type] = ()) -> bool:
+    """Whether ``env.reset()`` is its unwrapped env's reset: no wrapper in between changes it.
+
+    A wrapper that does not override ``reset``, or is exactly one of :data:`PASS_THROUGH`
+    or ``trusted``, passes; any other (one that seeds its resets, say) does not, and
+    prefetching a scene for it would start another episode than its reset would.
+    """
+    known = PASS_THROUGH + tuple(trusted)
+    while isinstance(env, gym.Wrapper):
+        if type(env).reset is not gym.Wrapper.reset and type(env) not in known:
+            return False
+        env = env.env
+    return True
+
+
+def make_env(env_id: str, max_episode_steps: int | None, env_kwargs: dict) -> gym.Env:
+    """One env as ``gym.make_vec(..., vectorization_mode="sync")`` makes it (the same wrappers)."""
+    if max_episode_steps is not None:
+        env_kwargs = {**env_kwargs, "max_episode_steps": max_episode_steps}
+    return gym.make(env_id, **env_kwargs)
+
+
+class EnvBatch:
+    """K envs stepped one after the other, with a vector env's autoreset.
+
+    Args:
+        envs: the envs (already made).
+        autoreset_mode: what ``step`` does after an episode ends (Gymnasium's modes).
+        prefetch: whether :meth:`prefetch` samples next scenes (never for an env
+            without ``unwrapped.sample_scene`` or whose wrappers change its reset,
+            :func:`resets_through`).
+        trusted: wrapper types known to pass resets through (e.g. SB3's ``Monitor``).
+    """
+
+    def __init__(
+        self,
+        envs: Sequence[gym.Env],
+        autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
+        prefetch: bool = True,
+        trusted: Sequence[type] = (),
+    ) -> None:
+        self.envs = list(envs)
+        self.mode = AutoresetMode(autoreset_mode)
+        self.autoreset = [False] * len(self.envs)
+        self.started = [False] * len(self.envs)  # np_random exists once an env has been reset
+        # Env j's prefetched (scene or the sampler's error, generator state before the draw), or None.
+        self.pending: list[tuple[Any, dict] | None] = [None] * len(self.envs)
+        self.can_prefetch = [
+            prefetch and hasattr(env.unwrapped, "sample_scene") and resets_through(env, trusted) for env in self.envs
+        ]
+
+    # -- prefetching ------------------------------------------------------------------
+    def prefetch(self) -> bool:
+        """Sample one env's next scene (the first env without one); False when there is none to sample."""
+        for j, env in enumerate(self.envs):
+            if self.pending[j] is None and self.started[j] and self.can_prefetch[j]:
+                rng = env.unwrapped.np_random
+                state = rng.bit_generator.state
+                try:
+                    scene = env.unwrapped.sample_scene()
+                except ValueError as e:  # the reset raises it, as the env would have
+                    scene = e
+                self.pending[j] = (scene, state)
+                return True
+        return False
+
+    def forget(self, j: int | None = None) -> None:
+        """Drop env ``j``'s prefetched scene (every env's with None), restoring its generator."""
+        for i in range(len(self.envs)) if j is None else [j]:
+            if self.pending[i] is not None:
+                self.envs[i].unwrapped.np_random.bit_generator.state = self.pending[i][1]
+                self.pending[i] = None
+
+    def _reset(self, j: int, seed: int | None = None, options: dict | None = None) -> tuple:
+        """Env ``j``'s reset, from its prefetched scene when the reset would sample that scene."""
+        self.autoreset[j], self.started[j] = False, True
+        if seed is None and (options is None or options.get("scene") is None) and self.pending[j] is not None:
+            scene, _ = self.pending[j]
+            self.pending[j] = None
+            if isinstance(scene, Exception):
+                raise scene
+            return self.envs[j].reset(options={**(options or {}), "scene": scene})
+        if seed is not None:
+            self.pending[j] = None  # the reseed replaces the generator: the scene is stale
+        return self.envs[j].reset(seed=seed, options=options)
+
+    # -- the vector env's commands ----------------------------------------------------
+    def reset(self, seeds: Sequence[int | None], options: dict | list | None, mask: Sequence[bool]) -> list[tuple]:
+        """``(obs, info)`` of each env whose ``mask`` entry is True, ``(None, {})`` for the others.
+
+        ``options``: one dict for every env, or a list of one per env (SB3's ``set_options``).
+        """
+        each = options if isinstance(options, list) else [options] * len(self.envs)
+        return [
+            self._reset(j, seed, opts) if on else (None, {})
+            for j, (seed, opts, on) in enumerate(zip(seeds, each, mask))
+        ]
+
+    def step(self, actions: Sequence[Any]) -> list[tuple]:
+        """``(obs, reward, terminated, truncated, info)`` of each env, autoresets included."""
+        out = []
+        for j, (env, action) in enumerate(zip(self.envs, actions)):
+            if self.mode == AutoresetMode.NEXT_STEP and self.autoreset[j]:
+                obs, info = self._reset(j)
+                result = (obs, 0.0, False, False, info)
+            else:
+                if self.mode == AutoresetMode.DISABLED and self.autoreset[j]:
+                    raise RuntimeError(f"env {j} has ended (autoreset_mode=DISABLED): reset it with reset_mask")
+                result = env.step(action)
+                if self.mode == AutoresetMode.SAME_STEP and (result[2] or result[3]):
+                    obs, info = self._reset(j)
+                    result = (obs, *result[1:4], {"final_info": result[4], "final_obs": result[0], **info})
+            self.autoreset[j] = bool(result[2] or result[3])
+            out.append(result)
+        return out
+
+    def call(
+        self, name: str, args: tuple = (), kwargs: dict | None = None, mask: Sequence[bool] | None = None
+    ) -> list[Any]:
+        """Each env's ``name`` (called with ``args``, ``kwargs`` when it is a method; None where ``mask`` is False)."""
+        if name in RESERVED:
+            raise ValueError(f"call({name!r}): use the vector env's own {name}() instead")
+        if name not in READ_ONLY:
+            self.forget()
+        out = []
+        for j, env in enumerate(self.envs):
+            if mask is not None and not mask[j]:
+                out.append(None)
+                continue
+            attr = env.get_wrapper_attr(name)
+            out.append(attr(*args, **(kwargs or {})) if callable(attr) else attr)
+        return out
+
+    def set_attr(self, name: str, values: Sequence[Any], mask: Sequence[bool] | None = None) -> None:
+        """Set ``name`` to ``values[j]`` on env ``j`` (only where ``mask`` is True, if given)."""
+        self.forget()
+        for j, (env, value) in enumerate(zip(self.envs, values)):
+            if mask is None or mask[j]:
+                env.set_wrapper_attr(name, value)
+
+    def is_wrapped(self, wrapper: type[gym.Wrapper]) -> list[bool]:
+        """Whether each env is wrapped in ``wrapper`` (SB3's ``env_is_wrapped``)."""
+        out = []
+        for env in self.envs:
+            while isinstance(env, gym.Wrapper) and not isinstance(env, wrapper):
+                env = env.env
+            out.append(isinstance(env, wrapper))
+        return out
+
+    def close(self) -> None:
+        """Close every env."""
+        for env in self.envs:
+            env.close()
