@@ -7,12 +7,23 @@ Importing the package registers the Gymnasium id ``DualRetrieval-v0`` (so
 root: the world layer does not import the planning layer, see ``docs/design.md``).
 """
 
+import importlib
+
 from gymnasium.envs.registration import register, registry
 
 from dual_retrieval_env.world import scene as _scene
 from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
 
-__all__ = ["DualRetrievalEnv", "ENV_ID", "MAX_EPISODE_STEPS", "Scene", "SceneObject", "Shelf"]
+__all__ = [
+    "DualRetrievalEnv",
+    "ENV_ID",
+    "MAX_EPISODE_STEPS",
+    "Scene",
+    "SceneObject",
+    "Shelf",
+    "motion_feasible",
+    "tgraph",
+]
 __version__ = "0.1.0"
 
 #: The registered Gymnasium id.
@@ -45,8 +56,16 @@ if ENV_ID not in registry:
 
 
 def __getattr__(name: str):
-    if name == "DualRetrievalEnv":  # lazy: keeps `import dual_retrieval_env` light
+    # Lazy, to keep `import dual_retrieval_env` light: the env and the T-graph pull in
+    # the planners and networkx.
+    if name == "DualRetrievalEnv":
         from dual_retrieval_env.env import DualRetrievalEnv
 
         return DualRetrievalEnv
-    raise AttributeError(name)
+    if name == "motion_feasible":
+        from dual_retrieval_env.validation import motion_feasible
+
+        return motion_feasible
+    if name == "tgraph":  # a subpackage: `dual_retrieval_env.tgraph` works without importing it first
+        return importlib.import_module("dual_retrieval_env.tgraph")
+    raise AttributeError(f"module 'dual_retrieval_env' has no attribute {name!r}")

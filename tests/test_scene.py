@@ -115,3 +115,18 @@ def test_sample_reports_attempts():
     with pytest.raises(ValueError, match="in 4 attempts"):
         sample(8, attempts - 1)
     assert sample(0, 200)[1] == 2 and sample(1, 200)[1] == 1
+
+
+@pytest.mark.parametrize(
+    "path, key",
+    [((), "objets"), (("shelf",), "widht"), (("robots", 0), "z"), (("objects", 1), "mas")],
+)
+def test_from_dict_rejects_unknown_keys(path, key):
+    d = Scene.sample(6, np.random.default_rng(0)).to_dict()
+    where = d
+    for p in path:
+        where = where[p]
+    where[key] = 1.0
+    with pytest.raises(ValueError, match=rf"unknown key '{key}'; known keys: ") as e:
+        Scene.from_dict(d)
+    assert ("scene" if not path else str(path[0])) in str(e.value)

@@ -70,10 +70,19 @@ def json_get(m: Mapping[str, Any], key: str, where: str) -> Any:
     return m[key]
 
 
-def json_mapping(v: Any, name: str) -> Mapping[str, Any]:
-    """``v`` if it is a mapping."""
+def json_mapping(v: Any, name: str, keys: Iterable[str] | None = None) -> Mapping[str, Any]:
+    """``v`` if it is a mapping whose keys are all among ``keys`` (any key when None).
+
+    An unknown key is an error, not ignored: a misspelt optional field
+    (``{"removd": [3]}``) would otherwise pass silently and change the scene.
+    """
     if not isinstance(v, Mapping):
         raise ValueError(f"{name} must be an object/dict, got {type(v).__name__}")
+    if keys is not None:
+        known = tuple(keys)
+        unknown = [k for k in v if k not in known]
+        if unknown:
+            raise ValueError(f"{name} has an unknown key {unknown[0]!r}; known keys: {', '.join(known)}")
     return v
 
 

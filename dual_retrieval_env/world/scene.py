@@ -104,6 +104,14 @@ def check_scene(s: Any) -> None:  # noqa: C901 - one flat list of field checks
             raise ValueError(f"failed pair ({r}, {o}) out of range")
 
 
+#: The keys of a scene's JSON (the public contract), required ones first; any other
+#: key is rejected by :meth:`Scene.from_dict`.
+SCENE_KEYS = ("shelf", "robots", "objects", "target", "removed", "failed")
+SHELF_KEYS = ("width", "depth", "height")
+ROBOT_KEYS = ("x", "y")
+#: An object's keys: its cylinder, then the physics-mode fields (optional).
+OBJECT_KEYS = ("x", "y", "radius", "height", "mass", "friction")
+
 #: The sampler behind :meth:`Scene.sample`, registered by :mod:`dual_retrieval_env.sampling`
 #: (a higher layer: sampling needs the T-graph) when the package is imported.
 _SAMPLER: Callable[..., Scene] | None = None
@@ -368,23 +376,21 @@ class Scene:
         """
         if not isinstance(d, Mapping):
             raise ValueError(f"scene must be a dict, got {type(d).__name__}")
-        for key in ("shelf", "robots", "objects", "target"):
+        _mapping(d, "scene", SCENE_KEYS)
+        for key in SCENE_KEYS[:4]:
             if key not in d:
                 raise ValueError(f"scene is missing the key '{key}'")
-        sh = _mapping(d["shelf"], "shelf")
-        shelf = Shelf(*(_number(_get(sh, k, "shelf"), f"shelf.{k}") for k in ("width", "depth", "height")))
-        robots = tuple(
-            (
-                _number(_get(_mapping(r, f"robots[{i}]"), "x", f"robots[{i}]"), f"robots[{i}].x"),
-                _number(_get(_mapping(r, f"robots[{i}]"), "y", f"robots[{i}]"), f"robots[{i}].y"),
-            )
-            for i, r in enumerate(_sequence(d["robots"], "robots"))
-        )
+        sh = _mapping(d["shelf"], "shelf", SHELF_KEYS)
+        shelf = Shelf(*(_number(_get(sh, k, "shelf"), f"shelf.{k}") for k in SHELF_KEYS))
+        robots = []
+        for i, r in enumerate(_sequence(d["robots"], "robots")):
+            r = _mapping(r, f"robots[{i}]", ROBOT_KEYS)
+            robots.append(tuple(_number(_get(r, k, f"robots[{i}]"), f"robots[{i}].{k}") for k in ROBOT_KEYS))
         objects = []
         for i, o in enumerate(_sequence(d["objects"], "objects")):
-            o = _mapping(o, f"objects[{i}]")
-            size = (_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in ("x", "y", "radius", "height"))
-            extra = {k: _number(o[k], f"objects[{i}].{k}") for k in ("mass", "friction") if o.get(k) is not None}
+            o = _mapping(o, f"objects[{i}]", OBJECT_KEYS)
+            size = (_number(_get(o, k, f"objects[{i}]"), f"objects[{i}].{k}") for k in OBJECT_KEYS[:4])
+            extra = {k: _number(o[k], f"objects[{i}].{k}") for k in OBJECT_KEYS[4:] if o.get(k) is not None}
             objects.append(SceneObject(*size, **extra))
         target = _integer(d["target"], "target")
         removed = frozenset(_integer(v, "removed[]") for v in _sequence(d.get("removed", []), "removed"))
@@ -394,7 +400,7 @@ class Scene:
             if len(p) != 2:
                 raise ValueError("failed entries must be [robot, object] pairs")
             failed.add(Pair(_integer(p[0], "failed[].robot"), _integer(p[1], "failed[].object")))
-        return cls(shelf, robots, tuple(objects), target, removed, frozenset(failed))
+        return cls(shelf, tuple(robots), tuple(objects), target, removed, frozenset(failed))
 
     def save(self, path: str | Path) -> None:
         """Write the scene as JSON (exact round trip through :meth:`load`)."""
