@@ -1,0 +1,532 @@
+"""Asynchronous minimum makespan action sequencing (MMAS) in continuous time.
+
+Pure Python: no simulator. :class:`~dual_retrieval_env.mmas.schedule.Schedule` is the
+paper's synchronised MMAS: all actions of a step start together and the step lasts as
+long as its longest action, so a short action beside a long one leaves its robot idle
+and the makespan hardly depends on which robot does what. :class:`Timeline` is the
+same sequencer without the steps, for any number of robots: every action starts at a
+time of its own, as soon as its robot, the shelf and the other arms let it.
+
+The model.
+
+* A relocation task (robot r, object o) is ``pick``, ``standby`` (the carry-out),
+  ``place``, ``standby`` (the return), with fixed durations (from the trajectory or
+  the time model). Each robot's actions run in task order, each starting no earlier
+  than the robot's previous action ended.
+* Shelf rule: a pick starts only after the previous task's carry-out has ended (the
+  previous object has left the shelf), whichever robot did it.
+* An action may be delayed only at its start, never in the middle: once started it
+  runs its planned motion, shifted in time, to the end.
+* Collisions are what ``conflict(a, start_a, b, start_b)`` says about two intervals of
+  different robots that overlap in time; nothing else is checked. An action starts at
+  the earliest *candidate* time at or after its ready time where it clears every
+  overlapping interval of the other robots. Candidates, ascending, are ``ready + k *
+  resolution`` merged with the end times of the other robots' intervals (where the
+  set of overlapping intervals changes); past the last of those ends nothing can
+  conflict, so the scan ends. Zero-duration actions overlap nothing.
+* A robot delayed between two actions of one task holds its pose (e.g. at the grasp
+  pose inside the shelf, holding the object, when its carry-out is delayed). The hold
+  is an interval of its own: a ``"wait"`` :class:`~dual_retrieval_env.mmas.schedule.Action`
+  whose duration is the hold's length and whose payload is a
+  :class:`~dual_retrieval_env.mmas.schedule.Hold`. It must clear the other robots'
+  overlapping intervals, and every interval placed later must clear it. If a task's
+  hold cannot clear, the whole task is placed again from the next candidate start of
+  its pick (the continuous form of ``Schedule`` pushing a task one step later).
+* A robot idle *between* tasks stands at its standby pose, which the sequencer
+  assumes clear of the other arms (the paper's rule, as in ``Schedule``): not checked.
+* Turn-taking coordination (``yield_returns``): a pick collides with the other arm's
+  empty return to standby almost always, because the standby poses sit at the
+  shelf's opening, in the picking arm's way. Delays alone would then hold every pick
+  until the other arm is back. So the last task's return is placed *provisionally*;
+  when the next task is given to another robot the return yields: the new task's pick
+  and carry-out are placed first while the returning arm holds its place-end pose at
+  the slot (a hold both must clear; as far as they know, the arm is still there when
+  they end), then the return is placed again at its earliest clear start after the
+  place, then the new task's place and return. Yielding is tried only while the pick
+  can start before the provisional return would have ended (later, the arm would
+  have been back anyway); if it fails there (the held pose blocks the pick, or the
+  return finds no clear start whose hold clears), the return keeps its place and the
+  task is placed with delays alone. A task by the same robot leaves the return as
+  placed.
+
+Makespan = the end of the last interval placed, the provisional return included, so
+the increments :meth:`Timeline.add_task` returns add up to it. Without ``conflict``
+the timeline is the event-driven (earliest-start) schedule of the precedence
+constraints above, which ``Schedule``'s steps also satisfy; so its makespan is never
+above ``Schedule``'s for the same tasks, and every start is the earliest any schedule
+of those constraints allows (what :meth:`Timeline.conflict_delay` measures against).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+from dual_retrieval_env.mmas.schedule import TASK_ACTIONS, Action, ConflictFn, Hold
+from dual_retrieval_env.world.pairs import Pair
+
+#: ``conflict(a, start_a, b, start_b) -> bool``: True when action ``a`` run from
+#: ``start_a`` and action ``b`` (of another robot) run from ``start_b`` collide during
+#: the time both run. Either may be a ``"wait"`` action (a :class:`Hold` payload) whose
+#: duration is the length of the hold.
+OffsetConflictFn = Callable[[Action, float, Action, float], bool]
+
+
+def overlap_conflict(conflict: ConflictFn) -> OffsetConflictFn:
+    """A step predicate (``Schedule``'s ``conflict(a, b)``) in the timeline's form.
+
+    The step predicate judges two actions started together; the timeline only asks about
+    actions that overlap in time, at any offset. Taking the step verdict for every offset
+    is exact for predicates that ignore timing (such as the time model's
+    ``actions_conflict``, a rule of kinds and geometry) and an assumption otherwise.
+
+    Args:
+        conflict: ``conflict(a, b) -> bool`` of two actions of different robots.
+
+    Returns:
+        ``conflict(a, start_a, b, start_b)``, which ignores the start times.
+    """
+    return lambda a, start_a, b, start_b: conflict(a, b)
+
+
+class Placed(NamedTuple):
+    """One interval of the timeline: an action, or a robot's hold between two actions.
+
+    Attributes:
+        robot: Robot index.
+        kind: "pick", "standby", "place", or "wait" for a hold.
+        obj: The object of the task the interval belongs to.
+        start: Start time (s).
+        end: End time (s).
+        task: Index of the task (in execution order).
+        action: The :class:`~dual_retrieval_env.mmas.schedule.Action` run (a hold's has
+            kind "wait", its length as duration and a :class:`Hold` payload).
+    """
+
+    robot: int
+    kind: str
+    obj: int
+    start: float
+    end: float
+    task: int
+    action: Action
+
+
+class _OpenHold(NamedTuple):
+    """The returning arm's pose at its place slot while its return yields (end unknown yet)."""
+
+    place: Action
+    ret: Action
+    start: float
+
+    def until(self, end: float) -> Action:
+        """The hold as long as needed to reach ``end`` (the end of what it is checked against)."""
+        return _hold(self.place, self.ret, end - self.start)
+
+
+class Timeline:
+    """An online asynchronous MMAS timeline for any number of robots (module docs).
+
+    Args:
+        num_robots: Number of robots.
+        conflict: ``conflict(a, start_a, b, start_b) -> bool`` (:data:`OffsetConflictFn`),
+            True when two actions of different robots collide at those start times.
+            None: never (the event-driven timeline of the precedence constraints).
+        resolution: Spacing (s) of the candidate start times scanned after an action's
+            ready time, besides the other robots' end times.
+        yield_returns: Whether the last task's return yields to the next task of another
+            robot (module docs); False: every action is placed once, in task order.
+
+    Attributes:
+        num_robots: Number of robots.
+        conflict: The collision predicate, or None.
+        resolution: Candidate spacing (s).
+        yield_returns: Whether returns yield to the next pick.
+        tasks: ``(robot, obj)`` pairs in execution order.
+        abandoned: Indices of tasks whose object was dropped during its carry-out.
+    """
+
+    def __init__(
+        self,
+        num_robots: int,
+        conflict: OffsetConflictFn | None = None,
+        *,
+        resolution: float = 0.1,
+        yield_returns: bool = True,
+    ) -> None:
+        if num_robots < 1:
+            raise ValueError(f"num_robots must be >= 1, got {num_robots}")
+        if not (math.isfinite(resolution) and resolution > 0):
+            raise ValueError(f"resolution must be a positive number of seconds, got {resolution}")
+        self.num_robots = num_robots
+        self.conflict = conflict
+        self.resolution = float(resolution)
+        self.yield_returns = bool(yield_returns)
+        self.tasks: list[Pair] = []
+        self.abandoned: set[int] = set()
+        self._durations: list[tuple[float, ...]] = []  # per task, for the bounds and the unchecked replay
+        # Per robot, its intervals in time order (they never overlap, so starts and ends
+        # are both sorted) and their end times, for bisecting to the overlapping ones.
+        self._items: list[list[Placed]] = [[] for _ in range(num_robots)]
+        self._ends: list[list[float]] = [[] for _ in range(num_robots)]
+        self._shelf_free = 0.0  # when the last carried-out object left the shelf
+
+    def copy(self) -> Timeline:
+        """An independent copy that can be extended without touching this one.
+
+        Intervals and actions are immutable, so only the per-robot lists and the task
+        records are copied (planners fork a timeline once per search node).
+        """
+        new = Timeline.__new__(Timeline)
+        new.num_robots, new.conflict = self.num_robots, self.conflict
+        new.resolution, new.yield_returns = self.resolution, self.yield_returns
+        new.tasks = list(self.tasks)
+        new.abandoned = set(self.abandoned)
+        new._durations = list(self._durations)
+        new._items = [list(items) for items in self._items]
+        new._ends = [list(ends) for ends in self._ends]
+        new._shelf_free = self._shelf_free
+        return new
+
+    # -- building ------------------------------------------------------------------
+    @property
+    def makespan(self) -> float:
+        """The end of the last action placed (s), the provisional return included."""
+        return max((ends[-1] for ends in self._ends if ends), default=0.0)
+
+    @property
+    def fixed_time(self) -> float:
+        """The time before which no later task places or moves anything (s).
+
+        A later task's pick waits for the last carry-out to end, and a yielding return
+        starts after its place, which follows that carry-out; so what starts before this
+        time is final (it may be executed now), as ``Schedule.fixed_steps``.
+        """
+        return self._shelf_free
+
+    def add_task(self, robot: int, obj: int, durations: Sequence[float], motions: Sequence[Any] | None = None) -> float:
+        """Append relocation task (robot, obj) and return the makespan increment.
+
+        Args:
+            robot: Robot index.
+            obj: Object index.
+            durations: Durations of pick, standby, place, standby (s).
+            motions: Optional motion payloads of the four actions (for ``conflict``).
+
+        Returns:
+            How much the makespan changed (s); the increments add up to the makespan. It
+            is never negative without ``conflict`` or ``yield_returns``. A yielding
+            return may start earlier than it did (the new task's end times are new
+            candidate starts), so with both an increment can in principle be negative.
+
+        Raises:
+            ValueError: If the robot is out of range, the durations are not four finite
+                non-negative numbers, or the motions are not four payloads.
+        """
+        durations = _task_durations(self.num_robots, robot, durations)
+        if motions is None:
+            motions = (None,) * len(TASK_ACTIONS)
+        elif len(motions) != len(TASK_ACTIONS):
+            raise ValueError(f"motions must be {len(TASK_ACTIONS)} payloads, got {len(motions)}")
+        before = self.makespan
+        task = len(self.tasks)
+        actions = [Action(robot, kind, obj, d, task, m) for kind, d, m in zip(TASK_ACTIONS, durations, motions)]
+        if self.conflict is None:
+            self._place_unchecked(actions)
+        elif not self._place_yielding(actions):
+            self._place_checked(actions)
+        carry_out = actions[1]
+        self._shelf_free = next(p.end for p in reversed(self._items[robot]) if p.action is carry_out)
+        self.tasks.append(Pair(robot, obj))
+        self._durations.append(durations)
+        return self.makespan - before
+
+    def abandon_last(self) -> None:
+        """Forget the last task's actions after its carry-out (its object was dropped).
+
+        Its pick and carry-out stay (they were executed); its place and return, and the
+        holds before them, are removed, and the robot is free again from the carry-out's
+        end. The task stays in :attr:`tasks`, its index in :attr:`abandoned`, so task
+        indices are never reused.
+
+        Raises:
+            ValueError: If there is no task, or the last one is already abandoned.
+        """
+        task = len(self.tasks) - 1
+        if task < 0 or task in self.abandoned:
+            raise ValueError("no task to abandon: the timeline is empty or its last task is already abandoned")
+        robot = self.tasks[-1].robot
+        items = self._items[robot]
+        n = len(items)
+        while items[n - 1].kind != "place":  # the return and the hold before it
+            n -= 1
+        n -= 1  # the place
+        if items[n - 1].kind == "wait":  # the hold after the carry-out
+            n -= 1
+        self._truncate(robot, n)
+        self.abandoned.add(task)
+
+    # -- analysis ------------------------------------------------------------------
+    def gantt(self) -> list[tuple[int, str, int, float, float]]:
+        """Gantt rows (robot, kind, obj, start, end) of the actions (no holds), by start then robot."""
+        rows = [(p.robot, p.kind, p.obj, p.start, p.end) for items in self._items for p in items if p.kind != "wait"]
+        rows.sort(key=lambda row: (row[3], row[0]))  # stable: a robot's zero-length actions keep their order
+        return rows
+
+    @property
+    def timeline(self) -> list[Placed]:
+        """Every placed interval, the ``"wait"`` holds included, by start then robot."""
+        placed = [p for items in self._items for p in items]
+        placed.sort(key=lambda p: (p.start, p.robot))
+        return placed
+
+    def parallel_time(self) -> float:
+        """Seconds during which more than one robot runs an action (holds do not count)."""
+        events = [
+            event
+            for items in self._items
+            for p in items
+            if p.kind != "wait" and p.end > p.start
+            for event in ((p.start, 1), (p.end, -1))
+        ]
+        events.sort()  # at equal times ends (-1) come first: touching actions do not overlap
+        total, running, last = 0.0, 0, 0.0
+        for t, change in events:
+            if running > 1:
+                total += t - last
+            running += change
+            last = t
+        return total
+
+    def idle_fraction(self) -> float:
+        """``1 - (sum of action durations) / (num_robots * makespan)``; 0 for an empty timeline."""
+        span = self.makespan
+        if span <= 0:
+            return 0.0
+        busy = sum(p.end - p.start for items in self._items for p in items if p.kind != "wait")
+        return 1.0 - busy / (self.num_robots * span)
+
+    def conflict_delay(self) -> float:
+        """How much the conflicts cost: the makespan minus that of the same tasks unchecked.
+
+        The same tasks (durations, order, robots, abandoned ones) placed with
+        ``conflict=None``, whose starts are the earliest the precedence constraints
+        allow; so the delay is never negative.
+        """
+        unchecked = Timeline(self.num_robots, resolution=self.resolution)
+        for k, ((robot, obj), durations) in enumerate(zip(self.tasks, self._durations)):
+            unchecked.add_task(robot, obj, durations)
+            if k in self.abandoned:
+                unchecked.abandon_last()
+        return self.makespan - unchecked.makespan
+
+    def lower_bound(self) -> float:
+        """A lower bound on the makespan of any schedule of these tasks (in this order).
+
+        The larger of the shelf chain and every robot's busy time. Picks and carry-outs
+        run one after the other (the shelf rule), and a task's place and return follow
+        its carry-out, so for every task k the makespan is at least the sum of the picks
+        and carry-outs up to k plus k's place and return (for the last task: all picks
+        and carry-outs plus its place and return). A robot's actions never overlap, so
+        it is also at least any robot's total action time. Abandoned tasks count their
+        pick and carry-out only.
+        """
+        shelf = bound = 0.0
+        busy = [0.0] * self.num_robots
+        for k, (pair, (pick, carry_out, place, ret)) in enumerate(zip(self.tasks, self._durations)):
+            shelf += pick + carry_out
+            after = 0.0 if k in self.abandoned else place + ret
+            bound = max(bound, shelf + after)
+            busy[pair.robot] += pick + carry_out + after
+        return max(bound, *busy)
+
+    # -- placement -----------------------------------------------------------------
+    def _ready(self, robot: int) -> float:
+        """When a new task's pick may start: the robot is free and the shelf rule holds."""
+        ends = self._ends[robot]
+        return max(ends[-1] if ends else 0.0, self._shelf_free)
+
+    def _place_unchecked(self, actions: Sequence[Action]) -> None:
+        """Without ``conflict`` every action starts as its robot and the shelf allow."""
+        t = self._ready(actions[0].robot)
+        for a in actions:
+            t = self._append(a, t, t + a.duration)
+
+    def _place_checked(self, actions: Sequence[Action]) -> None:
+        """Place a task with delays alone; if a hold cannot clear, try the pick's next candidate."""
+        robot = actions[0].robot
+        ready = lo = self._ready(robot)
+        while True:  # ends: once the pick starts past the other robots' intervals, nothing overlaps
+            placed, pick_start = self._place_chain(actions, None, ready, lo, None)
+            if placed:
+                return
+            lo = self._next_candidate(robot, ready, pick_start)
+
+    def _place_yielding(self, actions: Sequence[Action]) -> bool:
+        """Place a task with the last task's return yielding to it; False: not tried or failed.
+
+        On False the timeline is as it was (the return back in its provisional place).
+        """
+        found = self._yielding_return(actions[0].robot)
+        if found is None:
+            return False
+        place, hold, ret = found
+        removed = self._items[ret.robot][-2 if hold else -1 :]
+        self._truncate(ret.robot, len(self._items[ret.robot]) - len(removed))
+        if self._try_yield(actions, place, ret):
+            return True
+        for p in removed:
+            self._append(p.action, p.start, p.end)
+        return False
+
+    def _yielding_return(self, robot: int) -> tuple[Placed, Placed | None, Placed] | None:
+        """The last task's place, hold before its return and return, if that return yields to ``robot``."""
+        if not self.yield_returns or not self.tasks:
+            return None
+        last = len(self.tasks) - 1
+        other = self.tasks[-1].robot
+        if other == robot or last in self.abandoned:
+            return None
+        items = self._items[other]
+        hold = items[-2] if items[-2].kind == "wait" else None  # a wait just before the return is its hold
+        return items[-3 if hold else -2], hold, items[-1]
+
+    def _try_yield(self, actions: Sequence[Action], place: Placed, ret: Placed) -> bool:
+        """The yielding order (module docs) from each candidate pick start before ``ret`` ended."""
+        robot = actions[0].robot
+        mark = len(self._items[robot])
+        held = _OpenHold(place.action, ret.action, place.end)
+        ready = lo = self._ready(robot)
+        while True:
+            placed, pick_start = self._place_chain(actions[:2], None, ready, lo, held)
+            if pick_start >= ret.end:  # the arm would have been back by then: yielding gains nothing
+                self._truncate(robot, mark)
+                return False
+            if placed and self._place_after_yield(actions, place, ret):
+                return True
+            self._truncate(robot, mark)
+            lo = self._next_candidate(robot, ready, pick_start)
+
+    def _place_after_yield(self, actions: Sequence[Action], place: Placed, ret: Placed) -> bool:
+        """After the new pick and carry-out: the return again, then the new place and return."""
+        mark = len(self._items[ret.robot])
+        placed, _ = self._place_chain([ret.action], place.action, place.end, place.end, None)
+        if not placed:
+            return False
+        carry_out_end = self._ends[actions[0].robot][-1]
+        placed, _ = self._place_chain(actions[2:], actions[1], carry_out_end, carry_out_end, None)
+        if not placed:
+            self._truncate(ret.robot, mark)
+        return placed
+
+    def _place_chain(
+        self, actions: Sequence[Action], prev: Action | None, ready: float, lo: float, held: _OpenHold | None
+    ) -> tuple[bool, float]:
+        """Place consecutive actions of one robot, each at its first clear start.
+
+        The first action scans its candidates from ``ready`` (the robot's) on, starting at
+        ``lo``; each later one from the end of the one before. A delay after ``prev`` or
+        after an action of ``actions`` (same task) is a hold, placed only if it clears.
+
+        Returns:
+            (placed, the first action's start); if not placed, nothing is left placed
+            and the start is that of the failed try (infinite if none was clear).
+        """
+        robot = actions[0].robot
+        mark = len(self._items[robot])
+        first = math.inf
+        for k, a in enumerate(actions):
+            t = self._first_clear(a, ready, lo if k == 0 else ready, held)
+            if t is None:
+                break
+            if k == 0:
+                first = t
+            if t > ready and prev is not None:
+                hold = _hold(prev, a, t - ready)
+                if not self._clear(hold, ready, held):
+                    break
+                self._append(hold, ready, t)
+            prev, ready = a, self._append(a, t, t + a.duration)
+        else:
+            return True, first
+        self._truncate(robot, mark)
+        return False, first
+
+    def _first_clear(self, action: Action, ready: float, lo: float, held: _OpenHold | None) -> float | None:
+        """The first candidate start from ``lo`` (on ``ready``'s grid) where ``action`` clears.
+
+        None only with ``held``: past the other robots' intervals only the open hold can
+        still conflict, and it never ends.
+        """
+        t = lo
+        if self._clear(action, t, held):
+            return t
+        horizon = max((ends[-1] for q, ends in enumerate(self._ends) if q != action.robot and ends), default=0.0)
+        while t < horizon:  # the horizon is itself a candidate, where only ``held`` overlaps
+            t = self._next_candidate(action.robot, ready, t)
+            if self._clear(action, t, held):
+                return t
+        return None
+
+    def _next_candidate(self, robot: int, ready: float, t: float) -> float:
+        """The first candidate after ``t``: the next ``ready + k * resolution`` or other robot's end."""
+        res = self.resolution
+        k = math.floor((t - ready) / res) + 1
+        while k > 1 and ready + (k - 1) * res > t:  # guard the rounding of the division
+            k -= 1
+        while ready + k * res <= t:
+            k += 1
+        c = ready + k * res
+        for q, ends in enumerate(self._ends):
+            if q != robot:
+                i = bisect_right(ends, t)
+                if i < len(ends) and ends[i] < c:
+                    c = ends[i]
+        return c
+
+    def _clear(self, action: Action, start: float, held: _OpenHold | None) -> bool:
+        """Whether ``action`` from ``start`` clears every overlapping interval of the other robots."""
+        end = start + action.duration
+        conflict = self.conflict
+        if end <= start or conflict is None:
+            return True
+        for q in range(self.num_robots):
+            if q == action.robot:
+                continue
+            items = self._items[q]
+            # Bisect to the first interval ending after ``start``; only those starting
+            # before ``end`` overlap (a robot's intervals are sorted and disjoint).
+            for i in range(bisect_right(self._ends[q], start), len(items)):
+                b = items[i]
+                if b.start >= end:
+                    break
+                if b.end > b.start and conflict(action, start, b.action, b.start):
+                    return False
+        return held is None or end <= held.start or not conflict(action, start, held.until(end), held.start)
+
+    def _append(self, action: Action, start: float, end: float) -> float:
+        """Put ``action`` at [start, end) after its robot's last interval; return ``end``."""
+        self._items[action.robot].append(Placed(action.robot, action.kind, action.obj, start, end, action.task, action))
+        self._ends[action.robot].append(end)
+        return end
+
+    def _truncate(self, robot: int, n: int) -> None:
+        """Keep the robot's first ``n`` intervals."""
+        del self._items[robot][n:]
+        del self._ends[robot][n:]
+
+
+def _task_durations(num_robots: int, robot: int, durations: Sequence[float]) -> tuple[float, ...]:
+    """A task's four durations as floats, after checking the robot and them (``ValueError``)."""
+    if not 0 <= robot < num_robots:
+        raise ValueError(f"robot {robot} out of range [0, {num_robots})")
+    if len(durations) != len(TASK_ACTIONS) or not all(math.isfinite(d) and d >= 0 for d in durations):
+        raise ValueError(f"durations must be {len(TASK_ACTIONS)} finite non-negative numbers, got {durations}")
+    return tuple(float(d) for d in durations)
+
+
+def _hold(before: Action, after: Action, length: float) -> Action:
+    """The hold of a robot between two actions of one task, ``length`` seconds long (module docs)."""
+    return Action(before.robot, "wait", before.obj, length, before.task, Hold(before.motion, after.motion))
