@@ -10,8 +10,14 @@ import numpy as np
 
 from dual_retrieval_env import observations, tgraph
 from dual_retrieval_env.arm.time_parameterisation import check_scaling
-from dual_retrieval_env.mmas.executors import Executor, PlannedExecutor, TGraphExecutor, gui_possible
-from dual_retrieval_env.mmas.physics import GRASPS, PhysicsExecutor, PhysicsTally
+from dual_retrieval_env.mmas.executors import (
+    Executor,
+    PlannedExecutor,
+    TaskResult,
+    TGraphExecutor,
+    gui_possible,
+)
+from dual_retrieval_env.mmas.physics import GRASPS, PhysicsExecutor
 from dual_retrieval_env.mmas.schedule import Schedule
 from dual_retrieval_env.sampling import check_args
 from dual_retrieval_env.sim.bodies import CAMERAS
@@ -190,7 +196,6 @@ class DualRetrievalEnv(gym.Env):
         self.observation_space = observations.space(max_objects, num_robots)
         self.grasp = grasp
         self._executor: Executor | None = None
-        self._physics: PhysicsTally | None = None
         self.scene: Scene | None = None
 
     # -- action encoding -----------------------------------------------------------
@@ -240,8 +245,6 @@ class DualRetrievalEnv(gym.Env):
             raise RuntimeError("the episode has ended; call reset()")
         obj, robot = self.decode(action)
         flags = {"turn_taking": False, "motion_failed": False, "invalid_action": False}
-        if self._physics is not None:
-            self._physics.dropped = False
         if not self._mask[as_action(action)]:
             if self.invalid_action == "raise":
                 raise ValueError(f"action {action} = (object {obj}, robot {robot}) is masked out (not accessible)")
@@ -249,32 +252,34 @@ class DualRetrievalEnv(gym.Env):
             return self._observe(), -self.invalid_penalty, False, False, self._info(**flags)
         with self._clock:
             outcome = self._executor.plan(self.scene, obj, robot)
-        reward = 0.0
+        reward, executed = 0.0, {}
         if not outcome.ok:
             flags["motion_failed"] = True
-            self._replans += 1
-            self.scene = self.scene.with_failed(robot, obj)
+            self._fail(obj, robot)
         else:
             before = self._schedule.makespan
             self._schedule.add_task(obj, robot, outcome.durations, outcome.motions)
-            self._executor.execute(self.scene, obj, robot, outcome)
-            dropped = self._physics is not None and self._physics.after_task(self, obj, robot)
-            if not dropped:
+            result = self._executor.execute(self._schedule, self.scene, obj, robot, outcome)
+            self._take(result)
+            executed = result.info
+            if result.failed:  # it did not happen after all: a failed pair, though its cost was paid
+                self._schedule.abandon_last()
+                self._fail(obj, robot)
+            else:
                 flags["turn_taking"] = self._last_robot not in (-1, robot)
                 self._turn_takings += flags["turn_taking"]
                 self._last_robot = robot
-            if self._physics is None:
-                # The shared transition (planners simulate the same): failed pairs are retried.
-                self.scene = self.scene.after_relocation(obj)
             increment = self._schedule.makespan - before
             reward = -increment if self.reward_mode == "makespan" else float(flags["turn_taking"])
         with self._clock:
             self._refresh()
         terminated = not self.scene.target_present or not self._mask.any()
         self._done = terminated
-        if terminated and self._physics is not None:
-            self._physics.finish(self)
-        info = self._info(**flags)
+        if terminated:
+            # The executor runs what is left of the schedule (physics: the last place and
+            # return); masks and plans stay those of the last decision.
+            self._take(self._executor.finish(self._schedule, self.scene))
+        info = self._info(**flags, executed=executed)
         if terminated:
             info["metrics"] = self.metrics()
         return self._observe(), float(reward), terminated, False, info
@@ -294,19 +299,34 @@ class DualRetrievalEnv(gym.Env):
             self._executor = None
 
     # -- episode bookkeeping -------------------------------------------------------
+    def _fail(self, obj: int, robot: int) -> None:
+        """The pair (robot, obj) failed: it is masked until the next successful relocation."""
+        self._replans += 1
+        self.scene = self.scene.with_failed(robot, obj)
+
+    def _take(self, result: TaskResult) -> None:
+        """Adopt an execution's scene (and whether it lost the target)."""
+        self.scene = result.scene
+        self._target_lost |= result.target_lost
+
     def _start_episode(self, scene: Scene) -> None:
         if self._executor is None:
             self._executor = self._make_executor(scene)
         self._executor.reset(scene)
-        self._physics = PhysicsTally(self._executor) if self.motion == "physics" else None
         self.scene = scene
         self._schedule = Schedule(self.num_robots, self._executor.conflict)
         self._last_robot, self._turn_takings, self._replans = -1, 0, 0
+        self._target_lost = False
         self._clock, self._done = Stopwatch(), False
         with self._clock:
             self._refresh()
 
-    def _make_executor(self, scene: Scene):
+    def _make_executor(self, scene: Scene) -> Executor:
+        """The executor of ``motion`` (the only place the env tells the modes apart).
+
+        With the GUI open, tgraph mode is carried out by the planned executor: the time
+        model moves no arms for the GUI to show.
+        """
         if self.motion == "tgraph" and not self._gui:
             return TGraphExecutor(self.speed, render_size=self.render_size, camera=self.camera)
         kind, extra = (PhysicsExecutor, {"grasp": self.grasp}) if self.motion == "physics" else (PlannedExecutor, {})
@@ -343,8 +363,13 @@ class DualRetrievalEnv(gym.Env):
         )
 
     def _info(
-        self, turn_taking: bool = False, motion_failed: bool = False, invalid_action: bool = False
+        self,
+        turn_taking: bool = False,
+        motion_failed: bool = False,
+        invalid_action: bool = False,
+        executed: dict[str, Any] | None = None,
     ) -> dict[str, Any]:
+        """The step's info: the env's keys, then the executor's (``executed``: this step's task's)."""
         return {
             "action_mask": self._mask.copy(),
             "scene": self.scene,
@@ -355,7 +380,8 @@ class DualRetrievalEnv(gym.Env):
             "invalid_action": invalid_action,
             "makespan": self._schedule.makespan,
             "planning_time": self._clock.seconds,
-            **(self._physics.info() if self._physics is not None else {}),
+            **self._executor.info(),
+            **(executed or {}),
         }
 
     def metrics(self) -> dict[str, Any]:
@@ -367,16 +393,14 @@ class DualRetrievalEnv(gym.Env):
             "turn_taking_rate": self._turn_takings / (tasks - 1) if tasks > 1 else 0.0,
             "relocated": tasks,
             "replans": self._replans,
-            "success": not self.scene.target_present and not (self._physics and self._physics.target_lost),
+            "success": not self.scene.target_present and not self._target_lost,
             "planning_time": self._clock.seconds,
             "planning_time_per_task": WallClock(self._clock.total / tasks if tasks else 0.0),
             "makespan": self._schedule.makespan,
             # The public contract's order: (object, robot).
             "allocation": [(task.obj, task.robot) for task in done],
         }
-        if self._physics is not None:
-            metrics.update(self._physics.metrics())
-        return metrics
+        return {**metrics, **self._executor.metrics()}
 
     @property
     def schedule(self) -> Schedule:

@@ -1,25 +1,33 @@
-"""The two ways a relocation task is carried out: geometry only, or planned arms.
+"""How the env carries out relocation tasks: the executors' interface, geometry only, planned arms.
 
 ``TGraphExecutor`` (``motion="tgraph"``) takes durations from the fitted
 :class:`~dual_retrieval_env.mmas.time_model.TimeModel`; nothing moves and no simulator is
 started until a frame is rendered. ``PlannedExecutor`` (``motion="planned"``)
 plans the pick / standby / place / standby joint trajectories with the motion
 layer, moves the PyBullet bodies along them, and supplies the arm-against-arm
-conflict predicate to the sequencer. Both implement :class:`Executor`, so the env
-and the policies see the same spaces in both modes, and both draw frames with one
+conflict predicate to the sequencer. ``PhysicsExecutor``
+(:mod:`~dual_retrieval_env.mmas.physics`, ``motion="physics"``) plans as
+``PlannedExecutor`` and runs the schedule in a dynamic simulation.
+
+All three implement :class:`Executor`, and the env calls the same hooks in every mode:
+:meth:`~Executor.plan` a task, add it to the schedule, :meth:`~Executor.execute` it
+and take the next scene from the :class:`TaskResult`, :meth:`~Executor.finish` when the
+episode ends, and merge :meth:`~Executor.info` and :meth:`~Executor.metrics` into its
+own. What a mode adds (physics: drops, simulated time) stays inside its executor, so the
+env and the policies see the same spaces in every mode. Frames come from one
 :class:`SceneView` (a simulator showing the scene, the arms at standby).
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
 
 from dual_retrieval_env import tgraph
-from dual_retrieval_env.mmas.schedule import Action, Hold
+from dual_retrieval_env.mmas.schedule import Action, Hold, Schedule
 from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task_motions
 from dual_retrieval_env.world.scene import Scene
 
@@ -47,8 +55,33 @@ class TaskOutcome:
     task_motion: Any = None
 
 
+@dataclass(frozen=True)
+class TaskResult:
+    """What carrying out a task (or the rest of an episode's schedule) did to the episode.
+
+    Attributes:
+        scene: The scene after it: the state the T-graph plans on next and ``info["scene"]``.
+        failed: The task did not happen after all, though it was planned and executed
+            (physics: the object slipped from the fingers inside the shelf). The env
+            takes it out of the schedule and marks the pair failed, as after a motion
+            failure; the object stays in ``scene`` where it lies.
+        target_lost: The target left play other than in a hand (physics: it toppled or
+            fell); the episode ends as a failure.
+        info: Per-step info keys of this step, over those of :meth:`Executor.info`.
+    """
+
+    scene: Scene
+    failed: bool = False
+    target_lost: bool = False
+    info: dict[str, Any] = field(default_factory=dict)
+
+
 class Executor(Protocol):
-    """How the env carries out a relocation task (``motion="tgraph"`` or ``"planned"``)."""
+    """How the env carries out relocation tasks (``motion="tgraph"``, ``"planned"`` or ``"physics"``).
+
+    The env owns the schedule and the scene: an executor reads them and reports what
+    changed in a :class:`TaskResult`.
+    """
 
     def reset(self, scene: Scene) -> None:
         """Start a new episode on ``scene``."""
@@ -56,8 +89,17 @@ class Executor(Protocol):
     def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
         """Durations (and motions) of task (obj, robot), or why it cannot be done."""
 
-    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
-        """Carry out a planned task (``outcome.ok``)."""
+    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
+        """Carry out a planned task (``outcome.ok``), the last one of ``schedule``; ``scene`` is from before it."""
+
+    def finish(self, schedule: Schedule, scene: Scene) -> TaskResult:
+        """The episode has ended: carry out what remains of ``schedule``."""
+
+    def info(self) -> dict[str, Any]:
+        """Info keys this mode adds to every step (their values when no task was executed)."""
+
+    def metrics(self) -> dict[str, Any]:
+        """Episode metrics this mode adds to ``info["metrics"]``."""
 
     def conflict(self, a: Action, b: Action) -> bool:
         """Whether two robots' actions started together collide (the sequencer's predicate)."""
@@ -107,7 +149,29 @@ class SceneView:
         self.sim.close()
 
 
-class TGraphExecutor:
+class ExecutorBase:
+    """The defaults of :class:`Executor`'s episode hooks: what was planned is what happens.
+
+    A task never fails once planned (:meth:`execute` returns the scene of
+    :meth:`Scene.after_relocation`, the transition the planners simulate too), nothing is
+    left to run when the episode ends, and the mode adds no info keys or metrics.
+    :class:`~dual_retrieval_env.mmas.physics.PhysicsExecutor` overrides all of them.
+    """
+
+    def finish(self, schedule: Schedule, scene: Scene) -> TaskResult:
+        """Nothing remains to run: the scene stays as it is."""
+        return TaskResult(scene)
+
+    def info(self) -> dict[str, Any]:
+        """No info keys of its own."""
+        return {}
+
+    def metrics(self) -> dict[str, Any]:
+        """No metrics of its own."""
+        return {}
+
+
+class TGraphExecutor(ExecutorBase):
     """Geometry-only execution with the fitted time model."""
 
     def __init__(
@@ -129,18 +193,19 @@ class TGraphExecutor:
 
     def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
         """Durations of task (obj, robot) from the time model; the pick's payload is its
-        entry x (:func:`timing.pick_entry_x`), for :meth:`conflict`."""
+        entry x (:func:`~dual_retrieval_env.mmas.time_model.pick_entry_x`), for :meth:`conflict`."""
         durations = self.time_model.task_durations(scene, obj, robot, self._slots[robot], self.speed)
         return TaskOutcome(True, None, durations, task_motions(scene, obj, robot))
 
-    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
         """Nothing moves; only the robot's next place slot advances."""
         self._slots[robot] += 1
         if self._view is not None:
             self._view.sim.set_scene(scene.without(obj))
+        return TaskResult(scene.after_relocation(obj))
 
     def conflict(self, a: Action, b: Action) -> bool:
-        """The time model's rule (:func:`timing.pick_conflict`): a pick and the other
+        """The time model's rule (:func:`~dual_retrieval_env.mmas.time_model.pick_conflict`): a pick and the other
         robot's place or return from its slot, when the pick enters on that robot's side."""
         return actions_conflict(self._scene, a, b)
 
@@ -163,11 +228,12 @@ class TGraphExecutor:
             self._view = None
 
 
-class PlannedExecutor:
+class PlannedExecutor(ExecutorBase):
     """PyBullet execution: planned, collision-checked arm motions.
 
     ``speed`` and ``accel_scaling`` are the velocity and acceleration scaling
-    factors in (0, 1] over the Panda datasheet limits (see :mod:`timeparam`).
+    factors in (0, 1] over the Panda datasheet limits (see
+    :mod:`~dual_retrieval_env.arm.time_parameterisation`).
     """
 
     def __init__(
@@ -216,9 +282,10 @@ class PlannedExecutor:
             first = first or motion.reason
         return TaskOutcome(False, first, collision_checks=checks, used_rrt=used_rrt)
 
-    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
+    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
         """Move the bodies along the planned trajectories."""
         self.planner.execute(scene, outcome.task_motion)
+        return TaskResult(scene.after_relocation(obj))
 
     def conflict(self, a: Action, b: Action) -> bool:
         """Arm-against-arm collision of two actions started together (a wait: its held pose)."""

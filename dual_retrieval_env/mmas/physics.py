@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from dual_retrieval_env.mmas.executors import PlannedExecutor, TaskOutcome
+from dual_retrieval_env.mmas.executors import PlannedExecutor, TaskOutcome, TaskResult
 from dual_retrieval_env.mmas.schedule import Schedule
 from dual_retrieval_env.world.scene import Scene
 
@@ -86,10 +86,16 @@ class PhysicsReport:
 class PhysicsExecutor(PlannedExecutor):
     """Planned motions, executed with ``stepSimulation`` (module docs).
 
+    It keeps the episode's tally of what the simulation did and reports it through the
+    :class:`~dual_retrieval_env.mmas.executors.Executor` hooks: ``dropped`` and
+    ``execution_time`` in every step's info, ``execution_time``, ``drops``,
+    ``displaced``, ``toppled`` and ``fell`` in the episode metrics.
+
     Attributes:
         dynamics: The stepping engine (its ``time`` is the simulated time).
         execution_time: Simulated seconds of the executed MMAS steps this episode.
         wall_time: Wall-clock seconds spent stepping (real-time factor = execution_time / wall_time).
+        drops, displaced, toppled, fell: Counts this episode (objects, per event; :class:`PhysicsReport`).
     """
 
     def __init__(self, scene: Scene, speed: float, *, grasp: str = "friction", **kwargs) -> None:
@@ -103,6 +109,7 @@ class PhysicsExecutor(PlannedExecutor):
         self._done = 0
         self._booked = (0, 0)  # (robot, slot) the last task booked
         self.execution_time = self.wall_time = 0.0
+        self.drops = self.displaced = self.toppled = self.fell = 0
 
     # -- the simulated state between executions -------------------------------
     def _save(self) -> None:
@@ -120,7 +127,7 @@ class PhysicsExecutor(PlannedExecutor):
 
     # -- Executor --------------------------------------------------------------
     def reset(self, scene: Scene) -> None:
-        """New episode: the scene posed, masses and frictions set, the clock at 0."""
+        """New episode: the scene posed, masses and frictions set, the clock and the counts at 0."""
         from dual_retrieval_env.mmas.dynamic_execution import DEFAULT_FRICTION, DEFAULT_MASS
 
         self._forget()
@@ -132,21 +139,58 @@ class PhysicsExecutor(PlannedExecutor):
         }
         self.dynamics.reset(bodies, {i: o.radius for i, o in enumerate(scene.objects)})
         self._done, self.execution_time, self.wall_time = 0, 0.0, 0.0
+        self.drops = self.displaced = self.toppled = self.fell = 0
         self._save()
 
-    def execute(self, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> None:
-        """Book the task's place slot (as ``planned`` does); the steps run in :meth:`advance`."""
+    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
+        """Book the task's place slot (as ``planned`` does), run the steps no later task can change.
+
+        The task fails (``TaskResult.failed``, ``info["dropped"]``) when its object left
+        the fingers before it left the shelf: the object stays where it lies in the
+        result's scene, and its place slot is free again.
+        """
+        self._book(obj, robot, outcome.task_motion.slot)
+        return self._result(self._advance(schedule, scene, obj))
+
+    def finish(self, schedule: Schedule, scene: Scene) -> TaskResult:
+        """The episode ended: run the remaining steps (the last place and return)."""
+        return self._result(self._advance(schedule, scene, None, final=True))
+
+    def info(self) -> dict[str, Any]:
+        """``dropped`` (False unless this step's task was dropped) and ``execution_time`` so far."""
+        return {"dropped": False, "execution_time": self.execution_time}
+
+    def metrics(self) -> dict[str, Any]:
+        """The simulated execution time and the counts of what the simulation did."""
+        return {
+            "execution_time": self.execution_time,
+            "drops": self.drops,
+            "displaced": self.displaced,
+            "toppled": self.toppled,
+            "fell": self.fell,
+        }
+
+    def _book(self, obj: int, robot: int, slot: int) -> None:
+        """Book ``robot``'s place ``slot`` for ``obj`` in the simulated state."""
         self._restore()
-        task, planner = outcome.task_motion, self.planner
-        old = planner.slots[robot][task.slot]
+        planner = self.planner
+        old = planner.slots[robot][slot]
         if old is not None and old != obj:  # long placed: cleared away, as in planned mode
             self.sim.remove_object(old)
-        planner.slots[robot][task.slot] = obj
+        planner.slots[robot][slot] = obj
         planner.placed[robot] += 1
-        self._booked = (robot, task.slot)
+        self._booked = (robot, slot)
         self._save()
 
-    def advance(self, schedule: Schedule, scene: Scene, obj: int | None, final: bool = False) -> PhysicsReport:
+    def _result(self, report: PhysicsReport) -> TaskResult:
+        """Count what one execution did; the env's view of it."""
+        self.drops += len(report.drops)
+        self.displaced += len(report.displaced)
+        self.toppled += len(report.toppled)
+        self.fell += len(report.fell)
+        return TaskResult(report.scene, report.dropped, report.target_lost, {"dropped": report.dropped})
+
+    def _advance(self, schedule: Schedule, scene: Scene, obj: int | None, final: bool = False) -> PhysicsReport:
         """Run the steps no later task can change (all of them if ``final``) and read the world back.
 
         Args:
@@ -184,8 +228,9 @@ class PhysicsExecutor(PlannedExecutor):
     def push(self, obj: int, velocity: tuple[float, float, float]) -> None:
         """A scripted contact: give object ``obj`` a velocity (m/s) in the simulated state.
 
-        It takes effect when the next steps run (:meth:`advance`), and what it does to
-        the clutter is read back like any other displacement.
+        It takes effect when the next steps run (the next :meth:`execute` or
+        :meth:`finish`), and what it does to the clutter is read back like any other
+        displacement.
         """
         body = self.sim.object_body(obj)
         if body is None:
@@ -237,64 +282,6 @@ class PhysicsExecutor(PlannedExecutor):
         report.target_lost = scene.target in gone
         report.scene = _updated(scene, moved, gone)
         return report
-
-
-class PhysicsTally:
-    """The env's side of physics mode: runs the executor's steps, keeps the episode's counts.
-
-    Attributes:
-        executor: The env's :class:`PhysicsExecutor`.
-        drops, displaced, toppled, fell: Counts this episode (objects, per event).
-        target_lost: The target toppled or fell (the episode fails).
-    """
-
-    def __init__(self, executor: PhysicsExecutor) -> None:
-        self.executor = executor
-        self.drops = self.displaced = self.toppled = self.fell = 0
-        self.target_lost, self.dropped = False, False
-
-    def _count(self, report: PhysicsReport) -> None:
-        self.drops += len(report.drops)
-        self.displaced += len(report.displaced)
-        self.toppled += len(report.toppled)
-        self.fell += len(report.fell)
-        self.target_lost |= report.target_lost
-
-    def after_task(self, env, obj: int, robot: int) -> bool:
-        """Run the steps the task just added fixed; update ``env.scene``; True if ``obj`` was dropped.
-
-        A drop undoes the task's bookkeeping: its place and return leave the schedule,
-        the pair (robot, obj) is marked failed and the T-graph replans (``env._refresh``).
-        """
-        report = self.executor.advance(env._schedule, env.scene, obj)
-        self._count(report)
-        self.dropped = report.dropped
-        env.scene = report.scene
-        if report.dropped:
-            env._schedule.abandon_last()
-            env.scene = env.scene.with_failed(robot, obj)
-            env._replans += 1
-        return report.dropped
-
-    def finish(self, env) -> None:
-        """The episode ended: run the remaining steps (the last place and return)."""
-        report = self.executor.advance(env._schedule, env.scene, None, final=True)
-        self._count(report)
-        env.scene = report.scene
-
-    def info(self) -> dict[str, Any]:
-        """Per-step info keys of physics mode."""
-        return {"dropped": self.dropped, "execution_time": self.executor.execution_time}
-
-    def metrics(self) -> dict[str, Any]:
-        """The episode metrics physics mode adds."""
-        return {
-            "execution_time": self.executor.execution_time,
-            "drops": self.drops,
-            "displaced": self.displaced,
-            "toppled": self.toppled,
-            "fell": self.fell,
-        }
 
 
 def _inside(scene: Scene, pos: np.ndarray) -> bool:
