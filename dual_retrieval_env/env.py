@@ -36,31 +36,51 @@ class DualRetrievalEnv(gym.Env):
     """Two Franka Panda arms retrieve a target cylinder from a cluttered shelf.
 
     ## Description
-    The paper's (Ahn, Kim, Nam, ICRA 2022) retrieval problem as a turn-based
-    allocation game. Each step the agent chooses one relocation task, an
-    (object, robot) pair; the T-graph (ORP) tells which objects each robot can
-    pick, the motion layer plans the arm motions (``motion="planned"``) or a
-    fitted time model prices them (``motion="tgraph"``), and the MMAS
-    sequencer overlaps one robot's pick with the other's place unless their motions
-    would collide (planned: the arms' trajectories; tgraph: the time model's rule,
-    ``timing.pick_conflict``). Maximising
-    turn-taking (the paper's objective) or minimising makespan are both rewards.
+    The retrieval problem of Ahn, Kim and Nam (ICRA 2022) as a turn-based allocation
+    game. Each step the agent chooses one relocation task, an (object, robot) pair. The
+    T-graph (ORP) tells which objects each robot can pick; the task is then carried
+    out by the executor of the ``motion`` mode, and the MMAS sequencer overlaps one
+    robot's pick with the other's place unless their motions would collide:
 
-    ## Physics
-    ``motion="physics"`` plans exactly as ``planned`` and executes every MMAS step
-    with ``stepSimulation`` at 240 Hz (:mod:`dual_retrieval_env.mmas.physics`): joint
-    position control under the Panda's torque limits, fingers closed under 70 N,
-    objects held by friction (``grasp="weld"``: welded to the hand). A step is
-    executed once no later task can change it. What the simulation does comes
-    back: a **drop** before the object left the shelf fails the task (the object
-    stays where it fell, the pair is marked failed, the T-graph replans,
-    ``info["dropped"]``); a **displaced** object (> 1 cm, > 10 deg) gets its new
-    centre in ``info["scene"]``; a **toppled** one (> 45 deg) cannot be side-grasped
-    and is taken out of play (removed), and a toppled target fails the episode.
-    ``info["execution_time"]`` is the simulated time so far; ``info["metrics"]``
-    adds ``execution_time`` (every executed step, the span ``makespan`` prices),
-    ``drops``, ``displaced``, ``toppled`` and ``fell`` (objects off the shelf).
-    Objects' ``mass`` and ``friction`` come from the scene (defaults 0.3 kg, 0.6).
+    * ``motion="planned"``: the motion layer plans the pick / standby / place / standby
+      joint trajectories (PyBullet, OMPL RRTConnect) and the arms' trajectories decide
+      the conflicts.
+    * ``motion="tgraph"``: a fitted time model prices the motions without a simulator,
+      and its rule (:func:`~dual_retrieval_env.mmas.time_model.pick_conflict`) decides
+      the conflicts.
+    * ``motion="physics"``: plans exactly as ``planned`` and executes every MMAS step
+      with ``stepSimulation`` at 240 Hz (:mod:`dual_retrieval_env.mmas.physics`): joint
+      position control under the Panda's torque limits, fingers closed under 70 N,
+      objects held by friction (``grasp="weld"``: welded to the hand). A step is
+      executed once no later task can change it. What the simulation does comes back:
+      a **drop** before the object left the shelf fails the task (the object stays
+      where it fell, the pair is marked failed, the T-graph replans,
+      ``info["dropped"]``); a **displaced** object (> 1 cm, > 10 deg) gets its new
+      centre in ``info["scene"]``; a **toppled** one (> 45 deg) cannot be
+      side-grasped and is taken out of play (removed). Objects' ``mass`` and
+      ``friction`` come from the scene (defaults 0.3 kg, 0.6).
+
+    Every step's ``info`` holds ``action_mask``, ``scene`` (an immutable snapshot),
+    ``plans``, ``last_robot``, ``turn_taking``, ``motion_failed``, ``invalid_action``,
+    ``makespan`` (s so far) and ``planning_time``; physics mode adds ``dropped`` and
+    ``execution_time`` (simulated s so far). The last step's ``info["metrics"]``
+    (also :meth:`metrics`) holds ``turn_takings``, ``turn_taking_rate``,
+    ``relocated``, ``replans``, ``success``, ``planning_time``,
+    ``planning_time_per_task``, ``makespan`` and ``allocation``; physics mode adds
+    ``execution_time`` (every executed step, the span ``makespan`` prices), ``drops``,
+    ``displaced``, ``toppled`` and ``fell`` (objects off the shelf).
+
+    ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it never
+    changes a decision or a reward. It is a
+    :class:`~dual_retrieval_env.world.wall_clock.WallClock` float, equal to any other, so
+    same-seed comparisons of infos are exact everywhere else.
+
+    Rendering: ``rgb_array`` gives frames from the chosen ``camera`` (TinyRenderer, no
+    display needed); ``human`` opens the pybullet GUI. Without a display (Linux:
+    ``DISPLAY`` unset or not answering) the GUI cannot open -- pybullet would exit the
+    process -- so the env warns (naming ``DISPLAY``), runs headless and ``render()``
+    returns None; this is what Gymnasium's ``check_env`` meets when it makes the env in
+    every render mode.
 
     ## Action Space
     ``Discrete(max_objects * num_robots)``; ``a = robot * max_objects + obj``
@@ -68,7 +88,7 @@ class DualRetrievalEnv(gym.Env):
     ``info["action_mask"]``) is True exactly for accessible (object, robot) pairs.
 
     ## Observation Space
-    A ``Dict`` of float32 ``Box`` es with fixed shapes (M = ``max_objects``,
+    A ``Dict`` of float32 ``Box`` spaces with fixed shapes (M = ``max_objects``,
     R = ``num_robots``): ``positions`` (M, 2), ``radii`` (M,), ``heights`` (M,),
     ``in_shelf`` (M,), ``target`` (M,) one-hot, ``valid`` (M,) real object slots,
     ``access`` (R, M), ``plan_next`` (R, M) one-hot first object of each robot's
@@ -77,64 +97,75 @@ class DualRetrievalEnv(gym.Env):
     ``failed`` (R, M) pairs whose motion failed.
 
     ## Rewards
-    ``reward="makespan"`` (default): minus this task's makespan increment (s), so
-    the return is minus the makespan. ``reward="turn_taking"``: +1 when the robot
-    differs from the previous task's robot. An invalid (masked) action gives
-    ``-invalid_penalty`` (default 10 for makespan, 1 for turn-taking) and changes
-    nothing; a motion failure gives 0.
+    ``reward="makespan"`` (default): minus this task's makespan increment (s), so the
+    return is minus the makespan. ``reward="turn_taking"``: +1 when the robot differs
+    from the previous task's robot (a turn-taking, the paper's objective). An invalid
+    (masked) action gives ``-invalid_penalty`` (default 10 for makespan, 1 for
+    turn-taking) and changes nothing; a motion failure gives 0. A drop in physics mode
+    counts no turn-taking, and with ``reward="makespan"`` costs the pick and carry-out
+    it took.
 
     ## Starting State
     A scene sampled from ``self.np_random`` with ``n_objects`` cylinders (neither
-    trivial nor infeasible), or ``options={"scene": Scene | dict | path}``.
+    trivial nor infeasible), or ``options={"scene": Scene | dict | path}``. The arms
+    stand at their standby poses.
 
     ## Episode End
-    Terminated when the target has left the shelf (success), or when no
-    accessible pair remains after motion failures (failure). A failed pair stays
-    failed (masked) until the next successful relocation changes the clutter;
-    then it may be tried again. Truncation only via ``max_episode_steps`` at
-    registration: :data:`dual_retrieval_env.MAX_EPISODE_STEPS` (160 = 4 steps per
-    object for up to 40 objects, whatever ``max_objects`` is).
-    ``info["metrics"]`` is added on the last step.
+    Terminated when the target has left the shelf (success), or when no accessible
+    pair remains after motion failures (failure); in physics mode also when the target
+    toppled or left the shelf other than in a hand (failure). A failed pair stays
+    failed (masked) until the next successful relocation changes the clutter; then it
+    may be tried again. Truncation only via ``max_episode_steps`` at registration:
+    :data:`dual_retrieval_env.MAX_EPISODE_STEPS` (160 = 4 steps per object for up to
+    40 objects, whatever ``max_objects`` is). ``info["metrics"]`` is added on the last
+    step.
 
     ## Arguments
-    ``n_objects`` (12), ``max_objects`` (= n_objects), ``num_robots`` (2),
-    ``shelf`` (dict or :class:`Shelf`), ``radius_range``, ``height_range``,
-    ``min_gap``, ``motion`` ("planned" | "tgraph" | "physics"), ``sequencing``
-    ("synchronized"), ``reward`` ("makespan" | "turn_taking"), ``invalid_action``
-    ("penalty" | "raise"), ``invalid_penalty``, ``speed`` (velocity scaling
-    factor in (0, 1] over the Panda datasheet joint velocity limits, as MoveIt's
+    | Argument | Type | Default | Meaning |
+    |---|---|---|---|
+    | ``n_objects`` | int | 12 | Cylinders in a sampled scene, the target included (>= 2). |
+    | ``max_objects`` | int or None | None | Object slots of the spaces (>= ``n_objects``; None: ``n_objects``). |
+    | ``num_robots`` | int | 2 | Arms (only 2 for now). |
+    | ``shelf`` | Shelf, dict or None | None | The interior (m); None: ``Shelf()``, 1.10 wide, 0.50 deep, 0.85 high. |
+    | ``radius_range`` | (float, float) | (0.025, 0.040) | Sampled cylinder radii (m). |
+    | ``height_range`` | (float, float) | (0.18, 0.25) | Sampled cylinder heights (m), at most the shelf's. |
+    | ``min_gap`` | float | 0.03 | Least gap between sampled cylinders (m): a finger fits beside each. |
+    | ``motion`` | str | "planned" | "planned", "tgraph" or "physics": how tasks are carried out (Description). |
+    | ``sequencing`` | str | "synchronized" | MMAS sequencing: the paper's synchronised steps (the only one). |
+    | ``reward`` | str | "makespan" | "makespan" or "turn_taking" (Rewards). |
+    | ``invalid_action`` | str | "penalty" | What a masked action does: "penalty" or "raise" (``ValueError``). |
+    | ``invalid_penalty`` | float or None | None | Its penalty; None: 10 with ``reward="makespan"``, else 1. |
+    | ``speed`` | float | 1.0 | Velocity scaling factor in (0, 1] (below). |
+    | ``accel_scaling`` | float | 1.0 | Acceleration and jerk scaling factor in (0, 1] (below). |
+    | ``rrt_checks`` | int | 20000 | RRTConnect's budget per query in collision checks (planned, physics). |
+    | ``render_mode`` | str or None | None | None, "rgb_array" or "human" (Description). |
+    | ``render_size`` | (int, int) | (640, 480) | Width and height of ``rgb_array`` frames (pixels). |
+    | ``camera`` | str | "front" | The ``rgb_array`` camera: "front", "top" or "side" (below). |
+    | ``grasp`` | str | "friction" | How physics mode holds a carried object: "friction" or "weld" (below). |
+
+    ``speed`` scales the Panda datasheet joint velocity limits, as MoveIt's
     ``max_velocity_scaling_factor``; in tgraph mode it scales the time model's
-    end-effector speed), ``accel_scaling`` (acceleration and jerk scaling factor in
-    (0, 1] over the datasheet limits, as MoveIt's ``max_acceleration_scaling_factor``;
-    planned mode only; default 1.0), ``rrt_checks`` (RRTConnect budget in collision checks),
-    ``render_mode`` (None | "rgb_array" | "human"), ``render_size`` ((640, 480)),
-    ``camera`` ("front" | "top" | "side": the ``rgb_array`` camera; "top" looks down
-    into the clutter from under the ceiling, "side" in through the opening from the
-    right), ``grasp`` ("friction" | "weld"; physics mode only).
-
-    ## Rendering
-    ``rgb_array``: frames from the chosen camera (TinyRenderer, no display needed).
-    ``human``: the pybullet GUI. Without a display (Linux: ``DISPLAY`` unset or not
-    answering) the GUI cannot open -- pybullet would exit the process -- so the env
-    warns (naming ``DISPLAY``), runs headless and ``render()`` returns None; this is
-    what Gymnasium's ``check_env`` meets when it makes the env in every render mode.
-
-    ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it
-    never changes a decision or a reward. It is a
-    :class:`~dual_retrieval_env.world.wall_clock.WallClock` float, equal to any other, so
-    same-seed comparisons of infos are exact everywhere else.
+    end-effector speed. ``accel_scaling`` scales the datasheet acceleration and jerk
+    limits, as MoveIt's ``max_acceleration_scaling_factor`` (planned and physics modes).
+    The "top" camera looks down into the clutter from under the ceiling, "side" in
+    through the opening from the right. ``grasp="friction"`` holds the object by the
+    fingers' contact forces only, ``"weld"`` by a constraint to the hand.
 
     ## Version History
     * v0: initial version: one (object, robot) allocation per step, T-graph access
       masks, MMAS sequencing, ``motion="planned"`` (PyBullet + OMPL) or ``"tgraph"``
-      (fitted time model). The layered package of ``docs/design.md`` (issue 11)
-      changed no behaviour of this id. ``motion="physics"``, ``camera`` and
-      ``grasp`` (issue 13) were added without changing the other modes. Session 6
-      (issue 10) changed the T-graph (the forearm's grasp footprint: fewer pairs
-      accessible, other sampled scenes for some seeds) and tgraph mode's makespans
-      (arm-vs-arm conflicts serialised by the time model's rule); spaces and info
-      keys are unchanged. Session 7 added :meth:`sample_scene` and the registration's
-      ``vector_entry_point`` (:mod:`dual_retrieval_env.vector.vector_env`); episodes are unchanged.
+      (fitted time model). Changes since, under the same id:
+
+      * The T-graph takes the forearm's grasp footprint into account (fewer pairs
+        accessible, other sampled scenes for some seeds), and tgraph mode serialises
+        arm-against-arm conflicts by the time model's rule (other makespans); spaces
+        and info keys are unchanged.
+      * The package was split into the layers of ``docs/design.md``; no behaviour
+        changed.
+      * :meth:`sample_scene` and the registration's ``vector_entry_point``
+        (:mod:`dual_retrieval_env.vector.vector_env`) were added; episodes are unchanged.
+      * ``motion="physics"``, ``camera`` and ``grasp`` were added without changing the
+        other modes.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import ast
+import inspect
 import json
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -229,3 +232,27 @@ def test_motion_failure_masks_the_pair_until_the_next_relocation(monkeypatch):
     assert info["scene"].failed == frozenset(), "a relocation clears earlier failures"
     obj_bad, robot_bad = env.decode(bad)
     assert info["action_mask"][bad] == (obj_bad in tgraph.accessible(info["scene"], robot_bad))
+
+
+#: The sections of a Gymnasium env's documentation, in order.
+SPEC_SECTIONS = [
+    "Description",
+    "Action Space",
+    "Observation Space",
+    "Rewards",
+    "Starting State",
+    "Episode End",
+    "Arguments",
+    "Version History",
+]
+
+
+def test_class_docs_are_a_gymnasium_spec_naming_every_argument_and_default():
+    doc = inspect.getdoc(DualRetrievalEnv)
+    assert [line[3:] for line in doc.splitlines() if line.startswith("## ")] == SPEC_SECTIONS
+    table = doc.split("## Arguments")[1].split("## Version History")[0]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table.splitlines() if line.startswith("| ``")]
+    documented = {name.strip("`"): ast.literal_eval(default) for name, _, default, _ in rows}
+    params = inspect.signature(DualRetrievalEnv.__init__).parameters
+    assert documented == {name: p.default for name, p in params.items() if name != "self"}
+    assert not re.search(r"\b(session|issue)s?\b", doc, re.IGNORECASE), "the docs name no work sessions or issues"
