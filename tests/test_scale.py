@@ -1,4 +1,4 @@
-"""Issue 12, scale and throughput benches: N = 40 and 60 in the wider shelf, the lockstep ceiling."""
+"""Scale and throughput benches: N = 40 and 60 in the wider shelf, the lockstep ceiling."""
 
 from __future__ import annotations
 

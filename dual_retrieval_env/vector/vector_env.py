@@ -3,7 +3,7 @@
 Gymnasium's :class:`~gymnasium.vector.AsyncVectorEnv` runs one env per process in
 lockstep: a vector step lasts as long as its slowest env, and in tgraph mode a step
 costs ~2 ms of CPU while a reset (sampling a scene) costs ~18 ms, so a worker that
-resets holds the others idle (issue 12: 0.96x one env with two workers).
+resets holds the others idle (measured: two workers gave 0.96x the throughput of one env).
 :class:`BatchedVectorEnv` gives each worker K envs and one command per vector step:
 the worker steps its K envs one after the other and sends one reply. A worker's
 share of a vector step is then a sum of K step costs, whose spread relative to its
