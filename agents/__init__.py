@@ -3,7 +3,7 @@
 Training::
 
     from agents import train
-    model_path = train(n_objects=12, timesteps=200_000, n_envs=2, motion="tgraph", out="runs/x")
+    model_path = train(n_objects=12, timesteps=200_000, n_envs=2, motion="geometric", out="runs/x")
 
 or ``dual-retrieval train --algo maskable-ppo --n-objects 12 --timesteps 200000 --out runs/x``
 (also ``python -m agents.train ...``). Using a trained model, with the same interface

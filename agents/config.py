@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from agents import ALGOS
-from dual_retrieval_env.env import MOTIONS
+from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS
 
 __all__ = ["EVAL_SEED", "TrainConfig", "VEC_ENVS"]
 
@@ -34,7 +34,7 @@ class TrainConfig:
         n_objects: Objects per scene (N).
         timesteps: Environment steps (tasks) to train for, summed over envs.
         n_envs: Parallel training envs.
-        motion: ``"tgraph"`` (fast, geometry-only) or ``"planned"`` (PyBullet).
+        motion: ``"geometric"`` (fast, geometry-only) or ``"planned"`` (PyBullet).
         seed: Seed of the model and of the training envs (``seed + i`` for env i).
         out: Output directory (created).
         eval_freq: Held-out evaluation every this many steps (0 disables).
@@ -62,7 +62,7 @@ class TrainConfig:
     n_objects: int = 12
     timesteps: int = 200_000
     n_envs: int = 2
-    motion: str = "tgraph"
+    motion: str = "geometric"
     seed: int = 0
     out: str | Path = "runs/x"
     eval_freq: int = 10_000
@@ -94,7 +94,7 @@ class TrainConfig:
         """
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
-        if self.motion not in MOTIONS:
+        if self.motion not in MOTIONS and self.motion not in MOTION_ALIASES:  # the env warns for an alias
             raise ValueError(f"motion must be one of {list(MOTIONS)}, got {self.motion!r}")
         for name, low in (
             ("timesteps", 1),

@@ -57,7 +57,7 @@ class RandomMaskedPolicy:
         return int(self.rng.choice(valid)) if valid.size else 0
 
 
-def make_env(n_objects: int = 12, motion: str = "tgraph", max_objects: int | None = None, **kwargs: Any) -> gym.Env:
+def make_env(n_objects: int = 12, motion: str = "geometric", max_objects: int | None = None, **kwargs: Any) -> gym.Env:
     """A ``DualRetrieval-v0`` env for evaluation."""
     import dual_retrieval_env  # noqa: F401 - registers the id
 
@@ -92,7 +92,7 @@ def compare(
     policies: Mapping[str, Callable],
     seeds: Sequence[int],
     n_objects: int = 12,
-    motion: str = "tgraph",
+    motion: str = "geometric",
     max_objects: int | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Every policy on the same seeds: ``{name: {"summary": ..., "rows": [...]}}``."""
@@ -131,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("model", nargs="?", default=None, help="model.zip or training directory (omit: baselines only)")
     p.add_argument("--n-objects", type=int, default=12)
     p.add_argument("--max-objects", type=int, default=None)
-    p.add_argument("--motion", choices=("tgraph", "planned"), default="tgraph")
+    p.add_argument("--motion", choices=("geometric", "planned"), default="geometric")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seeds-start", type=int, default=TEST_SEED)
     p.add_argument("--baselines", nargs="*", default=list(BASELINE_NAMES), help="built-in policies to compare")

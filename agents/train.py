@@ -17,7 +17,7 @@ from agents.config import EVAL_SEED, TrainConfig
 from agents.envs import AllocatorWrapper, SeedCycle, make_env_fn
 from agents.extra import MissingExtraError, require_rl
 from agents.trainer import train
-from dual_retrieval_env.env import MOTIONS
+from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS
 from dual_retrieval_env.world.checks import int_at_least
 
 __all__ = [
@@ -56,7 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         metavar="K",
         help="training envs per worker process (K > 1: a batched vector env of n-envs / K workers)",
     )
-    p.add_argument("--motion", choices=MOTIONS, default="tgraph")
+    p.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default="geometric")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/x"), help="output directory")
     p.add_argument("--eval-freq", type=_non_negative, default=10_000, help="held-out evaluation period (steps; 0: off)")

@@ -23,7 +23,7 @@ Design choices (kept deliberately simple):
   of 10 s), which brings typical returns to about -1..-3 for the value function.
   No VecNormalize: the observation is used as is (it is already in metres and
   0/1 flags), so a saved ``model.zip`` needs no extra statistics and a model
-  trained with ``motion="tgraph"`` can be evaluated with ``motion="planned"`` (same
+  trained with ``motion="geometric"`` can be evaluated with ``motion="planned"`` (same
   spaces). The Monitor sits inside the scaling, so TensorBoard's
   ``rollout/ep_rew_mean`` is minus the makespan in seconds.
 * **Held-out evaluation.** ``MaskableEvalCallback`` every ``eval_freq`` steps on the

@@ -37,7 +37,7 @@ from typing import Any
 from baselines.bench.backends import BACKENDS, Backend, BackendUnavailable, JobFailed, make_backend
 from baselines.bench.results import BenchLock, ResultsError
 from baselines.policies import registry
-from dual_retrieval_env.env import MOTIONS
+from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS
 from dual_retrieval_env.world.checks import int_at_least, positive_seconds
 
 PROG = "dual-retrieval"
@@ -58,6 +58,10 @@ class _Parser(argparse.ArgumentParser):
 _count = int_at_least(1)
 
 
+#: The --motion help: the modes (a former name is accepted, with a note on stderr).
+MOTION_HELP = "planned: PyBullet arm motions; geometric: the fitted time model (fast); physics: planned, then simulated"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``dual-retrieval``."""
     parser = _Parser(prog=PROG, description="Two-manipulator object retrieval: experiments.")
@@ -73,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--n-objects", nargs="+", type=_count, default=[12], metavar="N")
     bench.add_argument("--episodes", type=_count, default=10, help="instances per N")
     bench.add_argument("--seed", type=int, default=0, help="benchmark seed (instances derive from it)")
-    bench.add_argument("--motion", choices=MOTIONS, default="planned")
+    bench.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default="planned", help=MOTION_HELP)
     bench.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     bench.add_argument("--time-limit", type=positive_seconds, default=200.0, help="TAMP time limit per episode (s)")
     bench.add_argument(
@@ -96,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--n-objects", type=_count, default=12)
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--scene", type=Path, default=None, help="scene JSON (default: sampled from --seed)")
-    run.add_argument("--motion", choices=MOTIONS, default="planned")
+    run.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default="planned", help=MOTION_HELP)
     for name, entry in registry.group(registry.COMMAND_GROUP).items():
         if name in BUILT_IN:
             continue
@@ -296,6 +300,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 2
+        if getattr(args, "motion", None) in MOTION_ALIASES:
+            new = MOTION_ALIASES[args.motion]
+            print(f"{PROG}: --motion {args.motion} is deprecated, use --motion {new} (the same mode)", file=sys.stderr)
+            args.motion = new
         func = BUILT_IN.get(args.command) or args.func
         return func(args)
     except UsageError as e:

@@ -1,10 +1,10 @@
 """Bench throughput (episodes/s) of each backend: serial, the local process pool, Ray.
 
 The same jobs on each (``baselines.bench.runner.run_bench``): ``search`` on 8 sampled
-instances at N = 12, in tgraph mode (tens of milliseconds an episode) and in planned
+instances at N = 12, in geometric mode (tens of milliseconds an episode) and in planned
 mode (about a second). Wall time covers everything a user waits for -- the pool's
 process start-up and imports, ``ray.init`` of a local instance -- so start-up
-dominates in tgraph mode; the rows are checked equal to the serial ones (timing aside).
+dominates in geometric mode; the rows are checked equal to the serial ones (timing aside).
 
     python -m benchmarks.backends [--episodes 8] [--workers 2] [--motions tgraph planned]
 """
@@ -26,7 +26,7 @@ TIMING = {"planning_time", "planning_time_per_task", "allocation_time", "tamp_ti
 def throughput(
     episodes: int = 8,
     workers: int = 2,
-    motions: tuple[str, ...] = ("tgraph", "planned"),
+    motions: tuple[str, ...] = ("geometric", "planned"),
     n: int = 12,
     seed: int = 0,
     log: Callable = print,
@@ -85,7 +85,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--motions", nargs="+", default=["tgraph", "planned"], choices=["tgraph", "planned"])
+    ap.add_argument("--motions", nargs="+", default=["geometric", "planned"], choices=["geometric", "planned"])
     args = ap.parse_args(argv)
     print(table(*throughput_table(throughput(args.episodes, args.workers, tuple(args.motions)))))
     return 0

@@ -1,4 +1,4 @@
-"""Calibrate the tgraph-mode time model per action kind against planned motions.
+"""Calibrate the geometric-mode time model per action kind against planned motions.
 
 Runs planned-mode episodes (``motion="planned"``) with the ``distance`` and
 ``random`` policies, records every executed task's four planned action durations

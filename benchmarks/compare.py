@@ -1,4 +1,4 @@
-"""Speed of the working tree against a baseline commit, measured side by side (issue 12).
+"""Speed of the working tree against a baseline commit, measured side by side.
 
     python benchmarks/compare.py                      # against 8a2372f (~6 min)
     python benchmarks/compare.py --baseline d707f78 --quick   # (< 3 min)
@@ -15,13 +15,13 @@ the machine's load hits both sides alike; each figure is the median over repetit
 
 Figures, per side:
 
-* tgraph mode, N = 12 and 20: a random masked policy (seeded) plays whole episodes
+* geometric mode, N = 12 and 20: a random masked policy (seeded) plays whole episodes
   for ``--seconds``; steps/s counts resets in the time; reset (ms) is one
   ``env.reset(seed=)`` (sampling included), step (ms) one ``env.step``;
 * Search, N = 20 (``--search-n``): ``baselines.search_allocation`` on the initial
   scene of ``--search-scenes`` sampled scenes, each with a cold T-graph cache
   (``tgraph.clear_caches()``), so the T-graphs of the states it visits count (the
-  issue's "Search" figure, as ``benchmarks/planning.py`` measures it), mean ms;
+  "Search" figure, as ``benchmarks/planning.py`` measures it), mean ms;
 * planned mode, N = 12 and 20 (``--planned-n``): ``info["metrics"]["planning_time_per_task"]``
   (the TAMP time per task) of ``--tamp-episodes`` random-policy episodes, and their
   env steps/s (wall time of the episodes, resets included; the sequencer's
@@ -64,8 +64,14 @@ def quiet():  # pybullet prints on connect (C-level stdout)
         finally:
             sys.stdout.flush(); os.dup2(saved, 1); os.close(saved)
 
+def geometry_only_env(n):  # the mode's name changed ("tgraph" before): each side gets its own
+    try:
+        return gym.make("DualRetrieval-v0", n_objects=n, motion="geometric")
+    except ValueError:
+        return gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph")
+
 def tgraph(n, seconds, seed):
-    env = gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph")
+    env = geometry_only_env(n)
     env.reset(seed=seed)  # imports, maps and caches warm outside the timer
     rng = np.random.default_rng(seed)
     t_reset = t_step = 0.0
@@ -147,7 +153,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--quick", action="store_true", help="2 repetitions, 3 s per tgraph figure, 1 planned episode")
     ap.add_argument("--reps", type=int, default=None, help="repetitions per side (3; quick 2)")
     ap.add_argument("--seconds", type=float, default=None, help="timed seconds per tgraph figure (10; quick 3)")
-    ap.add_argument("--n-objects", type=int, nargs="+", default=[12, 20], help="tgraph-mode N values")
+    ap.add_argument("--n-objects", type=int, nargs="+", default=[12, 20], help="geometric-mode N values")
     ap.add_argument("--tamp-episodes", type=int, default=None, help="planned episodes per N (2; quick 1; 0 skips)")
     ap.add_argument("--planned-n", type=int, nargs="+", default=[12, 20], help="planned-mode N values")
     ap.add_argument("--search-n", type=int, nargs="*", default=[20], help="N values of the cold Search figure")

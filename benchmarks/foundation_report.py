@@ -1,4 +1,4 @@
-"""Scene, T-graph and motion figures over sampled instances (issue #2's report).
+"""Scene, T-graph and motion figures over sampled instances.
 
 Over ``--scenes`` sampled scenes: the mean relocation-plan length per robot, the
 resample rate of the instance sampler, the share of first tasks whose arm motion
@@ -7,7 +7,7 @@ was found, and the time per T-graph build and per task motion.
     python benchmarks/foundation_report.py --scenes 100 --n-objects 20
     python benchmarks/foundation_report.py --forced 30 --n-objects 20 --no-motion
 
-``--forced K`` also plays K tgraph-mode episodes of the Distance policy and prints
+``--forced K`` also plays K geometric-mode episodes of the Distance policy and prints
 the share of its decisions where only one arm could take the object it chose (a
 forced allocation, whatever the policy) and its turn-taking rate.
 """
@@ -45,13 +45,13 @@ def first_task(scene) -> tuple[int, int] | None:
 
 
 def forced_decisions(episodes: int, n_objects: int, seed: int) -> tuple[float, int, float]:
-    """(share of forced decisions, decisions, mean turn-taking rate) of Distance in tgraph mode."""
+    """(share of forced decisions, decisions, mean turn-taking rate) of Distance in geometric mode."""
     import gymnasium as gym
 
     import dual_retrieval_env  # noqa: F401  (registers the id)
     from baselines import make_policy
 
-    env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="geometric")
     policy = make_policy("distance")
     forced, decisions, rates = 0, 0, []
     try:

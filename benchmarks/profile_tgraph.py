@@ -1,6 +1,6 @@
-"""Where tgraph-mode time goes: cProfile of ``env.reset`` and ``env.step`` (issue 12).
+"""Where geometric-mode time goes: cProfile of ``env.reset`` and ``env.step``.
 
-A random masked policy plays whole episodes in ``motion="tgraph"``; one profiler
+A random masked policy plays whole episodes in ``motion="geometric"``; one profiler
 records the resets and another the steps, so each table shows only its own calls.
 Rows are the top functions by cumulative time, with the share of the profiled total
 (the profiler's own overhead inflates the absolute times by about 2x; read shares).
@@ -29,7 +29,7 @@ from benchmarks.common import table  # noqa: E402
 
 def profile(n: int, episodes: int, seed: int = 0) -> tuple[pstats.Stats, pstats.Stats, int]:
     """Profiles of the resets and of the steps of ``episodes`` random episodes; also the step count."""
-    env = gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=n, motion="geometric")
     env.reset(seed=seed)  # imports and capability maps outside the profile
     rng = np.random.default_rng(seed)
     on_reset, on_step = cProfile.Profile(), cProfile.Profile()

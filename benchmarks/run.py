@@ -170,7 +170,7 @@ def main(argv=None) -> int:
             "`dual-retrieval bench` jobs (`baselines.bench.runner.run_bench`): `search` on 8 instances at N = 12, "
             "tgraph and planned mode, on 2 cores; rows checked equal to the serial ones. Wall time includes each "
             "backend's start-up (pool processes and their imports, `ray.init` of a local instance), which dominates "
-            "in tgraph mode, where an episode takes tens of milliseconds.",
+            "in geometric mode, where an episode takes tens of milliseconds.",
             backends.throughput_table(rows),
         )
 
@@ -181,8 +181,8 @@ def main(argv=None) -> int:
             "Memory (resident set size)",
             "`VmRSS` from /proc/self/status in a fresh process, N = 12, `env.reset(seed=i)` repeatedly. "
             "The T-graph caches (sweeps, graphs, robot views and plans, each a bounded LRU in `memo.scene_cache`) "
-            "hold up to 4,096 states each, so tgraph-mode RSS grows until they are full (the largest fill at about "
-            "1,000-2,000 resets at N = 12) and then levels off; the issue-12 target is at most 150 MiB after 1,000.",
+            "hold up to 4,096 states each, so geometric-mode RSS grows until they are full (the largest fill at about "
+            "1,000-2,000 resets at N = 12) and then levels off; the target is at most 150 MiB after 1,000.",
             throughput.memory_table(rows),
         )
 

@@ -27,7 +27,7 @@ Each measurement runs until both a minimum number of episodes and a minimum wall
 time are reached, or a time cap. The tgraph rows run ``reps`` times, alternating,
 and their steps and seconds are summed, so the ratios are side by side.
 
-Memory: ``VmRSS`` after 1, 100, 1,000 and 4,000 resets (tgraph mode) and after 1 and 100
+Memory: ``VmRSS`` after 1, 100, 1,000 and 4,000 resets (geometric mode) and after 1 and 100
 resets (planned mode), each in a fresh subprocess (``python -m
 benchmarks.throughput --memory MODE COUNTS``) so earlier benchmarks do not pollute it.
 """
@@ -201,14 +201,14 @@ def throughput(quick: bool, log=print, reps: int | None = None) -> list[dict]:
     runs: dict[str, list[dict]] = {k: [] for k, _ in kinds}
     for rep in range(reps):
         for kind, fn in kinds:
-            r = fn("tgraph", 12, *tg, rep)
+            r = fn("geometric", 12, *tg, rep)
             log(f"  throughput tgraph {kind} (rep {rep + 1}/{reps}): {r['steps']} steps in {r['seconds']:.1f} s")
             runs[kind].append(r)
     out = []
     base = None
     for kind, _ in kinds:
         r = _merge(runs[kind])
-        r.update(motion="tgraph", kind=kind, n=12)
+        r.update(motion="geometric", kind=kind, n=12)
         if kind == "1 env":
             base = r["steps"] / r["seconds"]
             steps_cpu = np.concatenate([run["steps_cpu"] for run in runs[kind]])
@@ -261,7 +261,7 @@ def throughput_table(rows: list[dict]):
 
 def ceiling_note(rows: list[dict]) -> str:
     """The sentence under the table: the lockstep ceiling from the single env's step times."""
-    r = next((r for r in rows if r["motion"] == "tgraph" and r["kind"] == "1 env"), None)
+    r = next((r for r in rows if r["motion"] == "geometric" and r["kind"] == "1 env"), None)
     if r is None or r.get("ceiling") is None:
         return ""
     return (
@@ -324,7 +324,7 @@ def _memory_child(motion: str, counts: list[int], n: int = 12) -> dict:
 def memory(quick: bool, log=print) -> list[dict]:
     """RSS after many resets, each mode in a fresh subprocess."""
     # tgraph: 4,000 resets too, by when the largest LRU caches (4,096 states) are full and RSS levels off.
-    jobs = [("tgraph", [1, 100, 1000] + ([] if quick else [4000])), ("planned", [1, 100] if not quick else [1, 20])]
+    jobs = [("geometric", [1, 100, 1000] + ([] if quick else [4000])), ("planned", [1, 100] if not quick else [1, 20])]
     out = []
     for motion, counts in jobs:
         cmd = [sys.executable, "-m", "benchmarks.throughput", "--memory", motion, *map(str, counts)]

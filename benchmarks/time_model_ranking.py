@@ -1,7 +1,7 @@
 """Does the tgraph time model rank robot assignments like the planned motions do?
 
 For sampled instances (seeds from ``--seed``, disjoint from the calibration's), the
-object sequence of Search (``make_policy("search")`` played in tgraph mode) is
+object sequence of Search (``make_policy("search")`` played in geometric mode) is
 fixed, and EVERY robot assignment of it that the T-graph allows (each object
 accessible to its robot at its turn) is scored twice:
 
@@ -21,7 +21,7 @@ best assignment loses to the planned best (regret).
 The disagreement is then taken apart: the planned durations are also sequenced
 without the conflict predicate ("unchecked"), so tau(fitted, unchecked) measures the
 model's durations alone and tau(unchecked, planned) what arm-vs-arm serialisation
-reorders, with the makespan it adds per assignment ("serialised"). Last, tgraph mode
+reorders, with the makespan it adds per assignment ("serialised"). Last, geometric mode
 as the env runs it: the fitted durations sequenced with the tgraph executor's
 conflict rule (:func:`dual_retrieval_env.mmas.time_model.pick_conflict`), whose precision and
 recall against the planned conflict checks of the same assignments are printed too.
@@ -57,13 +57,13 @@ from dual_retrieval_env.world.scene import Scene  # noqa: E402
 
 
 def search_sequence(n_objects: int, seed: int) -> tuple[Scene, list[int]]:
-    """The sampled scene of ``seed`` and Search's object sequence on it (tgraph mode)."""
+    """The sampled scene of ``seed`` and Search's object sequence on it (geometric mode)."""
     import gymnasium as gym
 
     import dual_retrieval_env  # noqa: F401
     from baselines import make_policy
 
-    env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="geometric")
     obs, info = env.reset(seed=seed)
     scene = info["scene"]
     policy = make_policy("search")
@@ -107,10 +107,10 @@ def model_makespan(model: TimeModel, scene: Scene, seq: list[int], robots: tuple
 
 
 def tgraph_makespan(scene: Scene, seq: list[int], robots: tuple[int, ...]) -> float:
-    """The makespan tgraph mode gives: its executor's durations and conflict rule, as the env sequences."""
-    from dual_retrieval_env.mmas.executors import TGraphExecutor
+    """The makespan geometric mode gives: its executor's durations and conflict rule, as the env sequences."""
+    from dual_retrieval_env.mmas.executors import GeometricExecutor
 
-    ex, s = TGraphExecutor(1.0), scene
+    ex, s = GeometricExecutor(1.0), scene
     ex.reset(scene)
     schedule = Schedule(scene.num_robots, ex.conflict)
     for o, r in zip(seq, robots):
@@ -293,7 +293,7 @@ def main(argv: list[str] | None = None) -> None:
         f"precision {tp}/{pred} ({100 * tp / max(pred, 1):.1f} %), recall {tp}/{real} ({100 * tp / max(real, 1):.1f} %)"
     )
     print(
-        f"tgraph mode as the env runs it (fitted durations + the conflict rule): tau mean {np.nanmean(t_rule):.3f}, "
+        f"geometric mode as the env runs it (fitted durations + the conflict rule): tau mean {np.nanmean(t_rule):.3f}, "
         f"median {np.nanmedian(t_rule):.3f}; regret mean {np.mean(reg_rule):.2f} s"
     )
     print(f"regret of the model's best (planned s): fitted mean {np.mean(reg):.2f}, old mean {np.mean(reg_old):.2f}")

@@ -1,4 +1,4 @@
-"""Where a 2-worker async vector env's time goes (tgraph mode): the issue-12 diagnosis.
+"""Where a 2-worker async vector env's time goes (geometric mode).
 
     python -m benchmarks.vector_diag            # N = 12, 8 s of vector steps
     python -m benchmarks.vector_diag --per-worker 4   # also the batched env, 4 envs per worker
@@ -78,14 +78,14 @@ def busy(n: int, seconds: float, seed: int = 0, per_worker: int | None = None) -
 
 
 def make(n: int, per_worker: int | None):
-    """The 2-worker vector env of the diagnosis (tgraph mode)."""
-    return make_vector("tgraph", n, per_worker)
+    """The 2-worker vector env of the diagnosis (geometric mode)."""
+    return make_vector("geometric", n, per_worker)
 
 
 def per_step_costs(n: int, seed: int = 3, number: int = 2000) -> dict:
     """Microseconds per step of the vector env's own work around one env's step."""
     with quiet_stdout():
-        env = gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph")
+        env = gym.make("DualRetrieval-v0", n_objects=n, motion="geometric")
     obs, info = env.reset(seed=seed)
     obs, reward, term, trunc, info = env.step(int(np.flatnonzero(info["action_mask"])[0]))
     shm = create_shared_memory(env.observation_space, n=2)
@@ -136,7 +136,7 @@ class PoolReset(gym.Wrapper):
 def _pool_single(n: int, scenes: list[Scene], seconds: float, seed: int) -> float:
     """Steps/s of one env resetting from ``scenes``."""
     with quiet_stdout():
-        env = PoolReset(gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph"), scenes)
+        env = PoolReset(gym.make("DualRetrieval-v0", n_objects=n, motion="geometric"), scenes)
         _, info = env.reset(seed=seed)
     rng, steps, t0 = np.random.default_rng(seed), 0, time.perf_counter()
     try:
@@ -158,7 +158,7 @@ def _pool_vector(n: int, scenes: list[Scene], seconds: float, seed: int) -> floa
             num_envs=2,
             vectorization_mode="async",
             n_objects=n,
-            motion="tgraph",
+            motion="geometric",
             # Both workers walk the same pool (their actions, hence their episodes, differ).
             wrappers=[lambda e: PoolReset(e, scenes)],
         )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -12,9 +13,9 @@ from dual_retrieval_env import observations, tgraph
 from dual_retrieval_env.arm.time_parameterisation import check_scaling
 from dual_retrieval_env.mmas.executors import (
     Executor,
+    GeometricExecutor,
     PlannedExecutor,
     TaskResult,
-    TGraphExecutor,
     gui_possible,
 )
 from dual_retrieval_env.mmas.physics import GRASPS, PhysicsExecutor
@@ -26,7 +27,9 @@ from dual_retrieval_env.world.pairs import ActionCodec, as_action
 from dual_retrieval_env.world.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
 from dual_retrieval_env.world.wall_clock import Stopwatch, WallClock
 
-MOTIONS = ("planned", "tgraph", "physics")
+MOTIONS = ("planned", "geometric", "physics")
+#: Former names of the motion modes, still accepted with a ``DeprecationWarning``.
+MOTION_ALIASES = {"tgraph": "geometric"}
 REWARDS = ("makespan", "turn_taking")
 INVALID_ACTIONS = ("penalty", "raise")
 SEQUENCINGS = ("synchronized",)
@@ -45,7 +48,7 @@ class DualRetrievalEnv(gym.Env):
     * ``motion="planned"``: the motion layer plans the pick / standby / place / standby
       joint trajectories (PyBullet, OMPL RRTConnect) and the arms' trajectories decide
       the conflicts.
-    * ``motion="tgraph"``: a fitted time model prices the motions without a simulator,
+    * ``motion="geometric"``: a fitted time model prices the motions without a simulator,
       and its rule (:func:`~dual_retrieval_env.mmas.time_model.pick_conflict`) decides
       the conflicts.
     * ``motion="physics"``: plans exactly as ``planned`` and executes every MMAS step
@@ -130,7 +133,7 @@ class DualRetrievalEnv(gym.Env):
     | ``radius_range`` | (float, float) | (0.025, 0.040) | Sampled cylinder radii (m). |
     | ``height_range`` | (float, float) | (0.18, 0.25) | Sampled cylinder heights (m), at most the shelf's. |
     | ``min_gap`` | float | 0.03 | Least gap between sampled cylinders (m): a finger fits beside each. |
-    | ``motion`` | str | "planned" | "planned", "tgraph" or "physics": how tasks are carried out (Description). |
+    | ``motion`` | str | "planned" | "planned", "geometric" or "physics": how tasks are carried out (Description). |
     | ``sequencing`` | str | "synchronized" | MMAS sequencing: the paper's synchronised steps (the only one). |
     | ``reward`` | str | "makespan" | "makespan" or "turn_taking" (Rewards). |
     | ``invalid_action`` | str | "penalty" | What a masked action does: "penalty" or "raise" (``ValueError``). |
@@ -144,7 +147,7 @@ class DualRetrievalEnv(gym.Env):
     | ``grasp`` | str | "friction" | How physics mode holds a carried object: "friction" or "weld" (below). |
 
     ``speed`` scales the Panda datasheet joint velocity limits, as MoveIt's
-    ``max_velocity_scaling_factor``; in tgraph mode it scales the time model's
+    ``max_velocity_scaling_factor``; in geometric mode it scales the time model's
     end-effector speed. ``accel_scaling`` scales the datasheet acceleration and jerk
     limits, as MoveIt's ``max_acceleration_scaling_factor`` (planned and physics modes).
     The "top" camera looks down into the clutter from under the ceiling, "side" in
@@ -153,11 +156,11 @@ class DualRetrievalEnv(gym.Env):
 
     ## Version History
     * v0: initial version: one (object, robot) allocation per step, T-graph access
-      masks, MMAS sequencing, ``motion="planned"`` (PyBullet + OMPL) or ``"tgraph"``
+      masks, MMAS sequencing, ``motion="planned"`` (PyBullet + OMPL) or ``"geometric"``
       (fitted time model). Changes since, under the same id:
 
       * The T-graph takes the forearm's grasp footprint into account (fewer pairs
-        accessible, other sampled scenes for some seeds), and tgraph mode serialises
+        accessible, other sampled scenes for some seeds), and geometric mode serialises
         arm-against-arm conflicts by the time model's rule (other makespans); spaces
         and info keys are unchanged.
       * The package was split into the layers of ``docs/design.md``; no behaviour
@@ -197,7 +200,7 @@ class DualRetrievalEnv(gym.Env):
         check_int("max_objects", max_objects, n_objects)
         if num_robots != 2:
             raise ValueError(f"num_robots must be 2 for now, got {num_robots!r}")
-        check_choice("motion", motion, MOTIONS)
+        motion = resolve_motion(motion)
         check_choice("sequencing", sequencing, SEQUENCINGS)
         check_choice("reward", reward, REWARDS)
         check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
@@ -355,11 +358,11 @@ class DualRetrievalEnv(gym.Env):
     def _make_executor(self, scene: Scene) -> Executor:
         """The executor of ``motion`` (the only place the env tells the modes apart).
 
-        With the GUI open, tgraph mode is carried out by the planned executor: the time
+        With the GUI open, geometric mode is carried out by the planned executor: the time
         model moves no arms for the GUI to show.
         """
-        if self.motion == "tgraph" and not self._gui:
-            return TGraphExecutor(self.speed, render_size=self.render_size, camera=self.camera)
+        if self.motion == "geometric" and not self._gui:
+            return GeometricExecutor(self.speed, render_size=self.render_size, camera=self.camera)
         kind, extra = (PhysicsExecutor, {"grasp": self.grasp}) if self.motion == "physics" else (PlannedExecutor, {})
         return kind(
             scene,
@@ -437,6 +440,24 @@ class DualRetrievalEnv(gym.Env):
     def schedule(self) -> Schedule:
         """The MMAS schedule of the current episode (for Gantt charts)."""
         return self._schedule
+
+
+def resolve_motion(motion: str) -> str:
+    """The current name of a motion mode.
+
+    A former name (:data:`MOTION_ALIASES`: ``"tgraph"`` is ``"geometric"``, renamed
+    because the T-graph runs in every mode; what sets this one apart is that it
+    plans no arm motion) warns with a ``DeprecationWarning`` and maps to its new name.
+
+    Raises:
+        ValueError: If ``motion`` names no mode.
+    """
+    if motion in MOTION_ALIASES:
+        new = MOTION_ALIASES[motion]
+        warnings.warn(f"motion={motion!r} is deprecated, use motion={new!r} (the same mode)", DeprecationWarning, 3)
+        return new
+    check_choice("motion", motion, MOTIONS)
+    return motion
 
 
 def _scene_from_options(options: dict[str, Any]) -> Scene:

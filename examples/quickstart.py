@@ -18,7 +18,7 @@ from dual_retrieval_env.render import save_png
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--motion", default="planned", choices=["planned", "tgraph"])
+    parser.add_argument("--motion", default="planned", choices=["planned", "geometric"])
     parser.add_argument("--n-objects", type=int, default=12)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out-dir", default=".")

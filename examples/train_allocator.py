@@ -4,7 +4,7 @@
     python examples/train_allocator.py --timesteps 200000 --out runs/ppo_n12
     tensorboard --logdir runs/ppo_n12/tb
 
-Training uses the fast geometry-only motion model (``motion="tgraph"``); the same
+Training uses the fast geometry-only motion model (``motion="geometric"``); the same
 model can be evaluated with ``--eval-motion planned`` (PyBullet motions), as the
 spaces do not depend on the motion mode.
 """
@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
     parser.add_argument("--episodes", type=int, default=100, help="held-out test scenes")
-    parser.add_argument("--eval-motion", choices=("tgraph", "planned"), default="tgraph")
+    parser.add_argument("--eval-motion", choices=("geometric", "planned"), default="geometric")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
 

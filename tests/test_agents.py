@@ -51,7 +51,7 @@ def test_training_writes_model_checkpoints_logs(trained: Path) -> None:
 
 def test_loaded_policy_plays_only_unmasked_actions(trained: Path) -> None:
     policy = load_policy(trained)
-    env = gym.make("DualRetrieval-v0", n_objects=N, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=N, motion="geometric")
     for seed in range(30_000, 30_005):
         policy.reset(seed=seed)
         obs, info = env.reset(seed=seed)
@@ -75,7 +75,7 @@ def test_load_policy_accepts_directory_and_rejects_missing(trained: Path, tmp_pa
 
 def test_policy_falls_back_to_a_valid_action(trained: Path) -> None:
     policy = load_policy(trained)
-    env = gym.make("DualRetrieval-v0", n_objects=N, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=N, motion="geometric")
     obs, info = env.reset(seed=1)
 
     class Wrong:  # a model that always predicts a masked action
@@ -90,7 +90,7 @@ def test_policy_falls_back_to_a_valid_action(trained: Path) -> None:
 
 
 def test_policy_rejects_an_env_of_another_size(trained: Path) -> None:
-    env = gym.make("DualRetrieval-v0", n_objects=N + 1, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=N + 1, motion="geometric")
     obs, info = env.reset(seed=0)
     with pytest.raises(ValueError, match="max_objects"):
         load_policy(trained)(obs, info)
@@ -102,7 +102,7 @@ def test_masks_reach_subprocess_workers() -> None:
 
     from agents.train import make_env_fn
 
-    venv = SubprocVecEnv([make_env_fn({"n_objects": N, "motion": "tgraph"}, 0.1) for _ in range(2)])
+    venv = SubprocVecEnv([make_env_fn({"n_objects": N, "motion": "geometric"}, 0.1) for _ in range(2)])
     try:
         venv.seed(3)
         venv.reset()
@@ -117,7 +117,7 @@ def test_evaluation_helpers() -> None:
     s = res["random-masked"]["summary"]
     assert s["episodes"] == 3 and s["success_rate"] == 1.0 and s["invalid_actions"] == 0
     assert "random-masked" in markdown_table(res, None)
-    env = gym.make("DualRetrieval-v0", n_objects=N, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=N, motion="geometric")
     a = run_episodes(RandomMaskedPolicy(), env, [7, 8])
     b = run_episodes(RandomMaskedPolicy(), env, [7, 8])
     assert [r["makespan"] for r in a] == [r["makespan"] for r in b]  # seeded per episode
@@ -140,7 +140,7 @@ def test_train_parser_and_bad_arguments(tmp_path: Path) -> None:
             "--n-envs",
             "2",
             "--motion",
-            "tgraph",
+            "geometric",
             "--seed",
             "0",
             "--out",
@@ -226,7 +226,7 @@ def test_batched_vec_env_gives_the_dummy_vec_envs_episodes() -> None:
     from agents.batched import BatchedVecEnv
     from agents.train import make_env_fn
 
-    fns = [make_env_fn({"n_objects": N, "motion": "tgraph"}, 0.1) for _ in range(4)]
+    fns = [make_env_fn({"n_objects": N, "motion": "geometric"}, 0.1) for _ in range(4)]
     dummy, batched = DummyVecEnv(fns), BatchedVecEnv(fns, workers=2)
     try:
         assert batched.workers == 2 and batched.num_envs == 4
@@ -292,7 +292,7 @@ def test_seed_cycle_envs_are_not_prefetched() -> None:
     from agents.train import make_env_fn
     from dual_retrieval_env.vector.env_batch import EnvBatch
 
-    kwargs = {"n_objects": N, "motion": "tgraph"}
+    kwargs = {"n_objects": N, "motion": "geometric"}
     batch = EnvBatch([make_env_fn(kwargs, seeds=[1, 2])(), make_env_fn(kwargs)()], trusted=(Monitor,))
     assert batch.can_prefetch == [False, True]
     batch.close()

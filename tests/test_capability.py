@@ -80,7 +80,7 @@ def test_default_layout_map_ships_with_the_package():
 
 
 def test_default_layout_both_arms_pick_most_of_the_floor():
-    # The bar: at least 75 % of the floor pickable by both arms, every spot
+    # The layout's bar: at least 75 % of the floor pickable by both arms, every spot
     # but the back corners by the side walls pickable by some arm.
     cov = floor_coverage(DEFAULT_ROBOTS, step=0.05)
     assert cov.both >= 0.75

@@ -16,7 +16,7 @@ from baselines.bench import jobs, report, runner
 from baselines.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["bench", "--n-objects", "5", "--episodes", "2", "--motion", "tgraph", "--no-progress"]
+TINY = ["bench", "--n-objects", "5", "--episodes", "2", "--motion", "geometric", "--no-progress"]
 #: Wall-clock columns: the only ones allowed to differ between runs.
 TIMING = {"planning_time", "planning_time_per_task", "allocation_time", "tamp_time", "tamp_time_per_task"}
 
@@ -107,7 +107,7 @@ def test_scenes_are_reused_from_files(tiny_bench, tmp_path):
                 "--policies",
                 "greedy",
                 "--motion",
-                "tgraph",
+                "geometric",
                 "--no-progress",
                 "--scenes",
                 str(tiny_bench / "scenes"),
@@ -194,7 +194,7 @@ def test_python_dash_m_reports_without_traceback(tmp_path):
 
 
 def test_run_prints_metrics(capsys):
-    assert main(["run", "--policy", "search", "--n-objects", "6", "--motion", "tgraph"]) == 0
+    assert main(["run", "--policy", "search", "--n-objects", "6", "--motion", "geometric"]) == 0
     row = json.loads(capsys.readouterr().out)
     assert row["policy"] == "search" and row["success"] == 1
 

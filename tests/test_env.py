@@ -17,7 +17,7 @@ from dual_retrieval_env import tgraph
 from dual_retrieval_env.env import DualRetrievalEnv
 from dual_retrieval_env.world.scene import Scene
 
-MODES = ["tgraph", pytest.param("planned", marks=pytest.mark.planned)]
+MODES = ["geometric", pytest.param("planned", marks=pytest.mark.planned)]
 
 
 def random_episode(env, seed, rng_seed=0, max_steps=200):
@@ -38,12 +38,12 @@ def same(a, b):
 
 
 def test_check_env_tgraph():
-    check_env(gym.make("DualRetrieval-v0", n_objects=8, motion="tgraph").unwrapped, skip_render_check=True)
+    check_env(gym.make("DualRetrieval-v0", n_objects=8, motion="geometric").unwrapped, skip_render_check=True)
 
 
 @pytest.mark.parametrize("motion", MODES)
 def test_same_seed_same_episode(motion):
-    n = 12 if motion == "tgraph" else 6
+    n = 12 if motion == "geometric" else 6
     e1 = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
     e2 = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
     try:
@@ -56,7 +56,7 @@ def test_same_seed_same_episode(motion):
 
 
 def test_encode_decode_and_mask_match_tgraph():
-    env = gym.make("DualRetrieval-v0", n_objects=10, max_objects=14, motion="tgraph").unwrapped
+    env = gym.make("DualRetrieval-v0", n_objects=10, max_objects=14, motion="geometric").unwrapped
     obs, info = env.reset(seed=1)
     assert env.action_space.n == 28 and len(info["action_mask"]) == 28
     for a in range(env.action_space.n):
@@ -69,7 +69,7 @@ def test_encode_decode_and_mask_match_tgraph():
 
 
 def test_every_unmasked_accepted_every_masked_noop():
-    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph").unwrapped
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="geometric").unwrapped
     obs, info = env.reset(seed=5)
     scene = info["scene"]
     for a in np.flatnonzero(~info["action_mask"]):
@@ -84,7 +84,7 @@ def test_every_unmasked_accepted_every_masked_noop():
 
 
 def test_invalid_action_raise_mode():
-    env = gym.make("DualRetrieval-v0", n_objects=8, motion="tgraph", invalid_action="raise").unwrapped
+    env = gym.make("DualRetrieval-v0", n_objects=8, motion="geometric", invalid_action="raise").unwrapped
     _, info = env.reset(seed=0)
     bad = int(np.flatnonzero(~info["action_mask"])[0])
     with pytest.raises(ValueError, match="masked"):
@@ -95,7 +95,7 @@ def test_invalid_action_raise_mode():
 
 @pytest.mark.parametrize("n", [2, 5, 12, 20])
 def test_random_masked_episodes_end(n):
-    env = gym.make("DualRetrieval-v0", n_objects=n, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=n, motion="geometric")
     for seed in range(3):
         trace = random_episode(env, seed=seed, rng_seed=seed)
         info = trace[-1][-1]
@@ -106,7 +106,7 @@ def test_random_masked_episodes_end(n):
 
 
 def test_turn_taking_reward():
-    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph", reward="turn_taking")
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="geometric", reward="turn_taking")
     trace = random_episode(env, seed=2)
     m = trace[-1][-1]["metrics"]
     assert sum(t[1] for t in trace[1:]) == m["turn_takings"]
@@ -116,7 +116,7 @@ def test_reset_with_scene_dict_scene_and_path(tmp_path):
     scene = Scene.sample(9, np.random.default_rng(4))
     path = tmp_path / "scene.json"
     scene.save(path)
-    env = gym.make("DualRetrieval-v0", n_objects=9, motion="tgraph").unwrapped
+    env = gym.make("DualRetrieval-v0", n_objects=9, motion="geometric").unwrapped
     for spec in (scene, scene.to_dict(), str(path), path):
         _, info = env.reset(options={"scene": spec})
         assert info["scene"] == scene
@@ -128,7 +128,7 @@ def test_reset_with_scene_dict_scene_and_path(tmp_path):
     with pytest.raises(ValueError, match="missing"):
         env.reset(options={"scene": path})
     with pytest.raises(ValueError, match="at most 5 objects"):
-        gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph").unwrapped.reset(options={"scene": scene})
+        gym.make("DualRetrieval-v0", n_objects=5, motion="geometric").unwrapped.reset(options={"scene": scene})
 
 
 @pytest.mark.parametrize(
@@ -151,11 +151,11 @@ def test_reset_with_scene_dict_scene_and_path(tmp_path):
 )
 def test_bad_arguments_name_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=name):
-        DualRetrievalEnv(**{"motion": "tgraph", **kwargs})
+        DualRetrievalEnv(**{"motion": "geometric", **kwargs})
 
 
 def test_close_twice_is_fine():
-    env = gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=6, motion="geometric")
     env.reset(seed=0)
     env.close()
     env.close()
@@ -163,7 +163,7 @@ def test_close_twice_is_fine():
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_vector_env_runs_whole_episodes(mode):
-    envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode=mode, n_objects=8, motion="tgraph")
+    envs = gym.make_vec("DualRetrieval-v0", num_envs=2, vectorization_mode=mode, n_objects=8, motion="geometric")
     try:
         obs, info = envs.reset(seed=0)
         finished, rng = 0, np.random.default_rng(0)
@@ -212,7 +212,7 @@ def test_alternating_beats_one_robot_on_a_column(motion):
 def test_motion_failure_masks_the_pair_until_the_next_relocation(monkeypatch):
     from dual_retrieval_env.mmas.executors import TaskOutcome
 
-    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph").unwrapped
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="geometric").unwrapped
     obs, info = env.reset(seed=4)
     valid = np.flatnonzero(info["action_mask"])
     assert len(valid) >= 2, "this seed offers two accessible pairs"
@@ -256,3 +256,14 @@ def test_class_docs_are_a_gymnasium_spec_naming_every_argument_and_default():
     params = inspect.signature(DualRetrievalEnv.__init__).parameters
     assert documented == {name: p.default for name, p in params.items() if name != "self"}
     assert not re.search(r"\b(session|issue)s?\b", doc, re.IGNORECASE), "the docs name no work sessions or issues"
+
+
+def test_the_former_mode_name_warns_and_runs_the_geometric_mode():
+    with pytest.warns(DeprecationWarning, match="motion='tgraph' is deprecated, use motion='geometric'"):
+        old = DualRetrievalEnv(n_objects=8, motion="tgraph")
+    new = DualRetrievalEnv(n_objects=8, motion="geometric")
+    assert old.motion == new.motion == "geometric"
+    (_, a), (_, b) = old.reset(seed=4), new.reset(seed=4)
+    assert a["scene"] == b["scene"] and np.array_equal(a["action_mask"], b["action_mask"])
+    old.close()
+    new.close()

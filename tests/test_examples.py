@@ -28,7 +28,7 @@ def test_plan_scene(tmp_path, capsys):
     assert (tmp_path / "scene.png").stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("motion", ["tgraph", "planned"])
+@pytest.mark.parametrize("motion", ["geometric", "planned"])
 def test_quickstart(tmp_path, capsys, motion):
     run_example(
         "quickstart.py",
@@ -46,7 +46,7 @@ def test_sweep_config(tmp_path, capsys):
 
     out = tmp_path / "sweep"
     assert main(["sweep", str(EXAMPLES / "sweep.toml"), "--out", str(out), "--no-progress"]) == 0
-    assert "## wide/tgraph/seed1: layout wide" in capsys.readouterr().out
+    assert "## wide/geometric/seed1: layout wide" in capsys.readouterr().out
     assert (out / "episodes.csv").read_text().count("\n") == 1 + 16
 
 

@@ -27,7 +27,7 @@ def test_after_relocation_clears_failed_pairs():
 def test_env_and_plan_chain_reach_the_same_state():
     # Robot 1 has failed on o3 (index 2); robot 0 relocates o1 (index 1).
     scene = fig3a().with_failed(1, 2)
-    env = gym.make("DualRetrieval-v0", n_objects=scene.n_objects, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=scene.n_objects, motion="geometric")
     try:
         env.reset(seed=0, options={"scene": scene})
         _, _, _, _, info = env.step(env.unwrapped.encode(1, 0))

@@ -17,7 +17,7 @@ import dual_retrieval_env
 gym.register_envs(dual_retrieval_env)
 IDS = [env_id for env_id, spec in gym.registry.items() if str(spec.entry_point).startswith("dual_retrieval_env.")]
 N = 5
-MODES = ["tgraph", pytest.param("planned", marks=pytest.mark.planned)]
+MODES = ["geometric", pytest.param("planned", marks=pytest.mark.planned)]
 
 
 def test_register_envs_and_limit() -> None:

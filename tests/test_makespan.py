@@ -23,7 +23,7 @@ MODEL = TimeModel()
 
 
 def model_makespan(scene: Scene, tasks, prefix=()) -> float | None:
-    """Time-model MMAS makespan of ``tasks`` (after ``prefix``), with tgraph mode's
+    """Time-model MMAS makespan of ``tasks`` (after ``prefix``), with geometric mode's
     conflict rule; None if infeasible."""
     slots = [sum(1 for t in prefix if t[1] == k) for k in range(scene.num_robots)]
     timed, first = list(prefix), scene
@@ -139,7 +139,7 @@ def run(env, policy, scene: Scene) -> dict:
 
 
 def test_tgraph_makespan_never_worse_than_search():
-    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="geometric")
     ms, search = make_policy("makespan"), make_policy("search")
     compared = 0
     for seed in range(20):
@@ -181,7 +181,7 @@ def test_cli_bench(tmp_path):
         "--episodes",
         "2",
         "--motion",
-        "tgraph",
+        "geometric",
         "--no-progress",
         "--out",
         str(out),

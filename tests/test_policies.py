@@ -191,7 +191,7 @@ def test_policies_read_last_robot_from_obs_when_info_lacks_it():
 # -- the real env --------------------------------------------------------------------------
 @pytest.mark.parametrize("name", baselines.POLICY_NAMES)
 def test_policies_finish_tgraph_episodes(name):
-    env = gym.make("DualRetrieval-v0", n_objects=12, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=12, motion="geometric")
     policy = make_policy(name)
     for seed in range(5):
         obs, info = env.reset(seed=seed)
@@ -232,7 +232,7 @@ def test_policies_finish_planned_episode():
 
 def test_policies_in_a_sync_vector_env():
     n_envs = 3
-    envs = gym.make_vec("DualRetrieval-v0", num_envs=n_envs, vectorization_mode="sync", n_objects=8, motion="tgraph")
+    envs = gym.make_vec("DualRetrieval-v0", num_envs=n_envs, vectorization_mode="sync", n_objects=8, motion="geometric")
     policies = [make_policy(name) for name in ("search", "greedy", "random")]
     obs, info = envs.reset(seed=0)
     for k, p in enumerate(policies):

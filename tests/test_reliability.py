@@ -57,7 +57,7 @@ def rss_mb() -> float:
 # -- property tests: malformed scene dicts --------------------------------------------
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("DualRetrieval-v0", n_objects=8, max_objects=MAX_OBJECTS, motion="tgraph").unwrapped
+    e = gym.make("DualRetrieval-v0", n_objects=8, max_objects=MAX_OBJECTS, motion="geometric").unwrapped
     yield e
     e.close()
 
@@ -306,18 +306,18 @@ def play_random_episode(env, seed: int) -> None:
         assert m["allocation"][-1][0] == scene.target and not scene.target_present
     else:  # failure: the target is still there and motion failures closed every pair
         assert scene.target_present and m["replans"] > 0 and not info["action_mask"].any()
-    if env.unwrapped.motion == "tgraph":
+    if env.unwrapped.motion == "geometric":
         assert m["success"] and m["replans"] == 0
 
 
 #: 1,000 episodes in all: planned mode costs ~2-20 s an episode, so 50 planned, 950 tgraph.
-SOAK = {"tgraph": 950, "planned": 50}
+SOAK = {"geometric": 950, "planned": 50}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("motion", ["tgraph", pytest.param("planned", marks=pytest.mark.planned)])
+@pytest.mark.parametrize("motion", ["geometric", pytest.param("planned", marks=pytest.mark.planned)])
 def test_soak_random_masked_episodes(motion):
-    """1,000 random-masked-action episodes over N = 2..30: 950 in tgraph mode and, since
+    """1,000 random-masked-action episodes over N = 2..30: 950 in geometric mode and, since
     a planned episode takes seconds, 50 in planned mode (about 10-15 min together).
 
     No exception, every episode terminates, and the metrics agree: relocated ==
@@ -367,7 +367,7 @@ DETERMINISM_SCRIPT = textwrap.dedent(
                 "rewards": [repr(float(r)) for r in rewards], "obs_sum": repr(obs_sum),
                 "scene": info["scene"].to_dict()}
 
-    out = [episode(n, s, "tgraph", p) for n in (5, 12, 20) for s in (0, 1) for p in ("random", "search", "greedy")]
+    out = [episode(n, s, "geometric", p) for n in (5, 12, 20) for s in (0, 1) for p in ("random", "search", "greedy")]
     out.append(episode(6, 0, "planned", "search"))
     sys.stdout.write("\\nRESULT " + json.dumps(out, sort_keys=True) + "\\n")
     """
@@ -422,7 +422,7 @@ def make_close_cycles(cycles: int) -> tuple[float, list[int]]:
         env = gym.make(
             "DualRetrieval-v0",
             n_objects=6 + k % 5,
-            motion="planned" if planned else "tgraph",
+            motion="planned" if planned else "geometric",
             render_mode="rgb_array" if render else None,
             render_size=(48, 36),
         )
@@ -448,7 +448,18 @@ def test_make_close_cycles_500():
 
 
 # -- CLI bad inputs (what tests/test_cli.py does not cover yet) ----------------------------
-TINY = ["bench", "--n-objects", "5", "--episodes", "1", "--motion", "tgraph", "--no-progress", "--policies", "greedy"]
+TINY = [
+    "bench",
+    "--n-objects",
+    "5",
+    "--episodes",
+    "1",
+    "--motion",
+    "geometric",
+    "--no-progress",
+    "--policies",
+    "greedy",
+]
 
 
 def one_line_error(capsys) -> str:
@@ -463,9 +474,9 @@ def one_line_error(capsys) -> str:
     [
         (TINY + ["--episodes", "-1"], "positive integer"),
         (TINY + ["--episodes", "two"], "positive integer"),
-        (["run", "--policy", "nope", "--motion", "tgraph"], "unknown policy 'nope'"),
-        (["run", "--n-objects", "-2", "--motion", "tgraph"], "positive integer"),
-        (["run", "--scene", "/nonexistent/scene.json", "--motion", "tgraph"], "does not exist"),
+        (["run", "--policy", "nope", "--motion", "geometric"], "unknown policy 'nope'"),
+        (["run", "--n-objects", "-2", "--motion", "geometric"], "positive integer"),
+        (["run", "--scene", "/nonexistent/scene.json", "--motion", "geometric"], "does not exist"),
         (TINY + ["--scenes", "/nonexistent/dir"], "does not exist"),
         (["bench", "--bogus-flag"], "unrecognized"),
         (["frobnicate"], "invalid choice"),
@@ -487,7 +498,7 @@ def test_cli_corrupt_scene_files_exit_2(tmp_path, capsys, content, command):
     if command == "bench":
         argv = TINY + ["--scenes", str(bad), "--out", str(tmp_path / "o")]
     else:
-        argv = ["run", "--scene", str(bad), "--motion", "tgraph"]
+        argv = ["run", "--scene", str(bad), "--motion", "geometric"]
     assert cli_main(argv) == 2
     assert "bad.json" in one_line_error(capsys)
 

@@ -16,7 +16,7 @@ def first_valid(obs, info):
     return int(np.flatnonzero(info["action_mask"])[0])
 
 
-@pytest.mark.parametrize("motion", ["tgraph", "planned"])
+@pytest.mark.parametrize("motion", ["geometric", "planned"])
 def test_rgb_array_frame(motion, tmp_path):
     env = gym.make("DualRetrieval-v0", n_objects=6, motion=motion, render_mode="rgb_array", render_size=(320, 240))
     try:
@@ -33,14 +33,14 @@ def test_rgb_array_frame(motion, tmp_path):
 
 
 def test_render_without_mode_returns_none():
-    env = gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph")
+    env = gym.make("DualRetrieval-v0", n_objects=5, motion="geometric")
     env.reset(seed=0)
     assert env.render() is None
     env.close()
 
 
 def test_episode_gif(tmp_path):
-    env = gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph", render_mode="rgb_array", render_size=(160, 120))
+    env = gym.make("DualRetrieval-v0", n_objects=5, motion="geometric", render_mode="rgb_array", render_size=(160, 120))
     try:
         metrics = record_episode_gif(env, first_valid, tmp_path / "ep.gif", seed=1)
     finally:
@@ -55,7 +55,9 @@ def test_record_video_wrapper(tmp_path):
     require("moviepy", "test")
     from gymnasium.wrappers import RecordVideo
 
-    base = gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph", render_mode="rgb_array", render_size=(160, 120))
+    base = gym.make(
+        "DualRetrieval-v0", n_objects=5, motion="geometric", render_mode="rgb_array", render_size=(160, 120)
+    )
     env = RecordVideo(base, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
     obs, info = env.reset(seed=0)
     done = False
@@ -71,7 +73,7 @@ def test_make_close_cycles_leave_no_connection():
     before = set(open_connections())
     for k in range(200):
         # Every 20th cycle opens a real pybullet client (planned mode).
-        motion = "planned" if k % 20 == 0 else "tgraph"
+        motion = "planned" if k % 20 == 0 else "geometric"
         env = gym.make("DualRetrieval-v0", n_objects=5, motion=motion)
         env.reset(seed=k)
         env.close()
@@ -84,7 +86,7 @@ from gymnasium.utils.env_checker import check_env
 from dual_retrieval_env.sim.client import Sim
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
-    env = gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph", render_mode="human")
+    env = gym.make("DualRetrieval-v0", n_objects=5, motion="geometric", render_mode="human")
     env.reset(seed=0)
     assert env.render() is None
     env.close()
@@ -97,7 +99,7 @@ else:
     raise AssertionError("Sim(gui=True) opened without a display")
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
-    check_env(gym.make("DualRetrieval-v0", n_objects=5, motion="tgraph").unwrapped)
+    check_env(gym.make("DualRetrieval-v0", n_objects=5, motion="geometric").unwrapped)
 print("HEADLESS-OK")
 """
 
@@ -120,7 +122,7 @@ def test_cameras_differ_and_bad_camera_raises():
         env = gym.make(
             "DualRetrieval-v0",
             n_objects=6,
-            motion="tgraph",
+            motion="geometric",
             render_mode="rgb_array",
             render_size=(160, 120),
             camera=camera,
@@ -133,4 +135,4 @@ def test_cameras_differ_and_bad_camera_raises():
     for a, b in (("front", "top"), ("front", "side"), ("top", "side")):
         assert np.abs(frames[a] - frames[b]).mean() > 10, f"{a} and {b} give the same image"
     with pytest.raises(ValueError, match="camera"):
-        gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph", camera="back")
+        gym.make("DualRetrieval-v0", n_objects=6, motion="geometric", camera="back")

@@ -1,6 +1,6 @@
 """Crash-safe benches: kill and resume, torn lines, the lock, ``dual-retrieval report``.
 
-All runs are tgraph mode, N = 12, 3 instances, 2 policies (6 episodes, seconds each).
+All runs are geometric mode, N = 12, 3 instances, 2 policies (6 episodes, seconds each).
 """
 
 from __future__ import annotations

@@ -48,9 +48,9 @@ def test_default_shelf_cannot_hold_60():
 
 @pytest.mark.parametrize("n", [40, 60])
 def test_scale_shelf_runs_in_tgraph_mode(n):
-    metrics = _search_episode(n, "tgraph")
+    metrics = _search_episode(n, "geometric")
     assert metrics["success"] and metrics["relocated"] >= 2
-    assert _search_episode(n, "tgraph")["allocation"] == metrics["allocation"]
+    assert _search_episode(n, "geometric")["allocation"] == metrics["allocation"]
 
 
 def test_scale_shelf_runs_in_planned_mode_at_60():
@@ -81,7 +81,7 @@ def test_lockstep_ceiling_prices_the_imbalance():
 
 def test_vector_bench_refuses_unknown_mask_source():
     with pytest.raises(ValueError, match="masks"):
-        throughput.vector("tgraph", 8, 1, 0.0, 1.0, masks="obs")
+        throughput.vector("geometric", 8, 1, 0.0, 1.0, masks="obs")
 
 
 def test_vector_bench_rows_run_the_batched_env():
@@ -92,12 +92,12 @@ def test_vector_bench_rows_run_the_batched_env():
         "2-worker batched, 2 per worker, infos masks",
         "2-worker batched, 2 per worker, action_masks()",
     ]
-    r = vector_bench.vector("tgraph", 6, 2, 0.0, 20.0, masks="call", per_worker=2)
+    r = vector_bench.vector("geometric", 6, 2, 0.0, 20.0, masks="call", per_worker=2)
     assert r["episodes"] >= 2 and r["steps"] >= r["episodes"]
 
 
 def test_ceiling_note_names_the_figures():
-    row = {"motion": "tgraph", "kind": "1 env", "ceiling": 1.31, "ceiling_quarter_resets": 1.55}
+    row = {"motion": "geometric", "kind": "1 env", "ceiling": 1.31, "ceiling_quarter_resets": 1.55}
     row.update(ceiling_free_resets=1.71, reset_share=0.47, step_cpu_ms=2.27, reset_cpu_ms=15.3)
     note = throughput.ceiling_note([row])
     assert "1.31x one env" in note and "2.27 ms" in note and "15.3 ms" in note and "47 %" in note
@@ -121,7 +121,7 @@ def test_vector_diag_reports_busy_workers_and_their_threads():
 
 
 def test_memory_child_reports_cache_fill_and_rss_after_clearing():
-    out = throughput._memory_child("tgraph", [1, 2], n=8)
+    out = throughput._memory_child("geometric", [1, 2], n=8)
     assert set(out["after"]) == set(out["gc_objects"]) == set(out["caches"]) == {"1", "2"}
     fill = out["caches"]["2"]["dual_retrieval_env.tgraph.access._reach"]
     used, size = map(int, fill.split("/"))
@@ -133,7 +133,7 @@ def test_pool_reset_walks_its_scenes_and_yields_to_an_explicit_scene():
     from benchmarks.vector_diag import PoolReset
 
     scenes = [Scene.sample(6, np.random.default_rng(k)) for k in range(2)]
-    env = PoolReset(gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph"), scenes)
+    env = PoolReset(gym.make("DualRetrieval-v0", n_objects=6, motion="geometric"), scenes)
     try:
         got = [env.reset(seed=k)[1]["scene"] for k in range(3)]
         assert got == [scenes[0], scenes[1], scenes[0]]
@@ -141,9 +141,9 @@ def test_pool_reset_walks_its_scenes_and_yields_to_an_explicit_scene():
     finally:
         env.close()
     with pytest.raises(ValueError, match="at least one scene"):
-        PoolReset(gym.make("DualRetrieval-v0", n_objects=6, motion="tgraph"), [])
+        PoolReset(gym.make("DualRetrieval-v0", n_objects=6, motion="geometric"), [])
 
 
 def test_independent_runs_two_children_and_sums_them():
-    r = throughput.independent("tgraph", 6, 1, 0.0, 2.0)
+    r = throughput.independent("geometric", 6, 1, 0.0, 2.0)
     assert r["episodes"] >= 2 and r["steps"] >= r["episodes"] and r["seconds"] > 0

@@ -20,7 +20,7 @@ policies = ["search", "distance"]
 n_objects = [12]
 episodes = 2
 seeds = [0]
-motions = ["tgraph"]
+motions = ["geometric"]
 layouts = ["default", "wide"]
 
 [layouts]
@@ -37,7 +37,7 @@ wide = [[-0.40, -0.30], [0.40, -0.30]]
         (("episodes = 2", "episodes = true"), "sweep.episodes: expected a positive int, got True"),
         (("episodes = 2", "episode = 2"), "sweep.episode: unknown key (expected one of: policies,"),
         (('"distance"]', '"nope"]'), "sweep.policies[1]: unknown policy 'nope'"),
-        (('motions = ["tgraph"]', 'motions = ["teleport"]'), "sweep.motions[0]: unknown motion mode 'teleport'"),
+        (('motions = ["geometric"]', 'motions = ["teleport"]'), "sweep.motions[0]: unknown motion mode 'teleport'"),
         (('"wide"]', '"narrow"]'), "sweep.layouts[1]: unknown layout 'narrow'; defined: default, wide"),
         (("seeds = [0]", "seeds = [0, 0]"), "sweep.seeds[1]: 0 is listed twice"),
         (("[-0.40, -0.30], [0.40", "[-0.10, -0.30], [0.10"), "layouts.wide: robots[1] stands 0.200 m from robots[0]"),
@@ -71,7 +71,7 @@ def test_sweep_tree_combined_report_and_report_command(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--no-progress"]) == 0
     cells = sweep.cell_dirs(out)
-    assert [c.relative_to(out).as_posix() for c in cells] == ["default/tgraph/seed0", "wide/tgraph/seed0"]
+    assert [c.relative_to(out).as_posix() for c in cells] == ["default/geometric/seed0", "wide/geometric/seed0"]
     for cell in cells:
         assert len(rows_of(cell)) == 4 and (cell / "summary.md").is_file() and (cell / "scenes").is_dir()
     with open(out / "episodes.csv", newline="") as f:
@@ -91,7 +91,7 @@ def test_sweep_tree_combined_report_and_report_command(tmp_path, capsys):
         ("wide", "distance"),
     ]
     md = (out / "summary.md").read_text()
-    assert "## default/tgraph/seed0: layout default" in md and "## wide/tgraph/seed0: layout wide" in md
+    assert "## default/geometric/seed0: layout default" in md and "## wide/geometric/seed0: layout wide" in md
     before = {name: (out / name).read_bytes() for name in ("summary.md", "summary.json", "episodes.csv")}
     (out / "summary.md").unlink()
     capsys.readouterr()

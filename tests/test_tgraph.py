@@ -44,7 +44,7 @@ def on_line(robot, y):
 
 
 def test_column_with_a_hand_gap_behind_each_object():
-    # The column: 4 cm free behind each cylinder. A round-capped hand band
+    # A column with a hand gap: 4 cm free behind each cylinder. A round-capped hand band
     # reached ~0.07 m + r past the grasp point and blocked even the front object;
     # the hand's flat face stops 0.039 m short of it, so the front one is pickable
     # by both arms, as the motion layer confirms (tests/test_motion.py).

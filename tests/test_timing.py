@@ -1,4 +1,4 @@
-"""Tests of the per-kind fitted time model of ``motion="tgraph"`` (dual_retrieval_env.mmas.time_model)."""
+"""Tests of the per-kind fitted time model of ``motion="geometric"`` (dual_retrieval_env.mmas.time_model)."""
 
 from __future__ import annotations
 

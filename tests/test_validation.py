@@ -59,7 +59,7 @@ def test_builds_and_closes_its_own_sim_with_the_same_verdict(planner):
 
 
 def test_column_scene_tgraph_agrees_with_the_motion_layer(planner):
-    # The column (4 cm free behind each cylinder): the T-graph grants the
+    # A column with a hand gap (4 cm free behind each cylinder): the T-graph grants the
     # front object to both arms and blocks the one behind it; the motion layer, trying
     # every approach, agrees on both counts.
     objs = tuple(SceneObject(0.0, y, 0.03, 0.20) for y in (0.06, 0.16, 0.26, 0.36))

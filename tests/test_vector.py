@@ -11,7 +11,7 @@ import dual_retrieval_env  # noqa: F401  (registers the id)
 from dual_retrieval_env.vector.env_batch import EnvBatch, resets_through
 from dual_retrieval_env.vector.vector_env import BatchedVectorEnv, split
 
-KW = dict(n_objects=6, motion="tgraph")
+KW = dict(n_objects=6, motion="geometric")
 
 
 def batched(num_envs=4, workers=2, **kwargs):

@@ -1,4 +1,4 @@
-"""A tiny bench shared by the results, Ray and sweep tests: tgraph mode, N = 12, 3 instances, 2 policies."""
+"""A tiny bench shared by the results, Ray and sweep tests: geometric mode, N = 12, 3 instances, 2 policies."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 from baselines.bench import results
 
 BENCH = ["bench", "--policies", "search", "distance", "--n-objects", "12", "--episodes", "3"]
-BENCH += ["--motion", "tgraph", "--no-progress"]
+BENCH += ["--motion", "geometric", "--no-progress"]
 #: Episodes of :data:`BENCH`.
 TOTAL = 6
 #: Wall-clock columns: the only ones allowed to differ between runs.

@@ -102,7 +102,7 @@ def run_bench(
     Args:
         policies: Policy specs (built-in names or ``ppo:PATH``).
         instances: The shared instances.
-        motion: The env's motion mode, ``"planned"`` or ``"tgraph"``.
+        motion: The env's motion mode, ``"planned"`` or ``"geometric"``.
         time_limit: TAMP time limit per episode (s).
         workers: Processes of the default local backend; 1 runs in this process.
         max_objects: The env's object slots (default: each instance's N).

@@ -8,7 +8,7 @@ seeds. The config (``examples/sweep.toml``)::
     n_objects = [12, 16]              # required: positive ints
     episodes = 10                     # instances per (layout, seed, N); default 10
     seeds = [0, 1]                    # bench seeds; default [0]
-    motions = ["tgraph"]              # "tgraph" / "planned" / "physics"; default ["planned"]
+    motions = ["geometric"]              # "geometric" / "planned" / "physics"; default ["planned"]
     layouts = ["default", "wide"]     # names of layouts; default ["default"]
     time_limit = 200.0                # TAMP time limit per episode (s); default 200
     max_objects = 16                  # env object slots; default: each instance's N
@@ -49,7 +49,7 @@ from baselines.bench.jobs import COLUMNS, PHYSICS_COLUMNS, PHYSICS_KEYS
 from baselines.bench.results import CSV_NAME, read_rows, write_rows
 from baselines.bench.runner import LoggedBench, make_jobs, run_logged, sample_instances, save_instances
 from baselines.policies import registry
-from dual_retrieval_env.env import MOTIONS
+from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS, resolve_motion
 from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 __all__ = ["CELL_KEYS", "Cell", "ConfigError", "SweepConfig", "cell_dirs", "is_sweep", "load_config", "plan"]
@@ -234,6 +234,8 @@ def _policy(value: Any, name: str) -> str:
 
 
 def _motion(value: Any, name: str) -> str:
+    if value in MOTION_ALIASES:  # a former name: warns, and the results say the current one
+        return resolve_motion(value)
     if value not in MOTIONS:
         raise ConfigError(f"{name}: unknown motion mode {value!r}; valid: {', '.join(MOTIONS)}")
     return value

@@ -11,7 +11,7 @@ makespan itself:
            of the tasks executed so far followed by the node's tasks,
 
 with the durations of the geometry-only :class:`~dual_retrieval_env.mmas.time_model.TimeModel`
-(the one ``motion="tgraph"`` executes with), at ``speed`` (default 1.0), place slot =
+(the one ``motion="geometric"`` executes with), at ``speed`` (default 1.0), place slot =
 the number of tasks that robot has already done. A task's durations depend only on
 the node's scene (fixed by the initial robot and the depth), the robot and its
 slot, so they are memoised per (initial robot, depth, robot, slot).
@@ -19,7 +19,7 @@ slot, so they are memoised per (initial robot, depth, robot, slot).
 Optimality. An added task never shortens a schedule, so g never decreases along a
 path; with the goal check on expansion (as in Search), the first goal expanded has
 the minimal time-model makespan over every allocation of the tree. Ties go to the
-node generated first. In ``motion="tgraph"`` the env uses exactly this time model and
+node generated first. In ``motion="geometric"`` the env uses exactly this time model and
 sequencer, so the episode makespan equals ``Allocation.cost`` when no replanning
 happens, and it is never larger than Search's (whose allocation lies in the same
 tree). In ``motion="planned"`` the real trajectory durations differ and the
@@ -82,9 +82,9 @@ class MakespanCost:
         prefix: Tasks already executed, in order, with their durations.
         time_model: Durations of the tasks; the default :class:`TimeModel` if None.
         speed: The speed factor of the durations.
-        scene: The episode's scene: its bases give tgraph mode's conflict rule
+        scene: The episode's scene: its bases give geometric mode's conflict rule
             (:func:`timing.actions_conflict`), so the predicted makespan is the one
-            tgraph mode executes. None: no conflicts.
+            geometric mode executes. None: no conflicts.
     """
 
     def __init__(

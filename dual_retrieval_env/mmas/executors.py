@@ -1,6 +1,6 @@
 """How the env carries out relocation tasks: the executors' interface, geometry only, planned arms.
 
-``TGraphExecutor`` (``motion="tgraph"``) takes durations from the fitted
+``GeometricExecutor`` (``motion="geometric"``) takes durations from the fitted
 :class:`~dual_retrieval_env.mmas.time_model.TimeModel`; nothing moves and no simulator is
 started until a frame is rendered. ``PlannedExecutor`` (``motion="planned"``)
 plans the pick / standby / place / standby joint trajectories with the motion
@@ -37,7 +37,7 @@ class TaskOutcome:
     """What planning one task produced.
 
     Attributes:
-        ok: Whether motions were found (always True in tgraph mode).
+        ok: Whether motions were found (always True in geometric mode).
         reason: Why planning failed, else None.
         durations: Durations of pick, standby, place, standby (s).
         motions: Per-action motion payloads for the conflict predicate, or None.
@@ -77,7 +77,7 @@ class TaskResult:
 
 
 class Executor(Protocol):
-    """How the env carries out relocation tasks (``motion="tgraph"``, ``"planned"`` or ``"physics"``).
+    """How the env carries out relocation tasks (``motion="geometric"``, ``"planned"`` or ``"physics"``).
 
     The env owns the schedule and the scene: an executor reads them and reports what
     changed in a :class:`TaskResult`.
@@ -171,7 +171,7 @@ class ExecutorBase:
         return {}
 
 
-class TGraphExecutor(ExecutorBase):
+class GeometricExecutor(ExecutorBase):
     """Geometry-only execution with the fitted time model."""
 
     def __init__(

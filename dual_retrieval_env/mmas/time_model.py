@@ -1,4 +1,4 @@
-"""The time model of ``motion="tgraph"`` (pure, no simulator): per-kind linear fits.
+"""The time model of ``motion="geometric"`` (pure, no simulator): per-kind linear fits.
 
 In the geometry-only mode no arm moves, so each action's duration is predicted
 from the scene. The planned motions (``motion="planned"``, :mod:`motion`) are
@@ -200,7 +200,7 @@ def pick_entry_x(scene: Scene, obj: int, robot: int) -> float | None:
 
 
 def pick_conflict(scene: Scene, picker: int, other: int, entry_x: float) -> bool:
-    """tgraph mode's arm-vs-arm conflict rule: may a pick by ``picker`` entering at
+    """geometric mode's arm-vs-arm conflict rule: may a pick by ``picker`` entering at
     ``entry_x`` (:func:`pick_entry_x`) not share a step with a place of ``other``, or
     with its return from the place slot?
 
@@ -218,7 +218,7 @@ def pick_conflict(scene: Scene, picker: int, other: int, entry_x: float) -> bool
 
 
 def task_motions(scene: Scene, obj: int, robot: int) -> tuple[float | None, None, None, None]:
-    """The motion payloads tgraph mode gives a task's four actions: the pick's entry x
+    """The motion payloads geometric mode gives a task's four actions: the pick's entry x
     (:func:`pick_entry_x`), nothing for the others; :func:`actions_conflict` reads them."""
     return (pick_entry_x(scene, obj, robot), None, None, None)
 

@@ -71,7 +71,7 @@ GROUPS = 8
 @functools.cache
 def _kernel():
     """The compiled kernel's module, or None without numba (imported on first use: numba
-    takes about 0.5 s and some 60 MiB to load, which tgraph-mode runs never need)."""
+    takes about 0.5 s and some 60 MiB to load, which geometric-mode runs never need)."""
     try:
         from dual_retrieval_env.motion import separation_kernel
     except ImportError:  # numba is a dependency; this is the fallback
@@ -112,7 +112,7 @@ class Separation:
 
     @property
     def model(self) -> HullModel:
-        """The arm's hull model (built on first use: tgraph-mode envs never need it)."""
+        """The arm's hull model (built on first use: geometric-mode envs never need it)."""
         if self._model is None:
             self._model = hull_model()
             self._self = np.array(self_pairs(SELF_SKIP), dtype=int).reshape(-1, 2)

@@ -11,7 +11,7 @@ and a few µs per call, so that every segment, Cartesian line and RRT edge can a
 Inputs are packed arrays (numba's dispatch cost grows with the number of arguments);
 :func:`pack_obstacles` and :func:`pack_load` document their layouts. This module
 imports numba: :mod:`~dual_retrieval_env.motion.separation` imports it on the first
-certificate, so tgraph-mode runs never load it. The compiled code is cached on disk
+certificate, so geometric-mode runs never load it. The compiled code is cached on disk
 (``__pycache__``) after the first run.
 """
 

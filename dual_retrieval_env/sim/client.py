@@ -17,7 +17,7 @@ which horizontal side grasps 0.05-0.2 m above the shelf floor are comfortable ov
 whole shelf depth. Each robot has a side table (top at ``TABLE_Z`` = 0.08 m) holding its place
 slots, outside the shelf on the robot's own side.
 
-In ``planned`` and ``tgraph`` mode nothing is simulated dynamically (``stepSimulation``
+In ``planned`` and ``geometric`` mode nothing is simulated dynamically (``stepSimulation``
 is never called): bodies are kinematically posed and queried for contacts.
 ``motion="physics"`` steps the same world through the calls of
 :mod:`dual_retrieval_env.sim.dynamics`. Cylinders get a small mass only so

@@ -5,7 +5,7 @@ Sim layer. Thin wrappers, one pybullet call each, so that the physics executor
 pybullet: time stepping, joint motors, dynamics parameters, contact queries after a
 step, in-memory states (the planner poses bodies kinematically between executions,
 and the simulated state is restored afterwards) and the optional weld constraint.
-Nothing here is called in ``planned`` or ``tgraph`` mode.
+Nothing here is called in ``planned`` or ``geometric`` mode.
 """
 
 from __future__ import annotations

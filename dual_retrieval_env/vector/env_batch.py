@@ -4,7 +4,7 @@ In-process and pipe-free (:mod:`dual_retrieval_env.vector.vector_env` runs one :
 per worker process; tests run it directly). Results come back per env, in env order,
 exactly as each env returned them.
 
-**Scene prefetch.** In tgraph mode a reset costs ~9 steps of CPU, almost all of it
+**Scene prefetch.** In geometric mode a reset costs ~9 steps of CPU, almost all of it
 sampling the scene (:meth:`DualRetrievalEnv.sample_scene`). A lockstep worker that
 resets holds the others back, while a worker that has replied waits for them with
 nothing to do. :meth:`EnvBatch.prefetch` uses that wait: it samples the scene an env's

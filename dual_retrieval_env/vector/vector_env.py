@@ -1,7 +1,7 @@
 """A batched async vector env: W worker processes, each stepping K = num_envs / W envs.
 
 Gymnasium's :class:`~gymnasium.vector.AsyncVectorEnv` runs one env per process in
-lockstep: a vector step lasts as long as its slowest env, and in tgraph mode a step
+lockstep: a vector step lasts as long as its slowest env, and in geometric mode a step
 costs ~2 ms of CPU while a reset (sampling a scene) costs ~18 ms, so a worker that
 resets holds the others idle (measured: two workers gave 0.96x the throughput of one env).
 :class:`BatchedVectorEnv` gives each worker K envs and one command per vector step:
