@@ -24,15 +24,13 @@ from baselines import make_policy
 from benchmarks.common import quiet_stdout, sample_scene
 
 #: pybullet is called through ``BulletClient`` (functools.partial), which cProfile
-#: cannot see, so a C call's time shows up as the own time of the thin ``sim.py``
+#: cannot see, so a C call's time shows up as the own time of the thin ``sim/client.py``
 #: wrapper that makes it; OMPL's C++ ``solve`` likewise shows up in ``rrt.rrt_connect``.
-IK = {("sim.py", "inverse_kinematics")}
-COLLISION = {("sim.py", "contacts_fast"), ("sim.py", "contacts"), ("sim.py", "closest")}
-#: The distance queries of clearance certificates (``--certify``): getClosestPoints, getAABB.
-COLLISION |= {("sim_clearance.py", "pair_distances"), ("sim_clearance.py", "link_aabbs")}
+IK = {("client.py", "inverse_kinematics")}
+COLLISION = {("client.py", "contacts_fast"), ("client.py", "contacts"), ("client.py", "closest")}
 OMPL = {("rrt.py", "rrt_connect")}
-#: The separation certificates (motion/separation.py and its kernel, shapes, hull model).
-SEPARATION = {"separation.py", "separation_kernel.py", "shapes.py", "arm_hulls.py"}
+#: The separation certificates (motion/separation.py and its kernel, shapes, the arm's hull model).
+SEPARATION = {"separation.py", "separation_kernel.py", "shapes.py", "hulls.py"}
 CATEGORIES = (
     "separation certificates (numba kernel, numpy around it)",
     "pybullet IK",
@@ -66,10 +64,8 @@ def _classify(stats: pstats.Stats) -> dict[str, float]:
     return out
 
 
-def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str = "search", certify: bool = False):
+def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str = "search"):
     """Profile the first ``tasks`` plan_task calls of an episode of ``policy_name``.
-
-    ``certify``: with clearance-certified samples (``MotionPlanner.certify``).
 
     Returns ``(shares, total_seconds, task_motions, stats)``; the env runs unprofiled
     except inside ``plan_task``, and the separation certificates' one-time costs (the
@@ -82,15 +78,12 @@ def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str
         env = gym.make("DualRetrieval-v0", n_objects=n_objects, motion="planned")
         obs, info = env.reset(seed=seed, options={"scene": scene})
     planner = env.unwrapped._executor.planner
-    if certify:
-        planner.certify = True
     if planner._separation is not None:  # one-time costs (the hull model, numba's load) before profiling
         arm = planner.robots[0]
         planner._separation.surplus(arm, arm.standby_q[None], frozenset(), None)
         planner._separation.reset()
     prof = cProfile.Profile()
     original, motions = planner.plan_task, []
-    evals0 = planner.sim.counters["clearance"]
 
     def profiled(*a, **kw):
         if len(motions) >= tasks:
@@ -113,12 +106,11 @@ def profile(n_objects: int = 12, seed: int = 0, tasks: int = 1, policy_name: str
             obs, _, term, trunc, info = env.step(policy(obs, info))
             if term or trunc:
                 break
-        evals = planner.sim.counters["clearance"] - evals0  # (after the profiled tasks: a bound)
     finally:
         env.close()
     stats = pstats.Stats(prof)
     shares = _classify(stats)
-    return shares, sum(shares.values()), motions, stats, evals
+    return shares, sum(shares.values()), motions, stats
 
 
 def profile_table(shares: dict[str, float], total: float) -> tuple[list[str], list[list[str]]]:
@@ -137,11 +129,10 @@ def main() -> None:
     ap.add_argument("--tasks", type=int, default=1, help="plan_task calls to profile")
     ap.add_argument("--policy", default="search", help="the episode's policy (search; random meets more failures)")
     ap.add_argument("--top", type=int, default=15, help="also print the top functions by own time")
-    ap.add_argument("--certify", action="store_true", help="with clearance-certified samples (motion/clearance.py)")
     args = ap.parse_args()
     from benchmarks.common import table
 
-    shares, total, motions, stats, evals = profile(args.n_objects, args.seed, args.tasks, args.policy, args.certify)
+    shares, total, motions, stats = profile(args.n_objects, args.seed, args.tasks, args.policy)
     for tm in motions:
         print(
             f"task (obj {tm.obj}, robot {tm.robot}): ok={tm.ok} rrt={tm.used_rrt} ik={tm.ik_calls} "
@@ -150,7 +141,6 @@ def main() -> None:
     print(
         f"{len(motions)} plan_task calls: {sum(tm.collision_checks for tm in motions):,} collision queries, "
         f"{sum(tm.ik_calls for tm in motions):,} IK calls, {sum(tm.used_rrt for tm in motions)} with RRT"
-        + (f", {evals:,} clearance distance evaluations" if args.certify else "")
     )
     print(table(*profile_table(shares, total)))
     if args.top:

@@ -118,7 +118,7 @@ def main(argv=None) -> int:
 
     if "profile" not in args.skip:
         log("profile ...")
-        shares, total, motions, _, _ = profile_task.profile(12, args.seed, tasks=1)
+        shares, total, motions, _ = profile_task.profile(12, args.seed, tasks=1)
         tm = motions[0]
         sec = [
             "## Where a planned task's time goes (cProfile)\n",
@@ -128,7 +128,7 @@ def main(argv=None) -> int:
             "(cProfile cannot see calls through `BulletClient`).\n",
             table(*profile_task.profile_table(shares, total)),
         ]
-        shares_ep, total_ep, motions_ep, _, _ = profile_task.profile(12, args.seed, tasks=1000)
+        shares_ep, total_ep, motions_ep, _ = profile_task.profile(12, args.seed, tasks=1000)
         rrt = sum(m.used_rrt for m in motions_ep)
         sec += [
             f"\nAll {len(motions_ep)} `plan_task` calls of the same episode ({rrt} with RRT):\n",

@@ -1,6 +1,7 @@
 """Separation certificates against the plain contact check, on real planned episodes.
 
-Four measurements (each prints one line):
+Four measurements of the certificates (each prints one line), and two of what they
+rest on:
 
 1. ``verdicts``: every segment the planner checks in fine (``first_hit`` after a
    passing coarse pass, at least ``MIN_CERTIFIED`` samples) is given to the planner's
@@ -15,8 +16,17 @@ Four measurements (each prints one line):
    (numba's compilation on a fresh checkout, its load from the disk cache after).
 4. ``episodes``: whole planned episodes with and without certificates (see
    :func:`episodes`).
+5. ``contacts``: what ``performCollisionDetection`` + ``getContactPoints`` report for a
+   cylinder planted at known gaps from a box body and from the arm's hand, at the
+   default contact breaking threshold and a raised one, against ``getClosestPoints``
+   (the contact rule of :mod:`dual_retrieval_env.motion`'s module docs).
+6. ``lever``: the largest distance of any collision-mesh vertex of the arm, or of the
+   largest carried cylinder, from each joint axis it moves with, over random
+   configurations, against ``LEVER`` (the bound the ``STEP`` sampling and the
+   certificates' coverage between samples rest on).
 
     python -m benchmarks.separation_probe verdicts ab kernel episodes --n-objects 20 --steps 4 --seeds 2
+    python -m benchmarks.separation_probe contacts lever
 """
 
 from __future__ import annotations
@@ -28,6 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 import dual_retrieval_env  # noqa: F401
+from benchmarks.common import sample_scene
 from dual_retrieval_env.motion import segments
 
 #: The planner's own fine-pass function (the probes patch ``segments.first_hit``).
@@ -226,9 +237,100 @@ def episodes(n_objects: int, steps: int, seeds: int, reps: int = 2) -> str:
     )
 
 
+def contacts() -> list[str]:
+    """Reported contacts and getClosestPoints at planted gaps (box body, arm hand)."""
+    from dual_retrieval_env.motion import robots as R
+    from dual_retrieval_env.sim.client import Sim
+    from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Shelf
+
+    out = []
+    with Sim(Shelf()) as sim:
+        p = sim._p
+        box = sim._box_body([((0, 0, 1.0), (0.05, 0.05, 0.05))], (1, 0, 0, 1))
+        col = p.createCollisionShape(p.GEOM_CYLINDER, radius=0.03, height=0.1)
+        cyl = p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col)
+        arm = R.Panda(sim, 0, DEFAULT_ROBOTS[0])
+        arm.reset()
+        hand = np.array(sim.link_pose(arm.body, R.HAND_LINK)[0])
+        # Bullet's contact breaking threshold is a process-wide global: put back to its 0.02 below.
+        for threshold in ("default", 0.05):
+            if threshold != "default":
+                p.setPhysicsEngineParameter(contactBreakingThreshold=threshold)
+            for gap in (-0.001, 0.0005, 0.003, 0.01, 0.03):
+                p.resetBasePositionAndOrientation(cyl, [0.08 + gap, 0, 1.0], [0, 0, 0, 1])
+                p.performCollisionDetection()
+                rep = [round(c[8], 5) for c in p.getContactPoints(bodyA=cyl, bodyB=box)]
+                close = [round(d, 5) for _, _, d in sim.closest(cyl, box, 0.05)]
+                out.append(
+                    f"threshold {threshold}: cylinder {gap * 1000:+.1f} mm from a box: contacts {rep}, closest {close}"
+                )
+            for gap in (0.0005, 0.003, 0.01):
+                for z in np.linspace(0.3, -0.1, 4001):  # lower the cylinder onto the hand to this gap
+                    p.resetBasePositionAndOrientation(cyl, list(hand + [0, 0, z]), [0, 0, 0, 1])
+                    if min((d for _, _, d in sim.closest(cyl, arm.body, 0.1)), default=1.0) <= gap:
+                        break
+                p.performCollisionDetection()
+                rep = [round(c[8], 5) for c in p.getContactPoints(bodyA=cyl, bodyB=arm.body)]
+                close = min(d for _, _, d in sim.closest(cyl, arm.body, 0.05))
+                out.append(
+                    f"threshold {threshold}: cylinder {close * 1000:.2f} mm from the arm: contacts {rep} "
+                    f"(the check fails below MARGIN = 4 mm only on a reported contact)"
+                )
+        p.setPhysicsEngineParameter(contactBreakingThreshold=0.02)
+    return out
+
+
+def lever(samples: int = 400, seed: int = 0) -> list[str]:
+    """Largest distance of distal mesh vertices (+ the largest load) from each joint axis."""
+    from dual_retrieval_env.arm import kinematics as K
+    from dual_retrieval_env.motion import LEVER
+    from dual_retrieval_env.motion import robots as R
+    from dual_retrieval_env.sim.client import Sim
+
+    scene, _ = sample_scene(12, seed)
+    names = {0: "link1", 1: "link2", 2: "link3", 3: "link4", 4: "link5", 5: "link6", 6: "link7"}
+    names |= {8: "hand", 9: "finger", 10: "finger"}
+    verts = {link: K.mesh_vertices(n) for link, n in names.items()}
+    r, h = 0.04, 0.25  # at least the largest sampled cylinder (r <= 0.0394, h <= 0.249)
+    ring = [(r * np.cos(a), r * np.sin(a)) for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)]
+    load = np.array([[x, y, z] for x, y in ring for z in (-h / 2, h / 2)])
+    worst = np.zeros(7)
+    rng = np.random.default_rng(seed)
+    with Sim(scene.shelf) as sim:
+        arm = R.Panda(sim, 0, scene.robots[0])
+        p = sim._p
+        cyl = p.createMultiBody(
+            baseMass=0.1, baseCollisionShapeIndex=p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=h)
+        )
+        frame = lambda body, link: sim.link_pose(body, link) if link is not None else sim.get_pose(body)
+        for _ in range(samples):
+            q = rng.uniform(arm.lower, arm.upper)
+            arm.release()
+            arm.set_fingers(0.04)
+            arm.set_q(q)
+            arm.attach(cyl, R.grasp_height(h) - h / 2)
+            pts, depth = [], []
+            for link, v in [*verts.items(), (None, load)]:
+                o, quat = frame(cyl, None) if link is None else frame(arm.body, link)
+                m = np.array(sim.matrix_from_quat(quat)).reshape(3, 3)
+                pts.append(v @ m.T + o)
+                depth += [6 if link is None else min(link, 6)] * len(v)
+            pts, depth = np.concatenate(pts), np.array(depth)
+            for j in range(7):
+                o, quat = sim.link_pose(arm.body, j)
+                axis = np.array(sim.matrix_from_quat(quat)).reshape(3, 3)[:, 2]
+                v = pts[depth >= j] - o
+                worst[j] = max(worst[j], np.linalg.norm(v - np.outer(v @ axis, axis), axis=1).max())
+    return [
+        f"{samples} random configurations, a {r} x {h} m load: largest lever arm per joint {np.round(worst, 3).tolist()}",
+        f"LEVER {LEVER.tolist()}; ratio {np.round(worst / LEVER, 3).tolist()}",
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("parts", nargs="*", default=["verdicts"], choices=["verdicts", "ab", "kernel", "episodes"])
+    parts = ["verdicts", "ab", "kernel", "episodes", "contacts", "lever"]
+    ap.add_argument("parts", nargs="*", default=["verdicts"], choices=parts)
     ap.add_argument("--n-objects", type=int, default=20)
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--seeds", type=int, default=1)
@@ -241,6 +343,10 @@ def main() -> None:
         print(kernel(args.n_objects, args.steps, args.seeds))
     if "episodes" in args.parts:
         print(episodes(args.n_objects, args.steps, args.seeds))
+    if "contacts" in args.parts:
+        print("\n".join(contacts()))
+    if "lever" in args.parts:
+        print("\n".join(lever()))
 
 
 if __name__ == "__main__":

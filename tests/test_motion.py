@@ -301,16 +301,13 @@ def test_held_grasp_pose_conflicts_like_a_motion(world):
     _close(a0.q(), a0.standby_q)
 
 
-@pytest.mark.parametrize("certify", [False, True])
-def test_a_thin_obstacle_planted_on_a_planned_path_is_caught(world, certify):
+def test_a_thin_obstacle_planted_on_a_planned_path_is_caught(world):
     # Issue 12's quality bar: no check may be skipped that would pass a colliding
     # motion. A 3 mm plate is planted where the hand passes a fifth of the way
     # through the pick (in front of the shelf, on the way down from standby). The old
     # path must now fail the planner's own check, and the new plan must go round the
-    # plate: re-checked 8x finer than planned, no sample touches it. With and without
-    # clearance certificates (motion/clearance.py).
+    # plate: re-checked 8x finer than planned, no sample touches it.
     sim, arms, planner, scene = world
-    default, planner.certify = planner.certify, certify
     planner.reset(scene)
     tm = planner.plan_task(scene, 0, 0)
     assert tm.ok, tm.reason
@@ -332,5 +329,4 @@ def test_a_thin_obstacle_planted_on_a_planned_path_is_caught(world, certify):
                     assert not sim.closest(arm.body, plate, 0.0), f"{tr.action} passes through the plate"
     finally:
         sim._p.removeBody(plate)
-        planner.certify = default
         planner.reset(scene)

@@ -218,98 +218,17 @@ def test_conflict_sampling_at_times_equals_at():
         np.testing.assert_array_equal(tr.at_times(times), np.array([tr.at(x) for x in times]))
 
 
-# -- clearance certificates (motion/clearance.py) -------------------------------------
-
-
-def _certifying(planner, arm, **exclusions):
-    """A check with certificates, whatever the planner's default (restored by the caller)."""
-    certify, planner.certify = planner.certify, True
-    try:
-        return planner._check(arm, **exclusions)
-    finally:
-        planner.certify = certify
-
-
-def _plate_near(sim, arm, q, rng):
-    """A 3 mm plate a few mm beside the hand at ``q`` (inside REACH: it bounds the certificates)."""
-    arm.set_q(q)
-    hand = sim.link_pose(arm.body, R.HAND_LINK)[0]
-    offset = rng.normal(size=3)
-    offset *= (0.06 + 0.02 * rng.random()) / np.linalg.norm(offset)  # hand's half size + a few mm
-    return sim._box_body([(hand + offset, (0.0015, 0.02, 0.02))], (1.0, 0.0, 0.0, 1.0))
-
-
-@pytest.mark.parametrize("carrying", [False, True])
-def test_certified_samples_pass_the_plain_check_with_plates_planted_near_them(world, carrying):
-    # Every sample a certificate covers must pass the plain check (no check skipped
-    # that would pass a colliding motion), with and without a load, and the certified
-    # segment verdict must be the in-order scan's.
-    from dual_retrieval_env.motion.segments import certified_hit
-
-    sim, arm, planner, scene, tm, rng = planned_pick(world, 4 + carrying)
-    if carrying:
-        arm.set_q(tm.actions[1].q[0])
-        arm.attach(sim.object_body(0), 0.05)
-    check = _certifying(planner, arm, ignore=None if carrying else sim.object_body(0))
-    certified = hits = 0
-    try:
-        for _, _, pts in random_segments(planner, arm, tm.actions[0].q, rng, 40):
-            plate = _plate_near(sim, arm, pts[rng.integers(len(pts))], rng) if rng.random() < 0.5 else None
-            planner._clearance.reset()  # the world changed
-            try:
-                for i in rng.choice(len(pts), size=min(4, len(pts)), replace=False):
-                    budget, _ = check.certify(pts[i])
-                    if budget is not None:
-                        covered = np.flatnonzero(budget.covers(pts))
-                        certified += len(covered)
-                        assert all(check(pts[k]) for k in covered)
-                expected = _in_order(check, pts)
-                hit, _ = certified_hit(check, pts)
-                assert (hit is None) == (expected is None)
-                assert hit is None or not check(pts[hit])
-                hits += expected is not None
-            finally:
-                if plate is not None:
-                    sim._remove_body(plate)
-    finally:
-        arm.release()
-        planner.reset(scene)
-    assert certified >= 100 and hits >= 5  # the test saw certificates and collisions
-
-
-def test_the_clearance_is_never_above_get_closest_points(world):
-    # The branch and bound over AABBs must give the plain minimum of getClosestPoints
-    # over every pair the check reads (capped at REACH): never above it.
-    from dual_retrieval_env.motion.clearance import REACH
-
-    sim, arm, planner, scene, tm, rng = planned_pick(world, 6)
-    target = sim.object_body(0)
-    check = _certifying(planner, arm, ignore=target)
-    bodies = [b for b in sim.live_bodies() if b not in (arm.body, target)]
-    close = 0
-    try:
-        for q in [q + rng.normal(0, 0.05, 7) for tr in tm.actions for q in tr.q[::5]]:
-            q = np.clip(q, arm.lower, arm.upper)
-            _, world_clearance = check.certify(q)
-            arm.set_q(q)
-            truth = min(
-                [d for b in bodies for la, _, d in sim.pair_distances(arm.body, b, REACH) if la != -1], default=REACH
-            )
-            assert world_clearance <= truth + 1e-9
-            np.testing.assert_allclose(world_clearance, truth, atol=1e-7)
-            close += truth < REACH
-    finally:
-        planner.reset(scene)
-    assert close >= 10
+# -- what the contact query reports (the validity rule, motion/__init__.py) -----------
 
 
 def test_the_contact_query_reports_no_positive_distance():
-    # Why the clearance needs getClosestPoints (sim_clearance.py): Bullet reports a
-    # compound pair only where the children's AABBs overlap, so a cylinder 0.5 mm from
-    # a box is missing from performCollisionDetection's contacts, whatever the contact
-    # breaking threshold, while getClosestPoints sees it. A raised threshold does add
-    # arm-cylinder pairs (it would change verdicts). The threshold is a process-wide
-    # global in Bullet: it is put back to Bullet's 0.02 (physics tests run after this).
+    # The contact rule of the motion layer's docs: Bullet reports a compound pair only
+    # where the children's AABBs overlap, so a cylinder 0.5 mm from a box is missing
+    # from performCollisionDetection's contacts, whatever the contact breaking
+    # threshold, while getClosestPoints sees it. A raised threshold does add
+    # arm-cylinder pairs (it would change verdicts, so it is left at the default). The
+    # threshold is a process-wide global in Bullet: it is put back to Bullet's 0.02
+    # (physics tests run after this).
     from dual_retrieval_env.sim.client import Sim
 
     with Sim(Shelf()) as sim:
@@ -323,7 +242,7 @@ def test_the_contact_query_reports_no_positive_distance():
         hand = np.array(sim.link_pose(arm.body, R.HAND_LINK)[0])
         for z in np.linspace(0.3, -0.1, 4001):  # the cylinder lowered onto the hand, 2.5-3 mm away
             p.resetBasePositionAndOrientation(cyl, list(hand + [0, 0, z]), [0, 0, 0, 1])
-            if min((d for _, _, d in sim.pair_distances(cyl, arm.body, 0.1)), default=1.0) <= 0.003:
+            if min((d for _, _, d in sim.closest(cyl, arm.body, 0.1)), default=1.0) <= 0.003:
                 break
         above_hand = sim.get_pose(cyl)
 
@@ -342,7 +261,7 @@ def test_the_contact_query_reports_no_positive_distance():
                     p.resetBasePositionAndOrientation(cyl, [0.08 + gap, 0, 1.0], [0, 0, 0, 1])
                     p.performCollisionDetection()
                     assert not p.getContactPoints(bodyA=cyl, bodyB=box)
-                    assert sim.pair_distances(cyl, box, 0.05)[0][2] == pytest.approx(gap, abs=1e-6)
+                    assert sim.closest(cyl, box, 0.05)[0][2] == pytest.approx(gap, abs=1e-6)
                 p.resetBasePositionAndOrientation(cyl, [0.08 - 0.001, 0, 1.0], [0, 0, 0, 1])
                 p.performCollisionDetection()
                 assert p.getContactPoints(bodyA=cyl, bodyB=box)  # a penetration is reported

@@ -21,7 +21,7 @@ queried. A certified sample is one the query would pass, so the verdicts are the
 query's (``tests/test_separation.py``); ``MotionPlanner(separation=False)`` queries
 every sample.
 
-What the contact query enforces (``python -m benchmarks.clearance_probe contacts``):
+What the contact query enforces (``python -m benchmarks.separation_probe contacts``):
 Bullet reports a pair of compound colliders only where the children's AABBs overlap,
 so a pair closer than ``MARGIN`` is seen only when its AABBs overlap (a cylinder
 2.9 mm from the hand, or 0.5 mm from a box body, is not reported and passes); the
@@ -43,9 +43,7 @@ Franka Hand's finger speed.
 
 Modules: :mod:`~dual_retrieval_env.motion.trajectory` (what the layer produces, its
 constants), :mod:`~dual_retrieval_env.motion.segments` (validity, joint segments, RRT,
-Cartesian lines), :mod:`~dual_retrieval_env.motion.clearance` (clearance-certified
-samples: the same verdicts in fewer contact queries, off by default),
-:mod:`~dual_retrieval_env.motion.separation`, :mod:`~dual_retrieval_env.motion.shapes`
+Cartesian lines), :mod:`~dual_retrieval_env.motion.separation`, :mod:`~dual_retrieval_env.motion.shapes`
 and :mod:`~dual_retrieval_env.motion.separation_kernel` (separation certificates, on by
 default; the kernel is the same computation compiled with numba),
 :mod:`~dual_retrieval_env.motion.kinematic_execution` (execution and arm-arm conflicts),

@@ -48,7 +48,6 @@ class MotionPlanner(Segments, Execution):
         grasp_time: float | None = None,
         rrt_checks: int = 20000,
         seed: int = 0,
-        certify: bool = False,
         separation: bool = True,
     ) -> None:
         """Build a planner over the arms of ``sim``.
@@ -64,9 +63,6 @@ class MotionPlanner(Segments, Execution):
                 None: finger travel / Franka Hand finger speed (:mod:`timeparam`).
             rrt_checks: Bound on the validity checks of one RRTConnect query.
             seed: Feeds the per-query OMPL seeds.
-            certify: Clearance-certified samples on straight segments (the same
-                verdicts in fewer contact queries, but slower here: see
-                :mod:`~dual_retrieval_env.motion.clearance`).
             separation: Separation certificates (:mod:`~dual_retrieval_env.motion.separation`)
                 on segments, RRT edges, Cartesian lines and arm-arm conflict checks: the
                 same verdicts with far fewer contact queries. False: every sample is queried.
@@ -79,7 +75,7 @@ class MotionPlanner(Segments, Execution):
         self.accel_scaling = tp.check_scaling("accel_scaling", accel_scaling)
         if grasp_time is not None and not (np.isfinite(grasp_time) and grasp_time >= 0):
             raise ValueError(f"grasp_time must be None or a non-negative number, got {grasp_time!r}")
-        self.grasp_time, self.rrt_checks, self.seed, self.certify = grasp_time, rrt_checks, seed, certify
+        self.grasp_time, self.rrt_checks, self.seed = grasp_time, rrt_checks, seed
         self._separation = Separation(sim, robots) if separation else None
         self.slots: list[list[int | None]] = [[None] * rb.N_SLOTS for _ in robots]
         self.placed = [0] * len(robots)
@@ -109,8 +105,6 @@ class MotionPlanner(Segments, Execution):
         for r in self.robots:
             r.reset()
         self._skip = {b for i in self._in_slots() if (b := self.sim.object_body(i)) is not None}
-        if self._clearance is not None:
-            self._clearance.reset()
         if self._separation is not None:
             self._separation.reset()
 

@@ -13,14 +13,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dual_retrieval_env.motion.clearance import EPS, Check, Clearance
 from dual_retrieval_env.motion.robots import Panda
 from dual_retrieval_env.motion.rrt import rrt_connect
 from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import LEVER, LINE_TOL, MARGIN, SELF_SKIP, STEP, PlanningFailed
 from dual_retrieval_env.sim.client import Sim
 
-__all__ = ["COARSE_STRIDE", "LazyBudget", "Segments", "certified_hit", "first_hit"]
+__all__ = ["COARSE_STRIDE", "Check", "LazyBudget", "Segments", "certified_hit", "first_hit"]
 
 #: Every how many samples the coarse pass of :func:`first_hit` checks a segment.
 COARSE_STRIDE = 8
@@ -108,51 +107,49 @@ def certified_hit(
 ) -> tuple[int | None, int]:
     """A sample of ``pts`` failing ``check``, or None: the verdict of checking every sample.
 
-    Coarse to fine as :func:`first_hit`: every ``stride``-th sample is checked first,
-    plainly (a colliding segment costs what it cost); then, at each other sample not
-    yet known valid, a distance query is tried first: if it certifies the sample, it
-    certifies every sample within its budget as well; else the sample is checked.
-    After a failed certificate with clearance c, the next attempt waits until the arm
-    has moved ``MARGIN + EPS + STEP - c``, since no clearance can grow faster than
-    that (the samples in between are checked). A valid segment leaves the arm at its
-    last sample. For a ``check`` without these certificates it is :func:`first_hit`, with
-    the separation certificates asked before the coarse pass: the callers' segments are
-    expected valid (RRT edges, mostly colliding, ask after it).
+    :func:`first_hit` with the separation certificates asked before the coarse pass:
+    the callers' segments are expected valid (RRT edges, mostly colliding, ask after
+    it). A valid segment leaves the arm at its last sample.
 
     Returns:
-        (index of a failing sample or None; plain ``check`` calls made).
+        (index of a failing sample or None; ``check`` calls made).
     """
-    if not getattr(check, "certifies", False):
-        return first_hit(check, pts, stride, _cleared(check, pts))
-    certify = check.certify
-    n = len(pts)
-    known = np.zeros(n, dtype=bool)  # certified or checked valid
-    motion = np.abs(np.diff(pts, axis=0)) @ LEVER  # lever-arm motion between consecutive samples
-    travel = np.concatenate([[0.0], np.cumsum(motion)])  # along the segment, from sample 0
-    failed = (0.0, -np.inf)  # (travel, needed travel) of the last failed certificate
-    memo: dict = {}  # self-pair distances measured on this segment
+    return first_hit(check, pts, stride, _cleared(check, pts))
 
-    def visit(i: int) -> bool:
-        nonlocal queries, failed
-        if abs(travel[i] - failed[0]) >= failed[1]:
-            budget, world = certify(pts[i], memo)
-            if budget is not None:
-                known[:] |= budget.covers(pts)
-                return True
-            failed = (travel[i], MARGIN + EPS + STEP - world)
-        queries += 1
-        known[i] = check(pts[i])
-        return known[i]
 
-    hit, queries = _coarse_pass(check, pts, stride)
-    if hit is not None:
-        return hit, queries
-    known[stride - 1 : n - 1 : stride] = True
-    for j in range(n):
-        if not known[j] and not visit(j):
-            return j, queries
-    check.arm.set_q(pts[-1])
-    return None, queries
+class Check:
+    """The validity of one arm's configurations under one exclusion rule, and its certificates.
+
+    Calling it is :meth:`~dual_retrieval_env.motion.segments.Segments.valid`; :meth:`cleared`
+    asks the separation certificates (:mod:`~dual_retrieval_env.motion.separation`) which
+    samples of a segment the call would pass.
+    """
+
+    def __init__(
+        self,
+        valid: Callable[..., bool],
+        arm: Panda,
+        ignore: int | None,
+        carry_free: int | None,
+        skip: set[int],
+        separation: Separation | None = None,
+    ) -> None:
+        self._valid, self.arm = valid, arm
+        self._ignore, self._carry_free, self._skip = ignore, carry_free, skip
+        self._separation = separation
+
+    def __call__(self, q: np.ndarray) -> bool:
+        return self._valid(self.arm, q, ignore=self._ignore, carry_free=self._carry_free)
+
+    def cleared(self, pts: np.ndarray) -> np.ndarray | None:
+        """(K,) samples of ``pts`` that calling would certainly pass, or None without certificates."""
+        if self._separation is None or len(pts) == 0:
+            return None
+        return self._separation.clear(self.arm, pts, self._excluded(), self._carry_free)
+
+    def _excluded(self) -> frozenset[int]:
+        """Bodies no pair is read with: the skipped ones and the ignored one."""
+        return frozenset(self._skip) | ({self._ignore} if self._ignore is not None else frozenset())
 
 
 class LazyBudget:
@@ -223,22 +220,11 @@ class Segments:
     seed: int
     _rrt: bool  # an RRT query ran during the current task
     _skip: set[int]  # bodies the checks ignore (objects already in place slots)
-    certify: bool = False  # clearance-certified samples on straight segments (off: measured slower)
-    _clearance: Clearance | None = None  # distance queries of the certified checks (per planner)
     _separation: Separation | None = None  # separation certificates (None: off), handed to every Check
 
     def _check(self, arm: Panda, ignore: int | None = None, carry_free: int | None = None) -> Check:
-        """:meth:`valid` of ``arm`` under these exclusions, with the planner's separation certificates.
-
-        With :attr:`certify`, also with clearance certificates
-        (:mod:`~dual_retrieval_env.motion.clearance`): the same verdicts in far fewer
-        contact queries, but each costs several distance queries
-        (``benchmarks/clearance_probe.py``): off by default.
-        """
-        if self.certify and self._clearance is None:
-            self._clearance = Clearance(self.sim)
-        clearance = self._clearance if self.certify else None
-        return Check(self.valid, clearance, arm, ignore, carry_free, self._skip, self._separation)
+        """:meth:`valid` of ``arm`` under these exclusions, with the planner's separation certificates."""
+        return Check(self.valid, arm, ignore, carry_free, self._skip, self._separation)
 
     def valid(self, arm: Panda, q: np.ndarray, ignore: int | None = None, carry_free: int | None = None) -> bool:
         """Whether ``arm`` at ``q`` (with its carried object) is collision-free.
@@ -278,9 +264,9 @@ class Segments:
     ) -> np.ndarray | None:
         """The dense samples of q0 -> q1 (q0 excluded) if all pass ``check``, else None.
 
-        ``lazy``: coarse to fine, with clearance certificates where ``check`` has them
-        (:func:`certified_hit`), the same verdict in
-        fewer queries; else one by one in order (the reference).
+        ``lazy``: coarse to fine, with separation certificates where ``check`` has them
+        (:func:`certified_hit`), the same verdict in fewer queries; else one by one in
+        order (the reference).
         """
         pts = self.densify(q0, q1)
         if lazy:

@@ -7,5 +7,7 @@
 * :mod:`~dual_retrieval_env.sim.bodies`: building the static world (shelf, side tables,
   cylinders).
 * :mod:`~dual_retrieval_env.sim.focus`: the broadphase focus of planning queries.
+* :mod:`~dual_retrieval_env.sim.geometry`: bodies' collision shapes, for the separation
+  certificates.
 * :mod:`~dual_retrieval_env.sim.dynamics`: the calls of dynamic execution (physics mode).
 """

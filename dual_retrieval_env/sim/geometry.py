@@ -1,29 +1,20 @@
-"""The pybullet calls of clearance certification, as methods of :class:`~dual_retrieval_env.sim.client.Sim`.
+"""The collision geometry of bodies, as methods of :class:`~dual_retrieval_env.sim.client.Sim`.
 
-Sim layer. Why a separate set of calls: the contact query of the validity check
-(``performCollisionDetection`` + ``getContactPoints``) gives no clearance. Bullet
-reports a pair of compound colliders (URDF links, the box bodies, the cylinders)
-only where the children's AABBs overlap (it widens them by the *closest-point*
-threshold, which is 0 for ``performCollisionDetection``; raising the contact
-breaking threshold widens only the broadphase), so a pair 1 mm apart may be missing
-from the contacts, and their absence bounds nothing. ``getClosestPoints`` widens the
-children's AABBs by its ``distance`` argument and reports every pair closer than
-that: a true lower bound on the clearance, which
-:mod:`dual_retrieval_env.motion.clearance` turns into certified samples.
+Sim layer. What the separation certificates (:mod:`dual_retrieval_env.motion.separation`)
+read of the world: which bodies exist, and each body's collision shapes as boxes,
+cylinders and spheres in world coordinates (a link's AABB where the shape is not one
+of those), so that they can bound distances in numpy without a pybullet query.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
 
-class ClearanceCalls:
-    """Distance queries of :class:`~dual_retrieval_env.sim.client.Sim` (a mixin over its client)."""
-
-    _p: Any
+class GeometryCalls:
+    """Collision-geometry queries of :class:`~dual_retrieval_env.sim.client.Sim` (a mixin over its client)."""
 
     def _hot(self, name: str): ...  # provided by Sim
 
@@ -41,20 +32,6 @@ class ClearanceCalls:
         """Links of ``body`` (base -1 included) that have a collision shape."""
         data = self._hot("getCollisionShapeData")
         return [link for link in range(-1, self._hot("getNumJoints")(body)) if data(body, link)]
-
-    def pair_distances(
-        self, a: int, b: int, distance: float, link_a: int | None = None, link_b: int | None = None
-    ) -> list[tuple[int, int, float]]:
-        """``getClosestPoints``: (linkA, linkB, d) of the link pairs of ``a`` and ``b`` closer than ``distance``.
-
-        ``link_a`` / ``link_b``: only that link of ``a`` / ``b`` (both given: one pair).
-        """
-        kw = {}
-        if link_a is not None:
-            kw["linkIndexA"] = link_a
-        if link_b is not None:
-            kw["linkIndexB"] = link_b
-        return [(c[3], c[4], c[8]) for c in self._hot("getClosestPoints")(a, b, distance, **kw)]
 
     def collision_primitives(self, body: int) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
         """World-frame collision shapes of ``body``: (kind, centre, rotation, dimensions).
