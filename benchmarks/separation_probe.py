@@ -11,9 +11,10 @@ rest on:
 2. ``ab``: each such fine pass run twice, with and without certificates, in
    alternating order, on the spot: the same verdicts, the contact queries and the
    seconds of each.
-3. ``kernel``: the compiled surplus against the numpy one on the same fine passes: the
-   largest difference, the cost per sample of each, and the first call's time
-   (numba's compilation on a fresh checkout, its load from the disk cache after).
+3. ``kernel``: the compiled surplus on the same fine passes: its cost per sample, and
+   the first call's time (numba's compilation on a fresh checkout, its load from the
+   disk cache after). Its agreement with the numpy reference is a test
+   (``tests/test_separation.py``), not measured here.
 4. ``episodes``: whole planned episodes with and without certificates (see
    :func:`episodes`).
 5. ``contacts``: what ``performCollisionDetection`` + ``getContactPoints`` report for a
@@ -135,27 +136,21 @@ def ab(n_objects: int, steps: int, seeds: int) -> str:
 
 
 def kernel(n_objects: int, steps: int, seeds: int) -> str:
-    """The compiled surplus against the numpy one on the fine passes: agreement and cost."""
-    stats = {"n": 0, "calls": 0, "diff": 0.0, "numpy": 0.0, "compiled": 0.0}
+    """The compiled surplus on the fine passes: its cost per sample, and its first call's time."""
+    stats = {"n": 0, "calls": 0, "compiled": 0.0}
 
     def visit(check, pts):
         arm, sep = check.arm, check._separation
-        excluded, free = check._excluded(), check._carry_free
         t = time.perf_counter()
-        reference = sep.surplus_numpy(arm, pts, excluded, free)
-        stats["numpy"] += time.perf_counter() - t
-        t = time.perf_counter()
-        compiled = sep._surplus_compiled(arm, pts, excluded, free)
+        sep.surplus(arm, pts, check._excluded(), check._carry_free)
         stats["compiled"] += time.perf_counter() - t
-        stats["diff"] = max(stats["diff"], float(np.abs(compiled - reference).max()))
         stats["n"] += len(pts)
         stats["calls"] += 1
 
     _record(n_objects, steps, seeds, visit)
     n = max(stats["n"], 1)
     return (
-        f"N = {n_objects}: {stats['calls']} fine passes, {n} samples: max |compiled - numpy| {stats['diff']:.1e}; "
-        f"us per sample numpy {1e6 * stats['numpy'] / n:.1f}, compiled {1e6 * stats['compiled'] / n:.1f}; "
+        f"N = {n_objects}: {stats['calls']} fine passes, {n} samples: us per sample {1e6 * stats['compiled'] / n:.1f}; "
         f"first call in a fresh process: {_first_call(cache=None):.1f} s with an empty numba cache (compiling), "
         f"{_first_call(cache=_CACHE):.1f} s with a warm one"
     )
@@ -174,7 +169,7 @@ arm = Panda(sim, 0, (0.3, -0.4))
 sep = Separation(sim, [arm])
 sep.model
 t = time.perf_counter()
-sep._surplus_compiled(arm, np.tile(arm.standby_q, (4, 1)), frozenset(), None)
+sep.surplus(arm, np.tile(arm.standby_q, (4, 1)), frozenset(), None)
 print(time.perf_counter() - t)
 """
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import reference_separation
 from motion_world import CLUTTER, CLUTTER_SCENE, motion_world, planned_pick, random_segments
 
 from dual_retrieval_env.arm import hulls, kinematics
@@ -182,7 +183,6 @@ def test_planned_tasks_are_the_same_with_and_without_certificates(world):
 @pytest.mark.parametrize("carrying", [False, True])
 def test_the_compiled_surplus_is_the_numpy_surplus(world, carrying):
     # The kernel is the numpy computation written as loops: the same bounds, to rounding.
-    pytest.importorskip("numba")
     sim, arm, planner, scene, tm, rng = planned_pick(world, 7 + carrying)
     body = sim.object_body(0)
     if carrying:
@@ -194,8 +194,8 @@ def test_the_compiled_surplus_is_the_numpy_surplus(world, carrying):
     qs = np.concatenate([tr.q for tr in tm.actions[:2]])
     near = 0
     for _, _, pts in random_segments(planner, arm, qs, rng, 12):
-        compiled = sep._surplus_compiled(arm, pts, excluded, carry_free)
-        reference = sep.surplus_numpy(arm, pts, excluded, carry_free)
+        compiled = sep.surplus(arm, pts, excluded, carry_free)
+        reference = reference_separation.surplus(sep, arm, pts, excluded, carry_free)
         assert compiled.shape == reference.shape
         np.testing.assert_allclose(compiled, reference, atol=1e-9)
         near += int((reference < 0.03).any(axis=1).sum())

@@ -16,7 +16,7 @@ all valid is valid in between as well.
 
 Most samples are far from everything: the separation certificates
 (:mod:`~dual_retrieval_env.motion.separation`) prove that from the arm's convex hulls
-in numpy, a whole segment at a time, and only the samples they cannot prove are
+without pybullet, a whole segment at a time, and only the samples they cannot prove are
 queried. A certified sample is one the query would pass, so the verdicts are the
 query's (``tests/test_separation.py``); ``MotionPlanner(separation=False)`` queries
 every sample.
@@ -45,7 +45,7 @@ Modules: :mod:`~dual_retrieval_env.motion.trajectory` (what the layer produces, 
 constants), :mod:`~dual_retrieval_env.motion.segments` (validity, joint segments, RRT,
 Cartesian lines), :mod:`~dual_retrieval_env.motion.separation`, :mod:`~dual_retrieval_env.motion.shapes`
 and :mod:`~dual_retrieval_env.motion.separation_kernel` (separation certificates, on by
-default; the kernel is the same computation compiled with numba),
+default; the kernel computes their bounds, compiled with numba),
 :mod:`~dual_retrieval_env.motion.kinematic_execution` (execution and arm-arm conflicts),
 :mod:`~dual_retrieval_env.motion.planner` (:class:`MotionPlanner`: tasks).
 """

@@ -74,7 +74,7 @@ def first_hit(
 
 
 #: Segments shorter than this are checked plainly: asking for certificates has a fixed
-#: cost (about 0.1 ms compiled, 0.6 ms in numpy) that a few queries do not repay.
+#: cost (about 0.1 ms) that a few queries do not repay.
 MIN_CERTIFIED = 16
 
 

@@ -17,11 +17,16 @@ collision shapes (:meth:`~dual_retrieval_env.sim.client.Sim.collision_primitives
 other arms' hulls; self pairs need only be apart (the rule forbids penetration there).
 
 How a sample's *surplus* (its clearance beyond each pair's threshold, capped at
-:data:`CAP`) is bounded from below (:mod:`~dual_retrieval_env.motion.shapes`): each
-piece's bounding sphere against each obstacle (exact point-to-shape distances), and,
-only for the pairs that bound cannot clear, the separating-axis test over a few
+:data:`CAP`) is bounded from below (:mod:`~dual_retrieval_env.motion.separation_kernel`):
+each piece's bounding sphere against each obstacle (exact point-to-shape distances),
+and, only for the pairs that bound cannot clear, the separating-axis test over a few
 candidate axes (the obstacle's axes, the piece's principal axes, the direction between
-their closest points). Separation along a unit axis never exceeds the distance.
+their closest points). Every step is exact or errs on the side of a smaller distance:
+closest points on boxes and solid cylinders are exact; a hull's support along an axis
+is bounded from above by its support table
+(:func:`~dual_retrieval_env.arm.hulls.support_bound`), so the interval it spans is never
+too narrow; and the separation of two sets along a unit axis never exceeds their
+distance.
 
 Between samples: from one sample to the next no point of the arm or its load moves
 more than ``LEVER . |dq|`` (the bound the ``STEP`` guarantee rests on), and a pair's
@@ -33,8 +38,7 @@ sample, certifies the samples their surpluses cover, and evaluates the rest.
 share, the speed of the fine passes and of whole planned steps (``benchmarks/RESULTS.md``).
 
 The surplus is computed by compiled loops (:mod:`~dual_retrieval_env.motion.separation_kernel`,
-numba) where numba is installed, else by :meth:`Separation.surplus_numpy`, the same
-computation in numpy (slower per call: about 0.6 ms before the first sample) and the
+numba); ``tests/reference_separation.py`` holds the same computation in numpy, the
 reference the loops are tested against.
 
 Certified samples are samples the plain check passes; the others are checked as
@@ -50,7 +54,7 @@ import numpy as np
 from dual_retrieval_env.arm import kinematics
 from dual_retrieval_env.arm.hulls import HULL_MARGIN, HullModel, hull_model, self_pairs
 from dual_retrieval_env.motion.robots import ARM_JOINTS, EE_LINK, FINGER_JOINTS, Panda
-from dual_retrieval_env.motion.shapes import Shapes, gap, unit
+from dual_retrieval_env.motion.shapes import Shapes
 from dual_retrieval_env.motion.trajectory import LEVER, MARGIN, SELF_SKIP
 from dual_retrieval_env.sim.client import Sim
 
@@ -70,12 +74,10 @@ GROUPS = 8
 
 @functools.cache
 def _kernel():
-    """The compiled kernel's module, or None without numba (imported on first use: numba
-    takes about 0.5 s and some 60 MiB to load, which tgraph-mode runs never need)."""
-    try:
-        from dual_retrieval_env.motion import separation_kernel
-    except ImportError:  # numba is a dependency; this is the fallback
-        return None
+    """The compiled kernel's module, imported on first use: numba takes about 0.5 s and
+    some 60 MiB to load, which tgraph-mode runs never need."""
+    from dual_retrieval_env.motion import separation_kernel
+
     return separation_kernel
 
 
@@ -267,13 +269,8 @@ class Separation:
         world pairs and the self pairs from the base on; 7: pairs moved by no arm
         joint). All positive: the plain check passes the sample; and a sample q'
         whose lever-arm motion over joints g.. from it is below column g, for every g.
+        Computed by the compiled kernel, its inputs packed once per planner and world.
         """
-        if _kernel() is not None:
-            return self._surplus_compiled(arm, pts, excluded, carry_free)
-        return self.surplus_numpy(arm, pts, excluded, carry_free)
-
-    def _surplus_compiled(self, arm: Panda, pts: np.ndarray, excluded: frozenset[int], carry_free) -> np.ndarray:
-        """:meth:`surplus` by the compiled kernel (its inputs packed once per planner and world)."""
         kern, m = _kernel(), self.model
         if self._consts is None:
             self._consts = (
@@ -298,78 +295,6 @@ class Separation:
         return kern.surplus(
             q, opening, arm.base.astype(float), fk, model, boxes, cyls, hulls, aabb, load, pairs, consts
         )
-
-    def surplus_numpy(self, arm: Panda, pts: np.ndarray, excluded: frozenset[int], carry_free) -> np.ndarray:
-        """:meth:`surplus` in numpy: the reference the compiled kernel is tested against, and its fallback."""
-        links, load = self._moving(arm, pts)
-        families = self._obstacles(arm, excluded, carry_free)
-        out = self._self_surplus(links)
-        pad = CAP + MARGIN + SLACK + 2 * HULL_MARGIN
-        for piece in [links] if load is None else [links, load]:
-            reach = _reach(piece)[None, :, None]
-            lo = (piece.centre - reach).min(axis=0) - pad  # (P, 3) each piece's swept box
-            hi = (piece.centre + reach).max(axis=0) + pad
-            for family in families:
-                if not len(family):
-                    continue
-                half = family.half_extent()
-                meets = ((family.centre + half >= lo[:, None]) & (family.centre - half <= hi[:, None])).all(axis=-1)
-                if piece.free.any():  # the load: the body it may touch is not read
-                    meets &= ~(piece.free[:, None] & family.free[None, :])
-                pi, oi = np.nonzero(meets)
-                if len(pi):
-                    out[:, 0] = np.minimum(out[:, 0], self._pair_surplus(piece, pi, family.take(oi)))
-        return out
-
-    def _pair_surplus(self, piece: Shapes, pi: np.ndarray, obstacle: Shapes) -> np.ndarray:
-        """(K,) the smallest surplus of posed pieces ``pi`` against the obstacles paired with them."""
-        m = self.model
-        centre = piece.centre[:, pi]  # (K, N, 3): column n is piece pi[n] against obstacle n
-        near = obstacle.closest(centre)
-        to = centre - near
-        d = np.sqrt((to * to).sum(axis=-1)) - _reach(piece)[pi] - obstacle.reach()
-        thr = MARGIN + SLACK + piece.margin + obstacle.margin
-        ki, ni = np.nonzero(d <= thr)
-        if len(ki):
-            pk, rot = pi[ni], piece.rot[ki, pi[ni]]
-            axes = [obstacle.axes(m, obstacle.rot[ni], obstacle.link[ni]), piece.axes(m, rot, piece.link[pk])]
-            t = to[ki, ni]
-            axes.append(unit(t)[:, None])
-            if obstacle.kind == "cylinder":  # across the obstacle's axis
-                a = obstacle.rot[ni, :, 2]
-                axes.append(unit(t - (t * a).sum(axis=1, keepdims=True) * a)[:, None])
-            u = np.concatenate(axes, axis=1)
-            g = gap(
-                piece.support(m, centre[ki, ni], rot, piece.size[pk], piece.link[pk], u),
-                obstacle.support(m, obstacle.centre[ni], obstacle.rot[ni], obstacle.size[ni], obstacle.link[ni], u),
-            )
-            d[ki, ni] = np.maximum(d[ki, ni], g)
-        return (d - thr).min(axis=1)
-
-    def _self_surplus(self, links: Shapes) -> np.ndarray:
-        """(K, GROUPS) the smallest surplus of the self pairs per group (threshold: the two hull margins)."""
-        m, k = self.model, len(links.centre)  # (the model first: it builds the pairs)
-        out = np.full((k, GROUPS), CAP)
-        if not len(self._self):
-            return out
-        a, b = self._self[:, 0], self._self[:, 1]
-        to = links.centre[:, a] - links.centre[:, b]
-        d = np.sqrt((to * to).sum(axis=-1)) - m.radius[a] - m.radius[b]
-        thr = 2 * HULL_MARGIN + SLACK
-        ki, pi = np.nonzero(d <= thr)
-        if len(ki):
-            la, lb = a[pi], b[pi]
-            ra, rb = links.rot[ki, la], links.rot[ki, lb]
-            u = np.concatenate([links.axes(m, ra, la), links.axes(m, rb, lb), unit(to[ki, pi])[:, None]], axis=1)
-            g = gap(
-                links.support(m, links.centre[ki, la], ra, links.size[la], la, u),
-                links.support(m, links.centre[ki, lb], rb, links.size[lb], lb, u),
-            )
-            d[ki, pi] = np.maximum(d[ki, pi], g)
-        for group in np.unique(self._group):
-            cols = self._group == group
-            out[:, group] = np.minimum(CAP, (d[:, cols] - thr).min(axis=1))
-        return out
 
 
 def _covered(pts: np.ndarray, first: np.ndarray, s: np.ndarray) -> np.ndarray:

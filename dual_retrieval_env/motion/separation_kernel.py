@@ -1,8 +1,8 @@
 """The surplus of :mod:`~dual_retrieval_env.motion.separation` as compiled loops (numba).
 
-Why: the numpy surplus (:meth:`~dual_retrieval_env.motion.separation.Separation.surplus_numpy`)
+Why: the same surplus in numpy (``tests/reference_separation.py``, the reference)
 costs about 0.6 ms per call before the first sample, in the bookkeeping of some sixty
-small-array operations, so only long segments repay it. These loops do the same
+small-array operations, so only long segments would repay it. These loops do the same
 computation -- the forward kinematics, the bounding spheres, the separating-axis test
 over the same candidate axes and the same support tables -- for a few µs per sample
 and a few µs per call, so that every segment, Cartesian line and RRT edge can ask.
