@@ -1,9 +1,10 @@
 """The T-graph's fast paths (issue 12) agree with the reference computations they replace.
 
 Every fast path is checked against the code it replaced, kept as a reference
-(``sweeps_reference``, ``accessible_reference``, ``blocker_order_reference`` and the
-networkx access path), on the states of sampled episodes; and ``Scene.sample`` still
-draws the same scenes as with the reference access (and as pinned digests record).
+(``reference_tgraph``: the sweep of each state, access and the blocker search with
+networkx; and the networkx access path), on the states of sampled episodes; and
+``Scene.sample`` still draws the same scenes as with the reference access (and as
+pinned digests record).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import json
 import networkx as nx
 import numpy as np
 import pytest
+import reference_tgraph
 
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
 from dual_retrieval_env import sampling, tgraph
@@ -52,7 +54,7 @@ def test_sample_draws_the_same_scenes(n, seed):
 def test_sample_draws_what_the_reference_access_draws(n, seed, monkeypatch):
     fast = Scene.sample(n, np.random.default_rng(seed))
     tgraph.clear_caches()
-    monkeypatch.setattr(sampling.tgraph, "accessible", access.accessible_reference)
+    monkeypatch.setattr(sampling.tgraph, "accessible", reference_tgraph.accessible)
     assert Scene.sample(n, np.random.default_rng(seed)).to_dict() == fast.to_dict()
     tgraph.clear_caches()
 
@@ -65,7 +67,7 @@ def _states(seeds=range(12), steps=6):
         state = Scene.sample(n, np.random.default_rng(seed))
         for _ in range(steps):
             yield state
-            pairs = [(o, r) for r in range(2) for o in sorted(access.accessible_reference(state, r))]
+            pairs = [(o, r) for r in range(2) for o in sorted(reference_tgraph.accessible(state, r))]
             if not pairs or not state.target_present:
                 break
             o, r = pairs[int(rng.integers(len(pairs)))]
@@ -77,7 +79,7 @@ STATES = list(_states())
 
 def test_sweeps_match_a_sweep_of_each_state():
     for state in STATES:
-        fast, ref = graph.sweeps(state, G), graph.sweeps_reference(state, G)
+        fast, ref = graph.sweeps(state, G), reference_tgraph.sweeps(state, G)
         for name in ("i", "j", "length", "hits", "walls"):
             assert np.array_equal(getattr(fast, name), getattr(ref, name)), name
         for name in ("angles", "entries", "back", "by_robot", "walls", "hits", "grasp_hits"):
@@ -132,7 +134,7 @@ def test_hop_grasp_clear_is_every_hops_own_grasp_test():
 def test_accessible_matches_the_robot_view():
     for state in STATES:
         for r in range(state.num_robots):
-            assert access.accessible(state, r) == access.accessible_reference(state, r)
+            assert access.accessible(state, r) == reference_tgraph.accessible(state, r)
 
 
 def test_blocker_search_matches_networkx():
@@ -146,13 +148,13 @@ def test_blocker_search_matches_networkx():
                     if goal in gone:
                         continue
                     args = (state, r, G, goal, gone)
-                    assert blockers.blocker_order(*args) == blockers.blocker_order_reference(*args)
+                    assert blockers.blocker_order(*args) == reference_tgraph.blocker_order(*args)
 
 
 def test_access_path_matches_networkx():
     for state in STATES:
         for r in range(state.num_robots):
-            acc = access.accessible_reference(state, r)
+            acc = reference_tgraph.accessible(state, r)
             view, reached = access._vacated_component(state, r, G)
             for obj in range(state.n_objects):
                 path = access.access_path(state, r, obj)
@@ -168,7 +170,7 @@ def test_access_path_matches_networkx():
 def test_search_adjacency_is_the_blocked_graphs():
     for state in STATES[::3]:
         base = graph.geometry_of(state)
-        net = graph.blocked_graph(state, G)
+        net = reference_tgraph.blocked_graph(state, G)
         succ, *_ = blockers._adjacency(base, G)
         assert [[u for u, _ in nbrs] for nbrs in succ] == [list(net._adj[v]) for v in range(len(net))]
 

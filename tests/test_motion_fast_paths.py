@@ -127,7 +127,7 @@ def test_rrt_with_lazy_edges_plans_the_path_of_in_order_edges(world):
             arm.lower,
             arm.upper,
             check,
-            lambda a, b: planner._straight(check, a, b, lazy=False) is not None,
+            lambda a, b: all(check(q) for q in planner.densify(a, b)),  # in order, one by one
             q0,
             q1,
             seed=7,

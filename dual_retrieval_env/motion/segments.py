@@ -259,19 +259,15 @@ class Segments:
         s = np.arange(1, n + 1)[:, None] / n
         return q0 + s * (q1 - q0)
 
-    def _straight(
-        self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray, lazy: bool = True
-    ) -> np.ndarray | None:
+    def _straight(self, check: Callable[[np.ndarray], bool], q0: np.ndarray, q1: np.ndarray) -> np.ndarray | None:
         """The dense samples of q0 -> q1 (q0 excluded) if all pass ``check``, else None.
 
-        ``lazy``: coarse to fine, with separation certificates where ``check`` has them
-        (:func:`certified_hit`), the same verdict in fewer queries; else one by one in
-        order (the reference).
+        Coarse to fine, with separation certificates where ``check`` has them
+        (:func:`certified_hit`): the verdict of checking every sample in order, in
+        fewer queries.
         """
         pts = self.densify(q0, q1)
-        if lazy:
-            return pts if certified_hit(check, pts)[0] is None else None
-        return pts if all(check(q) for q in pts) else None
+        return pts if certified_hit(check, pts)[0] is None else None
 
     def _path(self, waypoints: list[np.ndarray]) -> np.ndarray:
         """Dense (K, 7) path through ``waypoints`` (first included)."""

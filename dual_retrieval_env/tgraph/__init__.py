@@ -38,13 +38,12 @@ which its own robot can execute by construction; with neither, the robot has no 
 
 Modules, each importing only those above it in this list:
 
-* :mod:`~dual_retrieval_env.tgraph.graph`: corridor sweeps, the strict and blocked
-  graphs;
+* :mod:`~dual_retrieval_env.tgraph.graph`: corridor sweeps, the strict graph;
 * :mod:`~dual_retrieval_env.tgraph.hops`: the wrist's hop table, the hops' grasps,
   robot views;
 * :mod:`~dual_retrieval_env.tgraph.access`: access queries and approach paths;
-* :mod:`~dual_retrieval_env.tgraph.blockers`: the minimum-blocker search, its replay,
-  the strict fallback: relocation plans.
+* :mod:`~dual_retrieval_env.tgraph.blockers`: the minimum-blocker search over the
+  blocked graph, its replay, the strict fallback: relocation plans.
 """
 
 from __future__ import annotations

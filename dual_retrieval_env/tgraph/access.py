@@ -45,7 +45,7 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     failed in motion planning.
 
     The same set as travelling :func:`~dual_retrieval_env.tgraph.hops.robot_view`
-    (:func:`accessible_reference`, which the tests compare), computed on the strict
+    (``tests/reference_tgraph.py`` does, and the tests compare), computed on the strict
     T-graph's edge arrays: no graph is built, and with nothing vacated only the
     robot's own edges are needed (the sampler's trivial-draw test).
     """
@@ -97,14 +97,6 @@ def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray,
         if a is not None:
             a.flags.writeable = False  # shared through the cache
     return out
-
-
-def accessible_reference(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
-    """:func:`accessible` by travelling the robot's view (networkx; for tests)."""
-    view, reached = _vacated_component(scene, robot, geometry)
-    present = scene.present
-    out = {k for u in reached for k in view.successors(u) if k in present}
-    return {k for k in out if (robot, k) not in scene.failed}
 
 
 def _path_through(view: nx.DiGraph, scene: Scene, hops: list[int], *tail: np.ndarray) -> np.ndarray:

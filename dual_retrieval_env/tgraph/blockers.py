@@ -9,14 +9,16 @@ team can execute it (:func:`_replay`); when the replay gets stuck, the strict pa
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import networkx as nx
 import numpy as np
 
 from dual_retrieval_env.tgraph.access import accessible
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.dijkstra import shortest_path
-from dual_retrieval_env.tgraph.graph import OBJECT_COST, blocked_graph, geometry_of, robot_node, sweeps, yaw_devs
-from dual_retrieval_env.tgraph.hops import hop_ok, hop_table, robot_view
+from dual_retrieval_env.tgraph.graph import OBJECT_COST, geometry_of, robot_node, sweeps, yaw_devs
+from dual_retrieval_env.tgraph.hops import hop_table, robot_view
 from dual_retrieval_env.world.memo import scene_cache
 from dual_retrieval_env.world.scene import Scene
 
@@ -42,16 +44,8 @@ class _BlockerSearch:
     ``gone`` objects count as relocated (see :func:`blocker_order`).
     """
 
-    def __init__(
-        self,
-        scene: Scene,
-        robot: int,
-        geometry: ArmGeometry,
-        goal: int,
-        gone: frozenset[int],
-        reference: bool = False,
-    ) -> None:
-        self.scene, self.goal, self.robot, self.geometry, self.reference = scene, goal, robot, geometry, reference
+    def __init__(self, scene: Scene, robot: int, geometry: ArmGeometry, goal: int, gone: frozenset[int]) -> None:
+        self.scene, self.goal, self.robot, self.geometry = scene, goal, robot, geometry
         self.n, self.src = scene.n_objects, robot_node(scene, robot)
         present = scene.present_mask.copy()
         present[sorted(gone)] = False
@@ -67,11 +61,10 @@ class _BlockerSearch:
                 if all((r, k) in scene.failed for r in range(scene.num_robots)):
                     self.removable[k] = self.own[k] = False
         self.failed = {o for r, o in scene.failed if r == robot}
-        self.hop_ok = hop_ok(scene, robot, geometry)
         self.hop_table = hop_table(scene, robot, geometry)
         self.stuck = present & ~self.own  # present objects the robot may not pass through
         self.in_state = scene.present_mask  # present in the scene itself (``gone`` still in)
-        self._entries: dict = {}  # memoised entry options
+        self._choices: list[tuple[list[int], np.ndarray, float] | None] | None = None  # entry_option's, memoised
 
     def clearable(self, blockers: tuple[int, ...]) -> list[int] | None:
         """The blockers still present, or None if the corridor cannot be cleared."""
@@ -82,38 +75,23 @@ class _BlockerSearch:
             return None  # the goal comes last, and the target leaves the shelf last
         return left
 
-    def entry_option(self, obj: int, data: dict) -> tuple[list[int], np.ndarray, float] | None:
+    def entry_option(self, obj: int) -> tuple[list[int], np.ndarray, float] | None:
         """The robot edge's entry with the fewest blockers left, then the closest to
         the bearing: (blockers left, entry, length), or None if it cannot be cleared
-        (as the edge of the scene without ``gone`` would be). Memoised per object.
+        (as the edge of the scene without ``gone`` would be).
 
-        The graph is the geometry's (:func:`blocked_graph`), whose options are listed
-        by the blockers of every object; a graph of this state would list them by the
-        state's blockers, then by fan index, and ``min`` keeps the first of equals, so
-        ties go by the state's blocker count, then the fan index, as they did there.
+        The lexicographic minimum over the usable directions of (blockers left, yaw
+        deviation, the state's blockers, fan index): the order in which a graph of
+        this state would list the entries, so ties go as they would there. Computed
+        for every object at once, one key at a time over the whole (objects,
+        directions) array, once per search.
         """
-        if not self.reference:
-            return self._entry_choices()[obj]
-        if obj not in self._entries:
-            present, state = self.present, self.in_state
-
-            def key(t: tuple) -> tuple:
-                return (sum(present[k] for k in t[0]), t[3], sum(state[k] for k in t[0]), t[4])
-
-            blockers, entry, length, _, _ = min(data["options"], key=key)
-            left = self.clearable(blockers)
-            self._entries[obj] = None if left is None else (left, entry, length)
-        return self._entries[obj]
+        return self._entry_choices()[obj]
 
     def _entry_choices(self) -> list[tuple[list[int], np.ndarray, float] | None]:
-        """:meth:`entry_option` of every object at once (computed once per search).
-
-        The same lexicographic minimum over the usable directions as the reference
-        ``min`` (blockers left, yaw deviation, the state's blockers, fan index), one
-        key at a time over the whole (objects, directions) array.
-        """
-        if "all" in self._entries:
-            return self._entries["all"]
+        """:meth:`entry_option` of every object (computed once per search)."""
+        if self._choices is not None:
+            return self._choices
         base = geometry_of(self.scene)
         fan = sweeps(base, self.geometry).fan
         ok = fan.by_robot[self.robot] & fan.walls
@@ -135,46 +113,29 @@ class _BlockerSearch:
         for o, b in zip(*(a.tolist() for a in np.nonzero(left))):  # row by row, ascending: flatnonzero's order
             blockers[o].append(b)
         entries, back = fan.entries[objs, k], fan.back[objs, k].tolist()
-        choices = [(blockers[o], entries[o], back[o]) if usable[o] else None for o in range(self.n)]
-        self._entries["all"] = choices
-        return choices
-
-    def weight(self, u: int, v: int, data: dict) -> float | None:
-        """The hop u -> v's cost, or None where the search may not go."""
-        # networkx calls weight(current, neighbour): the hop is travelled u -> v.
-        n, src = self.n, self.src
-        if u < n and v < n and not self.hop_ok(u, v):
-            return None
-        ends = (u, v)
-        if any(k >= n and k != src for k in ends):  # another robot's node
-            return None
-        if any(k < n and self.present[k] and not self.own[k] for k in ends):
-            return None
-        if src in ends:
-            obj = v if u == src else u
-            option = None if obj in self.failed else self.entry_option(obj, data)
-            if option is None:
-                return None
-            left, _, length = option
-            return length + OBJECT_COST * (0.5 * self.cost[obj] + len(left))
-        left = self.clearable(data["blockers"])
-        if left is None:
-            return None
-        return data["length"] + OBJECT_COST * (0.5 * (self.cost[u] + self.cost[v]) + len(left))
+        self._choices = [(blockers[o], entries[o], back[o]) if usable[o] else None for o in range(self.n)]
+        return self._choices
 
     def shortest(self, adjacency: tuple) -> list[int] | None:
-        """The cheapest path from the robot's node to the goal under :meth:`weight`, or None.
+        """The cheapest path from the robot's node to the goal, or None.
 
-        ``networkx``'s Dijkstra step for step (the same heap entries, the same
-        adjacency order, a node's predecessor replaced only by a strictly shorter
-        path), with the object-object weights of every pair computed at once.
+        A hop costs its length plus ``OBJECT_COST`` per object: half of each present
+        end's, one per blocker left (:meth:`clearable`); the search takes no hop to or
+        from another robot's node or a present object the robot may not pass
+        (``stuck``), none whose corridor cannot be cleared, no robot edge into an object
+        whose motion failed for this robot, and no object-object hop whose direction
+        the wrist cannot hold (``hop_table``). ``networkx``'s Dijkstra step
+        for step (the same heap entries, the same adjacency order, a node's
+        predecessor replaced only by a strictly shorter path; the tests compare it with
+        ``networkx.dijkstra_path`` over the graph), with the object-object weights of
+        every pair computed at once.
         """
         succ, a, b, length, hits, _ = adjacency
         src, goal = self.src, self.goal
         left = hits & self.present
         bad = (left & ~self.removable).any(axis=1) | left[:, goal] | left[:, self.scene.target]
         bad |= self.stuck[a] | self.stuck[b]
-        # The same float operations as weight(), element by element.
+        # The same float operations as one hop's cost at a time, element by element.
         weights = (length + OBJECT_COST * (0.5 * (self.cost[a] + self.cost[b]) + left.sum(axis=1))).tolist()
         bad_l, hop = bad.tolist(), self.hop_table.tolist()
         entry = self._robot_hops()
@@ -195,8 +156,8 @@ class _BlockerSearch:
         return shortest_path(src, goal, neighbours)
 
     def _robot_hops(self) -> list[float | None]:
-        """Per object, :meth:`weight` of the hop between it and the robot's node (None
-        where the search may not take it), as Python floats (the same values)."""
+        """Per object, the cost of the hop between it and the robot's node (None where
+        the search may not take it), as Python floats."""
         choices = self._entry_choices()
         stuck = self.stuck.tolist()
         out: list[float | None] = []
@@ -207,25 +168,19 @@ class _BlockerSearch:
                 out.append(option[2] + OBJECT_COST * (0.5 * float(self.cost[obj]) + len(option[0])))
         return out
 
-    def order(self, graph: nx.Graph | None, path: list[int], adjacency: tuple | None = None) -> list[int]:
+    def order(self, path: list[int], blockers: Callable[[int, int], tuple[int, ...]]) -> list[int]:
         """The objects ``path`` touches, in the order met, its own present nodes included.
 
-        The hops' blockers come from ``graph`` (the reference) or, without it, from
-        the rows of ``adjacency`` (:func:`_adjacency`).
+        ``blockers(a, b)``: what the corridor of the object-object hop a-b sweeps
+        through, every object present.
         """
         positions = self.scene.positions
         order: list[int] = []
         for a, b in zip(path, path[1:]):
-            data = graph.edges[a, b] if graph is not None else {}
             if a == self.src:
-                left, start, _ = self.entry_option(b, data)
+                left, start, _ = self.entry_option(b)
             else:
-                if graph is not None:
-                    blockers = data["blockers"]
-                else:
-                    _, _, _, _, hits, row = adjacency
-                    blockers = tuple(np.flatnonzero(hits[row[a, b]]).tolist())
-                left, start = self.clearable(blockers), positions[a]
+                left, start = self.clearable(blockers(a, b)), positions[a]
             end = positions[b]
             # Along the hop from a to b, nearest a first.
             along = sorted(left, key=lambda k: float((positions[k] - start) @ (end - start)))
@@ -255,33 +210,25 @@ def _blocker_order(scene: Scene, robot: int, geometry: ArmGeometry, goal: int, g
     search = _BlockerSearch(scene, robot, geometry, goal, gone)
     adjacency = _adjacency(geometry_of(scene), geometry)
     path = search.shortest(adjacency)
-    return () if path is None else tuple(search.order(None, path, adjacency))
-
-
-def blocker_order_reference(
-    scene: Scene, robot: int, geometry: ArmGeometry, goal: int | None = None, gone: frozenset[int] = frozenset()
-) -> list[int]:
-    """:func:`blocker_order` through ``networkx.dijkstra_path`` and :meth:`_BlockerSearch.weight` (for tests)."""
-    goal = scene.target if goal is None else goal
-    graph = blocked_graph(scene, geometry)
-    search = _BlockerSearch(scene, robot, geometry, goal, gone, reference=True)
-    try:
-        path = nx.dijkstra_path(graph, search.src, goal, weight=search.weight)
-    except nx.NetworkXNoPath:
-        return []
-    return search.order(graph, path)
+    if path is None:
+        return ()
+    _, _, _, _, hits, row = adjacency
+    return tuple(search.order(path, lambda a, b: tuple(np.flatnonzero(hits[row[a, b]]).tolist())))
 
 
 @scene_cache(maxsize=256)
 def _adjacency(base: Scene, geometry: ArmGeometry) -> tuple:
-    """The blocked graph (:func:`blocked_graph`) as the search walks it, without building it.
+    """The blocked graph as the search walks it, without building it.
 
-    Per node, ``(neighbour, pair row)`` (row -1 for a robot edge) in the graph's own
-    adjacency order, so ties break as in networkx: the graph adds the wall-clear
-    object pairs in index order, then each robot's edges in object order, so every
-    node lists its object neighbours by ascending index, then the robot nodes. Also,
-    per wall-clear pair row, its ends, length and blockers (every object present),
-    and the (N, N) row of each pair.
+    One graph per geometry, shared by all its states (every object present): its
+    edges and their walls do not depend on the state, and a state's blockers are the
+    ones still present, so the search filters them by presence. Per node,
+    ``(neighbour, pair row)`` (row -1 for a robot edge) in the order a networkx graph
+    of it lists its adjacency (``tests/reference_tgraph.py`` builds one), so ties
+    break as in networkx's Dijkstra: the wall-clear object pairs in index order, then
+    each robot's edges in object order, so every node lists its object neighbours by
+    ascending index, then the robot nodes. Also, per wall-clear pair row, its ends,
+    length and blockers (every object present), and the (N, N) row of each pair.
     """
     swept = sweeps(base, geometry)
     ok = np.flatnonzero(swept.walls)

@@ -4,8 +4,9 @@ Pure geometry (numpy, networkx). Every candidate corridor of a scene is swept on
 (:func:`sweeps`) and serves both graphs: the strict T-graph (:func:`build`, every
 edge clear of all other present objects) and the blocked graph (every wall-clear edge
 with the objects it sweeps through, its "blockers"), which the minimum-blocker
-search of :mod:`dual_retrieval_env.tgraph.blockers` travels. How a robot travels the
-strict graph (the hops its wrist can hold, its view) is :mod:`dual_retrieval_env.tgraph.hops`.
+search of :mod:`dual_retrieval_env.tgraph.blockers` travels as arrays, without
+building it. How a robot travels the strict graph (the hops its wrist can hold, its
+view) is :mod:`dual_retrieval_env.tgraph.hops`.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from dual_retrieval_env.world.scene import Scene
 
 __all__ = [
     "OBJECT_COST",
-    "blocked_graph",
     "build",
     "entry_points",
     "robot_node",
@@ -99,7 +99,7 @@ def sweeps(scene: Scene, geometry: ArmGeometry) -> Sweeps:
     corridor's hit on an object depends on that object alone, and an absent object
     never hits, so a state's hits are the geometry's with the absent objects' columns
     cleared (walls, lengths and the fan's directions do not depend on the state).
-    :func:`sweeps_reference` sweeps the state itself; the tests check they agree.
+    ``tests/reference_tgraph.py`` sweeps the state itself; the tests check they agree.
     """
     base = geometry_of(scene)
     i, j, length, hits, walls = _object_pairs(base, geometry)
@@ -111,80 +111,28 @@ def sweeps(scene: Scene, geometry: ArmGeometry) -> Sweeps:
     return Sweeps(i, j, length, hits, walls, fan)
 
 
-def sweeps_reference(scene: Scene, geometry: ArmGeometry) -> Sweeps:
-    """:func:`sweeps` computed from scratch on the state itself (not cached; for tests)."""
-    fan = entry_fan.fan(scene, geometry, np.arange(scene.n_objects))
-    return Sweeps(*_pair_sweep(scene, geometry), fan)
-
-
-def _robot_edges(scene: Scene, swept: Sweeps, blocked: bool) -> list[tuple]:
-    """Robot-object edges: (object, robot node, length, entry point, options).
+def _robot_edges(scene: Scene, swept: Sweeps) -> list[tuple]:
+    """The strict T-graph's robot-object edges: (object, robot node, length, entry point).
 
     The hand may enter the opening along any direction of the fan (VFH-like); a
-    robot may use a direction its capability map approaches along.
-    Strict edges keep the clear direction closest to that bearing (options empty).
-    Blocked edges keep every usable direction as an option ``(blockers, entry,
-    length, yaw deviation, fan index)``, fewest blockers first, then closest; the
-    edge's own entry and length are the first option's.
+    robot may use a direction its capability map approaches along. An edge keeps the
+    direction clear of every present object closest to that bearing.
     """
     fan, objs = swept.fan, np.arange(scene.n_objects)
     out = []
     for r in range(scene.num_robots):
-        hits = fan.robot_hits(r)
-        count = hits.sum(axis=-1)
         dev = corridor.yaw_dev(scene, r, fan.angles, objs)
-        ok = fan.by_robot[r] & fan.walls
-        if not blocked:
-            ok &= count == 0
-        key = np.where(ok, count * 10.0 + dev, np.inf)  # dev < pi, so counts come first
-        hit = np.flatnonzero(ok.any(axis=1))
-        best = key.argmin(axis=1)
-        for o in hit.tolist():
+        ok = fan.by_robot[r] & fan.walls & (fan.robot_hits(r).sum(axis=-1) == 0)
+        best = np.where(ok, dev, np.inf).argmin(axis=1)
+        for o in np.flatnonzero(ok.any(axis=1)).tolist():
             k = int(best[o])
-            options = _options(fan.entries, fan.back, hits, dev, ok, key, o) if blocked else ()
-            out.append((o, robot_node(scene, r), float(fan.back[o, k]), fan.entries[o, k], options))
+            out.append((o, robot_node(scene, r), float(fan.back[o, k]), fan.entries[o, k]))
     return out
-
-
-def _options(entries, back, hits, dev: np.ndarray, ok: np.ndarray, key: np.ndarray, o: int) -> tuple:
-    """Every usable entry into object ``o``, best first: (blockers, entry, length, dev, fan index);
-    ``hits`` are the robot's (:meth:`entry_fan.Fan.robot_hits`)."""
-    ks = [k for k in np.argsort(key[o], kind="stable").tolist() if ok[o, k]]
-    return tuple(
-        (
-            tuple(np.flatnonzero(hits[o, k]).tolist()),
-            entries[o, k],
-            float(back[o, k]),
-            float(dev[o, k]),
-            k,
-        )
-        for k in ks
-    )
 
 
 @scene_cache(maxsize=512)
 def _strict_graph(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
-    return _graph(scene, geometry, blocked=False)
-
-
-def blocked_graph(scene: Scene, geometry: ArmGeometry) -> nx.Graph:
-    """Every wall-clear edge with its ``blockers``; robot edges with every entry ``options`` (cached).
-
-    One graph per geometry, shared by all its states (every object present): its
-    edges and their walls do not depend on the state, and a state's blockers are the
-    ones still present, so the minimum-blocker search filters them by presence
-    (:mod:`dual_retrieval_env.tgraph.blockers`) instead of building a graph per state.
-    """
-    return _blocked_graph(geometry_of(scene), geometry)
-
-
-@scene_cache(maxsize=256)
-def _blocked_graph(base: Scene, geometry: ArmGeometry) -> nx.Graph:
-    return _graph(base, geometry, blocked=True)
-
-
-def _graph(scene: Scene, geometry: ArmGeometry, blocked: bool) -> nx.Graph:
-    """The strict T-graph, or (``blocked``) every wall-clear edge with its blockers."""
+    """The strict T-graph: every edge clear of all other present objects."""
     swept = sweeps(scene, geometry)
     present = scene.present_mask
     cost = np.concatenate([present.astype(float), np.zeros(scene.num_robots)])
@@ -193,34 +141,19 @@ def _graph(scene: Scene, geometry: ArmGeometry, blocked: bool) -> nx.Graph:
         graph.add_node(k, kind="object", present=bool(present[k]))
     for r in range(scene.num_robots):
         graph.add_node(robot_node(scene, r), kind="robot", robot=r)
-    ok = np.flatnonzero(swept.walls if blocked else swept.walls & ~swept.hits.any(axis=1))
+    ok = np.flatnonzero(swept.walls & ~swept.hits.any(axis=1))
     # Splitting each node's cost over its two incident edges makes an undirected
     # path's weight = OBJECT_COST * (inner present objects + 1/2 target) + length.
     a, b, lengths = swept.i[ok], swept.j[ok], swept.length[ok]
     weights = OBJECT_COST * 0.5 * (cost[a] + cost[b]) + lengths
-    blocker_sets = _rows_to_tuples(swept.hits[ok]) if blocked else [()] * len(ok)
-    edges = []
-    for e, (u, v, length, weight, blockers) in enumerate(zip(a, b, lengths, weights, blocker_sets)):
-        attrs = {"length": float(length), "weight": float(weight)}
-        if blocked:
-            attrs["blockers"], attrs["edge"] = blockers, e  # e: its row among the wall-clear pairs
-        edges.append((int(u), int(v), attrs))
-    for u, v, length, entry, options in _robot_edges(scene, swept, blocked):
-        attrs = {"length": length, "weight": OBJECT_COST * 0.5 * cost[u] + length, "entry": entry}
-        if blocked:
-            attrs["blockers"], attrs["options"] = options[0][0], options
-        edges.append((u, v, attrs))
+    edges = [
+        (int(u), int(v), {"length": float(length), "weight": float(weight)})
+        for u, v, length, weight in zip(a, b, lengths, weights)
+    ]
+    for u, v, length, entry in _robot_edges(scene, swept):
+        edges.append((u, v, {"length": length, "weight": OBJECT_COST * 0.5 * cost[u] + length, "entry": entry}))
     graph.add_edges_from(edges)
     return graph
-
-
-def _rows_to_tuples(mask: np.ndarray) -> list[tuple[int, ...]]:
-    """The column indices of the True entries of each row, as tuples."""
-    rows, cols = np.nonzero(mask)
-    out: list[list[int]] = [[] for _ in range(len(mask))]
-    for r, c in zip(rows.tolist(), cols.tolist()):
-        out[r].append(c)
-    return [tuple(x) for x in out]
 
 
 def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
