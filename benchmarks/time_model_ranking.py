@@ -176,7 +176,7 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                     if key not in plans:
                         ex.planner.placed = [sl if i == r else 0 for i in range(scene.num_robots)]
                         plans[key] = ex.plan(states[k], seq[k], r)
-            ex.sim.sync_objects(scene)  # every body exists, as when the env sequences a task
+            ex.sim.set_scene(scene, keep=())  # every body exists, as when the env sequences a task
             conflict = ConflictLog(ex, scene, states)
             planned, free, kept = [], [], []
             for rs in assigns:

@@ -51,7 +51,7 @@ def _fine_collisions(sim, arms, tm, scene, sub=4):
                     bad.append((tr.action, ba, la, bb, d))
     arm.release()
     arm.reset()
-    sim.sync_objects(scene)
+    sim.set_scene(scene, keep=())
     return bad
 
 

@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
 from baselines.cli import main as cli_main
-from dual_retrieval_env.sim.client import open_connections
+from dual_retrieval_env.sim.bullet import open_connections
 from dual_retrieval_env.world.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]

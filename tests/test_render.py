@@ -9,7 +9,7 @@ from extras import require
 
 import dual_retrieval_env  # noqa: F401
 from dual_retrieval_env.render import record_episode_gif, save_png
-from dual_retrieval_env.sim.client import open_connections
+from dual_retrieval_env.sim.bullet import open_connections
 
 
 def first_valid(obs, info):

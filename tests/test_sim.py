@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from dual_retrieval_env.sim.client import Sim, open_connections
+from dual_retrieval_env.sim.bullet import open_connections
+from dual_retrieval_env.sim.client import Sim
 from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 ROBOTS = DEFAULT_ROBOTS  # the default layout (its capability map ships)

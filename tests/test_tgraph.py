@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.arm import capability
+from dual_retrieval_env.tgraph import blockers, hops
 from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf
 
 R, H = 0.03, 0.22
@@ -99,7 +100,7 @@ def test_hops_follow_the_capability_map():
     # measured map lets the hand hold the hop's yaw at u, half-way and at v.
     scene = Scene.sample(12, np.random.default_rng(3))
     cmap = capability.for_robot(scene, 0)
-    ok = tgraph._hop_ok(scene, 0, tgraph.DEFAULT_GEOMETRY)
+    ok = hops.hop_ok(scene, 0, tgraph.DEFAULT_GEOMETRY)
     pos, bx = scene.positions, scene.robots[0][0]
     gz = tgraph.DEFAULT_GEOMETRY.grasp_height(scene.heights)
     seen = set()
@@ -120,7 +121,7 @@ def test_hop_directions_are_one_way():
     # back towards the base (180 deg off its bearing) and does not.
     a, b = (on_line(0, 0.10), 0.10), (on_line(0, 0.30), 0.30)
     s = make([a, b, (0.45, 0.45)], target=2)
-    ok = tgraph._hop_ok(s, 0, tgraph.DEFAULT_GEOMETRY)
+    ok = hops.hop_ok(s, 0, tgraph.DEFAULT_GEOMETRY)
     assert ok(0, 1) and not ok(1, 0)
 
 
@@ -225,9 +226,9 @@ def test_plan_properties(scene):
             pickers = [q for q in range(scene.num_robots) if o in tgraph.accessible(s, q)]
             assert pickers, "each planned object is accessible to some robot once the earlier ones are gone"
             s = s.without(o)
-        strict = tgraph._strict_plan(scene, r, tgraph.DEFAULT_GEOMETRY)
+        strict = blockers.strict_plan(scene, r, tgraph.DEFAULT_GEOMETRY)
         if strict:  # the strict path is a blocker path with no blockers
-            assert len(tgraph._blocker_order(scene, r, tgraph.DEFAULT_GEOMETRY)) <= len(strict)
+            assert len(blockers.blocker_order(scene, r, tgraph.DEFAULT_GEOMETRY)) <= len(strict)
 
 
 def test_blockers_count_where_the_strict_graph_has_no_path():
@@ -239,7 +240,7 @@ def test_blockers_count_where_the_strict_graph_has_no_path():
     # accessible to that robot.
     s = make([(0.0, 0.42), (-0.08, 0.23), (0.04, 0.21)], target=0)
     g = tgraph.DEFAULT_GEOMETRY
-    assert tgraph._strict_plan(s, 0, g) == [] and tgraph._strict_plan(s, 1, g) == []
+    assert blockers.strict_plan(s, 0, g) == [] and blockers.strict_plan(s, 1, g) == []
     assert tgraph.plans(s) == [[1, 0], [2, 0]]
     assert 0 in tgraph.accessible(s.without(1), 0)
     assert 0 in tgraph.accessible(s.without(2), 1)

@@ -16,7 +16,8 @@ from dual_retrieval_env.motion import robots as rb
 from dual_retrieval_env.motion.robots import Panda
 from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import TaskMotion, Trajectory
-from dual_retrieval_env.sim.client import TABLE_Z, Sim
+from dual_retrieval_env.sim.bodies import TABLE_Z
+from dual_retrieval_env.sim.client import Sim
 from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["Execution"]

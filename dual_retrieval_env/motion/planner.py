@@ -29,7 +29,8 @@ from dual_retrieval_env.motion.trajectory import (
     TaskMotion,
     Trajectory,
 )
-from dual_retrieval_env.sim.client import TABLE_Z, Sim
+from dual_retrieval_env.sim.bodies import TABLE_Z
+from dual_retrieval_env.sim.client import Sim
 from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["MotionPlanner"]
@@ -101,7 +102,7 @@ class MotionPlanner(Segments, Execution):
 
     def _prepare(self, scene: Scene) -> None:
         """Sync the world with ``scene``: objects posed, every arm at standby."""
-        self.sim.sync_objects(scene, keep=self._in_slots())
+        self.sim.set_scene(scene, keep=self._in_slots())
         for r in self.robots:
             r.reset()
         self._skip = {b for i in self._in_slots() if (b := self.sim.object_body(i)) is not None}
@@ -166,7 +167,7 @@ class MotionPlanner(Segments, Execution):
             self.sim.unfocus_collisions()  # dynamics (physics mode) and other callers see the default filters
             for r in self.robots:
                 r.reset()
-        self.sim.sync_objects(scene, keep=self._in_slots())
+        self.sim.set_scene(scene, keep=self._in_slots())
         return TaskMotion(
             robot,
             obj,

@@ -7,7 +7,7 @@ here, next to the URDF, instead of inside the planner.
 
 Conventions (documented choices):
 
-* Base: ``franka_panda/panda.urdf`` fixed at (x, y, ``sim.ROBOT_BASE_Z``) facing +y.
+* Base: ``franka_panda/panda.urdf`` fixed at (x, y, ``ROBOT_BASE_Z``) facing +y.
 * End-effector frame: ``panda_grasptarget`` (link 11, 0.105 m in front of the hand
   origin, between the finger tips). Hand z = approach direction (horizontal), hand y =
   finger axis (horizontal, so fingers close horizontally), hand x = up (+z world); with
@@ -39,6 +39,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from dual_retrieval_env.sim.bodies import ROBOT_BASE_Z
 from dual_retrieval_env.sim.client import Sim
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY
 from dual_retrieval_env.world.places import (  # noqa: F401  (re-exported for the motion layer)
@@ -118,13 +119,11 @@ class Panda:
             sim: The simulator.
             index: Robot index (names the body).
             base_xy: Base position on the floor plane.
-            base_z: Base height; ``sim.ROBOT_BASE_Z`` if None.
+            base_z: Base height; ``ROBOT_BASE_Z`` (:mod:`dual_retrieval_env.sim.bodies`) if None.
             side: Outer side (-1 = -x, +1 = +x) for standby and slots; from the
                 sign of ``base_xy[0]`` if None.
         """
-        from dual_retrieval_env.sim import client as sim_module
-
-        base_z = sim_module.ROBOT_BASE_Z if base_z is None else base_z
+        base_z = ROBOT_BASE_Z if base_z is None else base_z
         self.sim, self.index, self.name = sim, index, f"panda_{index}"
         if side is None:
             side = math.copysign(1.0, base_xy[0]) if abs(base_xy[0]) > 1e-9 else (-1.0 if index % 2 == 0 else 1.0)

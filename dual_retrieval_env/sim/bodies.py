@@ -94,10 +94,6 @@ class WorldBuilder:
         if fresh:
             self._target = scene.target
 
-    def sync_objects(self, scene: Scene, keep: Iterable[int] = ()) -> None:
-        """:meth:`set_scene` within an episode: ``keep`` lists the bodies standing in slots."""
-        self.set_scene(scene, keep=keep)
-
     def _ensure_static(self, scene: Scene, force_tables: bool = False) -> None:
         """Build the shelf and slot pedestals if missing or out of date."""
         if self._shelf != scene.shelf or "shelf" not in self.bodies:

@@ -35,31 +35,8 @@ from typing import Any
 import numpy as np
 
 from dual_retrieval_env.sim import bullet
-from dual_retrieval_env.sim.bodies import (  # noqa: F401 - re-exported constants
-    CAMERAS,
-    GROUND_Z,
-    OBJECT_RGBA,
-    PEDESTAL_HALF,
-    ROBOT_BASE_Z,
-    SHELF_RGBA,
-    STAND_HALF,
-    STAND_RGBA,
-    TABLE_RGBA,
-    TABLE_Z,
-    TARGET_RGBA,
-    WALL_THICKNESS,
-    WorldBuilder,
-    camera_pose,
-)
-from dual_retrieval_env.sim.bullet import (  # noqa: F401 - re-exported: the public sim API
-    bullet_client,
-    connection_is_open,
-    display_available,
-    open_connections,
-    pybullet,
-    pybullet_data,
-    quiet_native_output,
-)
+from dual_retrieval_env.sim.bodies import WorldBuilder, camera_pose
+from dual_retrieval_env.sim.bullet import bullet_client, display_available, pybullet, pybullet_data, quiet_native_output
 from dual_retrieval_env.sim.dynamics import DynamicsCalls
 from dual_retrieval_env.sim.focus import FocusCalls
 from dual_retrieval_env.sim.geometry import GeometryCalls

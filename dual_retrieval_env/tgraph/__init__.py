@@ -49,10 +49,9 @@ Modules, each importing only those above it in this list:
 from __future__ import annotations
 
 from dual_retrieval_env.tgraph.access import access_path, accessible, approach_paths, approach_points, entry_access
-from dual_retrieval_env.tgraph.blockers import blocker_order, plans, relocation_plan, strict_plan
+from dual_retrieval_env.tgraph.blockers import plans, relocation_plan
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.graph import OBJECT_COST, build, entry_points, robot_node
-from dual_retrieval_env.tgraph.hops import hop_ok
 from dual_retrieval_env.world import memo
 
 __all__ = [
@@ -72,9 +71,6 @@ __all__ = [
     "relocation_plan",
     "robot_node",
 ]
-
-# The names the tests of the search's internals used before the split.
-_hop_ok, _strict_plan, _blocker_order = hop_ok, strict_plan, blocker_order
 
 
 def clear_caches() -> None:
