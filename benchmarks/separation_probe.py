@@ -85,7 +85,7 @@ def verdicts(n_objects: int, steps: int, seeds: int) -> str:
     def visit(check, pts):
         arm, sep = check.arm, check._separation
         t = time.perf_counter()
-        ok = sep.clear(arm, pts, check._excluded(), check._carry_free)
+        ok = sep.clear(arm, pts, check.excluded, check._carry_free)
         stats["seconds"] += time.perf_counter() - t
         plain = np.array([check(q) for q in pts])
         stats["samples"] += len(pts)
@@ -142,7 +142,7 @@ def kernel(n_objects: int, steps: int, seeds: int) -> str:
     def visit(check, pts):
         arm, sep = check.arm, check._separation
         t = time.perf_counter()
-        sep.surplus(arm, pts, check._excluded(), check._carry_free)
+        sep.surplus(arm, pts, check.excluded, check._carry_free)
         stats["compiled"] += time.perf_counter() - t
         stats["n"] += len(pts)
         stats["calls"] += 1

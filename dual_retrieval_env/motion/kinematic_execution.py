@@ -38,6 +38,20 @@ class Execution:
     slots: list[list[int | None]]
     placed: list[int]
     _separation: Separation | None
+    _layout: tuple | None  # the (shelf, bases) of the scene _layouts were resolved for
+    _layouts: list[rb.ArmLayout]
+
+    def _arm_layouts(self, scene: Scene, fresh: bool = False) -> list[rb.ArmLayout]:
+        """Every robot's :class:`~dual_retrieval_env.motion.robots.ArmLayout` in ``scene``'s layout.
+
+        Resolved when the planner is reset with a scene (``fresh``) and reused for every
+        task; resolved again only for a scene of another layout (a shelf or bases the
+        planner was not reset with).
+        """
+        layout = (scene.shelf, scene.robots)
+        if fresh or layout != self._layout:
+            self._layout, self._layouts = layout, rb.arm_layouts(scene)
+        return self._layouts
 
     def execute(self, scene: Scene, task: TaskMotion, on_sample: Callable[[], None] | None = None) -> None:
         """Move the bodies along the task's trajectories.
@@ -65,7 +79,7 @@ class Execution:
             self.sim.remove_object(old)
         self.slots[task.robot][task.slot] = task.obj
         self.placed[task.robot] += 1
-        sx, sy = rb.slot_positions(scene, task.robot)[task.slot]
+        sx, sy = self._arm_layouts(scene)[task.robot].slots[task.slot]
         self.sim.set_pose(body, (sx, sy, TABLE_Z + scene.objects[task.obj].height / 2))
         arm.reset()
 

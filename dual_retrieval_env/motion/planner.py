@@ -13,11 +13,10 @@ import time
 
 import numpy as np
 
-from dual_retrieval_env.arm import capability
 from dual_retrieval_env.arm import time_parameterisation as tp
 from dual_retrieval_env.motion import robots as rb
 from dual_retrieval_env.motion.kinematic_execution import Execution
-from dual_retrieval_env.motion.robots import Panda
+from dual_retrieval_env.motion.robots import ArmLayout, Panda
 from dual_retrieval_env.motion.segments import Segments, certified_hit
 from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import (
@@ -81,12 +80,15 @@ class MotionPlanner(Segments, Execution):
         self.slots: list[list[int | None]] = [[None] * rb.N_SLOTS for _ in robots]
         self.placed = [0] * len(robots)
         self._rrt = False
+        self._layout, self._layouts = None, []
 
     def reset(self, scene: Scene | None = None) -> None:
         """New episode: forget slot occupancy; with ``scene``, show it in the Sim.
 
         With a scene, ``Sim.set_scene`` re-poses everything (bodies left in slots by
-        the previous episode are deleted) and the arms are re-based and sent to standby.
+        the previous episode are deleted), the arms are re-based and sent to standby,
+        and each arm's :class:`~dual_retrieval_env.motion.robots.ArmLayout` (its
+        capability map, its slots) is resolved for the episode's tasks.
         """
         self.slots = [[None] * rb.N_SLOTS for _ in self.robots]
         self.placed = [0] * len(self.robots)
@@ -95,6 +97,7 @@ class MotionPlanner(Segments, Execution):
             for r, arm in enumerate(self.robots):
                 arm.set_base(scene.robots[r])
                 arm.reset()
+            self._arm_layouts(scene, fresh=True)
 
     # -- validity ------------------------------------------------------------------
     def _in_slots(self) -> set[int]:
@@ -159,8 +162,9 @@ class MotionPlanner(Segments, Execution):
         wall0, c0, ik0 = time.perf_counter(), self.sim.counters["collision"], self.sim.counters["ik"]
         self._rrt, actions, reason, slot = False, (), None, -1
         try:
+            layout = self._arm_layouts(scene)[robot]
             path = self.approach_waypoints(scene, obj, robot, approach_from, approach_path)
-            actions, slot = self._plan(scene, obj, robot, path)
+            actions, slot = self._plan(scene, robot, layout, obj, path)
         except PlanningFailed as e:
             reason = str(e)
         finally:
@@ -209,7 +213,9 @@ class MotionPlanner(Segments, Execution):
             raise PlanningFailed("approach: direction does not come in through the opening")
         return np.vstack([target - (target[1] - ENTRY_Y) / a[1] * a, target])
 
-    def _plan(self, scene: Scene, obj: int, robot: int, path: np.ndarray) -> tuple[list[Trajectory], int]:
+    def _plan(
+        self, scene: Scene, robot: int, layout: ArmLayout, obj: int, path: np.ndarray
+    ) -> tuple[list[Trajectory], int]:
         self._prepare(scene)
         arm, o = self.robots[robot], scene.objects[obj]
         body = self.sim.object_body(obj)
@@ -224,7 +230,7 @@ class MotionPlanner(Segments, Execution):
         gpos, gquat = np.array([o.x, o.y, z]), quats[-1]
         # Seed the IK with the posture the capability map measured there, so the arm
         # takes the configuration the T-graph's verdict was based on.
-        cmap = capability.for_robot(scene, robot)
+        cmap = layout.capability
         yaws = np.degrees(np.arctan2(dirs[:, 0], dirs[:, 1]))
         bx = arm.base[0]
         q_grasp = self._ik(arm, gpos, gquat, "grasp", near, seed=cmap.seed(o.x - bx, o.y, z, yaws[-1]))
@@ -256,7 +262,7 @@ class MotionPlanner(Segments, Execution):
         way_out = self._polyline(arm, back3, [gquat] + quats[::-1], q_lift, free, "retreat")
         out3 = self._connect(arm, free, way_out[-1], sb, f"{obj}:out")[1:]
         carry_out = np.concatenate([q_grasp[None], out1, self._path(way_out)[1:], out3])
-        place, back, slot = self._plan_place(scene, arm, obj, free)
+        place, back, slot = self._plan_place(scene, arm, layout, obj, free)
         arm.release()
         close, open_ = self.gripper_times(o.radius)
         tr = [
@@ -267,10 +273,12 @@ class MotionPlanner(Segments, Execution):
         ]
         return tr, slot
 
-    def _plan_place(self, scene: Scene, arm: Panda, obj: int, free) -> tuple[np.ndarray, np.ndarray, int]:
+    def _plan_place(
+        self, scene: Scene, arm: Panda, layout: ArmLayout, obj: int, free
+    ) -> tuple[np.ndarray, np.ndarray, int]:
         """Standby -> slot (carrying) and slot -> standby (empty)."""
         slot = self.placed[arm.index] % rb.N_SLOTS
-        sx, sy = rb.slot_positions(scene, arm.index)[slot]
+        sx, sy = layout.slots[slot]
         o = scene.objects[obj]
         a = np.array([sx, sy]) - arm.base[:2]
         a /= np.linalg.norm(a)

@@ -36,9 +36,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
+from dual_retrieval_env.arm import capability
 from dual_retrieval_env.sim.bodies import ROBOT_BASE_Z
 from dual_retrieval_env.sim.client import Sim
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY
@@ -360,3 +362,32 @@ def make_robots(sim: Sim, scene: Scene, existing: list[Panda] | None = None) -> 
         else:
             robots.append(Panda(sim, r, base))
     return robots[: scene.num_robots]
+
+
+@dataclass(frozen=True, eq=False)
+class ArmLayout:
+    """What one arm's tasks read of its scene's layout (the shelf, its base among the others).
+
+    The same for every task of an episode, so resolved once per layout
+    (:func:`arm_layouts`) and handed to the planning of each task, not looked up again
+    from the scene's robot index.
+
+    Attributes:
+        capability: The arm's capability map in the layout
+            (:func:`~dual_retrieval_env.arm.capability.for_robot`): its measured postures
+            seed the IK, so the arm takes the posture the T-graph's verdict was based on.
+        slots: (N_SLOTS, 2) the arm's place slot centres (:func:`slot_positions`), read-only.
+    """
+
+    capability: capability.CapabilityMap
+    slots: np.ndarray
+
+
+def arm_layouts(scene: Scene) -> list[ArmLayout]:
+    """Every robot's :class:`ArmLayout` in ``scene``'s layout, robot 0 first."""
+    out = []
+    for r in range(scene.num_robots):
+        slots = slot_positions(scene, r)
+        slots.flags.writeable = False  # shared by every task of the layout
+        out.append(ArmLayout(capability.for_robot(scene, r), slots))
+    return out

@@ -123,6 +123,10 @@ class Check:
     Calling it is :meth:`~dual_retrieval_env.motion.segments.Segments.valid`; :meth:`cleared`
     asks the separation certificates (:mod:`~dual_retrieval_env.motion.separation`) which
     samples of a segment the call would pass.
+
+    Attributes:
+        arm: The arm checked.
+        excluded: Bodies no pair is read with (the skipped ones, the ignored one).
     """
 
     def __init__(
@@ -135,8 +139,11 @@ class Check:
         separation: Separation | None = None,
     ) -> None:
         self._valid, self.arm = valid, arm
-        self._ignore, self._carry_free, self._skip = ignore, carry_free, skip
+        self._ignore, self._carry_free = ignore, carry_free
         self._separation = separation
+        # Bodies no pair is read with: the skipped ones and the ignored one (the same for
+        # every segment of the check, so the set is made once).
+        self.excluded = frozenset(skip) | ({ignore} if ignore is not None else frozenset())
 
     def __call__(self, q: np.ndarray) -> bool:
         return self._valid(self.arm, q, ignore=self._ignore, carry_free=self._carry_free)
@@ -145,11 +152,7 @@ class Check:
         """(K,) samples of ``pts`` that calling would certainly pass, or None without certificates."""
         if self._separation is None or len(pts) == 0:
             return None
-        return self._separation.clear(self.arm, pts, self._excluded(), self._carry_free)
-
-    def _excluded(self) -> frozenset[int]:
-        """Bodies no pair is read with: the skipped ones and the ignored one."""
-        return frozenset(self._skip) | ({self._ignore} if self._ignore is not None else frozenset())
+        return self._separation.clear(self.arm, pts, self.excluded, self._carry_free)
 
 
 class LazyBudget:
