@@ -13,11 +13,10 @@ import time
 
 import numpy as np
 
-from dual_retrieval_env.arm import capability
 from dual_retrieval_env.arm import time_parameterisation as tp
 from dual_retrieval_env.motion import robots as rb
 from dual_retrieval_env.motion.kinematic_execution import Execution
-from dual_retrieval_env.motion.robots import Panda
+from dual_retrieval_env.motion.robots import ArmLayout, Panda
 from dual_retrieval_env.motion.segments import Segments, certified_hit
 from dual_retrieval_env.motion.separation import Separation
 from dual_retrieval_env.motion.trajectory import (
@@ -29,7 +28,8 @@ from dual_retrieval_env.motion.trajectory import (
     TaskMotion,
     Trajectory,
 )
-from dual_retrieval_env.sim.client import TABLE_Z, Sim
+from dual_retrieval_env.sim.bodies import TABLE_Z
+from dual_retrieval_env.sim.client import Sim
 from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["MotionPlanner"]
@@ -48,7 +48,6 @@ class MotionPlanner(Segments, Execution):
         grasp_time: float | None = None,
         rrt_checks: int = 20000,
         seed: int = 0,
-        certify: bool = False,
         separation: bool = True,
     ) -> None:
         """Build a planner over the arms of ``sim``.
@@ -64,9 +63,6 @@ class MotionPlanner(Segments, Execution):
                 None: finger travel / Franka Hand finger speed (:mod:`timeparam`).
             rrt_checks: Bound on the validity checks of one RRTConnect query.
             seed: Feeds the per-query OMPL seeds.
-            certify: Clearance-certified samples on straight segments (the same
-                verdicts in fewer contact queries, but slower here: see
-                :mod:`~dual_retrieval_env.motion.clearance`).
             separation: Separation certificates (:mod:`~dual_retrieval_env.motion.separation`)
                 on segments, RRT edges, Cartesian lines and arm-arm conflict checks: the
                 same verdicts with far fewer contact queries. False: every sample is queried.
@@ -79,17 +75,20 @@ class MotionPlanner(Segments, Execution):
         self.accel_scaling = tp.check_scaling("accel_scaling", accel_scaling)
         if grasp_time is not None and not (np.isfinite(grasp_time) and grasp_time >= 0):
             raise ValueError(f"grasp_time must be None or a non-negative number, got {grasp_time!r}")
-        self.grasp_time, self.rrt_checks, self.seed, self.certify = grasp_time, rrt_checks, seed, certify
+        self.grasp_time, self.rrt_checks, self.seed = grasp_time, rrt_checks, seed
         self._separation = Separation(sim, robots) if separation else None
         self.slots: list[list[int | None]] = [[None] * rb.N_SLOTS for _ in robots]
         self.placed = [0] * len(robots)
         self._rrt = False
+        self._layout, self._layouts = None, []
 
     def reset(self, scene: Scene | None = None) -> None:
         """New episode: forget slot occupancy; with ``scene``, show it in the Sim.
 
         With a scene, ``Sim.set_scene`` re-poses everything (bodies left in slots by
-        the previous episode are deleted) and the arms are re-based and sent to standby.
+        the previous episode are deleted), the arms are re-based and sent to standby,
+        and each arm's :class:`~dual_retrieval_env.motion.robots.ArmLayout` (its
+        capability map, its slots) is resolved for the episode's tasks.
         """
         self.slots = [[None] * rb.N_SLOTS for _ in self.robots]
         self.placed = [0] * len(self.robots)
@@ -98,6 +97,7 @@ class MotionPlanner(Segments, Execution):
             for r, arm in enumerate(self.robots):
                 arm.set_base(scene.robots[r])
                 arm.reset()
+            self._arm_layouts(scene, fresh=True)
 
     # -- validity ------------------------------------------------------------------
     def _in_slots(self) -> set[int]:
@@ -105,12 +105,10 @@ class MotionPlanner(Segments, Execution):
 
     def _prepare(self, scene: Scene) -> None:
         """Sync the world with ``scene``: objects posed, every arm at standby."""
-        self.sim.sync_objects(scene, keep=self._in_slots())
+        self.sim.set_scene(scene, keep=self._in_slots())
         for r in self.robots:
             r.reset()
         self._skip = {b for i in self._in_slots() if (b := self.sim.object_body(i)) is not None}
-        if self._clearance is not None:
-            self._clearance.reset()
         if self._separation is not None:
             self._separation.reset()
 
@@ -164,15 +162,16 @@ class MotionPlanner(Segments, Execution):
         wall0, c0, ik0 = time.perf_counter(), self.sim.counters["collision"], self.sim.counters["ik"]
         self._rrt, actions, reason, slot = False, (), None, -1
         try:
+            layout = self._arm_layouts(scene)[robot]
             path = self.approach_waypoints(scene, obj, robot, approach_from, approach_path)
-            actions, slot = self._plan(scene, obj, robot, path)
+            actions, slot = self._plan(scene, robot, layout, obj, path)
         except PlanningFailed as e:
             reason = str(e)
         finally:
             self.sim.unfocus_collisions()  # dynamics (physics mode) and other callers see the default filters
             for r in self.robots:
                 r.reset()
-        self.sim.sync_objects(scene, keep=self._in_slots())
+        self.sim.set_scene(scene, keep=self._in_slots())
         return TaskMotion(
             robot,
             obj,
@@ -214,7 +213,9 @@ class MotionPlanner(Segments, Execution):
             raise PlanningFailed("approach: direction does not come in through the opening")
         return np.vstack([target - (target[1] - ENTRY_Y) / a[1] * a, target])
 
-    def _plan(self, scene: Scene, obj: int, robot: int, path: np.ndarray) -> tuple[list[Trajectory], int]:
+    def _plan(
+        self, scene: Scene, robot: int, layout: ArmLayout, obj: int, path: np.ndarray
+    ) -> tuple[list[Trajectory], int]:
         self._prepare(scene)
         arm, o = self.robots[robot], scene.objects[obj]
         body = self.sim.object_body(obj)
@@ -229,7 +230,7 @@ class MotionPlanner(Segments, Execution):
         gpos, gquat = np.array([o.x, o.y, z]), quats[-1]
         # Seed the IK with the posture the capability map measured there, so the arm
         # takes the configuration the T-graph's verdict was based on.
-        cmap = capability.for_robot(scene, robot)
+        cmap = layout.capability
         yaws = np.degrees(np.arctan2(dirs[:, 0], dirs[:, 1]))
         bx = arm.base[0]
         q_grasp = self._ik(arm, gpos, gquat, "grasp", near, seed=cmap.seed(o.x - bx, o.y, z, yaws[-1]))
@@ -261,7 +262,7 @@ class MotionPlanner(Segments, Execution):
         way_out = self._polyline(arm, back3, [gquat] + quats[::-1], q_lift, free, "retreat")
         out3 = self._connect(arm, free, way_out[-1], sb, f"{obj}:out")[1:]
         carry_out = np.concatenate([q_grasp[None], out1, self._path(way_out)[1:], out3])
-        place, back, slot = self._plan_place(scene, arm, obj, free)
+        place, back, slot = self._plan_place(scene, arm, layout, obj, free)
         arm.release()
         close, open_ = self.gripper_times(o.radius)
         tr = [
@@ -272,10 +273,12 @@ class MotionPlanner(Segments, Execution):
         ]
         return tr, slot
 
-    def _plan_place(self, scene: Scene, arm: Panda, obj: int, free) -> tuple[np.ndarray, np.ndarray, int]:
+    def _plan_place(
+        self, scene: Scene, arm: Panda, layout: ArmLayout, obj: int, free
+    ) -> tuple[np.ndarray, np.ndarray, int]:
         """Standby -> slot (carrying) and slot -> standby (empty)."""
         slot = self.placed[arm.index] % rb.N_SLOTS
-        sx, sy = rb.slot_positions(scene, arm.index)[slot]
+        sx, sy = layout.slots[slot]
         o = scene.objects[obj]
         a = np.array([sx, sy]) - arm.base[:2]
         a /= np.linalg.norm(a)

@@ -35,49 +35,24 @@ from typing import Any
 import numpy as np
 
 from dual_retrieval_env.sim import bullet
-from dual_retrieval_env.sim.bodies import (  # noqa: F401 - re-exported constants
-    CAMERAS,
-    GROUND_Z,
-    OBJECT_RGBA,
-    PEDESTAL_HALF,
-    ROBOT_BASE_Z,
-    SHELF_RGBA,
-    STAND_HALF,
-    STAND_RGBA,
-    TABLE_RGBA,
-    TABLE_Z,
-    TARGET_RGBA,
-    WALL_THICKNESS,
-    WorldBuilder,
-    camera_pose,
-)
-from dual_retrieval_env.sim.bullet import (  # noqa: F401 - re-exported: the public sim API
-    bullet_client,
-    connection_is_open,
-    display_available,
-    open_connections,
-    pybullet,
-    pybullet_data,
-    quiet_native_output,
-)
-from dual_retrieval_env.sim.clearance import ClearanceCalls
+from dual_retrieval_env.sim.bodies import WorldBuilder, camera_pose
+from dual_retrieval_env.sim.bullet import bullet_client, display_available, pybullet, pybullet_data, quiet_native_output
 from dual_retrieval_env.sim.dynamics import DynamicsCalls
 from dual_retrieval_env.sim.focus import FocusCalls
+from dual_retrieval_env.sim.geometry import GeometryCalls
 from dual_retrieval_env.world.scene import Shelf
 
 _gui_owner: weakref.ref[Sim] | None = None
 
 
-class Sim(WorldBuilder, DynamicsCalls, ClearanceCalls, FocusCalls):
+class Sim(WorldBuilder, DynamicsCalls, GeometryCalls, FocusCalls):
     """One pybullet world: named bodies, kinematic posing and collision queries.
 
     Attributes:
         bodies: Body ids by name: ``"shelf"``, ``"table_<r>"``, ``"panda_<r>"``,
             ``"object_<i>"`` (only objects that currently exist in the world).
-        counters: Query counts, keys ``"ik"``, ``"collision"`` (one per
-            configuration checked) and ``"clearance"`` (one per distance evaluation
-            of a certificate, :mod:`dual_retrieval_env.motion.clearance`) --
-            benchmarks read these.
+        counters: Query counts, keys ``"ik"`` and ``"collision"`` (one per
+            configuration checked) -- benchmarks read these.
         gui: Whether this Sim owns the (single) GUI connection.
     """
 
@@ -112,7 +87,7 @@ class Sim(WorldBuilder, DynamicsCalls, ClearanceCalls, FocusCalls):
         self._client.setAdditionalSearchPath(pybullet_data.getDataPath())
         self._hot_fns: dict[str, Any] = {}
         self.bodies: dict[str, int] = {}
-        self.counters: dict[str, int] = {"ik": 0, "collision": 0, "clearance": 0}
+        self.counters: dict[str, int] = {"ik": 0, "collision": 0}
         self._world_version = 0  # bumped whenever a body is created or removed (sim_world)
         self._focus_key: tuple | None = None  # (moving bodies, world version, body count) in force
         self._filters: dict[tuple[int, int], tuple[int, int]] = {}  # (body, link) -> (group, mask) set by focus
