@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         default=list(DEFAULT_POLICIES),
         metavar="POLICY",
-        help="built-in names (search greedy distance random makespan) or ppo:PATH",
+        help=f"built-in names ({' '.join(registry.POLICY_NAMES)}) or ppo:PATH",
     )
     bench.add_argument("--n-objects", nargs="+", type=_count, default=[12], metavar="N")
     bench.add_argument("--episodes", type=_count, default=10, help="instances per N")

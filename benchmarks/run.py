@@ -124,7 +124,7 @@ def main(argv=None) -> int:
             "## Where a planned task's time goes (cProfile)\n",
             f"First task of a Search episode, N = 12, seed {args.seed}: object {tm.obj} by robot {tm.robot}, "
             f"ok={tm.ok}, RRT={tm.used_rrt}, {tm.ik_calls} IK calls, {tm.collision_checks} collision queries. "
-            "Own time per part; pybullet C time is the own time of the thin `sim.py` wrapper calling it "
+            "Own time per part; pybullet C time is the own time of the thin `sim/client.py` wrapper calling it "
             "(cProfile cannot see calls through `BulletClient`).\n",
             table(*profile_task.profile_table(shares, total)),
         ]

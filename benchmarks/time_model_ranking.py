@@ -125,7 +125,7 @@ class ConflictLog:
     """The planned conflict predicate, memoised, with a log of its checks.
 
     ``checks`` counts (checked, conflicting) per pair of action kinds; ``rule`` lists
-    (:func:`timing.pick_conflict`'s verdict, the planned verdict) for every pick
+    (:func:`~dual_retrieval_env.mmas.time_model.pick_conflict`'s verdict, the planned verdict) for every pick
     checked against the other robot's place or return from its slot.
     """
 
@@ -289,7 +289,7 @@ def main(argv: list[str] | None = None) -> None:
     tp = sum(a and b for a, b in pairs)
     pred, real = sum(a for a, _ in pairs), sum(b for _, b in pairs)
     print(
-        f"conflict rule (timing.pick_conflict) on the planned pick-place / pick-return checks: "
+        f"conflict rule (time_model.pick_conflict) on the planned pick-place / pick-return checks: "
         f"precision {tp}/{pred} ({100 * tp / max(pred, 1):.1f} %), recall {tp}/{real} ({100 * tp / max(real, 1):.1f} %)"
     )
     print(

@@ -222,7 +222,6 @@ def test_changelog_names_no_sessions_issues_or_commits():
     assert not hits, f"CHANGELOG.md: {hits}"
 
 
-@pytest.mark.skip(reason="enabled once the code is scrubbed")
 def test_no_history_in_code():
     """No development history in Python files."""
     found = _history(_text_files(".py"), hashes=False)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import ast
 import inspect
 import json
-import re
 
 import gymnasium as gym
 import numpy as np
@@ -255,7 +254,6 @@ def test_class_docs_are_a_gymnasium_spec_naming_every_argument_and_default():
     documented = {name.strip("`"): ast.literal_eval(default) for name, _, default, _ in rows}
     params = inspect.signature(DualRetrievalEnv.__init__).parameters
     assert documented == {name: p.default for name, p in params.items() if name != "self"}
-    assert not re.search(r"\b(session|issue)s?\b", doc, re.IGNORECASE), "the docs name no work sessions or issues"
 
 
 def test_the_former_mode_name_warns_and_runs_the_geometric_mode():

@@ -279,7 +279,7 @@ def test_conflict_detects_arm_against_arm(world):
 
 
 def test_held_grasp_pose_conflicts_like_a_motion(world):
-    """A wait's held pose (sequencing.Hold) is checked as a one-sample trajectory."""
+    """A wait's held pose (schedule.Hold) is checked as a one-sample trajectory."""
     from dual_retrieval_env.mmas.executors import _trajectory
     from dual_retrieval_env.mmas.schedule import Hold
 
@@ -302,7 +302,7 @@ def test_held_grasp_pose_conflicts_like_a_motion(world):
 
 
 def test_a_thin_obstacle_planted_on_a_planned_path_is_caught(world):
-    # Issue 12's quality bar: no check may be skipped that would pass a colliding
+    # The certificates' quality bar: no check may be skipped that would pass a colliding
     # motion. A 3 mm plate is planted where the hand passes a fifth of the way
     # through the pick (in front of the shelf, on the way down from standby). The old
     # path must now fail the planner's own check, and the new plan must go round the

@@ -12,7 +12,7 @@ import zlib
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_sequencing import _motions, _name  # payloads (robot, name) a fake predicate tells apart
+from test_schedule import _motions, _name  # payloads (robot, name) a fake predicate tells apart
 
 from dual_retrieval_env.mmas.schedule import Hold, Schedule
 from dual_retrieval_env.mmas.timeline import Placed, Timeline, overlap_conflict
@@ -77,7 +77,7 @@ def test_two_robots_alternating_give_the_event_driven_times():
 @pytest.mark.parametrize(
     ("allocation", "unit", "long_place", "steps_long_place"),
     [
-        # Fig. 4a, X_R = (r1, r2, r1). Unit actions: the same 8 s as the steps (tests/test_sequencing.py).
+        # Fig. 4a, X_R = (r1, r2, r1). Unit actions: the same 8 s as the steps (tests/test_schedule.py).
         # LONG_PLACE: T0 r0 0-2, 2-3, 3-6, 6-7; T1 r1 3-5, 5-6, 6-9, 9-10; T2 r0 from max(7, 6):
         # 7-9, 9-10, 10-13, 13-14 -> 14 s. Steps: 2 + 1 + 3 + 1 + 3 + 1 + 3 + 1 = 15 s.
         ([(0, 1), (1, 3), (0, 9)], 8.0, 14.0, 15.0),

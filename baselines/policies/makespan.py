@@ -62,7 +62,7 @@ from dual_retrieval_env.world.pairs import ActionCodec
 from dual_retrieval_env.world.scene import Scene
 
 #: An executed task: (object, robot, durations of pick, standby, place, standby), and
-#: optionally its motion payloads (:func:`timing.task_motions`) for the conflict rule.
+#: optionally its motion payloads (:func:`~dual_retrieval_env.mmas.time_model.task_motions`) for the conflict rule.
 Task = tuple
 
 
@@ -83,7 +83,7 @@ class MakespanCost:
         time_model: Durations of the tasks; the default :class:`TimeModel` if None.
         speed: The speed factor of the durations.
         scene: The episode's scene: its bases give geometric mode's conflict rule
-            (:func:`timing.actions_conflict`), so the predicted makespan is the one
+            (:func:`~dual_retrieval_env.mmas.time_model.actions_conflict`), so the predicted makespan is the one
             geometric mode executes. None: no conflicts.
     """
 

@@ -40,8 +40,8 @@ relocates the smallest number of objects". Counting missed turn-takings alone
 alternates fully (g = 0) beat a shorter one that cannot (g > 0); with our
 minimum-blocker plans the two robots' plans differ in length in about half of the
 instances, and that variant relocated 10-12 % more objects than the other
-policies at N = 12 and 16 and lost its makespan advantage (README, "The paper's
-experiment").
+policies at N = 12 and 16 and lost its makespan advantage (``dual-retrieval bench
+--policies search search-tt --n-objects 12 16 --episodes 30`` prints both).
 
 This is the paper's tree search (no duplicate detection), so ``nodes_generated`` and
 ``nodes_expanded`` are comparable with the paper's Fig. 5. ``max_nodes`` bounds it;

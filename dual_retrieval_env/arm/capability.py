@@ -29,7 +29,7 @@ beyond the grid vote no): capability is measured at cell centres, and a point be
 them belongs as much to one as to another. Heights more than ``Z_TOLERANCE`` beyond
 the measured ones are not capable. The rule was chosen against the motion layer
 (precision and recall of the T-graph, ``python benchmarks/validate_tgraph.py``, see
-the README): the nearest cell alone, and both heights around the grasp height, each
+``docs/calibration.md``): the nearest cell alone, and both heights around the grasp height, each
 blocked pairs the arm could pick.
 
 What a map depends on: :class:`MountKey` names a measured map (the base's distance
@@ -451,7 +451,7 @@ def for_layout(key: LayoutKey) -> CapabilityMap:
                 mask = f["clear"]
             break
     if mask is None:
-        return base  # not measured for this layout: see capability_build.measure_clearance
+        return base  # not measured for this layout: see calibration.capability_maps.measure_clearance
     pose = base.pose & mask
     return CapabilityMap(
         base.key, base.dx, base.y, base.z, base.yaw, pose, approach_from_pose(pose, base.dx, base.y, base.yaw), base.q

@@ -35,7 +35,7 @@ model uses joint-free proxies measured from the T-graph's geometry
 
 Each action's duration at ``speed=1`` is ``gripper + sum_f c[kind][f] * x_f``
 (``x_const`` = 1) with the gripper close (pick) / open (place) time of the motion
-layer (:func:`timeparam.close_time`, finger travel over finger speed) and 0 for
+layer (:func:`~dual_retrieval_env.arm.time_parameterisation.close_time`, finger travel over finger speed) and 0 for
 the standbys; the movement part is divided by ``speed`` (exact in the
 velocity-limited regime). ``FEATURES`` names the features of each kind and
 ``DEFAULT_COEFFICIENTS`` holds the least-squares fit (s per unit) printed by

@@ -60,7 +60,7 @@ class MotionPlanner(Segments, Execution):
             accel_scaling: Acceleration (and jerk) scaling factor in (0, 1] over the
                 datasheet limits (MoveIt's ``max_acceleration_scaling_factor``).
             grasp_time: Fixed gripper close (pick) and open (place) time in seconds;
-                None: finger travel / Franka Hand finger speed (:mod:`timeparam`).
+                None: finger travel / Franka Hand finger speed (:mod:`~dual_retrieval_env.arm.time_parameterisation`).
             rrt_checks: Bound on the validity checks of one RRTConnect query.
             seed: Feeds the per-query OMPL seeds.
             separation: Separation certificates (:mod:`~dual_retrieval_env.motion.separation`)

@@ -1,4 +1,4 @@
-"""The pybullet client of one environment (with :mod:`bullet` and :mod:`sim_world`, the sim layer).
+"""The pybullet client of one environment (with :mod:`~.bullet` and :mod:`~.bodies`, the sim layer).
 
 Why a wrapper: every environment owns its own physics client (``BulletClient``), so
 several environments live side by side in one process without sharing state, and the
@@ -88,7 +88,7 @@ class Sim(WorldBuilder, DynamicsCalls, GeometryCalls, FocusCalls):
         self._hot_fns: dict[str, Any] = {}
         self.bodies: dict[str, int] = {}
         self.counters: dict[str, int] = {"ik": 0, "collision": 0}
-        self._world_version = 0  # bumped whenever a body is created or removed (sim_world)
+        self._world_version = 0  # bumped whenever a body is created or removed (bodies)
         self._focus_key: tuple | None = None  # (moving bodies, world version, body count) in force
         self._filters: dict[tuple[int, int], tuple[int, int]] = {}  # (body, link) -> (group, mask) set by focus
         self._pairs_off: set[tuple[int, int, int]] = set()  # (body, link a, link b) switched off by focus

@@ -2,7 +2,7 @@
 
 The paper predefines "all placing states" and one standby pose per robot. Both are
 fixed by the robot's base, so the motion layer (``robots.py``, which plans to them)
-and the geometry-only time model (``timing.py``, which measures distances to them)
+and the geometry-only time model (:mod:`~dual_retrieval_env.mmas.time_model`, which measures distances to them)
 share these functions and constants.
 
 * Standby: the grasp frame ``STANDBY_DIST`` in front of the base along

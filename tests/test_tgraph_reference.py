@@ -1,4 +1,4 @@
-"""The T-graph's fast paths (issue 12) agree with the reference computations they replace.
+"""The T-graph's fast paths agree with the reference computations they replace.
 
 Every fast path is checked against the code it replaced, kept as a reference
 (``reference_tgraph``: the sweep of each state, access and the blocker search with
@@ -24,7 +24,7 @@ from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY as G
 from dual_retrieval_env.world.scene import Scene
 
 #: sha1 of ``json.dumps(Scene.sample(n, default_rng(seed)).to_dict(), sort_keys=True)``,
-#: first 16 hex digits, pinned when robot 1 got its own capability map (session 5);
+#: first 16 hex digits, pinned when robot 1 got its own capability map;
 #: the fast paths were first pinned against commit d707f78, before them, and
 #: :func:`test_sample_draws_what_the_reference_access_draws` checks them in-process.
 SAMPLED = {

@@ -1,4 +1,4 @@
-"""The motion layer's fast paths give the verdicts of the plain checks (issue 12).
+"""The motion layer's fast paths give the verdicts of the plain checks.
 
 * :func:`~dual_retrieval_env.motion.segments.first_hit` (coarse-to-fine segment
   checks) reports a collision exactly when the dense in-order scan does, at the same
