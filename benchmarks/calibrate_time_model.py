@@ -66,8 +66,8 @@ def record_episode(job: tuple[str, int, int]) -> list[dict]:
             used: list = []
             plan_task = planner.plan_task
 
-            def logged(scene, obj, robot, **kw):
-                out = plan_task(scene, obj, robot, **kw)
+            def logged(scene, robot, obj, **kw):
+                out = plan_task(scene, robot, obj, **kw)
                 if out.ok:
                     path = kw.get("approach_path")
                     used.append(None if path is None else np.asarray(path, dtype=float).tolist())
@@ -132,7 +132,7 @@ def features(rows: list[dict], names=None) -> tuple[dict[str, np.ndarray], np.nd
     feats, grip = [], []
     for r in rows:
         scene = Scene.from_dict(r["scene"])
-        feats.append(time_model.task_features(scene, r["obj"], r["robot"], r["slot"], names))
+        feats.append(time_model.task_features(scene, r["robot"], r["obj"], r["slot"], names))
         rad = float(scene.radii[r["obj"]])
         grip.append((close_time(rad), 0.0, open_time(rad), 0.0))
     return {k: np.array([f[k] for f in feats]) for k in (names or time_model.FEATURES)}, np.array(grip)
@@ -149,7 +149,7 @@ def fit_model(rows: list[dict], train: np.ndarray, names=None) -> dict[str, dict
 def predict(model: time_model.TimeModel, rows: list[dict]) -> np.ndarray:
     """(n, 4) model durations of the recorded tasks at speed 1."""
     return np.array(
-        [model.task_durations(Scene.from_dict(r["scene"]), r["obj"], r["robot"], r["slot"], 1.0) for r in rows]
+        [model.task_durations(Scene.from_dict(r["scene"]), r["robot"], r["obj"], r["slot"], 1.0) for r in rows]
     )
 
 

@@ -33,14 +33,14 @@ from dual_retrieval_env.world.scene import (
 
 
 def first_task(scene) -> tuple[int, int] | None:
-    """The first object of the shorter plan, by a robot that can access it."""
+    """(robot, object): the first object of the shorter plan, by a robot that can access it."""
     plans = [p for p in tgraph.plans(scene)]
     order = sorted((r for r in range(scene.num_robots) if plans[r]), key=lambda r: len(plans[r]))
     for r in order:
         obj = plans[r][0]
         for robot in [r] + [k for k in range(scene.num_robots) if k != r]:
             if obj in tgraph.accessible(scene, robot):
-                return obj, robot
+                return robot, obj
     return None
 
 

@@ -101,7 +101,7 @@ def model_makespan(model: TimeModel, scene: Scene, seq: list[int], robots: tuple
     """Time-model MMAS makespan (no conflicts)."""
     schedule, s = Schedule(scene.num_robots), scene
     for o, r, k in zip(seq, robots, _slots(robots)):
-        schedule.add_task(o, r, model.task_durations(s, o, r, k, 1.0))
+        schedule.add_task(r, o, model.task_durations(s, r, o, k, 1.0))
         s = s.without(o)
     return schedule.makespan
 
@@ -114,9 +114,9 @@ def tgraph_makespan(scene: Scene, seq: list[int], robots: tuple[int, ...]) -> fl
     ex.reset(scene)
     schedule = Schedule(scene.num_robots, ex.conflict)
     for o, r in zip(seq, robots):
-        out = ex.plan(s, o, r)
-        schedule.add_task(o, r, out.durations, out.motions)
-        ex.execute(s, o, r, out)
+        out = ex.plan(s, r, o)
+        schedule.add_task(r, o, out.durations, out.motions)
+        ex.execute(schedule, s, r, o, out)
         s = s.without(o)
     return schedule.makespan
 
@@ -143,7 +143,7 @@ class ConflictLog:
             tally[0], tally[1] = tally[0] + 1, tally[1] + int(hit)
             pick, other = (a, b) if a.kind == "pick" else (b, a)
             if pick.kind == "pick" and other.kind in ("place", "standby"):
-                x = pick_entry_x(self.states[pick.task], pick.obj, pick.robot)
+                x = pick_entry_x(self.states[pick.task], pick.robot, pick.obj)
                 self.rule.append((pick_conflict(self.scene, pick.robot, other.robot, x), hit))
         return self.memo[key]
 
@@ -175,7 +175,7 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                     key = (k, r, sl % places.N_SLOTS)
                     if key not in plans:
                         ex.planner.placed = [sl if i == r else 0 for i in range(scene.num_robots)]
-                        plans[key] = ex.plan(states[k], seq[k], r)
+                        plans[key] = ex.plan(states[k], r, seq[k])
             ex.sim.set_scene(scene, keep=())  # every body exists, as when the env sequences a task
             conflict = ConflictLog(ex, scene, states)
             planned, free, kept = [], [], []
@@ -185,8 +185,8 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                     continue
                 sched, unchecked = Schedule(scene.num_robots, conflict), Schedule(scene.num_robots)
                 for o, r, out in zip(seq, rs, outs):
-                    sched.add_task(o, r, out.durations, out.motions)
-                    unchecked.add_task(o, r, out.durations)
+                    sched.add_task(r, o, out.durations, out.motions)
+                    unchecked.add_task(r, o, out.durations)
                 planned.append(sched.makespan)
                 free.append(unchecked.makespan)
                 kept.append(rs)

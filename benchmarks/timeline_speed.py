@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     runs = episodes(args.tasks, args.reps, args.seed)
 
     def schedule_add(s, robot, obj, durations):
-        s.add_task(obj, robot, durations)
+        s.add_task(robot, obj, durations)
 
     def timeline_add(t, robot, obj, durations):
         t.add_task(robot, obj, durations)

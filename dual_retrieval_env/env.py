@@ -285,20 +285,20 @@ class DualRetrievalEnv(gym.Env):
             flags["invalid_action"] = True
             return self._observe(), -self.invalid_penalty, False, False, self._info(**flags)
         with self._clock:
-            outcome = self._executor.plan(self.scene, obj, robot)
+            outcome = self._executor.plan(self.scene, robot, obj)
         reward, executed = 0.0, {}
         if not outcome.ok:
             flags["motion_failed"] = True
-            self._fail(obj, robot)
+            self._fail(robot, obj)
         else:
             before = self._schedule.makespan
-            self._schedule.add_task(obj, robot, outcome.durations, outcome.motions)
-            result = self._executor.execute(self._schedule, self.scene, obj, robot, outcome)
+            self._schedule.add_task(robot, obj, outcome.durations, outcome.motions)
+            result = self._executor.execute(self._schedule, self.scene, robot, obj, outcome)
             self._take(result)
             executed = result.info
             if result.failed:  # it did not happen after all: a failed pair, though its cost was paid
                 self._schedule.abandon_last()
-                self._fail(obj, robot)
+                self._fail(robot, obj)
             else:
                 flags["turn_taking"] = self._last_robot not in (-1, robot)
                 self._turn_takings += flags["turn_taking"]
@@ -333,7 +333,7 @@ class DualRetrievalEnv(gym.Env):
             self._executor = None
 
     # -- episode bookkeeping -------------------------------------------------------
-    def _fail(self, obj: int, robot: int) -> None:
+    def _fail(self, robot: int, obj: int) -> None:
         """The pair (robot, obj) failed: it is masked until the next successful relocation."""
         self._replans += 1
         self.scene = self.scene.with_failed(robot, obj)

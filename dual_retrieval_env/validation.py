@@ -197,9 +197,9 @@ def _try_all(scene: Scene, robot: int, obj: int, planner, trials) -> Feasibility
         if kind == "vacated":  # straight in to the vacated spot, then on to the object
             spot = np.asarray(approach, dtype=float)
             path = np.vstack([(spot[0], ENTRY_Y), spot, scene.positions[obj]])
-            tm = planner.plan_task(scene, obj, robot, approach_path=path)
+            tm = planner.plan_task(scene, robot, obj, approach_path=path)
         else:
-            tm = planner.plan_task(scene, obj, robot, approach_from=approach)
+            tm = planner.plan_task(scene, robot, obj, approach_from=approach)
         checks += tm.collision_checks
         if tm.ok:
             return Feasibility(True, approach, kind, angle, dev, n, reason, checks)

@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> None:
     executor = PlannedExecutor(scene, speed=1.0)
     try:
         executor.reset(scene)
-        outcome = executor.plan(scene, obj, robot)
+        outcome = executor.plan(scene, robot, obj)
     finally:
         executor.close()
     print(f"first task: object {obj} by robot {robot}")

@@ -220,7 +220,7 @@ def test_motion_failure_masks_the_pair_until_the_next_relocation(monkeypatch):
     monkeypatch.setattr(
         env._executor,
         "plan",
-        lambda s, o, r: TaskOutcome(False, "forced") if env.encode(o, r) == bad else real_plan(s, o, r),
+        lambda s, r, o: TaskOutcome(False, "forced") if env.encode(o, r) == bad else real_plan(s, r, o),
     )
     _, reward, term, _, info = env.step(bad)
     assert info["motion_failed"] and reward == 0.0 and not term

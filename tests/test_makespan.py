@@ -25,12 +25,12 @@ MODEL = TimeModel()
 def model_makespan(scene: Scene, tasks, prefix=()) -> float | None:
     """Time-model MMAS makespan of ``tasks`` (after ``prefix``), with geometric mode's
     conflict rule; None if infeasible."""
-    slots = [sum(1 for t in prefix if t[1] == k) for k in range(scene.num_robots)]
+    slots = [sum(1 for t in prefix if t[0] == k) for k in range(scene.num_robots)]
     timed, first = list(prefix), scene
     for obj, r in tasks:
         if obj not in tgraph.accessible(scene, r):
             return None
-        timed.append((obj, r, MODEL.task_durations(scene, obj, r, slots[r], 1.0), task_motions(scene, obj, r)))
+        timed.append((r, obj, MODEL.task_durations(scene, r, obj, slots[r], 1.0), task_motions(scene, r, obj)))
         slots[r] += 1
         scene = scene.after_relocation(obj)
     return replay(scene.num_robots, timed, lambda a, b: actions_conflict(first, a, b)).makespan
@@ -71,7 +71,7 @@ def test_fig3a_alternates():
 
 def test_prefix_continues_the_schedule():
     scene = fig3a()
-    first = (1, 0, MODEL.task_durations(scene, 1, 0, 0, 1.0))
+    first = (0, 1, MODEL.task_durations(scene, 0, 1, 0, 1.0))
     rest = scene.without(1)
     alloc, _, _ = makespan_allocation(rest, prefix=[first])
     assert alloc.cost == pytest.approx(brute_force(rest, prefix=[first]), abs=1e-9)
@@ -80,11 +80,11 @@ def test_prefix_continues_the_schedule():
 
 
 def test_copy_leaves_the_parent_alone():
-    parent = replay(2, [(1, 0, (1.0, 1.0, 1.0, 1.0))])
+    parent = replay(2, [(0, 1, (1.0, 1.0, 1.0, 1.0))])
     child = parent.copy()
-    child.add_task(2, 1, (2.0, 2.0, 2.0, 2.0))
+    child.add_task(1, 2, (2.0, 2.0, 2.0, 2.0))
     assert len(parent.tasks) == 1 and parent.makespan == 4.0
-    assert child.makespan == replay(2, [(1, 0, (1.0,) * 4), (2, 1, (2.0,) * 4)]).makespan
+    assert child.makespan == replay(2, [(0, 1, (1.0,) * 4), (1, 2, (2.0,) * 4)]).makespan
 
 
 # -- the policy ------------------------------------------------------------------------------
@@ -106,7 +106,7 @@ def test_policy_follows_its_allocation():
     tasks = play(policy, fig3a())
     assert tasks == policy.allocation.tasks == [(1, 0), (2, 1), (0, 0)]
     assert policy.stats["searches"] == 1 and policy.stats["nodes_expanded"] >= 4
-    assert [(t[0], t[1]) for t in policy.executed] == tasks[:-1]  # the last one is never seen done
+    assert [(t[1], t[0]) for t in policy.executed] == tasks[:-1]  # (object, robot); the last one is never seen done
 
 
 def test_policy_replans_from_the_executed_prefix():

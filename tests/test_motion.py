@@ -83,7 +83,7 @@ def test_task_is_complete_and_continuous(world):
 def test_trajectories_are_collision_free_at_finer_resolution(world):
     sim, arms, planner, scene = world
     for obj, robot in ((0, 0), (1, 1), (2, 1)):
-        tm = planner.plan_task(scene, obj, robot)
+        tm = planner.plan_task(scene, robot, obj)
         assert tm.ok, (obj, robot, tm.reason)
         assert _fine_collisions(sim, arms, tm, scene) == []
 
@@ -147,9 +147,9 @@ def test_grasp_time_override(world):
 
 def test_same_task_twice_is_identical(world):
     sim, arms, planner, scene = world
-    first = planner.plan_task(scene, 2, 1, approach_from=(0.2, -0.1))
+    first = planner.plan_task(scene, 1, 2, approach_from=(0.2, -0.1))
     planner.plan_task(scene, 0, 0)  # other queries in between
-    second = planner.plan_task(scene, 2, 1, approach_from=(0.2, -0.1))
+    second = planner.plan_task(scene, 1, 2, approach_from=(0.2, -0.1))
     assert first.ok and second.ok
     for a, b in zip(first.actions, second.actions):
         np.testing.assert_array_equal(a.q, b.q)
@@ -248,7 +248,7 @@ def test_execute_places_object_upright_in_slot(world):
     assert Sim.matrix_from_quat(quat)[2, 2] == pytest.approx(1.0)
     _close(arms[0].q(), arms[0].standby_q)
     after = scene.without(0)
-    tm2 = planner.plan_task(after, 2, 0)  # the world still works; object 0 stays in its slot
+    tm2 = planner.plan_task(after, 0, 2)  # the world still works; object 0 stays in its slot
     assert sim.object_body(0) is not None
     _close(sim.get_pose(sim.object_body(0))[0][:2], slot, atol=1e-9)
     # Object 2 stands in front, clear of object 0's slot: a full task, rest to rest.

@@ -12,7 +12,7 @@ UNIT = (1.0, 1.0, 1.0, 1.0)
 
 def build(allocation, durations=UNIT, conflict=None):
     s = Schedule(2, conflict)
-    incs = [s.add_task(o, r, durations) for o, r in allocation]
+    incs = [s.add_task(r, o, durations) for o, r in allocation]
     return s, incs
 
 
@@ -62,8 +62,8 @@ def test_single_robot_is_fully_serial():
 
 def test_step_lasts_as_long_as_its_longest_action():
     s = Schedule(2)
-    s.add_task(1, 0, (2.0, 1.0, 3.0, 1.0))
-    s.add_task(2, 1, (5.0, 1.0, 1.0, 1.0))  # pick (5 s) runs beside place (3 s)
+    s.add_task(0, 1, (2.0, 1.0, 3.0, 1.0))
+    s.add_task(1, 2, (5.0, 1.0, 1.0, 1.0))  # pick (5 s) runs beside place (3 s)
     assert s.steps[2].duration == 5.0
     assert s.makespan == 2 + 1 + 5 + 1 + 1 + 1
 
@@ -94,10 +94,10 @@ def test_alternating_never_slower_than_single(k, durations):
 def test_copy_is_independent():
     s, _ = build([(1, 0), (3, 1)])
     c = s.copy()
-    c.add_task(9, 0, UNIT)
+    c.add_task(0, 9, UNIT)
     assert len(s.tasks) == 2 and len(c.tasks) == 3 and c.makespan > s.makespan
     d = s.copy()
-    d.add_task(9, 0, UNIT)
+    d.add_task(0, 9, UNIT)
     assert layout(d) == layout(c), "a copy continues exactly like the original would"
 
 
@@ -129,8 +129,8 @@ class RecordingConflict:
 def _two_tasks(conflict):
     # Robot 0 relocates o1 (steps 0-3); robot 1 picks o2 at step 2, beside robot 0's place.
     s = Schedule(2, conflict)
-    s.add_task(1, 0, UNIT, _motions(0))
-    s.add_task(2, 1, UNIT, _motions(1))
+    s.add_task(0, 1, UNIT, _motions(0))
+    s.add_task(1, 2, UNIT, _motions(1))
     return s
 
 

@@ -172,7 +172,7 @@ def test_planned_tasks_are_the_same_with_and_without_certificates(world):
     for separation in (True, False):
         planner = MotionPlanner(sim, arms, separation=separation)
         planner.reset(scene)
-        plans[separation] = [planner.plan_task(scene, obj, robot) for obj, robot in ((0, 0), (1, 1), (3, 0))]
+        plans[separation] = [planner.plan_task(scene, robot, obj) for obj, robot in ((0, 0), (1, 1), (3, 0))]
     for a, b in zip(plans[True], plans[False]):
         assert (a.ok, a.reason, a.used_rrt, a.ik_calls) == (b.ok, b.reason, b.used_rrt, b.ik_calls)
         for ta, tb in zip(a.actions, b.actions):

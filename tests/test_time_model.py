@@ -43,7 +43,7 @@ def test_durations_positive_and_above_the_gripper_time():
         for r in range(scene.num_robots):
             for o in tgraph.accessible(scene, r):
                 for slot in range(4):
-                    d = model.task_durations(scene, o, r, slot, 1.0)
+                    d = model.task_durations(scene, r, o, slot, 1.0)
                     assert len(d) == 4 and all(v > 0 for v in d)
                     assert d[0] > close_time(scene.radii[o]) and d[2] > close_time(scene.radii[o])
 
@@ -54,7 +54,7 @@ def test_durations_increase_with_the_path_in_the_shelf():
     assert DEFAULT_COEFFICIENTS["pick"]["inside"] > 0 and DEFAULT_COEFFICIENTS["standby_pick"]["inside"] > 0
     scene = _scenes(1)[0]
     o = min(tgraph.accessible(scene, 0))
-    g = time_model.geometry(scene, o, 0, 0)
+    g = time_model.geometry(scene, 0, o, 0)
     base = model.movement(g)
     longer = model.movement({**g, "inside": g["inside"] + 0.2})
     assert longer[0] > base[0] and longer[1] > base[1]
@@ -65,7 +65,7 @@ def test_speed_scales_the_movement_only():
     model = TimeModel()
     scene = _scenes(1)[0]
     o = min(tgraph.accessible(scene, 1))
-    full, half = model.task_durations(scene, o, 1, 0, 1.0), model.task_durations(scene, o, 1, 0, 0.5)
+    full, half = model.task_durations(scene, 1, o, 0, 1.0), model.task_durations(scene, 1, o, 0, 0.5)
     grip = close_time(scene.radii[o])
     assert half[0] - grip == pytest.approx(2 * (full[0] - grip))
     assert half[1] == pytest.approx(2 * full[1])
@@ -75,8 +75,8 @@ def test_legacy_distance_model():
     scene = _scenes(1)[0]
     o = min(tgraph.accessible(scene, 0))
     old = TimeModel(coefficients=None)
-    d = old.task_durations(scene, o, 0, 0, 1.0)
-    g = time_model.geometry(scene, o, 0, 0)
+    d = old.task_durations(scene, 0, o, 0, 1.0)
+    g = time_model.geometry(scene, 0, o, 0)
     assert d[1] == pytest.approx(g["path"] / 0.6) and d[0] == pytest.approx(d[1] + old.grasp_time)
 
 
@@ -84,7 +84,7 @@ def test_inaccessible_raises():
     scene = _scenes(1)[0]
     blocked = next(o for o in scene.present if o not in tgraph.accessible(scene, 0))
     with pytest.raises(ValueError):
-        TimeModel().task_durations(scene, blocked, 0, 0, 1.0)
+        TimeModel().task_durations(scene, 0, blocked, 0, 1.0)
 
 
 def test_calibration_fit_recovers_known_coefficients():

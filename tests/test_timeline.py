@@ -29,10 +29,10 @@ def build(allocation, durations=UNIT, conflict=None, num_robots=2, **kwargs):
 
 
 def schedule_makespan(allocation, durations, num_robots=2):
-    """The synchronised Schedule's makespan of the same tasks (its pair order is (obj, robot))."""
+    """The synchronised Schedule's makespan of the same tasks."""
     s = Schedule(num_robots)
     for r, o in allocation:
-        s.add_task(o, r, durations)
+        s.add_task(r, o, durations)
     return s.makespan
 
 
@@ -371,7 +371,7 @@ def test_unchecked_timeline_is_never_slower_than_the_steps(num_robots, tasks, yi
     t, total = play(num_robots, tasks, abandon=False, yield_returns=yield_returns)
     steps = Schedule(num_robots)
     for k, (robot, durations, _) in enumerate(tasks):
-        steps.add_task(k, robot % num_robots, durations)
+        steps.add_task(robot % num_robots, k, durations)
     assert t.makespan <= steps.makespan + 1e-9
     assert math.isclose(total, t.makespan, abs_tol=1e-9)
     assert t.conflict_delay() == 0.0

@@ -61,7 +61,7 @@ from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task
 from dual_retrieval_env.world.pairs import ActionCodec
 from dual_retrieval_env.world.scene import Scene
 
-#: An executed task: (object, robot, durations of pick, standby, place, standby), and
+#: An executed task: (robot, object, durations of pick, standby, place, standby), and
 #: optionally its motion payloads (:func:`~dual_retrieval_env.mmas.time_model.task_motions`) for the conflict rule.
 Task = tuple
 
@@ -69,8 +69,8 @@ Task = tuple
 def replay(num_robots: int, tasks: Sequence[Task], conflict: ConflictFn | None = None) -> Schedule:
     """The MMAS schedule of ``tasks`` in order (no conflicts, or ``conflict``)."""
     schedule = Schedule(num_robots, conflict)
-    for obj, robot, durations, *motions in tasks:
-        schedule.add_task(obj, robot, durations, motions[0] if motions else None)
+    for robot, obj, durations, *motions in tasks:
+        schedule.add_task(robot, obj, durations, motions[0] if motions else None)
     return schedule
 
 
@@ -99,7 +99,7 @@ class MakespanCost:
         self.speed = float(speed)
         self.conflict = None if scene is None else (lambda a, b: actions_conflict(scene, a, b))
         self.start = replay(num_robots, prefix, self.conflict)
-        self.slots = tuple(sum(1 for t in prefix if t[1] == k) for k in range(num_robots))
+        self.slots = tuple(sum(1 for t in prefix if t[0] == k) for k in range(num_robots))
         self._durations: dict[tuple[int, int, int, int], tuple] = {}  # -> (durations, motions)
 
     def initial(self, chain: PlanChain, root: int) -> tuple[float, tuple[Schedule, tuple[int, ...]]]:
@@ -116,12 +116,12 @@ class MakespanCost:
         if key not in self._durations:
             scene_at = chain.state(root, depth)
             self._durations[key] = (
-                self.time_model.task_durations(scene_at, obj, robot, slots[robot], self.speed),
-                task_motions(scene_at, obj, robot),
+                self.time_model.task_durations(scene_at, robot, obj, slots[robot], self.speed),
+                task_motions(scene_at, robot, obj),
             )
         schedule = schedule.copy()
         durations, motions = self._durations[key]
-        schedule.add_task(obj, robot, durations, motions)
+        schedule.add_task(robot, obj, durations, motions)
         slots = slots[:robot] + (slots[robot] + 1,) + slots[robot + 1 :]
         return schedule.makespan, (schedule, slots)
 
@@ -214,14 +214,14 @@ class MakespanSearchPolicy(PlannedPolicy):
         if pending is not None:
             before, obj, robot = pending
             if scene.removed == before.removed | {obj} and obj not in before.removed:
-                slot = sum(1 for t in self.executed if t[1] == robot)
+                slot = sum(1 for t in self.executed if t[0] == robot)
                 try:
-                    durations = self.time_model.task_durations(before, obj, robot, slot, self.speed)
+                    durations = self.time_model.task_durations(before, robot, obj, slot, self.speed)
                 except ValueError:  # not accessible under the T-graph: unknown durations
                     self._known = False
                 else:
-                    self.executed.append((obj, robot, durations, task_motions(before, obj, robot)))
-        if self._known and scene.removed != frozenset(t[0] for t in self.executed):
+                    self.executed.append((robot, obj, durations, task_motions(before, robot, obj)))
+        if self._known and scene.removed != frozenset(t[1] for t in self.executed):
             self._known = False
 
     def _search(self, turn: Turn) -> tuple[Allocation | None, int, int]:

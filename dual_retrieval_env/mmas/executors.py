@@ -86,10 +86,10 @@ class Executor(Protocol):
     def reset(self, scene: Scene) -> None:
         """Start a new episode on ``scene``."""
 
-    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
-        """Durations (and motions) of task (obj, robot), or why it cannot be done."""
+    def plan(self, scene: Scene, robot: int, obj: int) -> TaskOutcome:
+        """Durations (and motions) of task (robot, obj), or why it cannot be done."""
 
-    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
+    def execute(self, schedule: Schedule, scene: Scene, robot: int, obj: int, outcome: TaskOutcome) -> TaskResult:
         """Carry out a planned task (``outcome.ok``), the last one of ``schedule``; ``scene`` is from before it."""
 
     def finish(self, schedule: Schedule, scene: Scene) -> TaskResult:
@@ -191,13 +191,13 @@ class GeometricExecutor(ExecutorBase):
         if self._view is not None:
             self._view.reset(scene)
 
-    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
-        """Durations of task (obj, robot) from the time model; the pick's payload is its
+    def plan(self, scene: Scene, robot: int, obj: int) -> TaskOutcome:
+        """Durations of task (robot, obj) from the time model; the pick's payload is its
         entry x (:func:`~dual_retrieval_env.mmas.time_model.pick_entry_x`), for :meth:`conflict`."""
-        durations = self.time_model.task_durations(scene, obj, robot, self._slots[robot], self.speed)
-        return TaskOutcome(True, None, durations, task_motions(scene, obj, robot))
+        durations = self.time_model.task_durations(scene, robot, obj, self._slots[robot], self.speed)
+        return TaskOutcome(True, None, durations, task_motions(scene, robot, obj))
 
-    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
+    def execute(self, schedule: Schedule, scene: Scene, robot: int, obj: int, outcome: TaskOutcome) -> TaskResult:
         """Nothing moves; only the robot's next place slot advances."""
         self._slots[robot] += 1
         if self._view is not None:
@@ -262,8 +262,8 @@ class PlannedExecutor(ExecutorBase):
         """Re-pose bodies for a new episode (URDFs are not reloaded)."""
         self.planner.reset(scene)
 
-    def plan(self, scene: Scene, obj: int, robot: int) -> TaskOutcome:
-        """Plan the four motions of task (obj, robot), trying clear approaches in turn.
+    def plan(self, scene: Scene, robot: int, obj: int) -> TaskOutcome:
+        """Plan the four motions of task (robot, obj), trying clear approaches in turn.
 
         The approaches come from :func:`tgraph.approach_paths` (the hand follows each
         at the grasp height, most arm-friendly first); at most ``max_approaches`` are
@@ -273,7 +273,7 @@ class PlannedExecutor(ExecutorBase):
         paths = tgraph.approach_paths(scene, robot, obj)[: self.max_approaches] or [None]
         checks, used_rrt, first = 0, False, None
         for path in paths:
-            motion = self.planner.plan_task(scene, obj, robot, approach_path=path)
+            motion = self.planner.plan_task(scene, robot, obj, approach_path=path)
             checks += motion.collision_checks
             used_rrt |= motion.used_rrt
             if motion.ok:
@@ -282,7 +282,7 @@ class PlannedExecutor(ExecutorBase):
             first = first or motion.reason
         return TaskOutcome(False, first, collision_checks=checks, used_rrt=used_rrt)
 
-    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
+    def execute(self, schedule: Schedule, scene: Scene, robot: int, obj: int, outcome: TaskOutcome) -> TaskResult:
         """Move the bodies along the planned trajectories."""
         self.planner.execute(scene, outcome.task_motion)
         return TaskResult(scene.after_relocation(obj))

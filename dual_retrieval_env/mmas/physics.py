@@ -142,14 +142,14 @@ class PhysicsExecutor(PlannedExecutor):
         self.drops = self.displaced = self.toppled = self.fell = 0
         self._save()
 
-    def execute(self, schedule: Schedule, scene: Scene, obj: int, robot: int, outcome: TaskOutcome) -> TaskResult:
+    def execute(self, schedule: Schedule, scene: Scene, robot: int, obj: int, outcome: TaskOutcome) -> TaskResult:
         """Book the task's place slot (as ``planned`` does), run the steps no later task can change.
 
         The task fails (``TaskResult.failed``, ``info["dropped"]``) when its object left
         the fingers before it left the shelf: the object stays where it lies in the
         result's scene, and its place slot is free again.
         """
-        self._book(obj, robot, outcome.task_motion.slot)
+        self._book(robot, obj, outcome.task_motion.slot)
         return self._result(self._advance(schedule, scene, obj))
 
     def finish(self, schedule: Schedule, scene: Scene) -> TaskResult:
@@ -170,7 +170,7 @@ class PhysicsExecutor(PlannedExecutor):
             "fell": self.fell,
         }
 
-    def _book(self, obj: int, robot: int, slot: int) -> None:
+    def _book(self, robot: int, obj: int, slot: int) -> None:
         """Book ``robot``'s place ``slot`` for ``obj`` in the simulated state."""
         self._restore()
         planner = self.planner

@@ -1,6 +1,6 @@
 """Minimum makespan action sequencing (MMAS), built online task by task.
 
-Pure Python: no simulator. A relocation task (o, r) is the four action primitives
+Pure Python: no simulator. A relocation task (r, o) is the four action primitives
 ``pick(r, o)``, ``standby(r)``, ``place(r, o)``, ``standby(r)``. Following the paper
 (section III.C and Fig. 4) actions run in synchronised parallel steps: all actions
 of a step start together and the step lasts as long as its longest action; a robot
@@ -130,12 +130,12 @@ class Schedule:
         """Total execution time so far (s)."""
         return sum(s.duration for s in self.steps)
 
-    def add_task(self, obj: int, robot: int, durations: Sequence[float], motions: Sequence[Any] | None = None) -> float:
-        """Append relocation task (obj, robot) and return the makespan increment.
+    def add_task(self, robot: int, obj: int, durations: Sequence[float], motions: Sequence[Any] | None = None) -> float:
+        """Append relocation task (robot, obj) and return the makespan increment.
 
         Args:
-            obj: Object index.
             robot: Robot index.
+            obj: Object index.
             durations: Durations of pick, standby, place, standby (s).
             motions: Optional motion payloads of the four actions (for ``conflict``).
 

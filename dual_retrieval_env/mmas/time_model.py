@@ -140,8 +140,8 @@ def slot_point(scene: Scene, robot: int, k: int, obj: int) -> np.ndarray:
     return np.array([x, y, z])
 
 
-def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
-    """Every joint-free quantity of task (obj, robot) placing in ``slot`` (module docs).
+def geometry(scene: Scene, robot: int, obj: int, slot: int) -> dict[str, float]:
+    """Every joint-free quantity of task (robot, obj) placing in ``slot`` (module docs).
 
     Raises:
         ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
@@ -192,7 +192,7 @@ def geometry(scene: Scene, obj: int, robot: int, slot: int) -> dict[str, float]:
     }
 
 
-def pick_entry_x(scene: Scene, obj: int, robot: int) -> float | None:
+def pick_entry_x(scene: Scene, robot: int, obj: int) -> float | None:
     """The x (m) at which a pick of ``obj`` by ``robot`` enters, in front of the opening:
     the T-graph access path's entry point (None if ``obj`` is not accessible)."""
     path = tgraph.access_path(scene, robot, obj)
@@ -217,10 +217,10 @@ def pick_conflict(scene: Scene, picker: int, other: int, entry_x: float) -> bool
     return abs(entry_x - them) < abs(entry_x - own)
 
 
-def task_motions(scene: Scene, obj: int, robot: int) -> tuple[float | None, None, None, None]:
+def task_motions(scene: Scene, robot: int, obj: int) -> tuple[float | None, None, None, None]:
     """The motion payloads geometric mode gives a task's four actions: the pick's entry x
     (:func:`pick_entry_x`), nothing for the others; :func:`actions_conflict` reads them."""
-    return (pick_entry_x(scene, obj, robot), None, None, None)
+    return (pick_entry_x(scene, robot, obj), None, None, None)
 
 
 def actions_conflict(scene: Scene, a, b) -> bool:
@@ -236,10 +236,10 @@ def actions_conflict(scene: Scene, a, b) -> bool:
 
 
 def task_features(
-    scene: Scene, obj: int, robot: int, slot: int, features: Mapping[str, tuple[str, ...]] | None = None
+    scene: Scene, robot: int, obj: int, slot: int, features: Mapping[str, tuple[str, ...]] | None = None
 ) -> dict[str, np.ndarray]:
     """Per kind, the feature vector of :data:`FEATURES` (or ``features``)."""
-    g = geometry(scene, obj, robot, slot)
+    g = geometry(scene, robot, obj, slot)
     return {k: np.array([g[f] for f in names]) for k, names in (features or FEATURES).items()}
 
 
@@ -274,13 +274,13 @@ class TimeModel:
         c = self.coefficients
         return tuple(sum(v * g[f] for f, v in c[k].items()) for k in KINDS)
 
-    def task_durations(self, scene: Scene, obj: int, robot: int, slot: int, speed: float) -> tuple[float, ...]:
-        """Durations (pick, standby, place, standby) of task (obj, robot) in seconds.
+    def task_durations(self, scene: Scene, robot: int, obj: int, slot: int, speed: float) -> tuple[float, ...]:
+        """Durations (pick, standby, place, standby) of task (robot, obj) in seconds.
 
         Raises:
             ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
         """
-        g = geometry(scene, obj, robot, slot)
+        g = geometry(scene, robot, obj, slot)
         if self.coefficients is None:  # the old distance model
             v = self.ee_speed * speed
             reach, out = g["path"], g["place_dist"]

@@ -132,8 +132,8 @@ class MotionPlanner(Segments, Execution):
     def plan_task(
         self,
         scene: Scene,
-        obj: int,
         robot: int,
+        obj: int,
         approach_from: tuple[float, float] | None = None,
         approach_path: np.ndarray | None = None,
     ) -> TaskMotion:
@@ -146,8 +146,8 @@ class MotionPlanner(Segments, Execution):
 
         Args:
             scene: The current scene (``obj`` must be present).
-            obj: Object index.
             robot: Robot index.
+            obj: Object index.
             approach_from: A point the hand approaches from: the hand comes straight
                 in from the opening along the direction from this point to the object.
                 None: along the robot's base-to-object bearing.
@@ -163,7 +163,7 @@ class MotionPlanner(Segments, Execution):
         self._rrt, actions, reason, slot = False, (), None, -1
         try:
             layout = self._arm_layouts(scene)[robot]
-            path = self.approach_waypoints(scene, obj, robot, approach_from, approach_path)
+            path = self.approach_waypoints(scene, robot, obj, approach_from, approach_path)
             actions, slot = self._plan(scene, robot, layout, obj, path)
         except PlanningFailed as e:
             reason = str(e)
@@ -186,7 +186,7 @@ class MotionPlanner(Segments, Execution):
         )
 
     def approach_waypoints(
-        self, scene: Scene, obj: int, robot: int, approach_from=None, approach_path=None
+        self, scene: Scene, robot: int, obj: int, approach_from=None, approach_path=None
     ) -> np.ndarray:
         """(K, 2) approach waypoints ending at the object, starting at ``y = ENTRY_Y``.
 
