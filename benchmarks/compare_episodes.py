@@ -31,13 +31,15 @@ def differences(a: str, b: str, ignore: tuple[str, ...] = TIMING) -> list[str]:
     cols_a, rows_a = read(a)
     cols_b, rows_b = read(b)
     out = []
-    if cols_a != cols_b:
+    # A column B adds is a new measurement, not a changed decision (it is listed by main);
+    # a column B lost, or a reordering, is a difference.
+    if [c for c in cols_b if c in cols_a] != cols_a:
         out.append(f"columns differ: {cols_a} != {cols_b}")
     for key in sorted(set(rows_a) | set(rows_b)):
         if key not in rows_a or key not in rows_b:
             out.append(f"{key}: only in {'B' if key not in rows_a else 'A'}")
             continue
-        for col in cols_a:
+        for col in cols_a:  # B's new columns are not compared
             if col in ignore:
                 continue
             va, vb = rows_a[key].get(col), rows_b[key].get(col)
@@ -55,7 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     diff = differences(args.a, args.b)
     for line in diff:
         print(line)
-    _, rows = read(args.a)
+    (cols_a, rows), (cols_b, _) = read(args.a), read(args.b)
+    if added := [c for c in cols_b if c not in cols_a]:
+        print(f"columns only in B (new measurements, not compared): {', '.join(added)}")
     print(f"{len(rows)} rows compared, {len(diff)} differences (timing columns ignored: {', '.join(TIMING)})")
     return 1 if diff else 0
 

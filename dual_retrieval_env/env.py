@@ -20,6 +20,7 @@ from dual_retrieval_env.mmas.executors import (
 )
 from dual_retrieval_env.mmas.physics import GRASPS, PhysicsExecutor
 from dual_retrieval_env.mmas.schedule import Schedule
+from dual_retrieval_env.mmas.timeline import Timeline
 from dual_retrieval_env.sampling import check_args
 from dual_retrieval_env.sim.bodies import CAMERAS
 from dual_retrieval_env.world.checks import check_choice, check_int
@@ -32,7 +33,8 @@ MOTIONS = ("planned", "geometric", "physics")
 MOTION_ALIASES = {"tgraph": "geometric"}
 REWARDS = ("makespan", "turn_taking")
 INVALID_ACTIONS = ("penalty", "raise")
-SEQUENCINGS = ("synchronized",)
+#: MMAS in synchronised steps (the paper's) or in continuous time (:mod:`~.mmas.timeline`).
+SCHEDULES = ("sync", "async")
 
 
 class DualRetrievalEnv(gym.Env):
@@ -63,13 +65,30 @@ class DualRetrievalEnv(gym.Env):
       side-grasped and is taken out of play (removed). Objects' ``mass`` and
       ``friction`` come from the scene (defaults 0.3 kg, 0.6).
 
+    How the actions are timed (``schedule``):
+
+    * ``"sync"`` (``DualRetrieval-v0``): the paper's MMAS
+      (:class:`~dual_retrieval_env.mmas.schedule.Schedule`). Actions run in synchronised
+      steps that all start together and last as long as their longest action;
+      colliding actions go to different steps.
+    * ``"async"`` (``DualRetrieval-v1``): the same actions and precedence in continuous
+      time (:class:`~dual_retrieval_env.mmas.timeline.Timeline`). Each arm starts its
+      next action as soon as it is free, the previous object has left the shelf (for a
+      pick) and its motion clears every overlapping motion or held pose of the other
+      arm at their time offsets; actions are delayed only at their start, and an empty
+      return to standby yields to the other arm's next pick. ``schedule.gantt()`` gives
+      rows ``(robot, kind, obj, start, end)`` in both.
+
     Every step's ``info`` holds ``action_mask``, ``scene`` (an immutable snapshot),
     ``plans``, ``last_robot``, ``turn_taking``, ``motion_failed``, ``invalid_action``,
     ``makespan`` (s so far) and ``planning_time``; physics mode adds ``dropped`` and
     ``execution_time`` (simulated s so far). The last step's ``info["metrics"]``
     (also :meth:`metrics`) holds ``turn_takings``, ``turn_taking_rate``,
     ``relocated``, ``replans``, ``success``, ``planning_time``,
-    ``planning_time_per_task``, ``makespan`` and ``allocation``; physics mode adds
+    ``planning_time_per_task``, ``makespan``, ``makespan_lower_bound`` (no schedule of
+    the same tasks is shorter), ``idle_fraction`` (the share of arm time spent not
+    acting), ``conflict_delay`` (seconds the arm-against-arm conflicts added) and
+    ``allocation``; physics mode adds
     ``execution_time`` (every executed step, the span ``makespan`` prices), ``drops``,
     ``displaced``, ``toppled`` and ``fell`` (objects off the shelf).
 
@@ -134,7 +153,7 @@ class DualRetrievalEnv(gym.Env):
     | ``height_range`` | (float, float) | (0.18, 0.25) | Sampled cylinder heights (m), at most the shelf's. |
     | ``min_gap`` | float | 0.03 | Least gap between sampled cylinders (m): a finger fits beside each. |
     | ``motion`` | str | "planned" | "planned", "geometric" or "physics": how tasks are carried out (Description). |
-    | ``sequencing`` | str | "synchronized" | MMAS sequencing: the paper's synchronised steps (the only one). |
+    | ``schedule`` | str | "sync" | MMAS: "sync", the paper's synchronised steps, or "async", continuous time (below). |
     | ``reward`` | str | "makespan" | "makespan" or "turn_taking" (Rewards). |
     | ``invalid_action`` | str | "penalty" | What a masked action does: "penalty" or "raise" (``ValueError``). |
     | ``invalid_penalty`` | float or None | None | Its penalty; None: 10 with ``reward="makespan"``, else 1. |
@@ -169,6 +188,11 @@ class DualRetrievalEnv(gym.Env):
         (:mod:`dual_retrieval_env.vector.vector_env`) were added; episodes are unchanged.
       * ``motion="physics"``, ``camera`` and ``grasp`` were added without changing the
         other modes.
+      * ``schedule`` replaces ``sequencing`` (whose only value, ``"synchronized"``, is
+        ``schedule="sync"``); the metrics ``makespan_lower_bound``, ``idle_fraction``
+        and ``conflict_delay`` were added; episodes are unchanged.
+
+    * v1: asynchronous MMAS by default (``schedule="async"``); everything else as v0.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
@@ -183,7 +207,7 @@ class DualRetrievalEnv(gym.Env):
         height_range: tuple[float, float] = DEFAULT_HEIGHT_RANGE,
         min_gap: float = DEFAULT_MIN_GAP,
         motion: str = "planned",
-        sequencing: str = "synchronized",
+        schedule: str = "sync",
         reward: str = "makespan",
         invalid_action: str = "penalty",
         invalid_penalty: float | None = None,
@@ -201,7 +225,7 @@ class DualRetrievalEnv(gym.Env):
         if num_robots != 2:
             raise ValueError(f"num_robots must be 2 for now, got {num_robots!r}")
         motion = resolve_motion(motion)
-        check_choice("sequencing", sequencing, SEQUENCINGS)
+        check_choice("schedule", schedule, SCHEDULES)
         check_choice("reward", reward, REWARDS)
         check_choice("invalid_action", invalid_action, INVALID_ACTIONS)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -219,7 +243,10 @@ class DualRetrievalEnv(gym.Env):
         check_args(
             n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1, self.shelf
         )
+        if motion == "physics" and schedule == "async":
+            raise ValueError('motion="physics" runs the synchronised schedule only for now; use schedule="sync"')
         self.motion, self.reward_mode, self.invalid_action = motion, reward, invalid_action
+        self.schedule_mode = schedule
         default_penalty = 10.0 if reward == "makespan" else 1.0
         self.invalid_penalty = float(invalid_penalty if invalid_penalty is not None else default_penalty)
         self.speed, self.accel_scaling, self.rrt_checks = speed, accel_scaling, int(rrt_checks)
@@ -348,7 +375,10 @@ class DualRetrievalEnv(gym.Env):
             self._executor = self._make_executor(scene)
         self._executor.reset(scene)
         self.scene = scene
-        self._schedule = Schedule(self.num_robots, self._executor.conflict)
+        if self.schedule_mode == "sync":
+            self._schedule = Schedule(self.num_robots, self._executor.conflict)
+        else:
+            self._schedule = Timeline(self.num_robots, self._executor.conflict_at)
         self._last_robot, self._turn_takings, self._replans = -1, 0, 0
         self._target_lost = False
         self._clock, self._done = Stopwatch(), False
@@ -431,13 +461,16 @@ class DualRetrievalEnv(gym.Env):
             "planning_time": self._clock.seconds,
             "planning_time_per_task": WallClock(self._clock.total / tasks if tasks else 0.0),
             "makespan": self._schedule.makespan,
+            "makespan_lower_bound": self._schedule.lower_bound(),
+            "idle_fraction": self._schedule.idle_fraction(),
+            "conflict_delay": self._schedule.conflict_delay(),
             # The public contract's order: (object, robot).
             "allocation": [(task.obj, task.robot) for task in done],
         }
         return {**metrics, **self._executor.metrics()}
 
     @property
-    def schedule(self) -> Schedule:
+    def schedule(self) -> Schedule | Timeline:
         """The MMAS schedule of the current episode (for Gantt charts)."""
         return self._schedule
 

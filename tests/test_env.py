@@ -40,11 +40,12 @@ def test_check_env_tgraph():
     check_env(gym.make("DualRetrieval-v0", n_objects=8, motion="geometric").unwrapped, skip_render_check=True)
 
 
+@pytest.mark.parametrize("env_id", ["DualRetrieval-v0", "DualRetrieval-v1"])
 @pytest.mark.parametrize("motion", MODES)
-def test_same_seed_same_episode(motion):
+def test_same_seed_same_episode(motion, env_id):
     n = 12 if motion == "geometric" else 6
-    e1 = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
-    e2 = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
+    e1 = gym.make(env_id, n_objects=n, motion=motion)
+    e2 = gym.make(env_id, n_objects=n, motion=motion)
     try:
         t1, t2 = random_episode(e1, seed=3), random_episode(e2, seed=3)
         assert len(t1) == len(t2)
@@ -144,7 +145,7 @@ def test_reset_with_scene_dict_scene_and_path(tmp_path):
         ({"accel_scaling": "fast"}, "accel_scaling"),
         ({"invalid_action": "ignore"}, "invalid_action"),
         ({"render_mode": "ascii"}, "render_mode"),
-        ({"sequencing": "async"}, "sequencing"),
+        ({"schedule": "synchronized"}, "schedule"),
         ({"n_objects": 200}, "cannot place 200"),
     ],
 )
@@ -265,3 +266,49 @@ def test_the_former_mode_name_warns_and_runs_the_geometric_mode():
     assert a["scene"] == b["scene"] and np.array_equal(a["action_mask"], b["action_mask"])
     old.close()
     new.close()
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "mode"),
+    [
+        ("DualRetrieval-v0", {}, "sync"),
+        ("DualRetrieval-v1", {}, "async"),
+        ("DualRetrieval-v0", {"schedule": "async"}, "async"),
+        ("DualRetrieval-v1", {"schedule": "sync"}, "sync"),
+    ],
+)
+def test_ids_and_the_schedule_argument(env_id, kwargs, mode):
+    env = gym.make(env_id, n_objects=8, motion="geometric", **kwargs)
+    env.reset(seed=0)
+    assert env.unwrapped.schedule_mode == mode
+    assert type(env.unwrapped.schedule).__name__ == ("Schedule" if mode == "sync" else "Timeline")
+
+
+@pytest.mark.parametrize("motion", MODES)
+def test_both_schedules_report_the_schedule_metrics_on_one_allocation(motion):
+    """The same allocation sequenced both ways: the schedule metrics are consistent."""
+    n = 10 if motion == "geometric" else 6
+    sync = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
+    trace = random_episode(sync, seed=5)
+    allocation = trace[-1][-1]["metrics"]["allocation"]
+    asyn = gym.make("DualRetrieval-v1", n_objects=n, motion=motion)
+    _, info = asyn.reset(seed=5)
+    for obj, robot in allocation:
+        _, _, term, _, info = asyn.step(asyn.unwrapped.encode(obj, robot))
+    assert term and info["metrics"]["allocation"] == allocation
+    for m in (trace[-1][-1]["metrics"], info["metrics"]):
+        assert 0.0 < m["makespan_lower_bound"] <= m["makespan"] + 1e-9
+        assert 0.0 <= m["idle_fraction"] < 1.0 and m["conflict_delay"] >= 0.0
+    # The same tasks, so the same lower bound; the rows of either schedule cover its makespan.
+    assert info["metrics"]["makespan_lower_bound"] == pytest.approx(trace[-1][-1]["metrics"]["makespan_lower_bound"])
+    for env in (sync, asyn):
+        rows = env.unwrapped.schedule.gantt()
+        assert max(end for *_, end in rows) == pytest.approx(env.unwrapped.schedule.makespan)
+        env.close()
+
+
+def test_bad_schedules_are_refused():
+    with pytest.raises(ValueError, match="schedule"):
+        DualRetrievalEnv(n_objects=8, motion="geometric", schedule="asap")
+    with pytest.raises(ValueError, match='schedule="sync"'):
+        DualRetrievalEnv(n_objects=8, motion="physics", schedule="async")

@@ -330,3 +330,30 @@ def test_a_thin_obstacle_planted_on_a_planned_path_is_caught(world):
     finally:
         sim._p.removeBody(plate)
         planner.reset(scene)
+
+
+def test_conflict_at_an_offset_checks_only_the_window_both_run(world):
+    """Continuous time: b started ``offset`` s after a, compared where both run."""
+    from dual_retrieval_env.motion.kinematic_execution import _times
+
+    sim, arms, planner, scene = world
+    a0, a1 = arms
+    tm = planner.plan_task(scene, 0, 0)
+    pick = tm.actions[0]
+    a0.set_q(pick.q[-1])
+    target = a0.ee_position()
+    a0.reset()
+    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
+    reach1 = Trajectory(1, "pick", 1, np.stack([a1.standby_q, q1]), np.array([0.0, 1.0]))
+    hold1 = Trajectory(1, "standby", 1, a1.standby_q[None].repeat(2, 0), np.array([0.0, 0.1]))
+    end = float(pick.t[-1])
+    # Both arrive at the grasp point together: they collide in the last second.
+    assert planner.conflict(pick, reach1, offset=end - 1.0, span=(end - 1.0, end))
+    # The reach is over (robot 1 has left, as far as this pair knows) before the pick arrives.
+    assert not planner.conflict(pick, reach1, offset=end - 1.0, span=(end - 1.0, end - 0.999))
+    assert not planner.conflict(pick, hold1, offset=0.5, span=(0.5, 0.6))
+    # Synchronised steps (no span) sample the union of the stamps, as before.
+    assert planner.conflict(pick, reach1) == planner.conflict(pick, reach1, 0.0, None)
+    times = _times(np.array([0.0, 1.0, 2.0]), np.array([0.0, 0.5]), 0.25, (0.5, 1.5))
+    assert times.tolist() == [0.5, 0.75, 1.0, 1.5]  # a's stamps and b's shifted ones inside, and the ends
+    _close(a0.q(), a0.standby_q)

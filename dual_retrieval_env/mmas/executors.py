@@ -28,7 +28,7 @@ import numpy as np
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.mmas.schedule import Action, Hold, Schedule
-from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task_motions
+from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, actions_conflict_at, task_motions
 from dual_retrieval_env.world.scene import Scene
 
 
@@ -102,7 +102,10 @@ class Executor(Protocol):
         """Episode metrics this mode adds to ``info["metrics"]``."""
 
     def conflict(self, a: Action, b: Action) -> bool:
-        """Whether two robots' actions started together collide (the sequencer's predicate)."""
+        """Whether two robots' actions started together collide (the synchronised schedule's predicate)."""
+
+    def conflict_at(self, a: Action, start_a: float, b: Action, start_b: float) -> bool:
+        """Whether two robots' actions collide while both run, started at these times (the timeline's)."""
 
     def ee_positions(self, scene: Scene) -> np.ndarray:
         """(R, 3) end-effector positions at decision time."""
@@ -209,6 +212,11 @@ class GeometricExecutor(ExecutorBase):
         robot's place or return from its slot, when the pick enters on that robot's side."""
         return actions_conflict(self._scene, a, b)
 
+    def conflict_at(self, a: Action, start_a: float, b: Action, start_b: float) -> bool:
+        """The time model's rule as a time window: the two actions conflict while both run
+        (:func:`~dual_retrieval_env.mmas.time_model.actions_conflict_at`)."""
+        return actions_conflict_at(self._scene, a, start_a, b, start_b)
+
     def ee_positions(self, scene: Scene) -> np.ndarray:
         """Every robot is at its standby point when a decision is made."""
         return np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
@@ -293,6 +301,19 @@ class PlannedExecutor(ExecutorBase):
         if ta is None or tb is None:
             return False
         return self.planner.conflict(ta, tb)
+
+    def conflict_at(self, a: Action, start_a: float, b: Action, start_b: float) -> bool:
+        """Arm-against-arm collision while both actions run, each on its own clock.
+
+        Only the window in which both run is sampled (a wait's held pose lasts as long
+        as the wait), ``a``'s configuration at ``t - start_a`` against ``b``'s at
+        ``t - start_b``.
+        """
+        lo, hi = max(start_a, start_b), min(start_a + a.duration, start_b + b.duration)
+        ta, tb = _trajectory(a.motion), _trajectory(b.motion)
+        if hi <= lo or ta is None or tb is None:
+            return False
+        return self.planner.conflict(ta, tb, offset=start_b - start_a, span=(lo - start_a, hi - start_a))
 
     def ee_positions(self, scene: Scene) -> np.ndarray:
         """Current end-effector positions."""

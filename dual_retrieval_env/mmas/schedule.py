@@ -28,6 +28,7 @@ other arms (the paper's rule); it is not checked.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -108,6 +109,7 @@ class Schedule:
         self.steps: list[Step] = []
         self.tasks: list[Pair] = []  # (robot, obj) in execution order
         self.abandoned: set[int] = set()  # tasks whose object was dropped (physics mode)
+        self._durations: list[tuple[float, ...]] = []  # per task, its four durations
         self._robot_free = [0] * num_robots  # first step a robot is free from
         self._shelf_free = 0  # first step at which the next pick may start
 
@@ -121,6 +123,7 @@ class Schedule:
         new.steps = [Step(dict(s.actions)) for s in self.steps]
         new.tasks = list(self.tasks)
         new.abandoned = set(self.abandoned)
+        new._durations = list(self._durations)
         new._robot_free = list(self._robot_free)
         new._shelf_free = self._shelf_free
         return new
@@ -142,10 +145,7 @@ class Schedule:
         Returns:
             How much the makespan grew (s); the increments add up to the makespan.
         """
-        if not 0 <= robot < self.num_robots:
-            raise ValueError(f"robot {robot} out of range [0, {self.num_robots})")
-        if len(durations) != len(TASK_ACTIONS) or any(d < 0 for d in durations):
-            raise ValueError(f"durations must be {len(TASK_ACTIONS)} non-negative numbers, got {durations}")
+        durations = task_durations(self.num_robots, robot, durations)
         motions = motions if motions is not None else [None] * len(TASK_ACTIONS)
         before = self.makespan
         task = len(self.tasks)
@@ -156,6 +156,7 @@ class Schedule:
         self._shelf_free = steps[1] + 1  # the object has left the shelf after the standby that follows its pick
         self._robot_free[robot] = steps[-1] + 1
         self.tasks.append(Pair(robot, obj))
+        self._durations.append(durations)
         return self.makespan - before
 
     def _fit_task(self, actions: Sequence[Action], start: int) -> list[int]:
@@ -180,7 +181,7 @@ class Schedule:
         if self.conflict is None:
             return True
         for k in range(1, len(actions)):
-            wait = _wait(actions[k - 1], actions[k])
+            wait = hold_action(actions[k - 1], actions[k])
             for step in range(steps[k - 1] + 1, steps[k]):
                 if any(self.conflict(wait, b) for b in self._others(step, wait.robot)):
                     return False
@@ -210,7 +211,7 @@ class Schedule:
         after = next((s.actions[robot] for s in self.steps[step + 1 :] if robot in s.actions), None)
         if before is None or after is None or before.task != after.task:
             return None
-        return _wait(before, after)
+        return hold_action(before, after)
 
     def _put(self, step: int, action: Action) -> None:
         while len(self.steps) <= step:
@@ -248,11 +249,89 @@ class Schedule:
             t += s.duration
         return rows
 
+    def idle_fraction(self) -> float:
+        """Arm time spent waiting: ``1 - (sum of action durations) / (num_robots * makespan)``.
+
+        A robot whose action ends before its step does waits for the step to end; that
+        wait is what the synchronised steps cost. 0 for an empty schedule.
+        """
+        return idle_fraction(self.num_robots, self.makespan, self._busy())
+
+    def conflict_delay(self) -> float:
+        """Seconds the conflicts added: the makespan minus that of the same tasks
+        (durations, order, robots, abandoned ones) sequenced with ``conflict=None``."""
+        unchecked = Schedule(self.num_robots)
+        for k, ((robot, obj), durations) in enumerate(zip(self.tasks, self._durations)):
+            unchecked.add_task(robot, obj, durations)
+            if k in self.abandoned:
+                unchecked.abandon_last()
+        return self.makespan - unchecked.makespan
+
+    def lower_bound(self) -> float:
+        """:func:`makespan_lower_bound` of these tasks: no schedule of them is shorter."""
+        return makespan_lower_bound(self.num_robots, self.tasks, self._durations, self.abandoned)
+
+    def _busy(self) -> float:
+        return sum(a.duration for s in self.steps for a in s.actions.values())
+
     def parallel_steps(self) -> int:
         """Number of steps in which more than one robot acts."""
         return sum(len(s.actions) > 1 for s in self.steps)
 
 
-def _wait(before: Action, after: Action) -> Action:
-    """The wait of a robot between two of its actions (module docs)."""
-    return Action(before.robot, "wait", before.obj, 0.0, before.task, Hold(before.motion, after.motion))
+def makespan_lower_bound(
+    num_robots: int, tasks: Sequence[Pair], durations: Sequence[Sequence[float]], abandoned: set[int]
+) -> float:
+    """A lower bound on the makespan of any schedule of ``tasks`` in this order, sync or async.
+
+    The larger of the shelf chain and every robot's busy time. Picks and carry-outs run
+    one after the other (the shelf rule), and a task's place and return follow its
+    carry-out, so for every task k the makespan is at least the sum of the picks and
+    carry-outs up to k plus k's place and return (for the last task: all picks and
+    carry-outs plus its place and return). A robot's actions never overlap, so it is
+    also at least any robot's total action time. Abandoned tasks count their pick and
+    carry-out only (the rest was never run).
+
+    Args:
+        num_robots: Number of robots.
+        tasks: (robot, obj) pairs in execution order.
+        durations: Per task, the durations of pick, standby, place, standby (s).
+        abandoned: Indices of abandoned tasks.
+    """
+    shelf = bound = 0.0
+    busy = [0.0] * num_robots
+    for k, (pair, (pick, carry_out, place, ret)) in enumerate(zip(tasks, durations)):
+        shelf += pick + carry_out
+        after = 0.0 if k in abandoned else place + ret
+        bound = max(bound, shelf + after)
+        busy[pair.robot] += pick + carry_out + after
+    return max(bound, *busy)
+
+
+def idle_fraction(num_robots: int, makespan: float, busy: float) -> float:
+    """``1 - busy / (num_robots * makespan)``: the share of arm time spent not acting (0 if empty)."""
+    return 0.0 if makespan <= 0 else 1.0 - busy / (num_robots * makespan)
+
+
+def task_durations(num_robots: int, robot: int, durations: Sequence[float]) -> tuple[float, ...]:
+    """A task's four durations as floats, after checking the robot and them.
+
+    Raises:
+        ValueError: If the robot is out of range or the durations are not four finite,
+            non-negative numbers (an infinite one would never let a later action start).
+    """
+    if not 0 <= robot < num_robots:
+        raise ValueError(f"robot {robot} out of range [0, {num_robots})")
+    if len(durations) != len(TASK_ACTIONS) or not all(math.isfinite(d) and d >= 0 for d in durations):
+        raise ValueError(f"durations must be {len(TASK_ACTIONS)} finite non-negative numbers, got {durations}")
+    return tuple(float(d) for d in durations)
+
+
+def hold_action(before: Action, after: Action, length: float = 0.0) -> Action:
+    """A robot's wait between two actions of one task, holding the pose ``before`` ended in.
+
+    A ``"wait"`` action with a :class:`Hold` payload (module docs); ``length`` is its
+    duration: 0 in synchronised steps (the step's length decides), the hold's length in
+    continuous time.
+    """
+    return Action(before.robot, "wait", before.obj, length, before.task, Hold(before.motion, after.motion))

@@ -235,6 +235,18 @@ def actions_conflict(scene: Scene, a, b) -> bool:
     return pick_conflict(scene, pick.robot, other.robot, pick.motion)
 
 
+def actions_conflict_at(scene: Scene, a, start_a: float, b, start_b: float) -> bool:
+    """:func:`actions_conflict` as a time window: the pair conflicts only while both run.
+
+    The asynchronous schedule's form of the rule. Each action occupies its whole
+    interval (the rule says nothing about where in its motion an arm is), so a pick
+    that the rule pairs with the other arm's place or return starts once that motion
+    has ended, or ends before it starts.
+    """
+    lo, hi = max(start_a, start_b), min(start_a + a.duration, start_b + b.duration)
+    return hi > lo and actions_conflict(scene, a, b)
+
+
 def task_features(
     scene: Scene, robot: int, obj: int, slot: int, features: Mapping[str, tuple[str, ...]] | None = None
 ) -> dict[str, np.ndarray]:

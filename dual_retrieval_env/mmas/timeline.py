@@ -64,7 +64,15 @@ from bisect import bisect_right
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
-from dual_retrieval_env.mmas.schedule import TASK_ACTIONS, Action, ConflictFn, Hold
+from dual_retrieval_env.mmas.schedule import (
+    TASK_ACTIONS,
+    Action,
+    ConflictFn,
+    hold_action,
+    idle_fraction,
+    makespan_lower_bound,
+    task_durations,
+)
 from dual_retrieval_env.world.pairs import Pair
 
 #: ``conflict(a, start_a, b, start_b) -> bool``: True when action ``a`` run from
@@ -123,7 +131,7 @@ class _OpenHold(NamedTuple):
 
     def until(self, end: float) -> Action:
         """The hold as long as needed to reach ``end`` (the end of what it is checked against)."""
-        return _hold(self.place, self.ret, end - self.start)
+        return hold_action(self.place, self.ret, end - self.start)
 
 
 class Timeline:
@@ -225,7 +233,7 @@ class Timeline:
             ValueError: If the robot is out of range, the durations are not four finite
                 non-negative numbers, or the motions are not four payloads.
         """
-        durations = _task_durations(self.num_robots, robot, durations)
+        durations = task_durations(self.num_robots, robot, durations)
         if motions is None:
             motions = (None,) * len(TASK_ACTIONS)
         elif len(motions) != len(TASK_ACTIONS):
@@ -301,12 +309,10 @@ class Timeline:
         return total
 
     def idle_fraction(self) -> float:
-        """``1 - (sum of action durations) / (num_robots * makespan)``; 0 for an empty timeline."""
-        span = self.makespan
-        if span <= 0:
-            return 0.0
+        """Arm time spent waiting (holds and idle time between tasks), as in
+        :meth:`Schedule.idle_fraction <dual_retrieval_env.mmas.schedule.Schedule.idle_fraction>`."""
         busy = sum(p.end - p.start for items in self._items for p in items if p.kind != "wait")
-        return 1.0 - busy / (self.num_robots * span)
+        return idle_fraction(self.num_robots, self.makespan, busy)
 
     def conflict_delay(self) -> float:
         """How much the conflicts cost: the makespan minus that of the same tasks unchecked.
@@ -323,24 +329,8 @@ class Timeline:
         return self.makespan - unchecked.makespan
 
     def lower_bound(self) -> float:
-        """A lower bound on the makespan of any schedule of these tasks (in this order).
-
-        The larger of the shelf chain and every robot's busy time. Picks and carry-outs
-        run one after the other (the shelf rule), and a task's place and return follow
-        its carry-out, so for every task k the makespan is at least the sum of the picks
-        and carry-outs up to k plus k's place and return (for the last task: all picks
-        and carry-outs plus its place and return). A robot's actions never overlap, so
-        it is also at least any robot's total action time. Abandoned tasks count their
-        pick and carry-out only.
-        """
-        shelf = bound = 0.0
-        busy = [0.0] * self.num_robots
-        for k, (pair, (pick, carry_out, place, ret)) in enumerate(zip(self.tasks, self._durations)):
-            shelf += pick + carry_out
-            after = 0.0 if k in self.abandoned else place + ret
-            bound = max(bound, shelf + after)
-            busy[pair.robot] += pick + carry_out + after
-        return max(bound, *busy)
+        """:func:`~dual_retrieval_env.mmas.schedule.makespan_lower_bound` of these tasks."""
+        return makespan_lower_bound(self.num_robots, self.tasks, self._durations, self.abandoned)
 
     # -- placement -----------------------------------------------------------------
     def _ready(self, robot: int) -> float:
@@ -444,7 +434,7 @@ class Timeline:
             if k == 0:
                 first = t
             if t > ready and prev is not None:
-                hold = _hold(prev, a, t - ready)
+                hold = hold_action(prev, a, t - ready)
                 if not self._clear(hold, ready, held):
                     break
                 self._append(hold, ready, t)
@@ -516,17 +506,3 @@ class Timeline:
         """Keep the robot's first ``n`` intervals."""
         del self._items[robot][n:]
         del self._ends[robot][n:]
-
-
-def _task_durations(num_robots: int, robot: int, durations: Sequence[float]) -> tuple[float, ...]:
-    """A task's four durations as floats, after checking the robot and them (``ValueError``)."""
-    if not 0 <= robot < num_robots:
-        raise ValueError(f"robot {robot} out of range [0, {num_robots})")
-    if len(durations) != len(TASK_ACTIONS) or not all(math.isfinite(d) and d >= 0 for d in durations):
-        raise ValueError(f"durations must be {len(TASK_ACTIONS)} finite non-negative numbers, got {durations}")
-    return tuple(float(d) for d in durations)
-
-
-def _hold(before: Action, after: Action, length: float) -> Action:
-    """The hold of a robot between two actions of one task, ``length`` seconds long (module docs)."""
-    return Action(before.robot, "wait", before.obj, length, before.task, Hold(before.motion, after.motion))

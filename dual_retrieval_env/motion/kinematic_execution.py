@@ -83,12 +83,20 @@ class Execution:
         self.sim.set_pose(body, (sx, sy, TABLE_Z + scene.objects[task.obj].height / 2))
         arm.reset()
 
-    def conflict(self, a: Trajectory, b: Trajectory) -> bool:
-        """Whether two robots' actions started together collide (arm vs arm).
+    def conflict(
+        self, a: Trajectory, b: Trajectory, offset: float = 0.0, span: tuple[float, float] | None = None
+    ) -> bool:
+        """Whether two robots' actions collide (arm vs arm), ``b`` started ``offset`` s after ``a``.
 
-        Both are sampled at the union of their time stamps; the shorter holds its
-        last pose. Carried objects count as part of their arm. Samples at which the
-        arms' bounding spheres are apart are certified and not queried.
+        Without ``span`` (synchronised steps: ``offset`` 0) both are sampled at the
+        union of their time stamps and the shorter holds its last pose. With ``span``
+        (continuous time) only the times ``span`` gives on ``a``'s clock are checked,
+        the window in which both actions run: before and after it each arm does
+        something else, which is checked on its own. Within a window, the samples are
+        the union of both trajectories' stamps in it (each arm moves at most ``STEP``
+        between its own) and the window's ends. Carried objects count as part of their
+        arm. Samples at which the arms' bounding spheres are apart are certified and
+        not queried.
         """
         if a.robot == b.robot:
             raise ValueError("conflict() compares two different robots")
@@ -102,8 +110,8 @@ class Execution:
                 arm.set_q(tr.q[0])
                 if tr.carry in carried:
                     arm.attach(carried[tr.carry], tr.carry_drop)
-            times = np.union1d(a.t, b.t)
-            qa, qb = a.at_times(times), b.at_times(times)
+            times = _times(a.t, b.t, offset, span)
+            qa, qb = a.at_times(times), b.at_times(times - offset)
             # Samples the separation certificates prove apart are not queried; an arm
             # that holds its pose (a wait, or an action already over) is not re-posed.
             apart = self._apart(arm_a, qa, arm_b, qb)
@@ -135,3 +143,12 @@ class Execution:
         parts_a = [arm_a.body] + ([arm_a.attached] if arm_a.attached is not None else [])
         parts_b = [arm_b.body] + ([arm_b.attached] if arm_b.attached is not None else [])
         return any(d < 0 for x in parts_a for y in parts_b if x != y for _, _, d in self.sim.closest(x, y, 0.0))
+
+
+def _times(ta: np.ndarray, tb: np.ndarray, offset: float, span: tuple[float, float] | None) -> np.ndarray:
+    """The sample times of :meth:`Execution.conflict` on ``a``'s clock."""
+    if span is None:
+        return np.union1d(ta, tb + offset)
+    lo, hi = span
+    stamps = np.concatenate([ta, tb + offset, [lo, hi]])
+    return np.unique(stamps[(stamps >= lo) & (stamps <= hi)])
