@@ -259,6 +259,19 @@ def test_execute_places_object_upright_in_slot(world):
     planner.reset(scene)
 
 
+def _reach_into_the_grasp(arms, pick: Trajectory) -> tuple[Trajectory, Trajectory]:
+    """Robot 1 reaching in 1 s to where robot 0's hand ends its ``pick``, and robot 1 held at standby."""
+    a0, a1 = arms
+    a0.set_q(pick.q[-1])
+    target = a0.ee_position()
+    a0.reset()
+    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
+    assert q1 is not None
+    reach = Trajectory(1, "pick", 1, np.stack([a1.standby_q, q1]), np.array([0.0, 1.0]))
+    hold = Trajectory(1, "standby", 1, a1.standby_q[None].repeat(2, 0), np.array([0.0, 0.1]))
+    return reach, hold
+
+
 def test_conflict_detects_arm_against_arm(world):
     sim, arms, planner, scene = world
     a0, a1 = arms
@@ -267,12 +280,7 @@ def test_conflict_detects_arm_against_arm(world):
     assert not planner.conflict(hold0, hold1)
     # robot 1 reaching to where robot 0's hand is at the end of its pick
     tm = planner.plan_task(scene, 0, 0)
-    a0.set_q(tm.actions[0].q[-1])
-    target = a0.ee_position()
-    a0.reset()
-    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
-    assert q1 is not None
-    reach1 = Trajectory(1, "pick", 1, np.stack([a1.standby_q, q1]), np.array([0.0, 1.0]))
+    reach1, _ = _reach_into_the_grasp(arms, tm.actions[0])
     assert planner.conflict(tm.actions[0], reach1)
     assert not planner.conflict(tm.actions[0], hold1)
     _close(a0.q(), a0.standby_q)  # state restored
@@ -290,12 +298,7 @@ def test_held_grasp_pose_conflicts_like_a_motion(world):
     held = _trajectory(Hold(pick, carry_out))
     _close(held.q, pick.q[-1:])
     assert held.t.tolist() == [0.0] and held.carry == 0 and held.carry_drop == carry_out.carry_drop
-    a0.set_q(pick.q[-1])
-    target = a0.ee_position()
-    a0.reset()
-    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
-    reach1 = Trajectory(1, "pick", 1, np.stack([a1.standby_q, q1]), np.array([0.0, 1.0]))
-    hold1 = Trajectory(1, "standby", 1, a1.standby_q[None].repeat(2, 0), np.array([0.0, 0.1]))
+    reach1, hold1 = _reach_into_the_grasp(arms, pick)
     assert planner.conflict(held, reach1)
     assert not planner.conflict(held, hold1)
     _close(a0.q(), a0.standby_q)
@@ -340,12 +343,7 @@ def test_conflict_at_an_offset_checks_only_the_window_both_run(world):
     a0, a1 = arms
     tm = planner.plan_task(scene, 0, 0)
     pick = tm.actions[0]
-    a0.set_q(pick.q[-1])
-    target = a0.ee_position()
-    a0.reset()
-    q1 = a1.ik(target + [0.0, -0.05, 0.0], R.side_grasp_quat((target[0] - a1.base[0], target[1] - a1.base[1])))
-    reach1 = Trajectory(1, "pick", 1, np.stack([a1.standby_q, q1]), np.array([0.0, 1.0]))
-    hold1 = Trajectory(1, "standby", 1, a1.standby_q[None].repeat(2, 0), np.array([0.0, 0.1]))
+    reach1, hold1 = _reach_into_the_grasp(arms, pick)
     end = float(pick.t[-1])
     # Both arrive at the grasp point together: they collide in the last second.
     assert planner.conflict(pick, reach1, offset=end - 1.0, span=(end - 1.0, end))
