@@ -9,8 +9,10 @@ Subcommands:
 
 * ``bench`` -- the paper's experiment: every policy on the same instances, a
   per-episode CSV (each episode appended as it ends), ``summary.json``,
-  ``summary.md`` (Tables I/II) and plots. With no arguments: N = 12, 10 episodes,
-  the four built-in policies, motion ``planned``, output in ``results/``.
+  ``summary.md`` (Tables I/II) and plots. With no arguments: ``DualRetrieval-v1``
+  (asynchronous MMAS), N = 12, 10 episodes, the four built-in policies, motion
+  ``planned``, output in ``results/``; ``--env-id DualRetrieval-v0`` runs the paper's
+  synchronised env, ``--schedule sync|async`` overrides either id's schedule.
   ``--resume`` skips the episodes already in the CSV; ``--backend ray`` runs on Ray.
 * ``report DIR`` -- rebuild a results directory's (or a sweep's) reports from its CSV.
 * ``sweep CONFIG`` -- a grid of benches from a TOML file (:mod:`baselines.bench.sweep`).
@@ -35,9 +37,11 @@ from pathlib import Path
 from typing import Any
 
 from baselines.bench.backends import BACKENDS, Backend, BackendUnavailable, JobFailed, make_backend
+from baselines.bench.jobs import DEFAULT_ENV_ID
 from baselines.bench.results import BenchLock, ResultsError
 from baselines.policies import registry
-from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS
+from dual_retrieval_env import ENV_IDS
+from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS, SCHEDULES
 from dual_retrieval_env.world.checks import int_at_least, positive_seconds
 
 PROG = "dual-retrieval"
@@ -60,6 +64,20 @@ _count = int_at_least(1)
 
 #: The --motion help: the modes (a former name is accepted, with a note on stderr).
 MOTION_HELP = "planned: PyBullet arm motions; geometric: the fitted time model (fast); physics: planned, then simulated"
+
+
+def _add_env_options(parser: argparse.ArgumentParser) -> None:
+    """``--env-id`` and ``--schedule``: which env the episodes run on."""
+    ids = ", ".join(f"{env_id} ({schedule})" for env_id, schedule in ENV_IDS.items())
+    parser.add_argument(
+        "--env-id", choices=tuple(ENV_IDS), default=DEFAULT_ENV_ID, help=f"the env (its schedule): {ids}"
+    )
+    parser.add_argument(
+        "--schedule",
+        choices=SCHEDULES,
+        default=None,
+        help="MMAS schedule, over the id's own: sync (the paper's steps) or async (continuous time)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -88,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="scene JSON files or directories to use instead of sampling",
     )
     bench.add_argument("--max-objects", type=_count, default=None, help="env object slots (default: N)")
+    _add_env_options(bench)
     _add_run_options(bench)
     report = sub.add_parser("report", help="rebuild a results directory's reports from its episodes.csv")
     report.add_argument("dir", type=Path, metavar="DIR", help="a bench's --out (or a sweep's)")
@@ -101,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--scene", type=Path, default=None, help="scene JSON (default: sampled from --seed)")
     run.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default="planned", help=MOTION_HELP)
+    _add_env_options(run)
     for name, entry in registry.group(registry.COMMAND_GROUP).items():
         if name in BUILT_IN:
             continue
@@ -220,8 +240,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
             instances = runner.sample_instances(args.n_objects, args.episodes, args.seed)
     if args.max_objects is not None and args.max_objects < max(i.n_objects for i in instances):
         raise UsageError(f"--max-objects {args.max_objects} is smaller than the largest scene")
-    title = f"{args.motion} motion, seed {args.seed}, time limit {args.time_limit:g} s"
-    jobs = runner.make_jobs(policies, instances, args.motion, args.time_limit, args.max_objects)
+    with _usage_errors():  # the env refuses some (motion, schedule) pairs: say so before any episode
+        jobs = runner.make_jobs(
+            policies, instances, args.motion, args.time_limit, args.max_objects, args.env_id, args.schedule
+        )
+    schedule = jobs[0].schedule
+    title = f"{args.env_id} ({schedule}), {args.motion} motion, seed {args.seed}, time limit {args.time_limit:g} s"
     bench = runner.LoggedBench(args.out, jobs, {"title": title, "seed": args.seed})
     with _locked([args.out], "bench"):
         runner.save_instances(instances, args.out / "scenes")
@@ -281,8 +305,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             [instance] = runner.sample_instances([args.n_objects], 1, args.seed)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    row = runner.run_job(runner.Job(spec, instance, args.motion, float("inf")))
-    print(json.dumps(row, indent=2))
+    with _usage_errors():
+        [job] = runner.make_jobs([spec], [instance], args.motion, float("inf"), None, args.env_id, args.schedule)
+    row = runner.run_job(job)
+    print(json.dumps({"env_id": job.env_id, "schedule": job.schedule, **row}, indent=2))
     return 0
 
 

@@ -197,15 +197,70 @@ def test_run_prints_metrics(capsys):
     assert main(["run", "--policy", "search", "--n-objects", "6", "--motion", "geometric"]) == 0
     row = json.loads(capsys.readouterr().out)
     assert row["policy"] == "search" and row["success"] == 1
+    assert (row["env_id"], row["schedule"]) == ("DualRetrieval-v1", "async")
+    assert row["makespan_lower_bound"] <= row["makespan"] + 1e-9 and 0 <= row["idle_fraction"] < 1
+
+
+def test_run_takes_the_env_id_and_schedule(capsys):
+    args = ["run", "--policy", "greedy", "--n-objects", "8", "--seed", "4", "--motion", "geometric"]
+    rows = {}
+    for extra in (["--env-id", "DualRetrieval-v0"], ["--schedule", "sync"], ["--schedule", "async"]):
+        assert main(args + extra) == 0
+        rows[tuple(extra)] = json.loads(capsys.readouterr().out)
+    v0, v1_sync, v1 = rows.values()
+    assert (v0["env_id"], v0["schedule"]) == ("DualRetrieval-v0", "sync")
+    assert (v1_sync["env_id"], v1_sync["schedule"]) == ("DualRetrieval-v1", "sync")
+    strip = lambda row: {k: v for k, v in row.items() if k not in TIMING | {"env_id"}}  # noqa: E731
+    assert strip(v0) == strip(v1_sync)  # the ids differ only in their default schedule
+    assert v1["allocation"] == v0["allocation"]  # greedy does not look at the schedule
+
+
+def test_bench_names_its_env_in_the_manifest_and_title(tmp_path, capsys):
+    runs = {"default": [], "v0": ["--env-id", "DualRetrieval-v0"], "v1-sync": ["--schedule", "sync"]}
+    for name, extra in runs.items():
+        assert main(TINY + ["--policies", "search", "--out", str(tmp_path / name)] + extra) == 0
+    capsys.readouterr()
+    expected = {
+        "default": ("DualRetrieval-v1", "async"),
+        "v0": ("DualRetrieval-v0", "sync"),
+        "v1-sync": ("DualRetrieval-v1", "sync"),
+    }
+    for name, (env_id, schedule) in expected.items():
+        manifest = json.loads((tmp_path / name / "bench.json").read_text())
+        assert (manifest["env_id"], manifest["schedule"]) == (env_id, schedule)
+        assert manifest["title"].startswith(f"{env_id} ({schedule}), geometric motion, seed 0")
+        md = (tmp_path / name / "summary.md").read_text()
+        assert md.startswith(f"## {env_id} ({schedule}), geometric motion")
+        for label, *_ in report.SCHEDULE_ROWS:
+            assert f"| {label} |" in md
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in TIMING} for r in rows]  # noqa: E731
+    assert strip(read_rows(tmp_path / "v0" / "episodes.csv")) == strip(read_rows(tmp_path / "v1-sync" / "episodes.csv"))
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--env-id", "DualRetrieval-v9"], "argument --env-id: invalid choice: 'DualRetrieval-v9'"),
+        (["--schedule", "later"], "argument --schedule: invalid choice: 'later'"),
+        (["--motion", "physics"], 'motion="physics" runs the synchronised schedule only'),
+    ],
+)
+def test_bad_env_settings_exit_2_before_any_episode(tmp_path, capsys, extra, message):
+    out = tmp_path / "o"
+    assert main(TINY + ["--out", str(out)] + extra) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not (out / "episodes.csv").exists()
 
 
 @pytest.mark.planned
 def test_bench_physics_reports_execution_time_drops_displaced(tmp_path, capsys):
     args = ["bench", "--policies", "distance", "--n-objects", "5", "--episodes", "1", "--motion", "physics"]
+    args += ["--schedule", "sync"]
     try:
         assert main(args + ["--no-progress", "--out", str(tmp_path)]) == 0
-    finally:  # the runner keeps one env per (motion, N) for the process: release its pybullet client
-        for key in [k for k in jobs._ENVS if k[0] == "physics"]:
+    finally:  # the runner keeps one env per (env, motion, N) for the process: release its pybullet client
+        for key in [k for k in jobs._ENVS if k[2] == "physics"]:
             jobs._ENVS.pop(key).close()
     (row,) = read_rows(tmp_path / "episodes.csv")
     assert float(row["execution_time"]) >= float(row["makespan"]) > 0

@@ -41,13 +41,15 @@ def test_quickstart(tmp_path, capsys, motion):
 
 
 def test_sweep_config(tmp_path, capsys):
-    """``examples/sweep.toml`` as shipped (16 tgraph episodes), into a temporary tree."""
+    """``examples/sweep.toml`` as shipped (32 geometric episodes), into a temporary tree."""
     from baselines.cli import main
 
     out = tmp_path / "sweep"
     assert main(["sweep", str(EXAMPLES / "sweep.toml"), "--out", str(out), "--no-progress"]) == 0
-    assert "## wide/geometric/seed1: layout wide" in capsys.readouterr().out
-    assert (out / "episodes.csv").read_text().count("\n") == 1 + 16
+    printed = capsys.readouterr().out
+    assert "## wide/geometric/sync/seed1: layout wide" in printed and "## wide/geometric/async/seed1:" in printed
+    assert "## wide/geometric/seed1: async against sync" in printed
+    assert (out / "episodes.csv").read_text().count("\n") == 1 + 32
 
 
 @pytest.mark.planned

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from baselines.bench.paired import paired_comparison, paired_markdown
+from baselines.bench.paired import paired_comparison, paired_markdown, schedule_comparison, schedule_markdown
 
 
 def rows(values: dict[str, list[float]], n: int = 12, failed: dict[str, set[int]] | None = None):
@@ -65,3 +65,25 @@ def test_markdown_lists_every_pair_and_report_is_reproducible():
     assert md.count("| distance |") == 2 and "| 12 |" in md and "| 20 |" in md
     assert json.dumps(comparison) == json.dumps(paired_comparison(data)), "fixed bootstrap seed"
     assert paired_markdown([]) == ""
+
+
+def test_schedule_comparison_pairs_each_policy_across_schedules():
+    data = [
+        {**r, "schedule": schedule}
+        for schedule, values in (
+            ("sync", {"search": [10.0, 12.0, 8.0], "greedy": [9.0, 9.0, 9.0]}),
+            ("async", {"search": [8.0, 12.0, 6.0], "greedy": [9.0, 10.0, 8.0]}),
+        )
+        for r in rows(values, failed={"greedy": {2}} if schedule == "async" else None)
+    ]
+    search, greedy = schedule_comparison(data)
+    assert (search["policy"], search["reference"], search["other"], search["pairs"]) == ("search", "async", "sync", 3)
+    assert search["reduction_pct"] == pytest.approx(100 * (1 - 26 / 30))
+    assert (search["wins"], search["ties"], search["losses"]) == (2, 1, 0)
+    assert greedy["pairs"] == 2 and (greedy["wins"], greedy["ties"], greedy["losses"]) == (0, 1, 1)
+    md = schedule_markdown([search, greedy])
+    assert "async against sync schedule, each policy" in md
+    assert "| N | policy | pairs | async (s) | sync (s) |" in md and "| 12 | greedy | 2 |" in md
+    # one schedule only: nothing to pair
+    assert schedule_comparison([r for r in data if r["schedule"] == "sync"]) == []
+    assert schedule_markdown([]) == ""

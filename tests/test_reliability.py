@@ -340,15 +340,16 @@ def test_soak_random_masked_episodes(motion):
 
 
 # -- determinism across processes --------------------------------------------------------
-DETERMINISM_SCRIPT = textwrap.dedent(
+#: One episode as data (``episode(...)``), for the script below and for this process.
+EPISODE_SOURCE = textwrap.dedent(
     """
     import json, sys
     import gymnasium as gym, numpy as np
     import dual_retrieval_env
     from baselines import make_policy
 
-    def episode(n, seed, motion, policy):
-        env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
+    def episode(n, seed, motion, policy, env_id="DualRetrieval-v0"):
+        env = gym.make(env_id, n_objects=n, motion=motion)
         obs, info = env.reset(seed=seed)
         pol = make_policy(policy)
         pol.reset(seed=seed)
@@ -363,12 +364,20 @@ DETERMINISM_SCRIPT = textwrap.dedent(
         env.close()
         m = {k: v for k, v in info["metrics"].items() if not k.startswith("planning_time")}
         m["allocation"] = [list(map(int, t)) for t in m["allocation"]]
-        return {"n": n, "seed": seed, "motion": motion, "policy": policy, "metrics": m,
+        return {"n": n, "seed": seed, "motion": motion, "policy": policy, "env_id": env_id, "metrics": m,
                 "rewards": [repr(float(r)) for r in rewards], "obs_sum": repr(obs_sum),
                 "scene": info["scene"].to_dict()}
-
+    """
+)
+#: The async episodes of :data:`DETERMINISM_SCRIPT` that run geometric (no simulator): played here too.
+ASYNC_EPISODES = [(n, 0, "geometric", p, "DualRetrieval-v1") for n in (12, 20) for p in ("search", "makespan")]
+DETERMINISM_SCRIPT = EPISODE_SOURCE + textwrap.dedent(
+    f"""
     out = [episode(n, s, "geometric", p) for n in (5, 12, 20) for s in (0, 1) for p in ("random", "search", "greedy")]
     out.append(episode(6, 0, "planned", "search"))
+    # the asynchronous id: its timeline and the makespan policy's timelines too
+    out += [episode(*args) for args in {ASYNC_EPISODES!r}]
+    out.append(episode(6, 0, "planned", "search", "DualRetrieval-v1"))
     sys.stdout.write("\\nRESULT " + json.dumps(out, sort_keys=True) + "\\n")
     """
 )
@@ -400,11 +409,16 @@ def test_same_seed_is_identical_across_processes():
         line = next(line for line in out.splitlines() if line.startswith("RESULT "))
         results.append(json.loads(line[len("RESULT ") :]))
     a, b = results
-    assert len(a) == len(b) == 19
+    assert len(a) == len(b) == 24
     for x, y in zip(a, b):
-        assert x == y, f"differs: N={x['n']} seed={x['seed']} {x['motion']} {x['policy']}"
+        assert x == y, f"differs: N={x['n']} seed={x['seed']} {x['motion']} {x['policy']} {x['env_id']}"
     planned = [x for x in a if x["motion"] == "planned"]
     assert all(x["metrics"]["relocated"] > 0 for x in planned)
+    # and the same in this process as in those two
+    space: dict = {}
+    exec(EPISODE_SOURCE, space)
+    here = [json.loads(json.dumps(space["episode"](*args), sort_keys=True)) for args in ASYNC_EPISODES]
+    assert here == [x for x in a if x["env_id"] == "DualRetrieval-v1" and x["motion"] == "geometric"]
 
 
 # -- make / close cycles -----------------------------------------------------------------

@@ -15,6 +15,7 @@ import pytest
 
 from agents import evaluate as agents_evaluate
 from baselines.bench import report
+from baselines.bench.jobs import SCHEDULE_KEYS
 from baselines.bench.paired import paired_comparison
 from baselines.bench.runner import COLUMNS
 
@@ -119,3 +120,30 @@ def test_physics_columns_and_rows_only_in_physics_benches(tmp_path):
     assert header[-6:] == ["execution_time", "drops", "displaced", "toppled", "fell", "allocation"]
     assert "| Execution time (physics, s), mean over solved | 10.5 (0) | 12.5 (0) |" in md
     assert "| #drops | 1 (0) | 1 (0) |" in md and "### Paired execution_time" in md
+
+
+def test_schedule_measures_and_the_gap_to_the_bound():
+    rows = [
+        {**_row("a", 0, 10.0, 1), "makespan_lower_bound": 8.0, "idle_fraction": 0.25, "conflict_delay": 1.0},
+        {**_row("a", 1, 12.0, 1), "makespan_lower_bound": 12.0, "idle_fraction": 0.5, "conflict_delay": 0.0},
+        {**_row("a", 2, 3.0, 0), "makespan_lower_bound": 1.0, "idle_fraction": 0.0, "conflict_delay": 0.0},
+    ]
+    (a,) = report.summarize(rows)
+    assert a["bound_gap_solved_mean"] == pytest.approx((0.25 + 0.0) / 2)  # 10 / 8 - 1 and 12 / 12 - 1
+    assert a["bound_gap_mean"] == pytest.approx((0.25 + 0.0 + 2.0) / 3)  # the failure counts only here
+    assert a["makespan_lower_bound_solved_mean"] == 10.0 and a["conflict_delay_solved_mean"] == 0.5
+    md = report.markdown_table([a])
+    assert "| Gap to the bound (%), mean over solved | 12.5 (12.5) |" in md
+    assert "| Idle arm time (%), mean over solved | 37.5 (12.5) |" in md
+    assert "| Makespan lower bound (s), mean over solved | 10 (2) |" in md
+    # a makespan on its bound up to rounding has no gap, not a negative one
+    (b,) = report.summarize([{**rows[1], "makespan": 12.0 - 1e-14}])
+    assert b["bound_gap_solved_mean"] == 0.0
+
+
+def test_rows_without_the_schedule_measures_get_no_schedule_rows():
+    old = [{k: v for k, v in r.items() if k not in SCHEDULE_KEYS} for r in ROWS]
+    summary = report.summarize(old)
+    assert "bound_gap_mean" not in summary[0] and "idle_fraction_mean" not in summary[0]
+    md = report.markdown_table(summary)
+    assert "Gap to the bound" not in md and "| Execution time (makespan, s), mean over solved |" in md

@@ -19,6 +19,7 @@ from tiny_bench import BENCH, TIMING, TOTAL, rows_of, strip
 
 from baselines.bench import results
 from baselines.bench.backends import FAULTS_ENV
+from baselines.bench.jobs import SCHEDULE_KEYS
 from baselines.bench.runner import COLUMNS
 from baselines.cli import main
 
@@ -159,3 +160,37 @@ def test_report_rebuilds_the_summaries(tmp_path, reference, capsys):
     (tmp_path / "empty").mkdir()
     assert main(["report", str(tmp_path / "empty")]) == 2
     assert "no episodes.csv" in capsys.readouterr().err
+
+
+def test_resume_refuses_another_env_id_or_schedule(tmp_path, reference, capsys):
+    out = tmp_path / "other-env"
+    shutil.copytree(reference, out)
+    assert main(BENCH + ["--out", str(out), "--resume", "--schedule", "sync"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "(schedule differs from this one's: 'async' there, 'sync' here)" in err
+    assert "resume with --env-id DualRetrieval-v1 --schedule async" in err
+    assert main(BENCH + ["--out", str(out), "--resume", "--env-id", "DualRetrieval-v0"]) == 2
+    assert (
+        "(env_id differs from this one's: 'DualRetrieval-v1' there, 'DualRetrieval-v0' here)" in capsys.readouterr().err
+    )
+    # the id's own schedule, named: the same bench, which resumes (nothing left to run)
+    assert main(BENCH + ["--out", str(out), "--resume", "--schedule", "async"]) == 0
+    assert_same_final_files(out, reference)
+
+
+def test_a_directory_from_before_the_env_was_recorded(tmp_path, reference, capsys):
+    """Written before bench.json named the env and the CSV had the schedule's measures: reported, not resumed."""
+    out = tmp_path / "older"
+    shutil.copytree(reference, out)
+    manifest = json.loads((out / "bench.json").read_text())
+    del manifest["env_id"], manifest["schedule"]
+    (out / "bench.json").write_text(json.dumps(manifest))
+    old_columns = [c for c in COLUMNS if c not in SCHEDULE_KEYS]
+    results.write_rows(rows_of(reference), out / "episodes.csv", old_columns)
+    assert main(BENCH + ["--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "(env_id differs from this one's: None there" in err and "its bench.json records no env_id" in err
+    assert main(["report", str(out)]) == 0
+    md = capsys.readouterr().out
+    assert "| Execution time (makespan, s), mean over solved |" in md and "Gap to the bound" not in md
+    assert (out / "episodes.csv").read_text().splitlines()[0] == ",".join(old_columns)

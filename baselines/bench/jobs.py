@@ -3,8 +3,10 @@
 A :class:`Job` names one episode of a bench; :func:`run_job` runs it on the env and
 policy of the calling process (created once per process, so every backend of
 :mod:`baselines.bench.backends` -- this process, a process pool, Ray workers -- runs jobs
-the same way). Each row's ``tamp_time`` is the env's ``planning_time`` plus the policy's own
-``allocation_time`` (module docs of :mod:`baselines.bench.runner`, "TAMP time"). The
+the same way), on the env id and schedule the job names (:data:`DEFAULT_ENV_ID`, the
+asynchronous ``DualRetrieval-v1``, unless told otherwise). Each row's ``tamp_time`` is
+the env's ``planning_time`` plus the policy's own ``allocation_time`` (module docs of
+:mod:`baselines.bench.runner`, "TAMP time"). The
 episode itself is played by the one episode loop,
 :func:`dual_retrieval_env.episode.play_episode` (re-exported here).
 """
@@ -20,19 +22,25 @@ import numpy as np
 
 from baselines.bench.instances import Instance
 from baselines.policies.registry import policy_label, resolve_policy
-from dual_retrieval_env import tgraph
+from dual_retrieval_env import ASYNC_ENV_ID, ENV_IDS, tgraph
+from dual_retrieval_env.env import SCHEDULES
 from dual_retrieval_env.episode import EpisodeLog, play_episode
 
 __all__ = [
     "COLUMNS",
+    "DEFAULT_ENV_ID",
     "EXTRA_KEYS",
+    "HEADERS",
     "ID_KEYS",
     "METRIC_KEYS",
     "PHYSICS_COLUMNS",
     "PHYSICS_KEYS",
+    "SCHEDULE_KEYS",
     "EpisodeLog",
     "columns_for",
+    "check_env",
     "Job",
+    "make_env",
     "play_episode",
     "run_episode",
     "run_job",
@@ -65,12 +73,22 @@ EXTRA_KEYS: tuple[str, ...] = (
     "nodes_generated",
     "nodes_expanded",
 )
+#: The schedule's own measures in ``info["metrics"]`` (both schedules report them).
+SCHEDULE_KEYS: tuple[str, ...] = ("makespan_lower_bound", "idle_fraction", "conflict_delay")
 ID_KEYS: tuple[str, ...] = ("policy", "n_objects", "episode", "seed", "scene")
-#: Every CSV column, in order.
-COLUMNS: tuple[str, ...] = ID_KEYS + METRIC_KEYS + EXTRA_KEYS + ("allocation",)
+#: Every CSV column, in order. The schedule's measures come last before ``allocation``, so
+#: the columns of a results file written before they existed keep their order (a
+#: comparison of the shared columns stays exact: ``benchmarks/compare_episodes.py``).
+COLUMNS: tuple[str, ...] = ID_KEYS + METRIC_KEYS + EXTRA_KEYS + SCHEDULE_KEYS + ("allocation",)
 #: The columns of a physics bench's CSV: :data:`COLUMNS` with :data:`PHYSICS_KEYS`
 #: before ``allocation``.
 PHYSICS_COLUMNS: tuple[str, ...] = COLUMNS[:-1] + PHYSICS_KEYS + COLUMNS[-1:]
+#: Every header an ``episodes.csv`` may have: :data:`COLUMNS` or :data:`PHYSICS_COLUMNS`, each
+#: also without :data:`SCHEDULE_KEYS` (a results directory written before they were
+#: recorded, which ``dual-retrieval report`` still reads).
+HEADERS: tuple[tuple[str, ...], ...] = tuple(
+    h for cols in (COLUMNS, PHYSICS_COLUMNS) for h in (cols, tuple(c for c in cols if c not in SCHEDULE_KEYS))
+)
 
 
 def columns_for(motion: str) -> tuple[str, ...]:
@@ -78,15 +96,38 @@ def columns_for(motion: str) -> tuple[str, ...]:
     return PHYSICS_COLUMNS if motion == "physics" else COLUMNS
 
 
+#: The env id a bench runs unless told otherwise: asynchronous MMAS.
+DEFAULT_ENV_ID = ASYNC_ENV_ID
+
+
 @dataclass(frozen=True)
 class Job:
-    """One (policy, instance) episode of a benchmark."""
+    """One (policy, instance) episode of a benchmark.
+
+    Attributes:
+        policy: The policy spec.
+        instance: The shared instance.
+        motion: The env's motion mode.
+        time_limit: TAMP time limit of the episode (s).
+        max_objects: The env's object slots (None: the instance's N).
+        env_id: The registered env id (:data:`dual_retrieval_env.ENV_IDS`).
+        schedule: ``"sync"`` or ``"async"``; None (the default) becomes the id's own
+            schedule, so a job always names the schedule it runs.
+
+    Raises:
+        ValueError: For an unregistered env id or an unknown schedule.
+    """
 
     policy: str
     instance: Instance
     motion: str
     time_limit: float
     max_objects: int | None = None
+    env_id: str = DEFAULT_ENV_ID
+    schedule: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "schedule", resolve_schedule(self.env_id, self.schedule))
 
     @property
     def key(self) -> tuple[str, int, int]:
@@ -94,25 +135,56 @@ class Job:
         return policy_label(self.policy), self.instance.n_objects, self.instance.episode
 
 
+def resolve_schedule(env_id: str, schedule: str | None = None) -> str:
+    """The schedule an env id runs: ``schedule`` if given, else the id's default.
+
+    Raises:
+        ValueError: If ``env_id`` is not one of :data:`dual_retrieval_env.ENV_IDS` or
+            ``schedule`` is neither ``"sync"`` nor ``"async"``; the message names it.
+    """
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; valid: {', '.join(ENV_IDS)}")
+    if schedule is not None and schedule not in SCHEDULES:
+        raise ValueError(f"unknown schedule {schedule!r}; valid: {', '.join(SCHEDULES)}")
+    return schedule or ENV_IDS[env_id]
+
+
 _ENVS: dict[tuple, Any] = {}
 _POLICIES: dict[str, Callable] = {}
 
 
-def run_job(job: Job) -> dict[str, Any]:
-    """Run a job on this process's env and policy (created once per process)."""
+def make_env(job: Job, max_objects: int | None = None):
+    """The env a job runs on: its id, schedule and motion mode, ``max_objects`` slots."""
     import gymnasium as gym
 
-    import dual_retrieval_env  # noqa: F401 - registers the env id
+    max_objects = max_objects or job.max_objects or job.instance.n_objects
+    return gym.make(
+        job.env_id,
+        n_objects=min(job.instance.n_objects, max_objects),
+        max_objects=max_objects,
+        motion=job.motion,
+        schedule=job.schedule,
+    )
 
+
+def check_env(job: Job) -> None:
+    """Make (and close) the env of ``job`` once, so that settings it refuses fail before any episode.
+
+    The env checks its own arguments when it is made (no simulator starts before the
+    first reset), e.g. a motion mode that does not run a schedule.
+
+    Raises:
+        ValueError: The env's own message, naming the argument.
+    """
+    make_env(job).close()
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run a job on this process's env and policy (created once per process)."""
     max_objects = job.max_objects or job.instance.n_objects
-    key = (job.motion, max_objects)
+    key = (job.env_id, job.schedule, job.motion, max_objects)
     if key not in _ENVS:
-        _ENVS[key] = gym.make(
-            "DualRetrieval-v0",
-            n_objects=min(job.instance.n_objects, max_objects),
-            max_objects=max_objects,
-            motion=job.motion,
-        )
+        _ENVS[key] = make_env(job, max_objects)
     if job.policy not in _POLICIES:
         _POLICIES[job.policy] = resolve_policy(job.policy)
     row = run_episode(_ENVS[key], _POLICIES[job.policy], job.instance, job.time_limit)
@@ -153,7 +225,7 @@ def _row(policy, instance, metrics, allocation_time, time_limit, timed_out, step
     stats = getattr(policy, "stats", {}) or {}
     row: dict[str, Any] = {"n_objects": instance.n_objects, "episode": instance.episode, "seed": instance.seed}
     row["scene"] = instance.name
-    row.update({k: _number(metrics.get(k, 0)) for k in METRIC_KEYS})
+    row.update({k: _number(metrics.get(k, 0)) for k in METRIC_KEYS + SCHEDULE_KEYS})
     row.update({k: _number(metrics[k]) for k in PHYSICS_KEYS if k in metrics})
     tamp = row["planning_time"] + allocation_time
     tasks = row["relocated"]

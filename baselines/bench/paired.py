@@ -9,6 +9,10 @@ the two-sided sign test's p-value on the wins and losses (robust to the few long
 episodes that dominate a mean). Only instances where both policies succeeded are
 paired.
 
+:func:`schedule_comparison` pairs the same way across schedules instead of policies:
+for each policy, its episodes under asynchronous MMAS against its episodes under the
+synchronised one, on the same instances (a sweep with both ``schedules``).
+
 The bootstrap resamples instances with a fixed seed, so reports are reproducible.
 """
 
@@ -101,24 +105,69 @@ def sign_test(wins: int, losses: int) -> float:
     return min(1.0, 2 * tail)
 
 
+def schedule_comparison(
+    rows: Sequence[dict[str, Any]], reference: str = "async", other: str = "sync", key: str = "makespan"
+) -> list[dict[str, Any]]:
+    """Compare two schedules for each policy, per N, on the instances both solved.
+
+    The same pairing as :func:`paired_comparison`, with the schedules in the place of
+    the policies: for each policy, its episodes under ``reference`` against its episodes
+    under ``other`` on the same instances.
+
+    Args:
+        rows: Per-episode rows of benches on the same instances (``schedule``, ``policy``,
+            ``n_objects``, ``episode``, ``success`` and ``key``).
+        reference: The schedule compared against ``other``.
+        other: The schedule it is compared against.
+        key: The measure compared (lower is better).
+
+    Returns:
+        :func:`paired_comparison`'s dicts (``reference`` and ``other`` are the schedules)
+        with the ``policy`` compared, policy by policy in row order; [] unless some
+        policy has episodes under both schedules.
+    """
+    out = []
+    for policy in dict.fromkeys(r["policy"] for r in rows):
+        mine = [{**r, "policy": r["schedule"]} for r in rows if r["policy"] == policy]
+        mine = [r for r in mine if r["policy"] in (reference, other)]
+        if {r["policy"] for r in mine} == {reference, other}:
+            out += [{"policy": policy, **c} for c in paired_comparison(mine, reference, key)]
+    return out
+
+
 def paired_markdown(comparison: Sequence[dict[str, Any]], key: str = "makespan") -> str:
     """A Markdown table of :func:`paired_comparison` ("" when there is nothing to pair)."""
     if not comparison:
         return ""
     ref = comparison[0]["reference"]
+    return _markdown(comparison, f"### Paired {key}: {ref} against each policy, same instances", "other", "other")
+
+
+def schedule_markdown(comparison: Sequence[dict[str, Any]], key: str = "makespan") -> str:
+    """A Markdown table of :func:`schedule_comparison` ("" when there is nothing to pair)."""
+    if not comparison:
+        return ""
+    ref, other = comparison[0]["reference"], comparison[0]["other"]
+    title = f"### Paired {key}: {ref} against {other} schedule, each policy, same instances"
+    return _markdown(comparison, title, "policy", other)
+
+
+def _markdown(comparison: Sequence[dict[str, Any]], title: str, column: str, other: str) -> str:
+    """The table of a comparison whose rows are told apart by ``column`` (the other policy, or the policy)."""
+    ref = comparison[0]["reference"]
     lines = [
-        f"### Paired {key}: {ref} against each policy, same instances",
+        title,
         "",
-        f"Reduction = 1 - mean({ref}) / mean(other) over instances both solved; 95 % CI by "
+        f"Reduction = 1 - mean({ref}) / mean({other}) over instances both solved; 95 % CI by "
         "paired bootstrap; wins/ties/losses count instances where "
         f"{ref} is faster / equal / slower; p: two-sided sign test on wins against losses.",
         "",
-        "| N | other | pairs | " + f"{ref} (s) | other (s) | reduction (%) | 95 % CI (%) | wins/ties/losses | p |",
+        f"| N | {column} | pairs | {ref} (s) | {other} (s) | reduction (%) | 95 % CI (%) | wins/ties/losses | p |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for c in comparison:
         lines.append(
-            f"| {c['n_objects']} | {c['other']} | {c['pairs']} | {c['reference_mean']:.2f} | {c['other_mean']:.2f} | "
+            f"| {c['n_objects']} | {c[column]} | {c['pairs']} | {c['reference_mean']:.2f} | {c['other_mean']:.2f} | "
             f"{c['reduction_pct']:.1f} | [{c['ci_low_pct']:.1f}, {c['ci_high_pct']:.1f}] | "
             f"{c['wins']}/{c['ties']}/{c['losses']} | {c['sign_p']:.3g} |"
         )

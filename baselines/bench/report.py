@@ -12,6 +12,12 @@ fails look faster, and the means could disagree in sign with the paired comparis
 and say so in their label; ``summary.json`` carries both, ``<key>_mean`` over all
 episodes and ``<key>_solved_mean`` over the ``solved`` ones (None when none was).
 
+The schedule's measures. Rows that carry ``makespan_lower_bound``, ``idle_fraction``
+and ``conflict_delay`` (every bench since they were recorded) add the rows of
+:data:`SCHEDULE_ROWS`: the bound, the gap of the makespan to it
+(``makespan / makespan_lower_bound - 1`` per episode, :data:`BOUND_GAP`), the idle arm
+time and the delay the arm-against-arm conflicts cost, all over the solved episodes.
+
 Comparisons of a learned allocator with the baselines on the same seeds
 (:mod:`agents.evaluate`) are reported here too: :func:`summarize_episodes` and
 :func:`comparison_table`, by the same solved-instances rule.
@@ -26,12 +32,16 @@ from typing import Any
 
 import numpy as np
 
-from baselines.bench.jobs import COLUMNS, EXTRA_KEYS, METRIC_KEYS, PHYSICS_COLUMNS, PHYSICS_KEYS
+from baselines.bench.jobs import COLUMNS, EXTRA_KEYS, METRIC_KEYS, PHYSICS_COLUMNS, PHYSICS_KEYS, SCHEDULE_KEYS
 from baselines.bench.paired import paired_comparison, paired_markdown
 from baselines.bench.results import CSV_NAME, ResultsError, read_manifest, read_rows, sort_rows, write_rows
+from dual_retrieval_env.mmas.schedule import bound_gap
 
 #: Summarised columns: every numeric metric of the env, then the runner's extras.
 SUMMARY_KEYS: tuple[str, ...] = METRIC_KEYS + EXTRA_KEYS
+#: The gap of an episode's makespan to its lower bound, ``makespan / makespan_lower_bound - 1``:
+#: a measure the reports derive from the schedule's columns (:data:`SCHEDULE_KEYS`).
+BOUND_GAP = "bound_gap"
 
 #: Label suffix of the rows averaged over solved episodes only.
 SOLVED_LABEL = ", mean over solved"
@@ -58,6 +68,16 @@ PHYSICS_ROWS: tuple[tuple[str, str, float, bool], ...] = (
     ("#toppled objects", "toppled", 1.0, True),
 )
 
+#: Rows of the schedule's measures, when the rows have them (a results directory written
+#: before they were recorded has not): how far each makespan is from what no schedule of
+#: the same tasks can beat, and where the time went.
+SCHEDULE_ROWS: tuple[tuple[str, str, float, bool], ...] = (
+    ("Makespan lower bound (s)" + SOLVED_LABEL, "makespan_lower_bound_solved", 1.0, True),
+    ("Gap to the bound (%)" + SOLVED_LABEL, f"{BOUND_GAP}_solved", 100.0, True),
+    ("Idle arm time (%)" + SOLVED_LABEL, "idle_fraction_solved", 100.0, True),
+    ("Conflict delay (s)" + SOLVED_LABEL, "conflict_delay_solved", 1.0, True),
+)
+
 #: Plots of the paper's Figs. 6 and 7: (file stem, summary key, scale, y label).
 PLOTS: tuple[tuple[str, str, float, str], ...] = (
     ("turn_taking_rate", "turn_taking_rate_solved", 100.0, "Turn-taking rate (%), solved"),
@@ -78,22 +98,34 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
     Returns:
         Rows with ``policy``, ``n_objects``, ``episodes``, ``solved`` and, for every
-        key of :data:`SUMMARY_KEYS`, ``<key>_mean`` / ``<key>_std`` over all episodes
-        and ``<key>_solved_mean`` / ``<key>_solved_std`` over the solved ones (None
-        when no episode of the group was solved).
+        key of :data:`SUMMARY_KEYS` (and of the schedule's and physics columns the rows
+        have, with :data:`BOUND_GAP` beside the schedule's), ``<key>_mean`` /
+        ``<key>_std`` over all episodes and ``<key>_solved_mean`` /
+        ``<key>_solved_std`` over the solved ones (None when no episode of the group
+        was solved).
     """
     groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["policy"], row["n_objects"]), []).append(row)
     out = []
     for (policy, n), group in groups.items():
+        group = [_with_bound_gap(r) for r in group]
         solved = [r for r in group if is_solved(r)]
         entry: dict[str, Any] = {"policy": policy, "n_objects": n, "episodes": len(group), "solved": len(solved)}
-        for key in SUMMARY_KEYS + tuple(k for k in PHYSICS_KEYS if all(k in r for r in group)):
+        extra = tuple(k for k in SCHEDULE_KEYS + (BOUND_GAP,) + PHYSICS_KEYS if all(k in r for r in group))
+        for key in SUMMARY_KEYS + extra:
             entry.update(_mean_std(group, key, key))
             entry.update(_mean_std(solved, key, f"{key}_solved"))
         out.append(entry)
     return out
+
+
+def _with_bound_gap(row: dict[str, Any]) -> dict[str, Any]:
+    """The row with its :data:`BOUND_GAP` if it has a lower bound
+    (:func:`~dual_retrieval_env.mmas.schedule.bound_gap`)."""
+    if "makespan_lower_bound" not in row:
+        return row
+    return {**row, BOUND_GAP: bound_gap(float(row["makespan"]), float(row["makespan_lower_bound"]))}
 
 
 def is_solved(row: dict[str, Any]) -> bool:
@@ -137,8 +169,9 @@ def markdown_table(summary: Sequence[dict[str, Any]], title: str = "") -> str:
         f"'{SOLVED_LABEL[2:]}' average the solved episodes only (solved per cell: {solved})."
     )
     lines += ["", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    scheduled = SCHEDULE_ROWS if all(f"{BOUND_GAP}_mean" in e for e in summary) else ()
     physics = PHYSICS_ROWS if all("execution_time_mean" in e for e in summary) else ()
-    for label, key, scale, with_std in TABLE_ROWS + physics:
+    for label, key, scale, with_std in TABLE_ROWS + scheduled + physics:
         cells = [_cell(index.get((p, n)), key, scale, with_std) for n in ns for p in policies]
         lines.append("| " + " | ".join([label] + cells) + " |")
     return "\n".join(lines) + "\n"

@@ -14,6 +14,8 @@ from the benchmark seed, so every policy is reset with ``options={"scene": ...}`
 exactly the same scene. :func:`run_bench` runs every (policy, instance) job, one env
 per process, and returns the per-episode rows sorted by (policy, N, episode), so
 ``workers=K`` and the Ray backend give the same rows as a serial run (timings aside).
+Every job names its env id and schedule (``DualRetrieval-v1``, async, by default);
+``bench.json`` records them, so ``--resume`` refuses a directory of another env.
 
 TAMP time
 ---------
@@ -37,11 +39,13 @@ from baselines.bench.backends import Backend, LocalBackend
 from baselines.bench.instances import Instance, instance_seed, load_instances, sample_instances, save_instances
 from baselines.bench.jobs import (
     COLUMNS,
+    DEFAULT_ENV_ID,
     EXTRA_KEYS,
     ID_KEYS,
     METRIC_KEYS,
     EpisodeLog,
     Job,
+    check_env,
     columns_for,
     play_episode,
     run_episode,
@@ -73,7 +77,9 @@ __all__ = [
 ]
 
 #: Manifest fields that say what a bench runs: ``--resume`` refuses a directory where one differs.
-WHAT_FIELDS: tuple[str, ...] = ("policies", "motion", "time_limit", "max_objects", "instances")
+WHAT_FIELDS: tuple[str, ...] = ("env_id", "schedule", "policies", "motion", "time_limit", "max_objects", "instances")
+#: The fields of :data:`WHAT_FIELDS` set by ``--env-id`` and ``--schedule``: a refused resume says so.
+ENV_FIELDS: tuple[str, ...] = ("env_id", "schedule")
 
 
 def make_jobs(
@@ -82,9 +88,28 @@ def make_jobs(
     motion: str = "planned",
     time_limit: float = 200.0,
     max_objects: int | None = None,
+    env_id: str = DEFAULT_ENV_ID,
+    schedule: str | None = None,
 ) -> list[Job]:
-    """Every (instance, policy) job, instance by instance."""
-    return [Job(p, inst, motion, time_limit, max_objects) for inst in instances for p in policies]
+    """Every (instance, policy) job, instance by instance.
+
+    Args:
+        policies: Policy specs.
+        instances: The shared instances.
+        motion: The env's motion mode.
+        time_limit: TAMP time limit per episode (s).
+        max_objects: The env's object slots (default: each instance's N).
+        env_id: The registered env id.
+        schedule: ``"sync"`` or ``"async"``; None: the id's own.
+
+    Raises:
+        ValueError: For an unknown env id or schedule, or settings the env refuses
+            (checked by making the env once; the message is the env's).
+    """
+    jobs = [Job(p, inst, motion, time_limit, max_objects, env_id, schedule) for inst in instances for p in policies]
+    if jobs:
+        check_env(jobs[0])
+    return jobs
 
 
 def run_bench(
@@ -96,23 +121,27 @@ def run_bench(
     max_objects: int | None = None,
     progress: bool = True,
     backend: Backend | None = None,
+    env_id: str = DEFAULT_ENV_ID,
+    schedule: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run every policy on every instance.
 
     Args:
         policies: Policy specs (built-in names or ``ppo:PATH``).
         instances: The shared instances.
-        motion: The env's motion mode, ``"planned"`` or ``"geometric"``.
+        motion: The env's motion mode, ``"planned"``, ``"geometric"`` or ``"physics"``.
         time_limit: TAMP time limit per episode (s).
         workers: Processes of the default local backend; 1 runs in this process.
         max_objects: The env's object slots (default: each instance's N).
         progress: Show a tqdm progress bar.
         backend: Where the jobs run (default: ``LocalBackend(workers)``).
+        env_id: The registered env id (default ``DualRetrieval-v1``).
+        schedule: ``"sync"`` or ``"async"``; None: the id's own.
 
     Returns:
         One row per (policy, instance), sorted by (policy order, N, episode).
     """
-    jobs = make_jobs(policies, instances, motion, time_limit, max_objects)
+    jobs = make_jobs(policies, instances, motion, time_limit, max_objects, env_id, schedule)
     rows: list[dict[str, Any]] = []
     with progress_bar(len(jobs), progress) as bar:
         (backend or LocalBackend(workers)).run(jobs, lambda _i, row: rows.append(row), bar)
@@ -138,6 +167,8 @@ class LoggedBench:
         first = self.jobs[0]
         instances = list({j.instance.name: j.instance for j in self.jobs}.values())
         return {
+            "env_id": first.env_id,
+            "schedule": first.schedule,
             "policies": list(dict.fromkeys(policy_label(j.policy) for j in self.jobs)),
             "motion": first.motion,
             "time_limit": first.time_limit,
@@ -196,9 +227,17 @@ def _check_same_bench(out: Path, what: dict[str, Any]) -> None:
         return  # nothing recorded (a new directory): every row of the log is checked by its key
     for key in WHAT_FIELDS:
         if old.get(key) != what[key]:
+            hint = "use another --out, or drop --resume to start over"
+            if key in ENV_FIELDS and key in old:
+                hint = (
+                    f"resume with --env-id {old.get('env_id')} --schedule {old.get('schedule')} (a sweep: its "
+                    "env_ids and schedules), or " + hint
+                )
+            elif key in ENV_FIELDS:  # a bench.json from before the env was recorded (it ran DualRetrieval-v0)
+                hint = f"its bench.json records no {key}; " + hint
             raise ResultsError(
                 f"--resume: {out} holds another bench ({key} differs from this one's: {_short(old.get(key))} "
-                f"there, {_short(what[key])} here); use another --out, or drop --resume to start over"
+                f"there, {_short(what[key])} here); {hint}"
             )
 
 

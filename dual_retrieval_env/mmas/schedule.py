@@ -308,6 +308,16 @@ def makespan_lower_bound(
     return max(bound, *busy)
 
 
+def bound_gap(makespan: float, bound: float) -> float:
+    """How far a makespan is above its lower bound: ``makespan / bound - 1`` (0 for no bound).
+
+    A makespan within rounding of its bound (the two sum the same durations in another
+    order) is on it: 0, not a negative gap of 1e-16.
+    """
+    excess = makespan - bound
+    return excess / bound if bound > 0 and abs(excess) > 1e-9 * max(1.0, bound) else 0.0
+
+
 def idle_fraction(num_robots: int, makespan: float, busy: float) -> float:
     """``1 - busy / (num_robots * makespan)``: the share of arm time spent not acting (0 if empty)."""
     return 0.0 if makespan <= 0 else 1.0 - busy / (num_robots * makespan)
