@@ -81,7 +81,9 @@ class DualRetrievalEnv(gym.Env):
 
     Every step's ``info`` holds ``action_mask``, ``scene`` (an immutable snapshot),
     ``plans``, ``last_robot``, ``turn_taking``, ``motion_failed``, ``invalid_action``,
-    ``makespan`` (s so far) and ``planning_time``; physics mode adds ``dropped`` and
+    ``makespan`` (s so far), ``planning_time`` and ``schedule_mode`` (``"sync"`` or
+    ``"async"``: how the actions are timed, for planners that predict the makespan;
+    ``env.schedule`` is the schedule itself); physics mode adds ``dropped`` and
     ``execution_time`` (simulated s so far). The last step's ``info["metrics"]``
     (also :meth:`metrics`) holds ``turn_takings``, ``turn_taking_rate``,
     ``relocated``, ``replans``, ``success``, ``planning_time``,
@@ -190,7 +192,8 @@ class DualRetrievalEnv(gym.Env):
         other modes.
       * ``schedule`` replaces ``sequencing`` (whose only value, ``"synchronized"``, is
         ``schedule="sync"``); the metrics ``makespan_lower_bound``, ``idle_fraction``
-        and ``conflict_delay`` were added; episodes are unchanged.
+        and ``conflict_delay`` and the info key ``schedule_mode`` were added; episodes
+        are unchanged.
 
     * v1: asynchronous MMAS by default (``schedule="async"``); everything else as v0.
     """
@@ -444,6 +447,7 @@ class DualRetrievalEnv(gym.Env):
             "invalid_action": invalid_action,
             "makespan": self._schedule.makespan,
             "planning_time": self._clock.seconds,
+            "schedule_mode": self.schedule_mode,
             **self._executor.info(),
             **(executed or {}),
         }

@@ -14,17 +14,19 @@ import baselines
 import dual_retrieval_env  # noqa: F401 - registers DualRetrieval-v0
 from baselines import make_policy, makespan_allocation, search_allocation
 from baselines.cli import DEFAULT_POLICIES, main
-from baselines.policies.makespan import MakespanSearchPolicy, replay
+from baselines.policies.makespan import MakespanSearchPolicy, geometric_conflict, replay
 from dual_retrieval_env import tgraph
+from dual_retrieval_env.mmas.schedule import Schedule, bound_gap
 from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task_motions
+from dual_retrieval_env.mmas.timeline import Timeline
 from dual_retrieval_env.world.scene import Scene
 
 MODEL = TimeModel()
 
 
-def model_makespan(scene: Scene, tasks, prefix=()) -> float | None:
+def model_makespan(scene: Scene, tasks, prefix=(), schedule: str = "sync") -> float | None:
     """Time-model MMAS makespan of ``tasks`` (after ``prefix``), with geometric mode's
-    conflict rule; None if infeasible."""
+    conflict rule in ``schedule``'s form; None if infeasible."""
     slots = [sum(1 for t in prefix if t[0] == k) for k in range(scene.num_robots)]
     timed, first = list(prefix), scene
     for obj, r in tasks:
@@ -33,10 +35,12 @@ def model_makespan(scene: Scene, tasks, prefix=()) -> float | None:
         timed.append((r, obj, MODEL.task_durations(scene, r, obj, slots[r], 1.0), task_motions(scene, r, obj)))
         slots[r] += 1
         scene = scene.after_relocation(obj)
+    if schedule == "async":
+        return replay(scene.num_robots, timed, geometric_conflict(first, "async"), "async").makespan
     return replay(scene.num_robots, timed, lambda a, b: actions_conflict(first, a, b)).makespan
 
 
-def brute_force(scene: Scene, prefix=()) -> float:
+def brute_force(scene: Scene, prefix=(), schedule: str = "sync") -> float:
     """Minimal makespan over both subtrees' sequences and every robot assignment."""
     best = np.inf
     for root in range(scene.num_robots):
@@ -44,7 +48,7 @@ def brute_force(scene: Scene, prefix=()) -> float:
         if not seq:  # no plan from this robot: an empty subtree
             continue
         for robots in itertools.product(range(scene.num_robots), repeat=len(seq)):
-            m = model_makespan(scene, list(zip(seq, robots)), prefix)
+            m = model_makespan(scene, list(zip(seq, robots)), prefix, schedule)
             best = min(best, np.inf if m is None else m)
     return best
 
@@ -62,6 +66,17 @@ def test_makespan_allocation_is_minimal(k):
     turn_alloc, _, _ = search_allocation(scene)
     assert alloc.cost <= model_makespan(scene, turn_alloc.tasks) + 1e-9
     assert generated >= expanded >= len(alloc.objects) + 1
+
+
+@pytest.mark.parametrize("k", range(14))
+def test_async_makespan_allocation_is_minimal(k):
+    """Under async the nodes' schedules are timelines; the first goal expanded is still the best."""
+    scene = brute_force_scenes()[k]
+    alloc, _, _ = makespan_allocation(scene, schedule="async")
+    assert isinstance(alloc.state[0], Timeline)
+    assert alloc.cost == pytest.approx(model_makespan(scene, alloc.tasks, schedule="async"), abs=1e-9)
+    assert alloc.cost == pytest.approx(brute_force(scene, schedule="async"), abs=1e-9)
+    assert alloc.state[0].lower_bound() <= alloc.cost + 1e-9
 
 
 def test_fig3a_alternates():
@@ -99,6 +114,11 @@ def test_registry():
     assert "makespan" not in DEFAULT_POLICIES
     with pytest.raises(ValueError):
         make_policy("makespan", max_nodes=0)
+    assert make_policy("makespan", schedule="async").schedule == "async"
+    with pytest.raises(ValueError, match="schedule must be one of \\['sync', 'async'\\] or None, got 'steps'"):
+        make_policy("makespan", schedule="steps")
+    with pytest.raises(ValueError, match="got 'steps'"):
+        makespan_allocation(fig3a(), schedule="steps")
 
 
 def test_policy_follows_its_allocation():
@@ -152,6 +172,33 @@ def test_tgraph_makespan_never_worse_than_search():
                 assert a["makespan"] == pytest.approx(ms.allocation.cost, abs=1e-9)
             compared += 1
     assert compared >= 15
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["DualRetrieval-v0", "DualRetrieval-v1"])
+def test_policy_predicts_with_the_env_schedule(env_id):
+    """The policy reads ``info["schedule_mode"]``: a timeline under async, steps under sync."""
+    env = gym.make(env_id, n_objects=12, motion="geometric")
+    mode = dual_retrieval_env.ENV_IDS[env_id]
+    kind = Timeline if mode == "async" else Schedule
+    ms, search, pinned = make_policy("makespan"), make_policy("search"), make_policy("makespan", schedule="sync")
+    compared = 0
+    for seed in range(12):
+        scene = Scene.sample(12, np.random.default_rng(500 + seed))
+        _, info = env.reset(seed=0, options={"scene": scene})
+        assert info["schedule_mode"] == mode
+        a, b = run(env, ms, scene), run(env, search, scene)
+        assert isinstance(ms.allocation.state[0], kind) and a["success"]
+        if a["replans"] == 0 and b["replans"] == 0 and ms.stats["searches"] == 1:  # executed as planned
+            assert a["makespan"] == pytest.approx(ms.allocation.cost, abs=1e-9)
+            assert a["makespan"] <= b["makespan"] + 1e-9
+            assert ms.stats["predicted_makespan"] == ms.allocation.cost
+            assert ms.stats["lower_bound"] == pytest.approx(a["makespan_lower_bound"], abs=1e-9)
+            assert ms.stats["bound_gap"] == pytest.approx(bound_gap(a["makespan"], a["makespan_lower_bound"]))
+            compared += 1
+        run(env, pinned, scene)
+        assert isinstance(pinned.allocation.state[0], Schedule)  # the override wins over the info
+    assert compared >= 9
     env.close()
 
 

@@ -7,23 +7,42 @@ object, recomputed with :func:`~dual_retrieval_env.tgraph.relocation_plan` for t
 node's initial robot, by each robot that can access it -- but its cost is the
 makespan itself:
 
-    g(n) = makespan of the MMAS schedule (:class:`~dual_retrieval_env.mmas.schedule.Schedule`)
-           of the tasks executed so far followed by the node's tasks,
+    g(n) = makespan of the MMAS schedule of the tasks executed so far followed by
+           the node's tasks,
 
-with the durations of the geometry-only :class:`~dual_retrieval_env.mmas.time_model.TimeModel`
-(the one ``motion="geometric"`` executes with), at ``speed`` (default 1.0), place slot =
+in the schedule the env runs (``info["schedule_mode"]``, or the policy's
+``schedule``): the synchronised :class:`~dual_retrieval_env.mmas.schedule.Schedule`
+(``"sync"``, ``DualRetrieval-v0``) or
+the continuous-time :class:`~dual_retrieval_env.mmas.timeline.Timeline` (``"async"``,
+``DualRetrieval-v1``, with geometric mode's conflict rule as a time window,
+:func:`~dual_retrieval_env.mmas.time_model.actions_conflict_at`), with the durations
+of the geometry-only :class:`~dual_retrieval_env.mmas.time_model.TimeModel` (the one
+``motion="geometric"`` executes with), at ``speed`` (default 1.0), place slot =
 the number of tasks that robot has already done. A task's durations depend only on
 the node's scene (fixed by the initial robot and the depth), the robot and its
 slot, so they are memoised per (initial robot, depth, robot, slot).
 
-Optimality. An added task never shortens a schedule, so g never decreases along a
-path; with the goal check on expansion (as in Search), the first goal expanded has
-the minimal time-model makespan over every allocation of the tree. Ties go to the
-node generated first. In ``motion="geometric"`` the env uses exactly this time model and
-sequencer, so the episode makespan equals ``Allocation.cost`` when no replanning
-happens, and it is never larger than Search's (whose allocation lies in the same
-tree). In ``motion="planned"`` the real trajectory durations differ and the
-sequencer may serialise colliding actions, so the model's optimum is an estimate.
+Optimality. An added task never shortens a synchronised schedule, so g never
+decreases along a path; with the goal check on expansion (as in Search), the first
+goal expanded has the minimal time-model makespan over every allocation of the tree.
+Ties go to the node generated first. In ``motion="geometric"`` the env uses exactly
+this time model and sequencer, so the episode makespan equals ``Allocation.cost``
+when no replanning happens, and it is never larger than Search's (whose allocation
+lies in the same tree). In ``motion="planned"`` the real trajectory durations differ
+and the sequencer may serialise colliding actions, so the model's optimum is an
+estimate. A timeline's increment can in principle be negative (a yielding return may
+start earlier than it was placed, :meth:`Timeline.add_task`), and then the first goal
+could miss a better one; on the 14 scenes of ``tests/test_makespan.py`` and 40 more
+sampled at N = 12 and 20 it is the brute-force optimum of the tree under async too.
+
+Search time under async (geometric mode, N = 20, 30 instances, seed 0; ``dual-retrieval
+bench --policies makespan search --n-objects 20 --episodes 30 --motion geometric``):
+22 ms of allocation time per episode on average, 46 ms at most, against 18 and 95 ms
+under sync (``--schedule sync``), on a shared 2-core machine. Of the 0.9 s the 30
+searches take under cProfile, 0.3 s go to the timelines' ``add_task`` and most of the
+rest to the time model's durations and the T-graph's access queries. That is far
+below a second per decision, so the search needs no bound on the remaining work (an
+A* heuristic) to stay fast.
 
 Node state. Each node stores its schedule; a child forks the parent's schedule
 (:meth:`Schedule.copy`, copying only the steps and counters) and appends one task. Profiled
@@ -56,21 +75,62 @@ from typing import Any
 
 from baselines.policies.search import DEFAULT_MAX_NODES, Allocation, PlanChain, PlannedPolicy, uniform_cost_search
 from baselines.policies.turn import Turn
-from dual_retrieval_env.mmas.schedule import ConflictFn, Schedule
-from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, task_motions
+from dual_retrieval_env.env import SCHEDULES
+from dual_retrieval_env.mmas.schedule import ConflictFn, Schedule, bound_gap
+from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, actions_conflict_at, task_motions
+from dual_retrieval_env.mmas.timeline import OffsetConflictFn, Timeline
 from dual_retrieval_env.world.pairs import ActionCodec
 from dual_retrieval_env.world.scene import Scene
 
 #: An executed task: (robot, object, durations of pick, standby, place, standby), and
 #: optionally its motion payloads (:func:`~dual_retrieval_env.mmas.time_model.task_motions`) for the conflict rule.
 Task = tuple
+#: What a makespan is predicted with: the synchronised :class:`Schedule` or the :class:`Timeline`.
+Sequencer = Schedule | Timeline
 
 
-def replay(num_robots: int, tasks: Sequence[Task], conflict: ConflictFn | None = None) -> Schedule:
-    """The MMAS schedule of ``tasks`` in order (no conflicts, or ``conflict``)."""
-    schedule = Schedule(num_robots, conflict)
+def replay(
+    num_robots: int,
+    tasks: Sequence[Task],
+    conflict: ConflictFn | OffsetConflictFn | None = None,
+    schedule: str = "sync",
+) -> Sequencer:
+    """The MMAS schedule of ``tasks`` in order (no conflicts, or ``conflict``).
+
+    Args:
+        num_robots: Number of robots.
+        tasks: The tasks, in order, with their durations (and motion payloads).
+        conflict: ``conflict(a, b)`` for ``"sync"``, ``conflict(a, start_a, b, start_b)``
+            for ``"async"``; None: no conflicts.
+        schedule: ``"sync"`` (a :class:`Schedule`) or ``"async"`` (a :class:`Timeline`,
+            as the env's: its default resolution, returns yielding).
+    """
+    sequencer = Schedule(num_robots, conflict) if schedule == "sync" else Timeline(num_robots, conflict)
     for robot, obj, durations, *motions in tasks:
-        schedule.add_task(robot, obj, durations, motions[0] if motions else None)
+        sequencer.add_task(robot, obj, durations, motions[0] if motions else None)
+    return sequencer
+
+
+def geometric_conflict(scene: Scene, schedule: str) -> ConflictFn | OffsetConflictFn:
+    """Geometric mode's conflict rule on ``scene``'s bases in the form ``schedule`` asks for.
+
+    ``"sync"``: :func:`~dual_retrieval_env.mmas.time_model.actions_conflict` of two
+    actions in one step; ``"async"``: the same rule as a time window,
+    :func:`~dual_retrieval_env.mmas.time_model.actions_conflict_at`.
+    """
+    if schedule == "sync":
+        return lambda a, b: actions_conflict(scene, a, b)
+    return lambda a, start_a, b, start_b: actions_conflict_at(scene, a, start_a, b, start_b)
+
+
+def check_schedule(schedule: str | None) -> str | None:
+    """``schedule`` if it is None or one of the env's schedules.
+
+    Raises:
+        ValueError: Otherwise, naming it and the valid values.
+    """
+    if schedule is not None and schedule not in SCHEDULES:
+        raise ValueError(f"schedule must be one of {list(SCHEDULES)} or None, got {schedule!r}")
     return schedule
 
 
@@ -83,8 +143,10 @@ class MakespanCost:
         time_model: Durations of the tasks; the default :class:`TimeModel` if None.
         speed: The speed factor of the durations.
         scene: The episode's scene: its bases give geometric mode's conflict rule
-            (:func:`~dual_retrieval_env.mmas.time_model.actions_conflict`), so the predicted makespan is the one
-            geometric mode executes. None: no conflicts.
+            (:func:`geometric_conflict`), so the predicted makespan is the one geometric
+            mode executes. None: no conflicts.
+        schedule: The env's schedule: ``"sync"`` (a :class:`Schedule` per node) or
+            ``"async"`` (a :class:`Timeline` per node).
     """
 
     def __init__(
@@ -94,21 +156,22 @@ class MakespanCost:
         time_model: TimeModel | None = None,
         speed: float = 1.0,
         scene: Scene | None = None,
+        schedule: str = "sync",
     ) -> None:
         self.time_model = time_model or TimeModel()
         self.speed = float(speed)
-        self.conflict = None if scene is None else (lambda a, b: actions_conflict(scene, a, b))
-        self.start = replay(num_robots, prefix, self.conflict)
+        self.conflict = None if scene is None else geometric_conflict(scene, schedule)
+        self.start = replay(num_robots, prefix, self.conflict, schedule)
         self.slots = tuple(sum(1 for t in prefix if t[0] == k) for k in range(num_robots))
         self._durations: dict[tuple[int, int, int, int], tuple] = {}  # -> (durations, motions)
 
-    def initial(self, chain: PlanChain, root: int) -> tuple[float, tuple[Schedule, tuple[int, ...]]]:
+    def initial(self, chain: PlanChain, root: int) -> tuple[float, tuple[Sequencer, tuple[int, ...]]]:
         """The executed prefix's makespan; the state is (schedule, slots)."""
         return self.start.makespan, (self.start, self.slots)
 
     def child(
-        self, chain: PlanChain, root: int, depth: int, g: float, state: tuple[Schedule, tuple[int, ...]], robot: int
-    ) -> tuple[float, tuple[Schedule, tuple[int, ...]]]:
+        self, chain: PlanChain, root: int, depth: int, g: float, state: tuple[Sequencer, tuple[int, ...]], robot: int
+    ) -> tuple[float, tuple[Sequencer, tuple[int, ...]]]:
         """Fork the schedule and append the node's next object done by ``robot``."""
         schedule, slots = state
         obj = chain.next_object(root, depth)
@@ -137,6 +200,7 @@ def makespan_allocation(
     time_model: TimeModel | None = None,
     speed: float = 1.0,
     max_nodes: int = DEFAULT_MAX_NODES,
+    schedule: str = "sync",
 ) -> tuple[Allocation | None, int, int]:
     """Uniform-cost search for the allocation of minimal time-model makespan.
 
@@ -147,13 +211,15 @@ def makespan_allocation(
         time_model: The duration model; the default :class:`TimeModel` if None.
         speed: The speed factor of the durations.
         max_nodes: Bound on generated nodes.
+        schedule: The env's schedule, ``"sync"`` or ``"async"``.
 
     Returns:
         ``(allocation, nodes_generated, nodes_expanded)``; ``allocation.cost`` is the
-        predicted makespan of the whole episode (prefix included). None when no goal
-        was found within ``max_nodes``.
+        predicted makespan of the whole episode (prefix included) and
+        ``allocation.state`` its (schedule, slots). None when no goal was found within
+        ``max_nodes``.
     """
-    cost = MakespanCost(scene.num_robots, prefix, time_model, speed, scene)
+    cost = MakespanCost(scene.num_robots, prefix, time_model, speed, scene, check_schedule(schedule) or "sync")
     return uniform_cost_search(scene, cost, plans, max_nodes)
 
 
@@ -164,14 +230,22 @@ class MakespanSearchPolicy(PlannedPolicy):
     unexpected scene, or a masked next action) and uses Greedy when the search fails
     or exceeds ``max_nodes``. Replans start from the executed tasks (module docs).
 
+    The schedule it predicts makespans with is the env's: ``info["schedule_mode"]``
+    (``"sync"`` when the info has no such key), unless ``schedule`` overrides it.
+
     Args:
         max_nodes: Bound on generated nodes per search.
         speed: Speed factor of the time-model durations.
         time_model: The duration model; the default :class:`TimeModel` if None.
+        schedule: ``"sync"`` or ``"async"``; None: the env's (``info["schedule_mode"]``).
 
     Attributes:
         stats: As SearchPolicy's (``nodes_generated``, ``nodes_expanded``,
-            ``searches``, ``replans``, ``search_time``, ``greedy_turns``).
+            ``searches``, ``replans``, ``search_time``, ``greedy_turns``), plus, of the
+            last allocation found, ``predicted_makespan`` (its cost), ``lower_bound``
+            (``lower_bound()`` of its schedule: no schedule of those tasks is shorter)
+            and ``bound_gap`` (``predicted_makespan / lower_bound - 1``,
+            :func:`~dual_retrieval_env.mmas.schedule.bound_gap`).
         allocation: The last allocation found; ``cost`` is its predicted makespan.
         executed: The executed tasks recorded so far, with their durations.
     """
@@ -179,22 +253,30 @@ class MakespanSearchPolicy(PlannedPolicy):
     name = "makespan"
 
     def __init__(
-        self, max_nodes: int = DEFAULT_MAX_NODES, speed: float = 1.0, time_model: TimeModel | None = None
+        self,
+        max_nodes: int = DEFAULT_MAX_NODES,
+        speed: float = 1.0,
+        time_model: TimeModel | None = None,
+        schedule: str | None = None,
     ) -> None:
         if not speed > 0:
             raise ValueError(f"speed must be positive, got {speed!r}")
         self.speed = float(speed)
         self.time_model = time_model or TimeModel()
+        self.schedule = check_schedule(schedule)
+        self._mode = schedule or "sync"  # the schedule of the turn being decided
         super().__init__(max_nodes)
 
     def _reset_episode(self) -> None:
         super()._reset_episode()
+        self.stats.update(predicted_makespan=0.0, lower_bound=0.0, bound_gap=0.0)
         self.executed: list[Task] = []
         self._known = True  # whether ``executed`` explains the scene's removed objects
         self._pending: tuple[Scene, int, int] | None = None
 
     def __call__(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> int:
         """The action for this turn, remembered to see next turn whether it was executed."""
+        self._mode = self.schedule or info.get("schedule_mode") or "sync"
         action = super().__call__(obs, info)
         scene: Scene = info["scene"]
         codec = ActionCodec(len(info["action_mask"]) // scene.num_robots, scene.num_robots)
@@ -226,7 +308,14 @@ class MakespanSearchPolicy(PlannedPolicy):
 
     def _search(self, turn: Turn) -> tuple[Allocation | None, int, int]:
         prefix = self.executed if self._known else ()
-        return makespan_allocation(turn.scene, turn.plans, prefix, self.time_model, self.speed, self.max_nodes)
+        found = makespan_allocation(
+            turn.scene, turn.plans, prefix, self.time_model, self.speed, self.max_nodes, self._mode
+        )
+        alloc = found[0]
+        if alloc is not None:
+            bound = alloc.state[0].lower_bound()
+            self.stats.update(predicted_makespan=alloc.cost, lower_bound=bound, bound_gap=bound_gap(alloc.cost, bound))
+        return found
 
     def __repr__(self) -> str:
-        return f"MakespanSearchPolicy(max_nodes={self.max_nodes}, speed={self.speed})"
+        return f"MakespanSearchPolicy(max_nodes={self.max_nodes}, speed={self.speed}, schedule={self.schedule!r})"
