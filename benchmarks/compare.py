@@ -24,8 +24,8 @@ Figures, per side:
   "Search" figure, as ``benchmarks/planning.py`` measures it), mean ms;
 * planned mode, N = 12 and 20 (``--planned-n``): ``info["metrics"]["planning_time_per_task"]``
   (the TAMP time per task) of ``--tamp-episodes`` random-policy episodes, and their
-  env steps/s (wall time of the episodes, resets included; the sequencer's
-  arm-against-arm checks count here, not in the TAMP time).
+  env steps/s (wall time of the episodes, resets included; on commits
+  before the sequencer's checks counted as TAMP time, they count only here).
 
 Ratios are new / old speed: for times, old time / new time (above 1: faster).
 """

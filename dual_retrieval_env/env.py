@@ -94,8 +94,9 @@ class DualRetrievalEnv(gym.Env):
     ``execution_time`` (every executed step, the span ``makespan`` prices), ``drops``,
     ``displaced``, ``toppled`` and ``fell`` (objects off the shelf).
 
-    ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it never
-    changes a decision or a reward. It is a
+    ``info["planning_time"]`` is wall-clock TAMP compute (the T-graph, the arm motions
+    and the sequencing with its conflict checks) for reporting only; it never changes a
+    decision or a reward. It is a
     :class:`~dual_retrieval_env.world.wall_clock.WallClock` float, equal to any other, so
     same-seed comparisons of infos are exact everywhere else.
 
@@ -322,7 +323,8 @@ class DualRetrievalEnv(gym.Env):
             self._fail(robot, obj)
         else:
             before = self._schedule.makespan
-            self._schedule.add_task(robot, obj, outcome.durations, outcome.motions)
+            with self._clock:  # sequencing is TAMP too (its conflict checks plan the arms' timing)
+                self._schedule.add_task(robot, obj, outcome.durations, outcome.motions)
             result = self._executor.execute(self._schedule, self.scene, robot, obj, outcome)
             self._take(result)
             executed = result.info
