@@ -53,11 +53,12 @@ class DualRetrievalEnv(gym.Env):
     * ``motion="geometric"``: a fitted time model prices the motions without a simulator,
       and its rule (:func:`~dual_retrieval_env.mmas.time_model.pick_conflict`) decides
       the conflicts.
-    * ``motion="physics"``: plans exactly as ``planned`` and executes every MMAS step
+    * ``motion="physics"``: plans exactly as ``planned`` and executes the MMAS schedule
       with ``stepSimulation`` at 240 Hz (:mod:`dual_retrieval_env.mmas.physics`): joint
       position control under the Panda's torque limits, fingers closed under 70 N,
-      objects held by friction (``grasp="weld"``: welded to the hand). A step is
-      executed once no later task can change it. What the simulation does comes back:
+      objects held by friction (``grasp="weld"``: welded to the hand). A step (with
+      ``schedule="async"``: a stretch of the timeline, each arm from its own start
+      times) is executed once no later task can change it. What the simulation does comes back:
       a **drop** before the object left the shelf fails the task (the object stays
       where it fell, the pair is marked failed, the T-graph replans,
       ``info["dropped"]``); a **displaced** object (> 1 cm, > 10 deg) gets its new
@@ -90,7 +91,9 @@ class DualRetrievalEnv(gym.Env):
     acting), ``conflict_delay`` (seconds the arm-against-arm conflicts added) and
     ``allocation``; physics mode adds
     ``execution_time`` (every executed step, the span ``makespan`` prices), ``drops``,
-    ``displaced``, ``toppled`` and ``fell`` (objects off the shelf).
+    ``displaced``, ``toppled``, ``fell`` (objects off the shelf) and ``arm_contacts``
+    (simulation ticks with an arm touching the other or what it holds; 0 when the
+    execution keeps to the plans).
 
     ``info["planning_time"]`` is wall-clock TAMP compute for reporting only; it never
     changes a decision or a reward. It is a
@@ -243,8 +246,6 @@ class DualRetrievalEnv(gym.Env):
         check_args(
             n_objects, self.sample_kwargs["radius_range"], self.sample_kwargs["height_range"], min_gap, 1, self.shelf
         )
-        if motion == "physics" and schedule == "async":
-            raise ValueError('motion="physics" runs the synchronised schedule only for now; use schedule="sync"')
         self.motion, self.reward_mode, self.invalid_action = motion, reward, invalid_action
         self.schedule_mode = schedule
         default_penalty = 10.0 if reward == "makespan" else 1.0

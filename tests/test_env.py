@@ -310,5 +310,3 @@ def test_both_schedules_report_the_schedule_metrics_on_one_allocation(motion):
 def test_bad_schedules_are_refused():
     with pytest.raises(ValueError, match="schedule"):
         DualRetrievalEnv(n_objects=8, motion="geometric", schedule="asap")
-    with pytest.raises(ValueError, match='schedule="sync"'):
-        DualRetrievalEnv(n_objects=8, motion="physics", schedule="async")

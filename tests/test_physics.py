@@ -1,6 +1,7 @@
 """motion="physics": the planned schedule executed with stepSimulation (dual_retrieval_env/mmas/physics.py).
 
-Every test runs real PyBullet dynamics; together they take about a minute.
+Every test runs real PyBullet dynamics; together they take about a minute. Both
+schedules run: synchronised steps (v0) and the asynchronous timeline (v1).
 """
 
 from __future__ import annotations
@@ -22,10 +23,26 @@ pytestmark = pytest.mark.planned
 MAX_FACTOR = 1.3
 #: The column scene, the arms alternating: o1 by robot 0, o3 by robot 1, the target by robot 0.
 ALTERNATING = [(1, 0), (2, 1), (0, 0)]
+#: Simulation ticks (1/240 s) of the synchronised column scene: what the executor ran
+#: before it could run timelines (the sync execution must not change).
+SYNC_COLUMN_TICKS = 4447
+#: An asynchronous execution keeps to the timeline's clock: it ends at most this factor
+#: past the planned makespan (the arms' last settling).
+ASYNC_FACTOR = 1.1
 
 
-def make(**kw):
-    return gym.make("DualRetrieval-v0", motion="physics", n_objects=7, **kw)
+def make(schedule: str = "sync", **kw):
+    return gym.make("DualRetrieval-v0", motion="physics", n_objects=7, schedule=schedule, **kw)
+
+
+def play_column(env) -> dict:
+    """The column scene, the arms alternating; the last step's info."""
+    env.reset(seed=0, options={"scene": fig3a()})
+    for obj, robot in ALTERNATING:
+        _, _, terminated, _, info = env.step(env.unwrapped.encode(obj, robot))
+        assert not info["dropped"]
+    assert terminated
+    return info
 
 
 def with_object(scene: Scene, i: int, **changes) -> Scene:
@@ -34,18 +51,20 @@ def with_object(scene: Scene, i: int, **changes) -> Scene:
     return dataclasses.replace(scene, objects=tuple(objects))
 
 
-def test_column_scene_alternating_arms_succeeds_in_physics():
-    env = make()
+@pytest.mark.parametrize("schedule", ["sync", "async"])
+def test_column_scene_alternating_arms_succeeds_in_physics(schedule):
+    env = make(schedule)
     try:
-        env.reset(seed=0, options={"scene": fig3a()})
-        for obj, robot in ALTERNATING:
-            _, _, terminated, _, info = env.step(env.unwrapped.encode(obj, robot))
-            assert not info["dropped"]
-        assert terminated
-        m = info["metrics"]
+        m = play_column(env)["metrics"]
         assert m["success"] and m["allocation"] == ALTERNATING and m["turn_takings"] == 2
         assert m["drops"] == 0 and m["toppled"] == 0 and m["displaced"] == 0
-        assert m["makespan"] <= m["execution_time"] <= MAX_FACTOR * m["makespan"], m
+        assert m["arm_contacts"] == 0
+        factor = MAX_FACTOR if schedule == "sync" else ASYNC_FACTOR
+        assert m["makespan"] <= m["execution_time"] <= factor * m["makespan"], m
+        if schedule == "sync":
+            assert round(m["execution_time"] * 240) == SYNC_COLUMN_TICKS, "the synchronised execution changed"
+        else:  # the timeline overlaps the arms where the steps made them wait
+            assert env.unwrapped.schedule.parallel_time() > 0
         # The objects really stand in their place slots (on the pedestals), not under the floor.
         ex = env.unwrapped._executor
         ex._restore()
@@ -56,9 +75,31 @@ def test_column_scene_alternating_arms_succeeds_in_physics():
         env.close()
 
 
-def test_low_friction_object_slips_is_a_drop_and_the_env_replans():
+def test_async_execution_follows_each_arms_own_start_times():
+    """Every interval of the timeline runs from its own start on the simulated clock."""
+    env = make("async")
+    try:
+        starts = []
+        env.reset(seed=0, options={"scene": fig3a()})
+        ex = env.unwrapped._executor
+        ex.dynamics.on_tick = lambda t: starts.append((t, ex.dynamics.hands[0].held, ex.dynamics.hands[1].held))
+        play_column(env)
+        timeline = env.unwrapped.schedule.timeline
+        # Each object is held from the end of its pick to the end of its place, within a tick
+        # (grasp and release are the end events of those intervals) and a drop-check period.
+        for obj, robot in ALTERNATING:
+            pick = next(p for p in timeline if p.kind == "pick" and p.obj == obj)
+            place = next(p for p in timeline if p.kind == "place" and p.obj == obj)
+            held = [t for t, *hands in starts if hands[robot] == obj]
+            assert abs(held[0] - pick.end) < 2 / 240 and place.start < held[-1] <= place.end + 1 / 240
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("schedule", ["sync", "async"])
+def test_low_friction_object_slips_is_a_drop_and_the_env_replans(schedule):
     scene = with_object(fig3a(), 1, friction=0.01)
-    env = make()
+    env = make(schedule)
     try:
         env.reset(seed=0, options={"scene": scene})
         _, _, terminated, _, info = env.step(env.unwrapped.encode(1, 0))
@@ -74,8 +115,17 @@ def test_low_friction_object_slips_is_a_drop_and_the_env_replans():
         assert env.unwrapped._executor.planner.placed == [0, 0]
         o = info["scene"].objects[1]
         assert (o.x, o.y) != (fig3a().objects[1].x, fig3a().objects[1].y), "its simulated pose is in the scene"
+        # The task's place and return are gone from the schedule; the episode goes on.
+        assert [kind for _, kind, obj, *_ in env.unwrapped.schedule.gantt() if obj == 1] == ["pick", "standby"]
+        info = step_first_valid(env)
+        assert not info["dropped"] and env.unwrapped.metrics()["arm_contacts"] == 0
     finally:
         env.close()
+
+
+def step_first_valid(env) -> dict:
+    """Step the first unmasked action; its info."""
+    return env.step(int(np.flatnonzero(env.unwrapped.action_masks())[0]))[-1]
 
 
 def test_weld_holds_what_friction_cannot():
@@ -124,10 +174,11 @@ def test_toppled_target_ends_the_episode_as_a_failure():
     assert info["metrics"]["success"] is False
 
 
-def test_same_seed_same_episode_in_physics():
+@pytest.mark.parametrize("schedule", ["sync", "async"])
+def test_same_seed_same_episode_in_physics(schedule):
     runs = []
     for _ in range(2):
-        env = gym.make("DualRetrieval-v0", motion="physics", n_objects=5)
+        env = gym.make("DualRetrieval-v0", motion="physics", n_objects=5, schedule=schedule)
         try:
             obs, info = env.reset(seed=3)
             done, trace = False, []
@@ -137,10 +188,28 @@ def test_same_seed_same_episode_in_physics():
                 trace.append((a, r, info["execution_time"], info["scene"]))
                 done = term or trunc
             m = {k: v for k, v in info["metrics"].items() if not k.startswith("planning_time")}
+            assert m["arm_contacts"] == 0
             runs.append((trace, m, obs["ee_positions"].tolist()))
         finally:
             env.close()
     assert runs[0] == runs[1]
+
+
+@pytest.mark.slow
+def test_async_physics_at_twenty_objects_keeps_to_the_timeline():
+    """Sampled N = 20 scenes, the Search policy: no arm contact, the makespan executed as planned."""
+    from baselines import make_policy
+    from baselines.bench.instances import sample_instances
+    from dual_retrieval_env.episode import play_episode
+
+    env = gym.make("DualRetrieval-v1", motion="physics", n_objects=20)
+    try:
+        for instance in sample_instances([20], 4, 0):
+            m = play_episode(env, make_policy("search"), instance.seed, {"scene": instance.scene}).metrics
+            assert m["arm_contacts"] == 0, (instance.episode, m)
+            assert m["makespan"] <= m["execution_time"] <= ASYNC_FACTOR * m["makespan"], (instance.episode, m)
+    finally:
+        env.close()
 
 
 @pytest.mark.parametrize(

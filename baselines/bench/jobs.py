@@ -51,7 +51,7 @@ METRIC_KEYS: tuple[str, ...] = (
 )
 #: The keys ``motion="physics"`` adds to ``info["metrics"]``: columns of physics benches only
 #: (so a planned bench's CSV keeps its columns).
-PHYSICS_KEYS: tuple[str, ...] = ("execution_time", "drops", "displaced", "toppled", "fell")
+PHYSICS_KEYS: tuple[str, ...] = ("execution_time", "drops", "displaced", "toppled", "fell", "arm_contacts")
 #: Columns the runner adds to every row.
 EXTRA_KEYS: tuple[str, ...] = (
     "allocation_time",

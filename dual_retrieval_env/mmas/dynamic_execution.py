@@ -1,8 +1,10 @@
-"""Running MMAS steps in a dynamic simulation: torque-limited arms, force-closed fingers.
+"""Running MMAS schedules in a dynamic simulation: torque-limited arms, force-closed fingers.
 
-Motion layer (beside ``validation``): :class:`Dynamics` executes one synchronised MMAS
-step of planned trajectories with ``stepSimulation`` at the fixed :data:`TIME_STEP`
-and reports what the simulation did (drops, simulated seconds). The physics executor
+:class:`Dynamics` executes planned trajectories with ``stepSimulation`` at the fixed
+:data:`TIME_STEP` and reports what the simulation did (drops, simulated seconds, arm
+contacts): one synchronised MMAS step at a time (:meth:`Dynamics.run_step`), or an
+asynchronous timeline up to a given time (:meth:`Dynamics.run_timeline`). Both drive
+the arms tick by tick with the same tracking code. The physics executor
 (:mod:`dual_retrieval_env.mmas.physics`) decides what the outcomes mean for the episode.
 
 Choices (documented defaults; ``docs/design.md``, "Physics"):
@@ -22,19 +24,34 @@ Choices (documented defaults; ``docs/design.md``, "Physics"):
   time, and every arm that acted has settled (every joint within :data:`SETTLE_Q` of
   its final pose, slower than :data:`SETTLE_QD`), or :data:`SETTLE_TIMEOUT` after
   that (then it ends anyway).
+* Timeline (asynchronous MMAS): every interval runs from its own start time on the
+  simulated clock, which is the timeline's clock (tick ``n`` is ``n * TIME_STEP`` s):
+  an action tracks its trajectory, a hold (``"wait"``) and an idle arm hold the pose
+  the arm's last action ended in (the standby pose between tasks). Nothing waits for
+  an arm to settle, because the timeline's conflict checks hold for its offsets
+  between the arms only; an action's grasp or release happens at the latest when its
+  interval ends. After the last interval the arms settle as at the end of a step.
 * A drop: the held object's centre leaves its grasp pose in the hand frame by more
   than :data:`DROP_DISTANCE`.
+* Arm contacts: the ticks of execution in which PyBullet reports a contact point at
+  distance <= 0 between two arms, or between an arm and an object another arm holds
+  (:attr:`Dynamics.arm_contacts`; ``Sim.touching``). A correct execution has none: the
+  plans keep the arms from touching, so a contact means the executed motions left the
+  planned ones.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from dual_retrieval_env.arm import time_parameterisation as tp
 from dual_retrieval_env.mmas.schedule import Action
+from dual_retrieval_env.mmas.timeline import Placed
 from dual_retrieval_env.motion.robots import ARM_JOINTS, EE_LINK, FINGER_JOINTS, Panda
 from dual_retrieval_env.sim.client import Sim
 
@@ -82,9 +99,22 @@ class _Hand:
     weld: int | None = None
 
 
+class _Lane(NamedTuple):
+    """One timeline interval on the tick grid: it runs in ticks ``start <= n < end``."""
+
+    start: int
+    end: int
+    row: Placed
+
+
+def _tick_of(t: float) -> int:
+    """The first tick at or after ``t`` (s); intervals that meet share their boundary tick."""
+    return math.ceil(t / TIME_STEP - 1e-6)
+
+
 @dataclass
 class StepResult:
-    """What one MMAS step did in the simulation.
+    """What one MMAS step (or one stretch of a timeline) did in the simulation.
 
     Attributes:
         duration: Simulated seconds the step took (until every arm settled).
@@ -105,6 +135,8 @@ class Dynamics:
         robots: Its arms.
         weld: Whether a fixed constraint holds the object once the fingers closed (off by default).
         time: Simulated seconds so far this episode.
+        arm_contacts: Ticks this episode in which an arm touched another arm or an object
+            another arm held (module docs).
         radii: Object index -> radius.
         on_tick: Called with the simulated time after every time step of an MMAS step
             (e.g. to record frames), or None.
@@ -118,6 +150,8 @@ class Dynamics:
         for arm in robots:
             sim.gear(arm.body, FINGER_JOINTS[0], FINGER_JOINTS[1], -1.0, 2 * GRASP_FORCE)
         self.time = 0.0
+        self.arm_contacts = 0
+        self._ticks = 0  # timeline ticks run this episode (run_timeline)
         self.hands = [_Hand(arm.standby_q.copy()) for arm in robots]
         self.radii: dict[int, float] = {}
         self.on_tick: Callable[[float], None] | None = None
@@ -172,6 +206,7 @@ class Dynamics:
             if hand.weld is not None:
                 sim.remove_constraint(hand.weld)
         self.time = 0.0
+        self.arm_contacts = self._ticks = 0
         self.hands = [_Hand(arm.standby_q.copy()) for arm in self.robots]
         self._sent = [-1.0] * len(self.robots)
         for arm in self.robots:
@@ -192,20 +227,138 @@ class Dynamics:
         tick = 0
         while len(done) < len(actions):
             t = tick * TIME_STEP  # counted in ticks: no rounding drift over an episode
-            for r, a in actions.items():
-                if r not in done:
-                    self._command(r, a, t, body_of)
-            self.sim.step()
-            tick += 1
-            if self.on_tick is not None:
-                self.on_tick(self.time + tick * TIME_STEP)
-            if tick % CHECK_EVERY == 0:
-                self._check_drops(actions, result)
+            tick = self._tick({r: (a, t) for r, a in actions.items() if r not in done}, body_of, tick, actions, result)
             done |= {r for r in actions if r not in done and self._finished(r, tick * TIME_STEP, ends[r], result)}
         self._check_drops(actions, result)
         result.duration = tick * TIME_STEP
         self.time += result.duration
         return result
+
+    # -- an asynchronous timeline ----------------------------------------------
+    def run_timeline(self, rows: Sequence[Placed], until: float | None, body_of) -> StepResult:
+        """Run a timeline from where the last call stopped up to ``until`` (module docs).
+
+        Each call continues the simulated clock (tick 0 is the episode's start); the
+        intervals that start before ``until`` must not change afterwards
+        (``Timeline.fixed_time``), the later ones may.
+
+        Args:
+            rows: Every interval of the timeline (``Timeline.timeline``), holds included.
+            until: Run the ticks before this time (s); None: every interval, then until
+                every arm settled (at most :data:`SETTLE_TIMEOUT` more), the episode's end.
+            body_of: Object index -> body id (None if the body is gone).
+
+        Returns:
+            The simulated seconds run by this call, and the drops during them (with the
+            kind of the interval then running, "wait" for a hold or an idle arm).
+        """
+        lanes: list[list[_Lane]] = [[] for _ in self.robots]
+        for row in rows:  # by start: each robot's intervals in their order
+            lanes[row.robot].append(_Lane(_tick_of(row.start), _tick_of(row.end), row))
+        last = max((lane[-1].end for lane in lanes if lane), default=0)
+        stop = last if until is None else _tick_of(until)
+        first = n = self._ticks
+        # Intervals that ended before this call had their end events then.
+        cursors = [next((i for i, x in enumerate(lane) if x.end >= first), len(lane)) for lane in lanes]
+        result = StepResult(0.0)
+        current: dict[int, Action] = {}
+        while n < stop:
+            current, active = self._enter(lanes, cursors, n, first, body_of)
+            n = first + self._tick(active, body_of, n - first, current, result)
+        if until is None:  # the last end events, then every arm settles
+            current, _ = self._enter(lanes, cursors, n, first, body_of)
+            timeout = stop + round(SETTLE_TIMEOUT / TIME_STEP)
+            while unsettled := [r for r in range(len(self.robots)) if not self._settled(r)]:
+                if n >= timeout:
+                    result.unsettled = unsettled
+                    break
+                n = first + self._tick({}, body_of, n - first, current, result)
+        self._check_drops(current, result)
+        result.duration = (n - first) * TIME_STEP
+        self._ticks = n
+        self.time += result.duration
+        return result
+
+    def _enter(
+        self, lanes: list[list[_Lane]], cursors: list[int], n: int, first: int, body_of
+    ) -> tuple[dict[int, Action], dict[int, tuple[Action, float]]]:
+        """Tick ``n`` of a timeline, robot by robot: end events, starts, holds.
+
+        An action whose interval ended has its end events now if its last tick fell
+        just short of them (rounding to the tick grid). A pick starting now opens the
+        fingers to the pre-grasp opening, as a step does; a hold or an idle arm starting
+        now (or at the call's first tick, after the planner posed the bodies) holds the
+        pose the arm's last action ended in.
+
+        Returns:
+            (robot -> the action or hold running, robot -> (action, its local time)).
+        """
+        current: dict[int, Action] = {}
+        active: dict[int, tuple[Action, float]] = {}
+        for r, lane in enumerate(lanes):
+            hand, i, ended = self.hands[r], cursors[r], False
+            while i < len(lane) and lane[i].end <= n:
+                if lane[i].row.kind != "wait":
+                    a = lane[i].row.action
+                    self._command(r, a, a.duration, body_of)
+                ended, i = True, i + 1
+            cursors[r] = i
+            lane_now = lane[i] if i < len(lane) and lane[i].start <= n else None
+            if lane_now is None or lane_now.row.kind == "wait":
+                if ended or n == first or (lane_now is not None and lane_now.start == n):
+                    self._drive(r, hand.q, np.zeros(7))
+            else:
+                a = lane_now.row.action
+                if a.kind == "pick" and lane_now.start == n:
+                    hand.opening = tp.pregrasp_opening(self.radii[a.obj])
+                active[r] = (a, n * TIME_STEP - lane_now.row.start)
+            if lane_now is not None:
+                current[r] = lane_now.row.action
+            if n == first:
+                self._fingers(r, hand.opening)
+        return current, active
+
+    # -- the tracking, tick by tick --------------------------------------------
+    def _tick(
+        self, active: dict[int, tuple[Action, float]], body_of, tick: int, running: dict[int, Action], result
+    ) -> int:
+        """One time step: every running action's command at its local time, then the checks.
+
+        Shared by steps and timelines: after ``stepSimulation`` the arm contacts are
+        counted, ``on_tick`` is called, and every :data:`CHECK_EVERY` ticks the drops.
+
+        Args:
+            active: Robot -> (action, seconds since it started); the other arms keep
+                their last command.
+            body_of: Object index -> body id.
+            tick: Ticks run so far in this step (or this stretch of a timeline).
+            running: Robot -> the action or hold it runs (the kind a drop is reported with).
+            result: Where drops go.
+
+        Returns:
+            ``tick + 1``.
+        """
+        for r, (a, t) in active.items():
+            self._command(r, a, t, body_of)
+        self.sim.step()
+        self.arm_contacts += self._arms_touch()
+        tick += 1
+        if self.on_tick is not None:
+            self.on_tick(self.time + tick * TIME_STEP)
+        if tick % CHECK_EVERY == 0:
+            self._check_drops(running, result)
+        return tick
+
+    def _arms_touch(self) -> bool:
+        """Whether two arms, or an arm and an object another arm holds, touch after the last step."""
+        arms = [arm.body for arm in self.robots]
+        for k, a in enumerate(arms):
+            if any(self.sim.touching(a, b) for b in arms[k + 1 :]):
+                return True
+        for r, hand in enumerate(self.hands):
+            if hand.body is not None and any(self.sim.touching(b, hand.body) for q, b in enumerate(arms) if q != r):
+                return True
+        return False
 
     def _start(self, actions: dict[int, Action]) -> None:
         """Idle arms hold their pose; a pick starts with the fingers at the pre-grasp opening."""
@@ -227,11 +380,18 @@ class Dynamics:
             return True
         return False
 
-    def settle_objects(self, bodies: list[int], timeout: float = 1.0, speed: float = 0.01) -> float:
-        """Step (arms holding) until ``bodies`` move slower than ``speed`` (m/s), at most ``timeout`` s."""
+    def settle_objects(
+        self, bodies: list[int], timeout: float = 1.0, speed: float = 0.01, freeze: bool = False
+    ) -> float:
+        """Step (arms holding) until ``bodies`` move slower than ``speed`` (m/s), at most ``timeout`` s.
+
+        The arms hold their last targets, or with ``freeze`` the joint positions they
+        have now (stopped in the middle of a motion; for a copy of the state only).
+        """
         t = 0.0
         for r, hand in enumerate(self.hands):
-            self._drive(r, hand.q, np.zeros(7))
+            q = self.sim.joint_states(self.robots[r].body, ARM_JOINTS)[0] if freeze else hand.q
+            self._drive(r, q, np.zeros(7))
         while t < timeout:
             if all(np.linalg.norm(self.sim.base_velocity(b)[0]) < speed for b in bodies):
                 break

@@ -16,10 +16,18 @@ before end-effector positions are read.
 When steps run: a step is executed once no later task can add an action to it, i.e.
 the steps up to the carry-out of the task just added (``Schedule.fixed_steps``); the
 rest (its place and return) run with the next task's pick, as MMAS overlaps them, or
-at the episode's end.
+at the episode's end. An asynchronous schedule (:class:`~dual_retrieval_env.mmas.timeline.Timeline`)
+runs the same way in continuous time: up to ``Timeline.fixed_time`` (the end of the
+task's carry-out, before which nothing changes any more), the rest at the episode's
+end, each arm following its own intervals from their own start times
+(:meth:`~dual_retrieval_env.mmas.dynamic_execution.Dynamics.run_timeline`).
 
 What is read back after each execution (objects first come to rest, for at most 1 s of
-simulated time that does not count as execution time: the robots would not wait):
+simulated time that does not count as execution time: the robots would not wait). After
+a synchronised step every arm stands still; in the middle of a timeline the arms are
+moving, so the objects come to rest in a copy of the simulated state (``saveState``),
+the arms frozen where they are, and the simulation goes on from the state before it
+(no arm is in the shelf then: the next pick waits for the carry-out just run):
 
 * **drop**: the carried object left the fingers (``dynamics.DROP_DISTANCE``). During
   the pick or the carry-out the task fails: the object stays in the scene where it
@@ -47,6 +55,7 @@ import numpy as np
 
 from dual_retrieval_env.mmas.executors import PlannedExecutor, TaskOutcome, TaskResult
 from dual_retrieval_env.mmas.schedule import Schedule
+from dual_retrieval_env.mmas.timeline import Timeline
 from dual_retrieval_env.world.scene import Scene
 
 #: An object is displaced when it moved more than this (m) ...
@@ -89,11 +98,14 @@ class PhysicsExecutor(PlannedExecutor):
     It keeps the episode's tally of what the simulation did and reports it through the
     :class:`~dual_retrieval_env.mmas.executors.Executor` hooks: ``dropped`` and
     ``execution_time`` in every step's info, ``execution_time``, ``drops``,
-    ``displaced``, ``toppled`` and ``fell`` in the episode metrics.
+    ``displaced``, ``toppled``, ``fell`` and ``arm_contacts`` in the episode metrics.
+    It runs a synchronised :class:`~dual_retrieval_env.mmas.schedule.Schedule` step by
+    step and an asynchronous :class:`~dual_retrieval_env.mmas.timeline.Timeline` by
+    time (module docs).
 
     Attributes:
         dynamics: The stepping engine (its ``time`` is the simulated time).
-        execution_time: Simulated seconds of the executed MMAS steps this episode.
+        execution_time: Simulated seconds of the executed MMAS steps (or timeline) this episode.
         wall_time: Wall-clock seconds spent stepping (real-time factor = execution_time / wall_time).
         drops, displaced, toppled, fell: Counts this episode (objects, per event; :class:`PhysicsReport`).
     """
@@ -108,6 +120,7 @@ class PhysicsExecutor(PlannedExecutor):
         self._state: int | None = None
         self._done = 0
         self._booked = (0, 0)  # (robot, slot) the last task booked
+        self._n_objects = scene.n_objects
         self.execution_time = self.wall_time = 0.0
         self.drops = self.displaced = self.toppled = self.fell = 0
 
@@ -139,11 +152,14 @@ class PhysicsExecutor(PlannedExecutor):
         }
         self.dynamics.reset(bodies, {i: o.radius for i, o in enumerate(scene.objects)})
         self._done, self.execution_time, self.wall_time = 0, 0.0, 0.0
+        self._n_objects = scene.n_objects
         self.drops = self.displaced = self.toppled = self.fell = 0
         self._save()
 
-    def execute(self, schedule: Schedule, scene: Scene, robot: int, obj: int, outcome: TaskOutcome) -> TaskResult:
-        """Book the task's place slot (as ``planned`` does), run the steps no later task can change.
+    def execute(
+        self, schedule: Schedule | Timeline, scene: Scene, robot: int, obj: int, outcome: TaskOutcome
+    ) -> TaskResult:
+        """Book the task's place slot (as ``planned`` does), run what no later task can change.
 
         The task fails (``TaskResult.failed``, ``info["dropped"]``) when its object left
         the fingers before it left the shelf: the object stays where it lies in the
@@ -152,8 +168,8 @@ class PhysicsExecutor(PlannedExecutor):
         self._book(robot, obj, outcome.task_motion.slot)
         return self._result(self._advance(schedule, scene, obj))
 
-    def finish(self, schedule: Schedule, scene: Scene) -> TaskResult:
-        """The episode ended: run the remaining steps (the last place and return)."""
+    def finish(self, schedule: Schedule | Timeline, scene: Scene) -> TaskResult:
+        """The episode ended: run the rest of the schedule (the last place and return)."""
         return self._result(self._advance(schedule, scene, None, final=True))
 
     def info(self) -> dict[str, Any]:
@@ -161,13 +177,20 @@ class PhysicsExecutor(PlannedExecutor):
         return {"dropped": False, "execution_time": self.execution_time}
 
     def metrics(self) -> dict[str, Any]:
-        """The simulated execution time and the counts of what the simulation did."""
+        """The simulated execution time and the counts of what the simulation did.
+
+        ``arm_contacts`` counts the simulation ticks with an arm touching another arm
+        or what another arm holds (:attr:`Dynamics.arm_contacts
+        <dual_retrieval_env.mmas.dynamic_execution.Dynamics.arm_contacts>`); 0 in a
+        correct execution.
+        """
         return {
             "execution_time": self.execution_time,
             "drops": self.drops,
             "displaced": self.displaced,
             "toppled": self.toppled,
             "fell": self.fell,
+            "arm_contacts": self.dynamics.arm_contacts,
         }
 
     def _book(self, robot: int, obj: int, slot: int) -> None:
@@ -190,26 +213,22 @@ class PhysicsExecutor(PlannedExecutor):
         self.fell += len(report.fell)
         return TaskResult(report.scene, report.dropped, report.target_lost, {"dropped": report.dropped})
 
-    def _advance(self, schedule: Schedule, scene: Scene, obj: int | None, final: bool = False) -> PhysicsReport:
-        """Run the steps no later task can change (all of them if ``final``) and read the world back.
+    def _advance(
+        self, schedule: Schedule | Timeline, scene: Scene, obj: int | None, final: bool = False
+    ) -> PhysicsReport:
+        """Run what no later task can change (all of it if ``final``) and read the world back.
 
         Args:
             schedule: The episode's schedule (its last task is ``obj``'s, when given).
             scene: The scene before ``obj`` was relocated.
             obj: The task's object (None: no new task, e.g. at the end).
-            final: Run every remaining step.
+            final: Run everything that remains.
         """
         self._restore()
-        upto = len(schedule.steps) if final else schedule.fixed_steps
         wall = time.perf_counter()
-        drops: list[tuple[int, str]] = []
         self.dynamics.self_collisions(False)
         try:
-            for k in range(self._done, upto):
-                result = self.dynamics.run_step(schedule.steps[k].actions, self.sim.object_body)
-                self.execution_time += result.duration
-                drops += result.dropped
-            self._done = upto
+            drops = self._run(schedule, final)
             lost_in_shelf = obj is not None and any(o == obj and kind != "place" for o, kind in drops)
             if lost_in_shelf:  # the slot was booked for nothing: the object is back in the clutter
                 robot, slot = self._booked
@@ -217,13 +236,48 @@ class PhysicsExecutor(PlannedExecutor):
                 self.planner.placed[robot] -= 1
             after = scene if lost_in_shelf or obj is None else scene.after_relocation(obj)
             bodies = [b for i in after.present if (b := self.sim.object_body(i)) is not None]
-            self.dynamics.settle_objects(bodies)
+            poses = self._rest_poses(bodies, copy=isinstance(schedule, Timeline) and not final)
         finally:
             self.dynamics.self_collisions(True)
         self.wall_time += time.perf_counter() - wall
-        report = self._observe(after, [o for o, _ in drops], lost_in_shelf)
+        report = self._observe(after, [o for o, _ in drops], lost_in_shelf, poses)
         self._save()
         return report
+
+    def _run(self, schedule: Schedule | Timeline, final: bool) -> list[tuple[int, str]]:
+        """Step the simulation through what is fixed of ``schedule`` (all if ``final``); the drops."""
+        drops: list[tuple[int, str]] = []
+        if isinstance(schedule, Timeline):
+            until = None if final else schedule.fixed_time
+            result = self.dynamics.run_timeline(schedule.timeline, until, self.sim.object_body)
+            self.execution_time += result.duration
+            return result.dropped
+        upto = len(schedule.steps) if final else schedule.fixed_steps
+        for k in range(self._done, upto):
+            result = self.dynamics.run_step(schedule.steps[k].actions, self.sim.object_body)
+            self.execution_time += result.duration
+            drops += result.dropped
+        self._done = upto
+        return drops
+
+    def _rest_poses(self, bodies: list[int], copy: bool) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Every object's pose once ``bodies`` came to rest (module docs), by object index.
+
+        Args:
+            bodies: The bodies to wait for (the present objects').
+            copy: Let them come to rest in a copy of the state, the arms frozen, and go
+                on from the state before (the arms are moving); else in the simulation.
+        """
+        state, clock = (self.sim.save_state(), self.dynamics.time) if copy else (None, 0.0)
+        self.dynamics.settle_objects(bodies, freeze=copy)
+        poses = {
+            i: self.sim.get_pose(body) for i in range(self._n_objects) if (body := self.sim.object_body(i)) is not None
+        }
+        if state is not None:
+            self.sim.restore_state(state)
+            self.sim.remove_state(state)
+            self.dynamics.time = clock
+        return poses
 
     def push(self, obj: int, velocity: tuple[float, float, float]) -> None:
         """A scripted contact: give object ``obj`` a velocity (m/s) in the simulated state.
@@ -255,15 +309,18 @@ class PhysicsExecutor(PlannedExecutor):
         super().close()
 
     # -- reading the world back -------------------------------------------------
-    def _observe(self, scene: Scene, drops: list[int], dropped: bool) -> PhysicsReport:
+    def _observe(
+        self, scene: Scene, drops: list[int], dropped: bool, poses: dict[int, tuple[np.ndarray, np.ndarray]]
+    ) -> PhysicsReport:
+        """What the execution did, from the objects' ``poses`` at rest (:meth:`_rest_poses`)."""
         report = PhysicsReport(scene, dropped=dropped, drops=drops)
         moved: dict[int, tuple[float, float]] = {}
         gone: set[int] = set()
         for i in sorted(scene.present):
-            body, o = self.sim.object_body(i), scene.objects[i]
-            if body is None:
+            o = scene.objects[i]
+            if i not in poses:
                 raise RuntimeError(f"object {i} is in the scene but has no body in the simulation")
-            pos, quat = self.sim.get_pose(body)
+            pos, quat = poses[i]
             axis = self.sim.matrix_from_quat(quat)[:, 2]
             tilt = math.degrees(math.acos(min(1.0, abs(float(axis[2])))))
             fell = pos[2] < FALLEN_Z or not _inside(scene, pos)
@@ -276,8 +333,7 @@ class PhysicsExecutor(PlannedExecutor):
                 if i not in drops:
                     report.displaced.append(i)
         for i in set(drops) - scene.present:  # dropped outside the shelf: gone if it fell off the tables too
-            body = self.sim.object_body(i)
-            if body is not None and self.sim.get_pose(body)[0][2] < FALLEN_Z:
+            if i in poses and poses[i][0][2] < FALLEN_Z:
                 self.sim.remove_object(i)
         report.target_lost = scene.target in gone
         report.scene = _updated(scene, moved, gone)

@@ -96,9 +96,14 @@ class DynamicsCalls:
         self._p.resetBaseVelocity(body, list(linear), list(angular))
 
     def touching(self, a: int, b: int, link_b: int | None = None) -> bool:
-        """Whether ``a`` and ``b`` (link ``link_b`` of it) touch after the last step."""
+        """Whether ``a`` and ``b`` (link ``link_b`` of it) touch after the last step.
+
+        A contact point at distance <= 0 (touching or penetrating): Bullet also keeps
+        points of pairs a few millimetres apart (within its contact breaking
+        threshold), which exert no force and are no contact.
+        """
         kw = {} if link_b is None else {"linkIndexB": link_b}
-        return bool(self._hot("getContactPoints")(bodyA=a, bodyB=b, **kw))
+        return any(c[8] <= 0.0 for c in self._hot("getContactPoints")(bodyA=a, bodyB=b, **kw))
 
     def save_state(self) -> int:
         """Keep the simulated state in memory (``saveState``); returns its id."""
