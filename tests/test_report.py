@@ -15,7 +15,9 @@ import pytest
 
 from agents import evaluate as agents_evaluate
 from baselines.bench import report
+from baselines.bench.jobs import FORMER_PHYSICS_COLUMNS
 from baselines.bench.paired import paired_comparison
+from baselines.bench.results import write_rows
 from baselines.bench.runner import COLUMNS
 
 
@@ -106,6 +108,7 @@ def test_physics_columns_and_rows_only_in_physics_benches(tmp_path):
     planned = [_row("a", 0, 10.0, 1), _row("b", 0, 12.0, 1)]
     physics = [
         {**r, "execution_time": r["makespan"] + 0.5, "drops": 1, "displaced": 2, "toppled": 0, "fell": 0}
+        | {"arm_contacts": 0}
         for r in planned
     ]
     (tmp_path / "p").mkdir()
@@ -116,6 +119,11 @@ def test_physics_columns_and_rows_only_in_physics_benches(tmp_path):
     assert "physics" not in (tmp_path / "p" / "summary.md").read_text()
     md = report.write_reports(physics, tmp_path / "q")
     header = (tmp_path / "q" / "episodes.csv").read_text().splitlines()[0].split(",")
-    assert header[-6:] == ["execution_time", "drops", "displaced", "toppled", "fell", "allocation"]
+    assert header[-7:] == ["execution_time", "drops", "displaced", "toppled", "fell", "arm_contacts", "allocation"]
     assert "| Execution time (physics, s), mean over solved | 10.5 (0) | 12.5 (0) |" in md
     assert "| #drops | 1 (0) | 1 (0) |" in md and "### Paired execution_time" in md
+    # A physics bench written before arm_contacts was counted is still reported.
+    (tmp_path / "r").mkdir()
+    write_rows(physics, tmp_path / "r" / "episodes.csv", FORMER_PHYSICS_COLUMNS)
+    assert "| #drops | 1 (0) | 1 (0) |" in report.rebuild(tmp_path / "r")
+    assert "arm_contacts" not in (tmp_path / "r" / "episodes.csv").read_text()

@@ -26,6 +26,7 @@ from dual_retrieval_env.episode import EpisodeLog, play_episode
 __all__ = [
     "COLUMNS",
     "EXTRA_KEYS",
+    "FORMER_PHYSICS_COLUMNS",
     "ID_KEYS",
     "METRIC_KEYS",
     "PHYSICS_COLUMNS",
@@ -71,6 +72,9 @@ COLUMNS: tuple[str, ...] = ID_KEYS + METRIC_KEYS + EXTRA_KEYS + ("allocation",)
 #: The columns of a physics bench's CSV: :data:`COLUMNS` with :data:`PHYSICS_KEYS`
 #: before ``allocation``.
 PHYSICS_COLUMNS: tuple[str, ...] = COLUMNS[:-1] + PHYSICS_KEYS + COLUMNS[-1:]
+#: The physics header before ``arm_contacts`` was counted: such benches are still read
+#: and reported (without that column), not resumed.
+FORMER_PHYSICS_COLUMNS: tuple[str, ...] = COLUMNS[:-1] + PHYSICS_KEYS[:-1] + COLUMNS[-1:]
 
 
 def columns_for(motion: str) -> tuple[str, ...]:

@@ -38,7 +38,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from baselines.bench.jobs import COLUMNS, PHYSICS_COLUMNS
+from baselines.bench.jobs import COLUMNS, FORMER_PHYSICS_COLUMNS, PHYSICS_COLUMNS
 
 __all__ = [
     "CSV_NAME",
@@ -90,8 +90,9 @@ def read_rows(path: str | Path, columns: Sequence[str] | None = None) -> tuple[l
 
     Args:
         path: The ``episodes.csv`` to read.
-        columns: The expected header; None accepts either bench header
-            (:data:`~baselines.bench.jobs.COLUMNS`, or ``PHYSICS_COLUMNS`` of a physics bench).
+        columns: The expected header; None accepts every bench header
+            (:data:`~baselines.bench.jobs.COLUMNS`, or ``PHYSICS_COLUMNS`` of a physics
+            bench, or ``FORMER_PHYSICS_COLUMNS`` of one written before ``arm_contacts``).
 
     Returns:
         The rows, and how many torn lines were dropped (0 or 1).
@@ -110,7 +111,8 @@ def read_rows(path: str | Path, columns: Sequence[str] | None = None) -> tuple[l
     if not lines:
         return [], torn
     header = next(csv.reader([lines[0]]))
-    accepted = [list(columns)] if columns is not None else [list(COLUMNS), list(PHYSICS_COLUMNS)]
+    headers = (COLUMNS, PHYSICS_COLUMNS, FORMER_PHYSICS_COLUMNS)
+    accepted = [list(columns)] if columns is not None else [list(h) for h in headers]
     if header not in accepted:
         want = accepted[0]
         raise ResultsError(f"{path}: line 1 is not the episodes.csv header ({len(want)} columns: {want[0]}, ...)")
