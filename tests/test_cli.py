@@ -242,7 +242,6 @@ def test_bench_names_its_env_in_the_manifest_and_title(tmp_path, capsys):
     [
         (["--env-id", "DualRetrieval-v9"], "argument --env-id: invalid choice: 'DualRetrieval-v9'"),
         (["--schedule", "later"], "argument --schedule: invalid choice: 'later'"),
-        (["--motion", "physics"], 'motion="physics" runs the synchronised schedule only'),
     ],
 )
 def test_bad_env_settings_exit_2_before_any_episode(tmp_path, capsys, extra, message):
@@ -256,7 +255,6 @@ def test_bad_env_settings_exit_2_before_any_episode(tmp_path, capsys, extra, mes
 @pytest.mark.planned
 def test_bench_physics_reports_execution_time_drops_displaced(tmp_path, capsys):
     args = ["bench", "--policies", "distance", "--n-objects", "5", "--episodes", "1", "--motion", "physics"]
-    args += ["--schedule", "sync"]
     try:
         assert main(args + ["--no-progress", "--out", str(tmp_path)]) == 0
     finally:  # the runner keeps one env per (env, motion, N) for the process: release its pybullet client
@@ -264,7 +262,7 @@ def test_bench_physics_reports_execution_time_drops_displaced(tmp_path, capsys):
             jobs._ENVS.pop(key).close()
     (row,) = read_rows(tmp_path / "episodes.csv")
     assert float(row["execution_time"]) >= float(row["makespan"]) > 0
-    assert {"drops", "displaced", "toppled"} <= set(row)
+    assert {"drops", "displaced", "toppled"} <= set(row) and row["arm_contacts"] == "0"
     md = (tmp_path / "summary.md").read_text()
     for label in ("Execution time (physics, s)", "#drops", "#displaced objects", "#toppled objects"):
         assert label in md

@@ -31,6 +31,7 @@ __all__ = [
     "DEFAULT_ENV_ID",
     "EXTRA_KEYS",
     "HEADERS",
+    "LATER_KEYS",
     "ID_KEYS",
     "METRIC_KEYS",
     "PHYSICS_COLUMNS",
@@ -59,7 +60,7 @@ METRIC_KEYS: tuple[str, ...] = (
 )
 #: The keys ``motion="physics"`` adds to ``info["metrics"]``: columns of physics benches only
 #: (so a planned bench's CSV keeps its columns).
-PHYSICS_KEYS: tuple[str, ...] = ("execution_time", "drops", "displaced", "toppled", "fell")
+PHYSICS_KEYS: tuple[str, ...] = ("execution_time", "drops", "displaced", "toppled", "fell", "arm_contacts")
 #: Columns the runner adds to every row.
 EXTRA_KEYS: tuple[str, ...] = (
     "allocation_time",
@@ -83,11 +84,17 @@ COLUMNS: tuple[str, ...] = ID_KEYS + METRIC_KEYS + EXTRA_KEYS + SCHEDULE_KEYS + 
 #: The columns of a physics bench's CSV: :data:`COLUMNS` with :data:`PHYSICS_KEYS`
 #: before ``allocation``.
 PHYSICS_COLUMNS: tuple[str, ...] = COLUMNS[:-1] + PHYSICS_KEYS + COLUMNS[-1:]
-#: Every header an ``episodes.csv`` may have: :data:`COLUMNS` or :data:`PHYSICS_COLUMNS`, each
-#: also without :data:`SCHEDULE_KEYS` (a results directory written before they were
-#: recorded, which ``dual-retrieval report`` still reads).
+#: Columns added since the first benches (new measurements). A results directory
+#: written before them is still read and reported (without them), not resumed.
+LATER_KEYS: tuple[str, ...] = SCHEDULE_KEYS + ("arm_contacts",)
+#: Every header an ``episodes.csv`` may have: :data:`COLUMNS` or :data:`PHYSICS_COLUMNS`,
+#: each also without any of :data:`LATER_KEYS`' two groups.
 HEADERS: tuple[tuple[str, ...], ...] = tuple(
-    h for cols in (COLUMNS, PHYSICS_COLUMNS) for h in (cols, tuple(c for c in cols if c not in SCHEDULE_KEYS))
+    dict.fromkeys(
+        tuple(c for c in cols if c not in drop)
+        for cols in (COLUMNS, PHYSICS_COLUMNS)
+        for drop in ((), SCHEDULE_KEYS, ("arm_contacts",), LATER_KEYS)
+    )
 )
 
 

@@ -92,7 +92,7 @@ def read_rows(path: str | Path, columns: Sequence[str] | None = None) -> tuple[l
         path: The ``episodes.csv`` to read.
         columns: The expected header; None accepts every bench header
             (:data:`~baselines.bench.jobs.HEADERS`: ``COLUMNS``, ``PHYSICS_COLUMNS`` of a
-            physics bench, or either without the schedule's measures).
+            physics bench, or either without the measures added since).
 
     Returns:
         The rows, and how many torn lines were dropped (0 or 1).
