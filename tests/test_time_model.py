@@ -97,3 +97,125 @@ def test_calibration_fit_recovers_known_coefficients():
     np.testing.assert_allclose(fit(X, y), true, atol=0.02)
     stats = report(X @ fit(X, y), y)
     assert stats["n"] == 400 and stats["r"] > 0.99 and abs(stats["me"]) < 1e-9
+
+
+# -- the conflict rules: synchronised (steps) and asynchronous (time windows) ------------
+def _task_actions(scene, robot: int, entry_x: float, slot: int, task: int, durations=(1.5, 1.5, 2.0, 1.8)):
+    """The four geometric-mode actions of a task whose pick enters at ``entry_x`` (payloads as task_motions)."""
+    from dual_retrieval_env.mmas.schedule import TASK_ACTIONS, Action
+
+    legs = [time_model.Leg(role, entry_x, slot) for role in ("carry_out", "place", "return")]
+    return [Action(robot, kind, 0, d, task, m) for kind, d, m in zip(TASK_ACTIONS, durations, [entry_x, *legs])]
+
+
+def _holds(actions):
+    from dual_retrieval_env.mmas.schedule import hold_action
+
+    return [hold_action(b, a, 0.7) for b, a in zip(actions, actions[1:])]
+
+
+def _pairs():
+    """Actions of robot 0 (entering on either side) against robot 1's, holds included."""
+    scene = _scenes(1)[0]
+    own, other = scene.robots[0][0], scene.robots[1][0]
+    near, far = own + 0.2 * (other - own), own + 0.8 * (other - own)  # own side / the other's side
+    out = []
+    for entry in (near, far):
+        mine = _task_actions(scene, 0, entry, 1, task=1)
+        theirs = _task_actions(scene, 1, other, 0, task=0)
+        for a in mine + _holds(mine):
+            for b in theirs + _holds(theirs):
+                out.append((a, b))
+    return scene, out
+
+
+def test_roles_of_the_geometric_payloads():
+    scene = _scenes(1)[0]
+    o = min(tgraph.accessible(scene, 0))
+    from dual_retrieval_env.mmas.schedule import TASK_ACTIONS, Action
+
+    actions = [Action(0, k, o, 1.0, 0, m) for k, m in zip(TASK_ACTIONS, time_model.task_motions(scene, 0, o, 2))]
+    assert [time_model.action_role(a) for a in actions] == ["pick", "carry_out", "place", "return"]
+    assert [time_model.action_role(h) for h in _holds(actions)] == ["wait_grasp", "wait_standby", "wait_slot"]
+    assert time_model.task_motions(scene, 0, o) == (time_model.pick_entry_x(scene, 0, o), None, None, None)
+    assert set(time_model.ROLES) >= {r for pair in time_model.CONFLICT_WINDOWS for r in pair}
+
+
+def test_windows_are_fractions():
+    for (ra, rb), windows in time_model.CONFLICT_WINDOWS.items():
+        for role, (lo, hi) in zip((ra, rb), windows):
+            assert 0.0 <= lo < hi <= 1.0
+            if role.startswith("wait"):  # a hold is a pose held all along
+                assert (lo, hi) == (0.0, 1.0)
+
+
+def test_window_rule_needs_an_overlap_and_is_symmetric():
+    scene, pairs = _pairs()
+    rng = np.random.default_rng(3)
+    hits = 0
+    for a, b in pairs:
+        for _ in range(20):
+            sa, sb = rng.uniform(0, 4, 2)
+            v = time_model.actions_conflict_at(scene, a, sa, b, sb)
+            assert v == time_model.actions_conflict_at(scene, b, sb, a, sa)
+            hits += v
+            if sa + a.duration <= sb or sb + b.duration <= sa:
+                assert not v
+        # Touching intervals do not overlap.
+        assert not time_model.actions_conflict_at(scene, a, 0.0, b, a.duration)
+        assert not time_model.actions_conflict_at(scene, b, 0.0, a, b.duration)
+    assert hits  # the rule does fire
+
+
+def test_window_rule_conflicts_only_on_the_other_side_and_inside_the_windows():
+    scene, pairs = _pairs()
+    own, other = scene.robots[0][0], scene.robots[1][0]
+    for a, b in pairs:
+        roles = (time_model.action_role(a), time_model.action_role(b))
+        entry = a.motion.before if a.kind == "wait" else a.motion
+        entry = entry.entry_x if isinstance(entry, time_model.Leg) else entry
+        if roles not in time_model.CONFLICT_WINDOWS:
+            assert not any(time_model.actions_conflict_at(scene, a, 0.0, b, d) for d in np.arange(-3, 3, 0.05))
+            continue
+        (a0, a1), (b0, b1) = time_model.CONFLICT_WINDOWS[roles]
+        # Where the two windows just meet, and half a window further apart.
+        d_in = a0 * a.duration - b0 * b.duration + 0.01  # b's window opens just after a's does
+        d_out = a1 * a.duration - b0 * b.duration + 0.01  # b's window opens just after a's closes
+        side = abs(entry - other) < abs(entry - own)
+        assert time_model.actions_conflict_at(scene, a, 0.0, b, d_in) == side
+        assert not time_model.actions_conflict_at(scene, a, 0.0, b, d_out)
+
+
+def test_sync_rule_unchanged():
+    """actions_conflict: a pick against the other robot's place or standby (either standby), when
+    its entry is nearer the other robot's base; holds, and role-less payloads, as before."""
+    scene, pairs = _pairs()
+    own, other = scene.robots[0][0], scene.robots[1][0]
+    for a, b in pairs:
+        for x, y in ((a, b), (b, a)):
+            pick, rest = (x, y) if x.kind == "pick" else (y, x)
+            expected = (
+                pick.kind == "pick"
+                and rest.kind in ("place", "standby")
+                and abs(pick.motion - scene.robots[rest.robot][0]) < abs(pick.motion - scene.robots[pick.robot][0])
+            )
+            assert time_model.actions_conflict(scene, x, y) == expected
+    assert own != other
+
+
+def test_role_less_standbys_fall_back_to_the_whole_overlap():
+    """A standby without a leg (task_motions without a slot) is not told carry-out from return:
+    the rule over the whole overlap, as before the windows."""
+    from dataclasses import replace
+
+    scene, pairs = _pairs()
+    for a, b in pairs:
+        if "wait" in (a.kind, b.kind) or "standby" not in (a.kind, b.kind):
+            continue
+        a0 = replace(a, motion=a.motion if a.kind == "pick" else None)
+        b0 = replace(b, motion=b.motion if b.kind == "pick" else None)
+        for d in np.arange(-3, 3, 0.25):
+            overlap = max(0.0, d) < min(a.duration, d + b.duration)
+            assert time_model.actions_conflict_at(scene, a0, 0.0, b0, d) == (
+                overlap and time_model.actions_conflict(scene, a0, b0)
+            )

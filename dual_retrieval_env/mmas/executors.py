@@ -195,10 +195,12 @@ class GeometricExecutor(ExecutorBase):
             self._view.reset(scene)
 
     def plan(self, scene: Scene, robot: int, obj: int) -> TaskOutcome:
-        """Durations of task (robot, obj) from the time model; the pick's payload is its
-        entry x (:func:`~dual_retrieval_env.mmas.time_model.pick_entry_x`), for :meth:`conflict`."""
+        """Durations of task (robot, obj) from the time model, and the payloads of
+        :func:`~dual_retrieval_env.mmas.time_model.task_motions` (the pick's entry x, for
+        :meth:`conflict`; the carry-out, place and return legs with the place slot, for
+        :meth:`conflict_at`)."""
         durations = self.time_model.task_durations(scene, robot, obj, self._slots[robot], self.speed)
-        return TaskOutcome(True, None, durations, task_motions(scene, robot, obj))
+        return TaskOutcome(True, None, durations, task_motions(scene, robot, obj, self._slots[robot]))
 
     def execute(self, schedule: Schedule, scene: Scene, robot: int, obj: int, outcome: TaskOutcome) -> TaskResult:
         """Nothing moves; only the robot's next place slot advances."""
@@ -213,8 +215,8 @@ class GeometricExecutor(ExecutorBase):
         return actions_conflict(self._scene, a, b)
 
     def conflict_at(self, a: Action, start_a: float, b: Action, start_b: float) -> bool:
-        """The time model's rule as a time window: the two actions conflict while both run
-        (:func:`~dual_retrieval_env.mmas.time_model.actions_conflict_at`)."""
+        """The time model's time-window rule: the two actions conflict when each is in the other's
+        way at the same time (:func:`~dual_retrieval_env.mmas.time_model.actions_conflict_at`)."""
         return actions_conflict_at(self._scene, a, start_a, b, start_b)
 
     def ee_positions(self, scene: Scene) -> np.ndarray:

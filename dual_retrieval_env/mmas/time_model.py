@@ -62,24 +62,86 @@ comes in level along the access path, so the length of that path (``inside``) is
 most of a pick, and it replaced the straight ``reach`` to the pre-grasp point. The
 previous model (one end-effector speed for every kind, calibrated on the mean only)
 is kept as ``TimeModel(coefficients=None)``.
+
+Conflicts. Geometric mode has no trajectories, so a rule says when the two arms would
+collide. The synchronised schedule asks :func:`actions_conflict` (a pick beside the
+other robot's place or standby, when :func:`pick_conflict` says it enters on that
+robot's side). The asynchronous timeline asks :func:`actions_conflict_at`, which adds
+when: each action is in the other arm's way during a window of its motion only
+(:data:`CONFLICT_WINDOWS`, fractions of its duration), and a pair of roles conflicts
+when its two windows overlap in time and the task going in or out enters on the other
+robot's side. A pick meets the other arm's place in the middle of both motions, and
+its return in all but the last quarter of the return; the carry-out meets the return
+in the middle of the return; an arm holding its object at the grasp (its carry-out
+delayed) meets the other's place or return in their middle. Every other pair never
+conflicts: a carry-out beside a place, or an arm's hold at standby, rarely collides;
+a pick beside the other arm's hold at its slot (a yielding return) collides only when
+the pick reaches far over, in a short part of the pick, and no window fits those
+better than none. The windows were fitted, per pair of roles, to the planned verdicts
+(``PlannedExecutor.conflict_at``) of every pair the planned timeline checked, swept
+over offsets on a 0.1 s grid (holds as 0.1 s probes), by
+
+    python benchmarks/conflicts.py --episodes 12 --n-objects 20 --seed 202 --calibration-seed 101 --workers 2
+
+(Search, Random and Distance in planned mode, async and sync; calibrated on the 12
+instances of bench seed 101, reported on the 12 of seed 202). Like for like (the
+same pairs at the same offsets, the rule's verdict against the planned one):
+
+    instances    points                rule            precision  recall
+    calibration  offset sweeps         window          78.6 %     72.0 %
+                                       whole overlap   57.7 %     53.2 %
+                 the timeline's checks window          93.2 %     68.1 %
+                                       whole overlap   72.2 %     67.1 %
+    held out     offset sweeps         window          84.0 %     81.6 %
+                                       whole overlap   57.1 %     56.6 %
+                 the timeline's checks window          87.3 %     76.6 %
+                                       whole overlap   66.3 %     74.3 %
+
+("whole overlap": the rule before the windows, :func:`actions_conflict` over the
+whole overlap of the two intervals.) Most misses are collisions of tasks that enter
+just on their own side (deep objects), which :func:`pick_conflict` lets through, and
+a pick beside the other arm's hold at its slot, which collides only when the pick
+reaches far over (no window separates those from the rest).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 import numpy as np
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.arm import capability
 from dual_retrieval_env.arm.time_parameterisation import DEFAULT_GRIPPER_TIME, close_time, open_time
+from dual_retrieval_env.mmas.schedule import Hold
 from dual_retrieval_env.world import places
 from dual_retrieval_env.world.scene import Scene
 
 #: The four actions of a task: pick, standby after the pick, place, standby after the place.
 KINDS = ("pick", "standby_pick", "place", "standby_place")
+
+#: The roles of a task's actions and of a robot's holds between them (a standby is the
+#: carry-out after the pick or the return after the place; a hold is named after where
+#: the robot waits: at the grasp after its pick, at standby before its place, at its
+#: slot before its return).
+ROLES = ("pick", "carry_out", "place", "return", "wait_grasp", "wait_standby", "wait_slot")
+#: The role of a hold, by the role of the action before it.
+HOLD_ROLES = {"pick": "wait_grasp", "carry_out": "wait_standby", "place": "wait_slot"}
+
+#: The time-window rule of :func:`actions_conflict_at`: per pair of roles (the arm going
+#: into or coming out of the shelf first), the window of each action, as fractions
+#: (start, end) of its duration, in which the two arms meet when the first enters on the
+#: other robot's side; a hold's window is all of it (the pose is held throughout). Fitted
+#: on planned verdicts; the module docs give the command and its precision and recall.
+CONFLICT_WINDOWS: dict[tuple[str, str], tuple[tuple[float, float], tuple[float, float]]] = {
+    ("carry_out", "return"): ((0.35, 1.0), (0.45, 0.85)),
+    ("pick", "place"): ((0.35, 0.75), (0.1, 0.95)),
+    ("pick", "return"): ((0.35, 0.85), (0.0, 0.75)),
+    ("wait_grasp", "place"): ((0.0, 1.0), (0.3, 0.75)),
+    ("wait_grasp", "return"): ((0.0, 1.0), (0.15, 0.65)),
+}
 
 #: Pre-grasp stand-off of the motion layer (``motion.PRE``; motion imports pybullet).
 PRE_GRASP = 0.12
@@ -217,10 +279,34 @@ def pick_conflict(scene: Scene, picker: int, other: int, entry_x: float) -> bool
     return abs(entry_x - them) < abs(entry_x - own)
 
 
-def task_motions(scene: Scene, robot: int, obj: int) -> tuple[float | None, None, None, None]:
-    """The motion payloads geometric mode gives a task's four actions: the pick's entry x
-    (:func:`pick_entry_x`), nothing for the others; :func:`actions_conflict` reads them."""
-    return (pick_entry_x(scene, robot, obj), None, None, None)
+class Leg(NamedTuple):
+    """Geometric mode's payload of a task's carry-out, place or return (a pick's is its entry x).
+
+    Attributes:
+        role: "carry_out", "place" or "return" (:data:`ROLES`): what the window rule
+            needs to tell the two standbys apart.
+        entry_x: The task's pick entry x (:func:`pick_entry_x`); the carry-out leaves
+            the shelf the way the pick came in.
+        slot: The place slot of the task (the robot's count of earlier tasks).
+    """
+
+    role: str
+    entry_x: float | None
+    slot: int
+
+
+def task_motions(scene: Scene, robot: int, obj: int, slot: int | None = None) -> tuple:
+    """The motion payloads geometric mode gives a task's four actions.
+
+    The pick's is its entry x (:func:`pick_entry_x`), what :func:`actions_conflict`
+    reads. With ``slot`` the carry-out, place and return get a :class:`Leg` each, what
+    :func:`actions_conflict_at` reads besides; without, nothing (the synchronised rule
+    needs nothing else).
+    """
+    entry = pick_entry_x(scene, robot, obj)
+    if slot is None:
+        return (entry, None, None, None)
+    return (entry, *(Leg(role, entry, slot) for role in ("carry_out", "place", "return")))
 
 
 def actions_conflict(scene: Scene, a, b) -> bool:
@@ -235,16 +321,78 @@ def actions_conflict(scene: Scene, a, b) -> bool:
     return pick_conflict(scene, pick.robot, other.robot, pick.motion)
 
 
-def actions_conflict_at(scene: Scene, a, start_a: float, b, start_b: float) -> bool:
-    """:func:`actions_conflict` as a time window: the pair conflicts only while both run.
+def _payload_role(kind: str, payload) -> str | None:
+    """The role of an action of ``kind`` with a geometric-mode payload (None: not known)."""
+    if kind in ("pick", "place"):
+        return kind
+    if isinstance(payload, Leg):
+        return payload.role
+    if kind == "wait" and isinstance(payload, Hold):
+        before = _payload_role("pick" if isinstance(payload.before, float) else "standby", payload.before)
+        return HOLD_ROLES.get(before) if before else None
+    return None
 
-    The asynchronous schedule's form of the rule. Each action occupies its whole
-    interval (the rule says nothing about where in its motion an arm is), so a pick
-    that the rule pairs with the other arm's place or return starts once that motion
-    has ended, or ends before it starts.
+
+def action_role(action) -> str | None:
+    """The role (:data:`ROLES`) of a geometric-mode sequencer action, or None if its payload does not say.
+
+    A standby's role is its :class:`Leg`'s; a hold (a ``"wait"`` with a
+    :class:`~dual_retrieval_env.mmas.schedule.Hold` payload) is named after the action
+    before it (:data:`HOLD_ROLES`): a pick's payload is a bare entry x.
     """
+    return _payload_role(action.kind, action.motion)
+
+
+def task_entry_x(action) -> float | None:
+    """The entry x of the task of a pick, a carry-out or the hold between them."""
+    m = action.motion
+    if isinstance(m, Hold):
+        m = m.before
+    if isinstance(m, Leg):
+        return m.entry_x
+    return m if isinstance(m, float) else None
+
+
+def actions_conflict_at(
+    scene: Scene,
+    a,
+    start_a: float,
+    b,
+    start_b: float,
+    windows: Mapping[tuple[str, str], tuple[tuple[float, float], tuple[float, float]]] | None = None,
+) -> bool:
+    """Whether two robots' actions collide, started at these times: the time-window rule.
+
+    The asynchronous schedule's form of :func:`pick_conflict`. A pair of roles listed
+    in :data:`CONFLICT_WINDOWS` (the first is the arm coming out of the shelf or going
+    in: a pick, a carry-out or the hold between them) conflicts when that arm's task
+    enters on the other robot's side (:func:`pick_conflict` on its entry x) and the two
+    windows overlap in time: each action is in the other's way only during its window,
+    a fraction of its duration (a hold: its whole length). Every other pair of roles
+    never conflicts. A pair with an action whose role is unknown (:func:`action_role`:
+    a standby of :func:`task_motions` without a slot, or a hold next to one) falls back
+    to :func:`actions_conflict` over the whole overlap of the two intervals.
+    ``windows`` replaces :data:`CONFLICT_WINDOWS` (to measure another fit).
+    """
+    windows = CONFLICT_WINDOWS if windows is None else windows
     lo, hi = max(start_a, start_b), min(start_a + a.duration, start_b + b.duration)
-    return hi > lo and actions_conflict(scene, a, b)
+    if hi <= lo:
+        return False
+    ra, rb = action_role(a), action_role(b)
+    if ra is None or rb is None:
+        return actions_conflict(scene, a, b)
+    if (ra, rb) in windows:
+        (wa, wb), (mover, sm), (other, so) = windows[ra, rb], (a, start_a), (b, start_b)
+    elif (rb, ra) in windows:
+        (wa, wb), (mover, sm), (other, so) = windows[rb, ra], (b, start_b), (a, start_a)
+    else:
+        return False
+    entry = task_entry_x(mover)
+    if entry is None or not pick_conflict(scene, mover.robot, other.robot, entry):
+        return False
+    lo = max(sm + wa[0] * mover.duration, so + wb[0] * other.duration)
+    hi = min(sm + wa[1] * mover.duration, so + wb[1] * other.duration)
+    return hi > lo
 
 
 def task_features(
