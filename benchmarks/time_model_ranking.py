@@ -26,6 +26,13 @@ as the env runs it: the fitted durations sequenced with the tgraph executor's
 conflict rule (:func:`dual_retrieval_env.mmas.time_model.pick_conflict`), whose precision and
 recall against the planned conflict checks of the same assignments are printed too.
 
+Both again on the asynchronous schedule (:class:`~dual_retrieval_env.mmas.timeline.Timeline`):
+planned, the same planned tasks timed with the executor's ``conflict_at`` (memoised on
+the two actions and their offset); geometric, the fitted durations with the time
+model's window rule (``GeometricExecutor.conflict_at``,
+:func:`dual_retrieval_env.mmas.time_model.actions_conflict_at`), beside the whole-overlap
+rule it replaced and no conflicts at all. The Kendall tau of both schedules is printed.
+
     python benchmarks/time_model_ranking.py --instances 10 --n-objects 20 --workers 2
 
 Tasks are planned once per (position in the sequence, robot, slot) and shared by
@@ -50,8 +57,9 @@ if str(ROOT) not in sys.path:  # `python benchmarks/<script>.py` from anywhere; 
     sys.path.insert(0, str(ROOT))
 
 from dual_retrieval_env import tgraph  # noqa: E402
-from dual_retrieval_env.mmas.schedule import Schedule  # noqa: E402
-from dual_retrieval_env.mmas.time_model import TimeModel, pick_conflict, pick_entry_x  # noqa: E402
+from dual_retrieval_env.mmas.schedule import Hold, Schedule  # noqa: E402
+from dual_retrieval_env.mmas.time_model import TimeModel, actions_conflict, pick_conflict, pick_entry_x  # noqa: E402
+from dual_retrieval_env.mmas.timeline import Timeline  # noqa: E402
 from dual_retrieval_env.world import places  # noqa: E402
 from dual_retrieval_env.world.scene import Scene  # noqa: E402
 
@@ -106,13 +114,22 @@ def model_makespan(model: TimeModel, scene: Scene, seq: list[int], robots: tuple
     return schedule.makespan
 
 
-def tgraph_makespan(scene: Scene, seq: list[int], robots: tuple[int, ...]) -> float:
-    """The makespan geometric mode gives: its executor's durations and conflict rule, as the env sequences."""
+def tgraph_makespan(scene: Scene, seq: list[int], robots: tuple[int, ...], schedule: str = "sync", rule=None) -> float:
+    """The makespan geometric mode gives: its executor's durations and conflict rule, as the env sequences.
+
+    ``schedule`` "sync" is the synchronised schedule with ``GeometricExecutor.conflict``,
+    "async" the timeline with ``GeometricExecutor.conflict_at`` (or ``rule(scene, a,
+    start_a, b, start_b)``, e.g. another window rule, in its place).
+    """
     from dual_retrieval_env.mmas.executors import GeometricExecutor
 
     ex, s = GeometricExecutor(1.0), scene
     ex.reset(scene)
-    schedule = Schedule(scene.num_robots, ex.conflict)
+    if schedule == "sync":
+        schedule = Schedule(scene.num_robots, ex.conflict)
+    else:
+        at = ex.conflict_at if rule is None else (lambda a, sa, b, sb: rule(scene, a, sa, b, sb))
+        schedule = Timeline(scene.num_robots, at)
     for o, r in zip(seq, robots):
         out = ex.plan(s, r, o)
         schedule.add_task(r, o, out.durations, out.motions)
@@ -148,6 +165,29 @@ class ConflictLog:
         return self.memo[key]
 
 
+class TimedConflictLog:
+    """The planned timeline predicate (``conflict_at``), memoised on the two actions and their offset.
+
+    A hold is made again for every check, so it is known by its two neighbours' motions
+    and its length.
+    """
+
+    def __init__(self, executor) -> None:
+        self.executor = executor
+        self.memo: dict[tuple, bool] = {}
+
+    @staticmethod
+    def _key(a) -> tuple:
+        m = a.motion
+        return (id(m.before), id(m.after), round(a.duration, 9)) if isinstance(m, Hold) else (id(m),)
+
+    def __call__(self, a, start_a: float, b, start_b: float) -> bool:
+        key = (self._key(a), self._key(b), round(start_b - start_a, 9))
+        if key not in self.memo:
+            self.memo[key] = bool(self.executor.conflict_at(a, start_a, b, start_b))
+        return self.memo[key]
+
+
 def instance(job: tuple[int, int, int, int, int]) -> dict | None:
     """Score every feasible assignment of one instance; None if its sequence is unfit."""
     from benchmarks.common import quiet_stdout
@@ -178,23 +218,32 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                         plans[key] = ex.plan(states[k], r, seq[k])
             ex.sim.set_scene(scene, keep=())  # every body exists, as when the env sequences a task
             conflict = ConflictLog(ex, scene, states)
-            planned, free, kept = [], [], []
+            timed = TimedConflictLog(ex)
+            planned, free, kept, planned_async, free_async = [], [], [], [], []
             for rs in assigns:
                 outs = [plans[(k, r, sl % places.N_SLOTS)] for k, (r, sl) in enumerate(zip(rs, _slots(rs)))]
                 if not all(o.ok for o in outs):
                     continue
                 sched, unchecked = Schedule(scene.num_robots, conflict), Schedule(scene.num_robots)
+                line, line_free = Timeline(scene.num_robots, timed), Timeline(scene.num_robots)
                 for o, r, out in zip(seq, rs, outs):
                     sched.add_task(r, o, out.durations, out.motions)
                     unchecked.add_task(r, o, out.durations)
+                    line.add_task(r, o, out.durations, out.motions)
+                    line_free.add_task(r, o, out.durations)
                 planned.append(sched.makespan)
                 free.append(unchecked.makespan)
+                planned_async.append(line.makespan)
+                free_async.append(line_free.makespan)
                 kept.append(rs)
         finally:
             ex.close()
     fitted = [model_makespan(TimeModel(), scene, seq, rs) for rs in kept]
     old = [model_makespan(TimeModel(coefficients=None), scene, seq, rs) for rs in kept]
     with_rule = [tgraph_makespan(scene, seq, rs) for rs in kept]
+    with_rule_async = [tgraph_makespan(scene, seq, rs, "async") for rs in kept]
+    whole_async = [tgraph_makespan(scene, seq, rs, "async", whole_overlap) for rs in kept]
+    unchecked_async = [tgraph_makespan(scene, seq, rs, "async", lambda *_: False) for rs in kept]
     return {
         "n_objects": n_objects,
         "seed": seed,
@@ -207,11 +256,60 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
         "checks": conflict.checks,
         "rule": conflict.rule,
         "with_rule": with_rule,
+        "planned_async": planned_async,
+        "free_async": free_async,
+        "with_rule_async": with_rule_async,
+        "whole_async": whole_async,
+        "unchecked_async": unchecked_async,
+        "timed_checks": len(timed.memo),
         "old": old,
         "seconds": time.perf_counter() - t0,
         "plans": len(plans),
         "failed_plans": sum(not p.ok for p in plans.values()),
     }
+
+
+def whole_overlap(scene: Scene, a, start_a: float, b, start_b: float) -> bool:
+    """The timeline rule before the windows: ``actions_conflict`` over the whole overlap of the two intervals."""
+    lo, hi = max(start_a, start_b), min(start_a + a.duration, start_b + b.duration)
+    return hi > lo and actions_conflict(scene, a, b)
+
+
+def print_async(results: list[dict], t_sync: list[float]) -> None:
+    """The asynchronous schedule's part: geometric against planned timelines of the same assignments."""
+    print(
+        "\n| seed | scored | planned async best (s) | planned async mean (s) | tau window / planned async "
+        "| tau whole overlap / planned async | tau unchecked / planned async | tau sync rule / planned sync "
+        "| regret window (s) | regret whole (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    t_win, t_whole, t_free, reg_win, reg_whole = [], [], [], [], []
+    for r, ts in zip(results, t_sync):
+        p = np.array(r["planned_async"])
+        t_win.append(tau(r["with_rule_async"], p)), t_whole.append(tau(r["whole_async"], p))
+        t_free.append(tau(r["unchecked_async"], p))
+        reg_win.append(p[int(np.argmin(r["with_rule_async"]))] - p.min())
+        reg_whole.append(p[int(np.argmin(r["whole_async"]))] - p.min())
+        print(
+            f"| {r['seed']} | {len(p)} | {p.min():.2f} | {p.mean():.2f} | {t_win[-1]:.3f} | {t_whole[-1]:.3f} | "
+            f"{t_free[-1]:.3f} | {ts:.3f} | {reg_win[-1]:.2f} | {reg_whole[-1]:.2f} |"
+        )
+    print(
+        f"\nKendall tau, geometric mode against planned motions over the same assignments: "
+        f"sync (steps, the sync rule) mean {np.nanmean(t_sync):.3f}, median {np.nanmedian(t_sync):.3f}; "
+        f"async (timeline, time_model.actions_conflict_at) mean {np.nanmean(t_win):.3f}, median {np.nanmedian(t_win):.3f}"
+    )
+    print(
+        f"async with the whole-overlap rule: tau mean {np.nanmean(t_whole):.3f}; without conflicts: "
+        f"tau mean {np.nanmean(t_free):.3f}; regret (planned async s) window {np.mean(reg_win):.2f}, "
+        f"whole overlap {np.mean(reg_whole):.2f}"
+    )
+    planned = np.concatenate([r["planned_async"] for r in results])
+    sync = np.concatenate([r["planned"] for r in results])
+    print(
+        f"planned makespan over every scored assignment: sync mean {sync.mean():.2f} s, async mean "
+        f"{planned.mean():.2f} s ({100 * (1 - planned.mean() / sync.mean()):.1f} % lower)"
+    )
 
 
 def tau(a, b) -> float:
@@ -297,6 +395,7 @@ def main(argv: list[str] | None = None) -> None:
         f"median {np.nanmedian(t_rule):.3f}; regret mean {np.mean(reg_rule):.2f} s"
     )
     print(f"regret of the model's best (planned s): fitted mean {np.mean(reg):.2f}, old mean {np.mean(reg_old):.2f}")
+    print_async(results, t_rule)
     print(f"wall time {time.perf_counter() - t0:.0f} s ({args.workers} workers)")
 
 
