@@ -180,7 +180,7 @@ class MakespanCost:
             scene_at = chain.state(root, depth)
             self._durations[key] = (
                 self.time_model.task_durations(scene_at, robot, obj, slots[robot], self.speed),
-                task_motions(scene_at, robot, obj),
+                task_motions(scene_at, robot, obj, slots[robot]),
             )
         schedule = schedule.copy()
         durations, motions = self._durations[key]
@@ -302,7 +302,7 @@ class MakespanSearchPolicy(PlannedPolicy):
                 except ValueError:  # not accessible under the T-graph: unknown durations
                     self._known = False
                 else:
-                    self.executed.append((robot, obj, durations, task_motions(before, robot, obj)))
+                    self.executed.append((robot, obj, durations, task_motions(before, robot, obj, slot)))
         if self._known and scene.removed != frozenset(t[1] for t in self.executed):
             self._known = False
 
