@@ -32,7 +32,9 @@ def model_makespan(scene: Scene, tasks, prefix=(), schedule: str = "sync") -> fl
     for obj, r in tasks:
         if obj not in tgraph.accessible(scene, r):
             return None
-        timed.append((r, obj, MODEL.task_durations(scene, r, obj, slots[r], 1.0), task_motions(scene, r, obj, slots[r])))
+        timed.append(
+            (r, obj, MODEL.task_durations(scene, r, obj, slots[r], 1.0), task_motions(scene, r, obj, slots[r]))
+        )
         slots[r] += 1
         scene = scene.after_relocation(obj)
     if schedule == "async":
