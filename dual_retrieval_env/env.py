@@ -1,4 +1,4 @@
-"""``DualRetrieval-v0``: the Gymnasium environment (one allocation per turn)."""
+"""``DualRetrieval-v0`` and ``-v1``: the Gymnasium environment (one allocation per turn)."""
 
 from __future__ import annotations
 

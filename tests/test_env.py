@@ -1,4 +1,4 @@
-"""DualRetrieval-v0: the contract of docs/design.md, in both motion modes."""
+"""DualRetrieval-v0 and -v1: the contract of docs/design.md, in the geometric and planned modes and both schedules."""
 
 from __future__ import annotations
 
