@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> None:
         ("Timeline", "None", lambda: Timeline(2), timeline_add, False),
         ("Schedule", "pick-return", lambda: Schedule(2, pick_return), schedule_add, False),
         ("Timeline", "pick-return", lambda: Timeline(2, offset), timeline_add, False),
-        ("Timeline (no yield)", "pick-return", lambda: Timeline(2, offset, yield_returns=False), timeline_add, False),
+        ("Timeline (no yield)", "pick-return", lambda: Timeline(2, offset, yields=()), timeline_add, False),
         ("Schedule", "fork", lambda: Schedule(2, pick_return), schedule_add, True),
         ("Timeline", "fork", lambda: Timeline(2, offset), timeline_add, True),
     ]

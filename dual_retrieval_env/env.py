@@ -76,8 +76,9 @@ class DualRetrievalEnv(gym.Env):
       time (:class:`~dual_retrieval_env.mmas.timeline.Timeline`). Each arm starts its
       next action as soon as it is free, the previous object has left the shelf (for a
       pick) and its motion clears every overlapping motion or held pose of the other
-      arm at their time offsets; actions are delayed only at their start, and an empty
-      return to standby yields to the other arm's next pick. ``schedule.gantt()`` gives
+      arm at their time offsets; actions are delayed only at their start, and the other
+      arm's place and return yield to a new pick where that ends sooner (it waits at
+      standby or at its slot). ``schedule.gantt()`` gives
       rows ``(robot, kind, obj, start, end)`` in both.
 
     Every step's ``info`` holds ``action_mask``, ``scene`` (an immutable snapshot),

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from test_schedule import _motions, _name  # payloads (robot, name) a fake predicate tells apart
 
 from dual_retrieval_env.mmas.schedule import Hold, Schedule
-from dual_retrieval_env.mmas.timeline import Placed, Timeline, overlap_conflict
+from dual_retrieval_env.mmas.timeline import YIELDS, Placed, Timeline, overlap_conflict
 
 UNIT = (1.0, 1.0, 1.0, 1.0)
 LONG_PLACE = (2.0, 1.0, 3.0, 1.0)  # a place longer than the pick beside it: steps hide the difference
@@ -125,14 +125,14 @@ def test_gantt_and_timeline_rows():
     assert isinstance(first, Placed) and first.task == 0 and first.action.kind == "pick" and first.action.duration == 2
 
 
-# -- conflicts: delays at the start, holds, the candidates -------------------------------
+# -- conflicts: delays at the start, holds, the candidates (delays alone) ----------------
 def test_the_first_clear_candidate_wins_grid_or_end_time():
     # UNIT: r0 places 2-3; r1's pick, ready at 2, collides with that place while they overlap.
     def pick_beside_place(a, start_a, b, start_b):
         return {a.kind, b.kind} == {"pick", "place"}
 
     # Resolution 0.7: candidates 2, 2.7 (grid, still overlapping), 3 (the place's end) -> 3.
-    t, _ = build([(0, 1), (1, 2)], conflict=pick_beside_place, resolution=0.7)
+    t, _ = build([(0, 1), (1, 2)], conflict=pick_beside_place, resolution=0.7, yields=())
     assert rows(t, 1)[0] == ("pick", 3.0, 4.0)
 
     # An offset rule: the pick only collides if it starts within 0.6 s of the place's start.
@@ -140,7 +140,7 @@ def test_the_first_clear_candidate_wins_grid_or_end_time():
         return pick_beside_place(a, start_a, b, start_b) and abs(start_a - start_b) < 0.6
 
     # Candidates 2 (offset 0), 2.7 (offset 0.7, clear) -> 2.7, before the place has ended.
-    t, _ = build([(0, 1), (1, 2)], conflict=close_start, resolution=0.7)
+    t, _ = build([(0, 1), (1, 2)], conflict=close_start, resolution=0.7, yields=())
     assert rows(t, 1)[0] == ("pick", 2.7, 3.7)
 
 
@@ -148,7 +148,7 @@ def test_delayed_carry_out_holds_the_grasp_pose_and_is_checked():
     # UNIT, no yielding: r1 picks 2-3; its carry-out collides with r0's back (3-4), so it
     # starts at 4 and r1 holds its grasp pose 3-4: a "wait" interval, checked against the back.
     fake = Clashes(("carry_out", "back"))
-    t, _ = build([(0, 1), (1, 2)], conflict=fake, resolution=0.5, yield_returns=False)
+    t, _ = build([(0, 1), (1, 2)], conflict=fake, resolution=0.5, yields=())
     assert rows(t, 1) == [("pick", 2, 3), ("wait", 3, 4), ("standby", 4, 5), ("place", 5, 6), ("standby", 6, 7)]
     assert (("wait", "pick", "carry_out"), "back") in fake.asked
     hold = next(p.action for p in t.timeline if p.kind == "wait")
@@ -161,7 +161,7 @@ def test_conflicting_hold_restarts_the_task_from_the_next_pick_candidate():
     # inside the shelf while r0 returns (3-4), so the task restarts until the pick starts
     # at 3 and the carry-out follows it without a hold.
     fake = Clashes(("carry_out", "back"), (("wait", "pick", "carry_out"), "back"))
-    t, _ = build([(0, 1), (1, 2)], conflict=fake, resolution=0.5, yield_returns=False)
+    t, _ = build([(0, 1), (1, 2)], conflict=fake, resolution=0.5, yields=())
     assert rows(t, 1) == [("pick", 3, 4), ("standby", 4, 5), ("place", 5, 6), ("standby", 6, 7)]
 
 
@@ -188,13 +188,13 @@ def test_return_yields_to_the_next_pick():
     # T0 r0 (1, 1, 0.5, 1): 0-1, 1-2, place 2-2.5, back 2.5-3.5. r1's pick collides with the back.
     # Delays alone: the pick (ready at 2) waits for the back to end: 3.5-4.5, 4.5-5.5,
     # 5.5-6.5, 6.5-7.5 -> 7.5 s.
-    delays, _ = build([(0, 1)], SHORT_PLACE, Clashes(*PICK_VS_BACK), resolution=0.5, yield_returns=False)
+    delays, _ = build([(0, 1)], SHORT_PLACE, Clashes(*PICK_VS_BACK), resolution=0.5, yields=())
     delays.add_task(1, 2, UNIT, _motions(1))
     assert rows(delays, 1)[0] == ("pick", 3.5, 4.5) and delays.makespan == 7.5
     # Yielding: r1 picks 2-3 and carries out 3-4 while r0 holds at its slot from 2.5; the
     # back, scanned from 2.5, clears the pick at 3 (3-4); r1 places 4-5, returns 5-6 -> 6 s.
     fake = Clashes(*PICK_VS_BACK)
-    t, _ = build([(0, 1)], SHORT_PLACE, fake, resolution=0.5)
+    t, _ = build([(0, 1)], SHORT_PLACE, fake, resolution=0.5, yields=("return",))
     inc = t.add_task(1, 2, UNIT, _motions(1))
     assert rows(t, 0)[2:] == [("place", 2, 2.5), ("wait", 2.5, 3), ("standby", 3, 4)]
     assert rows(t, 1) == [("pick", 2, 3), ("standby", 3, 4), ("place", 4, 5), ("standby", 5, 6)]
@@ -206,20 +206,60 @@ def test_return_yields_to_the_next_pick():
 
 def test_return_keeps_its_place_when_the_held_pose_blocks_the_pick():
     # The arm held at the slot blocks the pick as well: yielding cannot help, and the task is
-    # placed with delays alone, as with yield_returns=False.
+    # placed with delays alone, as with yields=().
     clashes = (*PICK_VS_BACK, ("pick", ("wait", "place", "back")))
     timelines = []
-    for yield_returns in (True, False):
-        t, _ = build([(0, 1)], SHORT_PLACE, Clashes(*clashes), resolution=0.5, yield_returns=yield_returns)
+    for yields in (("return",), ()):
+        t, _ = build([(0, 1)], SHORT_PLACE, Clashes(*clashes), resolution=0.5, yields=yields)
         t.add_task(1, 2, UNIT, _motions(1))
         timelines.append(t.timeline)
     assert timelines[0] == timelines[1]
     assert [p.kind for p in timelines[0] if p.robot == 0] == ["pick", "standby", "place", "standby"]
 
 
+def test_place_and_return_yield_to_the_next_pick():
+    # UNIT by r0: pick 0-1, carry-out 1-2, place 2-3, back 3-4. r1's pick collides with r0's
+    # place and back. Delays alone: the pick waits for the back: 4-5, 5-6, 6-7, 7-8 -> 8 s.
+    # The return yields: the pick waits for the place (3-4), r1 carries out 4-5, r0's back
+    # clears the pick at 4 (4-5), r1 places 5-6 and returns 6-7 -> 7 s.
+    # The place yields: r0 holds at standby with its object from 2; r1 picks 2-3 and carries
+    # out 3-4; r0 places 3-4 (after the pick) and returns 4-5; r1 places 4-5, returns 5-6 -> 6 s.
+    clashes = (("pick", "place"), *PICK_VS_BACK)
+    makespans = {}
+    for yields in ((), ("return",), YIELDS):
+        t, _ = build([(0, 1)], UNIT, Clashes(*clashes), resolution=0.5, yields=yields)
+        t.add_task(1, 2, UNIT, _motions(1))
+        makespans[yields] = t.makespan
+    assert makespans == {(): 8.0, ("return",): 7.0, YIELDS: 6.0}
+    assert rows(t, 0) == [
+        ("pick", 0, 1),
+        ("standby", 1, 2),
+        ("wait", 2, 3),
+        ("place", 3, 4),
+        ("standby", 4, 5),
+    ]
+    assert rows(t, 1) == [("pick", 2, 3), ("standby", 3, 4), ("place", 4, 5), ("standby", 5, 6)]
+    hold = next(p.action for p in t.timeline if p.kind == "wait")
+    assert hold.motion == Hold((0, "carry_out"), (0, "place"))  # at standby, the object in hand
+
+
+def test_the_best_way_is_kept():
+    # Yielding is kept only where it ends sooner: with no clash the delays alone are as
+    # good, and the timeline is the unchecked one whatever the yields.
+    for yields in ((), YIELDS):
+        t, _ = build([(0, 1), (1, 2), (0, 3)], LONG_PLACE, Clashes(), resolution=0.5, yields=yields)
+        assert t.timeline == build([(0, 1), (1, 2), (0, 3)], LONG_PLACE)[0].timeline
+
+
+@pytest.mark.parametrize("yields", [("back",), ("return", "return"), "place"])
+def test_unknown_yields_are_refused(yields):
+    with pytest.raises(ValueError, match="yields"):
+        Timeline(2, yields=yields)
+
+
 def test_return_stays_for_a_task_of_the_same_robot():
-    for yield_returns in (True, False):
-        t, _ = build([(0, 1), (0, 2)], SHORT_PLACE, Clashes(*PICK_VS_BACK), yield_returns=yield_returns)
+    for yields in (YIELDS, ()):
+        t, _ = build([(0, 1), (0, 2)], SHORT_PLACE, Clashes(*PICK_VS_BACK), yields=yields)
         assert rows(t, 0)[3] == ("standby", 2.5, 3.5) and rows(t, 0)[4] == ("pick", 3.5, 4.5)
 
 
@@ -228,7 +268,7 @@ def test_abandon_last_frees_the_robot_from_its_carry_out():
     # (1, 1, 3, 1) by r0: 0-1, 1-2, place 2-5, back 5-6. r1 UNIT: pick 2-3, carry 3-4; its
     # place collides with r0's place, so it waits 4-5 (a hold) and places 5-6, back 6-7.
     fake = Clashes(("place", "place"))
-    t, _ = build([(0, 1)], (1.0, 1.0, 3.0, 1.0), fake, resolution=0.5, yield_returns=False)
+    t, _ = build([(0, 1)], (1.0, 1.0, 3.0, 1.0), fake, resolution=0.5, yields=())
     t.add_task(1, 2, UNIT, _motions(1))
     assert rows(t, 1) == [("pick", 2, 3), ("standby", 3, 4), ("wait", 4, 5), ("place", 5, 6), ("standby", 6, 7)]
     t.abandon_last()
@@ -354,6 +394,10 @@ def check_no_conflict(t, conflict):
                 assert not conflict(p.action, p.start, q.action, q.start), (p, q)
 
 
+#: Every subset of the yielding orders, in their order.
+WAYS = st.sampled_from([(), ("return",), ("place",), YIELDS])
+
+
 def check_invariants(t, conflict):
     """Order, holds, the shelf rule, no conflicting overlap, the bound and the measures."""
     check_robot_order(t)
@@ -366,9 +410,9 @@ def check_invariants(t, conflict):
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.integers(1, 3), TASKS, st.booleans())
-def test_unchecked_timeline_is_never_slower_than_the_steps(num_robots, tasks, yield_returns):
-    t, total = play(num_robots, tasks, abandon=False, yield_returns=yield_returns)
+@given(st.integers(1, 3), TASKS, WAYS)
+def test_unchecked_timeline_is_never_slower_than_the_steps(num_robots, tasks, yields):
+    t, total = play(num_robots, tasks, abandon=False, yields=yields)
     steps = Schedule(num_robots)
     for k, (robot, durations, _) in enumerate(tasks):
         steps.add_task(robot % num_robots, k, durations)
@@ -377,7 +421,7 @@ def test_unchecked_timeline_is_never_slower_than_the_steps(num_robots, tasks, yi
     assert t.conflict_delay() == 0.0
     check_invariants(t, None)
     # A predicate that never fires gives the same timeline, yielding or not.
-    never, _ = play(num_robots, tasks, lambda *_: False, abandon=False, yield_returns=yield_returns)
+    never, _ = play(num_robots, tasks, lambda *_: False, abandon=False, yields=yields)
     assert never.timeline == t.timeline
 
 
@@ -387,14 +431,14 @@ def test_unchecked_timeline_is_never_slower_than_the_steps(num_robots, tasks, yi
     TASKS,
     st.integers(0, 10_000),
     st.sampled_from([0.1, 0.25, 0.5, 1.0]),
-    st.booleans(),
+    WAYS,
 )
-def test_invariants_under_a_random_conflict_rule(num_robots, tasks, seed, resolution, yield_returns):
+def test_invariants_under_a_random_conflict_rule(num_robots, tasks, seed, resolution, yields):
     conflict = random_conflict(seed)
-    t, total = play(num_robots, tasks, conflict, resolution=resolution, yield_returns=yield_returns)
+    t, total = play(num_robots, tasks, conflict, resolution=resolution, yields=yields)
     assert math.isclose(total, t.makespan, abs_tol=1e-9)
     check_invariants(t, conflict)
-    again, _ = play(num_robots, tasks, conflict, resolution=resolution, yield_returns=yield_returns)
+    again, _ = play(num_robots, tasks, conflict, resolution=resolution, yields=yields)
     assert again.timeline == t.timeline, "deterministic"
 
 

@@ -103,7 +103,7 @@ def replay(
         conflict: ``conflict(a, b)`` for ``"sync"``, ``conflict(a, start_a, b, start_b)``
             for ``"async"``; None: no conflicts.
         schedule: ``"sync"`` (a :class:`Schedule`) or ``"async"`` (a :class:`Timeline`,
-            as the env's: its default resolution, returns yielding).
+            as the env's: its default resolution and yielding orders).
     """
     sequencer = Schedule(num_robots, conflict) if schedule == "sync" else Timeline(num_robots, conflict)
     for robot, obj, durations, *motions in tasks:

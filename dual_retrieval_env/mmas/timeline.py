@@ -34,20 +34,30 @@ The model.
   its pick (the continuous form of ``Schedule`` pushing a task one step later).
 * A robot idle *between* tasks stands at its standby pose, which the sequencer
   assumes clear of the other arms (the paper's rule, as in ``Schedule``): not checked.
-* Turn-taking coordination (``yield_returns``): a pick collides with the other arm's
-  empty return to standby almost always, because the standby poses sit at the
-  shelf's opening, in the picking arm's way. Delays alone would then hold every pick
-  until the other arm is back. So the last task's return is placed *provisionally*;
-  when the next task is given to another robot the return yields: the new task's pick
-  and carry-out are placed first while the returning arm holds its place-end pose at
-  the slot (a hold both must clear; as far as they know, the arm is still there when
-  they end), then the return is placed again at its earliest clear start after the
-  place, then the new task's place and return. Yielding is tried only while the pick
-  can start before the provisional return would have ended (later, the arm would
-  have been back anyway); if it fails there (the held pose blocks the pick, or the
-  return finds no clear start whose hold clears), the return keeps its place and the
-  task is placed with delays alone. A task by the same robot leaves the return as
-  placed.
+* Turn-taking coordination (``yields``): a pick collides with the other arm's empty
+  return to standby almost always, and often with its place, because the standby
+  poses sit at the shelf's opening, in the picking arm's way. Delays alone would then
+  hold every pick until the other arm is back. So the last task's place and return
+  are placed *provisionally*; when the next task is given to another robot, they may
+  yield to it. Each way is tried on a copy of the timeline, and the one with the
+  smallest makespan is kept (ties: the earliest end of the new carry-out, then the
+  first tried):
+
+  - delays alone: the new task is placed after everything, each action at its first
+    clear start;
+  - ``"return"`` yields: the new task's pick and carry-out are placed first while the
+    returning arm holds its place-end pose at the slot (a hold both must clear; as far
+    as they know, the arm is still there when they end), then the return again at its
+    earliest clear start after the place, then the new task's place and return;
+  - ``"place"`` yields: the same, but the arm holds its carry-out's end pose at
+    standby, the object in hand, and its place and return are placed again after the
+    new carry-out. The pick runs while the shelf is free, which is the bottleneck
+    (``lower_bound``), and the arm outside waits instead.
+
+  A way is tried only while the new pick can start before the yielding action would
+  have ended (later, the arm would have been through anyway). A task by the same robot
+  leaves the last task as placed. The yielding actions start after the last carry-out
+  ended, so nothing before :attr:`Timeline.fixed_time` moves.
 
 Makespan = the end of the last interval placed, the provisional return included, so
 the increments :meth:`Timeline.add_task` returns add up to it. Without ``conflict``
@@ -123,15 +133,39 @@ class Placed(NamedTuple):
 
 
 class _OpenHold(NamedTuple):
-    """The returning arm's pose at its place slot while its return yields (end unknown yet)."""
+    """A yielding robot's held pose while the new task goes first (its end is not known yet)."""
 
-    place: Action
-    ret: Action
+    before: Action
+    after: Action
     start: float
 
     def until(self, end: float) -> Action:
         """The hold as long as needed to reach ``end`` (the end of what it is checked against)."""
-        return hold_action(self.place, self.ret, end - self.start)
+        return hold_action(self.before, self.after, end - self.start)
+
+
+class _Yield(NamedTuple):
+    """One way for the last task's robot to make way for a new task of another robot.
+
+    Attributes:
+        robot: The yielding robot.
+        keep: How many of its intervals stay placed.
+        before: The action whose end pose it holds while the new task goes first.
+        start: When that hold starts (the end of ``before``).
+        until: Yielding is tried only for new picks starting before this (s).
+        actions: Its actions placed again after the new carry-out.
+    """
+
+    robot: int
+    keep: int
+    before: Action
+    start: float
+    until: float
+    actions: tuple[Action, ...]
+
+
+#: The yielding orders :class:`Timeline` tries, in order (module docs).
+YIELDS: tuple[str, ...] = ("return", "place")
 
 
 class Timeline:
@@ -144,14 +178,16 @@ class Timeline:
             None: never (the event-driven timeline of the precedence constraints).
         resolution: Spacing (s) of the candidate start times scanned after an action's
             ready time, besides the other robots' end times.
-        yield_returns: Whether the last task's return yields to the next task of another
-            robot (module docs); False: every action is placed once, in task order.
+        yields: The yielding orders tried when a task follows another robot's
+            (:data:`YIELDS`, module docs): ``"return"``, its return waits at the slot;
+            ``"place"``, its place and return wait at standby. Empty: delays alone, every
+            action placed once, in task order.
 
     Attributes:
         num_robots: Number of robots.
         conflict: The collision predicate, or None.
         resolution: Candidate spacing (s).
-        yield_returns: Whether returns yield to the next pick.
+        yields: The yielding orders tried.
         tasks: ``(robot, obj)`` pairs in execution order.
         abandoned: Indices of tasks whose object was dropped during its carry-out.
     """
@@ -162,7 +198,7 @@ class Timeline:
         conflict: OffsetConflictFn | None = None,
         *,
         resolution: float = 0.1,
-        yield_returns: bool = True,
+        yields: Sequence[str] = YIELDS,
     ) -> None:
         if num_robots < 1:
             raise ValueError(f"num_robots must be >= 1, got {num_robots}")
@@ -171,7 +207,13 @@ class Timeline:
         self.num_robots = num_robots
         self.conflict = conflict
         self.resolution = float(resolution)
-        self.yield_returns = bool(yield_returns)
+        unknown = [w for w in yields if w not in YIELDS]
+        if unknown or len(set(yields)) != len(yields):
+            raise ValueError(f"yields must be distinct names from {YIELDS}, got {tuple(yields)}")
+        self.yields = tuple(yields)
+        # Conflict verdicts of the current add_task, by (id(a), start_a, id(b), start_b):
+        # its ways re-check the same pairs. Values keep a and b alive, so ids stay theirs.
+        self._memo: dict[tuple[int, float, int, float], tuple[bool, Action, Action]] = {}
         self.tasks: list[Pair] = []
         self.abandoned: set[int] = set()
         self._durations: list[tuple[float, ...]] = []  # per task, for the bounds and the unchecked replay
@@ -189,7 +231,7 @@ class Timeline:
         """
         new = Timeline.__new__(Timeline)
         new.num_robots, new.conflict = self.num_robots, self.conflict
-        new.resolution, new.yield_returns = self.resolution, self.yield_returns
+        new.resolution, new.yields, new._memo = self.resolution, self.yields, {}
         new.tasks = list(self.tasks)
         new.abandoned = set(self.abandoned)
         new._durations = list(self._durations)
@@ -225,7 +267,7 @@ class Timeline:
 
         Returns:
             How much the makespan changed (s); the increments add up to the makespan. It
-            is never negative without ``conflict`` or ``yield_returns``. A yielding
+            is never negative without ``conflict`` or ``yields``. A yielding
             return may start earlier than it did (the new task's end times are new
             candidate starts), so with both an increment can in principle be negative.
 
@@ -243,8 +285,9 @@ class Timeline:
         actions = [Action(robot, kind, obj, d, task, m) for kind, d, m in zip(TASK_ACTIONS, durations, motions)]
         if self.conflict is None:
             self._place_unchecked(actions)
-        elif not self._place_yielding(actions):
-            self._place_checked(actions)
+        else:
+            self._place_coordinated(actions)
+            self._memo.clear()
         carry_out = actions[1]
         self._shelf_free = next(p.end for p in reversed(self._items[robot]) if p.action is carry_out)
         self.tasks.append(Pair(robot, obj))
@@ -354,61 +397,82 @@ class Timeline:
                 return
             lo = self._next_candidate(robot, ready, pick_start)
 
-    def _place_yielding(self, actions: Sequence[Action]) -> bool:
-        """Place a task with the last task's return yielding to it; False: not tried or failed.
+    def _place_coordinated(self, actions: Sequence[Action]) -> None:
+        """Place a task by delays alone and by every yielding order open to it; keep the best.
 
-        On False the timeline is as it was (the return back in its provisional place).
+        Each way is tried on a copy; the one with the smallest makespan is kept, ties to
+        the earliest release of the shelf, then to the first tried (delays alone first).
         """
-        found = self._yielding_return(actions[0].robot)
-        if found is None:
-            return False
-        place, hold, ret = found
-        removed = self._items[ret.robot][-2 if hold else -1 :]
-        self._truncate(ret.robot, len(self._items[ret.robot]) - len(removed))
-        if self._try_yield(actions, place, ret):
-            return True
-        for p in removed:
-            self._append(p.action, p.start, p.end)
-        return False
+        robot = actions[0].robot
+        best: Timeline | None = None
+        for way in (None, *self._yields(robot)):
+            trial = self.copy()
+            trial._memo = self._memo
+            if way is None:
+                trial._place_checked(actions)
+            elif not trial._try_yield(actions, way):
+                continue
+            if best is None or trial._score(actions) < best._score(actions):
+                best = trial
+        self._items, self._ends = best._items, best._ends
 
-    def _yielding_return(self, robot: int) -> tuple[Placed, Placed | None, Placed] | None:
-        """The last task's place, hold before its return and return, if that return yields to ``robot``."""
-        if not self.yield_returns or not self.tasks:
-            return None
+    def _score(self, actions: Sequence[Action]) -> tuple[float, float]:
+        """(makespan, end of the new task's carry-out): what :meth:`_place_coordinated` minimises."""
+        carry_out = actions[1]
+        return self.makespan, next(p.end for p in reversed(self._items[carry_out.robot]) if p.action is carry_out)
+
+    def _yields(self, robot: int) -> list[_Yield]:
+        """The ways the last task's robot can make way for a new task of ``robot`` (module docs)."""
+        if not self.yields or not self.tasks:
+            return []
         last = len(self.tasks) - 1
         other = self.tasks[-1].robot
         if other == robot or last in self.abandoned:
-            return None
+            return []
         items = self._items[other]
-        hold = items[-2] if items[-2].kind == "wait" else None  # a wait just before the return is its hold
-        return items[-3 if hold else -2], hold, items[-1]
+        # The last task's intervals, from its end: return, [hold], place, [hold], carry-out.
+        k_ret = len(items) - 1
+        k_place = k_ret - (2 if items[k_ret - 1].kind == "wait" else 1)
+        k_carry = k_place - (2 if items[k_place - 1].kind == "wait" else 1)
+        place, ret, carry = items[k_place], items[k_ret], items[k_carry]
+        ways = {
+            "return": _Yield(other, k_place + 1, place.action, place.end, ret.end, (ret.action,)),
+            "place": _Yield(other, k_carry + 1, carry.action, carry.end, place.end, (place.action, ret.action)),
+        }
+        return [ways[w] for w in self.yields]
 
-    def _try_yield(self, actions: Sequence[Action], place: Placed, ret: Placed) -> bool:
-        """The yielding order (module docs) from each candidate pick start before ``ret`` ended."""
+    def _try_yield(self, actions: Sequence[Action], way: _Yield) -> bool:
+        """The yielding order from each candidate pick start before ``way.until``; False: none fits.
+
+        The yielding robot's actions from ``way.actions`` on are taken off; the new task's
+        pick and carry-out are placed while that robot holds the pose ``way.before``
+        ended in (a hold both must clear), then the yielding actions again at their
+        earliest clear starts, then the new task's place and return.
+        """
+        self._truncate(way.robot, way.keep)
         robot = actions[0].robot
         mark = len(self._items[robot])
-        held = _OpenHold(place.action, ret.action, place.end)
+        held = _OpenHold(way.before, way.actions[0], way.start)
         ready = lo = self._ready(robot)
         while True:
             placed, pick_start = self._place_chain(actions[:2], None, ready, lo, held)
-            if pick_start >= ret.end:  # the arm would have been back by then: yielding gains nothing
+            if pick_start >= way.until:  # the arm would have been through by then: yielding gains nothing
                 self._truncate(robot, mark)
                 return False
-            if placed and self._place_after_yield(actions, place, ret):
+            if placed and self._place_after_yield(actions, way):
                 return True
             self._truncate(robot, mark)
             lo = self._next_candidate(robot, ready, pick_start)
 
-    def _place_after_yield(self, actions: Sequence[Action], place: Placed, ret: Placed) -> bool:
-        """After the new pick and carry-out: the return again, then the new place and return."""
-        mark = len(self._items[ret.robot])
-        placed, _ = self._place_chain([ret.action], place.action, place.end, place.end, None)
+    def _place_after_yield(self, actions: Sequence[Action], way: _Yield) -> bool:
+        """After the new pick and carry-out: the yielding actions again, then the new place and return."""
+        placed, _ = self._place_chain(way.actions, way.before, way.start, way.start, None)
         if not placed:
             return False
         carry_out_end = self._ends[actions[0].robot][-1]
         placed, _ = self._place_chain(actions[2:], actions[1], carry_out_end, carry_out_end, None)
         if not placed:
-            self._truncate(ret.robot, mark)
+            self._truncate(way.robot, way.keep)
         return placed
 
     def _place_chain(
@@ -492,9 +556,17 @@ class Timeline:
                 b = items[i]
                 if b.start >= end:
                     break
-                if b.end > b.start and conflict(action, start, b.action, b.start):
+                if b.end > b.start and self._conflict(action, start, b.action, b.start):
                     return False
         return held is None or end <= held.start or not conflict(action, start, held.until(end), held.start)
+
+    def _conflict(self, a: Action, start_a: float, b: Action, start_b: float) -> bool:
+        """``conflict``, remembered for the current :meth:`add_task` (module docs)."""
+        key = (id(a), start_a, id(b), start_b)
+        hit = self._memo.get(key)
+        if hit is None:
+            hit = self._memo[key] = (self.conflict(a, start_a, b, start_b), a, b)
+        return hit[0]
 
     def _append(self, action: Action, start: float, end: float) -> float:
         """Put ``action`` at [start, end) after its robot's last interval; return ``end``."""

@@ -273,6 +273,23 @@ class MotionPlanner(Segments, Execution):
         ]
         return tr, slot
 
+    def shelf_exit(self, carry_out: Trajectory, radius: float) -> float:
+        """When the carried object has left the shelf: seconds into ``carry_out``.
+
+        The first time stamp at which the carried cylinder lies wholly in front of the
+        opening (the grasp frame is on its axis, ``y + radius <= 0``); the end of the
+        motion if it never does. The object moves between stamps, so this is never early.
+        """
+        arm = self.robots[carry_out.robot]
+        try:
+            for t, q in zip(carry_out.t, carry_out.q):
+                arm.set_q(q)
+                if arm.ee_position()[1] + radius <= 0.0:
+                    return float(t)
+        finally:
+            arm.reset()
+        return carry_out.duration
+
     def _plan_place(
         self, scene: Scene, arm: Panda, layout: ArmLayout, obj: int, free
     ) -> tuple[np.ndarray, np.ndarray, int]:
