@@ -10,6 +10,11 @@ reports on the other half: n, Pearson r, mean error (model - planned), mean
 absolute error, mean planned and mean model duration. The fitted coefficients are
 printed as a ``DEFAULT_COEFFICIENTS`` literal for ``time_model.py`` and saved as JSON.
 
+The shelf-exit model (``time_model.EXIT_FEATURES``: when the carried object has left
+the shelf, in seconds into the carry-out, which planned mode measures on the
+trajectory) is fitted and reported the same way, with the share of held-out tasks it
+releases early (before the planned exit), and printed as ``DEFAULT_EXIT_COEFFICIENTS``.
+
     python benchmarks/calibrate_time_model.py --episodes 40 --n-objects 12 20 --workers 2
 
 ``--data FILE`` caches the collected tasks (re-runs only fit); ``--ranking`` adds
@@ -74,6 +79,16 @@ def record_episode(job: tuple[str, int, int]) -> list[dict]:
                 return out
 
             planner.plan_task = logged
+            executor, exits = base._executor, []
+            plan = executor.plan
+
+            def plan_logged(scene, robot, obj):
+                out = plan(scene, robot, obj)
+                if out.ok:
+                    exits.append(out.shelf_exit)
+                return out
+
+            executor.plan = plan_logged
             policy = make_policy(policy_name)
             policy.reset(seed=seed)
             rows, slots, done = [], [0] * base.num_robots, False
@@ -98,6 +113,7 @@ def record_episode(job: tuple[str, int, int]) -> list[dict]:
                         "slot": slots[robot],
                         "approach": used[-1] if used else None,
                         "durations": durations,
+                        "shelf_exit": exits[-1],
                     }
                 )
                 slots[robot] += 1
@@ -151,6 +167,32 @@ def predict(model: time_model.TimeModel, rows: list[dict]) -> np.ndarray:
     return np.array(
         [model.task_durations(Scene.from_dict(r["scene"]), r["robot"], r["obj"], r["slot"], 1.0) for r in rows]
     )
+
+
+def exit_features(rows: list[dict]) -> np.ndarray:
+    """(n, F) matrix of :data:`time_model.EXIT_FEATURES` of the recorded tasks."""
+    names = {"exit": time_model.EXIT_FEATURES}
+    return np.array(
+        [
+            time_model.task_features(Scene.from_dict(r["scene"]), r["robot"], r["obj"], r["slot"], names)["exit"]
+            for r in rows
+        ]
+    )
+
+
+def exit_report(rows: list[dict], train: np.ndarray) -> tuple[dict[str, float], str]:
+    """The shelf-exit fit on the fitting half, reported on the held-out half, and its literal."""
+    X, y = exit_features(rows), np.array([r["shelf_exit"] for r in rows], float)
+    coef = dict(zip(time_model.EXIT_FEATURES, (float(v) for v in fit(X[train], y[train]))))
+    model = time_model.TimeModel(exit_coefficients=coef)
+    carry = np.array([r["durations"][1] for r in rows])
+    pred = np.array([min(max(float(X[i] @ list(coef.values())), 0.0), carry[i]) for i in range(len(rows))])
+    held = report(pred[~train], y[~train])
+    held["early"] = float(np.mean(pred[~train] < y[~train] - 1e-9))
+    held["fraction"] = float(np.mean(y[~train] / carry[~train]))
+    assert model.exit_coefficients == coef
+    literal = "DEFAULT_EXIT_COEFFICIENTS = {" + ", ".join(f"{n!r}: {v:.4f}" for n, v in coef.items()) + "}"
+    return held, literal
 
 
 # -- fit ---------------------------------------------------------------------------------
@@ -228,6 +270,13 @@ def main(argv: list[str] | None = None) -> None:
     print(table(old, f"\nold distance model (ee_speed {legacy.ee_speed} m/s), held-out half:"))
     print(table(fitted, "\nrefit, fitting half:"))
     print(table(held, "\nrefit, held-out half:"))
+    exit_held, exit_literal = exit_report(rows, train)
+    print(table({"shelf_exit": exit_held}, "\nshelf exit, refit, held-out half:"))
+    print(
+        f"held-out tasks released early: {100 * exit_held['early']:.1f} %; "
+        f"planned exit at {100 * exit_held['fraction']:.1f} % of the carry-out on average"
+    )
+    print(exit_literal)
     print("\nDEFAULT_COEFFICIENTS = {")
     for k, c in coefs.items():
         print(f"    {k!r}: {{" + ", ".join(f"{n!r}: {v:.4f}" for n, v in c.items()) + "},")

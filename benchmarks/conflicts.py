@@ -543,7 +543,7 @@ _GEOMETRIC = {
 
 WindowMap = dict[tuple[str, str], tuple[tuple[float, float], tuple[float, float]]]
 #: The roles of the arm going into or out of the shelf: the first of a window's pair.
-MOVERS = ("pick", "carry_out", "wait_grasp")
+MOVERS = time_model.MOVERS
 
 
 class Point(NamedTuple):
@@ -616,7 +616,7 @@ def fit_windows(pts: Sequence[Point], step: float = 0.05) -> WindowMap:
     """Per pair of roles, the windows that make the fewest wrong verdicts on the sweeps of ``pts``.
 
     Only pairs whose arm going in or out (a pick, a carry-out, the hold between them)
-    enters on the other robot's side (``time_model.pick_conflict``) can conflict; for
+    passes on the other robot's side (``time_model.crosses``) can conflict; for
     those the two windows (fractions of each duration; a hold's is all of it) are
     searched on a grid of ``step``, the errors (false positives plus false negatives) of
     every cell counted at once. Ties go to the widest windows (the cautious side outside
@@ -630,13 +630,13 @@ def fit_windows(pts: Sequence[Point], step: float = 0.05) -> WindowMap:
         if p.source != "sweep":
             continue
         m, o, sm, so = (p.a, p.b, p.start_a, p.start_b)
-        if time_model.action_role(m) not in MOVERS:
-            m, o, sm, so = o, m, so, sm
         rm, ro = time_model.action_role(m), time_model.action_role(o)
-        if rm not in MOVERS or ro in MOVERS:
+        # The mover first; of two movers (a pick beside a carry-out), the one first in MOVERS.
+        if rm not in MOVERS or (ro in MOVERS and MOVERS.index(ro) < MOVERS.index(rm)):
+            m, o, sm, so, rm, ro = o, m, so, sm, ro, rm
+        if rm not in MOVERS:
             continue
-        entry = time_model.task_entry_x(m)
-        side = entry is not None and time_model.pick_conflict(p.scene, m.robot, o.robot, entry)
+        side = time_model.crosses(p.scene, m, o)
         groups[(rm, ro)].append((sm, m.duration, so, o.duration, p.verdict, side))
     out: WindowMap = {}
     for key, rows in sorted(groups.items()):

@@ -132,7 +132,7 @@ def tgraph_makespan(scene: Scene, seq: list[int], robots: tuple[int, ...], sched
         schedule = Timeline(scene.num_robots, at)
     for o, r in zip(seq, robots):
         out = ex.plan(s, r, o)
-        schedule.add_task(r, o, out.durations, out.motions)
+        schedule.add_task(r, o, out.durations, out.motions, out.shelf_exit)
         ex.execute(schedule, s, r, o, out)
         s = s.without(o)
     return schedule.makespan
@@ -229,8 +229,8 @@ def instance(job: tuple[int, int, int, int, int]) -> dict | None:
                 for o, r, out in zip(seq, rs, outs):
                     sched.add_task(r, o, out.durations, out.motions)
                     unchecked.add_task(r, o, out.durations)
-                    line.add_task(r, o, out.durations, out.motions)
-                    line_free.add_task(r, o, out.durations)
+                    line.add_task(r, o, out.durations, out.motions, out.shelf_exit)
+                    line_free.add_task(r, o, out.durations, shelf_exit=out.shelf_exit)
                 planned.append(sched.makespan)
                 free.append(unchecked.makespan)
                 planned_async.append(line.makespan)

@@ -326,7 +326,7 @@ class DualRetrievalEnv(gym.Env):
         else:
             before = self._schedule.makespan
             with self._clock:  # sequencing is TAMP too (its conflict checks plan the arms' timing)
-                self._schedule.add_task(robot, obj, outcome.durations, outcome.motions)
+                self._schedule.add_task(robot, obj, outcome.durations, outcome.motions, outcome.shelf_exit)
             result = self._executor.execute(self._schedule, self.scene, robot, obj, outcome)
             self._take(result)
             executed = result.info

@@ -32,9 +32,8 @@ def model_makespan(scene: Scene, tasks, prefix=(), schedule: str = "sync") -> fl
     for obj, r in tasks:
         if obj not in tgraph.accessible(scene, r):
             return None
-        timed.append(
-            (r, obj, MODEL.task_durations(scene, r, obj, slots[r], 1.0), task_motions(scene, r, obj, slots[r]))
-        )
+        durations, out = MODEL.task_timing(scene, r, obj, slots[r], 1.0)
+        timed.append((r, obj, durations, task_motions(scene, r, obj, slots[r]), out))
         slots[r] += 1
         scene = scene.after_relocation(obj)
     if schedule == "async":

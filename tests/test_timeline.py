@@ -263,6 +263,36 @@ def test_return_stays_for_a_task_of_the_same_robot():
         assert rows(t, 0)[3] == ("standby", 2.5, 3.5) and rows(t, 0)[4] == ("pick", 3.5, 4.5)
 
 
+# -- the shelf is free once the object has left it ---------------------------------------
+def test_next_pick_starts_when_the_object_has_left_the_shelf():
+    # UNIT by r0 with its object out 0.4 s into the carry-out (1-2): r1's pick may start at
+    # 1.4, not 2; the rest runs as the robots allow: r1 1.4-2.4, 2.4-3.4, 3.4-4.4, 4.4-5.4.
+    t = Timeline(2)
+    t.add_task(0, 1, UNIT, shelf_exit=0.4)
+    assert t.fixed_time == pytest.approx(1.4)
+    t.add_task(1, 2, UNIT)
+    assert [(k, pytest.approx(s), pytest.approx(e)) for k, s, e in rows(t, 1)][0] == ("pick", 1.4, 2.4)
+    assert t.makespan == pytest.approx(5.4) and t.fixed_time == pytest.approx(3.4)
+    # The bound counts the shelf up to the exit: 1 + 0.4, then r1's whole task.
+    assert t.lower_bound() == pytest.approx(5.4)
+
+
+def test_a_pick_beside_the_carry_out_is_checked():
+    # The pick may now overlap the rest of the carry-out (1.4-2), so the rule is asked; a
+    # clash there delays the pick to the carry-out's end, as without the exit.
+    fake = Clashes(("pick", "carry_out"))
+    t = Timeline(2, fake, resolution=0.5, yields=())
+    t.add_task(0, 1, UNIT, _motions(0), shelf_exit=0.4)
+    t.add_task(1, 2, UNIT, _motions(1))
+    assert ("pick", "carry_out") in fake.asked and rows(t, 1)[0] == ("pick", 2.0, 3.0)
+
+
+@pytest.mark.parametrize("shelf_exit", [-0.1, 1.5, math.nan, "0.5"])
+def test_bad_shelf_exits_are_refused(shelf_exit):
+    with pytest.raises(ValueError, match="shelf_exit"):
+        Timeline(2).add_task(0, 1, UNIT, shelf_exit=shelf_exit)
+
+
 # -- abandon (physics mode: the object was dropped during its carry-out) ---------------
 def test_abandon_last_frees_the_robot_from_its_carry_out():
     # (1, 1, 3, 1) by r0: 0-1, 1-2, place 2-5, back 5-6. r1 UNIT: pick 2-3, carry 3-4; its
@@ -343,15 +373,18 @@ def random_conflict(seed, rate=3):
 
 
 DURATION = st.one_of(st.just(0.0), st.floats(0.05, 3.0))
-TASKS = st.lists(st.tuples(st.integers(0, 2), st.tuples(*[DURATION] * 4), st.booleans()), min_size=1, max_size=7)
+#: When the object leaves the shelf, as a share of the carry-out (None: at its end).
+EXIT = st.one_of(st.none(), st.just(0.0), st.floats(0.0, 1.0))
+TASKS = st.lists(st.tuples(st.integers(0, 2), st.tuples(*[DURATION] * 4), st.booleans(), EXIT), min_size=1, max_size=7)
 
 
 def play(num_robots, tasks, conflict=None, abandon=True, **kwargs):
-    """Timeline of ``tasks`` [(robot, durations, abandon?), ...]; also the summed increments."""
+    """Timeline of ``tasks`` [(robot, durations, abandon?, exit share), ...]; also the summed increments."""
     t = Timeline(num_robots, conflict, **kwargs)
     total = 0.0
-    for k, (robot, durations, dropped) in enumerate(tasks):
-        total += t.add_task(robot % num_robots, k, durations, _motions(robot % num_robots))
+    for k, (robot, durations, dropped, share) in enumerate(tasks):
+        out = None if share is None else share * durations[1]
+        total += t.add_task(robot % num_robots, k, durations, _motions(robot % num_robots), out)
         if abandon and dropped:
             before = t.makespan
             t.abandon_last()
@@ -374,7 +407,7 @@ def check_robot_order(t):
 
 
 def check_tasks_and_shelf(t):
-    """Every task has its four actions (two if abandoned); a pick waits for the previous carry-out."""
+    """Every task has its four actions (two if abandoned); a pick waits for the previous object's exit."""
     actions = {}
     for p in t.timeline:
         if p.kind != "wait":
@@ -382,7 +415,10 @@ def check_tasks_and_shelf(t):
     for k, acts in actions.items():
         expected = ["pick", "standby"] if k in t.abandoned else ["pick", "standby", "place", "standby"]
         assert [p.kind for p in acts] == expected
-        assert k == 0 or acts[0].start >= actions[k - 1][1].end - 1e-12, "shelf rule"
+        if k:
+            carry_out, out = actions[k - 1][1], t._exits[k - 1]
+            exit_time = carry_out.end if out is None else carry_out.start + out
+            assert acts[0].start >= exit_time - 1e-12, "shelf rule"
 
 
 def check_no_conflict(t, conflict):
@@ -414,7 +450,7 @@ def check_invariants(t, conflict):
 def test_unchecked_timeline_is_never_slower_than_the_steps(num_robots, tasks, yields):
     t, total = play(num_robots, tasks, abandon=False, yields=yields)
     steps = Schedule(num_robots)
-    for k, (robot, durations, _) in enumerate(tasks):
+    for k, (robot, durations, *_) in enumerate(tasks):
         steps.add_task(robot % num_robots, k, durations)
     assert t.makespan <= steps.makespan + 1e-9
     assert math.isclose(total, t.makespan, abs_tol=1e-9)
@@ -450,7 +486,7 @@ def test_copies_are_independent(num_robots, tasks, seed):
     t, _ = play(num_robots, head, conflict, abandon=False)
     before = t.timeline
     c = t.copy()
-    robot, durations, _ = tail
+    robot, durations, *_ = tail
     c.add_task(robot % num_robots, 99, durations, _motions(robot % num_robots))
     assert t.timeline == before and len(c.tasks) == len(t.tasks) + 1
     whole, _ = play(num_robots, head, conflict, abandon=False)

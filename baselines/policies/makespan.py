@@ -83,7 +83,8 @@ from dual_retrieval_env.world.pairs import ActionCodec
 from dual_retrieval_env.world.scene import Scene
 
 #: An executed task: (robot, object, durations of pick, standby, place, standby), and
-#: optionally its motion payloads (:func:`~dual_retrieval_env.mmas.time_model.task_motions`) for the conflict rule.
+#: optionally its motion payloads (:func:`~dual_retrieval_env.mmas.time_model.task_motions`) for the conflict rule
+#: and its shelf exit (seconds into the carry-out, :meth:`TimeModel.shelf_exit`) for the timeline.
 Task = tuple
 #: What a makespan is predicted with: the synchronised :class:`Schedule` or the :class:`Timeline`.
 Sequencer = Schedule | Timeline
@@ -99,15 +100,15 @@ def replay(
 
     Args:
         num_robots: Number of robots.
-        tasks: The tasks, in order, with their durations (and motion payloads).
+        tasks: The tasks, in order, with their durations (and motion payloads, shelf exits).
         conflict: ``conflict(a, b)`` for ``"sync"``, ``conflict(a, start_a, b, start_b)``
             for ``"async"``; None: no conflicts.
         schedule: ``"sync"`` (a :class:`Schedule`) or ``"async"`` (a :class:`Timeline`,
             as the env's: its default resolution and yielding orders).
     """
     sequencer = Schedule(num_robots, conflict) if schedule == "sync" else Timeline(num_robots, conflict)
-    for robot, obj, durations, *motions in tasks:
-        sequencer.add_task(robot, obj, durations, motions[0] if motions else None)
+    for robot, obj, durations, *rest in tasks:
+        sequencer.add_task(robot, obj, durations, *rest[:2])
     return sequencer
 
 
@@ -163,7 +164,7 @@ class MakespanCost:
         self.conflict = None if scene is None else geometric_conflict(scene, schedule)
         self.start = replay(num_robots, prefix, self.conflict, schedule)
         self.slots = tuple(sum(1 for t in prefix if t[0] == k) for k in range(num_robots))
-        self._durations: dict[tuple[int, int, int, int], tuple] = {}  # -> (durations, motions)
+        self._durations: dict[tuple[int, int, int, int], tuple] = {}  # -> (durations, motions, shelf exit)
 
     def initial(self, chain: PlanChain, root: int) -> tuple[float, tuple[Sequencer, tuple[int, ...]]]:
         """The executed prefix's makespan; the state is (schedule, slots)."""
@@ -178,13 +179,10 @@ class MakespanCost:
         key = (root, depth, robot, slots[robot])
         if key not in self._durations:
             scene_at = chain.state(root, depth)
-            self._durations[key] = (
-                self.time_model.task_durations(scene_at, robot, obj, slots[robot], self.speed),
-                task_motions(scene_at, robot, obj, slots[robot]),
-            )
+            durations, out = self.time_model.task_timing(scene_at, robot, obj, slots[robot], self.speed)
+            self._durations[key] = (durations, task_motions(scene_at, robot, obj, slots[robot]), out)
         schedule = schedule.copy()
-        durations, motions = self._durations[key]
-        schedule.add_task(robot, obj, durations, motions)
+        schedule.add_task(robot, obj, *self._durations[key])
         slots = slots[:robot] + (slots[robot] + 1,) + slots[robot + 1 :]
         return schedule.makespan, (schedule, slots)
 
@@ -298,11 +296,11 @@ class MakespanSearchPolicy(PlannedPolicy):
             if scene.removed == before.removed | {obj} and obj not in before.removed:
                 slot = sum(1 for t in self.executed if t[0] == robot)
                 try:
-                    durations = self.time_model.task_durations(before, robot, obj, slot, self.speed)
+                    durations, out = self.time_model.task_timing(before, robot, obj, slot, self.speed)
                 except ValueError:  # not accessible under the T-graph: unknown durations
                     self._known = False
                 else:
-                    self.executed.append((robot, obj, durations, task_motions(before, robot, obj, slot)))
+                    self.executed.append((robot, obj, durations, task_motions(before, robot, obj, slot), out))
         if self._known and scene.removed != frozenset(t[1] for t in self.executed):
             self._known = False
 

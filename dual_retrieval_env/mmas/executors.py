@@ -44,6 +44,8 @@ class TaskOutcome:
         collision_checks: Collision queries spent.
         used_rrt: Whether RRTConnect was needed.
         task_motion: The motion layer's full result (planned mode), for execution.
+        shelf_exit: When the object has left the shelf, in seconds into the carry-out
+            (the asynchronous shelf rule); None: at the carry-out's end.
     """
 
     ok: bool
@@ -53,6 +55,7 @@ class TaskOutcome:
     collision_checks: int = 0
     used_rrt: bool = False
     task_motion: Any = None
+    shelf_exit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -199,8 +202,8 @@ class GeometricExecutor(ExecutorBase):
         :func:`~dual_retrieval_env.mmas.time_model.task_motions` (the pick's entry x, for
         :meth:`conflict`; the carry-out, place and return legs with the place slot, for
         :meth:`conflict_at`)."""
-        durations = self.time_model.task_durations(scene, robot, obj, self._slots[robot], self.speed)
-        return TaskOutcome(True, None, durations, task_motions(scene, robot, obj, self._slots[robot]))
+        durations, out = self.time_model.task_timing(scene, robot, obj, self._slots[robot], self.speed)
+        return TaskOutcome(True, None, durations, task_motions(scene, robot, obj, self._slots[robot]), shelf_exit=out)
 
     def execute(self, schedule: Schedule, scene: Scene, robot: int, obj: int, outcome: TaskOutcome) -> TaskResult:
         """Nothing moves; only the robot's next place slot advances."""
@@ -288,7 +291,8 @@ class PlannedExecutor(ExecutorBase):
             used_rrt |= motion.used_rrt
             if motion.ok:
                 durations = tuple(a.duration for a in motion.actions)
-                return TaskOutcome(True, None, durations, tuple(motion.actions), checks, used_rrt, motion)
+                out = self.planner.shelf_exit(motion.actions[1], float(scene.radii[obj]))
+                return TaskOutcome(True, None, durations, tuple(motion.actions), checks, used_rrt, motion, out)
             first = first or motion.reason
         return TaskOutcome(False, first, collision_checks=checks, used_rrt=used_rrt)
 

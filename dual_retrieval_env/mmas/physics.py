@@ -17,9 +17,9 @@ When steps run: a step is executed once no later task can add an action to it, i
 the steps up to the carry-out of the task just added (``Schedule.fixed_steps``); the
 rest (its place and return) run with the next task's pick, as MMAS overlaps them, or
 at the episode's end. An asynchronous schedule (:class:`~dual_retrieval_env.mmas.timeline.Timeline`)
-runs the same way in continuous time: up to ``Timeline.fixed_time`` (the end of the
-task's carry-out, before which nothing changes any more), the rest at the episode's
-end, each arm following its own intervals from their own start times
+runs the same way in continuous time: up to ``Timeline.fixed_time`` (when the task's
+object has left the shelf, before which nothing changes any more), the rest at the
+episode's end, each arm following its own intervals from their own start times
 (:meth:`~dual_retrieval_env.mmas.dynamic_execution.Dynamics.run_timeline`).
 
 What is read back after each execution (objects first come to rest, for at most 1 s of
@@ -27,13 +27,15 @@ simulated time that does not count as execution time: the robots would not wait)
 a synchronised step every arm stands still; in the middle of a timeline the arms are
 moving, so the objects come to rest in a copy of the simulated state (``saveState``),
 the arms frozen where they are, and the simulation goes on from the state before it
-(no arm is in the shelf then: the next pick waits for the carry-out just run):
+(no arm is in the shelf then: the next pick waits for the object just carried out to
+have left it):
 
 * **drop**: the carried object left the fingers (``dynamics.DROP_DISTANCE``). During
   the pick or the carry-out the task fails: the object stays in the scene where it
   lies, the pair (robot, object) is marked failed (retried after the next relocation),
   the T-graph replans. During the place it is counted only: the object has left the
-  shelf.
+  shelf. So is a drop in the rest of a carry-out that a timeline runs after the object
+  has left the shelf.
 * **displaced**: a present object moved more than 1 cm or tilted more than 10 deg; its
   new centre (x, y) goes into the scene, as an upright cylinder.
 * **toppled**: tilted more than 45 deg (it lies, or leans on a neighbour). The arms only

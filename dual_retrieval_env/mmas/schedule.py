@@ -133,7 +133,14 @@ class Schedule:
         """Total execution time so far (s)."""
         return sum(s.duration for s in self.steps)
 
-    def add_task(self, robot: int, obj: int, durations: Sequence[float], motions: Sequence[Any] | None = None) -> float:
+    def add_task(
+        self,
+        robot: int,
+        obj: int,
+        durations: Sequence[float],
+        motions: Sequence[Any] | None = None,
+        shelf_exit: float | None = None,
+    ) -> float:
         """Append relocation task (robot, obj) and return the makespan increment.
 
         Args:
@@ -141,6 +148,9 @@ class Schedule:
             obj: Object index.
             durations: Durations of pick, standby, place, standby (s).
             motions: Optional motion payloads of the four actions (for ``conflict``).
+            shelf_exit: When the object leaves the shelf, in seconds into the carry-out.
+                Unused: in steps the next pick waits for the carry-out's step to end
+                (the paper's rule); the timeline's argument, taken here too.
 
         Returns:
             How much the makespan grew (s); the increments add up to the makespan.
@@ -280,15 +290,19 @@ class Schedule:
 
 
 def makespan_lower_bound(
-    num_robots: int, tasks: Sequence[Pair], durations: Sequence[Sequence[float]], abandoned: set[int]
+    num_robots: int,
+    tasks: Sequence[Pair],
+    durations: Sequence[Sequence[float]],
+    abandoned: set[int],
+    exits: Sequence[float | None] | None = None,
 ) -> float:
     """A lower bound on the makespan of any schedule of ``tasks`` in this order, sync or async.
 
-    The larger of the shelf chain and every robot's busy time. Picks and carry-outs run
-    one after the other (the shelf rule), and a task's place and return follow its
-    carry-out, so for every task k the makespan is at least the sum of the picks and
-    carry-outs up to k plus k's place and return (for the last task: all picks and
-    carry-outs plus its place and return). A robot's actions never overlap, so it is
+    The larger of the shelf chain and every robot's busy time. Each pick starts after
+    the previous object has left the shelf (the shelf rule: ``exits`` into its
+    carry-out, or at the carry-out's end), and a task's carry-out, place and return
+    follow its pick, so for every task k the makespan is at least the shelf time of
+    the tasks before k plus k's whole task. A robot's actions never overlap, so it is
     also at least any robot's total action time. Abandoned tasks count their pick and
     carry-out only (the rest was never run).
 
@@ -297,13 +311,16 @@ def makespan_lower_bound(
         tasks: (robot, obj) pairs in execution order.
         durations: Per task, the durations of pick, standby, place, standby (s).
         abandoned: Indices of abandoned tasks.
+        exits: Per task, when its object left the shelf, in seconds into its carry-out
+            (None, or no list: at the carry-out's end).
     """
     shelf = bound = 0.0
     busy = [0.0] * num_robots
     for k, (pair, (pick, carry_out, place, ret)) in enumerate(zip(tasks, durations)):
-        shelf += pick + carry_out
         after = 0.0 if k in abandoned else place + ret
-        bound = max(bound, shelf + after)
+        bound = max(bound, shelf + pick + carry_out + after)
+        out = None if exits is None else exits[k]
+        shelf += pick + (carry_out if out is None else min(out, carry_out))
         busy[pair.robot] += pick + carry_out + after
     return max(bound, *busy)
 

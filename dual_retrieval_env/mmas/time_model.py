@@ -127,6 +127,9 @@ KINDS = ("pick", "standby_pick", "place", "standby_place")
 #: the robot waits: at the grasp after its pick, at standby before its place, at its
 #: slot before its return).
 ROLES = ("pick", "carry_out", "place", "return", "wait_grasp", "wait_standby", "wait_slot")
+#: The roles of an arm going into or coming out of the shelf, whose task's entry point
+#: says on which side of the opening it passes (:func:`crosses`).
+MOVERS = ("pick", "carry_out", "wait_grasp")
 #: The role of a hold, by the role of the action before it.
 HOLD_ROLES = {"pick": "wait_grasp", "carry_out": "wait_standby", "place": "wait_slot"}
 
@@ -141,6 +144,24 @@ CONFLICT_WINDOWS: dict[tuple[str, str], tuple[tuple[float, float], tuple[float, 
     ("pick", "return"): ((0.35, 0.85), (0.0, 0.75)),
     ("wait_grasp", "place"): ((0.0, 1.0), (0.3, 0.75)),
     ("wait_grasp", "return"): ((0.0, 1.0), (0.15, 0.65)),
+}
+
+#: Features of the shelf-exit model: seconds into the carry-out (at speed 1) after which
+#: the carried object is wholly in front of the opening (:meth:`TimeModel.shelf_exit`),
+#: the carry-out's own features.
+EXIT_FEATURES: tuple[str, ...] = ("const", "entry", "inside", "bearing", "yaw")
+#: Fitted shelf-exit coefficients (s per unit of each feature), on the exits planned mode
+#: measures (``MotionPlanner.shelf_exit``) by
+#: ``python benchmarks/calibrate_time_model.py --episodes 20 --n-objects 12 20 --workers 2``.
+#: On the held-out half of its instances (158 tasks): r = 0.837, mean absolute error
+#: 0.21 s, mean error -0.002 s; the planned exit comes at 79.9 % of the carry-out on
+#: average, so the next pick may start about 0.4 s before the carry-out ends.
+DEFAULT_EXIT_COEFFICIENTS: dict[str, float] = {
+    "const": 1.2681,
+    "entry": -0.9655,
+    "inside": 3.3081,
+    "bearing": 0.3488,
+    "yaw": -0.8012,
 }
 
 #: Pre-grasp stand-off of the motion layer (``motion.PRE``; motion imports pybullet).
@@ -387,12 +408,27 @@ def actions_conflict_at(
         (wa, wb), (mover, sm), (other, so) = windows[rb, ra], (b, start_b), (a, start_a)
     else:
         return False
-    entry = task_entry_x(mover)
-    if entry is None or not pick_conflict(scene, mover.robot, other.robot, entry):
+    if not crosses(scene, mover, other):
         return False
     lo = max(sm + wa[0] * mover.duration, so + wb[0] * other.duration)
     hi = min(sm + wa[1] * mover.duration, so + wb[1] * other.duration)
     return hi > lo
+
+
+def crosses(scene: Scene, mover, other) -> bool:
+    """Whether ``mover`` (a :data:`MOVERS` role) passes the opening on ``other``'s side.
+
+    :func:`pick_conflict` on the entry x of ``mover``'s task. When ``other`` goes in or
+    out too (a pick beside the rest of the other arm's carry-out, once that object has
+    left the shelf), either task passing on the other's side counts.
+    """
+    entry = task_entry_x(mover)
+    if entry is not None and pick_conflict(scene, mover.robot, other.robot, entry):
+        return True
+    if action_role(other) not in MOVERS:
+        return False
+    entry = task_entry_x(other)
+    return entry is not None and pick_conflict(scene, other.robot, mover.robot, entry)
 
 
 def task_features(
@@ -415,11 +451,15 @@ class TimeModel:
         ee_speed: End-effector speed (m/s) of the old distance model only.
         grasp_time: Gripper time (s) of the old distance model only; the fitted
             model takes the motion layer's radius-dependent close / open times.
+        exit_coefficients: Feature name (:data:`EXIT_FEATURES`) -> coefficient of the
+            shelf-exit model; None (or the old distance model): the object counts as in
+            the shelf until the carry-out ends.
     """
 
     coefficients: Mapping[str, Mapping[str, float]] | None = field(default_factory=lambda: DEFAULT_COEFFICIENTS)
     ee_speed: float = 0.6
     grasp_time: float = DEFAULT_GRIPPER_TIME
+    exit_coefficients: Mapping[str, float] | None = field(default_factory=lambda: DEFAULT_EXIT_COEFFICIENTS)
 
     def standby_point(self, scene: Scene, robot: int) -> np.ndarray:
         """End-effector position of the robot at standby (the motion layer's)."""
@@ -440,12 +480,40 @@ class TimeModel:
         Raises:
             ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
         """
+        return self.task_timing(scene, robot, obj, slot, speed)[0]
+
+    def task_timing(
+        self, scene: Scene, robot: int, obj: int, slot: int, speed: float
+    ) -> tuple[tuple[float, ...], float | None]:
+        """:meth:`task_durations` and :meth:`shelf_exit` of task (robot, obj), from one geometry.
+
+        Raises:
+            ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
+        """
         g = geometry(scene, robot, obj, slot)
         if self.coefficients is None:  # the old distance model
             v = self.ee_speed * speed
             reach, out = g["path"], g["place_dist"]
-            return (reach / v + self.grasp_time, reach / v, out / v + self.grasp_time, out / v)
+            return (reach / v + self.grasp_time, reach / v, out / v + self.grasp_time, out / v), None
         r = float(scene.radii[obj])
         grip = (close_time(r), 0.0, open_time(r), 0.0)
         # A fit is linear, so clamp far outside the data: never below the gripper time.
-        return tuple(gt + max(m, 0.0) / speed for gt, m in zip(grip, self.movement(g)))
+        durations = tuple(gt + max(m, 0.0) / speed for gt, m in zip(grip, self.movement(g)))
+        return durations, self._exit(g, durations[1], speed)
+
+    def shelf_exit(self, scene: Scene, robot: int, obj: int, slot: int, speed: float) -> float | None:
+        """When the carried object has left the shelf, in seconds into the carry-out.
+
+        The fitted exit model, clamped to the carry-out (:meth:`task_durations`); None
+        without one (the object counts as in the shelf until the carry-out ends).
+
+        Raises:
+            ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
+        """
+        return self.task_timing(scene, robot, obj, slot, speed)[1]
+
+    def _exit(self, g: Mapping[str, float], carry_out: float, speed: float) -> float | None:
+        if self.exit_coefficients is None:
+            return None
+        t = sum(v * g[f] for f, v in self.exit_coefficients.items()) / speed
+        return min(max(t, 0.0), carry_out)

@@ -13,8 +13,11 @@ The model.
   ``place``, ``standby`` (the return), with fixed durations (from the trajectory or
   the time model). Each robot's actions run in task order, each starting no earlier
   than the robot's previous action ended.
-* Shelf rule: a pick starts only after the previous task's carry-out has ended (the
-  previous object has left the shelf), whichever robot did it.
+* Shelf rule: a pick starts only after the previous object has left the shelf,
+  whichever robot carried it out: ``shelf_exit`` seconds into that task's carry-out
+  (planned mode measures it on the trajectory, geometric mode estimates it), or at the
+  carry-out's end when it is not given. The rest of that carry-out, outside the shelf,
+  may then run beside the next pick; the conflict rule judges the two.
 * An action may be delayed only at its start, never in the middle: once started it
   runs its planned motion, shifted in time, to the end.
 * Collisions are what ``conflict(a, start_a, b, start_b)`` says about two intervals of
@@ -217,6 +220,7 @@ class Timeline:
         self.tasks: list[Pair] = []
         self.abandoned: set[int] = set()
         self._durations: list[tuple[float, ...]] = []  # per task, for the bounds and the unchecked replay
+        self._exits: list[float | None] = []  # per task, its shelf_exit (same use)
         # Per robot, its intervals in time order (they never overlap, so starts and ends
         # are both sorted) and their end times, for bisecting to the overlapping ones.
         self._items: list[list[Placed]] = [[] for _ in range(num_robots)]
@@ -235,6 +239,7 @@ class Timeline:
         new.tasks = list(self.tasks)
         new.abandoned = set(self.abandoned)
         new._durations = list(self._durations)
+        new._exits = list(self._exits)
         new._items = [list(items) for items in self._items]
         new._ends = [list(ends) for ends in self._ends]
         new._shelf_free = self._shelf_free
@@ -250,13 +255,21 @@ class Timeline:
     def fixed_time(self) -> float:
         """The time before which no later task places or moves anything (s).
 
-        A later task's pick waits for the last carry-out to end, and a yielding return
-        starts after its place, which follows that carry-out; so what starts before this
-        time is final (it may be executed now), as ``Schedule.fixed_steps``.
+        A later task's pick waits for the last object to have left the shelf, and what
+        yields (the last task's place and return) starts after the end of that task's
+        carry-out; so what starts before this time is final (it may be executed now), as
+        ``Schedule.fixed_steps``.
         """
         return self._shelf_free
 
-    def add_task(self, robot: int, obj: int, durations: Sequence[float], motions: Sequence[Any] | None = None) -> float:
+    def add_task(
+        self,
+        robot: int,
+        obj: int,
+        durations: Sequence[float],
+        motions: Sequence[Any] | None = None,
+        shelf_exit: float | None = None,
+    ) -> float:
         """Append relocation task (robot, obj) and return the makespan increment.
 
         Args:
@@ -264,6 +277,8 @@ class Timeline:
             obj: Object index.
             durations: Durations of pick, standby, place, standby (s).
             motions: Optional motion payloads of the four actions (for ``conflict``).
+            shelf_exit: When the object has left the shelf, in seconds into the
+                carry-out (module docs); None: at the carry-out's end.
 
         Returns:
             How much the makespan changed (s); the increments add up to the makespan. It
@@ -273,9 +288,11 @@ class Timeline:
 
         Raises:
             ValueError: If the robot is out of range, the durations are not four finite
-                non-negative numbers, or the motions are not four payloads.
+                non-negative numbers, the motions are not four payloads, or
+                ``shelf_exit`` is not a number in [0, the carry-out's duration].
         """
         durations = task_durations(self.num_robots, robot, durations)
+        exit_after = _exit_after(durations, shelf_exit)
         if motions is None:
             motions = (None,) * len(TASK_ACTIONS)
         elif len(motions) != len(TASK_ACTIONS):
@@ -289,9 +306,11 @@ class Timeline:
             self._place_coordinated(actions)
             self._memo.clear()
         carry_out = actions[1]
-        self._shelf_free = next(p.end for p in reversed(self._items[robot]) if p.action is carry_out)
+        start = next(p.start for p in reversed(self._items[robot]) if p.action is carry_out)
+        self._shelf_free = start + exit_after
         self.tasks.append(Pair(robot, obj))
         self._durations.append(durations)
+        self._exits.append(shelf_exit)
         return self.makespan - before
 
     def abandon_last(self) -> None:
@@ -365,15 +384,15 @@ class Timeline:
         allow; so the delay is never negative.
         """
         unchecked = Timeline(self.num_robots, resolution=self.resolution)
-        for k, ((robot, obj), durations) in enumerate(zip(self.tasks, self._durations)):
-            unchecked.add_task(robot, obj, durations)
+        for k, ((robot, obj), durations, out) in enumerate(zip(self.tasks, self._durations, self._exits)):
+            unchecked.add_task(robot, obj, durations, shelf_exit=out)
             if k in self.abandoned:
                 unchecked.abandon_last()
         return self.makespan - unchecked.makespan
 
     def lower_bound(self) -> float:
         """:func:`~dual_retrieval_env.mmas.schedule.makespan_lower_bound` of these tasks."""
-        return makespan_lower_bound(self.num_robots, self.tasks, self._durations, self.abandoned)
+        return makespan_lower_bound(self.num_robots, self.tasks, self._durations, self.abandoned, self._exits)
 
     # -- placement -----------------------------------------------------------------
     def _ready(self, robot: int) -> float:
@@ -578,3 +597,15 @@ class Timeline:
         """Keep the robot's first ``n`` intervals."""
         del self._items[robot][n:]
         del self._ends[robot][n:]
+
+
+def _exit_after(durations: Sequence[float], shelf_exit: float | None) -> float:
+    """Seconds into the carry-out after which the shelf is free (checks ``shelf_exit``)."""
+    carry_out = durations[1]
+    if shelf_exit is None:
+        return carry_out
+    if not (isinstance(shelf_exit, (int, float)) and math.isfinite(shelf_exit) and shelf_exit >= 0.0):
+        raise ValueError(f"shelf_exit must be a finite number of seconds >= 0, got {shelf_exit!r}")
+    if shelf_exit > carry_out + 1e-9:
+        raise ValueError(f"shelf_exit {shelf_exit} s is past the end of the carry-out ({carry_out} s)")
+    return min(float(shelf_exit), carry_out)
