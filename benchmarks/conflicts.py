@@ -38,7 +38,9 @@ env itself is not changed. It prints:
 
 ``--data DIR`` keeps one JSON file per episode: a re-run only analyses, and an
 interrupted one goes on where it stopped. ``--no-sync`` and ``--no-sweep`` skip the
-synchronised episodes and the offset sweeps; ``--calibration-seed`` is optional.
+synchronised episodes and the offset sweeps, ``--sweep-roles pick/carry_out ...``
+sweeps only those pairs of roles (the sweeps are most of the time); ``--calibration-seed``
+is optional.
 ``--motion geometric`` plays the same episodes in geometric mode (the rule's own checks
 and delays; nothing to sweep). A planned episode takes seconds, its sweeps up to a
 minute more; the command above takes about 25 minutes on 2 cores.
@@ -105,8 +107,12 @@ class Recorder:
         sweeps: Per pair of actions met (either order once), its offset sweep.
     """
 
-    def __init__(self, predicate: Callable[..., bool], timed: bool, sweep: bool) -> None:
+    def __init__(
+        self, predicate: Callable[..., bool], timed: bool, sweep: bool, roles: Sequence[str] | None = None
+    ) -> None:
         self.predicate, self.timed, self.sweep = predicate, timed, sweep
+        # Only pairs of these roles are swept ("pick/carry_out"); None: every pair.
+        self.roles = None if roles is None else {frozenset(r.split("/")) for r in roles}
         self.calls: list[tuple[Action, float, Action, float, bool]] = []
         self.sweeps: list[dict[str, Any]] = []
         self.next_motion: dict[int, Any] = {}  # id(trajectory) -> the next one of its task
@@ -131,6 +137,8 @@ class Recorder:
         return verdict
 
     def _sweep_once(self, a: Action, b: Action) -> None:
+        if self.roles is not None and frozenset((role(a), role(b))) not in self.roles:
+            return
         key = frozenset((_identity(a), _identity(b)))
         if key not in self._seen:
             self._seen.add(key)
@@ -253,7 +261,9 @@ def play(job: dict[str, Any]) -> dict[str, Any]:
         timed = schedule == "async"
         name = "conflict_at" if timed else "conflict"
         original = getattr(type(ex), name).__get__(ex)
-        recorder = Recorder(original, timed, sweep=timed and job["sweep"] and motion == "planned")
+        recorder = Recorder(
+            original, timed, sweep=timed and job["sweep"] and motion == "planned", roles=job.get("sweep_roles")
+        )
         setattr(ex, name, recorder)  # the schedule is made at reset and takes the wrapper
         tasks: list[dict[str, Any]] = []
         plan = type(ex).plan.__get__(ex)
@@ -276,8 +286,10 @@ def play(job: dict[str, Any]) -> dict[str, Any]:
             del ex.plan, ex.__dict__[name]
     sched = env.unwrapped.schedule
     m = log.metrics
+    exits = getattr(sched, "_exits", None)  # the timeline's (the steps have none)
     for k, task in enumerate(tasks):
         task["durations"] = [float(d) for d in sched._durations[k]]
+        task["shelf_exit"] = None if exits is None or exits[k] is None else float(exits[k])
     calls = [
         [role(a), a.task, role(b), b.task, sb - sa, v, a.duration, b.duration] for a, sa, b, sb, v in recorder.calls
     ]
@@ -346,6 +358,7 @@ def make_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                             "split": split,
                             "motion": args.motion,
                             "sweep": args.sweep,
+                            "sweep_roles": args.sweep_roles,
                         }
                     )
     return jobs
@@ -583,8 +596,26 @@ def points(records: Sequence[dict[str, Any]]) -> list[Point]:
             b = geometric_action(r, sw["b"]["role"], sw["b"]["task"], sw["b"]["duration"])
             for x, verdict in sw["points"]:
                 sa, sb = (x, 0.0) if sw["probe"] else (0.0, x)  # a probe: the hold at x; else offset x
-                out.append(Point(scene, a, sa, b, sb, verdict, "sweep"))
+                if shelf_allows(r, sw, sa, sb):
+                    out.append(Point(scene, a, sa, b, sb, verdict, "sweep"))
     return out
+
+
+def shelf_allows(record: dict[str, Any], sweep: dict[str, Any], start_a: float, start_b: float) -> bool:
+    """Whether the shelf rule lets a swept pair run at these starts.
+
+    A later task's pick, or its hold at the grasp, beside an earlier task's carry-out
+    starts only once that object has left the shelf (the task's recorded
+    ``shelf_exit``); every other pair may run at any offset.
+    """
+    for (c, sc), (m, sm) in (
+        ((sweep["a"], start_a), (sweep["b"], start_b)),
+        ((sweep["b"], start_b), (sweep["a"], start_a)),
+    ):
+        if c["role"] == "carry_out" and m["role"] in ("pick", "wait_grasp") and m["task"] > c["task"]:
+            out = record["tasks"][c["task"]].get("shelf_exit")
+            return sm >= sc + (c["duration"] if out is None else out) - 1e-9
+    return True
 
 
 def pair_label(p: Point) -> str:
@@ -777,6 +808,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--data", type=Path, default=None, help="directory of per-episode JSON records")
     parser.add_argument("--no-sync", dest="sync", action="store_false", help="skip the synchronised episodes")
     parser.add_argument("--no-sweep", dest="sweep", action="store_false", help="skip the offset sweeps")
+    parser.add_argument(
+        "--sweep-roles",
+        nargs="+",
+        default=None,
+        metavar="A/B",
+        help="sweep only pairs of these roles, e.g. pick/carry_out (default: every pair)",
+    )
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     records = collect(make_jobs(args), args.data, args.workers)

@@ -77,14 +77,26 @@ delayed) meets the other's place or return in their middle. Every other pair nev
 conflicts: a carry-out beside a place, or an arm's hold at standby, rarely collides;
 a pick beside the other arm's hold at its slot (a yielding return) collides only when
 the pick reaches far over, in a short part of the pick, and no window fits those
-better than none. The windows were fitted, per pair of roles, to the planned verdicts
+better than none. Nor do the pairs the asynchronous shelf rule adds (a pick, or the
+hold at its grasp, beside the rest of the other arm's carry-out once that object has
+left the shelf) or a yielding place (the other arm's hold at standby with its object):
+swept over the offsets the shelf rule allows, they collide at 27 of 1,352 points on
+the calibration instances and 1 of 1,564 held out, and no window catches more of those
+than it would wrongly flag (``--sweep-roles`` below). The windows were fitted, per pair of roles, to the planned verdicts
 (``PlannedExecutor.conflict_at``) of every pair the planned timeline checked, swept
 over offsets on a 0.1 s grid (holds as 0.1 s probes), by
 
     python benchmarks/conflicts.py --episodes 12 --n-objects 20 --seed 202 --calibration-seed 101 --workers 2
 
 (Search, Random and Distance in planned mode, async and sync; calibrated on the 12
-instances of bench seed 101, reported on the 12 of seed 202). Like for like (the
+instances of bench seed 101, reported on the 12 of seed 202), and the new pairs by
+
+    python benchmarks/conflicts.py --episodes 6 --n-objects 20 --seed 202 --calibration-seed 101 \
+        --workers 2 --policies search random --no-sync --sweep-roles pick/carry_out \
+        wait_grasp/carry_out carry_out/carry_out pick/wait_standby carry_out/wait_standby wait_grasp/wait_standby
+
+which also prints the rule against the timeline's own planned checks with today's
+yielding orders and shelf exits: precision 91.9 %, recall 79.6 % (715 held-out checks). Like for like (the
 same pairs at the same offsets, the rule's verdict against the planned one):
 
     instances    points                rule            precision  recall
