@@ -36,6 +36,8 @@ DEFAULT_HEIGHT_RANGE = (0.18, 0.25)
 DEFAULT_MIN_GAP = 0.03
 #: Minimum gap between a sampled cylinder and a wall (m).
 DEFAULT_WALL_GAP = 0.01
+#: Instances :meth:`Scene.sample` draws before it gives up (the env's resets use it).
+DEFAULT_MAX_ATTEMPTS = 200
 
 
 #: Smallest distance between two robot bases (m): two Panda bases (link0 is about
@@ -306,7 +308,7 @@ class Scene:
         radius_range: tuple[float, float] = DEFAULT_RADIUS_RANGE,
         height_range: tuple[float, float] = DEFAULT_HEIGHT_RANGE,
         min_gap: float = DEFAULT_MIN_GAP,
-        max_attempts: int = 200,
+        max_attempts: int = DEFAULT_MAX_ATTEMPTS,
     ) -> Scene:
         """Sample a non-trivial, feasible instance (paper assumption iii).
 

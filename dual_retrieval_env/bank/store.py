@@ -1,0 +1,250 @@
+"""A bank of sampled scenes by seed: its arrays, its ``.npz`` file, and reading it once per process.
+
+For each seed a bank keeps the scene :func:`~dual_retrieval_env.sampling.sample_scene_with_attempts`
+drew from ``gymnasium.utils.seeding.np_random(seed)`` (the generator of
+``env.reset(seed=seed)``), how many draws it took, and the generator's state before
+and after, so a reset from the bank leaves ``np_random`` exactly as sampling would.
+
+The file is an uncompressed ``.npz`` (sampled floats do not compress) of plain arrays,
+read without pickle:
+
+| array | shape, dtype | contents |
+|---|---|---|
+| ``meta`` | (), str | JSON: ``format``, ``key``, ``settings``, ``fingerprint``, ``checksum`` |
+| ``seeds`` | (K,), int64 | the seeds, strictly increasing |
+| ``objects`` | (K, N, 4), float64 | x, y, radius, height of each object |
+| ``target`` | (K,), int64 | the target's index |
+| ``attempts`` | (K,), int64 | draws the scene took (>= 1) |
+| ``rng`` | (K, 8), uint64 | :data:`RNG_COLUMNS`: PCG64 state before and after sampling |
+
+``checksum`` hashes the other arrays, so a damaged file is refused, never read as
+other scenes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dual_retrieval_env.bank.settings import FORMAT_VERSION, BankSettings
+from dual_retrieval_env.world.scene import Scene, SceneObject
+
+__all__ = ["ARRAYS", "RNG_COLUMNS", "BankEntry", "BankError", "SceneBank", "read"]
+
+#: The arrays of a bank file besides ``meta``, in checksum order.
+ARRAYS = ("seeds", "objects", "target", "attempts", "rng")
+#: The columns of ``rng``: the 128-bit PCG64 ``state`` and ``inc`` as high and low
+#: 64 bits, before sampling, then after it with the buffered 32 bits.
+RNG_COLUMNS = ("state_hi", "state_lo", "inc_hi", "inc_lo", "after_hi", "after_lo", "has_uint32", "uinteger")
+_MASK = (1 << 64) - 1
+
+
+class BankError(ValueError):
+    """A bank file that cannot be used: unreadable, damaged, or of other settings."""
+
+
+@dataclass(frozen=True)
+class BankEntry:
+    """One seed's scene, its draws and the generator's state before and after sampling."""
+
+    seed: int
+    scene: Scene
+    attempts: int
+    before: dict[str, Any]
+    after: dict[str, Any]
+
+
+def _rng_row(before: dict[str, Any], after: dict[str, Any]) -> list[int]:
+    s, inc = before["state"]["state"], before["state"]["inc"]
+    a = after["state"]["state"]
+    return [s >> 64, s & _MASK, inc >> 64, inc & _MASK, a >> 64, a & _MASK, after["has_uint32"], after["uinteger"]]
+
+
+def _checksum(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    for name in ARRAYS:
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}{a.dtype.str}{a.shape}".encode() + a.tobytes())
+    return h.hexdigest()
+
+
+@dataclass(frozen=True, eq=False)
+class SceneBank:
+    """The scenes of one :class:`BankSettings` for a set of seeds (module docs).
+
+    Attributes:
+        settings: What the scenes were sampled with.
+        key: :meth:`BankSettings.key` of the code that sampled them.
+        fingerprint: :meth:`BankSettings.fingerprint` of that code (for ``bank info``).
+        seeds, objects, target, attempts, rng: The arrays of the module docs.
+    """
+
+    settings: BankSettings
+    key: str
+    fingerprint: dict[str, Any]
+    seeds: np.ndarray
+    objects: np.ndarray
+    target: np.ndarray
+    attempts: np.ndarray
+    rng: np.ndarray
+
+    @classmethod
+    def from_entries(
+        cls, settings: BankSettings, key: str, fingerprint: dict[str, Any], entries: Sequence[BankEntry]
+    ) -> SceneBank:
+        """A bank of these entries (sorted by seed; one entry per seed)."""
+        entries = sorted(entries, key=lambda e: e.seed)
+        n = settings.n_objects
+        objects = np.array(
+            [[(o.x, o.y, o.radius, o.height) for o in e.scene.objects] for e in entries], dtype=np.float64
+        ).reshape(len(entries), n, 4)
+        return cls(
+            settings,
+            key,
+            fingerprint,
+            np.array([e.seed for e in entries], dtype=np.int64),
+            objects,
+            np.array([e.scene.target for e in entries], dtype=np.int64),
+            np.array([e.attempts for e in entries], dtype=np.int64),
+            np.array([_rng_row(e.before, e.after) for e in entries], dtype=np.uint64).reshape(len(entries), 8),
+        )
+
+    def __len__(self) -> int:
+        return len(self.seeds)
+
+    def index(self, seed: int) -> int | None:
+        """The row of ``seed``, or None when the bank does not hold it."""
+        i = int(np.searchsorted(self.seeds, seed))
+        return i if i < len(self.seeds) and self.seeds[i] == seed else None
+
+    def scene(self, i: int) -> Scene:
+        """The scene of row ``i`` (validated as every scene is).
+
+        Raises:
+            ValueError: If the stored scene is not a valid scene.
+        """
+        objects = tuple(SceneObject(*row) for row in self.objects[i].tolist())
+        return Scene(self.settings.shelf, self.settings.robots, objects, int(self.target[i]))
+
+    def before(self, i: int) -> tuple[int, int]:
+        """The generator's (state, inc) before sampling row ``i``: that of a fresh ``np_random(seed)``."""
+        r = self.rng[i].tolist()
+        return (r[0] << 64) | r[1], (r[2] << 64) | r[3]
+
+    def after(self, i: int) -> dict[str, Any]:
+        """The generator's ``bit_generator.state`` after sampling row ``i``."""
+        r = self.rng[i].tolist()
+        state = {"state": (r[4] << 64) | r[5], "inc": (r[2] << 64) | r[3]}
+        return {"bit_generator": "PCG64", "state": state, "has_uint32": r[6], "uinteger": r[7]}
+
+    def merged(self, other: SceneBank) -> SceneBank:
+        """This bank with the seeds of ``other`` it lacks (both of one key).
+
+        Raises:
+            ValueError: If the banks have different keys.
+        """
+        if other.key != self.key:
+            raise ValueError(f"cannot merge banks of keys {self.key} and {other.key}")
+        new = ~np.isin(other.seeds, self.seeds)
+        order = np.argsort(np.concatenate([self.seeds, other.seeds[new]]), kind="stable")
+        arrays = {name: np.concatenate([getattr(self, name), getattr(other, name)[new]])[order] for name in ARRAYS}
+        return SceneBank(self.settings, self.key, self.fingerprint, **arrays)
+
+    def meta(self) -> dict[str, Any]:
+        """The file's ``meta`` record."""
+        return {
+            "format": FORMAT_VERSION,
+            "key": self.key,
+            "settings": self.settings.to_dict(),
+            "fingerprint": self.fingerprint,
+            "checksum": _checksum({name: getattr(self, name) for name in ARRAYS}),
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Write the bank to ``path`` atomically (a reader sees the old file or the new one)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide a shared cache's banks from other users
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, meta=np.array(json.dumps(self.meta())), **{name: getattr(self, name) for name in ARRAYS})
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    @classmethod
+    def load(cls, path: str | Path) -> SceneBank:
+        """Read and check a bank file.
+
+        Raises:
+            BankError: If the file cannot be read, is not a bank of this format, or
+                its arrays do not match their checksum or each other.
+        """
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                arrays = {name: f[name] for name in ("meta", *ARRAYS)}
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+            raise BankError(f"scene bank {path} cannot be read: {e}") from None
+        try:
+            meta = json.loads(str(arrays.pop("meta")))
+            if meta.get("format") != FORMAT_VERSION:
+                raise BankError(f"scene bank {path} has format {meta.get('format')!r}, not {FORMAT_VERSION}")
+            settings = BankSettings.from_dict(meta["settings"])
+            key, fingerprint, checksum = str(meta["key"]), dict(meta["fingerprint"]), meta["checksum"]
+        except (ValueError, KeyError, TypeError, AttributeError) as e:
+            if isinstance(e, BankError):
+                raise
+            raise BankError(f"scene bank {path} has a malformed meta record: {e}") from None
+        if checksum != _checksum(arrays):
+            raise BankError(f"scene bank {path} is damaged: its arrays do not match their checksum")
+        bank = cls(settings, key, fingerprint, **arrays)
+        bank._check(path)
+        return bank
+
+    def _check(self, path: str | Path) -> None:
+        """Raise :class:`BankError` unless the arrays' shapes and dtypes agree with each other."""
+        k, n = len(self.seeds), self.settings.n_objects
+        shapes = {"seeds": (k,), "objects": (k, n, 4), "target": (k,), "attempts": (k,), "rng": (k, 8)}
+        kinds = {"seeds": "i", "objects": "f", "target": "i", "attempts": "i", "rng": "u"}
+        for name, shape in shapes.items():
+            a = getattr(self, name)
+            if a.shape != shape or a.dtype.kind != kinds[name]:
+                raise BankError(f"scene bank {path}: {name} has shape {a.shape} ({a.dtype}), expected {shape}")
+        if k and (np.any(np.diff(self.seeds) <= 0) or self.seeds[0] < 0):
+            raise BankError(f"scene bank {path}: seeds are not strictly increasing non-negative integers")
+
+
+def read(path: str | Path) -> SceneBank:
+    """:meth:`SceneBank.load`, once per process for each version of the file.
+
+    A file replaced since (another build) is read again; a file that could not be
+    used is not read again until it changes.
+
+    Raises:
+        BankError: As :meth:`SceneBank.load`; FileNotFoundError if there is no file.
+    """
+    st = os.stat(path)
+    bank = _read(str(path), (st.st_mtime_ns, st.st_size, st.st_ino))
+    if isinstance(bank, BankError):
+        raise bank
+    return bank
+
+
+@lru_cache(maxsize=8)
+def _read(path: str, signature: tuple[int, int, int]) -> SceneBank | BankError:
+    try:
+        return SceneBank.load(path)
+    except BankError as e:
+        return e
