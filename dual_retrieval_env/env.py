@@ -11,6 +11,8 @@ import numpy as np
 
 from dual_retrieval_env import observations, tgraph
 from dual_retrieval_env.arm.time_parameterisation import check_scaling
+from dual_retrieval_env.bank.settings import BankSettings
+from dual_retrieval_env.bank.source import AUTO, BankSource
 from dual_retrieval_env.mmas.executors import (
     Executor,
     GeometricExecutor,
@@ -25,7 +27,14 @@ from dual_retrieval_env.sampling import check_args
 from dual_retrieval_env.sim.bodies import CAMERAS
 from dual_retrieval_env.world.checks import check_choice, check_int
 from dual_retrieval_env.world.pairs import ActionCodec, as_action
-from dual_retrieval_env.world.scene import DEFAULT_HEIGHT_RANGE, DEFAULT_MIN_GAP, DEFAULT_RADIUS_RANGE, Scene, Shelf
+from dual_retrieval_env.world.scene import (
+    DEFAULT_HEIGHT_RANGE,
+    DEFAULT_MIN_GAP,
+    DEFAULT_RADIUS_RANGE,
+    DEFAULT_ROBOTS,
+    Scene,
+    Shelf,
+)
 from dual_retrieval_env.world.wall_clock import Stopwatch, WallClock
 
 MOTIONS = ("planned", "geometric", "physics")
@@ -135,8 +144,9 @@ class DualRetrievalEnv(gym.Env):
 
     ## Starting State
     A scene sampled from ``self.np_random`` with ``n_objects`` cylinders (neither
-    trivial nor infeasible), or ``options={"scene": Scene | dict | path}``. The arms
-    stand at their standby poses.
+    trivial nor infeasible), or ``options={"scene": Scene | dict | path}``; a seeded
+    reset reads the same scene from a scene bank when one holds its seed
+    (``scene_bank``). The arms stand at their standby poses.
 
     ## Episode End
     Terminated when the target has left the shelf (success), or when no accessible
@@ -170,6 +180,7 @@ class DualRetrievalEnv(gym.Env):
     | ``render_size`` | (int, int) | (640, 480) | Width and height of ``rgb_array`` frames (pixels). |
     | ``camera`` | str | "front" | The ``rgb_array`` camera: "front", "top" or "side" (below). |
     | ``grasp`` | str | "friction" | How physics mode holds a carried object: "friction" or "weld" (below). |
+    | ``scene_bank`` | str, path or None | "auto" | Where seeded resets read scenes: "auto", a path or None (below). |
 
     ``speed`` scales the Panda datasheet joint velocity limits, as MoveIt's
     ``max_velocity_scaling_factor``; in geometric mode it scales the time model's
@@ -178,6 +189,17 @@ class DualRetrievalEnv(gym.Env):
     The "top" camera looks down into the clutter from under the ceiling, "side" in
     through the opening from the right. ``grasp="friction"`` holds the object by the
     fingers' contact forces only, ``"weld"`` by a constraint to the hand.
+
+    ``scene_bank`` only saves time: a bank (:mod:`dual_retrieval_env.bank`, built with
+    ``dual-retrieval bank build``) holds, for seeds 0..K-1, exactly the scene
+    ``reset(seed=k)`` samples and the state ``np_random`` is left in, so episodes are
+    the same either way. ``"auto"`` reads the bank of this env's sampling settings in
+    ``$DUAL_RETRIEVAL_BANKS`` (default ``~/.cache/dual-retrieval-env/banks``) when
+    there is one; a directory reads the bank there, a file that bank (it must match the
+    settings, else ``ValueError``); None always samples. A seed the bank lacks,
+    ``reset()`` without a seed and ``options["scene"]`` sample (or take the scene) as
+    without a bank, and a damaged bank warns (``BankWarning``) and is not used.
+    :attr:`scene_source` says where the last reset's scene came from.
 
     ## Version History
     * v0: initial version: one (object, robot) allocation per step, T-graph access
@@ -198,6 +220,7 @@ class DualRetrievalEnv(gym.Env):
         ``schedule="sync"``); the metrics ``makespan_lower_bound``, ``idle_fraction``
         and ``conflict_delay`` and the info key ``schedule_mode`` were added; episodes
         are unchanged.
+      * ``scene_bank`` was added; episodes are unchanged.
 
     * v1: asynchronous MMAS by default (``schedule="async"``); everything else as v0.
     """
@@ -225,6 +248,7 @@ class DualRetrievalEnv(gym.Env):
         render_size: tuple[int, int] = (640, 480),
         camera: str = "front",
         grasp: str = "friction",
+        scene_bank: str | Path | None = AUTO,
     ) -> None:
         check_int("n_objects", n_objects, 2)
         max_objects = n_objects if max_objects is None else max_objects
@@ -261,8 +285,11 @@ class DualRetrievalEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
         self.grasp = grasp
+        self._bank = None if scene_bank is None else BankSource(scene_bank, self._bank_settings())
         self._executor: Executor | None = None
         self.scene: Scene | None = None
+        #: Where the last reset's scene came from: "sampled", "bank" or "given" (``options["scene"]``).
+        self.scene_source: str | None = None
 
     # -- action encoding -----------------------------------------------------------
     def encode(self, obj: int, robot: int) -> int:
@@ -288,13 +315,21 @@ class DualRetrievalEnv(gym.Env):
         """
         return Scene.sample(self.n_objects, self.np_random, shelf=self.shelf, **self.sample_kwargs)
 
+    def _bank_settings(self) -> BankSettings:
+        """The settings :meth:`sample_scene` samples with, as a scene bank keys them."""
+        return BankSettings(self.n_objects, self.shelf, DEFAULT_ROBOTS, **self.sample_kwargs)
+
     # -- gym API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode on a sampled scene or ``options["scene"]``."""
         super().reset(seed=seed)
-        scene = _scene_from_options(options) if options and options.get("scene") is not None else None
+        scene, self.scene_source = None, "given"
+        if options and options.get("scene") is not None:
+            scene = _scene_from_options(options)
+        elif seed is not None and self._bank is not None:
+            scene, self.scene_source = self._bank.lookup(seed, self.np_random), "bank"
         if scene is None:
-            scene = self.sample_scene()
+            scene, self.scene_source = self.sample_scene(), "sampled"
         elif scene.n_objects > self.max_objects or scene.num_robots != self.num_robots:
             raise ValueError(
                 f"scene has {scene.n_objects} objects and {scene.num_robots} robots; this env holds at most "
