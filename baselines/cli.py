@@ -18,6 +18,8 @@ Subcommands:
 * ``sweep CONFIG`` -- a grid of benches from a TOML file (:mod:`baselines.bench.sweep`).
 * ``run`` -- one episode of one policy, metrics printed as JSON.
 * ``train`` -- train a MaskablePPO allocator (``agents``, the ``rl`` extra).
+* ``bank build|info|clear`` -- scene banks (:mod:`baselines.banks`): the scenes of
+  seeds 0..K-1 sampled once, so that ``env.reset(seed=k)`` reads its scene.
 
 Bad input (unknown policy, non-positive counts, an unwritable or locked output
 directory, a corrupt scene file or sweep config, a missing ``agents`` package for
@@ -43,6 +45,13 @@ from baselines.policies import registry
 from dual_retrieval_env import ENV_IDS
 from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS, SCHEDULES
 from dual_retrieval_env.world.checks import int_at_least, positive_seconds
+from dual_retrieval_env.world.scene import (
+    DEFAULT_HEIGHT_RANGE,
+    DEFAULT_MAX_ATTEMPTS,
+    DEFAULT_MIN_GAP,
+    DEFAULT_RADIUS_RANGE,
+    Shelf,
+)
 
 PROG = "dual-retrieval"
 DEFAULT_POLICIES = ("search", "greedy", "distance", "random")
@@ -121,6 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scene", type=Path, default=None, help="scene JSON (default: sampled from --seed)")
     run.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default="planned", help=MOTION_HELP)
     _add_env_options(run)
+    _add_bank_parser(sub)
     for name, entry in registry.group(registry.COMMAND_GROUP).items():
         if name in BUILT_IN:
             continue
@@ -130,6 +140,49 @@ def build_parser() -> argparse.ArgumentParser:
             continue  # the providing package is broken or gone: no such subcommand
         register(sub)
     return parser
+
+
+def _add_bank_parser(sub: Any) -> None:
+    """``bank build``, ``bank info`` and ``bank clear``."""
+    bank = sub.add_parser("bank", help="scene banks: sampled scenes by seed, read by seeded resets")
+    actions = bank.add_subparsers(dest="bank_command", metavar="ACTION", parser_class=_Parser)
+    build = actions.add_parser("build", help="sample the scenes of seeds 0..K-1 into the bank of each N")
+    build.add_argument("--n-objects", nargs="+", type=_count, default=[12], metavar="N")
+    build.add_argument("--seeds", default="1000", metavar="K|A:B", help="seeds 0..K-1, or A..B-1 (default 1000)")
+    shelf = Shelf()
+    build.add_argument(
+        "--shelf",
+        nargs=3,
+        type=float,
+        default=[shelf.width, shelf.depth, shelf.height],
+        metavar=("WIDTH", "DEPTH", "HEIGHT"),
+        help="the env's shelf interior (m)",
+    )
+    build.add_argument(
+        "--radius-range", nargs=2, type=float, default=list(DEFAULT_RADIUS_RANGE), metavar=("LOW", "HIGH")
+    )
+    build.add_argument(
+        "--height-range", nargs=2, type=float, default=list(DEFAULT_HEIGHT_RANGE), metavar=("LOW", "HIGH")
+    )
+    build.add_argument("--min-gap", type=float, default=DEFAULT_MIN_GAP, help="least gap between cylinders (m)")
+    build.add_argument(
+        "--max-attempts",
+        type=_count,
+        default=DEFAULT_MAX_ATTEMPTS,
+        help=f"draws per seed before giving up (the env allows {DEFAULT_MAX_ATTEMPTS})",
+    )
+    build.add_argument("--workers", type=_count, default=1, help="parallel processes (default 1)")
+    build.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    info = actions.add_parser("info", help="list the banks: settings, seeds, size, whether this code uses them")
+    clear = actions.add_parser("clear", help="delete the banks")
+    clear.add_argument("--stale", action="store_true", help="only those this code would not use")
+    for parser in (build, info, clear):
+        parser.add_argument(
+            "--dir",
+            type=Path,
+            default=None,
+            help="the banks' directory (default: $DUAL_RETRIEVAL_BANKS, else the user cache)",
+        )
 
 
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
@@ -216,14 +269,15 @@ class _Stopped(Exception):
         self.status = status
 
 
-def _prepare_out(out: Path, scenes: bool = True) -> None:
+def _prepare_out(out: Path, scenes: bool = True, flag: str = "--out") -> None:
+    """Create ``out`` (and ``out/scenes``) and check it is writable; a usage error naming ``flag`` if not."""
     try:
         (out / "scenes" if scenes else out).mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"
         probe.write_text("")
         probe.unlink()
     except OSError as e:
-        raise UsageError(f"cannot write to --out {out}: {e.strerror or e}") from None
+        raise UsageError(f"cannot write to {flag} {out}: {e.strerror or e}") from None
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -312,8 +366,62 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bank(args: argparse.Namespace) -> int:
+    """``dual-retrieval bank build|info|clear``: the scene banks of a directory."""
+    from baselines import banks
+    from dual_retrieval_env.bank.settings import BankSettings, bank_dir
+
+    if args.bank_command is None:
+        raise UsageError("bank needs an action: build, info or clear")
+    directory = args.dir or bank_dir()
+    if args.bank_command == "build":
+        with _usage_errors():
+            seeds = banks.parse_seeds(args.seeds)
+            settings = [
+                BankSettings(
+                    n,
+                    Shelf(*args.shelf),
+                    radius_range=args.radius_range,
+                    height_range=args.height_range,
+                    min_gap=args.min_gap,
+                )
+                for n in args.n_objects
+            ]
+        _prepare_out(directory, scenes=False, flag="--dir")
+        try:
+            built = banks.build(settings, seeds, args.max_attempts, directory, args.workers, not args.no_progress)
+        except KeyboardInterrupt:
+            raise _Stopped(f"interrupted; the scenes sampled so far are in {directory}", 130) from None
+        for b in built:
+            failed = f", {len(b.failed)} seeds without a scene in {args.max_attempts} draws" if b.failed else ""
+            print(f"{b.path}: {b.seeds} scenes ({b.added} new{failed})")
+        return 0
+    if args.bank_command == "info":
+        files = banks.listing(directory)
+        print(f"{directory}: {len(files)} bank{'s' * (len(files) != 1)}")
+        for f in files:
+            print(_describe(f))
+        return 0
+    gone = banks.clear(directory, args.stale)
+    print(f"{directory}: deleted {len(gone)} file{'s' * (len(gone) != 1)}")
+    return 0
+
+
+def _describe(f: Any) -> str:
+    """One line of ``bank info``: file, N, seeds, size, status, the settings that differ from the defaults."""
+    size = f"{f.size / 1e6:.1f} MB" if f.size >= 1e6 else f"{f.size / 1e3:.0f} kB"
+    if f.bank is None:
+        return f"  {f.path.name}  {size}  damaged: {f.error}"
+    bank = f.bank
+    seeds = f"seeds {bank.seeds[0]}..{bank.seeds[-1]} ({len(bank)})" if len(bank) else "no seeds"
+    status = "current" if f.current else "stale (other code or maps: not used)"
+    s, default = bank.settings.to_dict(), type(bank.settings)(bank.settings.n_objects).to_dict()
+    other = " ".join(f"{k}={v}" for k, v in s.items() if v != default[k])
+    return f"  {f.path.name}  N={bank.settings.n_objects}  {seeds}  {size}  {status}{'  ' + other if other else ''}"
+
+
 #: The built-in subcommands; plug-in ones (``train``) set ``func`` on their parser.
-BUILT_IN = {"bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep, "run": cmd_run}
+BUILT_IN = {"bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep, "run": cmd_run, "bank": cmd_bank}
 #: Every subcommand: built-in, then those of :data:`~baselines.policies.registry.COMMAND_GROUP`.
 COMMANDS = {**BUILT_IN, **{name: None for name in registry.group(registry.COMMAND_GROUP)}}
 
