@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import datetime as _dt
 import os
 import platform
+import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -14,6 +17,18 @@ from typing import Any
 import numpy as np
 
 NA = "n/a"
+
+
+def without_scene_banks() -> None:
+    """Make every env of this process and its children sample its scenes (no scene bank).
+
+    ``scene_bank="auto"`` reads ``$DUAL_RETRIEVAL_BANKS``; pointing it at an empty
+    directory (removed at exit) keeps a bank in the user cache out of figures that
+    measure sampling (``benchmarks/bank_speed.py`` measures the banks).
+    """
+    empty = tempfile.mkdtemp(prefix="no-scene-banks-")
+    atexit.register(shutil.rmtree, empty, True)
+    os.environ["DUAL_RETRIEVAL_BANKS"] = empty
 
 
 def rss_mb() -> float:

@@ -245,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
     sha = _git("rev-parse", "--short", args.baseline)
     tmp = Path(tempfile.mkdtemp(prefix="compare-baseline-"))
+    # No scene bank there: both sides sample their scenes (the baseline may have no banks).
+    os.environ["DUAL_RETRIEVAL_BANKS"] = str(tmp / "no-scene-banks")
     tree = tmp / "tree"
     _git("worktree", "add", "--detach", str(tree), sha)
     job = {

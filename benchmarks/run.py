@@ -26,7 +26,7 @@ if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from anywhere
     sys.path.insert(0, str(ROOT))
 
 from benchmarks import backends, physics_speed, planning, profile_task, throughput  # noqa: E402
-from benchmarks.common import SCALE_SHELF_WIDTH, machine, scale_shelf, table  # noqa: E402
+from benchmarks.common import SCALE_SHELF_WIDTH, machine, scale_shelf, table, without_scene_banks  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 FULL_N = (8, 12, 16, 20, 30, 40)
@@ -71,6 +71,7 @@ def parse(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     args = parse(argv)
+    without_scene_banks()  # resets sample, as the figures say
     ns = args.n_objects or (QUICK_N if args.quick else FULL_N)
     scale_ns = args.scale_n if args.scale_n is not None else (() if args.quick else SCALE_N)
     n_scenes = args.scenes or (3 if args.quick else 10)

@@ -68,17 +68,20 @@ def single(
     seed: int = 0,
     record: bool = False,
     ready: Callable[[], None] | None = None,
+    scene_bank: str | Path | None = None,
 ) -> dict:
-    """Steps/s and episodes/s of one env.
+    """Steps/s and episodes/s of one env, each episode reset with a new seed.
 
     With ``record``, ``"steps_cpu"`` lists every step's CPU time (s) and
     ``"resets_cpu"`` the reset's CPU time on the first step of each episode (0
     elsewhere): a step plus its reset is what a vector worker spends between two
     replies. CPU time, not wall time, so other jobs on the machine do not inflate it.
     ``ready`` is called after the warm-up, before the timer starts (a start barrier).
+    ``scene_bank`` is the env's (None: every reset samples; ``benchmarks/bank_speed.py``
+    passes a bank of seeds ``seed`` onwards).
     """
     with quiet_stdout():
-        env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion)
+        env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion, scene_bank=scene_bank)
         env.reset(seed=seed)  # connect / warm up outside the timer
     if ready is not None:
         ready()
