@@ -94,6 +94,8 @@ def test_no_bank_samples_and_a_directory_or_file_can_be_named(built, tmp_path):
         assert episode(make(spec), 1)[0] == "bank", spec
     with pytest.raises(ValueError, match="neither 'auto' nor an existing"):
         make(tmp_path / "missing.npz")
+    with pytest.raises(ValueError, match="scene_bank must be 'auto', None or a path"):
+        make(5)
 
 
 def test_a_bank_of_other_settings_is_never_used(built, banks_dir):
