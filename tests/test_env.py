@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env
 import dual_retrieval_env  # noqa: F401  (registers the id)
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.env import DualRetrievalEnv
+from dual_retrieval_env.mmas.schedule import makespan_lower_bound
 from dual_retrieval_env.world.scene import Scene
 
 MODES = ["geometric", pytest.param("planned", marks=pytest.mark.planned)]
@@ -299,8 +300,14 @@ def test_both_schedules_report_the_schedule_metrics_on_one_allocation(motion):
     for m in (trace[-1][-1]["metrics"], info["metrics"]):
         assert 0.0 < m["makespan_lower_bound"] <= m["makespan"] + 1e-9
         assert 0.0 <= m["idle_fraction"] < 1.0 and m["conflict_delay"] >= 0.0
-    # The same tasks, so the same lower bound; the rows of either schedule cover its makespan.
-    assert info["metrics"]["makespan_lower_bound"] == pytest.approx(trace[-1][-1]["metrics"]["makespan_lower_bound"])
+    # The same tasks; the timeline's bound counts the shelf only up to each object's exit
+    # (the steps', to each carry-out's end), so it is never above the steps' bound and
+    # equals the same tasks' bound with those exits.
+    line = asyn.unwrapped.schedule
+    bound = info["metrics"]["makespan_lower_bound"]
+    assert bound <= trace[-1][-1]["metrics"]["makespan_lower_bound"] + 1e-9
+    assert bound == pytest.approx(makespan_lower_bound(2, line.tasks, line._durations, line.abandoned, line._exits))
+    assert all(out is not None for out in line._exits)
     for env in (sync, asyn):
         rows = env.unwrapped.schedule.gantt()
         assert max(end for *_, end in rows) == pytest.approx(env.unwrapped.schedule.makespan)

@@ -492,3 +492,16 @@ def test_copies_are_independent(num_robots, tasks, seed):
     whole, _ = play(num_robots, head, conflict, abandon=False)
     whole.add_task(robot % num_robots, 99, durations, _motions(robot % num_robots))
     assert whole.timeline == c.timeline
+
+
+def test_coordination_benchmark_adds_each_rule(capsys):
+    """``benchmarks/coordination.py`` on two small instances: every rule has its row, and
+    the unchecked timeline is never slower than the checked one."""
+    from benchmarks import coordination
+
+    coordination.main(["--episodes", "2", "--n-objects", "8", "--seed", "3"])
+    out = capsys.readouterr().out
+    rows = {line.split("|")[1].strip(): line for line in out.splitlines() if line.startswith("| ")}
+    assert all(name in rows for name, *_ in coordination.VARIANTS[1:])
+    mean = {name: float(rows[name].split("|")[3]) for name, *_ in coordination.VARIANTS[1:]}
+    assert mean["no conflicts"] <= mean["+ shelf exit (v1)"] + 1e-9
