@@ -22,7 +22,11 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from agents.envs import ObjectCountCurriculum
 from dual_retrieval_env.vector.pool import WorkerPool
+
+#: Wrappers whose ``reset`` passes seeds and options through: their envs may prefetch scenes.
+TRUSTED_WRAPPERS: tuple[type[gym.Wrapper], ...] = (Monitor, ObjectCountCurriculum)
 
 
 class BatchedVecEnv(VecEnv):
@@ -50,8 +54,9 @@ class BatchedVecEnv(VecEnv):
         probe = env_fns[0]()  # spaces here: the env connects no pybullet client before its first reset
         spaces = (probe.observation_space, probe.action_space)
         probe.close()
-        # Monitor's reset passes seeds and options through: its envs may prefetch scenes.
-        self.pool = WorkerPool(env_fns, workers, spaces[0], context, AutoresetMode.SAME_STEP, prefetch, (Monitor,))
+        self.pool = WorkerPool(
+            env_fns, workers, spaces[0], context, AutoresetMode.SAME_STEP, prefetch, TRUSTED_WRAPPERS
+        )
         self.workers, self._actions = self.pool.workers, None
         super().__init__(len(env_fns), *spaces)  # asks the envs' render_mode
 

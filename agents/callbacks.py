@@ -1,4 +1,4 @@
-"""The training callbacks: episode metrics, a wall-time stop, held-out evaluation, checkpoints.
+"""The training callbacks: episode metrics, a wall-time stop, the curriculum, held-out evaluation, checkpoints.
 
 Imported only once the rl extra is known to be there (they subclass SB3 classes).
 """
@@ -15,7 +15,13 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from agents.config import TrainConfig
 
-__all__ = ["EpisodeMetricsCallback", "HeldOutEvalCallback", "WallTimeCallback", "make_callbacks"]
+__all__ = [
+    "CurriculumCallback",
+    "EpisodeMetricsCallback",
+    "HeldOutEvalCallback",
+    "WallTimeCallback",
+    "make_callbacks",
+]
 
 
 class WallTimeCallback(BaseCallback):
@@ -32,19 +38,47 @@ class WallTimeCallback(BaseCallback):
         return time.perf_counter() < self.deadline
 
 
+class CurriculumCallback(BaseCallback):
+    """Tells the training envs' :class:`~agents.envs.ObjectCountCurriculum` the progress, before each rollout.
+
+    Args:
+        timesteps: The run's total steps (progress = ``num_timesteps / timesteps``).
+    """
+
+    def __init__(self, timesteps: int) -> None:
+        super().__init__()
+        self.timesteps = int(timesteps)
+
+    def _progress(self) -> None:
+        self.training_env.env_method("set_progress", self.num_timesteps / self.timesteps)
+
+    def _on_training_start(self) -> None:
+        self._progress()
+
+    def _on_rollout_start(self) -> None:
+        self._progress()
+
+    def _on_step(self) -> bool:
+        return True
+
+
 class EpisodeMetricsCallback(BaseCallback):
-    """Logs the env's episode metrics (makespan, turn-taking, success) of training episodes."""
+    """Logs the env's episode metrics (makespan, turn-taking, success, N) of training episodes."""
+
+    KEYS = ("makespan", "turn_taking_rate", "success", "relocated")
 
     def __init__(self) -> None:
         super().__init__()
-        self.buffers = {k: deque(maxlen=100) for k in ("makespan", "turn_taking_rate", "success", "relocated")}
+        self.buffers = {k: deque(maxlen=100) for k in (*self.KEYS, "n_objects")}
 
     def _on_step(self) -> bool:
         for info in self.locals.get("infos", ()):
             m = info.get("metrics")
             if m is not None:
-                for k, buf in self.buffers.items():
-                    buf.append(float(m[k]))
+                for k in self.KEYS:
+                    self.buffers[k].append(float(m[k]))
+                if info.get("scene") is not None:
+                    self.buffers["n_objects"].append(float(info["scene"].n_objects))
         return True
 
     def _on_rollout_end(self) -> None:
@@ -57,11 +91,19 @@ class HeldOutEvalCallback(MaskableEvalCallback):
     """MaskableEvalCallback on the same held-out scenes at every evaluation.
 
     With the makespan reward, also logs ``eval/makespan`` (minus the mean reward).
+    ``history`` (the arrays of an earlier ``evaluations.npz``, as lists) continues the
+    log of a resumed run, and its best mean reward is the one to beat.
     """
 
-    def __init__(self, *args, reward: str = "makespan", **kwargs) -> None:
+    def __init__(self, *args, reward: str = "makespan", history: dict[str, list] | None = None, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.reward = reward
+        if history and history.get("timesteps"):
+            self.evaluations_timesteps = list(history["timesteps"])
+            self.evaluations_results = list(history["results"])
+            self.evaluations_length = list(history["ep_lengths"])
+            self.evaluations_successes = list(history.get("successes", []))
+            self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
 
     def _on_step(self) -> bool:
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
@@ -73,12 +115,23 @@ class HeldOutEvalCallback(MaskableEvalCallback):
         return keep_going
 
 
-def make_callbacks(config: TrainConfig, out: Path, eval_env) -> list[BaseCallback]:
-    """The callbacks of a run: metrics always; wall time, checkpoints, evaluation as configured."""
+def make_callbacks(
+    config: TrainConfig, out: Path, eval_env, history: dict[str, list] | None = None
+) -> list[BaseCallback]:
+    """The callbacks of a run: metrics always; wall time, curriculum, checkpoints, evaluation as configured.
+
+    Args:
+        config: The run's options.
+        out: The output directory.
+        eval_env: The held-out evaluation's vector env.
+        history: The evaluations of the run this one resumes (:func:`agents.trainer.eval_history`).
+    """
     n_envs = config.n_envs
     cbs: list[BaseCallback] = [EpisodeMetricsCallback()]
     if config.max_wall_time is not None:
         cbs.append(WallTimeCallback(config.max_wall_time))
+    if config.curriculum is not None:
+        cbs.append(CurriculumCallback(config.timesteps))
     if config.checkpoint_freq > 0:
         cbs.append(
             CheckpointCallback(max(config.checkpoint_freq // n_envs, 1), str(out / "checkpoints"), name_prefix="model")
@@ -94,6 +147,7 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env) -> list[BaseCallbac
                 deterministic=True,
                 verbose=0,
                 reward=config.reward,
+                history=history,
             )
         )
     return cbs

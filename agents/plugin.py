@@ -9,25 +9,27 @@ from collections.abc import Callable
 from pathlib import Path
 
 from agents.extra import RL_INSTALL_HINT, rl_available
+from agents.policy import SHIPPED_MODEL
 
 
 class PPOPlugin:
-    """``ppo:PATH``: a trained MaskablePPO model file."""
+    """``ppo:PATH``: a trained MaskablePPO model file; ``ppo`` alone: the shipped one."""
 
     def check(self, argument: str) -> None:
-        """Refuse an empty path, a missing rl extra or a missing model file (``ValueError``)."""
-        if not argument:
-            raise ValueError("ppo: needs a model path, e.g. ppo:models/ppo.zip")
+        """Refuse a missing rl extra or a missing model file (``ValueError``)."""
+        spec = f"ppo:{argument}" if argument else "ppo"
         if not rl_available():
-            raise ValueError(f"policy 'ppo:{argument}' needs the rl extra: {RL_INSTALL_HINT}")
-        if not Path(argument).exists():
+            raise ValueError(f"policy {spec!r} needs the rl extra: {RL_INSTALL_HINT}")
+        if argument and not Path(argument).exists():
             raise ValueError(f"model file {argument} does not exist")
+        if not argument and not SHIPPED_MODEL.is_file():
+            raise ValueError(f"the shipped model {SHIPPED_MODEL} is missing; give one with ppo:PATH")
 
     def load(self, argument: str) -> Callable:
-        """The model at ``argument`` as a policy (:func:`agents.policy.load_policy`)."""
+        """The model at ``argument`` (the shipped one if empty) as a policy (:func:`agents.policy.load_policy`)."""
         from agents.policy import load_policy
 
-        return load_policy(argument)
+        return load_policy(argument or None)
 
 
 #: The ``dual_retrieval_env.policies`` entry point ``ppo``.

@@ -13,10 +13,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents import ALGOS
-from agents.config import EVAL_SEED, TrainConfig
+from agents.config import EVAL_SEED, POLICIES, PRESETS, TrainConfig
 from agents.envs import AllocatorWrapper, SeedCycle, make_env_fn
 from agents.extra import MissingExtraError, require_rl
 from agents.trainer import train
+from dual_retrieval_env import ENV_IDS
 from dual_retrieval_env.env import MOTION_ALIASES, MOTIONS
 from dual_retrieval_env.world.checks import int_at_least
 
@@ -41,34 +42,104 @@ PROG = "dual-retrieval train"
 _positive = int_at_least(1)
 _non_negative = int_at_least(0)
 
+#: Flags whose value is a :class:`TrainConfig` field of the same name (``--max-time``,
+#: ``--heads``, ``--layers`` and ``--no-progress`` are mapped by :func:`config_from_args`).
+FIELDS: tuple[str, ...] = (
+    "algo",
+    "policy",
+    "env_id",
+    "n_objects",
+    "max_objects",
+    "curriculum",
+    "curriculum_ramp",
+    "timesteps",
+    "n_envs",
+    "envs_per_worker",
+    "motion",
+    "seed",
+    "out",
+    "eval_freq",
+    "eval_episodes",
+    "checkpoint_freq",
+    "reward",
+    "reward_scale",
+    "net_arch",
+    "d_model",
+    "learning_rate",
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "ent_coef",
+    "verbose",
+)
+
+
+def _default(name: str) -> str:
+    """``(default: X)`` for a help text, X the :class:`TrainConfig` default of field ``name``."""
+    value = getattr(TrainConfig, name)
+    shown = " ".join(map(str, value)) if isinstance(value, tuple) else value
+    return f"(default: {shown})"
+
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the ``train`` options to ``p`` (shared by the CLI and ``python -m agents.train``)."""
-    p.add_argument("--algo", choices=ALGOS, default="maskable-ppo")
-    p.add_argument("--n-objects", type=_positive, default=12, metavar="N")
+    """Add the ``train`` options to ``p`` (shared by the CLI and ``python -m agents.train``).
+
+    Every option but ``--preset`` defaults to None: unset, it takes the preset's value,
+    else :class:`TrainConfig`'s default (:func:`config_from_args`).
+    """
+    p.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default="mlp",
+        help="a set of defaults: mlp (the flat MLP, the defaults below) or set-encoder (the set encoder on "
+        "DualRetrieval-v1 with a curriculum over N, docs/learning.md); flags given beside it override it",
+    )
+    p.add_argument("--algo", choices=ALGOS, default=None)
+    p.add_argument("--policy", choices=POLICIES, default=None, help=f"the network {_default('policy')}")
+    p.add_argument("--env-id", choices=tuple(ENV_IDS), default=None, help=_default("env_id"))
+    p.add_argument("--n-objects", type=_positive, default=None, metavar="N", help=_default("n_objects"))
     p.add_argument("--max-objects", type=_positive, default=None, help="env object slots (default: N)")
-    p.add_argument("--timesteps", type=_positive, default=200_000, help="env steps in total")
-    p.add_argument("--n-envs", type=_positive, default=2, help="parallel training envs (subprocesses)")
+    p.add_argument(
+        "--curriculum",
+        type=_positive,
+        nargs=2,
+        default=None,
+        metavar=("LOW", "HIGH"),
+        help="draw each training episode's N from LOW..upper, upper growing to HIGH (N: the evaluation's)",
+    )
+    p.add_argument(
+        "--curriculum-ramp",
+        type=float,
+        default=None,
+        metavar="FRACTION",
+        help=f"fraction of training over which the upper N grows {_default('curriculum_ramp')}",
+    )
+    p.add_argument("--timesteps", type=_positive, default=None, help=f"env steps in total {_default('timesteps')}")
+    p.add_argument("--n-envs", type=_positive, default=None, help=f"parallel training envs {_default('n_envs')}")
     p.add_argument(
         "--envs-per-worker",
         type=_positive,
-        default=1,
+        default=None,
         metavar="K",
         help="training envs per worker process (K > 1: a batched vector env of n-envs / K workers)",
     )
-    p.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default="geometric")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("runs/x"), help="output directory")
-    p.add_argument("--eval-freq", type=_non_negative, default=10_000, help="held-out evaluation period (steps; 0: off)")
-    p.add_argument("--eval-episodes", type=_non_negative, default=20, help="held-out scenes per evaluation")
-    p.add_argument("--checkpoint-freq", type=_non_negative, default=50_000, help="checkpoint period (steps; 0: off)")
-    p.add_argument("--reward", choices=("makespan", "turn_taking"), default="makespan")
-    p.add_argument("--reward-scale", type=float, default=0.1)
-    p.add_argument("--net-arch", type=_positive, nargs="+", default=[128, 128], metavar="UNITS")
-    p.add_argument("--learning-rate", type=float, default=3e-4)
-    p.add_argument("--n-steps", type=_positive, default=256, help="rollout steps per env")
-    p.add_argument("--batch-size", type=_positive, default=128)
-    p.add_argument("--ent-coef", type=float, default=0.01)
+    p.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default=None, help=_default("motion"))
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--out", type=Path, default=None, help=f"output directory {_default('out')}")
+    p.add_argument("--eval-freq", type=_non_negative, default=None, help="held-out evaluation period (steps; 0: off)")
+    p.add_argument("--eval-episodes", type=_non_negative, default=None, help="held-out scenes per evaluation")
+    p.add_argument("--checkpoint-freq", type=_non_negative, default=None, help="checkpoint period (steps; 0: off)")
+    p.add_argument("--reward", choices=("makespan", "turn_taking"), default=None)
+    p.add_argument("--reward-scale", type=float, default=None, help=_default("reward_scale"))
+    p.add_argument("--net-arch", type=_positive, nargs="+", default=None, metavar="UNITS", help=_default("net_arch"))
+    p.add_argument("--d-model", type=_positive, default=None, help=f"set encoder token width {_default('d_model')}")
+    p.add_argument("--heads", type=_positive, default=None, help=f"set encoder attention heads {_default('n_heads')}")
+    p.add_argument("--layers", type=_positive, default=None, help=f"set encoder layers {_default('n_layers')}")
+    p.add_argument("--learning-rate", type=float, default=None, help=_default("learning_rate"))
+    p.add_argument("--n-steps", type=_positive, default=None, help=f"rollout steps per env {_default('n_steps')}")
+    p.add_argument("--batch-size", type=_positive, default=None, help=_default("batch_size"))
+    p.add_argument("--n-epochs", type=_positive, default=None, help=f"epochs per rollout {_default('n_epochs')}")
+    p.add_argument("--ent-coef", type=float, default=None, help=_default("ent_coef"))
     p.add_argument(
         "--max-time",
         type=float,
@@ -76,8 +147,18 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="stop and save after this wall time even before --timesteps",
     )
+    p.add_argument(
+        "--resume", action="store_true", help="continue the run in --out from its latest model or checkpoint"
+    )
+    p.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="only draw RUN_DIR's learning curve (agents.learning_curve) and exit",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.add_argument("--verbose", type=int, default=0)
+    p.add_argument("--verbose", type=int, default=None)
     return p
 
 
@@ -86,7 +167,7 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "train",
         help="train a MaskablePPO allocator (needs the rl extra)",
-        description="Train a learned allocator (MaskablePPO) on DualRetrieval-v0.",
+        description="Train a learned allocator (MaskablePPO) on DualRetrieval-v0 or -v1.",
     )
     add_arguments(p)
     p.set_defaults(func=train_main)
@@ -94,45 +175,41 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """The :class:`TrainConfig` of parsed ``train`` flags."""
-    return TrainConfig(
-        algo=args.algo,
-        n_objects=args.n_objects,
-        timesteps=args.timesteps,
-        n_envs=args.n_envs,
-        envs_per_worker=args.envs_per_worker,
-        motion=args.motion,
-        seed=args.seed,
-        out=args.out,
-        eval_freq=args.eval_freq,
-        eval_episodes=args.eval_episodes,
-        checkpoint_freq=args.checkpoint_freq,
-        max_objects=args.max_objects,
-        reward=args.reward,
-        reward_scale=args.reward_scale,
-        net_arch=args.net_arch,
-        learning_rate=args.learning_rate,
-        n_steps=args.n_steps,
-        batch_size=args.batch_size,
-        ent_coef=args.ent_coef,
-        progress_bar=not args.no_progress,
-        verbose=args.verbose,
-        max_wall_time=args.max_time,
-    )
+    """The :class:`TrainConfig` of parsed ``train`` flags: the preset's, with the flags given over it.
+
+    Raises:
+        ValueError: For an unknown preset.
+    """
+    given = {name: getattr(args, name) for name in FIELDS if getattr(args, name, None) is not None}
+    renamed = {"max_wall_time": args.max_time, "n_heads": args.heads, "n_layers": args.layers}
+    given.update({k: v for k, v in renamed.items() if v is not None})
+    for name in ("curriculum", "net_arch"):
+        if name in given:
+            given[name] = tuple(given[name])
+    if args.no_progress:
+        given["progress_bar"] = False
+    if args.resume:
+        given["resume"] = True
+    return TrainConfig.from_preset(getattr(args, "preset", None) or "mlp", **given)
 
 
 def train_main(args: argparse.Namespace) -> int:
     """Run ``train`` from parsed arguments; 0 on success, 2 on bad input or a missing extra."""
+    if getattr(args, "plot", None) is not None:
+        from agents.learning_curve import plot_main
+
+        return plot_main(args.plot)
+    config = config_from_args(args)
     try:
         require_rl(PROG)
-        path = train(config_from_args(args))
+        path = train(config)
     except (MissingExtraError, ValueError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; the model so far is in {args.out}/model.zip", file=sys.stderr)
+        print(f"{PROG}: interrupted; the model so far is in {config.out}/model.zip (--resume goes on)", file=sys.stderr)
         return 130
-    print(f"model written to {path} (TensorBoard: tensorboard --logdir {args.out}/tb)")
+    print(f"model written to {path} (TensorBoard: tensorboard --logdir {config.out}/tb)")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Training a learned allocator: MaskablePPO (sb3-contrib) on ``DualRetrieval-v0``.
+"""Training a learned allocator: MaskablePPO (sb3-contrib) on ``DualRetrieval-v0`` or ``-v1``.
 
 The options are a :class:`~agents.config.TrainConfig`, the callbacks live in
 :mod:`agents.callbacks`, the command line in :mod:`agents.train`.
@@ -12,7 +12,9 @@ Design choices (kept deliberately simple):
   pairs are masked out of the distribution with the env's own ``action_masks()``,
   which MaskablePPO reaches through ``VecEnv.env_method("action_masks")`` (works
   for ``SubprocVecEnv`` workers too), so the agent never plays an invalid action
-  and the env's invalid-action penalty never occurs.
+  and the env's invalid-action penalty never occurs. ``policy="set"`` replaces the
+  flat network by the set encoder of :mod:`agents.set_encoder`: one logit per
+  (object, robot) pair from the object's token, for any N up to ``max_objects``.
 * **Objective.** The env's default ``reward="makespan"`` gives minus the makespan
   increment of each task, so the undiscounted return is minus the episode's
   makespan. We train with ``gamma = 1`` (episodes are short: a handful of tasks,
@@ -25,7 +27,11 @@ Design choices (kept deliberately simple):
   0/1 flags), so a saved ``model.zip`` needs no extra statistics and a model
   trained with ``motion="geometric"`` can be evaluated with ``motion="planned"`` (same
   spaces). The Monitor sits inside the scaling, so TensorBoard's
-  ``rollout/ep_rew_mean`` is minus the makespan in seconds.
+  ``rollout/ep_rew_mean`` is minus the makespan in seconds. On ``DualRetrieval-v1``
+  the increments are those of the asynchronous schedule.
+* **Curriculum.** With ``curriculum=(low, high)`` each training episode draws its N
+  (:class:`agents.envs.ObjectCountCurriculum`), the range widening with progress
+  (:class:`agents.callbacks.CurriculumCallback`); the evaluation stays at ``n_objects``.
 * **Held-out evaluation.** ``MaskableEvalCallback`` every ``eval_freq`` steps on the
   same ``eval_episodes`` scenes each time (reset seeds 10_000, 10_001, ...; the
   training envs are seeded ``seed, seed + 1, ...`` once and then continue their own
@@ -38,7 +44,9 @@ Design choices (kept deliberately simple):
   :class:`agents.batched.BatchedVecEnv` (the batched vector env's workers, also
   ``forkserver``: one round trip per worker per step, scenes prefetched while idle).
   Torch runs single-threaded in the learner; the cores go to the envs.
-  ``max_wall_time`` stops a run after a wall-clock budget (the model is saved).
+  ``max_wall_time`` stops a run after a wall-clock budget (the model is saved), and
+  ``resume`` continues it from its latest model or checkpoint (:func:`latest_model`),
+  the evaluation log included, up to ``timesteps`` in total.
 
 Outputs under ``out``: ``model.zip`` (final), ``best_model.zip``,
 ``checkpoints/model_<steps>_steps.zip``, ``eval/evaluations.npz``, ``tb/``
@@ -62,7 +70,7 @@ from agents.config import EVAL_SEED, TrainConfig
 from agents.envs import make_env_fn
 from agents.extra import require_rl
 
-__all__ = ["train"]
+__all__ = ["eval_history", "latest_model", "train"]
 
 
 def _progress_available() -> bool:
@@ -90,7 +98,6 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
     config.validate()
 
     import torch
-    from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.callbacks import make_callbacks
@@ -99,24 +106,76 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
     kwargs = config.make_kwargs()
     # The eval env is built first, in this process: bad env arguments fail before any worker starts.
     eval_seeds = range(EVAL_SEED, EVAL_SEED + max(config.eval_episodes, 1))
-    eval_env = DummyVecEnv([make_env_fn(kwargs, 1.0, seeds=eval_seeds)])
+    eval_env = DummyVecEnv([make_env_fn(kwargs, 1.0, seeds=eval_seeds, env_id=config.env_id)])
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         eval_env.close()
         raise ValueError(f"cannot write to {out}: {e.strerror or e}") from None
-    fns = [make_env_fn(kwargs, config.reward_scale) for _ in range(config.n_envs)]
+    resumed = latest_model(out) if config.resume else None
+    done = resumed[1] if resumed else 0
+    train_kwargs = config.make_kwargs(training=True)
+    scale, env_id = config.reward_scale, config.env_id
+    fns = [
+        make_env_fn(train_kwargs, scale, env_id=env_id, curriculum=config.curriculum_kwargs(i, done))
+        for i in range(config.n_envs)
+    ]
     venv = _vec_env(config, fns)
-    torch.set_num_threads(1)  # small MLP, and the env workers want the other cores
+    torch.set_num_threads(1)  # small networks, and the env workers want the other cores
     progress_bar = config.progress_bar
     if progress_bar and not _progress_available():
         warnings.warn("progress bar disabled: it needs tqdm and rich (pip install rich)", stacklevel=2)
         progress_bar = False
-    record = _record(config, kwargs)
+    record = _record(config, kwargs, train_kwargs)
+    model = _load_model(resumed[0], config, venv, out) if resumed else _new_model(config, venv, out, record)
+    record.update(parameters=sum(p.numel() for p in model.policy.parameters()))
+    if resumed:
+        record.update(resumed_from=str(resumed[0]), resumed_timesteps=done)
+    callbacks = make_callbacks(config, out, eval_env, eval_history(out, done) if resumed else None)
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():  # SB3 warns that the eval env is a DummyVecEnv, which is on purpose
+            warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+            if config.timesteps > model.num_timesteps:
+                model.learn(
+                    config.timesteps - model.num_timesteps,
+                    callback=callbacks,
+                    tb_log_name="maskable_ppo",
+                    progress_bar=progress_bar,
+                    reset_num_timesteps=not resumed,
+                )
+    finally:  # also on Ctrl-C: keep what was learnt
+        wall = time.perf_counter() - start
+        model.save(out / "model.zip")
+        steps = int(model.num_timesteps) - done
+        record.update(
+            trained_timesteps=int(model.num_timesteps),
+            wall_time_s=round(wall, 1),
+            steps_per_s=round(steps / wall, 1) if wall > 0 and steps > 0 else None,
+        )
+        (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
+        venv.close()
+        eval_env.close()
+    return out / "model.zip"
+
+
+def _new_model(config: TrainConfig, venv, out: Path, record: dict[str, Any]):
+    """A fresh MaskablePPO of ``config``'s policy and hyperparameters on ``venv``."""
+    from sb3_contrib import MaskablePPO
+
     hp = record["hyperparameters"]
     net_arch = list(config.net_arch)
-    model = MaskablePPO(
-        "MultiInputPolicy",
+    policy: Any = "MultiInputPolicy"
+    policy_kwargs: dict[str, Any] = dict(net_arch=dict(pi=net_arch, vf=net_arch))
+    if config.policy == "set":
+        from agents.set_encoder import SetAllocatorPolicy
+
+        policy = SetAllocatorPolicy
+        policy_kwargs["features_extractor_kwargs"] = dict(
+            d_model=config.d_model, n_heads=config.n_heads, n_layers=config.n_layers
+        )
+    return MaskablePPO(
+        policy,
         venv,
         learning_rate=config.learning_rate,
         n_steps=config.n_steps,
@@ -125,30 +184,55 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
         gamma=config.gamma,
         gae_lambda=config.gae_lambda,
         ent_coef=config.ent_coef,
-        policy_kwargs=dict(net_arch=dict(pi=net_arch, vf=net_arch)),
+        policy_kwargs=policy_kwargs,
         tensorboard_log=str(out / "tb"),
         seed=config.seed,
         device="cpu",
         verbose=config.verbose,
     )
-    callbacks = make_callbacks(config, out, eval_env)
-    start = time.perf_counter()
-    try:
-        with warnings.catch_warnings():  # SB3 warns that the eval env is a DummyVecEnv, which is on purpose
-            warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-            model.learn(config.timesteps, callback=callbacks, tb_log_name="maskable_ppo", progress_bar=progress_bar)
-    finally:  # also on Ctrl-C: keep what was learnt
-        wall = time.perf_counter() - start
-        model.save(out / "model.zip")
-        record.update(
-            trained_timesteps=int(model.num_timesteps),
-            wall_time_s=round(wall, 1),
-            steps_per_s=round(model.num_timesteps / wall, 1) if wall > 0 else None,
-        )
-        (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
-        venv.close()
-        eval_env.close()
-    return out / "model.zip"
+
+
+def _load_model(path: Path, config: TrainConfig, venv, out: Path):
+    """The model at ``path`` on ``venv``, to train on (its own hyperparameters; fresh seeds)."""
+    from sb3_contrib import MaskablePPO
+
+    model = MaskablePPO.load(path, env=venv, device="cpu", tensorboard_log=str(out / "tb"), verbose=config.verbose)
+    model.set_random_seed(config.seed + int(model.num_timesteps))  # other scenes than before the stop
+    return model
+
+
+def latest_model(out: Path) -> tuple[Path, int] | None:
+    """The model a resumed run continues from: the one of ``out`` with the most steps, and its steps.
+
+    The candidates are ``out/model.zip`` (its steps from ``config.json``) and the
+    checkpoints ``out/checkpoints/model_<steps>_steps.zip``; None when there is none.
+    """
+    found: list[tuple[int, Path]] = []
+    for path in (out / "checkpoints").glob("model_*_steps.zip"):
+        steps = path.stem.removeprefix("model_").removesuffix("_steps")
+        if steps.isdigit():
+            found.append((int(steps), path))
+    record = out / "config.json"
+    if (out / "model.zip").is_file() and record.is_file():
+        steps = json.loads(record.read_text()).get("trained_timesteps")
+        if isinstance(steps, int):
+            found.append((steps, out / "model.zip"))
+    if not found:
+        return None
+    steps, path = max(found)
+    return path, steps
+
+
+def eval_history(out: Path, up_to: int) -> dict[str, list] | None:
+    """The held-out evaluations of ``out/eval/evaluations.npz`` made at ``up_to`` steps or before."""
+    import numpy as np
+
+    path = out / "eval" / "evaluations.npz"
+    if not path.is_file():
+        return None
+    with np.load(path) as data:
+        keep = [i for i, t in enumerate(data["timesteps"]) if t <= up_to]
+        return {k: [data[k][i] for i in keep] for k in data.files}
 
 
 def _vec_env(config: TrainConfig, fns: list):
@@ -162,12 +246,16 @@ def _vec_env(config: TrainConfig, fns: list):
     return SubprocVecEnv(fns) if config.vec_kind == "subproc" else DummyVecEnv(fns)
 
 
-def _record(config: TrainConfig, kwargs: dict[str, Any]) -> dict[str, Any]:
+def _record(config: TrainConfig, kwargs: dict[str, Any], train_kwargs: dict[str, Any]) -> dict[str, Any]:
     """What ``config.json`` says about the run before it starts."""
     return {
         "algo": config.algo,
-        "env_id": "DualRetrieval-v0",
+        "policy": config.policy,
+        "env_id": config.env_id,
         "env_kwargs": kwargs,
+        "train_env_kwargs": train_kwargs,
+        "curriculum": list(config.curriculum) if config.curriculum else None,
+        "curriculum_ramp": config.curriculum_ramp if config.curriculum else None,
         "seed": config.seed,
         "timesteps": config.timesteps,
         "n_envs": config.n_envs,

@@ -27,7 +27,9 @@ def test_make_policy_names():
         assert callable(p) and hasattr(p, "reset")
     assert isinstance(make_policy("SEARCH", max_nodes=10), baselines.SearchPolicy)
     with pytest.raises(ValueError, match="search, greedy, distance, random"):
-        make_policy("ppo")
+        make_policy("nope")
+    with pytest.raises(ValueError, match="no keyword arguments"):
+        make_policy("ppo", max_nodes=10)  # a plug-in (the shipped model): built-ins' arguments do not apply
 
 
 # -- the paper's Fig. 3 -------------------------------------------------------------------

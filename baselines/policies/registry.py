@@ -3,7 +3,8 @@
 A policy spec is a built-in name (``search``, ``greedy``, ...; :data:`POLICIES`) or
 ``PREFIX:ARGUMENT`` for a plug-in: a package registers an object under the entry
 point group :data:`POLICY_GROUP` whose name is the prefix, e.g. ``agents`` registers
-``ppo`` so that ``ppo:PATH`` loads a trained model. :mod:`baselines` never imports
+``ppo`` so that ``ppo:PATH`` loads a trained model. The prefix alone is the plug-in
+with an empty argument (``ppo``: the model ``agents`` ships). :mod:`baselines` never imports
 the plug-in's package; it only asks :mod:`importlib.metadata` for the group.
 
 A plug-in object has ``check(argument) -> None`` (raises ``ValueError`` with a
@@ -55,19 +56,28 @@ class PolicyPlugin(Protocol):
 
 
 def make_policy(name: str, **kwargs: Any) -> AllocationPolicy:
-    """Build a built-in policy by name.
+    """Build a policy by name: a built-in one, or a plug-in's spec (``ppo``, ``ppo:PATH``).
 
     Args:
-        name: One of ``POLICY_NAMES`` (case-insensitive).
-        **kwargs: Passed to the policy's constructor (e.g. ``max_nodes`` for search).
+        name: One of ``POLICY_NAMES`` (case-insensitive), or a plug-in spec.
+        **kwargs: Passed to a built-in policy's constructor (e.g. ``max_nodes`` for search).
 
     Raises:
-        ValueError: For an unknown name; the message lists the valid names.
+        ValueError: For an unknown name (the message lists the valid names), a plug-in
+            spec it refuses, or keyword arguments for a plug-in.
     """
     key = str(name).strip().lower()
-    if key not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}; valid names: {', '.join(POLICY_NAMES)}")
-    return POLICIES[key](**kwargs)
+    if key in POLICIES:
+        return POLICIES[key](**kwargs)
+    prefix, argument = split_spec(str(name).strip())
+    if prefix is None:
+        extra = "".join(f", {p}, {p}:PATH" for p in plugin_prefixes())
+        raise ValueError(f"unknown policy {name!r}; valid names: {', '.join(POLICY_NAMES)}{extra}")
+    if kwargs:
+        raise ValueError(f"policy {name!r} takes no keyword arguments, got {sorted(kwargs)}")
+    plugin = _plugin(name, prefix)
+    plugin.check(argument)
+    return plugin.load(argument)
 
 
 def group(name: str) -> dict[str, EntryPoint]:
@@ -81,9 +91,9 @@ def plugin_prefixes() -> tuple[str, ...]:
 
 
 def split_spec(spec: str) -> tuple[str | None, str]:
-    """``(prefix, argument)`` of a plug-in spec, ``(None, spec)`` of a built-in name."""
-    prefix, sep, argument = spec.partition(":")
-    return (prefix, argument) if sep and prefix in group(POLICY_GROUP) else (None, spec)
+    """``(prefix, argument)`` of a plug-in spec (``("ppo", "")`` for ``ppo``), ``(None, spec)`` of a built-in name."""
+    prefix, _, argument = spec.partition(":")
+    return (prefix, argument) if prefix in group(POLICY_GROUP) else (None, spec)
 
 
 def _plugin(spec: str, prefix: str) -> PolicyPlugin:
@@ -102,7 +112,7 @@ def check_policy(spec: str) -> str:
         _plugin(spec, prefix).check(argument)
         return spec
     if spec.lower() not in POLICY_NAMES:
-        extra = "".join(f" or {p}:PATH" for p in plugin_prefixes())
+        extra = "".join(f" or {p}, {p}:PATH" for p in plugin_prefixes())
         raise ValueError(f"unknown policy {spec!r}; valid: {', '.join(POLICY_NAMES)}{extra}")
     return spec.lower()
 
