@@ -10,9 +10,12 @@ or ``dual-retrieval train --algo maskable-ppo --n-objects 12 --timesteps 200000 
 as the built-in policies of :mod:`baselines`::
 
     from agents import load_policy
-    policy = load_policy("runs/x/model.zip")
+    policy = load_policy("runs/x/model.zip")   # load_policy(): the shipped set-encoder model
     policy.reset(seed=0)
     action = policy(obs, info)          # always an unmasked action when one exists
+
+``dual-retrieval train --preset set-encoder`` trains the shipped model's recipe
+(:mod:`agents.set_encoder`, a curriculum over N on ``DualRetrieval-v1``).
 
 This package imports without the RL extra; torch, stable-baselines3 and sb3-contrib
 are imported only inside the functions that need them. Without them,

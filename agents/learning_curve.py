@@ -19,6 +19,7 @@ the makespan); the run needs no rl extra to be plotted.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from collections.abc import Sequence
@@ -34,6 +35,8 @@ __all__ = ["BASELINES", "baseline_levels", "plot_curve", "plot_main", "read_curv
 #: The planners drawn as levels unless told otherwise.
 BASELINES: tuple[str, ...] = ("search", "makespan")
 CURVE_NAME = "learning_curve.png"
+#: Colours of the levels, in turn (the curve is blue).
+LEVEL_COLOURS = ("tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:gray", "tab:olive")
 
 
 def _record(run: Path) -> dict[str, Any]:
@@ -123,7 +126,7 @@ def plot_curve(run: str | Path, policies: Sequence[str] = BASELINES, out: str | 
     label = f"ppo ({record.get('policy', 'mlp')}), deterministic"
     ax.plot(x, y, marker="o", ms=3, color="tab:blue", label=label)
     ax.fill_between(x, y - ci, y + ci, color="tab:blue", alpha=0.2, lw=0)
-    for (name, level), colour in zip(levels.items(), ("tab:red", "tab:green", "tab:purple", "tab:orange")):
+    for (name, level), colour in zip(levels.items(), itertools.cycle(LEVEL_COLOURS)):
         ax.axhline(level, color=colour, ls="--", lw=1.2, label=f"{name}: {level:.2f} s")
     kwargs = record["env_kwargs"]
     ax.set_title(
