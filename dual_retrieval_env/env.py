@@ -326,7 +326,8 @@ class DualRetrievalEnv(gym.Env):
         scene, self.scene_source = None, "given"
         if options and options.get("scene") is not None:
             scene = _scene_from_options(options)
-        elif seed is not None and self._bank is not None:
+        elif seed is not None and self._bank is not None and self._bank.settings == self._bank_settings():
+            # (a wrapper may have changed n_objects since: then the bank is not this env's)
             scene, self.scene_source = self._bank.lookup(seed, self.np_random), "bank"
         if scene is None:
             scene, self.scene_source = self.sample_scene(), "sampled"

@@ -87,6 +87,15 @@ def test_seeds_outside_the_bank_unseeded_resets_and_given_scenes_do_not_read_it(
     assert source == "given" and trace[0][1]["scene"] == scene
 
 
+def test_an_env_whose_object_count_changed_samples(built):
+    # A curriculum (agents.envs.ObjectCountCurriculum) sets n_objects between episodes: the
+    # bank of the old N is not this env's any more.
+    env = make(max_objects=N + 2)
+    env.unwrapped.n_objects = N + 2
+    obs, info = env.reset(seed=0)
+    assert env.unwrapped.scene_source == "sampled" and info["scene"].n_objects == N + 2
+
+
 def test_no_bank_samples_and_a_directory_or_file_can_be_named(built, tmp_path):
     assert episode(make(None), 0)[0] == "sampled"
     path = bank_dir() / BankSettings(N).filename()
