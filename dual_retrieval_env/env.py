@@ -85,8 +85,9 @@ class DualRetrievalEnv(gym.Env):
       time (:class:`~dual_retrieval_env.mmas.timeline.Timeline`). Each arm starts its
       next action as soon as it is free, the previous object has left the shelf (for a
       pick) and its motion clears every overlapping motion or held pose of the other
-      arm at their time offsets; actions are delayed only at their start, and an empty
-      return to standby yields to the other arm's next pick. ``schedule.gantt()`` gives
+      arm at their time offsets; actions are delayed only at their start, and the other
+      arm's place and return yield to a new pick where that ends sooner (it waits at
+      standby or at its slot). ``schedule.gantt()`` gives
       rows ``(robot, kind, obj, start, end)`` in both.
 
     Every step's ``info`` holds ``action_mask``, ``scene`` (an immutable snapshot),
@@ -361,7 +362,7 @@ class DualRetrievalEnv(gym.Env):
         else:
             before = self._schedule.makespan
             with self._clock:  # sequencing is TAMP too (its conflict checks plan the arms' timing)
-                self._schedule.add_task(robot, obj, outcome.durations, outcome.motions)
+                self._schedule.add_task(robot, obj, outcome.durations, outcome.motions, outcome.shelf_exit)
             result = self._executor.execute(self._schedule, self.scene, robot, obj, outcome)
             self._take(result)
             executed = result.info
