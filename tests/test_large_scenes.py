@@ -123,9 +123,9 @@ def test_vector_diag_reports_busy_workers_and_their_threads():
 def test_memory_child_reports_cache_fill_and_rss_after_clearing():
     out = throughput._memory_child("geometric", [1, 2], n=8)
     assert set(out["after"]) == set(out["gc_objects"]) == set(out["caches"]) == {"1", "2"}
-    fill = out["caches"]["2"]["dual_retrieval_env.tgraph.access._reach"]
+    fill = out["caches"]["2"]["dual_retrieval_env.tgraph.tables._tables"]
     used, size = map(int, fill.split("/"))
-    assert 0 < used <= size == 4096
+    assert 0 < used <= size == 256
     assert out["after_clear"]["rss"] > 0 and out["after_clear"]["gc_objects"] < out["gc_objects"]["2"]
 
 

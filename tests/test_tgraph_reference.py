@@ -1,10 +1,13 @@
-"""The T-graph's fast paths agree with the reference computations they replace.
+"""The T-graph's compiled core agrees with the networkx reference, and its fast paths with theirs.
 
-Every fast path is checked against the code it replaced, kept as a reference
-(``reference_tgraph``: the sweep of each state, access and the blocker search with
-networkx; and the networkx access path), on the states of sampled episodes; and
-``Scene.sample`` still draws the same scenes as with the reference access (and as
-pinned digests record).
+Every answer of a state query (access, access and approach paths, the minimum-blocker
+search, the strict plan, relocation plans, the sampler's verdict on its draws) is
+checked against ``reference_tgraph``, which builds and travels networkx graphs per
+state, on random states (``benchmarks/tgraph_equivalence.py``, which runs thousands);
+the geometry's fast paths against theirs (the sweep of each state, the fan posing only
+clear corridors); the compiled Dijkstra against ``networkx.dijkstra_path`` on graphs
+full of ties; and ``Scene.sample`` still draws the same scenes as with the reference
+access (and as pinned digests record).
 """
 
 from __future__ import annotations
@@ -18,10 +21,11 @@ import pytest
 import reference_tgraph
 
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
+from benchmarks import tgraph_equivalence
 from dual_retrieval_env import sampling, tgraph
-from dual_retrieval_env.tgraph import access, blockers, entry_fan, graph, hops
+from dual_retrieval_env.tgraph import access, blockers, entry_fan, graph, hops, sets, tables
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY as G
-from dual_retrieval_env.world.scene import Scene
+from dual_retrieval_env.world.scene import Scene, Shelf
 
 #: sha1 of ``json.dumps(Scene.sample(n, default_rng(seed)).to_dict(), sort_keys=True)``,
 #: first 16 hex digits, pinned when robot 1 got its own capability map;
@@ -154,25 +158,60 @@ def test_blocker_search_matches_networkx():
 def test_access_path_matches_networkx():
     for state in STATES:
         for r in range(state.num_robots):
-            acc = reference_tgraph.accessible(state, r)
-            view, reached = access._vacated_component(state, r, G)
             for obj in range(state.n_objects):
-                path = access.access_path(state, r, obj)
-                if obj not in acc:
-                    assert path is None
-                    continue
-                hops = nx.dijkstra_path(
-                    view.subgraph(reached | {obj}), graph.robot_node(state, r), obj, weight="length"
-                )
-                assert np.array_equal(path, access._path_through(view, state, hops))
+                path, ref = access.access_path(state, r, obj), reference_tgraph.access_path(state, r, obj)
+                assert (path is None and ref is None) or np.array_equal(path, ref)
 
 
-def test_search_adjacency_is_the_blocked_graphs():
-    for state in STATES[::3]:
-        base = graph.geometry_of(state)
-        net = reference_tgraph.blocked_graph(state, G)
-        succ, *_ = blockers._adjacency(base, G)
-        assert [[u for u, _ in nbrs] for nbrs in succ] == [list(net._adj[v]) for v in range(len(net))]
+def test_random_states_match_the_reference():
+    made, queries, judged, diffs = tgraph_equivalence.run(240, draws=12, seed=1)
+    assert made == 240 and judged >= 12 and queries > 10_000
+    assert diffs == []
+
+
+def test_sets_of_more_than_one_word_match_the_reference():
+    # 70 objects: two words per set in every kernel.
+    scene = Scene.sample(70, np.random.default_rng(0), shelf=Shelf(width=3.3), max_attempts=400)
+    assert sets.words(scene.n_objects) == 2
+    rng = np.random.default_rng(0)
+    for state in [scene, *(tgraph_equivalence.random_state(scene, rng) for _ in range(2))]:
+        _, diffs = tgraph_equivalence.compare_state("N=70", state, rng)
+        assert diffs == []
+
+
+def test_sets_round_trip():
+    rng = np.random.default_rng(0)
+    for n in (1, 8, 63, 64, 65, 130):
+        flags = rng.random((3, n)) < 0.5
+        packed = sets.pack(flags)
+        assert packed.shape == (3, sets.words(n)) and packed.dtype == np.uint64
+        for row, words in zip(flags, packed):
+            mask = sets.from_bools(row)
+            assert mask == sets.from_words(words) == sets.from_indices(np.flatnonzero(row).tolist())
+            assert np.array_equal(sets.to_words(mask, sets.words(n)), words)
+            assert np.array_equal(sets.to_bools(mask, n), row)
+            assert sets.members(mask) == np.flatnonzero(row).tolist() and sets.count(mask) == row.sum()
+
+
+def test_compiled_dijkstra_breaks_ties_as_networkx():
+    # Small integer weights make many equal-length paths; absent edges are inf.
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        v = int(rng.integers(2, 12))
+        costs = np.where(rng.random((v, v)) < 0.5, rng.integers(1, 4, (v, v)).astype(float), np.inf)
+        np.fill_diagonal(costs, np.inf)
+        net = nx.DiGraph()
+        net.add_nodes_from(range(v))
+        for a in range(v):
+            for b in range(v):
+                if costs[a, b] < np.inf:
+                    net.add_edge(a, b, weight=costs[a, b])
+        src, goal = (int(x) for x in rng.choice(v, 2, replace=False))
+        try:
+            want = nx.dijkstra_path(net, src, goal)
+        except nx.NetworkXNoPath:
+            want = []
+        assert tables.kernels().shortest(costs, src, goal).tolist() == want
 
 
 def test_capability_lookup_matches_the_four_corner_vote():

@@ -1,40 +1,86 @@
 """Access queries: what a robot can pick now, and along which approach paths.
 
 Robot r can pick object o (access) when a path from r's node in its view of the
-T-graph (:func:`dual_retrieval_env.tgraph.hops.robot_view`) reaches o whose inner
-nodes are all vacated spots, and (r, o) has not failed in motion planning. The
-motion layer approaches along such a path's last segment (:func:`access_path`), or
-along any other clear one (:func:`approach_paths`).
+T-graph reaches o whose inner nodes are all vacated spots, and (r, o) has not failed
+in motion planning. Its view is the strict T-graph travelled outward: out of its own
+node along the entries of the fan its arm can take and nothing present blocks
+(:mod:`~dual_retrieval_env.tgraph.entry_fan`), then hop by hop along corridors clear
+of every present object whose direction the wrist can hold, each hop into a present
+object ending in a grasp the forearm clears (:mod:`~dual_retrieval_env.tgraph.hops`);
+only through objects within its reach. The motion layer approaches along such a
+path's last segment (:func:`access_path`), or along any other clear one
+(:func:`approach_paths`).
+
+Each state's answer is computed once per robot, on object sets
+(:func:`state_access`, the kernel :func:`~dual_retrieval_env.tgraph.kernels.access`);
+``tests/reference_tgraph.py`` builds the view with networkx and travels it, and the
+tests compare the two on random states.
 """
 
 from __future__ import annotations
 
-import networkx as nx
+from dataclasses import dataclass
+
 import numpy as np
 
-from dual_retrieval_env.tgraph import entry_fan
+from dual_retrieval_env.tgraph import entry_fan, sets, tables
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
-from dual_retrieval_env.tgraph.dijkstra import shortest_path
-from dual_retrieval_env.tgraph.graph import robot_node, strict_adjacency, strict_entry, strict_robot_edges, sweeps
-from dual_retrieval_env.tgraph.hops import hop_grasp_clear, hop_table, robot_view
-from dual_retrieval_env.world.memo import scene_cache
+from dual_retrieval_env.tgraph.tables import Tables
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["access_path", "accessible", "approach_paths", "approach_points", "entry_access"]
+__all__ = [
+    "Access",
+    "access_path",
+    "accessible",
+    "approach_paths",
+    "approach_points",
+    "entry_access",
+    "state_access",
+    "strict_entries",
+]
 
 
-def _angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle (rad) between two 2-D vectors."""
-    cos = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
-    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+@dataclass(frozen=True)
+class Access:
+    """One robot's access in one state.
+
+    Attributes:
+        accessible: The objects it can pick.
+        reached: The vacated spots it reaches through vacated spots only.
+        first: Its node's successors in its view (objects and vacated spots).
+        rows: (N, W) the hops out of each ``reached`` spot, as sets (zero elsewhere).
+    """
+
+    accessible: int
+    reached: int
+    first: int
+    rows: np.ndarray
 
 
-def _vacated_component(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[nx.DiGraph, set[int]]:
-    """The robot's view and the nodes it reaches through vacated spots only."""
-    view = robot_view(scene, robot, geometry)
-    src = robot_node(scene, robot)
-    free = nx.subgraph_view(view, filter_node=lambda k: k == src or k in scene.removed)
-    return view, nx.descendants(free, src) | {src}
+def state_access(t: Tables, robot: int, present: int, failed: int) -> Access:
+    """The robot's :class:`Access` with ``present`` objects and its ``failed`` ones (memoised)."""
+    memo = t.memo("access")
+    key = (robot, present, failed)
+    out = memo.get(key)
+    if out is None:
+        rt, state = t.robots[robot], (t.words(present), t.words(failed))
+        acc, reached, first, rows = tables.kernels().access(
+            t.n, *state, rt.reach_words, rt.usable, rt.hits, t.pair_row, t.pair_blk, rt.hop, rt.grasp
+        )
+        out = memo[key] = Access(sets.from_words(acc), sets.from_words(reached), sets.from_words(first), rows)
+    return out
+
+
+def strict_entries(t: Tables, robot: int, present: int) -> np.ndarray:
+    """(N,) per object the fan direction of the strict T-graph's robot edge (-1: no edge):
+    the direction closest to the bearing among the clear ones (memoised per state)."""
+    memo = t.memo("strict_entries")
+    key = (robot, present)
+    out = memo.get(key)
+    if out is None:
+        rt = t.robots[robot]
+        out = memo[key] = tables.kernels().strict_entries(t.n, t.words(present), rt.usable, rt.hits, rt.dev)
+    return out
 
 
 def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
@@ -43,13 +89,10 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     An object is accessible when a path from the robot's node reaches it whose inner
     nodes are all vacated waypoints, it is within reach, and (robot, object) has not
     failed in motion planning.
-
-    The same set as travelling :func:`~dual_retrieval_env.tgraph.hops.robot_view`
-    (``tests/reference_tgraph.py`` does, and the tests compare), computed on the strict
-    T-graph's edge arrays: no graph is built, and with nothing vacated only the
-    robot's own edges are needed (the sampler's trivial-draw test).
     """
-    return set(np.flatnonzero(_reach(scene, robot, geometry)[0]).tolist())
+    t = tables.of(scene, geometry)
+    s = t.state(scene)
+    return set(sets.members(state_access(t, robot, s.present, s.failed[robot]).accessible))
 
 
 def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray:
@@ -71,86 +114,50 @@ def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     return out
 
 
-@scene_cache(maxsize=4096)
-def _reach(scene: Scene, robot: int, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
-    """(accessible, vacated spots reached through vacated spots only, the robot node's
-    successors, the object-object hops or None), the robot's view as arrays."""
-    present = scene.present_mask
-    # The robot's view keeps its own node, the objects it can reach, and vacated spots.
-    keep = in_reach(scene, robot, geometry) | ~present
-    failed = np.zeros(scene.n_objects, dtype=bool)
-    failed[[o for r, o in scene.failed if r == robot]] = True
-    first = strict_robot_edges(scene, geometry)[robot] & keep & ~failed
-    succ, reached, hops = first, np.zeros(scene.n_objects, dtype=bool), None
-    if scene.removed:
-        vacated = ~present
-        hops = strict_adjacency(scene, geometry) & hop_table(scene, robot, geometry) & keep[:, None] & keep[None, :]
-        # Walks go through vacated spots only; a hop into a present object ends in its grasp.
-        hops &= ~present[None, :] | hop_grasp_clear(scene, robot, geometry)
-        reached = frontier = first & vacated
-        while frontier.any():
-            frontier = hops[frontier].any(axis=0) & vacated & ~reached
-            reached = reached | frontier
-        succ = first | hops[reached].any(axis=0)
-    out = (succ & present & ~failed, reached, first, hops)
-    for a in out:
-        if a is not None:
-            a.flags.writeable = False  # shared through the cache
-    return out
+def _shortest(t: Tables, robot: int, a: Access, entries: np.ndarray, allowed: int, goal: int) -> list[int]:
+    """The node path by length from the robot's node to ``goal`` through ``allowed`` spots
+    of its view (as ``networkx.dijkstra_path`` over the view restricted to them)."""
+    k = tables.kernels()
+    costs = k.access_costs(
+        t.n, t.num_robots, robot, t.words(allowed), t.words(a.first), a.rows, entries, t.back, t.pair_row, t.pair_len
+    )
+    return k.shortest(costs, t.n + robot, goal).tolist()
 
 
-def _path_through(view: nx.DiGraph, scene: Scene, hops: list[int], *tail: np.ndarray) -> np.ndarray:
-    """The polyline of node path ``hops`` (from the robot's node): its entry point,
-    the spots it passes, then ``tail``."""
-    entry = view.edges[hops[0], hops[1]]["entry"]
-    return np.vstack([entry, scene.positions[hops[1:]], *tail])
+def _polyline(t: Tables, entries: np.ndarray, hops: list[int], *tail: np.ndarray) -> np.ndarray:
+    """The polyline of node path ``hops`` (from the robot's node): the entry point of its
+    robot edge, the spots it passes, then ``tail``."""
+    return np.vstack([t.entries[hops[1], entries[hops[1]]], t.positions[hops[1:]], *tail])
 
 
 def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray | None:
     """Waypoints (K, 2) from the robot's entry point to ``obj`` through vacated spots.
 
     The shortest such path; the motion layer approaches along its last segment.
-    None when ``obj`` is not accessible to ``robot``. Cached (the time model and the
-    tgraph executor's conflict payload both ask for it): the array is read-only.
+    None when ``obj`` is not accessible to ``robot``. Memoised (the time model and the
+    geometric executor's conflict payload both ask for it): the array is read-only.
     """
-    return _access_path(scene, robot, obj, geometry)
-
-
-@scene_cache(maxsize=4096)
-def _access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> np.ndarray | None:
-    succ, vacated, first, hops = _reach(scene, robot, geometry)
-    if not succ[obj]:
-        return None
-    hops_path = [robot_node(scene, robot), obj] if not vacated.any() else _shortest(scene, robot, obj, geometry)
-    fan = sweeps(scene, geometry).fan
-    entry = fan.entries[hops_path[1], strict_entry(scene, robot, hops_path[1], geometry)]
-    path = np.vstack([entry, scene.positions[hops_path[1:]]])
-    path.flags.writeable = False  # shared through the cache
+    t = tables.of(scene, geometry)
+    s = t.state(scene)
+    memo, key = t.memo("access_path"), (robot, s.present, s.failed[robot], obj)
+    if key in memo:
+        return memo[key]
+    a = state_access(t, robot, s.present, s.failed[robot])
+    path = None
+    if a.accessible >> obj & 1:
+        entries = strict_entries(t, robot, s.present)
+        src = t.n + robot
+        hops = [src, obj] if not a.reached else _shortest(t, robot, a, entries, a.reached | 1 << obj, obj)
+        path = _polyline(t, entries, hops)
+        path.flags.writeable = False  # shared through the memo
+    memo[key] = path
     return path
 
 
-def _shortest(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> list[int]:
-    """The node path of :func:`access_path`: networkx's Dijkstra by ``length`` over the
-    robot's view restricted to the reached vacated spots and ``obj``, step for step.
-
-    The view lists every node's successors by ascending index (it is built from the
-    strict graph's edges in index order), so ties break as they did there.
-    """
-    _, vacated, first, hops = _reach(scene, robot, geometry)
-    allowed = vacated.copy()
-    allowed[obj] = True
-    src = robot_node(scene, robot)
-    swept, fan = sweeps(scene, geometry), sweeps(scene, geometry).fan
-    pair_length = np.zeros((scene.n_objects, scene.n_objects))
-    pair_length[swept.i, swept.j] = pair_length[swept.j, swept.i] = swept.length
-
-    def neighbours(v: int):
-        if v == src:
-            nbrs = np.flatnonzero(first & allowed).tolist()
-            return ((u, float(fan.back[u, strict_entry(scene, robot, u, geometry)])) for u in nbrs)
-        return ((u, float(pair_length[v, u])) for u in np.flatnonzero(hops[v] & allowed).tolist())
-
-    return shortest_path(src, obj, neighbours)
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) between two 2-D vectors."""
+    cos = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[np.ndarray]:
@@ -167,17 +174,19 @@ def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = D
     path = access_path(scene, robot, obj, geometry)
     if path is None:
         return []
-    view, reached = _vacated_component(scene, robot, geometry)
-    src, target = robot_node(scene, robot), scene.positions[obj]
+    t = tables.of(scene, geometry)
+    s = t.state(scene)
+    a = state_access(t, robot, s.present, s.failed[robot])
+    target = t.positions[obj]
     candidates = [path]
-    if view.has_edge(src, obj):  # every clear entry of the fan, not only the chosen one
-        fan = sweeps(scene, geometry).fan  # swept once per scene for the T-graph
-        ok = fan.clear(robot, obj)
-        candidates += [np.vstack([e, target]) for e in fan.entries[obj][ok]]
-    sub = view.subgraph(reached)
-    for u in sorted(view.predecessors(obj)):
-        if u != src and u in reached:
-            candidates.append(_path_through(view, scene, nx.dijkstra_path(sub, src, u, weight="length"), target))
+    if a.first >> obj & 1:  # every clear entry of the fan, not only the chosen one
+        rt = t.robots[robot]
+        ok = rt.usable[obj] & ~(rt.hits[obj] & t.words(s.present)).any(axis=-1)
+        candidates += [np.vstack([e, target]) for e in t.entries[obj][ok]]
+    entries = strict_entries(t, robot, s.present)
+    for u in sets.members(a.reached):  # the vacated spots reached that hop into obj
+        if sets.from_words(a.rows[u]) >> obj & 1:
+            candidates.append(_polyline(t, entries, _shortest(t, robot, a, entries, a.reached, u), target))
     paths: list[np.ndarray] = []
     for c in candidates:
         if not any(len(c) == len(p) and np.allclose(c, p) for p in paths):

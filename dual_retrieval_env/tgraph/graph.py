@@ -27,9 +27,6 @@ __all__ = [
     "build",
     "entry_points",
     "robot_node",
-    "strict_adjacency",
-    "strict_entry",
-    "strict_robot_edges",
     "sweeps",
     "wall_clear_pairs",
     "yaw_devs",
@@ -170,46 +167,10 @@ def build(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> nx.Graph:
     return _strict_graph(scene, geometry)
 
 
-@scene_cache(maxsize=4096)
-def strict_robot_edges(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
-    """(R, N) bool: the strict T-graph's robot-object edges (some clear, usable entry).
-
-    The edges :func:`build` adds between robot r's node and object o, as an array.
-    """
-    fan = sweeps(scene, geometry).fan
-    # The strict rule: no present object hit, by the corridor or the robot's own arm.
-    out = np.array([fan.clear(r).any(axis=-1) for r in range(scene.num_robots)])
-    out.flags.writeable = False
-    return out
-
-
-def strict_entry(scene: Scene, robot: int, obj: int, geometry: ArmGeometry) -> int:
-    """The fan index of the strict T-graph's edge between the robot and ``obj`` (which must exist).
-
-    The clear direction closest to the bearing, chosen as :func:`_robot_edges` does:
-    the edge's ``entry`` is ``fan.entries[obj, k]`` and its ``length`` ``fan.back[obj, k]``.
-    """
-    fan = sweeps(scene, geometry).fan
-    dev = yaw_devs(geometry_of(scene), robot, geometry)[obj]
-    return int(np.where(fan.clear(robot, obj), dev, np.inf).argmin())
-
-
 @scene_cache(maxsize=256)
 def yaw_devs(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, F) :func:`corridor.yaw_dev` of every object and fan direction (as :func:`_robot_edges`)."""
     return corridor.yaw_dev(base, robot, _entry_fan(base, geometry).angles, np.arange(base.n_objects))
-
-
-@scene_cache(maxsize=4096)
-def strict_adjacency(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
-    """(N, N) bool, symmetric: the strict T-graph's object-object edges (:func:`build`'s)."""
-    swept = sweeps(scene, geometry)
-    ok = swept.walls & ~swept.hits.any(axis=1)
-    out = np.zeros((scene.n_objects, scene.n_objects), dtype=bool)
-    out[swept.i[ok], swept.j[ok]] = True
-    out |= out.T
-    out.flags.writeable = False
-    return out
 
 
 @scene_cache(maxsize=256)

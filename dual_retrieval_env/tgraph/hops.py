@@ -1,61 +1,28 @@
-"""How a robot travels the T-graph: the hops its wrist can hold, the grasps they end in, its view.
+"""How a robot hops between spots: the hops its wrist can hold, and the grasps they end in.
 
-Pure geometry (numpy, networkx). A robot travels the strict graph
-(:mod:`dual_retrieval_env.tgraph.graph`) outward from its node as a directed graph
-(:func:`robot_view`), using a hop only where its wrist can hold the hop's direction
-(:func:`hop_ok`, the capability map at u, half-way and at v) and, into a present
-object, where its forearm clears the other objects at the grasp
-(:func:`hop_grasp_clear`; the entry fan's grasps are checked the same way,
-:func:`dual_retrieval_env.tgraph.entry_fan.grasp_hits`).
+Pure geometry (numpy). A robot travels the strict graph
+(:mod:`dual_retrieval_env.tgraph.graph`) outward from its node as a directed graph,
+using a hop only where its wrist can hold the hop's direction (:func:`hop_ok`, the
+capability map at u, half-way and at v) and, into a present object, where its forearm
+clears the other objects at the grasp (:func:`hop_grasp_clear`; the entry fan's grasps
+are checked the same way, :func:`dual_retrieval_env.tgraph.entry_fan.grasp_hits`).
+Both depend on the geometry alone and are computed once per geometry.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-import networkx as nx
 import numpy as np
 
 from dual_retrieval_env.arm import capability
 from dual_retrieval_env.tgraph import corridor, entry_fan
-from dual_retrieval_env.tgraph.corridor import ArmGeometry, in_reach
-from dual_retrieval_env.tgraph.graph import build, robot_node, wall_clear_pairs
+from dual_retrieval_env.tgraph.corridor import ArmGeometry
+from dual_retrieval_env.tgraph.graph import wall_clear_pairs
 from dual_retrieval_env.world.memo import scene_cache
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["hop_grasp_clear", "hop_ok", "hop_table", "robot_view"]
-
-
-@scene_cache(maxsize=512)
-def robot_view(scene: Scene, robot: int, geometry: ArmGeometry) -> nx.DiGraph:
-    """The T-graph as robot ``robot`` travels it (cached): directed, outward from its node.
-
-    Only its own robot node and the objects it can pick; a hop u -> v only where
-    the wrist can hold the hop's direction (:func:`hop_ok`); no edge to an object
-    whose motion failed for this robot (the paper invalidates that robot-object edge).
-    """
-    graph = build(scene, geometry)
-    reach = in_reach(scene, robot, geometry)
-    src, n = robot_node(scene, robot), scene.n_objects
-    # Present objects out of reach cannot be picked, so they cannot be on its path.
-    keep = [k for k in range(n) if reach[k] or k not in scene.present]
-    failed = {o for r, o in scene.failed if r == robot}
-    hop = hop_ok(scene, robot, geometry)
-    # A hop into a present object ends in its grasp, which the forearm must clear too.
-    held = hop_grasp_clear(scene, robot, geometry)
-    present = scene.present_mask
-    view = nx.DiGraph()
-    view.add_nodes_from([src] + keep)
-    for o in graph.neighbors(src):
-        if o in view and o not in failed:
-            view.add_edge(src, o, **graph.edges[src, o])
-    sub = graph.subgraph(keep)
-    for a, b, data in sub.edges(data=True):
-        if hop(a, b) and (held[a, b] or not present[b]):
-            view.add_edge(a, b, **data)
-        if hop(b, a) and (held[b, a] or not present[a]):
-            view.add_edge(b, a, **data)
-    return view
+__all__ = ["hop_grasp_clear", "hop_grasp_hits", "hop_ok", "hop_table"]
 
 
 def hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
@@ -79,7 +46,7 @@ def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarr
     when it grasps v after the hop u -> v (:func:`entry_fan.grasp_hits`), for every
     pair :func:`hop_ok` allows whose corridor stays off the walls (False elsewhere: no
     T-graph edge joins any other pair, so no other grasp is posed)."""
-    hits = _base_hop_grasp_hits(scene.base, robot, geometry)
+    hits = hop_grasp_hits(scene.base, robot, geometry)
     present = np.packbits(scene.present_mask)  # the hits' bit order; padding bits are 0 in both
     return _posed_hops(scene.base, robot, geometry) & ~(hits & present).any(axis=-1)
 
@@ -94,7 +61,7 @@ def _posed_hops(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
 
 
 @scene_cache(maxsize=256)
-def _base_hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
+def hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, N, ceil(N / 8)) uint8: bit k of ``[u, v]`` (``np.packbits`` order) is set when the
     grasp of v after hop u -> v touches k (every object present; :func:`_posed_hops` only).
     Packed: 28 KiB per geometry and robot at N = 60 instead of 216 KiB, for 256 cached

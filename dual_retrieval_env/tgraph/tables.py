@@ -1,0 +1,194 @@
+"""The T-graph of one geometry as tables over object sets, and its states as sets.
+
+Pure numpy (the kernels it hands its arrays to are numba). Everything about a
+scene's corridors that does not depend on which objects are present -- which pairs
+stay off the walls, what each pair's corridor and each entry direction sweeps
+through, the hops each wrist can hold, what each forearm touches at a grasp -- is
+computed once per geometry (:func:`of`, from :mod:`~dual_retrieval_env.tgraph.graph`,
+:mod:`~dual_retrieval_env.tgraph.entry_fan` and :mod:`~dual_retrieval_env.tgraph.hops`)
+and kept as sets (:mod:`~dual_retrieval_env.tgraph.sets`): a corridor is usable in a
+state when its set of blockers misses the state's present objects. A state is then
+just two sets, the present objects and each robot's failed ones (:meth:`Tables.state`),
+and the answers of the queries on it are memoised here, keyed by those sets
+(:meth:`Tables.memo`): every state of an episode, of a plan's replay and of a
+policy's search tree shares one :class:`Tables`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import ModuleType
+
+import numpy as np
+
+from dual_retrieval_env.tgraph import graph, hops, sets
+from dual_retrieval_env.tgraph.corridor import ArmGeometry, in_reach
+from dual_retrieval_env.world.memo import scene_cache
+from dual_retrieval_env.world.scene import Scene
+
+__all__ = ["RobotTables", "State", "Tables", "kernels", "of"]
+
+#: Answers memoised per query kind and geometry before the memo starts afresh.
+MEMO_LIMIT = 50_000
+
+
+def kernels() -> ModuleType:
+    """The compiled loops, imported on first use (numba takes about 0.5 s to load)."""
+    from dual_retrieval_env.tgraph import kernels as compiled
+
+    return compiled
+
+
+@dataclass(frozen=True, eq=False)
+class RobotTables:
+    """One robot's side of the tables.
+
+    Attributes:
+        reach: The objects within its reach (:func:`~dual_retrieval_env.tgraph.corridor.in_reach`).
+        reach_words: ``reach`` as (W,) words.
+        usable: (N, F) the entry directions it can come in along, off the walls.
+        hits: (N, F, W) what blocks it along each: the corridor's objects and its own
+            forearm's at the grasp (every object present).
+        dev: (N, F) each direction's angle from its base-to-object bearing.
+        hop: (N, N) its wrist holds the hop u -> v (:func:`~dual_retrieval_env.tgraph.hops.hop_table`).
+        grasp: (N, N, W) what its forearm touches grasping v after the hop u -> v
+            (:func:`~dual_retrieval_env.tgraph.hops.hop_grasp_clear`; empty where no edge may join u, v).
+    """
+
+    reach: int
+    reach_words: np.ndarray
+    usable: np.ndarray
+    hits: np.ndarray
+    dev: np.ndarray
+    hop: np.ndarray
+    grasp: np.ndarray
+
+
+@dataclass(frozen=True)
+class State:
+    """A state of a geometry as sets: the present objects and each robot's failed ones."""
+
+    present: int
+    failed: tuple[int, ...]
+
+    @property
+    def everyone_failed(self) -> int:
+        """The objects whose motion failed for every robot."""
+        out = self.failed[0]
+        for f in self.failed[1:]:
+            out &= f
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Tables:
+    """The T-graph of one geometry (every object present) over object sets.
+
+    Attributes:
+        n, num_robots, target: Objects, robots, the target's index.
+        w: Words per set (:func:`~dual_retrieval_env.tgraph.sets.words`).
+        positions: (N, 2) object centres.
+        pair_a, pair_b, pair_len: (E,) the wall-clear object pairs a < b in index
+            order, and their lengths.
+        pair_blk: (E, W) what each pair's corridor sweeps through (every object present).
+        pair_row: (N, N) each pair's row (-1: no edge may join them).
+        entries, back: (N, F, 2) each entry direction's point in front of the
+            opening; (N, F) its corridor's length.
+        robots: Each robot's :class:`RobotTables`.
+    """
+
+    n: int
+    num_robots: int
+    target: int
+    w: int
+    positions: np.ndarray
+    pair_a: np.ndarray
+    pair_b: np.ndarray
+    pair_len: np.ndarray
+    pair_blk: np.ndarray
+    pair_row: np.ndarray
+    entries: np.ndarray
+    back: np.ndarray
+    robots: tuple[RobotTables, ...]
+    reach_any: int
+    _memo: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def everything(self) -> int:
+        """The set of every object."""
+        return (1 << self.n) - 1
+
+    def state(self, scene: Scene) -> State:
+        """A scene of this geometry as sets."""
+        failed = [0] * self.num_robots
+        for r, o in scene.failed:
+            failed[r] |= 1 << o
+        return State(self.everything ^ sets.from_indices(scene.removed), tuple(failed))
+
+    def words(self, mask: int) -> np.ndarray:
+        """A set as the kernels take it."""
+        return sets.to_words(mask, self.w)
+
+    def memo(self, kind: str) -> dict:
+        """The memoised answers of one query kind (afresh every ``MEMO_LIMIT`` entries)."""
+        d = self._memo.get(kind)
+        if d is None or len(d) >= MEMO_LIMIT:
+            d = self._memo[kind] = {}
+        return d
+
+    def pair_blockers(self, a: int, b: int) -> int:
+        """What the corridor of pair a-b sweeps through, every object present."""
+        return sets.from_words(self.pair_blk[self.pair_row[a, b]])
+
+    def entry_blockers(self, robot: int, obj: int, k: int) -> int:
+        """What blocks the robot along entry direction k into ``obj``, every object present."""
+        return sets.from_words(self.robots[robot].hits[obj, k])
+
+
+def of(scene: Scene, geometry: ArmGeometry) -> Tables:
+    """The tables of a scene's geometry (cached per geometry: every state shares them)."""
+    return _tables(scene.base, geometry)
+
+
+@scene_cache(maxsize=256)
+def _tables(base: Scene, geometry: ArmGeometry) -> Tables:
+    swept = graph.sweeps(base, geometry)
+    n, fan = base.n_objects, swept.fan
+    ok = np.flatnonzero(swept.walls)
+    pair_a, pair_b = swept.i[ok], swept.j[ok]
+    pair_row = np.full((n, n), -1, dtype=np.int64)
+    pair_row[pair_a, pair_b] = pair_row[pair_b, pair_a] = np.arange(len(ok))
+    robots = []
+    for r in range(base.num_robots):
+        reach = sets.from_bools(in_reach(base, r, geometry))
+        grasp = np.unpackbits(hops.hop_grasp_hits(base, r, geometry), axis=-1, count=n).astype(bool)
+        robots.append(
+            RobotTables(
+                reach=reach,
+                reach_words=sets.to_words(reach, sets.words(n)),
+                usable=np.ascontiguousarray(fan.by_robot[r] & fan.walls),
+                hits=sets.pack(fan.robot_hits(r)),
+                dev=np.ascontiguousarray(graph.yaw_devs(base, r, geometry)),
+                hop=np.ascontiguousarray(hops.hop_table(base, r, geometry)),
+                grasp=sets.pack(grasp),
+            )
+        )
+    reach_any = 0
+    for rt in robots:
+        reach_any |= rt.reach
+    return Tables(
+        n=n,
+        num_robots=base.num_robots,
+        target=base.target,
+        w=sets.words(n),
+        positions=base.positions,
+        pair_a=np.ascontiguousarray(pair_a, dtype=np.int64),
+        pair_b=np.ascontiguousarray(pair_b, dtype=np.int64),
+        pair_len=np.ascontiguousarray(swept.length[ok]),
+        pair_blk=sets.pack(swept.hits[ok]),
+        pair_row=pair_row,
+        entries=fan.entries,
+        back=np.ascontiguousarray(fan.back),
+        robots=tuple(robots),
+        reach_any=reach_any,
+    )
