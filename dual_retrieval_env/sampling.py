@@ -53,9 +53,9 @@ def check_args(n_objects: int, radius_range, height_range, min_gap: float, max_a
         )
 
 
-def _draw_position(rng: np.random.Generator, shelf: Shelf, r: float, lo_x: float | None = None) -> np.ndarray:
+def _draw_position(rng: np.random.Generator, shelf: Shelf, r: float, lo_x: float | None = None) -> tuple[float, float]:
     hw = shelf.width / 2 if lo_x is None else lo_x
-    return np.array([rng.uniform(-hw + r, hw - r), rng.uniform(r, shelf.depth - r)])
+    return rng.uniform(-hw + r, hw - r), rng.uniform(r, shelf.depth - r)
 
 
 def _workspaces(shelf, robots) -> list:
@@ -64,7 +64,7 @@ def _workspaces(shelf, robots) -> list:
     return [capability.for_robot(probe, r) for r in range(len(robots))]
 
 
-def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float, maps) -> np.ndarray | None:
+def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float, maps) -> tuple[float, float] | None:
     """A target spot inside every robot's workspace (the paper's W = W_1 ^ ... ^ W_M).
 
     Workspace: the robot's capability map (``maps``) reaches the spot from some
@@ -79,10 +79,24 @@ def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float, maps) -> np.nd
     return None
 
 
-def _draw_occluder(rng, target: np.ndarray, r_t: float, r: float, min_gap: float) -> np.ndarray:
+def _draw_occluder(rng, target: tuple[float, float], r_t: float, r: float, min_gap: float) -> tuple[float, float]:
     """A spot straight in front of the target (towards the opening)."""
     gap = r_t + r + min_gap + rng.uniform(0.0, 0.03)
-    return target + np.array([rng.uniform(-0.01, 0.01), -gap])
+    return target[0] + rng.uniform(-0.01, 0.01), target[1] + -gap
+
+
+def _clear_of(pos: list[tuple[float, float]], radii: list[float], p: tuple[float, float], min_gap: float) -> bool:
+    """The spot ``p`` for the next object (``radii[len(pos)]``) keeps ``min_gap`` from every one placed.
+
+    Distances as ``np.linalg.norm`` takes them (the squares' sum, then its root), in
+    Python floats: the same operations, so the same draws are accepted.
+    """
+    px, py, r = p[0], p[1], radii[len(pos)]
+    for (x, y), rj in zip(pos, radii):
+        dx, dy = x - px, y - py
+        if not math.sqrt(dx * dx + dy * dy) >= rj + r + min_gap:
+            return False
+    return True
 
 
 def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z, maps):
@@ -90,7 +104,7 @@ def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z
     target_pos = _draw_target(rng, shelf, robots, radii[0], geometry, grasp_z, maps)
     if target_pos is None:
         return None
-    pos = [target_pos]
+    pos, sizes = [target_pos], radii.tolist()
     for k in range(1, n):
         for _ in range(_TRIES_PER_OBJECT):
             if k == 1 and n < SMALL_N:
@@ -99,13 +113,12 @@ def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z
                     return None
             else:
                 p = _draw_position(rng, shelf, radii[k])
-            d = np.linalg.norm(np.asarray(pos) - p, axis=1)
-            if np.all(d >= radii[:k] + radii[k] + min_gap):
+            if _clear_of(pos, sizes, p, min_gap):
                 pos.append(p)
                 break
         else:
             return None
-    return np.asarray(pos), radii
+    return np.asarray(pos, dtype=float), radii
 
 
 def _acceptable(scene: Scene) -> bool:

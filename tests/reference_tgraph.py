@@ -5,8 +5,9 @@ worked on object sets (:mod:`dual_retrieval_env.tgraph.sets`): graphs built per
 state and travelled with ``networkx``. Only the geometry (the sweeps, the entry fan,
 the hop tables and grasps) comes from the package.
 
-* :func:`sweeps`: every corridor of a state swept on the state itself, not derived
-  from its geometry's sweep (:func:`dual_retrieval_env.tgraph.graph.sweeps`);
+* :func:`sweeps`: every corridor of a state swept on the state itself with the numpy
+  geometry of ``reference_geometry``, not derived from its geometry's compiled sweep
+  (:func:`dual_retrieval_env.tgraph.graph.sweeps`);
 * :func:`robot_view`: the strict T-graph as a robot travels it, a ``networkx.DiGraph``;
 * :func:`accessible`, :func:`access_path`, :func:`approach_paths`: access by
   travelling the view;
@@ -24,8 +25,9 @@ from functools import lru_cache
 
 import networkx as nx
 import numpy as np
+import reference_geometry
 
-from dual_retrieval_env.tgraph import corridor, entry_fan, graph
+from dual_retrieval_env.tgraph import corridor, graph
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.hops import hop_grasp_clear, hop_ok
 from dual_retrieval_env.world.scene import Scene
@@ -35,9 +37,18 @@ _CACHE = 1 << 14
 
 
 def sweeps(scene: Scene, geometry: ArmGeometry) -> graph.Sweeps:
-    """:func:`~dual_retrieval_env.tgraph.graph.sweeps` computed from scratch on the state itself (not cached)."""
-    fan = entry_fan.fan(scene, geometry, np.arange(scene.n_objects))
-    return graph.Sweeps(*graph._pair_sweep(scene, geometry), fan)
+    """:func:`~dual_retrieval_env.tgraph.graph.sweeps` computed from scratch on the state itself
+    with the numpy geometry (``reference_geometry``), not cached."""
+    fan = reference_geometry.fan(scene, geometry, np.arange(scene.n_objects))
+    i, j = np.triu_indices(scene.n_objects, k=1)
+    pos, r = scene.positions, scene.radii
+    gz = geometry.grasp_height(scene.heights)
+    p, q = pos[i], pos[j]
+    reach = np.full(len(i), geometry.finger_reach)
+    hits, walls = reference_geometry.arm_hits(
+        scene, geometry, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
+    )
+    return graph.Sweeps(i, j, np.linalg.norm(q - p, axis=1), hits, walls, fan)
 
 
 @lru_cache(maxsize=_CACHE)

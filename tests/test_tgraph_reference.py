@@ -12,18 +12,20 @@ access (and as pinned digests record).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 
 import networkx as nx
 import numpy as np
 import pytest
+import reference_geometry
 import reference_tgraph
 
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
 from benchmarks import tgraph_equivalence
 from dual_retrieval_env import sampling, tgraph
-from dual_retrieval_env.tgraph import access, blockers, entry_fan, graph, hops, sets, tables
+from dual_retrieval_env.tgraph import access, blockers, corridor, entry_fan, graph, hops, sets, tables
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY as G
 from dual_retrieval_env.world.scene import Scene, Shelf
 
@@ -211,7 +213,7 @@ def test_compiled_dijkstra_breaks_ties_as_networkx():
             want = nx.dijkstra_path(net, src, goal)
         except nx.NetworkXNoPath:
             want = []
-        assert tables.kernels().shortest(costs, src, goal).tolist() == want
+        assert tables.state_kernels().shortest(costs, src, goal).tolist() == want
 
 
 def test_capability_lookup_matches_the_four_corner_vote():
@@ -222,8 +224,8 @@ def test_capability_lookup_matches_the_four_corner_vote():
     dx, y = rng.uniform(-1.1, 1.1, 4000), rng.uniform(-0.15, 0.6, 4000)
     dx[:500], y[:500] = np.round(dx[:500], 2), np.round(y[:500], 2)  # on grid lines too
     z, yaw = rng.uniform(0.1, 0.3, 4000), rng.uniform(-100, 100, 4000)
-    t, in_t = cmap._yaw_index(yaw)
-    k, in_z = cmap._z_cell(z)
+    t, in_t = reference_geometry._yaw_index(cmap, yaw)
+    k, in_z = reference_geometry._z_cell(cmap, z)
     fx = np.round((dx - cmap.dx[0]) / (cmap.dx[1] - cmap.dx[0]), 6)
     fy = np.round((y - cmap.y[0]) / (cmap.y[1] - cmap.y[0]), 6)
     votes = 0
@@ -234,3 +236,76 @@ def test_capability_lookup_matches_the_four_corner_vote():
             votes = votes + (ok & cmap.approach[i, j, k, t])
     expected = in_t & in_z & (votes >= capability.MAJORITY)
     assert np.array_equal(cmap.can_approach(dx, y, z, yaw), expected)
+
+
+def test_compiled_lookups_match_numpy():
+    from dual_retrieval_env.arm import capability
+
+    rng = np.random.default_rng(1)
+    n = 20_000
+    dx, y = rng.uniform(-1.1, 1.1, n), rng.uniform(-0.15, 0.6, n)
+    dx[:5000], y[:5000] = np.round(dx[:5000], 2), np.round(y[:5000], 2)  # on grid lines and nodes
+    z, yaw = rng.uniform(0.09, 0.3, n), rng.uniform(-200, 200, n)
+    yaw[:3000] = np.round(yaw[:3000] / 5) * 5  # half-way between yaw cells
+    for r in range(2):
+        cmap = capability.for_robot(STATES[0], r)
+        for name in ("pose", "approach"):
+            assert np.array_equal(
+                cmap._lookup(name, dx, y, z, yaw), reference_geometry.lookup(cmap, name, dx, y, z, yaw)
+            )
+            grid = (dx[:60, None], y[:60, None], z[:60, None], yaw[None, :17])  # broadcast shapes
+            assert np.array_equal(cmap._lookup(name, *grid), reference_geometry.lookup(cmap, name, *grid))
+        for fast, ref in zip(cmap.cells(dx, y, z, yaw), reference_geometry.cells(cmap, dx, y, z, yaw)):
+            assert np.array_equal(fast, ref)
+        every_yaw = reference_geometry.lookup(cmap, "approach", dx[:, None], y[:, None], z[:, None], cmap.yaw)
+        assert np.array_equal(cmap.reachable(dx, y, z), every_yaw.any(axis=-1))
+        assert cmap.can_pose(0.0, 0.3, 0.19, 0.0) == reference_geometry.lookup(cmap, "pose", 0.0, 0.3, 0.19, 0.0)
+
+
+def test_compiled_sweeps_and_grasps_match_numpy():
+    rng = np.random.default_rng(5)
+    for state in STATES[::3]:
+        n = state.n_objects
+        i, j = np.triu_indices(n, 1)
+        pos, r, gz = state.positions, state.radii, G.grasp_height(state.heights)
+        reach = np.full(len(i), G.finger_reach)
+        pairs = (state, G, pos[i], pos[j], (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach)
+        m = 200  # segments anywhere, in and out of the shelf, trimmed at either end or not, some of length 0
+        p, q = (np.stack([rng.uniform(-0.7, 0.7, m), rng.uniform(-0.3, 0.6, m)], 1) for _ in range(2))
+        q[:10] = p[:10]
+        trims = (np.where(rng.random(m) < 0.5, 0.0, rng.uniform(0, 0.3, m)) for _ in range(2))
+        anywhere = (
+            state,
+            G,
+            p,
+            q,
+            (rng.integers(0, n, m),),
+            rng.uniform(0.02, 0.05, m),
+            rng.uniform(0.1, 0.25, m),
+            *trims,
+        )
+        for args in (pairs, anywhere):
+            for fast, ref in zip(corridor.arm_hits(*args), reference_geometry.arm_hits(*args)):
+                assert np.array_equal(fast, ref)
+        for robot in range(state.num_robots):
+            objs, angles = rng.integers(0, n, 150), rng.uniform(-1.6, 1.6, 150)
+            angles[:40] = np.deg2rad(np.round(np.rad2deg(angles[:40]) / 10) * 10)  # on the yaw grid
+            fast = entry_fan.grasp_hits(state, robot, objs, angles, G)
+            assert np.array_equal(fast, reference_geometry.grasp_hits(state, robot, objs, angles, G))
+
+
+def test_compiled_fan_and_hop_tables_match_numpy():
+    # The default fan, and the radial one with a wrist limit (hand-derived tests use it).
+    radial = dataclasses.replace(G, max_yaw=0.6, fan_step=1.0)
+    for k, state in enumerate(STATES[::2]):
+        for geometry in (G, radial) if k % 3 == 0 else (G,):
+            objs = np.arange(state.n_objects)
+            for chosen, clear_only in ((objs, False), (objs, True), (objs[state.target : state.target + 1], True)):
+                fast = entry_fan.fan(state, geometry, chosen, clear_only)
+                ref = reference_geometry.fan(state, geometry, chosen, clear_only)
+                for name in ("angles", "entries", "back", "by_robot", "walls", "hits", "grasp_hits"):
+                    assert np.array_equal(getattr(fast, name), getattr(ref, name)), name
+            for r in range(state.num_robots):
+                assert np.array_equal(
+                    hops.hop_table(state, r, geometry), reference_geometry.hop_table(state, r, geometry)
+                )

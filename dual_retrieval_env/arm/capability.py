@@ -44,7 +44,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +70,7 @@ __all__ = [
     "approach_from_pose",
     "cache_dir",
     "for_layout",
+    "for_bases",
     "for_mount",
     "for_robot",
     "layout_key",
@@ -209,7 +210,7 @@ class CapabilityMap:
     pose: np.ndarray
     approach: np.ndarray
     q: np.ndarray | None = None
-    _majorities: dict = field(default_factory=dict, init=False, repr=False)  # per grid, the vote of each square
+    _lookups: dict = field(default_factory=dict, init=False, repr=False)  # the kernels' inputs, made once
 
     def seed(self, dx: float, y: float, z: float, yaw_deg: float) -> np.ndarray | None:
         """The measured configuration of the nearest cell (nearest height), or None."""
@@ -224,86 +225,52 @@ class CapabilityMap:
     def cells(self, dx, y, z, yaw_deg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The nearest cell of each query (the height nearest ``z``), as the flat index
         into the grids; whether it lies on the x, y and yaw grid; its yaw index."""
-        i, in_x = self._index(self.dx, np.asarray(dx, dtype=float))
-        j, in_y = self._index(self.y, np.asarray(y, dtype=float))
-        t, in_t = self._yaw_index(np.asarray(yaw_deg, dtype=float))
-        k, _ = self._z_cell(z)
-        return np.ravel_multi_index((i, j, k, t), self.pose.shape), in_x & in_y & in_t, t
+        dx, y, z, yaw = _queries(dx, y, z, yaw_deg)
+        flat, yaw_cell = np.empty(dx.shape, dtype=np.int64), np.empty(dx.shape, dtype=np.int64)
+        on_grid = np.empty(dx.shape, dtype=bool)
+        queries = (dx.ravel(), y.ravel(), z.ravel(), yaw.ravel())
+        outputs = (flat.reshape(-1), on_grid.reshape(-1), yaw_cell.reshape(-1))
+        _kernel().cells(self.kernel_shape(), *self.kernel_axes(), *queries, *outputs)
+        return tuple(a[()] if a.ndim == 0 else a for a in (flat, on_grid, yaw_cell))
 
-    def _index(self, axis: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest-cell index along a uniform axis, and whether ``v`` lies on the grid."""
-        i = np.rint((v - axis[0]) / (axis[1] - axis[0])).astype(int)
-        return np.clip(i, 0, len(axis) - 1), (i >= 0) & (i < len(axis))
+    def kernel_axes(self) -> tuple[np.ndarray, ...]:
+        """The grid's axes (dx, y, z, yaw) as the compiled lookups take them: contiguous floats."""
+        if "axes" not in self._lookups:
+            axes = (self.dx, self.y, self.z, self.yaw)
+            self._lookups["axes"] = tuple(np.ascontiguousarray(a, dtype=float) for a in axes)
+        return self._lookups["axes"]
 
-    def _yaw_index(self, yaw_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest yaw cell of angles wrapped to [-180, 180) deg, and whether it is on the grid."""
-        return self._index(self.yaw, (yaw_deg + 180.0) % 360.0 - 180.0)
+    def kernel_shape(self) -> np.ndarray:
+        """(4,) int64: the grids' shape, as the compiled lookups take it."""
+        if "shape" not in self._lookups:
+            self._lookups["shape"] = np.array(self.pose.shape, dtype=np.int64)
+        return self._lookups["shape"]
 
-    def _z_cell(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Index of the measured height nearest ``z``, and whether ``z`` is within
-        ``Z_TOLERANCE`` of the measured range."""
-        z = np.asarray(z, dtype=float)
-        k = np.abs(z[..., None] - self.z).argmin(axis=-1)
-        return k, (z >= self.z[0] - Z_TOLERANCE) & (z <= self.z[-1] + Z_TOLERANCE)
-
-    def _fractional(self, dx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Fractional grid indices of (dx, y), rounded so that a point on a grid line
-        (up to float error) is on it."""
-        fx = np.round((dx - self.dx[0]) / (self.dx[1] - self.dx[0]), 6)
-        fy = np.round((y - self.y[0]) / (self.y[1] - self.y[0]), 6)
-        return fx, fy
-
-    def _corners(self, dx: np.ndarray, y: np.ndarray):
-        """The four grid cells around each (dx, y) point, as (i, j, on_grid) index arrays.
-
-        A point on a grid line or node repeats its cells, so it gets the same four
-        votes as a point between them. Each axis's two neighbours are computed once
-        (the lookups run thousands of times per episode).
-        """
-        fx, fy = self._fractional(dx, y)
-        xs = [_neighbour(ix, len(self.dx)) for ix in (np.floor(fx), np.ceil(fx))]
-        ys = [_neighbour(iy, len(self.y)) for iy in (np.floor(fy), np.ceil(fy))]
-        for i, in_x in xs:
-            for j, in_y in ys:
-                yield i, j, in_x & in_y
+    def kernel_grid(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Grid ``name`` as the compiled lookups take it (contiguous) and its (X + 1, Y + 1, Z, T)
+        squares' votes: the four corners of square (a, b), a - 1 and a along x, b - 1 and b
+        along y, reach ``MAJORITY`` (corners off the grid vote no). Computed once per grid."""
+        if name not in self._lookups:
+            grid = np.ascontiguousarray(getattr(self, name))
+            pad = np.zeros((grid.shape[0] + 2, grid.shape[1] + 2) + grid.shape[2:], dtype=np.int8)
+            pad[1:-1, 1:-1] = grid
+            votes = pad[:-1, :-1] + pad[:-1, 1:] + pad[1:, :-1] + pad[1:, 1:]
+            self._lookups[name] = (grid, votes >= MAJORITY)
+        return self._lookups[name]
 
     def _lookup(self, name: str, dx, y, z, yaw_deg) -> np.ndarray:
         """Majority of the four cells around (dx, y) of grid ``name``, at the nearest height and yaw cell.
 
         A point strictly inside a grid square reads its square's vote, counted once per
-        grid (:meth:`_majority`); a point on a grid line (up to the rounding of
-        :meth:`_corners`) repeats its cells, so it is counted from them directly.
+        grid (:meth:`kernel_grid`); a point on a grid line (up to a rounding of its grid
+        coordinates to 6 decimals) repeats its cells, so it is counted from them
+        directly. Compiled (:func:`~dual_retrieval_env.arm.capability_kernel.lookup`).
         """
-        grid = getattr(self, name)
-        dx, y, z, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg)))
-        t, in_t = self._yaw_index(yaw)
-        k, in_z = self._z_cell(z)
-        fx, fy = self._fractional(dx, y)
-        x0, y0 = np.floor(fx), np.floor(fy)
-        nx, ny = len(self.dx), len(self.y)
-        # Squares from the one left of / below the grid (-1) to the one right of / above it.
-        inside = (x0 >= -1) & (x0 <= nx - 1) & (y0 >= -1) & (y0 <= ny - 1)
-        i = np.clip(x0, -1, nx - 1).astype(int) + 1
-        j = np.clip(y0, -1, ny - 1).astype(int) + 1
-        out = np.asarray(inside & self._majority(name)[i, j, k, t])
-        on_line = (fx == x0) | (fy == y0)
-        if on_line.any():
-            kl, tl = k[on_line], t[on_line]
-            votes = sum(ok & grid[a, b, kl, tl] for a, b, ok in self._corners(dx[on_line], y[on_line]))
-            out[on_line] = votes >= MAJORITY
-        return in_t & in_z & out
-
-    def _majority(self, name: str) -> np.ndarray:
-        """(X + 1, Y + 1, Z, T) bool: the four-corner vote of every grid square reaches
-        ``MAJORITY`` (square (a, b) has corners a - 1, a along x and b - 1, b along y;
-        corners off the grid vote no). Computed once per grid."""
-        if name not in self._majorities:
-            grid = getattr(self, name)
-            pad = np.zeros((grid.shape[0] + 2, grid.shape[1] + 2) + grid.shape[2:], dtype=np.int8)
-            pad[1:-1, 1:-1] = grid
-            votes = pad[:-1, :-1] + pad[:-1, 1:] + pad[1:, :-1] + pad[1:, 1:]
-            self._majorities[name] = votes >= MAJORITY
-        return self._majorities[name]
+        dx, y, z, yaw = _queries(dx, y, z, yaw_deg)
+        out = np.empty(dx.shape, dtype=bool)
+        queries = (dx.ravel(), y.ravel(), z.ravel(), yaw.ravel())
+        _kernel().lookup(*self.kernel_grid(name), *self.kernel_axes(), *queries, Z_TOLERANCE, MAJORITY, out.reshape(-1))
+        return out[()] if out.ndim == 0 else out
 
     def can_pose(self, dx, y, z, yaw_deg) -> np.ndarray:
         """Bool array: the hand can hold a grasp pose at base-relative (dx, y, z) and yaw."""
@@ -315,8 +282,12 @@ class CapabilityMap:
 
     def reachable(self, dx, y, z) -> np.ndarray:
         """Bool array: some yaw of the grid approaches (dx, y, z) (:meth:`can_approach`)."""
-        dx, y, z = (np.asarray(a, dtype=float)[..., None] for a in np.broadcast_arrays(dx, y, z))
-        return self.can_approach(dx, y, z, self.yaw).any(axis=-1)
+        dx, y, z = _queries(dx, y, z)
+        out = np.empty(dx.shape, dtype=bool)
+        queries = (dx.ravel(), y.ravel(), z.ravel())
+        grid = self.kernel_grid("approach")
+        _kernel().reachable(*grid, *self.kernel_axes(), *queries, Z_TOLERANCE, MAJORITY, out.reshape(-1))
+        return out[()] if out.ndim == 0 else out
 
     def mirrored(self) -> CapabilityMap:
         """The map of the other side, mirrored from this one (x -> -x, yaw -> -yaw).
@@ -358,9 +329,26 @@ class CapabilityMap:
             return cls(key, f["dx"], f["y"], f["z"], f["yaw"], f["pose"], f["approach"], q)
 
 
-def _neighbour(index: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """A float grid index clipped to the grid as int, and whether it lies on the grid."""
-    return np.clip(index, 0, size - 1).astype(int), (index >= 0) & (index < size)
+def _queries(*values) -> tuple[np.ndarray, ...]:
+    """Lookup queries as float arrays of one (broadcast) shape."""
+    arrays = [np.asarray(v, dtype=float) for v in values]
+    shape = np.broadcast(*arrays).shape
+    out = []
+    for a in arrays:
+        if a.shape != shape:
+            full = np.empty(shape)
+            full[...] = a
+            a = full
+        out.append(a)
+    return tuple(out)
+
+
+@cache
+def _kernel():
+    """The compiled lookups, imported on first use (numba takes about 0.5 s to load)."""
+    from dual_retrieval_env.arm import capability_kernel
+
+    return capability_kernel
 
 
 def approach_from_pose(pose: np.ndarray, dx: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -395,6 +383,7 @@ def register(cmap: CapabilityMap) -> None:
     """Use ``cmap`` for its mount from now on in this process (e.g. a study's maps)."""
     _REGISTERED[cmap.key] = cmap
     for_mount.cache_clear()
+    for_bases.cache_clear()
 
 
 @lru_cache(maxsize=16)
@@ -460,4 +449,19 @@ def for_layout(key: LayoutKey) -> CapabilityMap:
 
 def for_robot(scene, robot: int) -> CapabilityMap:
     """The capability map of a scene's robot in its layout (see :func:`for_layout`)."""
-    return for_layout(layout_key(scene, robot))
+    return for_bases(scene.shelf, scene.robots, robot)
+
+
+@lru_cache(maxsize=64)
+def for_bases(shelf, robots: tuple[tuple[float, float], ...], robot: int) -> CapabilityMap:
+    """:func:`for_robot` of any scene with this shelf and these robot bases (cached by them:
+    the T-graph and the sampler ask for the map of every scene they sweep)."""
+    return for_layout(layout_key(_Layout(shelf, robots), robot))
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """What :func:`layout_key` reads of a scene."""
+
+    shelf: object
+    robots: tuple[tuple[float, float], ...]

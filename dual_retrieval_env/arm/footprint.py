@@ -9,12 +9,12 @@ around the grasp point, and an arm holding a grasp nearby takes nearly the same 
 shifted and turned to its yaw (:func:`arm_points`; the entry fan's grasp test is
 :func:`dual_retrieval_env.tgraph.entry_fan.grasp_hits`).
 
-Every capable cell of a map is posed once per map and process (:func:`_store`: about
+Every capable cell of a map is posed once per map and process (:func:`store`: about
 0.3 s and 14 MiB per map, float16, 0.25 mm steps at the arm's 0.6 m reach). Each
-link's samples also get a bounding circle in the plane and their lowest point
-(:meth:`Turned.link_bounds`), so that a test can skip the samples of a link that
-cannot reach an object or a wall: the circle is exact up to float rounding, which
-``BOUND_SLACK`` covers.
+link's samples also get a bounding circle in the plane and their lowest point (the
+store's ``bounds``), so that a test can skip the samples of a link that cannot reach
+an object or a wall: the circle is exact up to float rounding, which ``BOUND_SLACK``
+covers.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import numpy as np
 from dual_retrieval_env.arm import kinematics
 from dual_retrieval_env.arm.capability import CapabilityMap
 
-__all__ = ["BOUND_SLACK", "LINKS", "POINTS", "Turned", "arm_points", "turned"]
+__all__ = ["BOUND_SLACK", "FLOAT16_VALUES", "LINKS", "POINTS", "Store", "Turned", "arm_points", "store", "turned"]
 
 #: Links posed, and samples per link; a posture's P = LINKS * per-link samples.
 LINKS = len(kinematics.FOOTPRINT_LINKS)
@@ -35,10 +35,13 @@ POINTS = LINKS * kinematics.POINTS_PER_LINK
 #: Added to every bounding radius (m): turning and offsetting the samples in float64
 #: moves them by about 1e-16 m against their circle, far less than this.
 BOUND_SLACK = 1e-9
+#: The float64 value of every float16 bit pattern: compiled code (numba has no float16)
+#: reads the stored samples through it, as their bits.
+FLOAT16_VALUES = np.arange(1 << 16, dtype=np.uint16).view(np.float16).astype(np.float64)
 
 
 @dataclass(frozen=True)
-class _Store:
+class Store:
     """Every capable cell's samples: offsets from the cell's grid point at its own yaw."""
 
     row: np.ndarray  # (cells of the grid,) the cell's row below, -1 without a posture
@@ -47,7 +50,7 @@ class _Store:
 
 
 @lru_cache(maxsize=8)
-def _store(cmap: CapabilityMap) -> _Store:
+def store(cmap: CapabilityMap) -> Store:
     """The posed samples of every capable cell of ``cmap`` (once per map; maps hash by identity)."""
     flat = np.flatnonzero(~np.isnan(cmap.q).any(axis=-1).ravel()) if cmap.q is not None else np.zeros(0, int)
     i, j, k, t = np.unravel_index(flat, cmap.pose.shape)
@@ -68,7 +71,7 @@ def _store(cmap: CapabilityMap) -> _Store:
         bounds[c] = np.stack([cx, cy, radius, z.min(axis=2)], axis=-1)
     row = np.full(cmap.pose.size, -1)
     row[flat] = np.arange(len(flat))
-    return _Store(row, pts, bounds)
+    return Store(row, pts, bounds)
 
 
 @dataclass(frozen=True)
@@ -90,7 +93,7 @@ class Turned:
     rows: np.ndarray
     cos: np.ndarray
     sin: np.ndarray
-    store: _Store
+    store: Store
 
     def axes(self, g: np.ndarray | slice = slice(None), origin=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(len(g), P) per axis: every sample of grasps ``g`` (indices into ``grasps``).
@@ -102,15 +105,6 @@ class Turned:
         """
         return self._posed(tuple(a[self.rows[g]] for a in self.store.points), g, origin)
 
-    def link_axes(self, g: np.ndarray, link: np.ndarray, origin=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(len(g), per-link samples) per axis: link ``link[m]``'s samples of grasp ``g[m]``.
-
-        The same values as the link's columns of :meth:`axes`.
-        """
-        rows = self.rows[g] * LINKS + link
-        n = kinematics.POINTS_PER_LINK
-        return self._posed(tuple(a.reshape(-1, n)[rows] for a in self.store.points), g, origin)
-
     def _posed(self, rel: tuple, g, origin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stored offsets ``rel`` of grasps ``g`` turned to their yaws (plus ``origin``)."""
         rx, ry, rz = (a.astype(float) for a in rel)
@@ -121,31 +115,23 @@ class Turned:
                 a += np.asarray(o, dtype=float)[:, None]
         return out[0], out[1], out[2]
 
-    def link_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(G, LINKS) each: every link's bounding circle turned (centre x, y offsets from
-        the grasp point; radius with ``BOUND_SLACK``) and its lowest sample's z offset."""
-        b = self.store.bounds[self.rows]
-        c, s = self.cos[:, None], self.sin[:, None]
-        cx, cy = b[..., 0], b[..., 1]
-        return c * cx - s * cy, s * cx + c * cy, b[..., 2] + BOUND_SLACK, b[..., 3]
-
 
 def turned(cmap: CapabilityMap, dx, y, z, yaw_deg) -> Turned:
     """The footprints of K grasps (1-D base-relative x, shelf y, grasp z, yaw in deg from +y)."""
     dx, y, z, yaw_deg = (np.asarray(a, dtype=float) for a in (dx, y, z, yaw_deg))
-    store = _store(cmap)
+    samples = store(cmap)
     if cmap.q is None:
         empty = np.zeros(0, dtype=int)
-        return Turned(np.zeros(len(dx), dtype=bool), empty, empty, np.zeros(0), np.zeros(0), store)
+        return Turned(np.zeros(len(dx), dtype=bool), empty, empty, np.zeros(0), np.zeros(0), samples)
     cell, on_grid, yaw_cell = cmap.cells(dx, y, z, yaw_deg)
-    rows = store.row[cell]
+    rows = samples.row[cell]
     ok = on_grid & (rows >= 0)  # a row: the cell has a posture
     grasps = np.flatnonzero(ok)
     # Turn the arm about the grasp point from the cell's yaw to the grasp's: a 5 deg
     # snap moves a forearm 0.2 m behind the hand by 2 cm.
     wrapped = (yaw_deg[grasps] + 180.0) % 360.0 - 180.0
     turn = np.deg2rad(cmap.yaw[yaw_cell[grasps]] - wrapped)  # counter-clockwise: yaw turns clockwise from +y
-    return Turned(ok, grasps, rows[grasps], np.cos(turn), np.sin(turn), store)
+    return Turned(ok, grasps, rows[grasps], np.cos(turn), np.sin(turn), samples)
 
 
 def arm_points(cmap: CapabilityMap, dx, y, z, yaw_deg) -> np.ndarray:

@@ -64,7 +64,7 @@ def state_access(t: Tables, robot: int, present: int, failed: int) -> Access:
     out = memo.get(key)
     if out is None:
         rt, state = t.robots[robot], (t.words(present), t.words(failed))
-        acc, reached, first, rows = tables.kernels().access(
+        acc, reached, first, rows = tables.state_kernels().access(
             t.n, *state, rt.reach_words, rt.usable, rt.hits, t.pair_row, t.pair_blk, rt.hop, rt.grasp
         )
         out = memo[key] = Access(sets.from_words(acc), sets.from_words(reached), sets.from_words(first), rows)
@@ -79,7 +79,7 @@ def strict_entries(t: Tables, robot: int, present: int) -> np.ndarray:
     out = memo.get(key)
     if out is None:
         rt = t.robots[robot]
-        out = memo[key] = tables.kernels().strict_entries(t.n, t.words(present), rt.usable, rt.hits, rt.dev)
+        out = memo[key] = tables.state_kernels().strict_entries(t.n, t.words(present), rt.usable, rt.hits, rt.dev)
     return out
 
 
@@ -117,7 +117,7 @@ def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETR
 def _shortest(t: Tables, robot: int, a: Access, entries: np.ndarray, allowed: int, goal: int) -> list[int]:
     """The node path by length from the robot's node to ``goal`` through ``allowed`` spots
     of its view (as ``networkx.dijkstra_path`` over the view restricted to them)."""
-    k = tables.kernels()
+    k = tables.state_kernels()
     costs = k.access_costs(
         t.n, t.num_robots, robot, t.words(allowed), t.words(a.first), a.rows, entries, t.back, t.pair_row, t.pair_len
     )

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dual_retrieval_env.tgraph import sets, tables
 from dual_retrieval_env.tgraph.access import state_access, strict_entries
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry
+from dual_retrieval_env.tgraph.graph import OBJECT_COST
 from dual_retrieval_env.tgraph.tables import State, Tables
 from dual_retrieval_env.world.scene import Scene
 
@@ -55,7 +56,7 @@ def search_order(t: Tables, robot: int, state: State, goal: int, gone: int = 0) 
 
 
 def _search(t: Tables, robot: int, state: State, everyone: int, goal: int, gone: int) -> tuple[int, ...]:
-    rt, k = t.robots[robot], tables.kernels()
+    rt, k = t.robots[robot], tables.state_kernels()
     present = state.present & ~gone
     own, removable = present & rt.reach & ~everyone, present & t.reach_any & ~everyone
     words = t.words
@@ -79,6 +80,7 @@ def _search(t: Tables, robot: int, state: State, everyone: int, goal: int, gone:
         t.pair_blk,
         t.pair_len,
         rt.hop,
+        OBJECT_COST,
     )
     src = t.n + robot
     path = k.shortest(costs, src, goal).tolist()
@@ -113,7 +115,7 @@ def _strict(t: Tables, robot: int, state: State) -> list[int]:
     if state.present >> t.target & 1 and not rt.reach >> t.target & 1:
         return []  # the target is not in the robot's view
     a = state_access(t, robot, state.present, state.failed[robot])
-    k = tables.kernels()
+    k = tables.state_kernels()
     costs = k.view_costs(
         t.n,
         t.num_robots,
@@ -128,6 +130,7 @@ def _strict(t: Tables, robot: int, state: State) -> list[int]:
         t.pair_len,
         rt.hop,
         rt.grasp,
+        OBJECT_COST,
     )
     path = k.shortest(costs, t.n + robot, t.target).tolist()
     return [m for m in path[1:] if state.present >> m & 1]

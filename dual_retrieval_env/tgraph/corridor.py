@@ -42,12 +42,14 @@ the part of the segment inside the shelf.
 
 Where an arm can grasp at all, and from which directions, is not a hand-set limit
 here: it is the robot's measured capability map (:mod:`dual_retrieval_env.arm.capability`),
-read by :func:`in_reach` and :func:`approach_ok`.
+read by :func:`in_reach` and the entry fan (:mod:`~dual_retrieval_env.tgraph.entry_fan`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache, lru_cache
+from types import ModuleType
 
 import numpy as np
 
@@ -127,67 +129,44 @@ def _in_reach(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey) ->
     return out
 
 
-def approach_ok(
-    scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry = DEFAULT_GEOMETRY
-) -> np.ndarray:
-    """(len(objs), F) bool: the robot can come straight in along each direction (rad from +y)."""
-    cmap = capability.for_robot(scene, robot)
-    pos = scene.positions[objs]
-    gz = geometry.grasp_height(scene.heights[objs])
-    return cmap.can_approach(
-        (pos[:, 0] - scene.robots[robot][0])[:, None], pos[:, 1][:, None], gz[:, None], np.rad2deg(angles)[None, :]
+@cache
+def geometry_kernels() -> ModuleType:
+    """The compiled geometry (:mod:`~dual_retrieval_env.tgraph.geometry_kernels`), imported on
+    first use: numba takes about 0.5 s to load, and importing the package stays light."""
+    from dual_retrieval_env.tgraph import geometry_kernels as compiled
+
+    return compiled
+
+
+def objects(scene: Scene) -> tuple[np.ndarray, ...]:
+    """The objects as the compiled geometry takes them: (positions, radii, heights, present)."""
+    return scene.positions, scene.radii, scene.heights, scene.present_mask
+
+
+def bands(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
+    """(9,) the bands' sizes as the compiled sweep takes them: finger width, hand and wrist
+    half-widths, wrist setback, wrist drop, finger tip, margin, the shelf's half-width and depth."""
+    return _bands(scene.shelf, geometry)
+
+
+@lru_cache(maxsize=64)
+def _bands(shelf, geometry: ArmGeometry) -> np.ndarray:
+    g = geometry
+    out = np.array(
+        [
+            g.finger_width,
+            g.hand_half_width,
+            g.wrist_half_width,
+            g.wrist_setback,
+            g.wrist_drop,
+            g.finger_tip,
+            g.margin,
+            shelf.width / 2,
+            shelf.depth,
+        ]
     )
-
-
-def _segment_frames(p: np.ndarray, q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each point c[k] in each segment's frame: (along (E, K) m from p, |across| (E, K) m, length (E,))."""
-    d = q - p
-    length = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
-    unit = d / length[:, None]
-    w = c[None, :, :] - p[:, None, :]
-    along = np.einsum("ekj,ej->ek", w, unit)
-    across = np.abs(w[..., 0] * unit[:, None, 1] - w[..., 1] * unit[:, None, 0])
-    return along, across, length
-
-
-def _box_hits(along, across, start, end, half, rad) -> np.ndarray:
-    """(E, K) bool: circles of radius ``rad`` meet the flat-ended band [start, end] x [-half, half].
-
-    ``start``/``end`` (E,) are distances along the segment, ``half`` the band's
-    half-width (scalar or (E, 1)), ``rad`` (1, K) or (E, K) the circles' radii.
-    The band is a swept box, so its ends are flat (a hand's face, not a round cap).
-    """
-    ex = np.maximum(np.maximum(start[:, None] - along, along - end[:, None]), 0.0)
-    ey = np.maximum(across - half, 0.0)
-    return ex * ex + ey * ey < rad * rad
-
-
-def _wall_clear(scene: Scene, p: np.ndarray, q: np.ndarray, half: np.ndarray | float) -> np.ndarray:
-    """(E,) bool: a band of half-width ``half`` along p-q stays off the walls."""
-    d = q - p
-    norm = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
-    half_x, half_y = half * np.abs(d[:, 1]) / norm, half * np.abs(d[:, 0]) / norm
-    # Only the part inside the shelf (y >= 0) meets the walls; clip the segment there.
-    dy = np.where(np.abs(d[:, 1]) > 1e-12, d[:, 1], 1e-12)
-    t0 = np.clip(-p[:, 1] / dy, 0.0, 1.0)
-    p_in = np.where((p[:, 1] < 0)[:, None], p + t0[:, None] * d, p)
-    q_in = np.where((q[:, 1] < 0)[:, None], p + t0[:, None] * d, q)
-    hw, depth = scene.shelf.width / 2, scene.shelf.depth
-    ok = np.ones(len(p), dtype=bool)
-    for pt in (p_in, q_in):
-        ok &= (pt[:, 0] - half_x >= -hw) & (pt[:, 0] + half_x <= hw) & (pt[:, 1] + half_y <= depth)
-    return ok
-
-
-def _trim_params(p: np.ndarray, q: np.ndarray, trim_p: np.ndarray, trim_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Parameters (lo, hi) of segment p-q shortened by trim_p and trim_q at its ends.
-
-    A segment shorter than both trims shrinks to its middle point.
-    """
-    length = np.maximum(np.linalg.norm(q - p, axis=1), 1e-12)
-    a, b = trim_p / length, 1.0 - trim_q / length
-    mid = 0.5 * (a + b)
-    return np.where(a < b, a, mid), np.where(a < b, b, mid)
+    out.flags.writeable = False  # shared through the cache
+    return out
 
 
 def arm_hits(
@@ -196,16 +175,19 @@ def arm_hits(
     """Which present objects the arm touches sweeping each segment p[e]-q[e].
 
     Three bands (module docs): the fingers and the carried cylinder sweep the whole
-    segment; the hand body, which starts ``finger_reach`` behind the grasp point,
-    sweeps the trimmed segment, and only where an obstacle is taller than the hand's
-    lowest point; the hanging wrist trails ``wrist_setback`` behind it.
+    segment, ending ``finger_tip`` past a grasp point (only the cylinder for an
+    obstacle below the hand); the hand body, which starts ``finger_reach`` behind the
+    grasp point, sweeps the trimmed segment, and only where an obstacle is taller than
+    the hand's lowest point; the hanging wrist trails ``wrist_setback`` behind it. Side
+    and back walls bound the first two bands on the part of the segment inside the
+    shelf. Compiled (:func:`~dual_retrieval_env.tgraph.geometry_kernels.arm_hits`).
 
     Args:
         scene: The scene (its present objects are the obstacles).
         geometry: Arm geometry.
         p, q: (E, 2) segment ends.
-        skip: Arrays of (E,) object indices that are not obstacles of their edge
-            (the endpoints themselves).
+        skip: One or two arrays of (E,) object indices that are not obstacles of their
+            edge (the endpoints themselves).
         carried_r: (E,) radius of the carried cylinder.
         grasp_z: (E,) grasp height.
         trim_p, trim_q: (E,) how far the grasp point stops short of p and of q
@@ -215,35 +197,15 @@ def arm_hits(
         ``(hits, walls)``: hits (E, N) bool over all object indices (absent objects
         never hit), walls (E,) bool, True when the bands stay off the walls.
     """
-    lo, hi = _trim_params(p, q, trim_p, trim_q)
-    # The wrist trails the grasp point by wrist_setback at whichever end is grasped.
-    setback = geometry.wrist_setback
-    wlo, whi = _trim_params(p, q, np.where(trim_p > 0, setback, 0.0), np.where(trim_q > 0, setback, 0.0))
-    d = q - p
-    hp, hq = p + lo[:, None] * d, p + hi[:, None] * d
-    # Both bands against the walls in one vectorised call.
     e = len(p)
-    margin = geometry.margin
-    half = np.concatenate([carried_r + geometry.finger_width + margin, np.full(e, geometry.hand_half_width + margin)])
-    clear = _wall_clear(scene, np.vstack([p, hp]), np.vstack([q, hq]), half)
-    walls = clear[:e] & clear[e:]
-    present = np.flatnonzero(scene.present_mask)
-    c, rk, hk = scene.positions[present], scene.radii[present], scene.heights[present]
-    along, across, length = _segment_frames(p, q, c)
-    tall = hk[None, :] >= (grasp_z - geometry.wrist_drop - margin)[:, None]
-    # Fingers (and the carried cylinder between them): the whole segment, ending
-    # finger_tip past the grasp point; only the cylinder for obstacles below the hand.
-    tip = np.where(trim_q > 0, geometry.finger_tip, 0.0)
-    tip_p = np.where(trim_p > 0, geometry.finger_tip, 0.0)
-    fingers = carried_r[:, None] + np.where(tall, geometry.finger_width, 0.0)
-    clearance = margin + rk[None, :]
-    hit = _box_hits(along, across, -tip_p, length + tip, fingers, clearance)
-    hit |= tall & _box_hits(along, across, lo * length, hi * length, geometry.hand_half_width, clearance)
-    hit |= _box_hits(along, across, wlo * length, whi * length, geometry.wrist_half_width, clearance)
-    for col in skip:  # the endpoints themselves are not obstacles
-        hit &= present[None, :] != col[:, None]
-    hits = np.zeros((e, scene.n_objects), dtype=bool)
-    hits[:, present] = hit
+    hits, walls = np.empty((e, scene.n_objects), dtype=bool), np.empty(e, dtype=bool)
+    ends = np.full((2, e), -1, dtype=np.int64)
+    ends[: len(skip)] = skip
+    segments = (np.ascontiguousarray(a, dtype=float) for a in (p, q, carried_r, grasp_z, trim_p, trim_q))
+    p, q, carried_r, grasp_z, trim_p, trim_q = segments
+    geometry_kernels().arm_hits(
+        p, q, ends, carried_r, grasp_z, trim_p, trim_q, objects(scene), bands(scene, geometry), hits, walls
+    )
     return hits, walls
 
 

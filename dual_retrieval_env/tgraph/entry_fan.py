@@ -1,6 +1,7 @@
 """The entry fan: corridors into each object along a fan of directions, and the arm at their ends.
 
-Pure geometry (numpy), used by :mod:`dual_retrieval_env.tgraph`. The hand may come in
+Pure geometry (numpy, its loops compiled in :mod:`~dual_retrieval_env.tgraph.geometry_kernels`),
+used by :mod:`dual_retrieval_env.tgraph`. The hand may come in
 through the opening along any direction within ``max_approach`` of +y (VFH-like):
 :func:`fan` sweeps each direction's corridor into each object once for all robots
 (:func:`dual_retrieval_env.tgraph.corridor.arm_hits`), keeps the directions a robot's
@@ -11,6 +12,7 @@ capability map lets it come in along, and poses the robot's forearm at the grasp
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -19,7 +21,7 @@ from dual_retrieval_env.tgraph import corridor
 from dual_retrieval_env.tgraph.corridor import ArmGeometry
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["Fan", "fan", "grasp_hits"]
+__all__ = ["Fan", "arm_inputs", "directions", "fan", "grasp_hits"]
 
 
 @dataclass(frozen=True)
@@ -65,13 +67,39 @@ class Fan:
         return self.by_robot.any(axis=0)
 
 
+@lru_cache(maxsize=32)
+def directions(geometry: ArmGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """The fan's directions (F,) (rad from +y), and their (3, F) cosines, sines and degrees."""
+    angles = np.deg2rad(np.arange(-geometry.max_approach, geometry.max_approach + 1e-9, geometry.fan_step))
+    table = np.array([np.cos(angles), np.sin(angles), np.rad2deg(angles)])
+    for a in (angles, table):
+        a.flags.writeable = False  # shared through the cache
+    return angles, table
+
+
+def _arm(scene: Scene, robot: int) -> tuple:
+    """:func:`arm_inputs` of a scene's robot."""
+    return arm_inputs(capability.for_robot(scene, robot), float(scene.robots[robot][0]))
+
+
+@lru_cache(maxsize=32)
+def arm_inputs(cmap: capability.CapabilityMap, base_x: float) -> tuple:
+    """What the compiled grasp test and lookups take of a robot: its map's axes and shape,
+    its footprint store (rows, link bounds, the samples' float16 bits) and its base x."""
+    samples = footprint.store(cmap)
+    bits = tuple(a.view(np.uint16) for a in samples.points)
+    return (*cmap.kernel_axes(), cmap.kernel_shape(), samples.row, samples.bounds, bits, base_x)
+
+
 def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray, clear_only: bool = False) -> Fan:
     """Entry corridors of the fan of directions into each of ``objs``.
 
     The hand may enter the opening along any direction within ``max_approach`` of
     +y (VFH-like). The corridors depend only on the object and the direction, so
     they are tested once for all robots; only directions some robot can come in
-    along (its capability map) are tested.
+    along (its capability map) are tested, and a robot's grasp is posed only where it
+    can come in and the corridor stays off the walls. Compiled
+    (:func:`~dual_retrieval_env.tgraph.geometry_kernels.fan`).
 
     Args:
         clear_only: Pose the forearm (``grasp_hits``) only where the corridor itself
@@ -79,47 +107,38 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray, clear_only: bool 
             ``grasp_hits`` are left False (so blocker counts are not). The sampler's
             trivial-draw test needs only :meth:`Fan.clear`.
     """
-    angles = np.deg2rad(np.arange(-geometry.max_approach, geometry.max_approach + 1e-9, geometry.fan_step))
-    pos = scene.positions
-    oi, th = np.repeat(objs, len(angles)), np.tile(angles, len(objs))
-    back = (pos[oi, 1] + geometry.entry_offset) / np.cos(th)
-    entry = pos[oi] - back[:, None] * np.stack([np.sin(th), np.cos(th)], axis=1)
-    by_robot = np.array([corridor.approach_ok(scene, r, objs, angles, geometry) for r in range(scene.num_robots)])
+    angles, table = directions(geometry)
+    objs = np.ascontiguousarray(objs, dtype=np.int64)
+    robots, shape = range(scene.num_robots), (len(objs), len(angles))
+    allowed = np.ones((scene.num_robots, *shape), dtype=bool)
     if geometry.max_yaw is not None:
         heading = np.stack([np.sin(angles), np.cos(angles)], axis=1)  # (F, 2)
-        by_robot &= np.array(
-            [
-                corridor.within_yaw(
-                    heading[None, :, :], corridor.bearings(scene, r, objs)[:, None, :], geometry.max_yaw
-                )
-                for r in range(scene.num_robots)
-            ]
-        )
-    usable = by_robot.any(axis=0).ravel()
-    k = np.flatnonzero(usable)
-    walls = np.zeros(len(oi), dtype=bool)
-    hits = np.zeros((len(oi), scene.n_objects), dtype=bool)
-    if len(k):
-        trim = (np.zeros(len(k)), np.full(len(k), geometry.finger_reach))
-        gz = geometry.grasp_height(scene.heights)
-        o = oi[k]
-        hits[k], walls[k] = corridor.arm_hits(scene, geometry, entry[k], pos[o], (o,), scene.radii[o], gz[o], *trim)
-    shape = (len(objs), len(angles))
-    walls = walls.reshape(shape)
-    held = np.zeros((scene.num_robots, *shape, scene.n_objects), dtype=bool)
-    posable = walls & ~hits.reshape(*shape, scene.n_objects).any(axis=-1) if clear_only else walls
-    for r in range(scene.num_robots):
-        oi, fi = np.nonzero(by_robot[r] & posable)  # pose only where the robot may come in
-        held[r, oi, fi] = grasp_hits(scene, r, np.asarray(objs)[oi], angles[fi], geometry)
-    return Fan(
-        angles,
-        entry.reshape(*shape, 2),
-        back.reshape(shape),
-        by_robot,
-        walls,
-        hits.reshape(*shape, scene.n_objects),
-        held,
+        for r in robots:
+            bearing = corridor.bearings(scene, r, objs)[:, None, :]
+            allowed[r] = corridor.within_yaw(heading[None, :, :], bearing, geometry.max_yaw)
+    out = (
+        np.empty((*shape, 2)),
+        np.empty(shape),
+        np.empty((scene.num_robots, *shape), dtype=bool),
+        np.empty(shape, dtype=bool),
+        np.empty((*shape, scene.n_objects), dtype=bool),
+        np.empty((scene.num_robots, *shape, scene.n_objects), dtype=bool),
     )
+    corridor.geometry_kernels().fan(
+        objs,
+        geometry.grasp_height(scene.heights),
+        table,
+        allowed,
+        tuple(_arm(scene, r) for r in robots),
+        tuple(capability.for_robot(scene, r).kernel_grid("approach") for r in robots),
+        corridor.objects(scene),
+        footprint.FLOAT16_VALUES,
+        corridor.bands(scene, geometry),
+        (geometry.entry_offset, geometry.finger_reach, capability.Z_TOLERANCE, capability.MAJORITY),
+        clear_only,
+        out,
+    )
+    return Fan(angles, *out)
 
 
 def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry) -> np.ndarray:
@@ -135,41 +154,23 @@ def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, g
     the fan's). A grasp whose cell has no posture touches nothing.
 
     Only the samples of a link whose bounding circle and lowest point can reach an
-    object (or a wall) are posed and tested (:meth:`footprint.Turned.link_bounds`): the
-    others provably lie outside, so the answer is that of testing every sample.
+    object (or a wall) are posed and tested (the store's link bounds): the others
+    provably lie outside, so the answer is that of testing every sample. Compiled
+    (:func:`~dual_retrieval_env.tgraph.geometry_kernels.grasp_hits`).
     """
-    o = np.asarray(objs, dtype=int)
+    o = np.ascontiguousarray(objs, dtype=np.int64)
     hit = np.zeros((len(o), scene.n_objects), dtype=bool)
     if not len(o):
         return hit
-    pos, gz = scene.positions[o], geometry.grasp_height(scene.heights[o])
-    cmap = capability.for_robot(scene, robot)
-    fp = footprint.turned(cmap, pos[:, 0] - scene.robots[robot][0], pos[:, 1], gz, np.rad2deg(angles))
-    g = fp.grasps
-    origin = (pos[g, 0], pos[g, 1], gz[g])
-    cx, cy, radius, low = fp.link_bounds()  # (G, L)
-    cx, cy, low = cx + origin[0][:, None], cy + origin[1][:, None], low + origin[2][:, None]
-    side = scene.shelf.width / 2 - geometry.margin
-    wall = np.zeros(len(o), dtype=bool)
-    grow = scene.radii + geometry.margin
-    centres, tops = scene.positions, scene.heights + geometry.margin
-    near = (
-        (cx[..., None] - centres[:, 0]) ** 2 + (cy[..., None] - centres[:, 1]) ** 2 < (radius[..., None] + grow) ** 2
-    ) & (low[..., None] < tops)  # (G, L, N): some sample of the link may lie inside the object
-    near[np.arange(len(g)), :, o[g]] = False
-    # Links that may reach past a side wall, inside the shelf's depth.
-    gl, ll = np.nonzero((cy + radius > 0.0) & (np.abs(cx) + radius > side))
-    if len(gl):
-        x, y, _ = fp.link_axes(gl, ll, [a[gl] for a in origin])
-        wall[g[gl[((y > 0.0) & (np.abs(x) > side)).any(axis=1)]]] = True
-    k, link, n = np.nonzero(near)
-    if len(k):
-        rows, inverse = np.unique(k * footprint.LINKS + link, return_inverse=True)
-        gk = rows // footprint.LINKS  # each link of a grasp is posed once, for all its objects
-        x, y, z = fp.link_axes(gk, rows % footprint.LINKS, [a[gk] for a in origin])
-        x, y, z = x[inverse], y[inverse], z[inverse]
-        d2 = (x - centres[n, 0, None]) ** 2 + (y - centres[n, 1, None]) ** 2
-        inside = ((d2 < grow[n, None] ** 2) & (z < tops[n, None])).any(axis=1)
-        hit[g[k[inside]], n[inside]] = True
-    hit[wall] = True
-    return hit & scene.present_mask  # an absent object touches nothing
+    corridor.geometry_kernels().grasp_hits(
+        o,
+        np.ascontiguousarray(geometry.grasp_height(scene.heights[o]), dtype=float),
+        np.ascontiguousarray(np.rad2deg(angles), dtype=float),
+        _arm(scene, robot),
+        corridor.objects(scene),
+        footprint.FLOAT16_VALUES,
+        geometry.margin,
+        scene.shelf.width / 2 - geometry.margin,
+        hit,
+    )
+    return hit

@@ -94,19 +94,17 @@ def _hop_table(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, m
     (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
 
     Keyed by the positions, not the scene, so every state of an episode shares it.
+    Compiled (:func:`~dual_retrieval_env.tgraph.geometry_kernels.hop_table`).
     """
-    pos = np.frombuffer(positions).reshape(-1, 2)
-    gz = np.frombuffer(grasp_z)
+    pos = np.frombuffer(positions).reshape(-1, 2).copy()
+    gz = np.frombuffer(grasp_z).copy()
     cmap = capability.for_layout(layout)
     base = (layout.base_x, layout.mount.base_y)
-    d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
-    yaw = np.rad2deg(np.arctan2(d[..., 0], d[..., 1]))
-    z = np.broadcast_to(gz[None, :], yaw.shape)
-    ok = np.ones(yaw.shape, dtype=bool)
-    for s in (0.0, 0.5, 1.0):
-        pt = pos[:, None, :] + s * d
-        ok &= cmap.can_pose(pt[..., 0] - base[0], pt[..., 1], z, yaw)
+    ok = np.empty((len(pos), len(pos)), dtype=bool)
+    arm, limits = entry_fan.arm_inputs(cmap, layout.base_x), (capability.Z_TOLERANCE, capability.MAJORITY)
+    corridor.geometry_kernels().hop_table(pos, gz, arm, cmap.kernel_grid("pose"), limits, ok)
     if max_yaw is not None:
+        d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
         bearing = pos - np.asarray(base, dtype=float)
         ok &= corridor.within_yaw(d, bearing[None, :, :], max_yaw)  # at v
         ok &= corridor.within_yaw(d, bearing[:, None, :], max_yaw)  # at u

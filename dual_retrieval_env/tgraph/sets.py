@@ -70,9 +70,10 @@ def from_words(packed: np.ndarray) -> int:
 def pack(flags: np.ndarray) -> np.ndarray:
     """(..., W) uint64: each row of a (..., N) bool array as a set in words."""
     flags = np.asarray(flags, dtype=bool)
-    n = flags.shape[-1]
-    w = words(n)
-    padded = np.zeros(flags.shape[:-1] + (WORD * w,), dtype=bool)
-    padded[..., :n] = flags
-    packed = np.packbits(padded, axis=-1, bitorder="little")  # (..., 8 W) bytes, little-endian words
-    return np.ascontiguousarray(packed).view("<u8").astype(np.uint64).reshape(flags.shape[:-1] + (w,))
+    w = words(flags.shape[-1])
+    packed = np.packbits(flags, axis=-1, bitorder="little")  # (..., ceil(N / 8)) bytes, object 0 first
+    if packed.shape[-1] != 8 * w:  # pad each row to whole words
+        padded = np.zeros(flags.shape[:-1] + (8 * w,), dtype=np.uint8)
+        padded[..., : packed.shape[-1]] = packed
+        packed = padded
+    return np.ascontiguousarray(packed).view("<u8").astype(np.uint64, copy=False).reshape(flags.shape[:-1] + (w,))

@@ -17,6 +17,7 @@ policy's search tree shares one :class:`Tables`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 from types import ModuleType
 
 import numpy as np
@@ -26,15 +27,17 @@ from dual_retrieval_env.tgraph.corridor import ArmGeometry, in_reach
 from dual_retrieval_env.world.memo import scene_cache
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["RobotTables", "State", "Tables", "kernels", "of"]
+__all__ = ["RobotTables", "State", "Tables", "of", "state_kernels"]
 
 #: Answers memoised per query kind and geometry before the memo starts afresh.
-MEMO_LIMIT = 50_000
+MEMO_LIMIT = 8192
 
 
-def kernels() -> ModuleType:
-    """The compiled loops, imported on first use (numba takes about 0.5 s to load)."""
-    from dual_retrieval_env.tgraph import kernels as compiled
+@cache
+def state_kernels() -> ModuleType:
+    """The compiled state queries (:mod:`~dual_retrieval_env.tgraph.state_kernels`), imported on
+    first use: numba takes about 0.5 s to load, and importing the package stays light."""
+    from dual_retrieval_env.tgraph import state_kernels as compiled
 
     return compiled
 

@@ -1,4 +1,4 @@
-"""The T-graph core's compiled loops (numba): access, the search graphs' costs, Dijkstra.
+"""The T-graph's state queries as compiled loops (numba): access, the search graphs' costs, Dijkstra.
 
 Sets come in as (W,) uint64 words (:mod:`~dual_retrieval_env.tgraph.sets`) and the
 geometry as the arrays of :class:`~dual_retrieval_env.tgraph.tables.Tables`; each
@@ -14,8 +14,8 @@ travels a graph whose nodes list their neighbours by ascending index, step for s
 the fringe is ordered by (distance, push order), and a node's predecessor is replaced
 only by a strictly shorter path, so ties break exactly as there.
 
-This module imports numba; :mod:`~dual_retrieval_env.tgraph.tables` imports it on the
-first query, so that importing the package stays light. The compiled code is cached
+This module imports numba; :func:`dual_retrieval_env.tgraph.tables.state_kernels`
+imports it on the first query, so that importing the package stays light. The compiled code is cached
 on disk (``__pycache__``) after the first run.
 """
 
@@ -27,6 +27,8 @@ import numpy as np
 __all__ = ["access", "access_costs", "search_costs", "shortest", "view_costs"]
 
 jit = numba.njit(cache=True)
+#: Small helpers are inlined into their callers (numba IR), so set operations pay no calls.
+inline = numba.njit(cache=True, inline="always")
 
 _ZERO = np.uint64(0)
 _ONE = np.uint64(1)
@@ -36,11 +38,9 @@ _M4 = np.uint64(0x0F0F0F0F0F0F0F0F)
 _H01 = np.uint64(0x0101010101010101)
 _S1, _S2, _S4, _S56 = np.uint64(1), np.uint64(2), np.uint64(4), np.uint64(56)
 _ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
-#: Cost of one present object in the minimum-blocker search (graph.OBJECT_COST).
-_OBJECT_COST = 1000.0
 
 
-@jit
+@inline
 def _popcount(x):
     x = x - ((x >> _S1) & _M1)
     x = (x & _M2) + ((x >> _S2) & _M2)
@@ -48,17 +48,17 @@ def _popcount(x):
     return np.int64((x * _H01) >> _S56)
 
 
-@jit
+@inline
 def _has(s, k):
     return (s[k >> 6] >> np.uint64(k & 63)) & _ONE != _ZERO
 
 
-@jit
+@inline
 def _add(s, k):
     s[k >> 6] |= _ONE << np.uint64(k & 63)
 
 
-@jit
+@inline
 def _disjoint(a, b):
     i = 0
     while i < a.shape[0] and a[i] & b[i] == _ZERO:
@@ -66,7 +66,7 @@ def _disjoint(a, b):
     return i == a.shape[0]
 
 
-@jit
+@inline
 def _common(a, b):
     """How many objects sets a and b share."""
     c = 0
@@ -75,7 +75,7 @@ def _common(a, b):
     return c
 
 
-@jit
+@inline
 def _empty(s):
     i = 0
     while i < s.shape[0] and s[i] == _ZERO:
@@ -83,7 +83,7 @@ def _empty(s):
     return i == s.shape[0]
 
 
-@jit
+@inline
 def _full(n, w):
     out = np.zeros(w, np.uint64)
     for k in range(n):
@@ -91,7 +91,7 @@ def _full(n, w):
     return out
 
 
-@jit
+@inline
 def _first_edges(n, present, keep, failed, usable, hits):
     """Objects in ``keep`` and not ``failed`` with some usable entry clear of ``present``."""
     out = np.zeros(present.shape[0], np.uint64)
@@ -105,7 +105,7 @@ def _first_edges(n, present, keep, failed, usable, hits):
     return out
 
 
-@jit
+@inline
 def _hop_row(u, n, present, keep, pair_row, pair_blk, hop, grasp, out):
     """The hops out of vacated spot u: a clear corridor, a wrist that holds the hop, and a
     clear forearm at the grasp of a present object."""
@@ -197,7 +197,7 @@ def strict_entries(n, present, usable, hits, dev):
     return out
 
 
-@jit
+@inline
 def _entry_choice(o, present, in_state, usable, hits, dev):
     """The entry direction into ``o`` of a robot edge: the lexicographic minimum over its
     usable directions of (blockers left, yaw deviation, the state's blockers, index);
@@ -213,7 +213,7 @@ def _entry_choice(o, present, in_state, usable, hits, dev):
     return best_k, best_left
 
 
-@jit
+@inline
 def _clearable(blockers, present, removable, goal, target, left):
     """Fill ``left`` with the blockers still present; whether the corridor can be cleared
     (nobody's blocker, the goal or the target left makes it not)."""
@@ -243,6 +243,7 @@ def search_costs(
     pair_blk,
     pair_len,
     hop,
+    object_cost,
 ):
     """The minimum-blocker search's graph (:func:`dual_retrieval_env.tgraph.blockers.search_order`).
 
@@ -261,14 +262,14 @@ def search_costs(
         if _clearable(hits[o, k], present, removable, goal, target, left):
             entries[o] = k
             cost = 1.0 if _has(present, o) else 0.0
-            costs[src, o] = back[o, k] + _OBJECT_COST * (0.5 * cost + count)
+            costs[src, o] = back[o, k] + object_cost * (0.5 * cost + count)
     for e in range(pair_a.shape[0]):
         a, b = pair_a[e], pair_b[e]
         if _has(stuck, a) or _has(stuck, b) or not _clearable(pair_blk[e], present, removable, goal, target, left):
             continue
         cost_a = 1.0 if _has(present, a) else 0.0
         cost_b = 1.0 if _has(present, b) else 0.0
-        weight = pair_len[e] + _OBJECT_COST * (0.5 * (cost_a + cost_b) + _common(left, left))
+        weight = pair_len[e] + object_cost * (0.5 * (cost_a + cost_b) + _common(left, left))
         if hop[a, b]:
             costs[a, b] = weight
         if hop[b, a]:
@@ -295,7 +296,9 @@ def access_costs(n, num_robots, robot, allowed, first, rows, entries, back, pair
 
 
 @jit
-def view_costs(n, num_robots, robot, present, reach, first, entries, back, pair_row, pair_blk, pair_len, hop, grasp):
+def view_costs(
+    n, num_robots, robot, present, reach, first, entries, back, pair_row, pair_blk, pair_len, hop, grasp, object_cost
+):
     """The robot's view of the strict T-graph by ORP weight (the strict plan)."""
     v_count = n + num_robots
     src = n + robot
@@ -308,7 +311,7 @@ def view_costs(n, num_robots, robot, present, reach, first, entries, back, pair_
     for o in range(n):
         if _has(first, o):
             cost = 1.0 if _has(present, o) else 0.0
-            costs[src, o] = _OBJECT_COST * 0.5 * cost + back[o, entries[o]]
+            costs[src, o] = object_cost * 0.5 * cost + back[o, entries[o]]
     for a in range(n):
         if not _has(keep, a):
             continue
@@ -320,11 +323,11 @@ def view_costs(n, num_robots, robot, present, reach, first, entries, back, pair_
                 continue
             cost_a = 1.0 if _has(present, a) else 0.0
             cost_b = 1.0 if _has(present, b) else 0.0
-            costs[a, b] = _OBJECT_COST * 0.5 * (cost_a + cost_b) + pair_len[e]
+            costs[a, b] = object_cost * 0.5 * (cost_a + cost_b) + pair_len[e]
     return costs
 
 
-@jit
+@inline
 def _closest(seen, order, settled):
     """The unsettled node first in the fringe: least distance, then earliest push (-1: none)."""
     v = -1
