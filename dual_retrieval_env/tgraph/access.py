@@ -36,7 +36,6 @@ __all__ = [
     "approach_points",
     "entry_access",
     "state_access",
-    "strict_entries",
 ]
 
 
@@ -71,18 +70,6 @@ def state_access(t: Tables, robot: int, present: int, failed: int) -> Access:
     return out
 
 
-def strict_entries(t: Tables, robot: int, present: int) -> np.ndarray:
-    """(N,) per object the fan direction of the strict T-graph's robot edge (-1: no edge):
-    the direction closest to the bearing among the clear ones (memoised per state)."""
-    memo = t.memo("strict_entries")
-    key = (robot, present)
-    out = memo.get(key)
-    if out is None:
-        rt = t.robots[robot]
-        out = memo[key] = tables.state_kernels().strict_entries(t.n, t.words(present), rt.usable, rt.hits, rt.dev)
-    return out
-
-
 def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> set[int]:
     """Present objects the robot can pick now.
 
@@ -90,8 +77,7 @@ def accessible(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     nodes are all vacated waypoints, it is within reach, and (robot, object) has not
     failed in motion planning.
     """
-    t = tables.of(scene, geometry)
-    s = t.state(scene)
+    t, s = tables.view(scene, geometry)
     return set(sets.members(state_access(t, robot, s.present, s.failed[robot]).accessible))
 
 
@@ -114,20 +100,25 @@ def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     return out
 
 
-def _shortest(t: Tables, robot: int, a: Access, entries: np.ndarray, allowed: int, goal: int) -> list[int]:
-    """The node path by length from the robot's node to ``goal`` through ``allowed`` spots
-    of its view (as ``networkx.dijkstra_path`` over the view restricted to them)."""
-    k = tables.state_kernels()
-    costs = k.access_costs(
-        t.n, t.num_robots, robot, t.words(allowed), t.words(a.first), a.rows, entries, t.back, t.pair_row, t.pair_len
+def _polyline(t: Tables, robot: int, present: int, a: Access, allowed: int, goal: int, *tail: np.ndarray) -> np.ndarray:
+    """The shortest path by length from the robot's node to ``goal`` through ``allowed``
+    spots of its view (as ``networkx.dijkstra_path`` over the view restricted to them),
+    as a polyline: the entry point of its robot edge, the spots it passes, then ``tail``."""
+    rt = t.robots[robot]
+    return tables.state_kernels().access_polyline(
+        t.n,
+        t.num_robots,
+        robot,
+        t.words(present),
+        t.words(a.first),
+        a.rows,
+        t.words(allowed),
+        goal,
+        np.array(tail, dtype=float).reshape(len(tail), 2),
+        (rt.usable, rt.hits, rt.dev, t.back, t.entries),
+        (t.pair_row, t.pair_len),
+        t.positions,
     )
-    return k.shortest(costs, t.n + robot, goal).tolist()
-
-
-def _polyline(t: Tables, entries: np.ndarray, hops: list[int], *tail: np.ndarray) -> np.ndarray:
-    """The polyline of node path ``hops`` (from the robot's node): the entry point of its
-    robot edge, the spots it passes, then ``tail``."""
-    return np.vstack([t.entries[hops[1], entries[hops[1]]], t.positions[hops[1:]], *tail])
 
 
 def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> np.ndarray | None:
@@ -137,18 +128,14 @@ def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFA
     None when ``obj`` is not accessible to ``robot``. Memoised (the time model and the
     geometric executor's conflict payload both ask for it): the array is read-only.
     """
-    t = tables.of(scene, geometry)
-    s = t.state(scene)
+    t, s = tables.view(scene, geometry)
     memo, key = t.memo("access_path"), (robot, s.present, s.failed[robot], obj)
     if key in memo:
         return memo[key]
     a = state_access(t, robot, s.present, s.failed[robot])
     path = None
     if a.accessible >> obj & 1:
-        entries = strict_entries(t, robot, s.present)
-        src = t.n + robot
-        hops = [src, obj] if not a.reached else _shortest(t, robot, a, entries, a.reached | 1 << obj, obj)
-        path = _polyline(t, entries, hops)
+        path = _polyline(t, robot, s.present, a, a.reached | 1 << obj, obj)
         path.flags.writeable = False  # shared through the memo
     memo[key] = path
     return path
@@ -174,8 +161,7 @@ def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = D
     path = access_path(scene, robot, obj, geometry)
     if path is None:
         return []
-    t = tables.of(scene, geometry)
-    s = t.state(scene)
+    t, s = tables.view(scene, geometry)
     a = state_access(t, robot, s.present, s.failed[robot])
     target = t.positions[obj]
     candidates = [path]
@@ -183,10 +169,9 @@ def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = D
         rt = t.robots[robot]
         ok = rt.usable[obj] & ~(rt.hits[obj] & t.words(s.present)).any(axis=-1)
         candidates += [np.vstack([e, target]) for e in t.entries[obj][ok]]
-    entries = strict_entries(t, robot, s.present)
     for u in sets.members(a.reached):  # the vacated spots reached that hop into obj
         if sets.from_words(a.rows[u]) >> obj & 1:
-            candidates.append(_polyline(t, entries, _shortest(t, robot, a, entries, a.reached, u), target))
+            candidates.append(_polyline(t, robot, s.present, a, a.reached, u, target))
     paths: list[np.ndarray] = []
     for c in candidates:
         if not any(len(c) == len(p) and np.allclose(c, p) for p in paths):

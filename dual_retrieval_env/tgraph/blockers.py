@@ -3,29 +3,39 @@
 A robot's relocation plan O_R is the path from its node to the target whose corridors
 touch the fewest present objects (:func:`search_order` over the blocked graph: every
 wall-clear corridor with the objects it sweeps through), replayed against the access
-rule so that the team can execute it (:func:`_replay`); when the replay gets stuck,
-the strict path (every hop clear, :func:`strict_plan`) is the plan. The package docs
-explain why.
+rule so that the team can execute it (:func:`relocation_plan`); when the replay gets
+stuck, the strict path (every hop clear, :func:`strict_plan`) is the plan. The package
+docs explain why.
 
-Everything runs on object sets (:mod:`~dual_retrieval_env.tgraph.tables`): a search's
-graph is one kernel call (:func:`~dual_retrieval_env.tgraph.kernels.search_costs`), its
-path another, and the replay steps from state to state as sets, never building a
-scene, asking :func:`~dual_retrieval_env.tgraph.access.state_access` for each. Answers
-are memoised per geometry: replays of different states meet the same stuck states
-and ask the same lookahead. ``tests/reference_tgraph.py`` runs the same rules over
-networkx graphs, and the tests compare the two on random states.
+Everything runs on object sets (:mod:`~dual_retrieval_env.tgraph.tables`), in one call
+of a compiled loop per plan (:mod:`~dual_retrieval_env.tgraph.state_kernels`): the
+search graph's costs, its Dijkstra, the order blockers are met in, and the replay from
+state to state as sets, with access in each. Plans are memoised per geometry and
+state. ``tests/reference_tgraph.py`` runs the same rules over networkx graphs, and the
+tests compare the two on random states.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from dual_retrieval_env.tgraph import sets, tables
-from dual_retrieval_env.tgraph.access import state_access, strict_entries
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry
 from dual_retrieval_env.tgraph.graph import OBJECT_COST
 from dual_retrieval_env.tgraph.tables import State, Tables
 from dual_retrieval_env.world.scene import Scene
 
 __all__ = ["blocker_order", "plans", "relocation_plan", "search_order", "strict_plan"]
+
+
+def _state_words(t: Tables, state: State) -> tuple[np.ndarray, np.ndarray]:
+    """A state as the plan kernels take it: its present objects (W,), each robot's failed ones (R, W)."""
+    return t.words(state.present), np.array([t.words(f) for f in state.failed])
+
+
+def _geometry(t: Tables) -> tuple:
+    """The tables as the plan kernels take them, after the state."""
+    return (*t.compiled, t.positions, t.target, OBJECT_COST)
 
 
 def search_order(t: Tables, robot: int, state: State, goal: int, gone: int = 0) -> tuple[int, ...]:
@@ -44,96 +54,26 @@ def search_order(t: Tables, robot: int, state: State, goal: int, gone: int = 0) 
     for this robot, and no object-object hop whose direction the wrist cannot hold. A
     robot edge takes the entry direction with the fewest blockers left, then the
     closest to the bearing, then the fewest of the state's blockers, then the first.
-    Blockers are listed along each hop, nearest its start first.
+    Blockers are listed along each hop, nearest its start first. Compiled
+    (:func:`~dual_retrieval_env.tgraph.state_kernels.blocker_order`).
     """
-    everyone = state.everyone_failed
-    key = (robot, state.present, state.failed[robot], everyone, goal, gone)
+    key = (robot, state, goal, gone)
     memo = t.memo("search")
     out = memo.get(key)
     if out is None:
-        out = memo[key] = _search(t, robot, state, everyone, goal, gone)
+        present, failed = _state_words(t, state)
+        order = tables.state_kernels().blocker_order(robot, present, failed, goal, t.words(gone), *_geometry(t))
+        out = memo[key] = tuple(order.tolist())
     return out
-
-
-def _search(t: Tables, robot: int, state: State, everyone: int, goal: int, gone: int) -> tuple[int, ...]:
-    rt, k = t.robots[robot], tables.state_kernels()
-    present = state.present & ~gone
-    own, removable = present & rt.reach & ~everyone, present & t.reach_any & ~everyone
-    words = t.words
-    costs, entries = k.search_costs(
-        t.n,
-        t.num_robots,
-        robot,
-        goal,
-        t.target,
-        words(present),
-        words(state.present),
-        words(removable),
-        words(present & ~own),
-        words(state.failed[robot]),
-        rt.usable,
-        rt.hits,
-        rt.dev,
-        t.back,
-        t.pair_a,
-        t.pair_b,
-        t.pair_blk,
-        t.pair_len,
-        rt.hop,
-        OBJECT_COST,
-    )
-    src = t.n + robot
-    path = k.shortest(costs, src, goal).tolist()
-    positions, order = t.positions, []
-    for a, b in zip(path, path[1:]):
-        if a == src:
-            e = int(entries[b])
-            left, start = t.entry_blockers(robot, b, e) & present, t.entries[b, e]
-        else:
-            left, start = t.pair_blockers(a, b) & present, positions[a]
-        end = positions[b]
-        # Along the hop from a to b, nearest a first.
-        along = sorted(sets.members(left), key=lambda m: float((positions[m] - start) @ (end - start)))
-        for m in along + ([b] if present >> b & 1 else []):
-            if m not in order:
-                order.append(m)
-    return tuple(order)
 
 
 def blocker_order(
     scene: Scene, robot: int, geometry: ArmGeometry, goal: int | None = None, gone: frozenset[int] = frozenset()
 ) -> list[int]:
     """:func:`search_order` of a scene: to ``goal`` (default: the target), ``gone`` objects relocated."""
-    t = tables.of(scene, geometry)
+    t, state = tables.view(scene, geometry)
     goal = scene.target if goal is None else goal
-    return list(search_order(t, robot, t.state(scene), goal, sets.from_indices(gone)))
-
-
-def _strict(t: Tables, robot: int, state: State) -> list[int]:
-    """The path through the fewest present objects with every hop clear ([] if none)."""
-    rt = t.robots[robot]
-    if state.present >> t.target & 1 and not rt.reach >> t.target & 1:
-        return []  # the target is not in the robot's view
-    a = state_access(t, robot, state.present, state.failed[robot])
-    k = tables.state_kernels()
-    costs = k.view_costs(
-        t.n,
-        t.num_robots,
-        robot,
-        t.words(state.present),
-        rt.reach_words,
-        t.words(a.first),
-        strict_entries(t, robot, state.present),
-        t.back,
-        t.pair_row,
-        t.pair_blk,
-        t.pair_len,
-        rt.hop,
-        rt.grasp,
-        OBJECT_COST,
-    )
-    path = k.shortest(costs, t.n + robot, t.target).tolist()
-    return [m for m in path[1:] if state.present >> m & 1]
+    return list(search_order(t, robot, state, goal, sets.from_indices(gone)))
 
 
 def strict_plan(scene: Scene, robot: int, geometry: ArmGeometry) -> list[int]:
@@ -141,58 +81,10 @@ def strict_plan(scene: Scene, robot: int, geometry: ArmGeometry) -> list[int]:
 
     The shortest path of the robot's view of the strict T-graph by ORP weight
     (``OBJECT_COST`` per present node, half at each end of a hop, then length).
+    Compiled (:func:`~dual_retrieval_env.tgraph.state_kernels.strict_plan`).
     """
-    t = tables.of(scene, geometry)
-    return _strict(t, robot, t.state(scene))
-
-
-def _accessible_to_team(t: Tables, state: State) -> int:
-    """The objects some robot can pick in ``state``."""
-    out = 0
-    for r in range(t.num_robots):
-        out |= state_access(t, r, state.present, state.failed[r]).accessible
-    return out
-
-
-def _replay(t: Tables, robot: int, state: State, order: tuple[int, ...]) -> list[int] | None:
-    """Replay ``order`` by accessibility; the executable plan, or None if it gets stuck.
-
-    At every turn the team takes the first remaining object some robot can pick.
-    When none can be picked (a blocker beside the path needs its own corridor, which
-    may meet objects the path's corridors did not), it looks one step ahead: it takes
-    the accessible object after whose removal the minimum-blocker path to the target
-    is shortest (ties to the lowest index), and follows that path. A plan longer than
-    twice the first estimate plus two counts as stuck. After every relocation the
-    failed pairs are retried (the env's rule, ``Scene.after_relocation``).
-    """
-    plan, remaining = [], list(order)
-    limit = 2 * len(order) + 2
-    retried = (0,) * t.num_robots
-    while state.present >> t.target & 1:
-        if len(plan) >= limit:
-            return None
-        acc = _accessible_to_team(t, state)
-        nxt = next((m for m in remaining if acc >> m & 1), None)
-        if nxt is None:
-            # Scored on the state after the relocation, failed pairs retried as the env does.
-            fresh = State(state.present, retried)
-            # (length, object, path): the lowest index of the shortest
-            best: tuple[int, int, tuple[int, ...]] | None = None
-            for a in sets.members(acc):
-                o = search_order(t, robot, fresh, t.target, 1 << a)
-                if o and (best is None or len(o) < best[0]):
-                    best = (len(o), a, o)
-                    if len(o) == 1:
-                        break  # the target alone: no later object can do better, and ties go to the lower index
-            if best is None:
-                return None
-            _, nxt, path = best
-            remaining = list(path)
-        else:
-            remaining.remove(nxt)
-        plan.append(nxt)
-        state = State(state.present & ~(1 << nxt), retried)
-    return plan
+    t, state = tables.view(scene, geometry)
+    return tables.state_kernels().strict_plan(robot, *_state_words(t, state), *_geometry(t)).tolist()
 
 
 def _plan(t: Tables, robot: int, state: State) -> tuple[int, ...]:
@@ -200,33 +92,34 @@ def _plan(t: Tables, robot: int, state: State) -> tuple[int, ...]:
     memo, key = t.memo("plan"), (robot, state)
     out = memo.get(key)
     if out is None:
-        if not state.present >> t.target & 1:
-            out = ()
-        else:
-            order = search_order(t, robot, state, t.target)
-            plan = _replay(t, robot, state, order) if order else None
-            out = tuple(_strict(t, robot, state) if plan is None else plan)
-        memo[key] = out
+        plan = tables.state_kernels().relocation_plan(robot, *_state_words(t, state), *_geometry(t))
+        out = memo[key] = tuple(plan.tolist())
     return out
 
 
 def relocation_plan(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[int]:
     """The robot's relocation plan O_R: present objects to relocate, target last.
 
-    The minimum-blocker path's objects replayed by accessibility, else the strict
-    T-graph path (package docs). Every object of the plan is accessible to some robot
-    once the earlier ones are gone.
+    The minimum-blocker path's objects (:func:`search_order`) replayed by
+    accessibility, else the strict T-graph path (:func:`strict_plan`; package docs).
+    At every turn of the replay the team takes the first remaining object some robot
+    can pick. When none can be picked (a blocker beside the path needs its own
+    corridor, which may meet objects the path's corridors did not), it looks one step
+    ahead: it takes the accessible object after whose removal the minimum-blocker path
+    to the target is shortest (ties to the lowest index), and follows that path. A
+    plan longer than twice the first estimate plus two counts as stuck. After every
+    relocation the failed pairs are retried (the env's rule, ``Scene.after_relocation``).
+    Every object of the plan is accessible to some robot once the earlier ones are gone.
 
     Returns:
         Object indices in relocation order, ending with the target; ``[]`` when the
         target is already out or the robot has no executable plan.
     """
-    t = tables.of(scene, geometry)
-    return list(_plan(t, robot, t.state(scene)))
+    t, state = tables.view(scene, geometry)
+    return list(_plan(t, robot, state))
 
 
 def plans(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[list[int]]:
     """Every robot's relocation plan, robot 0 first."""
-    t = tables.of(scene, geometry)
-    state = t.state(scene)
+    t, state = tables.view(scene, geometry)
     return [list(_plan(t, r, state)) for r in range(t.num_robots)]

@@ -47,7 +47,7 @@ read by :func:`in_reach` and the entry fan (:mod:`~dual_retrieval_env.tgraph.ent
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cache, lru_cache
 from types import ModuleType
 
@@ -96,6 +96,14 @@ class ArmGeometry:
     max_approach: float = 80.0
     fan_step: float = 10.0
 
+    def __hash__(self) -> int:
+        # The dataclass's own hash (of the field tuple), computed once per instance:
+        # every T-graph query keys its caches on the geometry.
+        h = self.__dict__.get("_hash")
+        if h is None:
+            h = self.__dict__["_hash"] = hash(tuple(getattr(self, f.name) for f in fields(self)))
+        return h
+
     def grasp_height(self, height: np.ndarray | float) -> np.ndarray | float:
         """Height of the grasp axis for an object of the given height."""
         return np.maximum(np.asarray(height) - self.grasp_below_top, 0.5 * np.asarray(height))
@@ -115,17 +123,23 @@ def in_reach(scene: Scene, robot: int, geometry: ArmGeometry = DEFAULT_GEOMETRY)
 
 @scene_cache(maxsize=1024)
 def _base_in_reach(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    # A first cache on the scene's geometry spares the key building of the second.
-    gz = geometry.grasp_height(scene.heights)
-    return _in_reach(scene.positions.tobytes(), gz.tobytes(), capability.layout_key(scene, robot))
+    # Keyed by the scene's geometry (every object present), so all its states share it.
+    pos = scene.positions
+    cmap = capability.for_robot(scene, robot)
+    out = cmap.reachable(pos[:, 0] - scene.robots[robot][0], pos[:, 1], grasp_heights(scene, geometry))
+    out.flags.writeable = False
+    return out
+
+
+def grasp_heights(scene: Scene, geometry: ArmGeometry) -> np.ndarray:
+    """(N,) every object's grasp height (:meth:`ArmGeometry.grasp_height`; cached per geometry)."""
+    return _grasp_heights(scene.base, geometry)
 
 
 @scene_cache(maxsize=1024)
-def _in_reach(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey) -> np.ndarray:
-    # Keyed by the geometry, not the scene, so every state of an episode shares it.
-    pos = np.frombuffer(positions).reshape(-1, 2)
-    out = capability.for_layout(layout).reachable(pos[:, 0] - layout.base_x, pos[:, 1], np.frombuffer(grasp_z))
-    out.flags.writeable = False
+def _grasp_heights(base: Scene, geometry: ArmGeometry) -> np.ndarray:
+    out = geometry.grasp_height(base.heights)
+    out.flags.writeable = False  # shared through the cache
     return out
 
 

@@ -126,7 +126,7 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray, clear_only: bool 
     )
     corridor.geometry_kernels().fan(
         objs,
-        geometry.grasp_height(scene.heights),
+        corridor.grasp_heights(scene, geometry),
         table,
         allowed,
         tuple(_arm(scene, r) for r in robots),
@@ -164,7 +164,7 @@ def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, g
         return hit
     corridor.geometry_kernels().grasp_hits(
         o,
-        np.ascontiguousarray(geometry.grasp_height(scene.heights[o]), dtype=float),
+        corridor.grasp_heights(scene, geometry)[o],
         np.ascontiguousarray(np.rad2deg(angles), dtype=float),
         _arm(scene, robot),
         corridor.objects(scene),

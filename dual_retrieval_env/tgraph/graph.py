@@ -67,7 +67,7 @@ def _pair_sweep(scene: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
     """(i, j, length, hits, walls) of every object-object corridor of ``scene`` (uncached)."""
     i, j = np.triu_indices(scene.n_objects, k=1)
     pos, r = scene.positions, scene.radii
-    gz = geometry.grasp_height(scene.heights)
+    gz = corridor.grasp_heights(scene, geometry)
     p, q = pos[i], pos[j]
     reach = np.full(len(i), geometry.finger_reach)
     hits, walls = corridor.arm_hits(

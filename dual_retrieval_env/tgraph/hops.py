@@ -30,17 +30,6 @@ def hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     return _base_hop_table(scene.base, robot, geometry)
 
 
-@scene_cache(maxsize=1024)
-def _base_hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    # A first cache on the scene's geometry spares the key building of the second.
-    return _hop_table(
-        scene.positions.tobytes(),
-        geometry.grasp_height(scene.heights).tobytes(),
-        capability.layout_key(scene, robot),
-        geometry.max_yaw,
-    )
-
-
 def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, N) bool: ``[u, v]`` the robot's forearm and wrist touch no present object
     when it grasps v after the hop u -> v (:func:`entry_fan.grasp_hits`), for every
@@ -88,24 +77,28 @@ def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, in
     return lambda u, v: bool(table[u, v])
 
 
-@scene_cache(maxsize=256)
-def _hop_table(positions: bytes, grasp_z: bytes, layout: capability.LayoutKey, max_yaw: float | None) -> np.ndarray:
+@scene_cache(maxsize=1024)
+def _base_hop_table(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
     """(N, N) bool: the hand can hold hop u -> v's yaw at u, half-way and at v
     (and, with ``max_yaw``, the hop stays that close to the bearing at both ends).
 
-    Keyed by the positions, not the scene, so every state of an episode shares it.
+    Keyed by the scene's geometry (every object present), so all its states share it.
     Compiled (:func:`~dual_retrieval_env.tgraph.geometry_kernels.hop_table`).
     """
-    pos = np.frombuffer(positions).reshape(-1, 2).copy()
-    gz = np.frombuffer(grasp_z).copy()
-    cmap = capability.for_layout(layout)
-    base = (layout.base_x, layout.mount.base_y)
+    pos = base.positions
+    cmap = capability.for_robot(base, robot)
     ok = np.empty((len(pos), len(pos)), dtype=bool)
-    arm, limits = entry_fan.arm_inputs(cmap, layout.base_x), (capability.Z_TOLERANCE, capability.MAJORITY)
-    corridor.geometry_kernels().hop_table(pos, gz, arm, cmap.kernel_grid("pose"), limits, ok)
-    if max_yaw is not None:
+    arm, limits = (
+        entry_fan.arm_inputs(cmap, float(base.robots[robot][0])),
+        (capability.Z_TOLERANCE, capability.MAJORITY),
+    )
+    corridor.geometry_kernels().hop_table(
+        pos, corridor.grasp_heights(base, geometry), arm, cmap.kernel_grid("pose"), limits, ok
+    )
+    if geometry.max_yaw is not None:
         d = pos[None, :, :] - pos[:, None, :]  # d[u, v] = pos[v] - pos[u]
-        bearing = pos - np.asarray(base, dtype=float)
-        ok &= corridor.within_yaw(d, bearing[None, :, :], max_yaw)  # at v
-        ok &= corridor.within_yaw(d, bearing[:, None, :], max_yaw)  # at u
+        bearing = pos - np.array([base.robots[robot][0], base.robots[robot][1]], dtype=float)
+        ok &= corridor.within_yaw(d, bearing[None, :, :], geometry.max_yaw)  # at v
+        ok &= corridor.within_yaw(d, bearing[:, None, :], geometry.max_yaw)  # at u
+    ok.flags.writeable = False  # shared through the cache
     return ok

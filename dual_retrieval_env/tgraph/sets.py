@@ -59,11 +59,15 @@ def count(mask: int) -> int:
 
 def to_words(mask: int, w: int) -> np.ndarray:
     """(w,) uint64: a set as the kernels take it."""
+    if w == 1:
+        return np.array([mask], dtype=np.uint64)
     return np.frombuffer(mask.to_bytes(8 * w, "little"), dtype="<u8").astype(np.uint64)
 
 
 def from_words(packed: np.ndarray) -> int:
     """The set of (w,) uint64 words (:func:`to_words`'s inverse)."""
+    if len(packed) == 1:
+        return int(packed[0])
     return int.from_bytes(np.ascontiguousarray(packed, dtype="<u8").tobytes(), "little")
 
 

@@ -374,3 +374,267 @@ def shortest(costs, src, goal):
         path[i] = k
         k = pred[k]
     return path
+
+
+# -- relocation plans: the minimum-blocker order, its replay, the strict fallback --------
+
+
+@jit
+def _members(s, n):
+    """The objects of set ``s``, ascending."""
+    out = np.empty(n, np.int64)
+    count = 0
+    for k in range(n):
+        if _has(s, k):
+            out[count] = k
+            count += 1
+    return out[:count]
+
+
+@jit
+def _along(members, positions, sx, sy, ex, ey):
+    """``members`` sorted by how far along the hop from (sx, sy) to (ex, ey) they lie,
+    nearest its start first; ties keep their order (a stable sort, as Python's)."""
+    key = np.empty(members.shape[0])
+    for i in range(members.shape[0]):
+        m = members[i]
+        key[i] = (positions[m, 0] - sx) * (ex - sx) + (positions[m, 1] - sy) * (ey - sy)
+    out = members.copy()
+    for i in range(1, out.shape[0]):  # insertion sort: stable
+        m, km, j = out[i], key[i], i - 1
+        while j >= 0 and key[j] > km:
+            out[j + 1], key[j + 1] = out[j], key[j]
+            j -= 1
+        out[j + 1], key[j + 1] = m, km
+    return out
+
+
+@jit
+def _search_order(robot, state, failed, everyone, goal, gone, arms, pairs, fan, positions, target, object_cost):
+    """The objects a minimum-blocker path from the robot's node to ``goal`` touches, in the
+    order met, ``goal`` last (empty if none): :func:`dual_retrieval_env.tgraph.blockers.search_order`.
+
+    ``state``: the state's present objects; ``failed``: the robot's failed ones;
+    ``everyone``: the objects failed for every robot; ``gone``: objects counted as
+    relocated. ``arms``, ``pairs``, ``fan``: :attr:`dual_retrieval_env.tgraph.tables.Tables.compiled`.
+    """
+    reach, reach_any, usable, hits, dev, hop, _ = arms
+    pair_a, pair_b, pair_row, pair_blk, pair_len = pairs
+    entry_points, back = fan
+    n, w, num_robots = positions.shape[0], state.shape[0], reach.shape[0]
+    present = np.empty(w, np.uint64)
+    removable = np.empty(w, np.uint64)
+    stuck = np.empty(w, np.uint64)
+    for i in range(w):
+        present[i] = state[i] & ~gone[i]
+        removable[i] = present[i] & reach_any[i] & ~everyone[i]
+        stuck[i] = present[i] & ~(reach[robot, i] & ~everyone[i])
+    sets = (present, state, removable, stuck, failed)
+    robot_fan = (usable[robot], hits[robot], dev[robot], back)
+    costs, entries = search_costs(
+        n,
+        num_robots,
+        robot,
+        goal,
+        target,
+        *sets,
+        *robot_fan,
+        pair_a,
+        pair_b,
+        pair_blk,
+        pair_len,
+        hop[robot],
+        object_cost,
+    )
+    src = n + robot
+    path = shortest(costs, src, goal)
+    order = np.empty(n, np.int64)
+    seen = np.zeros(w, np.uint64)
+    left = np.empty(w, np.uint64)
+    count = 0
+    for h in range(path.shape[0] - 1):
+        a, b = path[h], path[h + 1]
+        if a == src:
+            e = entries[b]
+            for i in range(w):
+                left[i] = hits[robot, b, e, i] & present[i]
+            sx, sy = entry_points[b, e, 0], entry_points[b, e, 1]
+        else:
+            row = pair_row[a, b]
+            for i in range(w):
+                left[i] = pair_blk[row, i] & present[i]
+            sx, sy = positions[a, 0], positions[a, 1]
+        met = _along(_members(left, n), positions, sx, sy, positions[b, 0], positions[b, 1])
+        for i in range(met.shape[0] + 1):
+            m = met[i] if i < met.shape[0] else b
+            if (i < met.shape[0] or _has(present, b)) and not _has(seen, m):
+                _add(seen, m)
+                order[count] = m
+                count += 1
+    return order[:count]
+
+
+@jit
+def blocker_order(robot, state, failed, goal, gone, arms, pairs, fan, positions, target, object_cost):
+    """:func:`_search_order` of a state whose robots' failed objects are ``failed`` (R, W)."""
+    return _search_order(
+        robot, state, failed[robot], _everyone(failed), goal, gone, arms, pairs, fan, positions, target, object_cost
+    )
+
+
+@inline
+def _everyone(failed):
+    """The objects failed for every robot (the rows' intersection)."""
+    out = failed[0].copy()
+    for r in range(1, failed.shape[0]):
+        for i in range(out.shape[0]):
+            out[i] &= failed[r, i]
+    return out
+
+
+@jit
+def _team_access(present, failed, arms, pairs, n):
+    """The objects some robot can pick in the state."""
+    reach, _, usable, hits, _, hop, grasp = arms
+    _, _, pair_row, pair_blk, _ = pairs
+    w = present.shape[0]
+    out = np.zeros(w, np.uint64)
+    for r in range(reach.shape[0]):
+        acc, _, _, _ = access(n, present, failed[r], reach[r], usable[r], hits[r], pair_row, pair_blk, hop[r], grasp[r])
+        for i in range(w):
+            out[i] |= acc[i]
+    return out
+
+
+@jit
+def _replay(robot, state, failed, order, arms, pairs, fan, positions, target, object_cost):
+    """Replay ``order`` by accessibility (:func:`dual_retrieval_env.tgraph.blockers.relocation_plan`'s
+    rule); ``(plan, True)``, or ``(partial plan, False)`` if it gets stuck."""
+    n, w = positions.shape[0], state.shape[0]
+    present, failed = state.copy(), failed.copy()
+    remaining, left = order.copy(), order.shape[0]
+    plan = np.empty(n, np.int64)
+    count, limit = 0, 2 * order.shape[0] + 2
+    none, gone = np.zeros(w, np.uint64), np.zeros(w, np.uint64)
+    while _has(present, target):
+        if count >= limit:
+            return plan[:count], False
+        acc = _team_access(present, failed, arms, pairs, n)
+        pick = -1
+        for i in range(left):
+            if _has(acc, remaining[i]):
+                pick = i
+                break
+        if pick >= 0:
+            nxt = remaining[pick]
+            for i in range(pick, left - 1):
+                remaining[i] = remaining[i + 1]
+            left -= 1
+        else:
+            # One step ahead, failed pairs retried: the accessible object after whose removal
+            # the path to the target is shortest (the lowest index of the shortest).
+            nxt, best = -1, np.zeros(0, np.int64)
+            for a in range(n):
+                if not _has(acc, a):
+                    continue
+                gone[:] = 0
+                _add(gone, a)
+                geometry = (arms, pairs, fan, positions, target, object_cost)
+                o = _search_order(robot, present, none, none, target, gone, *geometry)
+                if o.shape[0] and (nxt < 0 or o.shape[0] < best.shape[0]):
+                    nxt, best = a, o
+                    if o.shape[0] == 1:
+                        break  # the target alone: no later object can do better
+            if nxt < 0:
+                return plan[:count], False
+            remaining, left = best.copy(), best.shape[0]
+        plan[count] = nxt
+        count += 1
+        present[nxt >> 6] &= ~(_ONE << np.uint64(nxt & 63))
+        failed[:, :] = 0  # the env's rule: failed pairs are retried after a relocation
+    return plan[:count], True
+
+
+@jit
+def strict_plan(robot, state, failed, arms, pairs, fan, positions, target, object_cost):
+    """The strict T-graph's path through the fewest present objects, every hop clear
+    (empty if none): :func:`dual_retrieval_env.tgraph.blockers.strict_plan`."""
+    reach, _, usable, hits, dev, hop, grasp = arms
+    _, _, pair_row, pair_blk, pair_len = pairs
+    _, back = fan
+    n, num_robots = positions.shape[0], reach.shape[0]
+    if _has(state, target) and not _has(reach[robot], target):
+        return np.zeros(0, np.int64)  # the target is not in the robot's view
+    hops = (hop[robot], grasp[robot])
+    _, _, first, _ = access(
+        n, state, failed[robot], reach[robot], usable[robot], hits[robot], pair_row, pair_blk, *hops
+    )
+    entries = strict_entries(n, state, usable[robot], hits[robot], dev[robot])
+    costs = view_costs(
+        n,
+        num_robots,
+        robot,
+        state,
+        reach[robot],
+        first,
+        entries,
+        back,
+        pair_row,
+        pair_blk,
+        pair_len,
+        *hops,
+        object_cost,
+    )
+    path = shortest(costs, n + robot, target)
+    out = np.empty(n, np.int64)
+    count = 0
+    for h in range(1, path.shape[0]):
+        if _has(state, path[h]):
+            out[count] = path[h]
+            count += 1
+    return out[:count]
+
+
+@jit
+def relocation_plan(robot, state, failed, arms, pairs, fan, positions, target, object_cost):
+    """The robot's relocation plan in a state (``failed``: (R, W) each robot's failed
+    objects): the minimum-blocker order replayed, else the strict path
+    (:func:`dual_retrieval_env.tgraph.blockers.relocation_plan`)."""
+    if not _has(state, target):
+        return np.zeros(0, np.int64)
+    everyone, gone = _everyone(failed), np.zeros(state.shape[0], np.uint64)
+    geometry = (arms, pairs, fan, positions, target, object_cost)
+    order = _search_order(robot, state, failed[robot], everyone, target, gone, *geometry)
+    if order.shape[0]:
+        plan, done = _replay(robot, state, failed, order, *geometry)
+        if done:
+            return plan
+    return strict_plan(robot, state, failed, *geometry)
+
+
+@jit
+def access_polyline(n, num_robots, robot, present, first, rows, allowed, goal, tail, robot_fan, pairs, points):
+    """The polyline of the shortest path by length from the robot's node to ``goal``
+    through ``allowed`` spots of its view (:func:`dual_retrieval_env.tgraph.access.access_path`):
+    the entry point of its robot edge (the strict T-graph's, :func:`strict_entries`), the
+    spots it passes, then ``tail`` (T, 2).
+
+    ``robot_fan``: the robot's (usable, hits, dev) and the fan's (back, entry points);
+    ``pairs``: (pair_row, pair_len); ``points``: the objects' positions.
+    """
+    usable, hits, dev, back, entry_points = robot_fan
+    pair_row, pair_len = pairs
+    entries = strict_entries(n, present, usable, hits, dev)
+    costs = access_costs(n, num_robots, robot, allowed, first, rows, entries, back, pair_row, pair_len)
+    hops = shortest(costs, n + robot, goal)
+    out = np.empty((hops.shape[0] + tail.shape[0], 2))
+    first_spot = hops[1]
+    out[0, 0], out[0, 1] = (
+        entry_points[first_spot, entries[first_spot], 0],
+        entry_points[first_spot, entries[first_spot], 1],
+    )
+    for i in range(1, hops.shape[0]):
+        out[i, 0], out[i, 1] = points[hops[i], 0], points[hops[i], 1]
+    for i in range(tail.shape[0]):
+        out[hops.shape[0] + i, 0], out[hops.shape[0] + i, 1] = tail[i, 0], tail[i, 1]
+    return out

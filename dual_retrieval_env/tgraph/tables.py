@@ -27,7 +27,7 @@ from dual_retrieval_env.tgraph.corridor import ArmGeometry, in_reach
 from dual_retrieval_env.world.memo import scene_cache
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["RobotTables", "State", "Tables", "of", "state_kernels"]
+__all__ = ["RobotTables", "State", "Tables", "of", "state_kernels", "view"]
 
 #: Answers memoised per query kind and geometry before the memo starts afresh.
 MEMO_LIMIT = 8192
@@ -98,6 +98,11 @@ class Tables:
         entries, back: (N, F, 2) each entry direction's point in front of the
             opening; (N, F) its corridor's length.
         robots: Each robot's :class:`RobotTables`.
+        reach_any: The objects some robot can reach.
+        compiled: ``(arms, pairs, fan)`` as the plan kernels take them
+            (:func:`~dual_retrieval_env.tgraph.state_kernels.relocation_plan`): the robots'
+            tables stacked (reach, reach_any, usable, hits, dev, hop, grasp), the pairs'
+            (a, b, row, blockers, length) and the fan's (entries, back).
     """
 
     n: int
@@ -114,6 +119,7 @@ class Tables:
     back: np.ndarray
     robots: tuple[RobotTables, ...]
     reach_any: int
+    compiled: tuple = field(repr=False)
     _memo: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -153,45 +159,51 @@ def of(scene: Scene, geometry: ArmGeometry) -> Tables:
     return _tables(scene.base, geometry)
 
 
+@scene_cache(maxsize=4096)
+def view(scene: Scene, geometry: ArmGeometry) -> tuple[Tables, State]:
+    """A scene as the core sees it: its geometry's tables and its state (cached per scene)."""
+    t = _tables(scene.base, geometry)
+    return t, t.state(scene)
+
+
 @scene_cache(maxsize=256)
 def _tables(base: Scene, geometry: ArmGeometry) -> Tables:
     swept = graph.sweeps(base, geometry)
-    n, fan = base.n_objects, swept.fan
+    n, w, fan, robots = base.n_objects, sets.words(base.n_objects), swept.fan, range(base.num_robots)
     ok = np.flatnonzero(swept.walls)
-    pair_a, pair_b = swept.i[ok], swept.j[ok]
+    pair_a, pair_b = (np.ascontiguousarray(a, dtype=np.int64) for a in (swept.i[ok], swept.j[ok]))
     pair_row = np.full((n, n), -1, dtype=np.int64)
     pair_row[pair_a, pair_b] = pair_row[pair_b, pair_a] = np.arange(len(ok))
-    robots = []
-    for r in range(base.num_robots):
-        reach = sets.from_bools(in_reach(base, r, geometry))
-        grasp = np.unpackbits(hops.hop_grasp_hits(base, r, geometry), axis=-1, count=n).astype(bool)
-        robots.append(
-            RobotTables(
-                reach=reach,
-                reach_words=sets.to_words(reach, sets.words(n)),
-                usable=np.ascontiguousarray(fan.by_robot[r] & fan.walls),
-                hits=sets.pack(fan.robot_hits(r)),
-                dev=np.ascontiguousarray(graph.yaw_devs(base, r, geometry)),
-                hop=np.ascontiguousarray(hops.hop_table(base, r, geometry)),
-                grasp=sets.pack(grasp),
-            )
-        )
+    pairs = (pair_a, pair_b, pair_row, sets.pack(swept.hits[ok]), np.ascontiguousarray(swept.length[ok]))
+    reach = [sets.from_bools(in_reach(base, r, geometry)) for r in robots]
     reach_any = 0
-    for rt in robots:
-        reach_any |= rt.reach
+    for mask in reach:
+        reach_any |= mask
+    # Every robot's tables stacked (robot first), as the plan kernels take them.
+    grasps = [np.unpackbits(hops.hop_grasp_hits(base, r, geometry), axis=-1, count=n).astype(bool) for r in robots]
+    stack = (
+        np.array([sets.to_words(mask, w) for mask in reach]),
+        np.array([fan.by_robot[r] & fan.walls for r in robots]),
+        sets.pack(np.array([fan.robot_hits(r) for r in robots])),
+        np.array([graph.yaw_devs(base, r, geometry) for r in robots]),
+        np.array([hops.hop_table(base, r, geometry) for r in robots]),
+        sets.pack(np.array(grasps)),
+    )
+    back = np.ascontiguousarray(fan.back)
     return Tables(
         n=n,
         num_robots=base.num_robots,
         target=base.target,
-        w=sets.words(n),
+        w=w,
         positions=base.positions,
-        pair_a=np.ascontiguousarray(pair_a, dtype=np.int64),
-        pair_b=np.ascontiguousarray(pair_b, dtype=np.int64),
-        pair_len=np.ascontiguousarray(swept.length[ok]),
-        pair_blk=sets.pack(swept.hits[ok]),
+        pair_a=pair_a,
+        pair_b=pair_b,
+        pair_len=pairs[4],
+        pair_blk=pairs[3],
         pair_row=pair_row,
         entries=fan.entries,
-        back=np.ascontiguousarray(fan.back),
-        robots=tuple(robots),
+        back=back,
+        robots=tuple(RobotTables(reach[r], *(a[r] for a in stack)) for r in robots),
         reach_any=reach_any,
+        compiled=((stack[0], sets.to_words(reach_any, w), *stack[1:]), pairs, (fan.entries, back)),
     )
