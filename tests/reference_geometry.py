@@ -10,7 +10,9 @@ The computations the kernels replaced, as they were, on whole arrays:
   (:func:`dual_retrieval_env.tgraph.geometry_kernels.grasp_hits`);
 * :func:`fan`: the entry fan (:func:`dual_retrieval_env.tgraph.geometry_kernels.fan`);
 * :func:`hop_table`: the hops a wrist can hold
-  (:func:`dual_retrieval_env.tgraph.geometry_kernels.hop_table`).
+  (:func:`dual_retrieval_env.tgraph.geometry_kernels.hop_table`);
+* :func:`yaw_dev`: directions' angles from a bearing
+  (:func:`dual_retrieval_env.tgraph.geometry_kernels.yaw_dev`).
 """
 
 from __future__ import annotations
@@ -312,3 +314,10 @@ def hop_table(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
         ok &= corridor.within_yaw(d, bearing[None, :, :], geometry.max_yaw)
         ok &= corridor.within_yaw(d, bearing[:, None, :], geometry.max_yaw)
     return ok
+
+
+def yaw_dev(scene: Scene, robot: int, angles: np.ndarray, objs: np.ndarray) -> np.ndarray:
+    """(len(objs), F) angle between each direction and the robot's base-to-object bearing."""
+    vec = corridor.bearings(scene, robot, objs)
+    bearing = np.arctan2(vec[:, 0], vec[:, 1])
+    return np.abs(np.angle(np.exp(1j * (angles[None, :] - bearing[:, None]))))

@@ -240,7 +240,8 @@ def within_yaw(heading: np.ndarray, bearing: np.ndarray, max_yaw: float) -> np.n
 
 
 def yaw_dev(scene: Scene, robot: int, angles: np.ndarray, objs: np.ndarray) -> np.ndarray:
-    """(len(objs), F) angle between each direction and the robot's base-to-object bearing."""
-    vec = bearings(scene, robot, objs)
-    bearing = np.arctan2(vec[:, 0], vec[:, 1])
-    return np.abs(np.angle(np.exp(1j * (angles[None, :] - bearing[:, None]))))
+    """(len(objs), F) angle between each direction and the robot's base-to-object bearing
+    (in [0, pi]; compiled, :func:`~dual_retrieval_env.tgraph.geometry_kernels.yaw_dev`)."""
+    out = np.empty((len(objs), len(angles)))
+    geometry_kernels().yaw_dev(bearings(scene, robot, objs), np.ascontiguousarray(angles, dtype=float), out)
+    return out

@@ -298,3 +298,15 @@ def hop_table(positions, grasp_z, arm, pose, limits, out):
                 x, y = positions[u, 0] + s * dx, positions[u, 1] + s * dy
                 ok = ok and _capable(arm, pose, x, y, grasp_z[v], yaw, limits)
             out[u, v] = ok
+
+
+@jit
+def yaw_dev(vectors, angles, out):
+    """Fill ``out[k, f]`` (K, F): the angle between direction ``angles[f]`` (rad from +y) and
+    the bearing of ``vectors[k]``, wrapped to [0, pi] (as numpy's angle of a unit complex
+    number: the arctangent of its sine and cosine; :func:`dual_retrieval_env.tgraph.corridor.yaw_dev`)."""
+    for k in range(vectors.shape[0]):
+        bearing = math.atan2(vectors[k, 0], vectors[k, 1])
+        for f in range(angles.shape[0]):
+            x = angles[f] - bearing
+            out[k, f] = abs(math.atan2(math.sin(x), math.cos(x)))

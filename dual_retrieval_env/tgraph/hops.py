@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dual_retrieval_env.arm import capability
-from dual_retrieval_env.tgraph import corridor, entry_fan
+from dual_retrieval_env.tgraph import corridor, entry_fan, sets
 from dual_retrieval_env.tgraph.corridor import ArmGeometry
 from dual_retrieval_env.tgraph.graph import wall_clear_pairs
 from dual_retrieval_env.world.memo import scene_cache
@@ -36,7 +36,7 @@ def hop_grasp_clear(scene: Scene, robot: int, geometry: ArmGeometry) -> np.ndarr
     pair :func:`hop_ok` allows whose corridor stays off the walls (False elsewhere: no
     T-graph edge joins any other pair, so no other grasp is posed)."""
     hits = hop_grasp_hits(scene.base, robot, geometry)
-    present = np.packbits(scene.present_mask)  # the hits' bit order; padding bits are 0 in both
+    present = sets.pack(scene.present_mask)
     return _posed_hops(scene.base, robot, geometry) & ~(hits & present).any(axis=-1)
 
 
@@ -51,17 +51,16 @@ def _posed_hops(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
 
 @scene_cache(maxsize=256)
 def hop_grasp_hits(base: Scene, robot: int, geometry: ArmGeometry) -> np.ndarray:
-    """(N, N, ceil(N / 8)) uint8: bit k of ``[u, v]`` (``np.packbits`` order) is set when the
-    grasp of v after hop u -> v touches k (every object present; :func:`_posed_hops` only).
-    Packed: 28 KiB per geometry and robot at N = 60 instead of 216 KiB, for 256 cached
-    geometries."""
+    """(N, N, W) uint64: ``[u, v]`` the set of objects (:mod:`~dual_retrieval_env.tgraph.sets`)
+    the grasp of v after hop u -> v touches (every object present; :func:`_posed_hops`
+    only, empty elsewhere). As sets: 28 KiB per geometry and robot at N = 60 instead of
+    216 KiB as bools, for 256 cached geometries."""
     u, v = np.nonzero(_posed_hops(base, robot, geometry))
     d = base.positions[v] - base.positions[u]
-    out = np.zeros((base.n_objects,) * 3, dtype=bool)
-    out[u, v] = entry_fan.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry)
-    packed = np.packbits(out, axis=-1)
-    packed.flags.writeable = False  # shared through the cache
-    return packed
+    out = np.zeros((base.n_objects, base.n_objects, sets.words(base.n_objects)), dtype=np.uint64)
+    out[u, v] = sets.pack(entry_fan.grasp_hits(base, robot, v, np.arctan2(d[:, 0], d[:, 1]), geometry))
+    out.flags.writeable = False  # shared through the cache
+    return out
 
 
 def hop_ok(scene: Scene, robot: int, geometry: ArmGeometry) -> Callable[[int, int], bool]:

@@ -180,14 +180,13 @@ def _tables(base: Scene, geometry: ArmGeometry) -> Tables:
     for mask in reach:
         reach_any |= mask
     # Every robot's tables stacked (robot first), as the plan kernels take them.
-    grasps = [np.unpackbits(hops.hop_grasp_hits(base, r, geometry), axis=-1, count=n).astype(bool) for r in robots]
     stack = (
         np.array([sets.to_words(mask, w) for mask in reach]),
         np.array([fan.by_robot[r] & fan.walls for r in robots]),
         sets.pack(np.array([fan.robot_hits(r) for r in robots])),
         np.array([graph.yaw_devs(base, r, geometry) for r in robots]),
         np.array([hops.hop_table(base, r, geometry) for r in robots]),
-        sets.pack(np.array(grasps)),
+        np.array([hops.hop_grasp_hits(base, r, geometry) for r in robots]),
     )
     back = np.ascontiguousarray(fan.back)
     return Tables(
