@@ -4,17 +4,22 @@
     python benchmarks/tgraph_equivalence.py --states 300 --draws 40   # a quick look
 
 The package answers state queries on object sets with compiled loops
-(:mod:`dual_retrieval_env.tgraph.kernels`); ``tests/reference_tgraph.py`` answers them
-by building and travelling networkx graphs, as the package did before. Both must give
-identical answers. Random states: a scene sampled with N drawn from 8-30, then either a
+(:mod:`dual_retrieval_env.tgraph.state_kernels`) over a geometry it computes with
+compiled loops too (:mod:`dual_retrieval_env.tgraph.geometry_kernels`,
+:mod:`dual_retrieval_env.arm.capability_kernel`); ``tests/reference_tgraph.py``
+answers the queries by building and travelling networkx graphs, and
+``tests/reference_geometry.py`` computes the geometry in numpy, as the package did
+before. Both must give identical answers. Random states: a scene sampled with N drawn from 8-30, then either a
 random subset of its objects relocated (the target too, now and then) and random failed
 (robot, object) pairs, or the state after a few random steps of an episode (an
 accessible pair relocated, or failed). Per state and robot it compares ``accessible``,
 ``relocation_plan``, the strict plan, ``blocker_order`` to a random goal with a random
 object gone, ``access_path`` of every object and ``approach_paths`` of the accessible
-ones. ``--draws`` also replays the sampler's draws, every one of them, judging each
-with both (its rejection test, ``sampling._acceptable``), so the sampled scenes and the
-sampler's random stream cannot diverge.
+ones; and, per scene, its geometry: every corridor swept on the state itself in numpy
+against the package's (pairs and the entry fan, the hop tables, the hops' grasps, the
+reach, the yaw deviations). ``--draws`` also replays the sampler's draws, every one of
+them, judging each with both (its rejection test, ``sampling._acceptable``), so the
+sampled scenes and the sampler's random stream cannot diverge.
 
 Prints the states, queries and draws compared and every difference; exits 1 if any.
 ``tests/test_tgraph_reference.py`` runs a few hundred states of it on every test run.
@@ -34,11 +39,13 @@ for path in (ROOT, ROOT / "tests"):  # the package of this tree, and the referen
         sys.path.insert(0, str(path))
 
 import numpy as np  # noqa: E402
+import reference_geometry  # noqa: E402
 import reference_tgraph as ref  # noqa: E402
 
 import dual_retrieval_env  # noqa: E402, F401  (wires Scene.sample)
 from dual_retrieval_env import sampling, tgraph  # noqa: E402
-from dual_retrieval_env.tgraph import blockers  # noqa: E402
+from dual_retrieval_env.arm import capability  # noqa: E402
+from dual_retrieval_env.tgraph import blockers, corridor, entry_fan, graph, hops  # noqa: E402
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY as G  # noqa: E402
 from dual_retrieval_env.world.scene import Scene  # noqa: E402
 
@@ -133,6 +140,44 @@ def compare_state(label: str, state: Scene, rng: np.random.Generator) -> tuple[i
     return queries, out
 
 
+def compare_geometry(label: str, state: Scene) -> tuple[int, list[str]]:
+    """The state's geometry, the package's against numpy's: arrays compared, differences."""
+    out, arrays = [], 0
+
+    def check(name: str, fast: np.ndarray, reference: np.ndarray) -> None:
+        nonlocal arrays
+        arrays += 1
+        if not np.array_equal(fast, reference):
+            out.append(f"{label} {name}: {int((np.asarray(fast) != np.asarray(reference)).sum())} entries differ")
+
+    fast, want = graph.sweeps(state, G), ref.sweeps(state, G)
+    for name in ("i", "j", "length", "hits", "walls"):
+        check(f"pair sweep {name}", getattr(fast, name), getattr(want, name))
+    for name in ("angles", "entries", "back", "by_robot", "walls", "hits", "grasp_hits"):
+        check(f"fan {name}", getattr(fast.fan, name), getattr(want.fan, name))
+    objs, angles = np.arange(state.n_objects), entry_fan.directions(G)[0]
+    pos, gz = state.positions, G.grasp_height(state.heights)
+    for r in range(state.num_robots):
+        check(f"robot {r} hop table", hops.hop_table(state, r, G), reference_geometry.hop_table(state, r, G))
+        u, v = np.nonzero(hops.hop_table(state, r, G) & graph.wall_clear_pairs(state, G))
+        d = pos[v] - pos[u]
+        grasps = reference_geometry.grasp_hits(state, r, v, np.arctan2(d[:, 0], d[:, 1]), G)
+        expected = np.zeros((state.n_objects,) * 2, dtype=bool)
+        expected[u, v] = ~grasps.any(axis=1)
+        check(f"robot {r} hop grasps", hops.hop_grasp_clear(state, r, G), expected)
+        cmap = capability.for_robot(state, r)
+        every_yaw = reference_geometry.lookup(
+            cmap, "approach", (pos[:, 0] - state.robots[r][0])[:, None], pos[:, 1][:, None], gz[:, None], cmap.yaw
+        )
+        check(f"robot {r} reach", corridor.in_reach(state, r), every_yaw.any(axis=-1))
+        check(
+            f"robot {r} yaw deviations",
+            corridor.yaw_dev(state, r, angles, objs),
+            reference_geometry.yaw_dev(state, r, angles, objs),
+        )
+    return arrays, out
+
+
 def reference_acceptable(scene: Scene) -> bool:
     """``sampling._acceptable`` with the reference's access and plans."""
     robots = range(scene.num_robots)
@@ -167,13 +212,15 @@ def compare_draws(count: int, seed: int = 0) -> tuple[int, list[str]]:
 
 
 def run(count: int, draws: int = 0, seed: int = 0) -> tuple[int, int, int, list[str]]:
-    """(states, queries, draws judged, differences) of ``count`` random states and ``draws`` sampled scenes."""
+    """(states, queries and geometry arrays, draws judged, differences) of ``count`` random
+    states and ``draws`` sampled scenes."""
     diffs, queries, made = [], 0, 0
     rng = np.random.default_rng(seed)
     for label, state in states(count, seed):
         q, d = compare_state(label, state, rng)
-        made, queries = made + 1, queries + q
-        diffs += d
+        g, e = compare_geometry(label, state)
+        made, queries = made + 1, queries + q + g
+        diffs += d + e
         if made % 500 == 0:
             tgraph.clear_caches()
             ref.clear_caches()
@@ -193,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     for line in diffs:
         print(line)
     print(
-        f"{made} states ({queries} queries) and {judged} sampler draws compared, "
+        f"{made} states ({queries} queries and geometry arrays) and {judged} sampler draws compared, "
         f"{len(diffs)} differences ({time.perf_counter() - t0:.0f} s)"
     )
     return 1 if diffs else 0

@@ -10,7 +10,7 @@ the hop tables and grasps) comes from the package.
   (:func:`dual_retrieval_env.tgraph.graph.sweeps`);
 * :func:`robot_view`: the strict T-graph as a robot travels it, a ``networkx.DiGraph``;
 * :func:`accessible`, :func:`access_path`, :func:`approach_paths`: access by
-  travelling the view;
+  travelling the view (the approaches ranked as the package ranks them);
 * :func:`blocked_graph` and :func:`blocker_order`: the minimum-blocker search as
   ``networkx.dijkstra_path`` over a built graph, with the edge rules as a weight
   function;
@@ -28,6 +28,7 @@ import numpy as np
 import reference_geometry
 
 from dual_retrieval_env.tgraph import corridor, graph
+from dual_retrieval_env.tgraph.access import rank_approaches
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.hops import hop_grasp_clear, hop_ok
 from dual_retrieval_env.world.scene import Scene
@@ -118,11 +119,6 @@ def access_path(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFA
     return path_through(view, scene, hops)
 
 
-def _angle(a: np.ndarray, b: np.ndarray) -> float:
-    cos = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
-    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
-
-
 def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[np.ndarray]:
     """Every clear approach into ``obj``, best first (empty if not accessible)."""
     path = access_path(scene, robot, obj, geometry)
@@ -139,12 +135,7 @@ def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = D
     for u in sorted(view.predecessors(obj)):
         if u != src and u in reached:
             candidates.append(path_through(view, scene, nx.dijkstra_path(sub, src, u, weight="length"), target))
-    paths: list[np.ndarray] = []
-    for c in candidates:
-        if not any(len(c) == len(p) and np.allclose(c, p) for p in paths):
-            paths.append(np.asarray(c, dtype=float))
-    base = np.asarray(scene.robots[robot], dtype=float)
-    return sorted(paths, key=lambda p: _angle(target - p[-2], target - base))
+    return rank_approaches(candidates, target, np.asarray(scene.robots[robot], dtype=float))
 
 
 @lru_cache(maxsize=256)

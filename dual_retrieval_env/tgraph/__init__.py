@@ -1,6 +1,6 @@
 """Traversability graph (T-graph) and object rearrangement planning (ORP).
 
-Pure geometry: numpy and networkx, no simulator. The T-graph (Nam et al.) has one
+Pure geometry: numpy, numba and networkx, no simulator. The T-graph (Nam et al.) has one
 node per object, relocated objects included (their spots become free waypoints),
 plus one node per robot at its entry point in front of the opening. An edge (i, j)
 means the end-effector, carrying an object, can move along the segment i-j without
@@ -36,12 +36,37 @@ before every blocker is gone); when none can be picked, a one-step lookahead cho
 When the replay gets stuck, the plan falls back to the strict path (every hop clear),
 which its own robot can execute by construction; with neither, the robot has no plan.
 
+How it is computed
+------------------
+A scene's geometry (every object present) is computed once: every corridor between two
+objects and every entry corridor of the fan is swept, every grasp posed, every hop's
+direction looked up in the capability maps. A state of that geometry (some objects
+relocated, some pairs failed) then only changes which objects are present, so the
+geometry is kept as object sets (:mod:`~dual_retrieval_env.tgraph.sets`: bit k is
+object k, one machine word up to 64 objects): each corridor's blockers, each entry's,
+each hop grasp's (:mod:`~dual_retrieval_env.tgraph.tables`). A corridor is usable in a
+state when its blockers miss the present objects. Access, the minimum-blocker search,
+its replay and the strict path are compiled loops over those sets
+(:mod:`~dual_retrieval_env.tgraph.state_kernels`), as are the sweeps and the grasps
+themselves (:mod:`~dual_retrieval_env.tgraph.geometry_kernels`), and every answer is
+memoised per geometry and state. numba loads on the first query, and compiles once per
+checkout (its disk cache). ``tests/reference_tgraph.py`` (networkx) and
+``tests/reference_geometry.py`` (numpy) keep the computations the kernels replaced;
+``benchmarks/tgraph_equivalence.py`` and the tests compare them on random states.
+
 Modules, each importing only those above it in this list:
 
-* :mod:`~dual_retrieval_env.tgraph.graph`: corridor sweeps, the strict graph;
-* :mod:`~dual_retrieval_env.tgraph.hops`: the wrist's hop table, the hops' grasps,
-  robot views;
-* :mod:`~dual_retrieval_env.tgraph.access`: access queries and approach paths;
+* :mod:`~dual_retrieval_env.tgraph.sets`: object sets as bit masks;
+  :mod:`~dual_retrieval_env.tgraph.geometry_kernels`,
+  :mod:`~dual_retrieval_env.tgraph.state_kernels`: the compiled loops;
+* :mod:`~dual_retrieval_env.tgraph.corridor`: the arm's geometry, its corridor bands;
+* :mod:`~dual_retrieval_env.tgraph.entry_fan`: the entry fan and the grasp footprint;
+* :mod:`~dual_retrieval_env.tgraph.graph`: corridor sweeps, the strict graph (networkx,
+  :func:`build`);
+* :mod:`~dual_retrieval_env.tgraph.hops`: the wrist's hop table, the hops' grasps;
+* :mod:`~dual_retrieval_env.tgraph.tables`: a geometry's corridors as sets of
+  blockers, its states as sets, the memo of their answers;
+* :mod:`~dual_retrieval_env.tgraph.access`: access queries, access and approach paths;
 * :mod:`~dual_retrieval_env.tgraph.blockers`: the minimum-blocker search over the
   blocked graph, its replay, the strict fallback: relocation plans.
 """

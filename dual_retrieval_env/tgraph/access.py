@@ -35,6 +35,7 @@ __all__ = [
     "approach_paths",
     "approach_points",
     "entry_access",
+    "rank_approaches",
     "state_access",
 ]
 
@@ -172,11 +173,16 @@ def approach_paths(scene: Scene, robot: int, obj: int, geometry: ArmGeometry = D
     for u in sets.members(a.reached):  # the vacated spots reached that hop into obj
         if sets.from_words(a.rows[u]) >> obj & 1:
             candidates.append(_polyline(t, robot, s.present, a, a.reached, u, target))
+    return rank_approaches(candidates, target, np.asarray(scene.robots[robot], dtype=float))
+
+
+def rank_approaches(candidates: list[np.ndarray], target: np.ndarray, base: np.ndarray) -> list[np.ndarray]:
+    """The distinct approach polylines into ``target``, ordered by how far their last hop
+    turns the wrist from the base-to-object bearing (first seen first on ties)."""
     paths: list[np.ndarray] = []
     for c in candidates:
         if not any(len(c) == len(p) and np.allclose(c, p) for p in paths):
             paths.append(np.asarray(c, dtype=float))
-    base = np.asarray(scene.robots[robot], dtype=float)
     return sorted(paths, key=lambda p: _angle(target - p[-2], target - base))
 
 

@@ -91,7 +91,7 @@ def _full(n, w):
     return out
 
 
-@inline
+@jit
 def _first_edges(n, present, keep, failed, usable, hits):
     """Objects in ``keep`` and not ``failed`` with some usable entry clear of ``present``."""
     out = np.zeros(present.shape[0], np.uint64)
@@ -105,7 +105,7 @@ def _first_edges(n, present, keep, failed, usable, hits):
     return out
 
 
-@inline
+@jit
 def _hop_row(u, n, present, keep, pair_row, pair_blk, hop, grasp, out):
     """The hops out of vacated spot u: a clear corridor, a wrist that holds the hop, and a
     clear forearm at the grasp of a present object."""
@@ -197,7 +197,7 @@ def strict_entries(n, present, usable, hits, dev):
     return out
 
 
-@inline
+@jit
 def _entry_choice(o, present, in_state, usable, hits, dev):
     """The entry direction into ``o`` of a robot edge: the lexicographic minimum over its
     usable directions of (blockers left, yaw deviation, the state's blockers, index);
@@ -213,7 +213,7 @@ def _entry_choice(o, present, in_state, usable, hits, dev):
     return best_k, best_left
 
 
-@inline
+@jit
 def _clearable(blockers, present, removable, goal, target, left):
     """Fill ``left`` with the blockers still present; whether the corridor can be cleared
     (nobody's blocker, the goal or the target left makes it not)."""
@@ -327,7 +327,7 @@ def view_costs(
     return costs
 
 
-@inline
+@jit
 def _closest(seen, order, settled):
     """The unsettled node first in the fringe: least distance, then earliest push (-1: none)."""
     v = -1
@@ -482,7 +482,7 @@ def blocker_order(robot, state, failed, goal, gone, arms, pairs, fan, positions,
     )
 
 
-@inline
+@jit
 def _everyone(failed):
     """The objects failed for every robot (the rows' intersection)."""
     out = failed[0].copy()
