@@ -25,6 +25,7 @@ import reference_tgraph
 import dual_retrieval_env  # noqa: F401  (wires Scene.sample)
 from benchmarks import tgraph_equivalence
 from dual_retrieval_env import sampling, tgraph
+from dual_retrieval_env.arm import capability
 from dual_retrieval_env.tgraph import access, blockers, corridor, entry_fan, graph, hops, sets, tables
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY as G
 from dual_retrieval_env.world.scene import Scene, Shelf
@@ -106,17 +107,23 @@ def test_entry_access_is_access_straight_from_the_robot_node():
     assert any(state.removed for state in STATES)  # both branches ran
 
 
-def test_a_fan_posing_only_clear_corridors_clears_the_same_entries():
-    posed_fewer = False
+def test_entry_access_is_the_numpy_fans_clear_entries():
+    # The sampler's trivial-draw test, swept only as far as it takes, against the numpy
+    # fan posing the clear corridors only and the numpy reach.
     for state in STATES:
-        objs = np.array(sorted(state.present))
-        full = entry_fan.fan(state, G, objs)
-        lean = entry_fan.fan(state, G, objs, clear_only=True)
-        for r in range(state.num_robots):
-            assert np.array_equal(lean.clear(r), full.clear(r))
-        assert not (lean.grasp_hits & ~full.grasp_hits).any()
-        posed_fewer |= bool((full.grasp_hits & ~lean.grasp_hits).any())
-    assert posed_fewer  # blocked corridors were skipped somewhere
+        for o in sorted(state.present):
+            fan = reference_geometry.fan(state, G, np.array([o]), clear_only=True)
+            want = []
+            for r in range(state.num_robots):
+                cmap = capability.for_robot(state, r)
+                x, y, z = (
+                    state.positions[o, 0] - state.robots[r][0],
+                    state.positions[o, 1],
+                    G.grasp_height(state.heights[o]),
+                )
+                reach = reference_geometry.lookup(cmap, "approach", x, y, z, cmap.yaw).any()
+                want.append((r, o) not in state.failed and bool(reach) and bool(fan.clear(r, 0).any()))
+            assert access.entry_access(state, o).tolist() == want
 
 
 def test_hop_grasp_clear_is_every_hops_own_grasp_test():
@@ -300,9 +307,8 @@ def test_compiled_fan_and_hop_tables_match_numpy():
     for k, state in enumerate(STATES[::2]):
         for geometry in (G, radial) if k % 3 == 0 else (G,):
             objs = np.arange(state.n_objects)
-            for chosen, clear_only in ((objs, False), (objs, True), (objs[state.target : state.target + 1], True)):
-                fast = entry_fan.fan(state, geometry, chosen, clear_only)
-                ref = reference_geometry.fan(state, geometry, chosen, clear_only)
+            for chosen in (objs, objs[state.target : state.target + 1]):
+                fast, ref = entry_fan.fan(state, geometry, chosen), reference_geometry.fan(state, geometry, chosen)
                 for name in ("angles", "entries", "back", "by_robot", "walls", "hits", "grasp_hits"):
                     assert np.array_equal(getattr(fast, name), getattr(ref, name)), name
             for r in range(state.num_robots):

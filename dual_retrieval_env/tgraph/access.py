@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dual_retrieval_env.tgraph import entry_fan, sets, tables
-from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry
 from dual_retrieval_env.tgraph.tables import Tables
 from dual_retrieval_env.world.scene import Scene
 
@@ -87,18 +87,14 @@ def entry_access(scene: Scene, obj: int, geometry: ArmGeometry = DEFAULT_GEOMETR
     entry of the fan (no vacated spot on the way).
 
     A subset of :func:`accessible`, and the same with nothing vacated, computed from
-    the fan into ``obj`` alone (no corridor of another object is swept): the sampler
-    rejects trivial draws with it before sweeping the whole scene.
+    the fan into ``obj`` alone, and only as far as it takes (no corridor of another
+    object is swept): the sampler rejects trivial draws with it before sweeping the
+    whole scene.
     """
-    out = np.zeros(scene.num_robots, dtype=bool)
-    if obj not in scene.present:
-        return out
-    # Its hits are the present objects'; only clear corridors need the forearm posed.
-    fan = entry_fan.fan(scene, geometry, np.array([obj]), clear_only=True)
-    for r in range(scene.num_robots):
-        if (r, obj) not in scene.failed and in_reach(scene, r, geometry)[obj]:
-            out[r] = bool(fan.clear(r, 0).any())
-    return out
+    if obj in scene.removed:
+        return np.zeros(scene.num_robots, dtype=bool)
+    skip = np.array([(r, obj) in scene.failed for r in range(scene.num_robots)])
+    return entry_fan.clear_entries(scene, geometry, obj, skip)
 
 
 def _polyline(t: Tables, robot: int, present: int, a: Access, allowed: int, goal: int, *tail: np.ndarray) -> np.ndarray:

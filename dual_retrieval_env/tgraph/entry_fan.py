@@ -21,7 +21,7 @@ from dual_retrieval_env.tgraph import corridor
 from dual_retrieval_env.tgraph.corridor import ArmGeometry
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["Fan", "arm_inputs", "directions", "fan", "grasp_hits"]
+__all__ = ["Fan", "arm_inputs", "clear_entries", "directions", "fan", "grasp_hits"]
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,29 @@ def arm_inputs(cmap: capability.CapabilityMap, base_x: float) -> tuple:
     return (*cmap.kernel_axes(), cmap.kernel_shape(), samples.row, samples.bounds, bits, base_x)
 
 
-def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray, clear_only: bool = False) -> Fan:
+def _inputs(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> tuple[tuple, tuple]:
+    """What the compiled fan takes of a scene, around its per-call arguments: (the objects'
+    grasp heights, the directions, the wrist limit (R, O, F)), then (the robots' arm inputs
+    and approach grids, the objects, the float16 table, the bands, the reach constants)."""
+    angles, table = directions(geometry)
+    robots = range(scene.num_robots)
+    allowed = np.ones((scene.num_robots, len(objs), len(angles)), dtype=bool)
+    if geometry.max_yaw is not None:
+        heading = np.stack([np.sin(angles), np.cos(angles)], axis=1)  # (F, 2)
+        for r in robots:
+            bearing = corridor.bearings(scene, r, objs)[:, None, :]
+            allowed[r] = corridor.within_yaw(heading[None, :, :], bearing, geometry.max_yaw)
+    return (corridor.grasp_heights(scene, geometry), table, allowed), (
+        tuple(_arm(scene, r) for r in robots),
+        tuple(capability.for_robot(scene, r).kernel_grid("approach") for r in robots),
+        corridor.objects(scene),
+        footprint.FLOAT16_VALUES,
+        corridor.bands(scene, geometry),
+        (geometry.entry_offset, geometry.finger_reach, capability.Z_TOLERANCE, capability.MAJORITY),
+    )
+
+
+def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray) -> Fan:
     """Entry corridors of the fan of directions into each of ``objs``.
 
     The hand may enter the opening along any direction within ``max_approach`` of
@@ -100,45 +122,32 @@ def fan(scene: Scene, geometry: ArmGeometry, objs: np.ndarray, clear_only: bool 
     along (its capability map) are tested, and a robot's grasp is posed only where it
     can come in and the corridor stays off the walls. Compiled
     (:func:`~dual_retrieval_env.tgraph.geometry_kernels.fan`).
-
-    Args:
-        clear_only: Pose the forearm (``grasp_hits``) only where the corridor itself
-            touches nothing: :meth:`Fan.clear` is unchanged, but elsewhere the
-            ``grasp_hits`` are left False (so blocker counts are not). The sampler's
-            trivial-draw test needs only :meth:`Fan.clear`.
     """
-    angles, table = directions(geometry)
     objs = np.ascontiguousarray(objs, dtype=np.int64)
-    robots, shape = range(scene.num_robots), (len(objs), len(angles))
-    allowed = np.ones((scene.num_robots, *shape), dtype=bool)
-    if geometry.max_yaw is not None:
-        heading = np.stack([np.sin(angles), np.cos(angles)], axis=1)  # (F, 2)
-        for r in robots:
-            bearing = corridor.bearings(scene, r, objs)[:, None, :]
-            allowed[r] = corridor.within_yaw(heading[None, :, :], bearing, geometry.max_yaw)
+    shape, robots = (len(objs), len(directions(geometry)[0])), scene.num_robots
     out = (
         np.empty((*shape, 2)),
         np.empty(shape),
-        np.empty((scene.num_robots, *shape), dtype=bool),
+        np.empty((robots, *shape), dtype=bool),
         np.empty(shape, dtype=bool),
         np.empty((*shape, scene.n_objects), dtype=bool),
-        np.empty((scene.num_robots, *shape, scene.n_objects), dtype=bool),
+        np.empty((robots, *shape, scene.n_objects), dtype=bool),
     )
-    corridor.geometry_kernels().fan(
-        objs,
-        corridor.grasp_heights(scene, geometry),
-        table,
-        allowed,
-        tuple(_arm(scene, r) for r in robots),
-        tuple(capability.for_robot(scene, r).kernel_grid("approach") for r in robots),
-        corridor.objects(scene),
-        footprint.FLOAT16_VALUES,
-        corridor.bands(scene, geometry),
-        (geometry.entry_offset, geometry.finger_reach, capability.Z_TOLERANCE, capability.MAJORITY),
-        clear_only,
-        out,
-    )
-    return Fan(angles, *out)
+    (grasp_z, table, allowed), rest = _inputs(scene, geometry, objs)
+    corridor.geometry_kernels().fan(objs, grasp_z, table, allowed, *rest, out)
+    return Fan(directions(geometry)[0], *out)
+
+
+def clear_entries(scene: Scene, geometry: ArmGeometry, obj: int, skip: np.ndarray) -> np.ndarray:
+    """(R,) bool: which robots (but the ``skip`` ones) reach ``obj`` and can come in along
+    some entry of its fan clear of every present object, the forearm at the grasp
+    included: what :meth:`Fan.clear` and :func:`~dual_retrieval_env.tgraph.corridor.in_reach`
+    say, swept only as far as it takes (the sampler's trivial-draw test). Compiled
+    (:func:`~dual_retrieval_env.tgraph.geometry_kernels.entry_clear`)."""
+    out = np.zeros(scene.num_robots, dtype=bool)
+    (grasp_z, table, allowed), rest = _inputs(scene, geometry, np.array([obj]))
+    corridor.geometry_kernels().entry_clear(obj, grasp_z, table, allowed[:, 0], *rest, skip, out)
+    return out
 
 
 def grasp_hits(scene: Scene, robot: int, objs: np.ndarray, angles: np.ndarray, geometry: ArmGeometry) -> np.ndarray:

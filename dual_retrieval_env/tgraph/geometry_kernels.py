@@ -13,7 +13,8 @@ compare them on random segments, grasps and scenes.
 * :func:`grasp_hits`: which objects the forearm touches at grasps
   (:func:`dual_retrieval_env.tgraph.entry_fan.grasp_hits`);
 * :func:`fan`: the entry fan into objects, corridors and grasps at once
-  (:func:`dual_retrieval_env.tgraph.entry_fan.fan`);
+  (:func:`dual_retrieval_env.tgraph.entry_fan.fan`), and :func:`entry_clear`, its verdict
+  for one object swept only as far as it takes;
 * :func:`hop_table`: the hops a wrist can hold (:func:`dual_retrieval_env.tgraph.hops.hop_table`).
 
 This module imports numba; :func:`dual_retrieval_env.tgraph.corridor.geometry_kernels`
@@ -30,7 +31,7 @@ import numpy as np
 from dual_retrieval_env.arm.capability_kernel import capable, cell, wrap
 from dual_retrieval_env.arm.footprint import BOUND_SLACK
 
-__all__ = ["arm_hits", "fan", "grasp_hits", "hop_table"]
+__all__ = ["arm_hits", "entry_clear", "fan", "grasp_hits", "hop_table", "yaw_dev"]
 
 jit = numba.njit(cache=True)
 #: Small helpers are inlined into their callers (numba IR), so a corridor or grasp pays no calls.
@@ -230,7 +231,7 @@ def grasp_hits(objs, z, yaw, arm, objects, half, margin, side, out):
 
 
 @jit
-def fan(objs, grasp_z, directions, allowed, arms, approach, objects, half, bands, reach, clear_only, out):
+def fan(objs, grasp_z, directions, allowed, arms, approach, objects, half, bands, reach, out):
     """The entry fan into ``objs`` (:func:`dual_retrieval_env.tgraph.entry_fan.fan`): entry
     points, which robots can come in, corridor sweeps, and grasps where they are posed.
 
@@ -245,7 +246,6 @@ def fan(objs, grasp_z, directions, allowed, arms, approach, objects, half, bands
         half: (65536,) the float64 value of every float16 bit pattern.
         bands: :func:`arm_hits`'s; ``reach``: (entry offset, finger reach, z tolerance,
             votes needed).
-        clear_only: Pose grasps only where the corridor touches nothing.
         out: (entries (O, F, 2), back (O, F), by_robot (R, O, F), walls (O, F),
             hits (O, F, N), held (R, O, F, N)), filled.
     """
@@ -273,7 +273,7 @@ def fan(objs, grasp_z, directions, allowed, arms, approach, objects, half, bands
                 continue
             load = (objects[1][o], gz, 0.0, finger_reach)
             walls[i, k] = _segment((ex, ey, px, py), o, -1, load, objects, bands, hits[i, k])
-            if not walls[i, k] or (clear_only and hits[i, k].any()):
+            if not walls[i, k]:
                 continue
             for r in range(len(arms)):
                 if by_robot[r, i, k]:
@@ -310,3 +310,37 @@ def yaw_dev(vectors, angles, out):
         for f in range(angles.shape[0]):
             x = angles[f] - bearing
             out[k, f] = abs(math.atan2(math.sin(x), math.cos(x)))
+
+
+@jit
+def entry_clear(o, grasp_z, directions, allowed, arms, approach, objects, half, bands, reach, skip, out):
+    """Fill ``out[r]``: robot r (unless ``skip[r]``) reaches ``o`` and can come in along some
+    direction of the fan whose corridor, off the walls, and grasp touch nothing present
+    (:func:`dual_retrieval_env.tgraph.entry_fan.clear_entries`): :func:`fan`'s verdict for one
+    object, swept only as far as it takes. Arguments as :func:`fan`'s, ``allowed`` (R, F)."""
+    positions, radii, _, _ = objects
+    offset, finger_reach, limits = reach[0], reach[1], (reach[2], reach[3])
+    margin, side = bands[6], bands[7] - bands[6]
+    px, py, gz = positions[o, 0], positions[o, 1], grasp_z[o]
+    hits, held = np.empty(positions.shape[0], np.bool_), np.empty(positions.shape[0], np.bool_)
+    swept = np.zeros(directions.shape[1], np.int8)  # per direction: 0 not swept yet, 1 clear, 2 blocked
+    for r in range(len(arms)):
+        out[r] = False
+        if skip[r]:
+            continue
+        yaws, t, within = arms[r][3], 0, False  # within reach: some yaw of the map approaches o
+        while not within and t < yaws.shape[0]:
+            within = _capable(arms[r], approach[r], px, py, gz, yaws[t], limits)
+            t += 1
+        k = 0
+        while within and not out[r] and k < directions.shape[1]:
+            if allowed[r, k] and _capable(arms[r], approach[r], px, py, gz, directions[2, k], limits):
+                if swept[k] == 0:
+                    b = (py + offset) / directions[0, k]
+                    ends = (px - b * directions[1, k], py - b * directions[0, k], px, py)
+                    off_walls = _segment(ends, o, -1, (radii[o], gz, 0.0, finger_reach), objects, bands, hits)
+                    swept[k] = 1 if off_walls and not hits.any() else 2
+                if swept[k] == 1:
+                    _grasp(o, px, py, gz, directions[2, k], arms[r], objects, half, margin, side, held)
+                    out[r] = not held.any()
+            k += 1
