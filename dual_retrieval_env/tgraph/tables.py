@@ -129,10 +129,7 @@ class Tables:
 
     def state(self, scene: Scene) -> State:
         """A scene of this geometry as sets."""
-        failed = [0] * self.num_robots
-        for r, o in scene.failed:
-            failed[r] |= 1 << o
-        return State(self.everything ^ sets.from_indices(scene.removed), tuple(failed))
+        return _state(scene)
 
     def words(self, mask: int) -> np.ndarray:
         """A set as the kernels take it."""
@@ -159,11 +156,18 @@ def of(scene: Scene, geometry: ArmGeometry) -> Tables:
     return _tables(scene.base, geometry)
 
 
-@scene_cache(maxsize=4096)
 def view(scene: Scene, geometry: ArmGeometry) -> tuple[Tables, State]:
-    """A scene as the core sees it: its geometry's tables and its state (cached per scene)."""
-    t = _tables(scene.base, geometry)
-    return t, t.state(scene)
+    """A scene as the core sees it: its geometry's tables and its state."""
+    return _tables(scene.base, geometry), _state(scene)
+
+
+@scene_cache(maxsize=4096)
+def _state(scene: Scene) -> State:
+    # Cached per scene (not holding its tables, which have their own cache).
+    failed = [0] * scene.num_robots
+    for r, o in scene.failed:
+        failed[r] |= 1 << o
+    return State(((1 << scene.n_objects) - 1) ^ sets.from_indices(scene.removed), tuple(failed))
 
 
 @scene_cache(maxsize=256)
