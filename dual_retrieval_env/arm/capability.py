@@ -30,7 +30,9 @@ them belongs as much to one as to another. Heights more than ``Z_TOLERANCE`` bey
 the measured ones are not capable. The rule was chosen against the motion layer
 (precision and recall of the T-graph, ``python benchmarks/validate_tgraph.py``, see
 ``docs/calibration.md``): the nearest cell alone, and both heights around the grasp height, each
-blocked pairs the arm could pick.
+blocked pairs the arm could pick. The lookups are compiled loops
+(:mod:`~dual_retrieval_env.arm.capability_kernel`), which the T-graph's own kernels call
+per query too.
 
 What a map depends on: :class:`MountKey` names a measured map (the base's distance
 from the opening and height, the shelf, the outer side), and :class:`LayoutKey` one
@@ -69,8 +71,8 @@ __all__ = [
     "MountKey",
     "approach_from_pose",
     "cache_dir",
-    "for_layout",
     "for_bases",
+    "for_layout",
     "for_mount",
     "for_robot",
     "layout_key",

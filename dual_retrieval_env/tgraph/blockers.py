@@ -29,8 +29,13 @@ __all__ = ["blocker_order", "plans", "relocation_plan", "search_order", "strict_
 
 
 def _state_words(t: Tables, state: State) -> tuple[np.ndarray, np.ndarray]:
-    """A state as the plan kernels take it: its present objects (W,), each robot's failed ones (R, W)."""
-    return t.words(state.present), np.array([t.words(f) for f in state.failed])
+    """A state as the plan kernels take it: its present objects (W,), each robot's failed
+    ones (R, W) (memoised: every robot's plan of a state asks)."""
+    memo = t.memo("words")
+    out = memo.get(state)
+    if out is None:
+        out = memo[state] = (t.words(state.present), np.array([t.words(f) for f in state.failed]))
+    return out
 
 
 def _geometry(t: Tables) -> tuple:

@@ -4,11 +4,11 @@ Pure numpy (the kernels it hands its arrays to are numba). Everything about a
 scene's corridors that does not depend on which objects are present -- which pairs
 stay off the walls, what each pair's corridor and each entry direction sweeps
 through, the hops each wrist can hold, what each forearm touches at a grasp -- is
-computed once per geometry (:func:`of`, from :mod:`~dual_retrieval_env.tgraph.graph`,
+computed once per geometry (:func:`view`, from :mod:`~dual_retrieval_env.tgraph.graph`,
 :mod:`~dual_retrieval_env.tgraph.entry_fan` and :mod:`~dual_retrieval_env.tgraph.hops`)
 and kept as sets (:mod:`~dual_retrieval_env.tgraph.sets`): a corridor is usable in a
 state when its set of blockers misses the state's present objects. A state is then
-just two sets, the present objects and each robot's failed ones (:meth:`Tables.state`),
+just two sets, the present objects and each robot's failed ones (:class:`State`),
 and the answers of the queries on it are memoised here, keyed by those sets
 (:meth:`Tables.memo`): every state of an episode, of a plan's replay and of a
 policy's search tree shares one :class:`Tables`.
@@ -27,7 +27,7 @@ from dual_retrieval_env.tgraph.corridor import ArmGeometry, in_reach
 from dual_retrieval_env.world.memo import scene_cache
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["RobotTables", "State", "Tables", "of", "state_kernels", "view"]
+__all__ = ["RobotTables", "State", "Tables", "state_kernels", "view"]
 
 #: Answers memoised per query kind and geometry before the memo starts afresh.
 MEMO_LIMIT = 8192
@@ -74,14 +74,6 @@ class State:
     present: int
     failed: tuple[int, ...]
 
-    @property
-    def everyone_failed(self) -> int:
-        """The objects whose motion failed for every robot."""
-        out = self.failed[0]
-        for f in self.failed[1:]:
-            out &= f
-        return out
-
 
 @dataclass(frozen=True, eq=False)
 class Tables:
@@ -91,18 +83,17 @@ class Tables:
         n, num_robots, target: Objects, robots, the target's index.
         w: Words per set (:func:`~dual_retrieval_env.tgraph.sets.words`).
         positions: (N, 2) object centres.
-        pair_a, pair_b, pair_len: (E,) the wall-clear object pairs a < b in index
-            order, and their lengths.
+        pair_len: (E,) the lengths of the wall-clear object pairs a < b, in index order.
         pair_blk: (E, W) what each pair's corridor sweeps through (every object present).
         pair_row: (N, N) each pair's row (-1: no edge may join them).
         entries, back: (N, F, 2) each entry direction's point in front of the
             opening; (N, F) its corridor's length.
         robots: Each robot's :class:`RobotTables`.
-        reach_any: The objects some robot can reach.
         compiled: ``(arms, pairs, fan)`` as the plan kernels take them
             (:func:`~dual_retrieval_env.tgraph.state_kernels.relocation_plan`): the robots'
-            tables stacked (reach, reach_any, usable, hits, dev, hop, grasp), the pairs'
-            (a, b, row, blockers, length) and the fan's (entries, back).
+            tables stacked, robot first (reach, the objects some robot reaches, usable,
+            hits, dev, hop, grasp), the pairs' (a, b, row, blockers, length) and the
+            fan's (entries, back).
     """
 
     n: int
@@ -110,26 +101,14 @@ class Tables:
     target: int
     w: int
     positions: np.ndarray
-    pair_a: np.ndarray
-    pair_b: np.ndarray
     pair_len: np.ndarray
     pair_blk: np.ndarray
     pair_row: np.ndarray
     entries: np.ndarray
     back: np.ndarray
     robots: tuple[RobotTables, ...]
-    reach_any: int
     compiled: tuple = field(repr=False)
     _memo: dict = field(default_factory=dict, repr=False)
-
-    @property
-    def everything(self) -> int:
-        """The set of every object."""
-        return (1 << self.n) - 1
-
-    def state(self, scene: Scene) -> State:
-        """A scene of this geometry as sets."""
-        return _state(scene)
 
     def words(self, mask: int) -> np.ndarray:
         """A set as the kernels take it."""
@@ -142,22 +121,10 @@ class Tables:
             d = self._memo[kind] = {}
         return d
 
-    def pair_blockers(self, a: int, b: int) -> int:
-        """What the corridor of pair a-b sweeps through, every object present."""
-        return sets.from_words(self.pair_blk[self.pair_row[a, b]])
-
-    def entry_blockers(self, robot: int, obj: int, k: int) -> int:
-        """What blocks the robot along entry direction k into ``obj``, every object present."""
-        return sets.from_words(self.robots[robot].hits[obj, k])
-
-
-def of(scene: Scene, geometry: ArmGeometry) -> Tables:
-    """The tables of a scene's geometry (cached per geometry: every state shares them)."""
-    return _tables(scene.base, geometry)
-
 
 def view(scene: Scene, geometry: ArmGeometry) -> tuple[Tables, State]:
-    """A scene as the core sees it: its geometry's tables and its state."""
+    """A scene as the core sees it: its geometry's tables (cached per geometry: every state
+    shares them) and its state (cached per scene)."""
     return _tables(scene.base, geometry), _state(scene)
 
 
@@ -199,14 +166,11 @@ def _tables(base: Scene, geometry: ArmGeometry) -> Tables:
         target=base.target,
         w=w,
         positions=base.positions,
-        pair_a=pair_a,
-        pair_b=pair_b,
         pair_len=pairs[4],
         pair_blk=pairs[3],
         pair_row=pair_row,
         entries=fan.entries,
         back=back,
         robots=tuple(RobotTables(reach[r], *(a[r] for a in stack)) for r in robots),
-        reach_any=reach_any,
         compiled=((stack[0], sets.to_words(reach_any, w), *stack[1:]), pairs, (fan.entries, back)),
     )
