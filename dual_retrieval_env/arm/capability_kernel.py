@@ -22,7 +22,7 @@ import numpy as np
 __all__ = ["capable", "cell", "cells", "height", "lookup", "nearest", "reachable", "wrap"]
 
 jit = numba.njit(cache=True)
-#: Small helpers are inlined into their callers (numba IR), so a query pays no calls.
+#: Small functions are inlined into their callers (numba IR), so a query pays no calls.
 inline = numba.njit(cache=True, inline="always")
 
 

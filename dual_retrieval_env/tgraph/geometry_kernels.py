@@ -34,7 +34,7 @@ from dual_retrieval_env.arm.footprint import BOUND_SLACK
 __all__ = ["arm_hits", "entry_clear", "fan", "grasp_hits", "hop_table", "yaw_dev"]
 
 jit = numba.njit(cache=True)
-#: Small helpers are inlined into their callers (numba IR), so a corridor or grasp pays no calls.
+#: Small functions are inlined into their callers (numba IR), so a corridor or grasp pays no calls.
 inline = numba.njit(cache=True, inline="always")
 
 

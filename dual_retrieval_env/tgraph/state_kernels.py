@@ -27,7 +27,7 @@ import numpy as np
 __all__ = ["access", "access_costs", "search_costs", "shortest", "view_costs"]
 
 jit = numba.njit(cache=True)
-#: Small helpers are inlined into their callers (numba IR), so set operations pay no calls.
+#: Small functions are inlined into their callers (numba IR), so set operations pay no calls.
 inline = numba.njit(cache=True, inline="always")
 
 _ZERO = np.uint64(0)
