@@ -184,13 +184,11 @@ def exit_report(rows: list[dict], train: np.ndarray) -> tuple[dict[str, float], 
     """The shelf-exit fit on the fitting half, reported on the held-out half, and its literal."""
     X, y = exit_features(rows), np.array([r["shelf_exit"] for r in rows], float)
     coef = dict(zip(time_model.EXIT_FEATURES, (float(v) for v in fit(X[train], y[train]))))
-    model = time_model.TimeModel(exit_coefficients=coef)
     carry = np.array([r["durations"][1] for r in rows])
-    pred = np.array([min(max(float(X[i] @ list(coef.values())), 0.0), carry[i]) for i in range(len(rows))])
+    pred = np.clip(X @ np.array(list(coef.values())), 0.0, carry)  # the model, clamped to the planned carry-out
     held = report(pred[~train], y[~train])
     held["early"] = float(np.mean(pred[~train] < y[~train] - 1e-9))
     held["fraction"] = float(np.mean(y[~train] / carry[~train]))
-    assert model.exit_coefficients == coef
     literal = "DEFAULT_EXIT_COEFFICIENTS = {" + ", ".join(f"{n!r}: {v:.4f}" for n, v in coef.items()) + "}"
     return held, literal
 

@@ -420,19 +420,24 @@ class Timeline:
         """Place a task by delays alone and by every yielding order open to it; keep the best.
 
         Each way is tried on a copy; the one with the smallest makespan is kept, ties to
-        the earliest release of the shelf, then to the first tried (delays alone first).
+        the earliest end of the new carry-out, then to the first tried (delays alone
+        first). With nothing that may yield, delays alone are placed here directly.
         """
-        robot = actions[0].robot
-        best: Timeline | None = None
-        for way in (None, *self._yields(robot)):
+        ways = self._yields(actions[0].robot)
+        if not ways:
+            self._place_checked(actions)
+            return
+        best, best_score = None, None
+        for way in (None, *ways):
             trial = self.copy()
             trial._memo = self._memo
             if way is None:
                 trial._place_checked(actions)
             elif not trial._try_yield(actions, way):
                 continue
-            if best is None or trial._score(actions) < best._score(actions):
-                best = trial
+            score = trial._score(actions)
+            if best is None or score < best_score:
+                best, best_score = trial, score
         self._items, self._ends = best._items, best._ends
 
     def _score(self, actions: Sequence[Action]) -> tuple[float, float]:
