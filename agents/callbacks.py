@@ -92,18 +92,31 @@ class HeldOutEvalCallback(MaskableEvalCallback):
 
     With the makespan reward, also logs ``eval/makespan`` (minus the mean reward).
     ``history`` (the arrays of an earlier ``evaluations.npz``, as lists) continues the
-    log of a resumed run, and its best mean reward is the one to beat.
+    log of a resumed run, and its best mean reward is the one to beat. ``evaluate_first``
+    also evaluates before the first step (the model a warm start gave).
     """
 
-    def __init__(self, *args, reward: str = "makespan", history: dict[str, list] | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        *args,
+        reward: str = "makespan",
+        history: dict[str, list] | None = None,
+        evaluate_first: bool = False,
+        **kwargs,
+    ) -> None:
         super().__init__(*args, **kwargs)
         self.reward = reward
+        self.evaluate_first = evaluate_first
         if history and history.get("timesteps"):
             self.evaluations_timesteps = list(history["timesteps"])
             self.evaluations_results = list(history["results"])
             self.evaluations_length = list(history["ep_lengths"])
             self.evaluations_successes = list(history.get("successes", []))
             self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
+    def _on_training_start(self) -> None:
+        if self.evaluate_first:  # the starting point of the curve, e.g. the imitated planner's level
+            self._on_step()
 
     def _on_step(self) -> bool:
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
@@ -116,7 +129,11 @@ class HeldOutEvalCallback(MaskableEvalCallback):
 
 
 def make_callbacks(
-    config: TrainConfig, out: Path, eval_env, history: dict[str, list] | None = None
+    config: TrainConfig,
+    out: Path,
+    eval_env,
+    history: dict[str, list] | None = None,
+    evaluate_first: bool = False,
 ) -> list[BaseCallback]:
     """The callbacks of a run: metrics always; wall time, curriculum, checkpoints, evaluation as configured.
 
@@ -125,6 +142,7 @@ def make_callbacks(
         out: The output directory.
         eval_env: The held-out evaluation's vector env.
         history: The evaluations of the run this one resumes (:func:`agents.trainer.eval_history`).
+        evaluate_first: Evaluate once before training too.
     """
     n_envs = config.n_envs
     cbs: list[BaseCallback] = [EpisodeMetricsCallback()]
@@ -148,6 +166,7 @@ def make_callbacks(
                 verbose=0,
                 reward=config.reward,
                 history=history,
+                evaluate_first=evaluate_first,
             )
         )
     return cbs

@@ -46,9 +46,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         timesteps=1_000_000,
         n_envs=4,
         envs_per_worker=2,
+        imitate="makespan",
+        imitate_episodes=16_000,
         net_arch=(64,),
+        learning_rate=1e-4,
         batch_size=256,
         n_epochs=5,
+        ent_coef=0.003,
         eval_freq=10_000,
         eval_episodes=40,
         checkpoint_freq=25_000,
@@ -102,6 +106,10 @@ class TrainConfig:
             and layers (``policy="set"``).
         resume: Continue the run in ``out`` from its latest model or checkpoint
             (up to ``timesteps`` in total); a new run if there is none.
+        imitate: A built-in policy whose decisions a new model first imitates
+            (:mod:`agents.imitation`), e.g. ``"makespan"``; None: PPO from scratch.
+        imitate_episodes, imitate_epochs: The demonstration scenes (N over the
+            curriculum's range, or ``n_objects``) and the passes over them.
     """
 
     algo: str = "maskable-ppo"
@@ -139,6 +147,9 @@ class TrainConfig:
     n_heads: int = 4
     n_layers: int = 2
     resume: bool = False
+    imitate: str | None = None
+    imitate_episodes: int = 6000
+    imitate_epochs: int = 20
 
     @classmethod
     def from_preset(cls, name: str, **options: Any) -> TrainConfig:
@@ -174,6 +185,8 @@ class TrainConfig:
             ("d_model", 1),
             ("n_heads", 1),
             ("n_layers", 1),
+            ("imitate_episodes", 1),
+            ("imitate_epochs", 1),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
@@ -192,7 +205,16 @@ class TrainConfig:
             raise ValueError(f"env_id must be one of {list(ENV_IDS)}, got {self.env_id!r}")
         if self.policy == "set" and self.d_model % self.n_heads:
             raise ValueError(f"d_model ({self.d_model}) must be a multiple of n_heads ({self.n_heads})")
+        self._validate_imitation()
         self._validate_curriculum()
+
+    def _validate_imitation(self) -> None:
+        if self.imitate is None:
+            return
+        from baselines import POLICY_NAMES
+
+        if self.imitate not in POLICY_NAMES:
+            raise ValueError(f"imitate must be a built-in policy {list(POLICY_NAMES)}, got {self.imitate!r}")
 
     def _validate_curriculum(self) -> None:
         if self.curriculum is None:

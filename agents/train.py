@@ -70,6 +70,9 @@ FIELDS: tuple[str, ...] = (
     "batch_size",
     "n_epochs",
     "ent_coef",
+    "imitate",
+    "imitate_episodes",
+    "imitate_epochs",
     "verbose",
 )
 
@@ -141,6 +144,18 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--n-epochs", type=_positive, default=None, help=f"epochs per rollout {_default('n_epochs')}")
     p.add_argument("--ent-coef", type=float, default=None, help=_default("ent_coef"))
     p.add_argument(
+        "--imitate",
+        default=None,
+        metavar="POLICY",
+        help=f"first imitate this built-in policy's decisions (agents.imitation; none: off) {_default('imitate')}",
+    )
+    p.add_argument(
+        "--imitate-episodes", type=_positive, default=None, help=f"demonstration scenes {_default('imitate_episodes')}"
+    )
+    p.add_argument(
+        "--imitate-epochs", type=_positive, default=None, help=f"passes over them {_default('imitate_epochs')}"
+    )
+    p.add_argument(
         "--max-time",
         type=float,
         default=None,
@@ -186,6 +201,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     for name in ("curriculum", "net_arch"):
         if name in given:
             given[name] = tuple(given[name])
+    if str(given.get("imitate", "")).lower() == "none":  # switches a preset's imitation off
+        given["imitate"] = None
     if args.no_progress:
         given["progress_bar"] = False
     if args.resume:

@@ -131,7 +131,12 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
     record.update(parameters=sum(p.numel() for p in model.policy.parameters()))
     if resumed:
         record.update(resumed_from=str(resumed[0]), resumed_timesteps=done)
-    callbacks = make_callbacks(config, out, eval_env, eval_history(out, done) if resumed else None)
+    elif config.imitate is not None:
+        record["imitation"] = _imitate(config, model, train_kwargs)
+        model.save(out / "imitation_model.zip")
+    history = eval_history(out, done) if resumed else None
+    warm = config.imitate is not None and not resumed
+    callbacks = make_callbacks(config, out, eval_env, history, evaluate_first=warm)
     start = time.perf_counter()
     try:
         with warnings.catch_warnings():  # SB3 warns that the eval env is a DummyVecEnv, which is on purpose
@@ -157,6 +162,35 @@ def train(config: TrainConfig | None = None, /, **options: Any) -> Path:
         venv.close()
         eval_env.close()
     return out / "model.zip"
+
+
+def _imitate(config: TrainConfig, model, train_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Behaviour cloning of ``config.imitate`` into ``model`` (:mod:`agents.imitation`); what it did."""
+    from agents.imitation import collect_demonstrations, pretrain
+
+    start = time.perf_counter()
+    n_range = config.curriculum or (config.n_objects, config.n_objects)
+    demos = collect_demonstrations(
+        config.env_id,
+        train_kwargs,
+        config.imitate_episodes,
+        n_range,
+        expert=config.imitate,
+        reward_scale=config.reward_scale,
+        workers=max(config.n_envs // config.envs_per_worker, 1),
+        seed=config.seed,
+    )
+    collected = time.perf_counter() - start
+    figures = pretrain(model, demos, epochs=config.imitate_epochs, seed=config.seed)
+    return dict(
+        expert=config.imitate,
+        episodes=config.imitate_episodes,
+        epochs=config.imitate_epochs,
+        expert_makespan=round(float(demos.makespans.mean()), 4),
+        **{k: round(v, 4) for k, v in figures.items()},
+        collect_s=round(collected, 1),
+        fit_s=round(time.perf_counter() - start - collected, 1),
+    )
 
 
 def _new_model(config: TrainConfig, venv, out: Path, record: dict[str, Any]):

@@ -219,3 +219,14 @@ def test_role_less_standbys_fall_back_to_the_whole_overlap():
             assert time_model.actions_conflict_at(scene, a0, 0.0, b0, d) == (
                 overlap and time_model.actions_conflict(scene, a0, b0)
             )
+
+
+def test_fitted_geometry_is_the_fitted_part_of_geometry() -> None:
+    scene = Scene.sample(12, np.random.default_rng(4))
+    for robot in (0, 1):
+        for o in tgraph.accessible(scene, robot):
+            full, fitted = time_model.geometry(scene, robot, o, 2), time_model.fitted_geometry(scene, robot, o, 2)
+            assert set(fitted) == time_model.FITTED_FEATURES | {"drop", "radius"}
+            assert all(fitted[k] == full[k] for k in fitted)  # the same arithmetic, bit for bit
+    assert time_model.TimeModel()._fitted_features_only
+    assert not time_model.TimeModel(coefficients=None)._fitted_features_only

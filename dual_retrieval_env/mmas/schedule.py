@@ -112,6 +112,7 @@ class Schedule:
         self._durations: list[tuple[float, ...]] = []  # per task, its four durations
         self._robot_free = [0] * num_robots  # first step a robot is free from
         self._shelf_free = 0  # first step at which the next pick may start
+        self._makespan: float | None = 0.0  # the sum of the step durations; None: to recompute
 
     def copy(self) -> Schedule:
         """An independent copy that can be extended without touching this one.
@@ -126,12 +127,19 @@ class Schedule:
         new._durations = list(self._durations)
         new._robot_free = list(self._robot_free)
         new._shelf_free = self._shelf_free
+        new._makespan = self._makespan
         return new
 
     @property
     def makespan(self) -> float:
-        """Total execution time so far (s)."""
-        return sum(s.duration for s in self.steps)
+        """Total execution time so far (s).
+
+        Summed again only after the steps changed: the env, the executors and the
+        planners ask for it many times per task.
+        """
+        if self._makespan is None:
+            self._makespan = sum(s.duration for s in self.steps)
+        return self._makespan
 
     def add_task(
         self,
@@ -224,6 +232,7 @@ class Schedule:
         return hold_action(before, after)
 
     def _put(self, step: int, action: Action) -> None:
+        self._makespan = None
         while len(self.steps) <= step:
             self.steps.append(Step())
         self.steps[step].actions[action.robot] = action
@@ -247,6 +256,7 @@ class Schedule:
         """
         task, robot = len(self.tasks) - 1, self.tasks[-1].robot
         del self.steps[self._shelf_free :]
+        self._makespan = None
         self._robot_free[robot] = self._shelf_free
         self.abandoned.add(task)
 

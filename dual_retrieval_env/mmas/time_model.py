@@ -118,6 +118,7 @@ reaches far over (no window separates those from the rest).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Mapping, NamedTuple
@@ -235,12 +236,32 @@ def slot_point(scene: Scene, robot: int, k: int, obj: int) -> np.ndarray:
     return np.array([x, y, z])
 
 
+#: The features :func:`fitted_geometry` computes: those of :data:`FEATURES` and :data:`EXIT_FEATURES`.
+FITTED_FEATURES: frozenset[str] = frozenset(f for names in FEATURES.values() for f in names) | set(EXIT_FEATURES)
+
+
+def fitted_geometry(scene: Scene, robot: int, obj: int, slot: int) -> dict[str, float]:
+    """The quantities of :func:`geometry` that the fitted models use (:data:`FITTED_FEATURES`).
+
+    The same arithmetic as :func:`geometry`, without the rest: it runs once per task
+    in geometric mode, where it is a large part of a step.
+
+    Raises:
+        ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
+    """
+    return _geometry(scene, robot, obj, slot, full=False)
+
+
 def geometry(scene: Scene, robot: int, obj: int, slot: int) -> dict[str, float]:
     """Every joint-free quantity of task (robot, obj) placing in ``slot`` (module docs).
 
     Raises:
         ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
     """
+    return _geometry(scene, robot, obj, slot, full=True)
+
+
+def _geometry(scene: Scene, robot: int, obj: int, slot: int, full: bool) -> dict[str, float]:
     path = tgraph.access_path(scene, robot, obj)
     if path is None:
         raise ValueError(f"object {obj} is not accessible to robot {robot}")
@@ -252,38 +273,43 @@ def geometry(scene: Scene, robot: int, obj: int, slot: int) -> dict[str, float]:
     radial = target - base
     approach = target - pts[-2, :2]
     approach = approach / max(float(np.linalg.norm(approach)), 1e-9)
-    pre = np.r_[target - PRE_GRASP * approach, z]
     # The motion layer joins standby and the entry point just outside the opening in
     # joint space, then brings the hand in level along the access path.
     first = pts[1, :2] - pts[0, :2]
     entry = pts[0, :2] + (ENTRY_Y - pts[0, 1]) / first[1] * first if abs(first[1]) > 1e-9 else pts[0, :2]
     entry3 = np.r_[entry, z]
     inside = np.vstack([entry3, pts[1:]])
-    side = places.outer_side(scene, robot)
-    slot_pt = slot_point(scene, robot, slot, obj)
     drop, radius = float(standby[2] - z), float(scene.radii[obj])
     in_slot = [float(slot % places.N_SLOTS == k) for k in range(places.N_SLOTS)]  # one-hot
-    return {
+    g = {
         "const": 1.0,
-        "path": float(np.linalg.norm(pts[0] - standby) + np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
-        "reach": float(np.linalg.norm(pre - standby)),
         "entry": float(np.linalg.norm(entry3 - standby)),
         "inside": float(np.linalg.norm(np.diff(inside, axis=0), axis=1).sum()),
         "bearing": _angle(radial, np.array([0.0, 1.0])),
-        "outward": math.atan2(side * radial[0], radial[1]),  # signed bearing, + towards the outer side
         "yaw": _angle(approach, radial),
         "drop": drop,
+        "radius": radius,
+        **{f"slot{k}": h for k, h in enumerate(in_slot)},
+        # Per-slot slopes: each slot's place is its own joint motion (module docs).
+        **{f"drop{k}": h * drop for k, h in enumerate(in_slot)},
+        **{f"radius{k}": h * radius for k, h in enumerate(in_slot)},
+    }
+    if not full:
+        return g
+    pre = np.r_[target - PRE_GRASP * approach, z]
+    side = places.outer_side(scene, robot)
+    slot_pt = slot_point(scene, robot, slot, obj)
+    return {
+        **g,
+        "path": float(np.linalg.norm(pts[0] - standby) + np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
+        "reach": float(np.linalg.norm(pre - standby)),
+        "outward": math.atan2(side * radial[0], radial[1]),  # signed bearing, + towards the outer side
         "depth": float(target[1]),
         "lateral": float(abs(target[0] - base[0])),
         "radius_xy": float(np.linalg.norm(radial)),
         "hops": float(len(path) - 1),
         "slot": math.radians(places.SLOT_ANGLES[slot % places.N_SLOTS]),
         "place_dist": float(np.linalg.norm(slot_pt - standby)),
-        "radius": radius,
-        **{f"slot{k}": h for k, h in enumerate(in_slot)},
-        # Per-slot slopes: each slot's place is its own joint motion (module docs).
-        **{f"drop{k}": h * drop for k, h in enumerate(in_slot)},
-        **{f"radius{k}": h * radius for k, h in enumerate(in_slot)},
     }
 
 
@@ -502,7 +528,7 @@ class TimeModel:
         Raises:
             ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
         """
-        g = geometry(scene, robot, obj, slot)
+        g = (fitted_geometry if self._fitted_features_only else geometry)(scene, robot, obj, slot)
         if self.coefficients is None:  # the old distance model
             v = self.ee_speed * speed
             reach, out = g["path"], g["place_dist"]
@@ -512,6 +538,14 @@ class TimeModel:
         # A fit is linear, so clamp far outside the data: never below the gripper time.
         durations = tuple(gt + max(m, 0.0) / speed for gt, m in zip(grip, self.movement(g)))
         return durations, self._exit(g, durations[1], speed)
+
+    @functools.cached_property
+    def _fitted_features_only(self) -> bool:
+        """Whether the coefficients use only :data:`FITTED_FEATURES` (then :func:`fitted_geometry` serves)."""
+        if self.coefficients is None:
+            return False
+        used = {f for kind in self.coefficients.values() for f in kind} | set(self.exit_coefficients or ())
+        return used <= FITTED_FEATURES
 
     def shelf_exit(self, scene: Scene, robot: int, obj: int, slot: int, speed: float) -> float | None:
         """When the carried object has left the shelf, in seconds into the carry-out.
