@@ -315,3 +315,11 @@ def test_compiled_fan_and_hop_tables_match_numpy():
                 assert np.array_equal(
                     hops.hop_table(state, r, geometry), reference_geometry.hop_table(state, r, geometry)
                 )
+
+
+@pytest.mark.slow
+def test_compiled_core_matches_the_reference_on_5000_states():
+    # The full equivalence run (python benchmarks/tgraph_equivalence.py --states 5000 --draws 300).
+    made, queries, judged, diffs = tgraph_equivalence.run(5000, draws=300)
+    assert made >= 5000 and queries > 0 and judged > 0
+    assert diffs == []
