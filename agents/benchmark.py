@@ -17,10 +17,16 @@ a 95 % bootstrap confidence interval, wins / ties / losses and the two-sided sig
 test's p. Both go to ``OUT/learner.md`` and ``OUT/learner.json``. ``--report-only``
 rebuilds them from an existing ``OUT`` without running anything.
 
+``--baselines-from DIR`` runs only the learner and takes the planners' rows from a
+bench already in ``DIR`` (one ``dual-retrieval bench`` of the same instances and
+settings: its ``bench.json`` must agree on everything but the policies), so one
+planners' bench serves every model evaluated on it.
+
 ::
 
     python -m agents.benchmark --model ppo --n-objects 12 16 20 24 --episodes 30 \\
         --motion planned --workers 2 --out results/ppo
+    python -m agents.benchmark --model runs/set --baselines-from results/ppo --out results/set
 """
 
 from __future__ import annotations
@@ -34,12 +40,14 @@ from typing import Any
 
 import numpy as np
 
+from baselines.bench.instances import instance_seed
 from baselines.bench.paired import paired_comparison, paired_markdown
 from baselines.bench.report import is_solved, read_csv
-from baselines.bench.results import CSV_NAME
+from baselines.bench.results import CSV_NAME, read_manifest
+from baselines.bench.runner import WHAT_FIELDS
 from baselines.policies.registry import policy_label
 
-__all__ = ["BASELINES", "learner_report", "outcomes", "main"]
+__all__ = ["BASELINES", "baseline_rows", "learner_report", "outcomes", "main"]
 
 #: The planners the learner is paired against by default.
 BASELINES: tuple[str, ...] = ("search", "greedy", "distance", "random", "makespan")
@@ -66,15 +74,52 @@ def outcomes(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def learner_report(out: str | Path, reference: str) -> str:
+def baseline_rows(out: str | Path, source: str | Path, policies: Sequence[str]) -> list[dict[str, Any]]:
+    """The rows of ``policies`` in the bench in ``source``, checked to be the bench in ``out``.
+
+    Args:
+        out: The learner's results directory (its ``bench.json``).
+        source: A bench of the same instances and settings holding the planners' rows.
+        policies: The policy labels to take from ``source``.
+
+    Raises:
+        ValueError: If either directory has no ``bench.json``, if the two differ in
+            anything but their policies, or if ``source`` lacks one of ``policies``.
+    """
+    mine, theirs = read_manifest(out), read_manifest(source)
+    for directory, manifest in ((out, mine), (source, theirs)):
+        if manifest is None:
+            raise ValueError(f"no bench.json in {directory}: --baselines-from needs two benches to compare")
+    for key in WHAT_FIELDS:
+        if key != "policies" and mine.get(key) != theirs.get(key):
+            raise ValueError(
+                f"--baselines-from: {source} holds another bench than {out} ({key} differs); "
+                "run the learner with the same --n-objects, --episodes, --seed, --motion and --env-id"
+            )
+    missing = [p for p in policies if p not in theirs.get("policies", [])]
+    if missing:
+        raise ValueError(f"--baselines-from: {source} has no episodes of {missing} (it ran {theirs.get('policies')})")
+    return [r for r in read_csv(Path(source) / CSV_NAME) if r["policy"] in set(policies)]
+
+
+def learner_report(
+    out: str | Path,
+    reference: str,
+    baselines_from: str | Path | None = None,
+    baselines: Sequence[str] = BASELINES,
+) -> str:
     """Write ``learner.json`` and ``learner.md`` of the bench in ``out``; the Markdown.
 
     Args:
         out: A bench's results directory (its ``episodes.csv``).
         reference: The learner's policy label (e.g. ``"ppo"`` or ``"ppo:a/model"``).
+        baselines_from: A bench of the same instances whose rows of ``baselines`` join
+            those in ``out`` (:func:`baseline_rows`); None to use ``out``'s alone.
+        baselines: The policies taken from ``baselines_from``.
 
     Raises:
-        ValueError: If the directory has no episodes, or none of ``reference``.
+        ValueError: If the directory has no episodes, or none of ``reference``, or
+            ``baselines_from`` is not the same bench.
     """
     out = Path(out)
     path = out / CSV_NAME
@@ -83,10 +128,20 @@ def learner_report(out: str | Path, reference: str) -> str:
     rows = read_csv(path)
     if not any(r["policy"] == reference for r in rows):
         raise ValueError(f"{path} holds no episode of {reference!r}")
+    sources = str(path)
+    if baselines_from is not None:
+        taken = [policy_label(b) for b in baselines]
+        rows = [r for r in rows if r["policy"] not in taken] + baseline_rows(out, baselines_from, taken)
+        sources += f", planners from {Path(baselines_from) / CSV_NAME}"
     table, paired = outcomes(rows), paired_comparison(rows, reference=reference)
-    (out / "learner.json").write_text(json.dumps({"outcomes": table, "paired": paired}, indent=2) + "\n")
+    record = {
+        "outcomes": table,
+        "paired": paired,
+        "baselines_from": None if baselines_from is None else str(baselines_from),
+    }
+    (out / "learner.json").write_text(json.dumps(record, indent=2) + "\n")
     lines = [
-        f"### Outcomes per policy and N ({path})",
+        f"### Outcomes per policy and N ({sources})",
         "",
         "| N | policy | episodes | success (%) | invalid actions | makespan (s), mean over solved |",
         "|---|---|---|---|---|---|",
@@ -102,9 +157,25 @@ def learner_report(out: str | Path, reference: str) -> str:
     return markdown
 
 
+def _check_source(args: argparse.Namespace) -> None:
+    """Refuse, before anything runs, a ``--baselines-from`` bench of other instances or settings."""
+    source = read_manifest(args.baselines_from)
+    if source is None:
+        raise ValueError(f"--baselines-from: no bench.json in {args.baselines_from}")
+    seeds = [[n, e, instance_seed(args.seed, n, e)] for n in args.n_objects for e in range(args.episodes)]
+    theirs = [list(i[:3]) for i in source.get("instances", [])]
+    if (source.get("env_id"), source.get("motion")) != (args.env_id, args.motion) or theirs != seeds:
+        raise ValueError(
+            f"--baselines-from: {args.baselines_from} holds another bench (its env {source.get('env_id')}, motion "
+            f"{source.get('motion')}, {len(theirs)} instances); run with its --n-objects, --episodes, --seed, "
+            "--motion and --env-id"
+        )
+
+
 def _bench_args(args: argparse.Namespace, spec: str) -> list[str]:
     """The ``dual-retrieval bench`` arguments of this evaluation."""
-    argv = ["bench", "--policies", spec, *args.baselines, "--n-objects", *map(str, args.n_objects)]
+    baselines = [] if args.baselines_from is not None else args.baselines
+    argv = ["bench", "--policies", spec, *baselines, "--n-objects", *map(str, args.n_objects)]
     argv += ["--episodes", str(args.episodes), "--seed", str(args.seed), "--motion", args.motion]
     argv += ["--env-id", args.env_id, "--out", str(args.out), "--workers", str(args.workers)]
     return argv + ["--resume"] * args.resume + ["--no-progress"] * args.no_progress
@@ -122,11 +193,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--env-id", default="DualRetrieval-v1")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("results/ppo"))
+    p.add_argument(
+        "--baselines-from",
+        type=Path,
+        metavar="DIR",
+        help="run only the learner; take the planners' episodes from the bench in DIR (same instances)",
+    )
     p.add_argument("--resume", action="store_true", help="run only the episodes missing from OUT")
     p.add_argument("--report-only", action="store_true", help="only rebuild learner.md from OUT")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     spec = "ppo" if args.model == "ppo" else f"ppo:{args.model}"
+    if args.baselines_from is not None and not args.report_only:
+        try:
+            _check_source(args)
+        except ValueError as e:
+            print(f"{p.prog}: error: {e}", file=sys.stderr)
+            return 2
     if not args.report_only:
         from baselines import cli
 
@@ -134,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if status:
             return status
     try:
-        print(learner_report(args.out, policy_label(spec)))
+        print(learner_report(args.out, policy_label(spec), args.baselines_from, args.baselines))
     except ValueError as e:
         print(f"{p.prog}: error: {e}", file=sys.stderr)
         return 2

@@ -254,3 +254,38 @@ def test_benchmark_pairs_the_shipped_model_with_the_planners(tmp_path: Path) -> 
     ] == "ppo"
     assert "sign test" in (out / "learner.md").read_text()
     assert main(["--report-only", "--out", str(tmp_path / "empty")]) == 2
+
+
+def test_benchmark_takes_the_planners_from_a_bench_of_the_same_instances(tmp_path: Path) -> None:
+    from agents.benchmark import main
+    from baselines import cli
+
+    common = ["--n-objects", "6", "--episodes", "2", "--motion", "geometric", "--no-progress"]
+    planners = tmp_path / "planners"
+    assert (
+        cli.main(
+            [
+                "bench",
+                "--policies",
+                "search",
+                "distance",
+                "--env-id",
+                "DualRetrieval-v1",
+                "--out",
+                str(planners),
+                *common,
+            ]
+        )
+        == 0
+    )
+    out = tmp_path / "learner"
+    argv = ["--baselines", "search", "distance", "--baselines-from", str(planners), "--out", str(out), *common]
+    assert main(argv) == 0
+    report = json.loads((out / "learner.json").read_text())
+    assert {c["other"] for c in report["paired"]} == {"search", "distance"}
+    assert report["baselines_from"] == str(planners)
+    ran = {r.split(",")[0] for r in (out / "episodes.csv").read_text().splitlines()[1:]}
+    assert ran == {"ppo"}  # the planners did not run again
+    # another bench's planners (other instances) are refused, naming what differs
+    other = ["--baselines", "search", "--baselines-from", str(planners), "--seed", "1", "--out", str(tmp_path / "o")]
+    assert main([*other, *common]) == 2 and not (tmp_path / "o").exists()  # refused before running
