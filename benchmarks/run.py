@@ -11,12 +11,17 @@ What is measured is described in ``benchmarks/planning.py`` (T-graph, Search,
 motion, TAMP, floor), ``benchmarks/throughput.py`` (steps/s, episodes/s, RSS),
 ``benchmarks/backends.py`` (bench episodes/s: serial, process pool, Ray),
 ``benchmarks/profile_task.py`` (cProfile split of a planned task) and
-``benchmarks/physics_speed.py`` (the real-time factor of ``motion="physics"`` at N = 20).
+``benchmarks/physics_speed.py`` (the real-time factor of ``motion="physics"`` at N = 20),
+``benchmarks/bank_speed.py`` (one geometric env with and without a scene bank),
+``benchmarks/training_speed.py`` (``dual-retrieval train`` steps/s) and
+``benchmarks/learning.py`` (the shipped learned allocator against the planners). The
+last two need the ``rl`` extra and are skipped without it.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -25,7 +30,16 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `python benchmarks/run.py` from anywhere
     sys.path.insert(0, str(ROOT))
 
-from benchmarks import backends, physics_speed, planning, profile_task, throughput  # noqa: E402
+from benchmarks import (  # noqa: E402
+    backends,
+    bank_speed,
+    learning,
+    physics_speed,
+    planning,
+    profile_task,
+    throughput,
+    training_speed,
+)
 from benchmarks.common import SCALE_SHELF_WIDTH, machine, scale_shelf, table, without_scene_banks  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
@@ -64,9 +78,50 @@ def parse(argv=None) -> argparse.Namespace:
         "--skip",
         nargs="*",
         default=[],
-        choices=["planning", "profile", "throughput", "backends", "memory", "physics"],
+        choices=["planning", "profile", "throughput", "backends", "memory", "physics", "bank", "training", "learning"],
     )
     return ap.parse_args(argv)
+
+
+def learning_sections(args: argparse.Namespace, emit) -> None:
+    """The training-throughput and learned-allocator sections (skipped without the rl extra)."""
+    rl = importlib.util.find_spec("sb3_contrib") is not None
+    if not rl:
+        log("training and learning: skipped (no rl extra)")
+    if "training" not in args.skip and rl:
+        log("training throughput ...")
+        rows = training_speed.measure(20.0 if args.quick else 60.0, 1, log=log)
+        emit(
+            "Training throughput",
+            "`dual-retrieval train` in geometric mode at N = 12 (`benchmarks/training_speed.py`): env steps per "
+            "second of `learn`, the PPO updates included, one run per row. Side by side against an older commit: "
+            "`python -m benchmarks.training_speed --baseline COMMIT`.",
+            training_speed.speed_table(rows),
+        )
+
+    if "learning" not in args.skip and rl:
+        log("learned allocator ...")
+        record = learning.shipped_record()
+        report = learning.evaluate(3 if args.quick else 20, learning.LEARNING_N, "geometric", args.seed)
+        emit(
+            "The shipped learned allocator",
+            '`agents/models/ppo_set.zip` (`make_policy("ppo")`) as its record (`ppo_set.json`) says it was '
+            "trained; then paired against the planners on the same instances per N (`benchmarks/learning.py`: "
+            "`python -m agents.benchmark --motion geometric`, DualRetrieval-v1; N = 24 is outside its curriculum). "
+            "The planned-motion evaluation is in docs/learning.md.",
+            learning.record_table(record),
+        )
+        emit(
+            "Learned allocator: outcomes",
+            "Success, invalid actions, mean makespan over the solved episodes.",
+            learning.outcome_table(report),
+        )
+        emit(
+            "Learned allocator: paired against each planner",
+            "Reduction = 1 - mean(ppo) / mean(other), paired "
+            "over the instances both solved; 95 % bootstrap CI; two-sided sign test.",
+            learning.paired_table(report),
+        )
 
 
 def main(argv=None) -> int:
@@ -197,6 +252,19 @@ def main(argv=None) -> int:
             "settling and the reading back included; planning excluded). Target: at least 5 on 2 cores.",
             physics_speed.rtf_table(rows),
         )
+
+    if "bank" not in args.skip:
+        log("scene banks ...")
+        rows = bank_speed.measure([12, 20], 50 if args.quick else 200, 1 if args.quick else 2, 2, log=log)
+        emit(
+            "Scene banks: one geometric env with and without a bank",
+            "Random masked actions, each episode reset with a new seed (`benchmarks/bank_speed.py`): a bank of "
+            "the seeds built in a temporary directory against sampling every scene; the episodes are checked equal. "
+            "Reset and step are mean CPU ms; lookup is the bank's part of a reset alone.",
+            bank_speed.speed_table(rows),
+        )
+
+    learning_sections(args, emit)
 
     sections.append(f"Total benchmark wall time: {time.perf_counter() - t_start:.0f} s.\n")
     out = args.out or (None if args.quick else RESULTS)

@@ -289,3 +289,13 @@ def test_benchmark_takes_the_planners_from_a_bench_of_the_same_instances(tmp_pat
     # another bench's planners (other instances) are refused, naming what differs
     other = ["--baselines", "search", "--baselines-from", str(planners), "--seed", "1", "--out", str(tmp_path / "o")]
     assert main([*other, *common]) == 2 and not (tmp_path / "o").exists()  # refused before running
+
+
+def test_learning_benchmark_prints_the_record_and_the_paired_tables(capsys: pytest.CaptureFixture[str]) -> None:
+    from benchmarks import learning
+
+    assert learning.main(["--episodes", "1", "--n-objects", "6"]) == 0
+    out = capsys.readouterr().out
+    assert "| set | DualRetrieval-v1 |" in out and "| 6 | makespan | 1 |" in out and "| 6 | search | 1 |" in out
+    record = {**learning.shipped_record(), "imitation": {"expert": "makespan", "episodes": 5, "accuracy": 0.5}}
+    assert "makespan, 5 episodes, accuracy 0.500" in learning.record_table(record)[1][0]
