@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -162,3 +163,15 @@ def test_wait_carries_the_actions_around_it():
     _two_tasks(fake)
     waits = [a for a, _ in fake.asked if isinstance(a, tuple)]
     assert waits == [("wait", "pick", "carry_out")]  # only the real gap is a wait
+
+
+def test_makespan_is_the_sum_of_the_step_durations_through_copies_and_abandons() -> None:
+    rng = np.random.default_rng(4)
+    s = Schedule(2, conflict=lambda a, b: a.kind == "pick" and b.kind == "place")
+    for k in range(12):
+        s.add_task(k % 2, k, rng.uniform(0.5, 3.0, size=4))
+        if k == 5:
+            s.abandon_last()
+        if k == 8:
+            s = s.copy()
+        assert s.makespan == sum(step.duration for step in s.steps)

@@ -112,6 +112,7 @@ class Schedule:
         self._durations: list[tuple[float, ...]] = []  # per task, its four durations
         self._robot_free = [0] * num_robots  # first step a robot is free from
         self._shelf_free = 0  # first step at which the next pick may start
+        self._spans: list[float] = []  # per step, its duration (kept as actions are put)
         self._makespan: float | None = 0.0  # the sum of the step durations; None: to recompute
 
     def copy(self) -> Schedule:
@@ -127,6 +128,7 @@ class Schedule:
         new._durations = list(self._durations)
         new._robot_free = list(self._robot_free)
         new._shelf_free = self._shelf_free
+        new._spans = list(self._spans)
         new._makespan = self._makespan
         return new
 
@@ -138,7 +140,7 @@ class Schedule:
         planners ask for it many times per task.
         """
         if self._makespan is None:
-            self._makespan = sum(s.duration for s in self.steps)
+            self._makespan = sum(self._spans)  # each step's duration, summed in step order
         return self._makespan
 
     def add_task(
@@ -235,7 +237,10 @@ class Schedule:
         self._makespan = None
         while len(self.steps) <= step:
             self.steps.append(Step())
+            self._spans.append(0.0)
         self.steps[step].actions[action.robot] = action
+        if action.duration > self._spans[step]:  # the step lasts as long as its longest action
+            self._spans[step] = action.duration
 
     @property
     def fixed_steps(self) -> int:
@@ -256,6 +261,7 @@ class Schedule:
         """
         task, robot = len(self.tasks) - 1, self.tasks[-1].robot
         del self.steps[self._shelf_free :]
+        del self._spans[self._shelf_free :]
         self._makespan = None
         self._robot_free[robot] = self._shelf_free
         self.abandoned.add(task)

@@ -45,6 +45,48 @@ DEFAULT_MAX_ATTEMPTS = 200
 MIN_BASE_SEPARATION = 0.30
 
 
+#: Cached views of a scene that depend on its objects alone: a derived state shares them.
+_GEOMETRY_VIEWS = ("positions", "radii", "heights")
+
+
+def _objects_plainly_valid(objects: Any, hw: float, depth: float, height: float) -> bool:
+    """Whether every object is finite float cylinders inside the shelf, with no physics fields.
+
+    The common case (every sampled scene) checked in one numpy pass; anything else goes
+    to :func:`_check_objects`, which finds what is wrong and names it.
+    """
+    try:
+        values = [(o.x, o.y, o.radius, o.height) for o in objects]
+        if not all(type(v) is float for row in values for v in row):
+            return False
+        if any(o.mass is not None or o.friction is not None for o in objects):
+            return False
+    except AttributeError:
+        return False
+    a = np.array(values, dtype=float)
+    x, y, r, h = a.T
+    inside = (x - r >= -hw) & (x + r <= hw) & (y - r >= 0) & (y + r <= depth)
+    return bool(np.isfinite(a).all() and (r > 0).all() and (h > 0).all() and (h <= height).all() and inside.all())
+
+
+def _check_objects(objects: Any, hw: float, depth: float, height: float) -> None:
+    """Check each object's fields; raise ValueError naming the first offending one."""
+    for i, o in enumerate(objects):
+        x, y = _number(o.x, f"objects[{i}].x"), _number(o.y, f"objects[{i}].y")
+        r, h = _number(o.radius, f"objects[{i}].radius"), _number(o.height, f"objects[{i}].height")
+        if r <= 0:
+            raise ValueError(f"objects[{i}].radius must be positive, got {r}")
+        if h <= 0:
+            raise ValueError(f"objects[{i}].height must be positive, got {h}")
+        if h > height:
+            raise ValueError(f"objects[{i}].height {h} exceeds shelf.height {height}")
+        for k in ("mass", "friction"):  # physics mode: a cylinder needs mass, and friction to be held
+            if (v := getattr(o, k)) is not None and not _number(v, f"objects[{i}].{k}") > 0:
+                raise ValueError(f"objects[{i}].{k} must be positive, got {v}")
+        if x - r < -hw or x + r > hw or y - r < 0 or y + r > depth:
+            raise ValueError(f"objects[{i}] at ({x}, {y}) with radius {r} lies outside the shelf")
+
+
 def check_scene(s: Any) -> None:  # noqa: C901 - one flat list of field checks
     """Check a :class:`~dual_retrieval_env.world.scene.Scene`'s invariants (its shelf already a
     ``Shelf``); raise ValueError naming the offending field."""
@@ -69,20 +111,8 @@ def check_scene(s: Any) -> None:  # noqa: C901 - one flat list of field checks
     if len(s.objects) == 0:
         raise ValueError("objects must not be empty")
     hw, depth = s.shelf.width / 2, s.shelf.depth
-    for i, o in enumerate(s.objects):
-        x, y = _number(o.x, f"objects[{i}].x"), _number(o.y, f"objects[{i}].y")
-        r, h = _number(o.radius, f"objects[{i}].radius"), _number(o.height, f"objects[{i}].height")
-        if r <= 0:
-            raise ValueError(f"objects[{i}].radius must be positive, got {r}")
-        if h <= 0:
-            raise ValueError(f"objects[{i}].height must be positive, got {h}")
-        if h > s.shelf.height:
-            raise ValueError(f"objects[{i}].height {h} exceeds shelf.height {s.shelf.height}")
-        for k in ("mass", "friction"):  # physics mode: a cylinder needs mass, and friction to be held
-            if (v := getattr(o, k)) is not None and not _number(v, f"objects[{i}].{k}") > 0:
-                raise ValueError(f"objects[{i}].{k} must be positive, got {v}")
-        if x - r < -hw or x + r > hw or y - r < 0 or y + r > depth:
-            raise ValueError(f"objects[{i}] at ({x}, {y}) with radius {r} lies outside the shelf")
+    if not _objects_plainly_valid(s.objects, hw, depth, s.shelf.height):
+        _check_objects(s.objects, hw, depth, s.shelf.height)  # names the first offending field
     # Only present cylinders must not overlap (in physics a pushed one may stand on a vacated spot).
     pos = np.array([[o.x, o.y] for o in s.objects], dtype=float)
     rad = np.array([o.radius for o in s.objects], dtype=float)
@@ -294,6 +324,11 @@ class Scene:
             object.__setattr__(new, f.name, changes.get(f.name, getattr(self, f.name)))
         if "base" in self.__dict__:  # the geometry is shared
             new.__dict__["base"] = self.__dict__["base"]
+        elif not self.removed and not self.failed:
+            new.__dict__["base"] = self
+        for name in _GEOMETRY_VIEWS:  # arrays of the objects alone, read-only by convention
+            if name in self.__dict__:
+                new.__dict__[name] = self.__dict__[name]
         return new
 
     # -- sampling ------------------------------------------------------------------
