@@ -189,11 +189,13 @@ class GeometricExecutor(ExecutorBase):
         self._view: SceneView | None = None  # built lazily, only to render
         self._slots: list[int] = []
         self._scene: Scene | None = None
+        self._standby: np.ndarray | None = None  # the episode's standby points (its layout's)
 
     def reset(self, scene: Scene) -> None:
         """Start a new episode on ``scene``."""
         self._slots = [0] * scene.num_robots
         self._scene = scene  # the bases, for the conflict rule
+        self._standby = np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
         if self._view is not None:
             self._view.reset(scene)
 
@@ -224,7 +226,9 @@ class GeometricExecutor(ExecutorBase):
 
     def ee_positions(self, scene: Scene) -> np.ndarray:
         """Every robot is at its standby point when a decision is made."""
-        return np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
+        if self._standby is None or self._scene is None or scene.robots != self._scene.robots:
+            return np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
+        return self._standby.copy()  # the shelf and the bases are the episode's: computed at reset
 
     def render(self, scene: Scene) -> np.ndarray:
         """A frame of the current scene, arms at standby (starts a DIRECT sim once)."""
