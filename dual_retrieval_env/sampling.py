@@ -18,7 +18,7 @@ import numpy as np
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.arm import capability
 from dual_retrieval_env.world.checks import check_int
-from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf
+from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf, check_layout
 
 #: Densest packing of equal discs in the plane; beyond it no placement exists.
 _HEX_DENSITY = math.pi / (2 * math.sqrt(3))
@@ -32,6 +32,8 @@ SMALL_N = 6
 
 def check_args(n_objects: int, radius_range, height_range, min_gap: float, max_attempts: int, shelf: Shelf) -> None:
     """Raise ``ValueError`` naming the first sampling argument that is impossible."""
+    if not isinstance(shelf, Shelf):
+        raise ValueError(f"shelf must be a Shelf, got {type(shelf).__name__}")
     check_int("n_objects", n_objects, 2)
     lo, hi = radius_range
     if not 0 < lo <= hi:
@@ -53,14 +55,20 @@ def check_args(n_objects: int, radius_range, height_range, min_gap: float, max_a
         )
 
 
+def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
+    """``rng.uniform(low, high)``: the same draw (numpy computes ``low + (high - low) * u``
+    from the same double ``u``), without its per-call cost on a scalar."""
+    return low + (high - low) * rng.random()
+
+
 def _draw_position(rng: np.random.Generator, shelf: Shelf, r: float, lo_x: float | None = None) -> tuple[float, float]:
     hw = shelf.width / 2 if lo_x is None else lo_x
-    return rng.uniform(-hw + r, hw - r), rng.uniform(r, shelf.depth - r)
+    return _uniform(rng, -hw + r, hw - r), _uniform(rng, r, shelf.depth - r)
 
 
 def _workspaces(shelf, robots) -> list:
     """Every robot's capability map in this layout (the probe scene only names the layout)."""
-    probe = Scene(shelf, robots, (SceneObject(0.0, shelf.depth / 2, 0.01, 0.1),), 0)
+    probe = Scene.drawn(shelf, robots, (SceneObject(0.0, shelf.depth / 2, 0.01, 0.1),), 0)
     return [capability.for_robot(probe, r) for r in range(len(robots))]
 
 
@@ -81,8 +89,8 @@ def _draw_target(rng, shelf, robots, r, geometry, grasp_z: float, maps) -> tuple
 
 def _draw_occluder(rng, target: tuple[float, float], r_t: float, r: float, min_gap: float) -> tuple[float, float]:
     """A spot straight in front of the target (towards the opening)."""
-    gap = r_t + r + min_gap + rng.uniform(0.0, 0.03)
-    return target[0] + rng.uniform(-0.01, 0.01), target[1] + -gap
+    gap = r_t + r + min_gap + _uniform(rng, 0.0, 0.03)
+    return target[0] + _uniform(rng, -0.01, 0.01), target[1] + -gap
 
 
 def _clear_of(pos: list[tuple[float, float]], radii: list[float], p: tuple[float, float], min_gap: float) -> bool:
@@ -153,6 +161,7 @@ def sample_scene_with_attempts(
             failed (too dense, or every draw trivial or infeasible).
     """
     check_args(n_objects, radius_range, height_range, min_gap, max_attempts, shelf)
+    check_layout(shelf, robots)  # the draws are built unchecked (Scene.drawn): what they do not make valid
     grasp_z = float(geometry.grasp_height(height_range[0]))
     maps = _workspaces(shelf, robots)
     for attempt in range(1, max_attempts + 1):
@@ -166,7 +175,7 @@ def sample_scene_with_attempts(
         objects = tuple(
             SceneObject(float(pos[k, 0]), float(pos[k, 1]), float(radii[k]), float(heights[k])) for k in order
         )
-        scene = Scene(shelf, robots, objects, int(np.flatnonzero(order == 0)[0]))
+        scene = Scene.drawn(shelf, robots, objects, int(np.flatnonzero(order == 0)[0]))
         if _acceptable(scene):
             return scene, attempt
     raise ValueError(

@@ -10,7 +10,7 @@ import pytest
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.sampling import sample_scene_with_attempts
-from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, Shelf
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, Shelf, check_scene
 
 GOOD = {
     "shelf": {"width": 1.1, "depth": 0.5, "height": 0.85},
@@ -130,3 +130,19 @@ def test_from_dict_rejects_unknown_keys(path, key):
     with pytest.raises(ValueError, match=rf"unknown key '{key}'; known keys: ") as e:
         Scene.from_dict(d)
     assert ("scene" if not path else str(path[0])) in str(e.value)
+
+
+@pytest.mark.parametrize("n", [2, 5, 12, 30])
+def test_sampled_scenes_pass_every_check(n):
+    """The sampler builds its draws unchecked (``Scene.drawn``): they must be valid by construction."""
+    for seed in range(40):
+        scene = Scene.sample(n, np.random.default_rng(seed))
+        check_scene(scene)
+        assert Scene.from_dict(scene.to_dict()) == scene
+
+
+def test_sampling_checks_the_robot_layout():
+    with pytest.raises(ValueError, match=r"robots\[1\] stands 0.100 m from robots\[0\]"):
+        Scene.sample(8, np.random.default_rng(0), robots=((-0.35, -0.2), (-0.25, -0.2)))
+    with pytest.raises(ValueError, match="shelf must be a Shelf"):
+        Scene.sample(8, np.random.default_rng(0), shelf={"width": 1.0})

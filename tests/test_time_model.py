@@ -230,3 +230,30 @@ def test_fitted_geometry_is_the_fitted_part_of_geometry() -> None:
             assert all(fitted[k] == full[k] for k in fitted)  # the same arithmetic, bit for bit
     assert time_model.TimeModel()._fitted_features_only
     assert not time_model.TimeModel(coefficients=None)._fitted_features_only
+
+
+def test_geometry_is_the_numpy_reference_float_for_float():
+    """The float form of the task geometry gives exactly the numpy form's features, on
+    every accessible task of states along random relocations (paths of many hops too)."""
+    import reference_time_model
+
+    rng = np.random.default_rng(7)
+    checked = 0
+    for n in (8, 20, 30):
+        for k in range(4):
+            scene = Scene.sample(n, np.random.default_rng(900 + 10 * n + k))
+            while scene.target_present:
+                acc = [sorted(tgraph.accessible(scene, r)) for r in range(scene.num_robots)]
+                for r, objs in enumerate(acc):
+                    for o in objs:
+                        slot = int(rng.integers(0, 9))
+                        assert time_model.geometry(scene, r, o, slot) == reference_time_model.geometry(
+                            scene, r, o, slot
+                        ), (n, k, r, o)
+                        checked += 1
+                movable = [(r, o) for r, objs in enumerate(acc) for o in objs]
+                if not movable:
+                    break
+                r, o = movable[int(rng.integers(len(movable)))]
+                scene = scene.after_relocation(o)
+    assert checked > 300

@@ -223,10 +223,9 @@ DEFAULT_COEFFICIENTS: dict[str, dict[str, float]] = {
 }
 
 
-def _angle(u: np.ndarray, v: np.ndarray) -> float:
-    """Unsigned angle (rad) between two 2-D vectors."""
-    cross = u[0] * v[1] - u[1] * v[0]
-    return abs(math.atan2(cross, float(u @ v)))
+def _angle(cross: float, dot: float) -> float:
+    """Unsigned angle (rad) between two 2-D vectors from their cross and dot products."""
+    return abs(math.atan2(cross, dot))
 
 
 def slot_point(scene: Scene, robot: int, k: int, obj: int) -> np.ndarray:
@@ -262,55 +261,97 @@ def geometry(scene: Scene, robot: int, obj: int, slot: int) -> dict[str, float]:
 
 
 def _geometry(scene: Scene, robot: int, obj: int, slot: int, full: bool) -> dict[str, float]:
+    # In Python floats: it runs once per task of geometric mode, where numpy's per-call
+    # cost on 2- and 3-vectors was most of the time. The operations (and their order)
+    # are those of the numpy form numpy evaluates, so every feature is the same float
+    # (``tests/reference_time_model.py`` keeps that form; a test compares them).
     path = tgraph.access_path(scene, robot, obj)
     if path is None:
         raise ValueError(f"object {obj} is not accessible to robot {robot}")
-    z = float(tgraph.DEFAULT_GEOMETRY.grasp_height(scene.heights[obj]))
-    standby = places.standby_point(scene, robot)
-    pts = np.column_stack([path, np.full(len(path), z)])
-    base = np.asarray(scene.robots[robot], dtype=float)
-    target = pts[-1, :2]
-    radial = target - base
-    approach = target - pts[-2, :2]
-    approach = approach / max(float(np.linalg.norm(approach)), 1e-9)
+    h = float(scene.heights[obj])
+    z = max(h - tgraph.DEFAULT_GEOMETRY.grasp_below_top, 0.5 * h)
+    sx, sy, sz = _standby(scene, robot)
+    pts = path.tolist()
+    bx, by = (float(c) for c in scene.robots[robot])
+    tx, ty = pts[-1]
+    rx, ry = tx - bx, ty - by  # radial: base to object
+    ax, ay = tx - pts[-2][0], ty - pts[-2][1]  # approach: the last hop
+    scale = max(math.sqrt(ax * ax + ay * ay), 1e-9)
+    ax, ay = ax / scale, ay / scale
     # The motion layer joins standby and the entry point just outside the opening in
     # joint space, then brings the hand in level along the access path.
-    first = pts[1, :2] - pts[0, :2]
-    entry = pts[0, :2] + (ENTRY_Y - pts[0, 1]) / first[1] * first if abs(first[1]) > 1e-9 else pts[0, :2]
-    entry3 = np.r_[entry, z]
-    inside = np.vstack([entry3, pts[1:]])
-    drop, radius = float(standby[2] - z), float(scene.radii[obj])
+    (x0, y0), (x1, y1) = pts[0], pts[1]
+    fx, fy = x1 - x0, y1 - y0
+    if abs(fy) > 1e-9:
+        k = (ENTRY_Y - y0) / fy
+        ex, ey = x0 + k * fx, y0 + k * fy
+    else:
+        ex, ey = x0, y0
+    dx, dy, dz = ex - sx, ey - sy, z - sz
+    # The hand stays at height z inside: each leg's z difference is 0.
+    legs = [(ex, ey), *(tuple(p) for p in pts[1:])]
+    inside = _sum([math.sqrt((u - x) * (u - x) + (v - y) * (v - y) + 0.0) for (x, y), (u, v) in zip(legs, legs[1:])])
+    drop, radius = sz - z, float(scene.radii[obj])
     in_slot = [float(slot % places.N_SLOTS == k) for k in range(places.N_SLOTS)]  # one-hot
     g = {
         "const": 1.0,
-        "entry": float(np.linalg.norm(entry3 - standby)),
-        "inside": float(np.linalg.norm(np.diff(inside, axis=0), axis=1).sum()),
-        "bearing": _angle(radial, np.array([0.0, 1.0])),
-        "yaw": _angle(approach, radial),
+        "entry": math.sqrt(dx * dx + dy * dy + dz * dz),
+        "inside": inside,
+        "bearing": _angle(rx * 1.0 - ry * 0.0, rx * 0.0 + ry * 1.0),  # against +y
+        "yaw": _angle(ax * ry - ay * rx, ax * rx + ay * ry),
         "drop": drop,
         "radius": radius,
-        **{f"slot{k}": h for k, h in enumerate(in_slot)},
+        **{f"slot{k}": v for k, v in enumerate(in_slot)},
         # Per-slot slopes: each slot's place is its own joint motion (module docs).
-        **{f"drop{k}": h * drop for k, h in enumerate(in_slot)},
-        **{f"radius{k}": h * radius for k, h in enumerate(in_slot)},
+        **{f"drop{k}": v * drop for k, v in enumerate(in_slot)},
+        **{f"radius{k}": v * radius for k, v in enumerate(in_slot)},
     }
     if not full:
         return g
-    pre = np.r_[target - PRE_GRASP * approach, z]
+    standby, target = np.array([sx, sy, sz]), np.array([tx, ty])
+    pts3 = np.column_stack([path, np.full(len(path), z)])
+    pre = np.r_[target - PRE_GRASP * np.array([ax, ay]), z]
     side = places.outer_side(scene, robot)
     slot_pt = slot_point(scene, robot, slot, obj)
     return {
         **g,
-        "path": float(np.linalg.norm(pts[0] - standby) + np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
+        "path": float(np.linalg.norm(pts3[0] - standby) + np.linalg.norm(np.diff(pts3, axis=0), axis=1).sum()),
         "reach": float(np.linalg.norm(pre - standby)),
-        "outward": math.atan2(side * radial[0], radial[1]),  # signed bearing, + towards the outer side
-        "depth": float(target[1]),
-        "lateral": float(abs(target[0] - base[0])),
-        "radius_xy": float(np.linalg.norm(radial)),
+        "outward": math.atan2(side * rx, ry),  # signed bearing, + towards the outer side
+        "depth": ty,
+        "lateral": abs(tx - bx),
+        "radius_xy": math.sqrt(rx * rx + ry * ry),
         "hops": float(len(path) - 1),
         "slot": math.radians(places.SLOT_ANGLES[slot % places.N_SLOTS]),
         "place_dist": float(np.linalg.norm(slot_pt - standby)),
     }
+
+
+def _sum(values: list[float]) -> float:
+    """``np.sum`` of a 1-D float array: in order up to 8 terms, numpy's pairwise sum beyond."""
+    if len(values) >= 8:
+        return float(np.sum(np.array(values)))
+    total = 0.0
+    for v in values:
+        total += v
+    return total
+
+
+#: Each layout's standby points as floats, by (robot bases, robot).
+_STANDBY: dict[tuple, tuple[float, float, float]] = {}
+
+
+def _standby(scene: Scene, robot: int) -> tuple[float, float, float]:
+    """The robot's standby point (:func:`~dual_retrieval_env.world.places.standby_point`, fixed by
+    the bases) as floats."""
+    key = (scene.robots, robot)
+    point = _STANDBY.get(key)
+    if point is None:
+        if len(_STANDBY) >= 256:
+            _STANDBY.clear()
+        x, y, z = places.standby_point(scene, robot).tolist()
+        point = _STANDBY[key] = (x, y, z)
+    return point
 
 
 def pick_entry_x(scene: Scene, robot: int, obj: int) -> float | None:

@@ -87,27 +87,33 @@ def _check_objects(objects: Any, hw: float, depth: float, height: float) -> None
             raise ValueError(f"objects[{i}] at ({x}, {y}) with radius {r} lies outside the shelf")
 
 
-def check_scene(s: Any) -> None:  # noqa: C901 - one flat list of field checks
-    """Check a :class:`~dual_retrieval_env.world.scene.Scene`'s invariants (its shelf already a
-    ``Shelf``); raise ValueError naming the offending field."""
+def check_layout(shelf: Any, robots: Any) -> None:
+    """Check a shelf's dimensions and the robot bases in front of it; raise ValueError naming
+    the offending field (what :func:`check_scene` checks before the objects)."""
     for k in ("width", "depth", "height"):
-        v = _number(getattr(s.shelf, k), f"shelf.{k}")
+        v = _number(getattr(shelf, k), f"shelf.{k}")
         if v <= 0:
             raise ValueError(f"shelf.{k} must be positive, got {v}")
-    if len(s.robots) == 0:
+    if len(robots) == 0:
         raise ValueError("robots must not be empty")
-    for i, r in enumerate(s.robots):
+    for i, r in enumerate(robots):
         if len(r) != 2:
             raise ValueError(f"robots[{i}] must be an (x, y) pair")
         x, y = _number(r[0], f"robots[{i}].x"), _number(r[1], f"robots[{i}].y")
-        if y >= 0 and abs(x) <= s.shelf.width / 2:
+        if y >= 0 and abs(x) <= shelf.width / 2:
             raise ValueError(f"robots[{i}] stands inside the shelf (y={y} must be < 0)")
         for k in range(i):
-            gap = math.dist(s.robots[k], r)
+            gap = math.dist(robots[k], r)
             if gap < MIN_BASE_SEPARATION:
                 raise ValueError(
                     f"robots[{i}] stands {gap:.3f} m from robots[{k}]; bases need at least {MIN_BASE_SEPARATION} m"
                 )
+
+
+def check_scene(s: Any) -> None:
+    """Check a :class:`~dual_retrieval_env.world.scene.Scene`'s invariants (its shelf already a
+    ``Shelf``); raise ValueError naming the offending field."""
+    check_layout(s.shelf, s.robots)
     if len(s.objects) == 0:
         raise ValueError("objects must not be empty")
     hw, depth = s.shelf.width / 2, s.shelf.depth
@@ -329,6 +335,24 @@ class Scene:
         for name in _GEOMETRY_VIEWS:  # arrays of the objects alone, read-only by convention
             if name in self.__dict__:
                 new.__dict__[name] = self.__dict__[name]
+        return new
+
+    @classmethod
+    def drawn(
+        cls, shelf: Shelf, robots: tuple[tuple[float, float], ...], objects: tuple[SceneObject, ...], target: int
+    ) -> Scene:
+        """A new scene whose fields are valid by construction, not checked again.
+
+        For the sampler, whose draws stay inside the shelf and keep their gaps as they
+        are made (it checks its arguments once, :func:`~dual_retrieval_env.sampling.check_args`):
+        checking every draw again was a sixth of a reset. Anything else builds scenes
+        with ``Scene(...)``, which checks every field.
+        """
+        new = object.__new__(cls)
+        for name, value in (("shelf", shelf), ("robots", robots), ("objects", objects), ("target", target)):
+            object.__setattr__(new, name, value)
+        object.__setattr__(new, "removed", frozenset())
+        object.__setattr__(new, "failed", frozenset())
         return new
 
     # -- sampling ------------------------------------------------------------------
