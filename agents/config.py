@@ -6,6 +6,7 @@ keyword arguments; :meth:`TrainConfig.validate` is the one argument check of bot
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,9 +85,11 @@ class TrainConfig:
         learning_rate, n_steps, batch_size, n_epochs, gamma, gae_lambda, ent_coef:
             MaskablePPO hyperparameters (``n_steps`` per env per rollout).
         vec_env: ``"subproc"``, ``"dummy"``, ``"batched"`` or ``"auto"`` (batched when
-            ``envs_per_worker > 1``, else subproc when ``n_envs > 1``, else dummy).
+            :attr:`per_worker` > 1, else subproc when ``n_envs > 1``, else dummy).
         envs_per_worker: training envs per worker process of the batched vector env
-            (``n_envs / envs_per_worker`` workers; a divisor of ``n_envs``).
+            (``n_envs / envs_per_worker`` workers; a divisor of ``n_envs``). None: as
+            few per worker as the cores allow (:attr:`per_worker`). The episodes do not
+            depend on it, only the speed.
         progress_bar: SB3's progress bar (needs tqdm and rich; skipped with a
             warning when rich is missing).
         verbose: SB3 verbosity.
@@ -115,7 +118,7 @@ class TrainConfig:
     algo: str = "maskable-ppo"
     n_objects: int = 12
     timesteps: int = 200_000
-    n_envs: int = 2
+    n_envs: int = 8
     motion: str = "geometric"
     seed: int = 0
     out: str | Path = "runs/x"
@@ -134,7 +137,7 @@ class TrainConfig:
     gae_lambda: float = 0.95
     ent_coef: float = 0.01
     vec_env: str = "auto"
-    envs_per_worker: int = 1
+    envs_per_worker: int | None = None
     progress_bar: bool = True
     verbose: int = 0
     env_kwargs: dict[str, Any] | None = field(default=None, hash=False)
@@ -181,7 +184,7 @@ class TrainConfig:
             ("eval_freq", 0),
             ("eval_episodes", 0),
             ("checkpoint_freq", 0),
-            ("envs_per_worker", 1),
+            ("per_worker", 1),  # envs_per_worker, or what None stands for
             ("d_model", 1),
             ("n_heads", 1),
             ("n_layers", 1),
@@ -190,11 +193,12 @@ class TrainConfig:
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                name = "envs_per_worker" if name == "per_worker" else name
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
         if self.vec_env not in VEC_ENVS:
             raise ValueError(f"vec_env must be one of {list(VEC_ENVS)}, got {self.vec_env!r}")
-        if self.vec_kind == "batched" and self.n_envs % self.envs_per_worker:
-            raise ValueError(f"n_envs ({self.n_envs}) must be a multiple of envs_per_worker ({self.envs_per_worker})")
+        if self.vec_kind == "batched" and self.n_envs % self.per_worker:
+            raise ValueError(f"n_envs ({self.n_envs}) must be a multiple of envs_per_worker ({self.per_worker})")
         if self.max_wall_time is not None and not self.max_wall_time > 0:
             raise ValueError(f"max_wall_time must be positive, got {self.max_wall_time!r}")
         if not self.reward_scale > 0:
@@ -265,7 +269,26 @@ class TrainConfig:
         """How the training envs run: ``"subproc"``, ``"dummy"`` or ``"batched"`` (``vec_env`` resolved)."""
         if self.vec_env != "auto":
             return self.vec_env
-        return "batched" if self.envs_per_worker > 1 else "subproc" if self.n_envs > 1 else "dummy"
+        return "batched" if self.per_worker > 1 else "subproc" if self.n_envs > 1 else "dummy"
+
+    @property
+    def per_worker(self) -> int:
+        """Training envs per worker process: ``envs_per_worker``, or if None ``n_envs`` over
+        the most workers that divide it and the machine's cores can run at once.
+
+        On 2 cores the default 8 envs run 4 per worker: each worker steps its envs in
+        one round trip, and the policy acts on all 8 in one forward pass, which trains
+        about 2.7 times faster than one env per worker (``python -m
+        benchmarks.training_speed``).
+        """
+        if self.envs_per_worker is not None:
+            return self.envs_per_worker
+        n = self.n_envs
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            return 1  # validate() names the bad n_envs
+        cores = os.cpu_count() or 1
+        workers = max(d for d in range(1, min(n, cores) + 1) if n % d == 0)
+        return n // workers
 
     @property
     def use_subproc(self) -> bool:

@@ -124,7 +124,8 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         type=_positive,
         default=None,
         metavar="K",
-        help="training envs per worker process (K > 1: a batched vector env of n-envs / K workers)",
+        help="training envs per worker process (K > 1: a batched vector env of n-envs / K workers; "
+        "default: as few per worker as the cores allow)",
     )
     p.add_argument("--motion", choices=MOTIONS + tuple(MOTION_ALIASES), default=None, help=_default("motion"))
     p.add_argument("--seed", type=int, default=None)

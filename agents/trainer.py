@@ -40,9 +40,10 @@ Design choices (kept deliberately simple):
 * **Parallelism.** ``n_envs`` envs in ``SubprocVecEnv`` workers (SB3's default
   ``forkserver`` start method on Linux, so no PyBullet client is ever forked; a
   script calling :func:`train` needs the usual ``if __name__ == "__main__":``
-  guard), or, with ``envs_per_worker = K > 1``, K envs per worker process in
+  guard), or, with K = ``per_worker`` > 1, K envs per worker process in
   :class:`agents.batched.BatchedVecEnv` (the batched vector env's workers, also
   ``forkserver``: one round trip per worker per step, scenes prefetched while idle).
+  By default 8 envs share the cores: on 2 cores, 2 workers of 4.
   Torch runs single-threaded in the learner; the cores go to the envs.
   ``max_wall_time`` stops a run after a wall-clock budget (the model is saved), and
   ``resume`` continues it from its latest model or checkpoint (:func:`latest_model`),
@@ -177,7 +178,7 @@ def _imitate(config: TrainConfig, model, train_kwargs: dict[str, Any]) -> dict[s
         n_range,
         expert=config.imitate,
         reward_scale=config.reward_scale,
-        workers=max(config.n_envs // config.envs_per_worker, 1),
+        workers=max(config.n_envs // config.per_worker, 1),
         seed=config.seed,
     )
     collected = time.perf_counter() - start
@@ -276,7 +277,7 @@ def _vec_env(config: TrainConfig, fns: list):
     if config.vec_kind == "batched":
         from agents.batched import BatchedVecEnv
 
-        return BatchedVecEnv(fns, workers=config.n_envs // config.envs_per_worker)
+        return BatchedVecEnv(fns, workers=config.n_envs // config.per_worker)
     return SubprocVecEnv(fns) if config.vec_kind == "subproc" else DummyVecEnv(fns)
 
 
@@ -294,7 +295,7 @@ def _record(config: TrainConfig, kwargs: dict[str, Any], train_kwargs: dict[str,
         "timesteps": config.timesteps,
         "n_envs": config.n_envs,
         "vec_env": config.vec_kind,
-        "envs_per_worker": config.envs_per_worker if config.vec_kind == "batched" else 1,
+        "envs_per_worker": config.per_worker if config.vec_kind == "batched" else 1,
         "reward_scale": config.reward_scale,
         "max_wall_time": config.max_wall_time,
         "eval_freq": config.eval_freq,

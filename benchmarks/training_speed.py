@@ -34,8 +34,8 @@ from benchmarks.common import table
 ROOT = Path(__file__).resolve().parents[1]
 #: (label, extra ``train`` flags) of each measured configuration.
 ROWS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("MLP, 2 envs (the defaults)", ()),
-    ("MLP, 8 envs in 2 workers", ("--n-envs", "8", "--envs-per-worker", "4")),
+    ("MLP, the defaults (8 envs: 2 workers of 4 on 2 cores)", ()),
+    ("MLP, 2 envs in 2 subprocesses", ("--n-envs", "2", "--envs-per-worker", "1")),
     ("set encoder (the preset, 4 envs in 2 workers)", ("--preset", "set-encoder", "--imitate", "none")),
 )
 BASE_FLAGS = ("--n-objects", "12", "--timesteps", "10000000", "--motion", "tgraph", "--seed", "0")

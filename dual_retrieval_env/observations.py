@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import gymnasium as gym
 import numpy as np
 
+from dual_retrieval_env.world.memo import scene_cache
 from dual_retrieval_env.world.scene import Scene
 
 #: Bound on any coordinate in the observation (m); the shelf is ~1 m wide.
@@ -55,37 +56,77 @@ def encode(
     ee_positions: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """The observation of ``scene`` with the given plans and access sets."""
-    n, m, r = scene.n_objects, max_objects, scene.num_robots
+    m, r = max_objects, scene.num_robots
     f32 = np.float32
+    # What only the objects fix is built once per geometry and copied (every state of an
+    # episode shares it), so an observation never shares memory with another.
+    obs = {k: v.copy() for k, v in _geometry_block(scene.base, m).items()}
+    access_, plan_next, plan_member, failed = (np.zeros((r, m), f32) for _ in range(4))
+    # Element by element: numpy's fancy indexing costs more than these few writes.
+    in_shelf = obs["in_shelf"]
+    for o in scene.removed:
+        in_shelf[o] = 0.0
+    for k in range(r):
+        for o in access[k]:
+            access_[k, o] = 1.0
+        if plans[k]:
+            plan_next[k, plans[k][0]] = 1.0
+            for o in plans[k]:
+                plan_member[k, o] = 1.0
+    for k, o in scene.failed:
+        failed[k, o] = 1.0
+    last = np.zeros(r, f32)
+    if last_robot >= 0:
+        last[last_robot] = 1.0
+    obs.update(
+        access=access_,
+        plan_next=plan_next,
+        plan_member=plan_member,
+        plan_length=np.array([len(p) for p in plans], f32),
+        last_robot=last,
+        ee_positions=np.minimum(np.maximum(np.asarray(ee_positions, f32), -_COORD), _COORD),
+        failed=failed,
+    )
+    return {k: obs[k] for k in _KEYS}
+
+
+#: The observation's keys, in the order it has always listed them.
+_KEYS = (
+    "positions",
+    "radii",
+    "heights",
+    "in_shelf",
+    "target",
+    "valid",
+    "access",
+    "plan_next",
+    "plan_member",
+    "plan_length",
+    "last_robot",
+    "ee_positions",
+    "failed",
+)
+
+
+@scene_cache(maxsize=256)
+def _geometry_block(base: Scene, max_objects: int) -> dict[str, np.ndarray]:
+    """The entries a scene's geometry fixes, padded to ``max_objects`` (every object in the shelf)."""
+    n, m, f32 = base.n_objects, max_objects, np.float32
 
     def pad(v: np.ndarray, shape) -> np.ndarray:
         out = np.zeros(shape, f32)
         out[: len(v)] = v
         return out
 
-    obs = {
-        "positions": pad(scene.positions, (m, 2)),
-        "radii": pad(scene.radii, (m,)),
-        "heights": pad(scene.heights, (m,)),
-        "in_shelf": pad(scene.present_mask.astype(f32), (m,)),
+    block = {
+        "positions": pad(base.positions, (m, 2)),
+        "radii": pad(base.radii, (m,)),
+        "heights": pad(base.heights, (m,)),
+        "in_shelf": pad(np.ones(n, f32), (m,)),
         "target": np.zeros(m, f32),
         "valid": pad(np.ones(n, f32), (m,)),
-        "access": np.zeros((r, m), f32),
-        "plan_next": np.zeros((r, m), f32),
-        "plan_member": np.zeros((r, m), f32),
-        "plan_length": np.array([len(p) for p in plans], f32),
-        "last_robot": np.zeros(r, f32),
-        "ee_positions": np.clip(np.asarray(ee_positions, f32), -_COORD, _COORD),
-        "failed": np.zeros((r, m), f32),
     }
-    obs["target"][scene.target] = 1.0
-    for k in range(r):
-        obs["access"][k, list(access[k])] = 1.0
-        if plans[k]:
-            obs["plan_next"][k, plans[k][0]] = 1.0
-            obs["plan_member"][k, list(plans[k])] = 1.0
-    if last_robot >= 0:
-        obs["last_robot"][last_robot] = 1.0
-    for k, o in scene.failed:
-        obs["failed"][k, o] = 1.0
-    return obs
+    block["target"][base.target] = 1.0
+    for v in block.values():
+        v.flags.writeable = False  # shared through the cache
+    return block

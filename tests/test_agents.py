@@ -264,13 +264,34 @@ def test_batched_vec_env_gives_the_dummy_vec_envs_episodes() -> None:
         batched.close()
 
 
+def test_envs_per_worker_follows_the_cores_by_default(monkeypatch) -> None:
+    """Unset, the envs go to as many workers as divide them and the cores run at once."""
+    from agents.config import TrainConfig
+
+    for cores, n_envs, per_worker, kind in (
+        (2, 8, 4, "batched"),
+        (2, 2, 1, "subproc"),
+        (1, 8, 8, "batched"),
+        (8, 8, 1, "subproc"),
+        (4, 6, 2, "batched"),
+        (2, 1, 1, "dummy"),
+    ):
+        monkeypatch.setattr("os.cpu_count", lambda c=cores: c)
+        config = TrainConfig(n_envs=n_envs)
+        config.validate()
+        assert (config.per_worker, config.vec_kind) == (per_worker, kind), (cores, n_envs)
+    assert TrainConfig().n_envs == 8
+    with pytest.raises(ValueError, match="envs_per_worker must be an integer >= 1"):
+        TrainConfig(envs_per_worker=0).validate()
+
+
 def test_training_with_envs_per_worker(tmp_path: Path) -> None:
     from agents.config import TrainConfig
 
     with pytest.raises(ValueError, match="multiple of envs_per_worker"):
         TrainConfig(n_envs=3, envs_per_worker=2).validate()
     assert TrainConfig(n_envs=4, envs_per_worker=2).vec_kind == "batched"
-    assert TrainConfig(n_envs=2).vec_kind == "subproc" and TrainConfig(n_envs=1).vec_kind == "dummy"
+    assert TrainConfig(n_envs=2, envs_per_worker=1).vec_kind == "subproc" and TrainConfig(n_envs=1).vec_kind == "dummy"
     path = tiny_train(
         tmp_path / "run",
         timesteps=128,
