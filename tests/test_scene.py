@@ -146,3 +146,16 @@ def test_sampling_checks_the_robot_layout():
         Scene.sample(8, np.random.default_rng(0), robots=((-0.35, -0.2), (-0.25, -0.2)))
     with pytest.raises(ValueError, match="shelf must be a Shelf"):
         Scene.sample(8, np.random.default_rng(0), shelf={"width": 1.0})
+
+
+def test_pickle_keeps_the_fields_and_drops_the_caches():
+    """A scene pickles as its fields (it crosses a pipe with every vector step's info)."""
+    import pickle
+
+    scene = Scene.sample(12, np.random.default_rng(3)).without(2).with_failed(1, 4)
+    scene.positions, scene.base  # noqa: B018 - fill the caches
+    back = pickle.loads(pickle.dumps(scene))
+    assert back == scene and hash(back) == hash(scene) and type(back) is Scene
+    assert (back.removed, back.failed, back.objects) == (scene.removed, scene.failed, scene.objects)
+    assert "base" not in back.__dict__ and (back.positions == scene.positions).all()
+    assert len(pickle.dumps(scene)) < 1200

@@ -230,6 +230,13 @@ class Scene:
             raise ValueError("shelf must be a Shelf")
         check_scene(self)
 
+    def __reduce__(self) -> tuple:
+        # The fields alone, each object as a plain tuple: a scene crosses a pipe with
+        # every step's info (vector envs), and its cached views are rebuilt on demand.
+        objects = tuple((o.x, o.y, o.radius, o.height, o.mass, o.friction) for o in self.objects)
+        shelf = (self.shelf.width, self.shelf.depth, self.shelf.height)
+        return (_unpickle, (type(self), shelf, self.robots, objects, self.target, self.removed, self.failed))
+
     def __hash__(self) -> int:
         # The dataclass's own hash (of the field tuple), computed once per instance:
         # planners key their caches on scenes and hash each state many times.
@@ -481,3 +488,30 @@ class Scene:
         except OSError as e:
             raise ValueError(f"cannot read scene file {path}: {e.strerror}") from None
         return cls.from_dict(d)
+
+
+def _unpickle(
+    cls: type[Scene], shelf: tuple, robots: tuple, objects: tuple, target: int, removed: frozenset, failed: frozenset
+) -> Scene:
+    """A pickled :class:`Scene` (:meth:`Scene.__reduce__`), valid when it was pickled: not checked again."""
+    new = object.__new__(cls)
+    for name, value in (
+        ("shelf", Shelf(*shelf)),
+        ("robots", robots),
+        ("objects", tuple(map(_unpickle_object, objects))),
+        ("target", target),
+        ("removed", removed),
+        ("failed", failed),
+    ):
+        object.__setattr__(new, name, value)
+    return new
+
+
+def _unpickle_object(fields_: tuple) -> SceneObject:
+    """A :class:`SceneObject` from its field values, without the frozen dataclass's per-field setattr."""
+    o = object.__new__(SceneObject)
+    o.__dict__.update(zip(_OBJECT_FIELDS, fields_))
+    return o
+
+
+_OBJECT_FIELDS = ("x", "y", "radius", "height", "mass", "friction")
