@@ -96,10 +96,15 @@ def baseline_rows(out: str | Path, source: str | Path, policies: Sequence[str]) 
                 f"--baselines-from: {source} holds another bench than {out} ({key} differs); "
                 "run the learner with the same --n-objects, --episodes, --seed, --motion and --env-id"
             )
-    missing = [p for p in policies if p not in theirs.get("policies", [])]
-    if missing:
-        raise ValueError(f"--baselines-from: {source} has no episodes of {missing} (it ran {theirs.get('policies')})")
+    _require_policies(source, theirs, policies)
     return [r for r in read_csv(Path(source) / CSV_NAME) if r["policy"] in set(policies)]
+
+
+def _require_policies(source: str | Path, manifest: dict[str, Any], policies: Sequence[str]) -> None:
+    """Refuse a ``--baselines-from`` bench that did not run every one of ``policies``."""
+    missing = [p for p in policies if p not in manifest.get("policies", [])]
+    if missing:
+        raise ValueError(f"--baselines-from: {source} has no episodes of {missing} (it ran {manifest.get('policies')})")
 
 
 def learner_report(
@@ -170,6 +175,7 @@ def _check_source(args: argparse.Namespace) -> None:
             f"{source.get('motion')}, {len(theirs)} instances); run with its --n-objects, --episodes, --seed, "
             "--motion and --env-id"
         )
+    _require_policies(args.baselines_from, source, args.baselines)
 
 
 def _bench_args(args: argparse.Namespace, spec: str) -> list[str]:

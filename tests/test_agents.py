@@ -35,7 +35,9 @@ def trained(tmp_path_factory) -> Path:
 
 def tiny_train(out: Path, **options) -> Path:
     """A short training run at N objects (``options`` override the small defaults)."""
-    defaults = dict(n_objects=N, n_envs=2, batch_size=64, seed=0, checkpoint_freq=128, progress_bar=False)
+    defaults = dict(
+        n_objects=N, n_envs=2, envs_per_worker=1, batch_size=64, seed=0, checkpoint_freq=128, progress_bar=False
+    )
     return train(**{**defaults, "out": out, **options})
 
 

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from extras import require
+from tiny_runs import TINY_SET
 
 import dual_retrieval_env  # noqa: F401 - registers the ids
 
@@ -82,8 +83,7 @@ def test_imitation_option_is_checked_and_recorded(tmp_path: Path) -> None:
         TrainConfig(imitate="makespan", imitate_episodes=0).validate()
     out = tmp_path / "run"
     train(
-        policy="set",
-        env_id="DualRetrieval-v1",
+        **TINY_SET,
         n_objects=7,
         max_objects=10,
         curriculum=(6, 8),
@@ -92,17 +92,11 @@ def test_imitation_option_is_checked_and_recorded(tmp_path: Path) -> None:
         n_steps=32,
         batch_size=32,
         n_epochs=1,
-        d_model=16,
-        n_heads=2,
-        n_layers=1,
-        net_arch=(16,),
         eval_freq=32,
-        eval_episodes=2,
         checkpoint_freq=0,
         imitate="makespan",
         imitate_episodes=8,
         imitate_epochs=2,
-        progress_bar=False,
         out=out,
     )
     record = json.loads((out / "config.json").read_text())["imitation"]

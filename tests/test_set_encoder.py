@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from extras import require
+from tiny_runs import TINY_SET
 
 import dual_retrieval_env  # noqa: F401 - registers the ids
 
@@ -137,8 +138,7 @@ def test_curriculum_widens_and_prefetched_scenes_follow_it() -> None:
 
 #: A tiny set-policy run on DualRetrieval-v1 with a curriculum (its steps and envs aside).
 TINY = dict(
-    policy="set",
-    env_id="DualRetrieval-v1",
+    TINY_SET,
     n_objects=6,
     max_objects=M,
     curriculum=(4, 8),
@@ -146,13 +146,7 @@ TINY = dict(
     n_steps=64,
     batch_size=64,
     n_epochs=2,
-    d_model=16,
-    n_heads=2,
-    n_layers=1,
-    net_arch=(16,),
     eval_freq=128,
-    eval_episodes=2,
-    progress_bar=False,
 )
 
 
@@ -289,6 +283,9 @@ def test_benchmark_takes_the_planners_from_a_bench_of_the_same_instances(tmp_pat
     # another bench's planners (other instances) are refused, naming what differs
     other = ["--baselines", "search", "--baselines-from", str(planners), "--seed", "1", "--out", str(tmp_path / "o")]
     assert main([*other, *common]) == 2 and not (tmp_path / "o").exists()  # refused before running
+    # as is a bench without one of the baselines
+    lacking = ["--baselines", "search", "greedy", "--baselines-from", str(planners), "--out", str(tmp_path / "g")]
+    assert main([*lacking, *common]) == 2 and not (tmp_path / "g").exists()
 
 
 def test_learning_benchmark_prints_the_record_and_the_paired_tables(capsys: pytest.CaptureFixture[str]) -> None:

@@ -49,24 +49,26 @@ MIN_BASE_SEPARATION = 0.30
 _GEOMETRY_VIEWS = ("positions", "radii", "heights")
 
 
-def _objects_plainly_valid(objects: Any, hw: float, depth: float, height: float) -> bool:
-    """Whether every object is finite float cylinders inside the shelf, with no physics fields.
+def _plain_objects(objects: Any, hw: float, depth: float, height: float) -> np.ndarray | None:
+    """The (N, 4) array of x, y, radius, height if every object is a finite float cylinder
+    inside the shelf with no physics fields; else None.
 
-    The common case (every sampled scene) checked in one numpy pass; anything else goes
-    to :func:`_check_objects`, which finds what is wrong and names it.
+    The common case checked in one numpy pass; anything else goes to
+    :func:`_check_objects`, which finds what is wrong and names it.
     """
     try:
         values = [(o.x, o.y, o.radius, o.height) for o in objects]
         if not all(type(v) is float for row in values for v in row):
-            return False
+            return None
         if any(o.mass is not None or o.friction is not None for o in objects):
-            return False
+            return None
     except AttributeError:
-        return False
+        return None
     a = np.array(values, dtype=float)
     x, y, r, h = a.T
     inside = (x - r >= -hw) & (x + r <= hw) & (y - r >= 0) & (y + r <= depth)
-    return bool(np.isfinite(a).all() and (r > 0).all() and (h > 0).all() and (h <= height).all() and inside.all())
+    ok = np.isfinite(a).all() and (r > 0).all() and (h > 0).all() and (h <= height).all() and inside.all()
+    return a if ok else None
 
 
 def _check_objects(objects: Any, hw: float, depth: float, height: float) -> None:
@@ -117,11 +119,12 @@ def check_scene(s: Any) -> None:
     if len(s.objects) == 0:
         raise ValueError("objects must not be empty")
     hw, depth = s.shelf.width / 2, s.shelf.depth
-    if not _objects_plainly_valid(s.objects, hw, depth, s.shelf.height):
+    a = _plain_objects(s.objects, hw, depth, s.shelf.height)
+    if a is None:
         _check_objects(s.objects, hw, depth, s.shelf.height)  # names the first offending field
+        a = np.array([[o.x, o.y, o.radius] for o in s.objects], dtype=float)
     # Only present cylinders must not overlap (in physics a pushed one may stand on a vacated spot).
-    pos = np.array([[o.x, o.y] for o in s.objects], dtype=float)
-    rad = np.array([o.radius for o in s.objects], dtype=float)
+    pos, rad = a[:, :2], a[:, 2]
     d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
     gone = [i for i in s.removed if isinstance(i, (int, np.integer)) and 0 <= i < len(s.objects)]
     d[gone, :] = d[:, gone] = np.inf
