@@ -175,3 +175,25 @@ def test_makespan_is_the_sum_of_the_step_durations_through_copies_and_abandons()
         if k == 8:
             s = s.copy()
         assert s.makespan == sum(step.duration for step in s.steps)
+
+
+def test_conflict_delay_is_the_replay_with_or_without_a_conflict():
+    """Without a yes from ``conflict`` there is nothing to replay (0); with one, the replay's difference."""
+    from dual_retrieval_env.mmas.schedule import Schedule
+
+    tasks = [(k % 2, k, (1.0 + 0.1 * k, 1.5, 2.0 - 0.1 * k, 1.2)) for k in range(7)]
+
+    def replayed(schedule: Schedule) -> float:
+        unchecked = Schedule(2)
+        for robot, obj, durations in tasks:
+            unchecked.add_task(robot, obj, durations)
+        return schedule.makespan - unchecked.makespan
+
+    never = Schedule(2, lambda a, b: False)
+    picks = Schedule(2, lambda a, b: a.kind == "pick" and b.kind == "place")
+    for schedule in (never, picks):
+        for robot, obj, durations in tasks:
+            schedule.add_task(robot, obj, durations)
+    assert never.conflict_delay() == replayed(never) == 0.0
+    assert picks.conflict_delay() == replayed(picks) > 0.0
+    assert picks.copy().conflict_delay() == picks.conflict_delay()

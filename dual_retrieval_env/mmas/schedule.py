@@ -114,6 +114,9 @@ class Schedule:
         self._shelf_free = 0  # first step at which the next pick may start
         self._spans: list[float] = []  # per step, its duration (kept as actions are put)
         self._makespan: float | None = 0.0  # the sum of the step durations; None: to recompute
+        # Whether ``conflict`` ever said yes: until it does, every action stands where it
+        # would without it, so there is no conflict delay to replay (:meth:`conflict_delay`).
+        self._conflicted = False
 
     def copy(self) -> Schedule:
         """An independent copy that can be extended without touching this one.
@@ -130,6 +133,7 @@ class Schedule:
         new._shelf_free = self._shelf_free
         new._spans = list(self._spans)
         new._makespan = self._makespan
+        new._conflicted = self._conflicted
         return new
 
     @property
@@ -203,7 +207,7 @@ class Schedule:
         for k in range(1, len(actions)):
             wait = hold_action(actions[k - 1], actions[k])
             for step in range(steps[k - 1] + 1, steps[k]):
-                if any(self.conflict(wait, b) for b in self._others(step, wait.robot)):
+                if any(self._conflicts(wait, b) for b in self._others(step, wait.robot)):
                     return False
         return True
 
@@ -211,11 +215,18 @@ class Schedule:
         """Earliest step >= ``step`` where the robot is idle and nothing conflicts."""
         while step < len(self.steps):
             if action.robot not in self.steps[step].actions and not any(
-                self.conflict is not None and self.conflict(action, b) for b in self._others(step, action.robot)
+                self.conflict is not None and self._conflicts(action, b) for b in self._others(step, action.robot)
             ):
                 return step
             step += 1
         return step
+
+    def _conflicts(self, a: Action, b: Action) -> bool:
+        """``conflict(a, b)``, remembering that it once said yes."""
+        if self.conflict(a, b):
+            self._conflicted = True
+            return True
+        return False
 
     def _others(self, step: int, robot: int) -> list[Action]:
         """What the other robots do in ``step``: their actions, or their mid-task waits."""
@@ -285,7 +296,13 @@ class Schedule:
 
     def conflict_delay(self) -> float:
         """Seconds the conflicts added: the makespan minus that of the same tasks
-        (durations, order, robots, abandoned ones) sequenced with ``conflict=None``."""
+        (durations, order, robots, abandoned ones) sequenced with ``conflict=None``.
+
+        0 without replaying them when ``conflict`` never said yes: then each action
+        already stands where it would without it.
+        """
+        if not self._conflicted:
+            return 0.0
         unchecked = Schedule(self.num_robots)
         for k, ((robot, obj), durations) in enumerate(zip(self.tasks, self._durations)):
             unchecked.add_task(robot, obj, durations)
