@@ -12,6 +12,7 @@ view) is :mod:`dual_retrieval_env.tgraph.hops`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import networkx as nx
@@ -65,7 +66,7 @@ def geometry_of(scene: Scene) -> Scene:
 
 def _pair_sweep(scene: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
     """(i, j, length, hits, walls) of every object-object corridor of ``scene`` (uncached)."""
-    i, j = np.triu_indices(scene.n_objects, k=1)
+    i, j = _pairs(scene.n_objects)
     pos, r = scene.positions, scene.radii
     gz = corridor.grasp_heights(scene, geometry)
     p, q = pos[i], pos[j]
@@ -74,6 +75,14 @@ def _pair_sweep(scene: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
         scene, geometry, p, q, (i, j), np.maximum(r[i], r[j]), np.minimum(gz[i], gz[j]), reach, reach
     )
     return i, j, np.linalg.norm(q - p, axis=1), hits, walls
+
+
+@functools.lru_cache(maxsize=128)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(n, k=1)``, read-only: every pair i < j of n objects (built once per n)."""
+    i, j = np.triu_indices(n, k=1)
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
 
 
 @scene_cache(maxsize=256)
