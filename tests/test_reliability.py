@@ -455,8 +455,15 @@ def make_close_cycles(cycles: int) -> tuple[float, list[int]]:
 
 def test_make_close_cycles_500():
     # ~20 s on 2 cores (35 of the 500 cycles open a pybullet client), so it stays in
-    # the default suite.
-    growth, still_open = make_close_cycles(500)
+    # the default suite. In a fresh process: this one's resident size also moves with
+    # what the earlier tests left in its heap (the environment, banks included, is inherited).
+    code = "import json, test_reliability as t; print('RESULT', json.dumps(t.make_close_cycles(500)))"
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    line = next(line for line in done.stdout.splitlines() if line.startswith("RESULT "))
+    growth, still_open = json.loads(line[len("RESULT ") :])
     assert still_open == []
     assert growth < 50, f"RSS grew by {growth:.1f} MiB over 500 make/close cycles"
 
