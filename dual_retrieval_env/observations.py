@@ -87,25 +87,7 @@ def encode(
         ee_positions=np.minimum(np.maximum(np.asarray(ee_positions, f32), -_COORD), _COORD),
         failed=failed,
     )
-    return {k: obs[k] for k in _KEYS}
-
-
-#: The observation's keys, in the order it has always listed them.
-_KEYS = (
-    "positions",
-    "radii",
-    "heights",
-    "in_shelf",
-    "target",
-    "valid",
-    "access",
-    "plan_next",
-    "plan_member",
-    "plan_length",
-    "last_robot",
-    "ee_positions",
-    "failed",
-)
+    return obs  # in the order of the geometry block, then of these entries
 
 
 @scene_cache(maxsize=256)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from functools import cached_property
@@ -236,7 +237,7 @@ class Scene:
     def __reduce__(self) -> tuple:
         # The fields alone, each object as a plain tuple: a scene crosses a pipe with
         # every step's info (vector envs), and its cached views are rebuilt on demand.
-        objects = tuple((o.x, o.y, o.radius, o.height, o.mass, o.friction) for o in self.objects)
+        objects = tuple(map(_object_values, self.objects))
         shelf = (self.shelf.width, self.shelf.depth, self.shelf.height)
         return (_unpickle, (type(self), shelf, self.robots, objects, self.target, self.removed, self.failed))
 
@@ -336,8 +337,8 @@ class Scene:
         not validated again: planners derive thousands of states per episode.
         """
         new = object.__new__(Scene)
-        for f in fields(self):
-            object.__setattr__(new, f.name, changes.get(f.name, getattr(self, f.name)))
+        for name in _FIELDS:
+            object.__setattr__(new, name, changes.get(name, getattr(self, name)))
         if "base" in self.__dict__:  # the geometry is shared
             new.__dict__["base"] = self.__dict__["base"]
         elif not self.removed and not self.failed:
@@ -349,20 +350,25 @@ class Scene:
 
     @classmethod
     def drawn(
-        cls, shelf: Shelf, robots: tuple[tuple[float, float], ...], objects: tuple[SceneObject, ...], target: int
+        cls,
+        shelf: Shelf,
+        robots: tuple[tuple[float, float], ...],
+        objects: tuple[SceneObject, ...],
+        target: int,
+        removed: frozenset[int] = frozenset(),
+        failed: frozenset[Pair] = frozenset(),
     ) -> Scene:
         """A new scene whose fields are valid by construction, not checked again.
 
         For the sampler, whose draws stay inside the shelf and keep their gaps as they
-        are made (it checks its arguments once, :func:`~dual_retrieval_env.sampling.check_args`):
-        checking every draw again was a sixth of a reset. Anything else builds scenes
-        with ``Scene(...)``, which checks every field.
+        are made (it checks its arguments and the layout once,
+        :func:`~dual_retrieval_env.sampling.check_args`), and for a scene unpickled
+        (valid when it was pickled). Anything else builds scenes with ``Scene(...)``,
+        which checks every field.
         """
         new = object.__new__(cls)
-        for name, value in (("shelf", shelf), ("robots", robots), ("objects", objects), ("target", target)):
+        for name, value in zip(_FIELDS, (shelf, robots, objects, target, removed, failed)):
             object.__setattr__(new, name, value)
-        object.__setattr__(new, "removed", frozenset())
-        object.__setattr__(new, "failed", frozenset())
         return new
 
     # -- sampling ------------------------------------------------------------------
@@ -493,28 +499,21 @@ class Scene:
         return cls.from_dict(d)
 
 
+#: The fields of a scene and of an object, in their dataclasses' order.
+_FIELDS = tuple(f.name for f in fields(Scene))
+_OBJECT_FIELDS = tuple(f.name for f in fields(SceneObject))
+_object_values = operator.attrgetter(*_OBJECT_FIELDS)
+
+
 def _unpickle(
     cls: type[Scene], shelf: tuple, robots: tuple, objects: tuple, target: int, removed: frozenset, failed: frozenset
 ) -> Scene:
-    """A pickled :class:`Scene` (:meth:`Scene.__reduce__`), valid when it was pickled: not checked again."""
-    new = object.__new__(cls)
-    for name, value in (
-        ("shelf", Shelf(*shelf)),
-        ("robots", robots),
-        ("objects", tuple(map(_unpickle_object, objects))),
-        ("target", target),
-        ("removed", removed),
-        ("failed", failed),
-    ):
-        object.__setattr__(new, name, value)
-    return new
+    """A pickled :class:`Scene` (:meth:`Scene.__reduce__`)."""
+    return cls.drawn(Shelf(*shelf), robots, tuple(map(_unpickle_object, objects)), target, removed, failed)
 
 
-def _unpickle_object(fields_: tuple) -> SceneObject:
+def _unpickle_object(values: tuple) -> SceneObject:
     """A :class:`SceneObject` from its field values, without the frozen dataclass's per-field setattr."""
     o = object.__new__(SceneObject)
-    o.__dict__.update(zip(_OBJECT_FIELDS, fields_))
+    o.__dict__.update(zip(_OBJECT_FIELDS, values))
     return o
-
-
-_OBJECT_FIELDS = ("x", "y", "radius", "height", "mass", "friction")
