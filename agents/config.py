@@ -278,8 +278,8 @@ class TrainConfig:
 
         On 2 cores the default 8 envs run 4 per worker: each worker steps its envs in
         one round trip, and the policy acts on all 8 in one forward pass, which trains
-        about 2.7 times faster than one env per worker (``python -m
-        benchmarks.training_speed``).
+        about twice as many steps per second as 2 envs in 2 subprocesses (482 against
+        241 in the training table of ``python benchmarks/run.py``).
         """
         if self.envs_per_worker is not None:
             return self.envs_per_worker

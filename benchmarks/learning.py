@@ -34,7 +34,7 @@ def shipped_record() -> dict:
 
 
 def record_table(record: dict):
-    """One row: how the shipped model was trained (steps, wall time, steps/s, the warm start)."""
+    """One row: how the shipped model was trained (steps, PPO's wall time, steps/s, the warm start and its wall time)."""
     imitation = record.get("imitation") or {}
     head = ["policy", "env", "curriculum N", "PPO steps", "model's steps", "wall (s)", "steps/s", "warm start"]
     start = (
@@ -42,6 +42,8 @@ def record_table(record: dict):
         if imitation
         else "none"
     )
+    if "collect_s" in imitation and "fit_s" in imitation:  # the warm start's wall time, before PPO's
+        start += f", {imitation['collect_s'] + imitation['fit_s']:.0f} s"
     low, high = record.get("curriculum") or (record.get("n_objects"), record.get("n_objects"))
     row = [
         record["policy"],
