@@ -316,6 +316,15 @@ class DualRetrievalEnv(gym.Env):
         """
         return Scene.sample(self.n_objects, self.np_random, shelf=self.shelf, **self.sample_kwargs)
 
+    def sample_settings(self) -> tuple:
+        """What :meth:`sample_scene` draws with besides ``np_random``: ``(n_objects, shelf, sampler kwargs)``.
+
+        Equal settings and an equal generator state give the same scene, so a scene
+        sampled ahead of time is still the one a reset would sample while these are
+        unchanged (a wrapper may change ``n_objects`` between episodes).
+        """
+        return self.n_objects, self.shelf, dict(self.sample_kwargs)
+
     def _bank_settings(self) -> BankSettings:
         """The settings :meth:`sample_scene` samples with, as a scene bank keys them."""
         return BankSettings(self.n_objects, self.shelf, DEFAULT_ROBOTS, **self.sample_kwargs)

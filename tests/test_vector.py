@@ -220,7 +220,8 @@ def rng_state(batch):
     return [env.unwrapped.np_random.bit_generator.state for env in batch.envs]
 
 
-def test_prefetched_scenes_give_the_same_episodes():
+@pytest.mark.parametrize("depth", [1, 3])
+def test_prefetched_scenes_give_the_same_episodes(depth):
     """Prefetching at every chance changes no step: scenes, rewards, ends, masks equal a plain batch's."""
     plain = EnvBatch([gym.make("DualRetrieval-v0", **KW) for _ in range(2)], prefetch=False)
     eager = EnvBatch([gym.make("DualRetrieval-v0", **KW) for _ in range(2)])
@@ -228,27 +229,48 @@ def test_prefetched_scenes_give_the_same_episodes():
         a, b = plain.reset([4, 5], None, [True, True]), eager.reset([4, 5], None, [True, True])
         rng, ends, used = np.random.default_rng(4), 0, 0
         for _ in range(40):
-            assert not plain.prefetch()
-            while eager.prefetch():
+            assert not plain.prefetch(depth)
+            while eager.prefetch(depth):
                 pass
-            assert all(p is not None for p in eager.pending)
+            assert all(len(p) == depth for p in eager.pending)
             masks = [info["action_mask"] for *_, info in a]
             actions = [rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks]
             a, b = plain.step(actions), eager.step(actions)
-            used += sum(p is None for p in eager.pending)  # a reset took its scene
+            used += sum(len(p) < depth for p in eager.pending)  # a reset took its oldest scene
             for x, y in zip(a, b):
                 assert_same(list(x), list(y))
             ends += sum(bool(r[2] or r[3]) for r in a)
         assert ends >= 2 and used >= 2
-        eager.prefetch()
-        assert eager.call("action_masks") and eager.pending[0] is not None  # read-only: the scene stays
+        eager.prefetch(depth)
+        assert eager.call("action_masks") and eager.pending[0]  # read-only: the scenes stay
         eager.call("np_random_seed")  # may read the generator: forget the scenes, restore its state
-        assert eager.pending == [None, None] and rng_state(eager) == rng_state(plain)
-        eager.prefetch()
+        assert eager.pending == [[], []] and rng_state(eager) == rng_state(plain)
+        eager.prefetch(depth)
         eager.set_attr("invalid_penalty", [1.0, 1.0])
-        assert eager.pending == [None, None] and rng_state(eager) == rng_state(plain)
-        eager.prefetch()
+        assert eager.pending == [[], []] and rng_state(eager) == rng_state(plain)
+        eager.prefetch(depth)
         assert_same(list(plain.reset([9, None], None, [True, True])), list(eager.reset([9, None], None, [True, True])))
+    finally:
+        plain.close()
+        eager.close()
+
+
+def test_a_queued_scene_of_other_settings_is_resampled():
+    """A scene queued before n_objects changed is not the reset's: the reset samples from its state."""
+    plain = EnvBatch([gym.make("DualRetrieval-v0", **KW)], prefetch=False)
+    eager = EnvBatch([gym.make("DualRetrieval-v0", **KW)])
+    try:
+        plain.reset([3], None, [True])
+        eager.reset([3], None, [True])
+        while eager.prefetch(2):
+            pass
+        for batch in (plain, eager):  # as a curriculum wrapper does between episodes
+            batch.envs[0].unwrapped.n_objects = KW["n_objects"] - 1
+        for _ in range(2):
+            assert_same(list(plain.reset([None], None, [True])), list(eager.reset([None], None, [True])))
+        assert rng_state(eager) == rng_state(plain)
+        with pytest.raises(ValueError, match="depth"):
+            eager.prefetch(0)
     finally:
         plain.close()
         eager.close()
@@ -269,5 +291,5 @@ def test_only_envs_whose_wrappers_pass_resets_through_are_prefetched():
     batch = EnvBatch([Reseeding(env), env])
     batch.reset([None, 1], None, [True, True])
     assert batch.can_prefetch == [False, True] and batch.prefetch() and not batch.prefetch()
-    assert batch.pending[0] is None and batch.pending[1] is not None
+    assert not batch.pending[0] and batch.pending[1]
     batch.close()

@@ -4,14 +4,21 @@ In-process and pipe-free (:mod:`dual_retrieval_env.vector.vector_env` runs one :
 per worker process; tests run it directly). Results come back per env, in env order,
 exactly as each env returned them.
 
-**Scene prefetch.** In geometric mode a reset costs ~9 steps of CPU, almost all of it
+**Scene prefetch.** In geometric mode a reset costs ~5 steps of CPU, almost all of it
 sampling the scene (:meth:`DualRetrievalEnv.sample_scene`). A lockstep worker that
 resets holds the others back, while a worker that has replied waits for them with
 nothing to do. :meth:`EnvBatch.prefetch` uses that wait: it samples the scene an env's
 next unseeded reset would sample, from the env's own ``np_random``, and keeps it with
-the generator's state from before the draw. The reset then starts from that scene
-(``options={"scene": ...}``, the same episode). Whatever else could see or move the
-generator first restores its state and drops the scene: a seeded reset, ``set_attr``,
+the generator's state from before the draw and the env's
+:meth:`~DualRetrievalEnv.sample_settings`. The reset then starts from that scene
+(``options={"scene": ...}``, the same episode). Asked for more than one scene per env
+(``depth``; a worker asks in a long pause, such as a learner's update), it samples the
+scenes of the resets after that one too: each from the generator state the previous
+draw left, which is where the env's own resets would draw them, since a step draws
+nothing. A reset whose settings are no longer those of its scene (a curriculum has
+changed ``n_objects``) restores the generator to that scene's state, drops the
+queue and samples. Whatever else could see or move the generator first restores the
+state of the oldest queued scene and drops the queue: a seeded reset, ``set_attr``,
 and any ``call`` but the read-only ones of :data:`READ_ONLY`. So prefetching changes
 when the work is done, never what the envs do.
 """
@@ -78,45 +85,58 @@ class EnvBatch:
         self.mode = AutoresetMode(autoreset_mode)
         self.autoreset = [False] * len(self.envs)
         self.started = [False] * len(self.envs)  # np_random exists once an env has been reset
-        # Env j's prefetched (scene or the sampler's error, generator state before the draw), or None.
-        self.pending: list[tuple[Any, dict] | None] = [None] * len(self.envs)
+        # Env j's queue of prefetched (scene or the sampler's error, generator state
+        # before the draw, the env's sample settings then), oldest first.
+        self.pending: list[list[tuple[Any, dict, tuple]]] = [[] for _ in self.envs]
         self.can_prefetch = [
             prefetch and hasattr(env.unwrapped, "sample_scene") and resets_through(env, trusted) for env in self.envs
         ]
 
     # -- prefetching ------------------------------------------------------------------
-    def prefetch(self) -> bool:
-        """Sample one env's next scene (the first env without one); False when there is none to sample."""
-        for j, env in enumerate(self.envs):
-            if self.pending[j] is None and self.started[j] and self.can_prefetch[j]:
-                rng = env.unwrapped.np_random
-                state = rng.bit_generator.state
-                try:
-                    scene = env.unwrapped.sample_scene()
-                except ValueError as e:  # the reset raises it, as the env would have
-                    scene = e
-                self.pending[j] = (scene, state)
-                return True
-        return False
+    def prefetch(self, depth: int = 1) -> bool:
+        """Sample one more scene ahead for the env with the shortest queue below ``depth``
+        (the first such); False when every queue is full.
+
+        Raises:
+            ValueError: when ``depth`` is below 1.
+        """
+        if depth < 1:
+            raise ValueError(f"prefetch depth must be at least 1, got {depth}")
+        best = None
+        for j in range(len(self.envs)):
+            if self.started[j] and self.can_prefetch[j] and len(self.pending[j]) < depth:
+                if best is None or len(self.pending[j]) < len(self.pending[best]):
+                    best = j
+        if best is None:
+            return False
+        env = self.envs[best].unwrapped
+        state, settings = env.np_random.bit_generator.state, env.sample_settings()
+        try:
+            scene = env.sample_scene()
+        except ValueError as e:  # the reset raises it, as the env would have
+            scene = e
+        self.pending[best].append((scene, state, settings))
+        return True
 
     def forget(self, j: int | None = None) -> None:
-        """Drop env ``j``'s prefetched scene (every env's with None), restoring its generator."""
+        """Drop env ``j``'s prefetched scenes (every env's with None), restoring its generator."""
         for i in range(len(self.envs)) if j is None else [j]:
-            if self.pending[i] is not None:
-                self.envs[i].unwrapped.np_random.bit_generator.state = self.pending[i][1]
-                self.pending[i] = None
+            if self.pending[i]:
+                self.envs[i].unwrapped.np_random.bit_generator.state = self.pending[i][0][1]
+                self.pending[i] = []
 
     def _reset(self, j: int, seed: int | None = None, options: dict | None = None) -> tuple:
-        """Env ``j``'s reset, from its prefetched scene when the reset would sample that scene."""
+        """Env ``j``'s reset, from its oldest prefetched scene when the reset would sample that scene."""
         self.autoreset[j], self.started[j] = False, True
-        if seed is None and (options is None or options.get("scene") is None) and self.pending[j] is not None:
-            scene, _ = self.pending[j]
-            self.pending[j] = None
-            if isinstance(scene, Exception):
-                raise scene
-            return self.envs[j].reset(options={**(options or {}), "scene": scene})
+        if seed is None and (options is None or options.get("scene") is None) and self.pending[j]:
+            if self.pending[j][0][2] == self.envs[j].unwrapped.sample_settings():
+                scene = self.pending[j].pop(0)[0]
+                if isinstance(scene, Exception):
+                    raise scene
+                return self.envs[j].reset(options={**(options or {}), "scene": scene})
+            self.forget(j)  # sampled with other settings: the reset samples afresh
         if seed is not None:
-            self.pending[j] = None  # the reseed replaces the generator: the scene is stale
+            self.pending[j] = []  # the reseed replaces the generator: the scenes are stale
         return self.envs[j].reset(seed=seed, options=options)
 
     # -- the vector env's commands ----------------------------------------------------

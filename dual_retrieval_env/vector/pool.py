@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -24,6 +25,13 @@ from gymnasium.vector.utils import CloudpickleWrapper, create_shared_memory, rea
 from dual_retrieval_env.vector.env_batch import READ_ONLY, EnvBatch
 from dual_retrieval_env.world.checks import check_choice, check_int
 
+#: Seconds without a command after which a worker prefetches more than one scene per env.
+#: Between a learner's vector steps a worker waits ~2-3 ms; its updates last ~1 s.
+PAUSE = 0.02
+#: Scenes a worker keeps prefetched in all, in a pause. The T-graph caches each
+#: sampled geometry's tables (256 geometries, about one per sampled scene): a queue
+#: much longer would see its scenes' tables evicted before their resets.
+AHEAD = 64
 #: Start methods that do not copy the parent's state (threads, pybullet clients) into a worker.
 CONTEXTS = ("forkserver", "spawn")
 
@@ -65,13 +73,16 @@ def _worker(pipe, parent_pipe, block: range, fns: list, shm, space: gym.Space, m
     traceback text))``, so the main process's pipes never fall out of step; observations
     go to the shared batch (rows ``block``), the rest through the pipe. While no command
     waits, the worker prefetches its envs' next scenes, one at a time
-    (:meth:`EnvBatch.prefetch`).
+    (:meth:`EnvBatch.prefetch`): one per env between commands, and, once no command
+    has come for :data:`PAUSE` seconds (the learner is updating, say), up to
+    :data:`AHEAD` in all. Timing decides only when scenes are sampled, never which.
     """
     parent_pipe.close()
     batch = None
     try:
         views = read_from_shared_memory(space, shm, n=modes[3])
         batch = EnvBatch([fn() for fn in fns], *modes[:3])
+        ahead = max(1, AHEAD // len(fns))
         pipe.send((True, None))
         handlers = {
             "step": batch.step,
@@ -80,9 +91,15 @@ def _worker(pipe, parent_pipe, block: range, fns: list, shm, space: gym.Space, m
             "set_attr": batch.set_attr,
             "is_wrapped": batch.is_wrapped,
         }
+        replied = time.perf_counter()
         while True:
-            if not pipe.poll() and batch.prefetch():
-                continue  # idle time used; look at the pipe again
+            if not pipe.poll():
+                waited = time.perf_counter() - replied
+                paused = waited >= PAUSE
+                if batch.prefetch(ahead if paused else 1):
+                    continue  # idle time used; look at the pipe again
+                if not paused and not pipe.poll(PAUSE - waited):
+                    continue  # still no command: a pause, fill the queues deeper
             command, data = pipe.recv()
             if command == "close":
                 break
@@ -96,6 +113,7 @@ def _worker(pipe, parent_pipe, block: range, fns: list, shm, space: gym.Space, m
                 pipe.send((True, payload))
             except Exception as e:  # the main process re-raises it
                 _send_error(pipe, e)
+            replied = time.perf_counter()
     except Exception as e:  # env construction failed
         _send_error(pipe, e)
     except KeyboardInterrupt:
