@@ -93,13 +93,7 @@ def _worker(pipe, parent_pipe, block: range, fns: list, shm, space: gym.Space, m
         }
         replied = time.perf_counter()
         while True:
-            if not pipe.poll():
-                waited = time.perf_counter() - replied
-                paused = waited >= PAUSE
-                if batch.prefetch(ahead if paused else 1):
-                    continue  # idle time used; look at the pipe again
-                if not paused and not pipe.poll(PAUSE - waited):
-                    continue  # still no command: a pause, fill the queues deeper
+            _prefetch_until_asked(pipe, batch, replied, ahead)
             command, data = pipe.recv()
             if command == "close":
                 break
@@ -126,6 +120,20 @@ def _worker(pipe, parent_pipe, block: range, fns: list, shm, space: gym.Space, m
         except OSError:
             pass  # the main process has gone
         pipe.close()
+
+
+def _prefetch_until_asked(pipe, batch: EnvBatch, replied: float, ahead: int) -> None:
+    """Prefetch scenes until a command waits or none is left to sample: one per env at
+    first, up to ``ahead`` per env once no command has come for :data:`PAUSE` seconds
+    since the last reply (at ``replied``)."""
+    while not pipe.poll():
+        waited = time.perf_counter() - replied
+        paused = waited >= PAUSE
+        if batch.prefetch(ahead if paused else 1):
+            continue  # idle time used; look at the pipe again
+        if paused:
+            return  # every queue is full: wait for the command
+        pipe.poll(PAUSE - waited)
 
 
 def _send_error(pipe, error: Exception) -> None:
