@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Generator
 from pathlib import Path
 from typing import Any
 
@@ -23,12 +24,13 @@ from dual_retrieval_env.mmas.executors import (
 from dual_retrieval_env.mmas.physics import GRASPS, PhysicsExecutor
 from dual_retrieval_env.mmas.schedule import Schedule
 from dual_retrieval_env.mmas.timeline import Timeline
-from dual_retrieval_env.sampling import check_args
+from dual_retrieval_env.sampling import check_args, finish, scene_stages
 from dual_retrieval_env.sim.bodies import CAMERAS
 from dual_retrieval_env.world.checks import check_choice, check_int
 from dual_retrieval_env.world.pairs import ActionCodec, as_action
 from dual_retrieval_env.world.scene import (
     DEFAULT_HEIGHT_RANGE,
+    DEFAULT_MAX_ATTEMPTS,
     DEFAULT_MIN_GAP,
     DEFAULT_RADIUS_RANGE,
     DEFAULT_ROBOTS,
@@ -314,7 +316,24 @@ class DualRetrievalEnv(gym.Env):
         ``reset()``: :class:`~dual_retrieval_env.vector.vector_env.BatchedVectorEnv`'s workers sample
         the next scene while they would wait for the other workers.
         """
-        return Scene.sample(self.n_objects, self.np_random, shelf=self.shelf, **self.sample_kwargs)
+        scene, _ = finish(self.sample_scene_stages())
+        return scene
+
+    def sample_scene_stages(self) -> Generator[None, None, tuple[Scene, int]]:
+        """:meth:`sample_scene` in stages (:func:`~dual_retrieval_env.sampling.scene_stages`):
+        a generator that yields between the sampler's stages and returns ``(scene, attempts)``.
+
+        Run to its end, it draws what :meth:`sample_scene` draws; a batched vector env's
+        worker pauses it between stages to answer a command.
+        """
+        return scene_stages(
+            self.n_objects,
+            self.np_random,
+            shelf=self.shelf,
+            robots=DEFAULT_ROBOTS,
+            max_attempts=DEFAULT_MAX_ATTEMPTS,
+            **self.sample_kwargs,
+        )
 
     def sample_settings(self) -> tuple:
         """What :meth:`sample_scene` draws with besides ``np_random``: ``(n_objects, shelf, sampler kwargs)``.

@@ -12,6 +12,8 @@ has a relocation plan) -- the paper's assumption (iii).
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
+from typing import TypeVar
 
 import numpy as np
 
@@ -19,6 +21,8 @@ from dual_retrieval_env import tgraph
 from dual_retrieval_env.arm import capability
 from dual_retrieval_env.world.checks import check_int
 from dual_retrieval_env.world.scene import Scene, SceneObject, Shelf, check_layout
+
+_T = TypeVar("_T")
 
 #: Densest packing of equal discs in the plane; beyond it no placement exists.
 _HEX_DENSITY = math.pi / (2 * math.sqrt(3))
@@ -129,20 +133,25 @@ def _draw_layout(rng, n, shelf, robots, radius_range, min_gap, geometry, grasp_z
     return np.asarray(pos, dtype=float), radii
 
 
-def _acceptable(scene: Scene) -> bool:
-    """Paper assumption (iii): neither trivial nor infeasible."""
+def _acceptable(scene: Scene) -> Generator[None, None, bool]:
+    """Paper assumption (iii): neither trivial nor infeasible. In stages: it yields
+    between its checks (the first ``accessible`` builds the scene's T-graph tables)."""
     robots = range(scene.num_robots)
     if tgraph.entry_access(scene, scene.target).any():
         return False  # trivial, seen from the target's own entry fan (most rejected draws)
-    access = [tgraph.accessible(scene, r) for r in robots]
+    access = []
+    for r in robots:
+        yield
+        access.append(tgraph.accessible(scene, r))
     if any(scene.target in a for a in access):
         return False  # trivial
     if not any(access):
         return False  # infeasible: nothing can be grasped
+    yield
     return any(tgraph.relocation_plan(scene, r) for r in robots)
 
 
-def sample_scene_with_attempts(
+def scene_stages(
     n_objects: int,
     rng: np.random.Generator,
     *,
@@ -153,18 +162,24 @@ def sample_scene_with_attempts(
     min_gap: float,
     max_attempts: int,
     geometry: tgraph.ArmGeometry = tgraph.DEFAULT_GEOMETRY,
-) -> tuple[Scene, int]:
-    """Sample a valid instance; also return how many draws it took.
+) -> Generator[None, None, tuple[Scene, int]]:
+    """:func:`sample_scene_with_attempts` in stages: a generator that yields between the
+    sampler's stages (a draw, its acceptance checks, each at most about a millisecond)
+    and returns ``(scene, attempts)``.
+
+    Run to its end (:func:`finish`) it draws exactly what ``sample_scene_with_attempts``
+    draws; a batched vector env's worker pauses it between stages to answer a command.
 
     Raises:
-        ValueError: If the arguments are impossible or ``max_attempts`` draws all
-            failed (too dense, or every draw trivial or infeasible).
+        ValueError: as ``sample_scene_with_attempts``, when the arguments are checked
+            (before the first stage) or once ``max_attempts`` draws have failed.
     """
     check_args(n_objects, radius_range, height_range, min_gap, max_attempts, shelf)
     check_layout(shelf, robots)  # the draws are built unchecked (Scene.drawn): what they do not make valid
     grasp_z = float(geometry.grasp_height(height_range[0]))
     maps = _workspaces(shelf, robots)
     for attempt in range(1, max_attempts + 1):
+        yield
         layout = _draw_layout(rng, n_objects, shelf, robots, radius_range, min_gap, geometry, grasp_z, maps)
         if layout is None:
             continue
@@ -176,12 +191,35 @@ def sample_scene_with_attempts(
             SceneObject(float(pos[k, 0]), float(pos[k, 1]), float(radii[k]), float(heights[k])) for k in order
         )
         scene = Scene.drawn(shelf, robots, objects, int(np.flatnonzero(order == 0)[0]))
-        if _acceptable(scene):
+        yield
+        if (yield from _acceptable(scene)):
             return scene, attempt
     raise ValueError(
         f"no valid instance with n_objects={n_objects} in {max_attempts} attempts "
         "(too dense, or every draw was trivial or infeasible)"
     )
+
+
+def finish(stages: Generator[None, None, _T]) -> _T:
+    """Run a generator of stages (:func:`scene_stages`) to its end; what it returns."""
+    while True:
+        try:
+            next(stages)
+        except StopIteration as done:
+            return done.value
+
+
+def sample_scene_with_attempts(n_objects: int, rng: np.random.Generator, **kw) -> tuple[Scene, int]:
+    """Sample a valid instance; also return how many draws it took.
+
+    Keywords: ``shelf``, ``robots``, ``radius_range``, ``height_range``, ``min_gap``,
+    ``max_attempts`` and optionally ``geometry``, as :func:`scene_stages` takes them.
+
+    Raises:
+        ValueError: If the arguments are impossible or ``max_attempts`` draws all
+            failed (too dense, or every draw trivial or infeasible).
+    """
+    return finish(scene_stages(n_objects, rng, **kw))
 
 
 def sample_scene(cls: type[Scene], n_objects: int, rng: np.random.Generator, **kw) -> Scene:

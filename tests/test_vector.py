@@ -220,9 +220,13 @@ def rng_state(batch):
     return [env.unwrapped.np_random.bit_generator.state for env in batch.envs]
 
 
-@pytest.mark.parametrize("depth", [1, 3])
-def test_prefetched_scenes_give_the_same_episodes(depth):
-    """Prefetching at every chance changes no step: scenes, rewards, ends, masks equal a plain batch's."""
+@pytest.mark.parametrize("depth, stages", [(1, None), (3, None), (2, 1), (1, 3)])
+def test_prefetched_scenes_give_the_same_episodes(depth, stages):
+    """Prefetching at every chance changes no step: scenes, rewards, ends, masks equal a plain batch's.
+
+    ``stages``: prefetch stages between two steps (None: until the queues are full), so
+    that steps and resets come while a draw is under way.
+    """
     plain = EnvBatch([gym.make("DualRetrieval-v0", **KW) for _ in range(2)], prefetch=False)
     eager = EnvBatch([gym.make("DualRetrieval-v0", **KW) for _ in range(2)])
     try:
@@ -230,9 +234,13 @@ def test_prefetched_scenes_give_the_same_episodes(depth):
         rng, ends, used = np.random.default_rng(4), 0, 0
         for _ in range(40):
             assert not plain.prefetch(depth)
-            while eager.prefetch(depth):
-                pass
-            assert all(len(p) == depth for p in eager.pending)
+            if stages is None:
+                while eager.prefetch(depth):
+                    pass
+                assert all(len(p) == depth for p in eager.pending) and eager.drawing is None
+            else:
+                for _ in range(stages):
+                    eager.prefetch(depth)
             masks = [info["action_mask"] for *_, info in a]
             actions = [rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks]
             a, b = plain.step(actions), eager.step(actions)
@@ -240,8 +248,9 @@ def test_prefetched_scenes_give_the_same_episodes(depth):
             for x, y in zip(a, b):
                 assert_same(list(x), list(y))
             ends += sum(bool(r[2] or r[3]) for r in a)
-        assert ends >= 2 and used >= 2
-        eager.prefetch(depth)
+        assert ends >= 2 and (used >= 2 or stages is not None)
+        while eager.prefetch(depth):
+            pass
         assert eager.call("action_masks") and eager.pending[0]  # read-only: the scenes stay
         eager.call("np_random_seed")  # may read the generator: forget the scenes, restore its state
         assert eager.pending == [[], []] and rng_state(eager) == rng_state(plain)
@@ -290,6 +299,8 @@ def test_only_envs_whose_wrappers_pass_resets_through_are_prefetched():
     assert resets_through(gym.Wrapper(env))  # overrides nothing
     batch = EnvBatch([Reseeding(env), env])
     batch.reset([None, 1], None, [True, True])
-    assert batch.can_prefetch == [False, True] and batch.prefetch() and not batch.prefetch()
-    assert not batch.pending[0] and batch.pending[1]
+    assert batch.can_prefetch == [False, True] and batch.prefetch()
+    while batch.prefetch():  # the draw's remaining stages
+        pass
+    assert not batch.pending[0] and len(batch.pending[1]) == 1
     batch.close()

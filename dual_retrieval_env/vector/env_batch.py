@@ -11,7 +11,10 @@ nothing to do. :meth:`EnvBatch.prefetch` uses that wait: it samples the scene an
 next unseeded reset would sample, from the env's own ``np_random``, and keeps it with
 the generator's state from before the draw and the env's
 :meth:`~DualRetrievalEnv.sample_settings`. The reset then starts from that scene
-(``options={"scene": ...}``, the same episode). Asked for more than one scene per env
+(``options={"scene": ...}``, the same episode). A draw runs in the sampler's stages
+(:meth:`~DualRetrievalEnv.sample_scene_stages`, each at most about a millisecond), so
+a worker answers a command between two stages instead of after a whole draw; a reset
+of the env being drawn for finishes the draw first. Asked for more than one scene per env
 (``depth``; a worker asks in a long pause, such as a learner's update), it samples the
 scenes of the resets after that one too: each from the generator state the previous
 draw left, which is where the env's own resets would draw them, since a step draws
@@ -25,7 +28,7 @@ when the work is done, never what the envs do.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Generator, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -88,46 +91,77 @@ class EnvBatch:
         # Env j's queue of prefetched (scene or the sampler's error, generator state
         # before the draw, the env's sample settings then), oldest first.
         self.pending: list[list[tuple[Any, dict, tuple]]] = [[] for _ in self.envs]
+        # The draw under way, in stages: (env, its sampler's stages, state, settings), or None.
+        self.drawing: tuple[int, Generator, dict, tuple] | None = None
         self.can_prefetch = [
-            prefetch and hasattr(env.unwrapped, "sample_scene") and resets_through(env, trusted) for env in self.envs
+            prefetch and hasattr(env.unwrapped, "sample_scene_stages") and resets_through(env, trusted)
+            for env in self.envs
         ]
 
     # -- prefetching ------------------------------------------------------------------
     def prefetch(self, depth: int = 1) -> bool:
-        """Sample one more scene ahead for the env with the shortest queue below ``depth``
-        (the first such); False when every queue is full.
+        """Take the prefetch one stage further (at most about a millisecond); False when
+        every queue holds ``depth`` scenes and no draw is under way.
+
+        A draw starts for the env with the shortest queue below ``depth`` (the first
+        such) and runs in the sampler's stages
+        (:meth:`~dual_retrieval_env.env.DualRetrievalEnv.sample_scene_stages`), so a
+        worker can answer a command between two stages; its scene joins the queue at
+        its last stage.
 
         Raises:
             ValueError: when ``depth`` is below 1.
         """
         if depth < 1:
             raise ValueError(f"prefetch depth must be at least 1, got {depth}")
-        best = None
-        for j in range(len(self.envs)):
-            if self.started[j] and self.can_prefetch[j] and len(self.pending[j]) < depth:
-                if best is None or len(self.pending[j]) < len(self.pending[best]):
-                    best = j
-        if best is None:
-            return False
-        env = self.envs[best].unwrapped
-        state, settings = env.np_random.bit_generator.state, env.sample_settings()
+        if self.drawing is None:
+            best = None
+            for j in range(len(self.envs)):
+                if self.started[j] and self.can_prefetch[j] and len(self.pending[j]) < depth:
+                    if best is None or len(self.pending[j]) < len(self.pending[best]):
+                        best = j
+            if best is None:
+                return False
+            env = self.envs[best].unwrapped
+            state, settings = env.np_random.bit_generator.state, env.sample_settings()
+            self.drawing = (best, env.sample_scene_stages(), state, settings)
+        self._draw()
+        return True
+
+    def _draw(self, to_end: bool = False) -> None:
+        """One stage of the draw under way (all of them with ``to_end``); a finished draw joins its env's queue."""
+        j, stages, state, settings = self.drawing
         try:
-            scene = env.sample_scene()
+            while True:
+                next(stages)
+                if not to_end:
+                    return
+        except StopIteration as done:
+            scene = done.value[0]
         except ValueError as e:  # the reset raises it, as the env would have
             scene = e
-        self.pending[best].append((scene, state, settings))
-        return True
+        self.drawing = None
+        self.pending[j].append((scene, state, settings))
 
     def forget(self, j: int | None = None) -> None:
         """Drop env ``j``'s prefetched scenes (every env's with None), restoring its generator."""
         for i in range(len(self.envs)) if j is None else [j]:
-            if self.pending[i]:
-                self.envs[i].unwrapped.np_random.bit_generator.state = self.pending[i][0][1]
+            drawing = self.drawing is not None and self.drawing[0] == i
+            if self.pending[i] or drawing:
+                first = self.pending[i][0][1] if self.pending[i] else self.drawing[2]
+                self.envs[i].unwrapped.np_random.bit_generator.state = first
                 self.pending[i] = []
+            if drawing:
+                self.drawing = None
 
     def _reset(self, j: int, seed: int | None = None, options: dict | None = None) -> tuple:
         """Env ``j``'s reset, from its oldest prefetched scene when the reset would sample that scene."""
         self.autoreset[j], self.started[j] = False, True
+        if self.drawing is not None and self.drawing[0] == j:
+            if seed is not None:
+                self.drawing = None  # the reseed replaces the generator
+            else:
+                self._draw(to_end=True)  # the draw the reset would make: finish it
         if seed is None and (options is None or options.get("scene") is None) and self.pending[j]:
             if self.pending[j][0][2] == self.envs[j].unwrapped.sample_settings():
                 scene = self.pending[j].pop(0)[0]
