@@ -30,7 +30,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -192,10 +192,10 @@ def compare_draws(count: int, seed: int = 0) -> tuple[int, list[str]]:
     judged, out = 0, []
     fast = sampling._acceptable
 
-    def both(scene: Scene) -> bool:
+    def both(scene: Scene) -> Generator[None, None, bool]:  # staged, as the sampler's test
         nonlocal judged
         judged += 1
-        verdict = fast(scene)
+        verdict = yield from fast(scene)
         if verdict != reference_acceptable(scene):
             out.append(f"draw {judged} (N={scene.n_objects}): package says {verdict}, reference {not verdict}")
         return verdict

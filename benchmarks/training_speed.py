@@ -1,6 +1,6 @@
 """Training throughput: env steps per second of ``dual-retrieval train``, optionally against a baseline.
 
-    python -m benchmarks.training_speed [--seconds 90] [--reps 2] [--baseline 36e9904]
+    python -m benchmarks.training_speed [--seconds 90] [--reps 2] [--baseline 36e9904] [--rows 1]
 
 Each run is ``python -m agents.train --n-objects 12 --timesteps 10000000 --motion
 tgraph --seed 0 --max-time S --eval-freq 0 --checkpoint-freq 0`` plus the flags of its
@@ -13,7 +13,8 @@ outside it). ``--motion tgraph`` is the name both this tree and older commits ac
 With ``--baseline COMMIT`` the commit is checked out into a temporary ``git worktree``
 and its rows run beside this tree's, alternating (baseline, tree, baseline, ...) so a
 change in the machine's load hits both alike; a row the baseline's command line does
-not know is skipped there. Each figure is the median over ``--reps``.
+not know is skipped there. Each figure is the median over ``--reps``. ``--rows`` picks
+rows of :data:`ROWS` by number (1: the defaults).
 """
 
 from __future__ import annotations
@@ -69,10 +70,14 @@ def worktree(commit: str) -> Iterator[Path]:
             subprocess.run(["git", "worktree", "remove", "--force", str(path)], cwd=ROOT, capture_output=True)
 
 
-def measure(seconds: float, reps: int, baseline: Path | None = None, log=print) -> list[dict]:
-    """One row per configuration: median steps/s of this tree, and of the baseline's tree if given."""
+def measure(
+    seconds: float, reps: int, baseline: Path | None = None, log=print, rows: Sequence[int] | None = None
+) -> list[dict]:
+    """One row per configuration (those numbered ``rows``, from 1; all by default): median
+    steps/s of this tree, and of the baseline's tree if given."""
+    chosen = ROWS if rows is None else [ROWS[i - 1] for i in rows]
     rows = []
-    for label, flags in ROWS:
+    for label, flags in chosen:
         ours: list[float] = []
         theirs: list[float | None] = []
         for rep in range(reps):
@@ -118,12 +123,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=90.0, help="wall time of each training run")
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--baseline", default=None, metavar="COMMIT", help="also measure this commit, side by side")
+    ap.add_argument(
+        "--rows", type=int, nargs="+", default=None, metavar="K", help=f"measure these rows only (1 to {len(ROWS)})"
+    )
     args = ap.parse_args(argv)
+    if args.rows and not all(1 <= k <= len(ROWS) for k in args.rows):
+        ap.error(f"--rows: row numbers run from 1 to {len(ROWS)}, got {args.rows}")
     if args.baseline:
         with worktree(args.baseline) as tree:
-            rows = measure(args.seconds, args.reps, tree)
+            rows = measure(args.seconds, args.reps, tree, rows=args.rows)
     else:
-        rows = measure(args.seconds, args.reps)
+        rows = measure(args.seconds, args.reps, rows=args.rows)
     print(table(*speed_table(rows, args.baseline)))
     return 0
 
