@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,6 +11,7 @@ from gymnasium.vector import AutoresetMode
 
 import dual_retrieval_env  # noqa: F401  (registers the id)
 from dual_retrieval_env.vector.env_batch import EnvBatch, resets_through
+from dual_retrieval_env.vector.pool import PAUSE
 from dual_retrieval_env.vector.vector_env import BatchedVectorEnv, split
 
 KW = dict(n_objects=6, motion="geometric")
@@ -61,9 +64,15 @@ def test_make_vec_reaches_it_through_the_vector_entry_point(shared):
     assert shared.get_attr("spec")[0].max_episode_steps == dual_retrieval_env.MAX_EPISODE_STEPS
 
 
-@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_same_seeds_give_the_sync_vector_envs_episodes(mode):
-    """Obs, rewards, ends and merged infos equal a sync vector env's, step for step, autoresets included."""
+@pytest.mark.parametrize(
+    "mode, pause", [(AutoresetMode.NEXT_STEP, False), (AutoresetMode.SAME_STEP, False), (AutoresetMode.NEXT_STEP, True)]
+)
+def test_same_seeds_give_the_sync_vector_envs_episodes(mode, pause):
+    """Obs, rewards, ends and merged infos equal a sync vector env's, step for step, autoresets included.
+
+    ``pause``: every few steps the main process waits longer than the workers' ``PAUSE``,
+    so they sample several scenes ahead per env (as during a learner's update).
+    """
     sync = gym.make_vec(
         "DualRetrieval-v0", num_envs=4, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **KW
     )
@@ -73,7 +82,9 @@ def test_same_seeds_give_the_sync_vector_envs_episodes(mode):
         assert_same(o1, o2)
         assert_same(i1, i2)
         rng, ends = np.random.default_rng(0), 0
-        for _ in range(40):
+        for k in range(40):
+            if pause and k % 4 == 0:
+                time.sleep(3 * PAUSE)
             actions = legal(i1, rng)
             *r1, i1 = sync.step(actions)
             *r2, i2 = vec.step(actions)
