@@ -164,7 +164,7 @@ def scene_stages(
     geometry: tgraph.ArmGeometry = tgraph.DEFAULT_GEOMETRY,
 ) -> Generator[None, None, tuple[Scene, int]]:
     """:func:`sample_scene_with_attempts` in stages: a generator that yields between the
-    sampler's stages (a draw, its acceptance checks, each at most about a millisecond)
+    sampler's stages (a layout draw, then each of its acceptance checks)
     and returns ``(scene, attempts)``.
 
     Run to its end (:func:`finish`) it draws exactly what ``sample_scene_with_attempts``

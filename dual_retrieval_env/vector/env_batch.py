@@ -4,7 +4,7 @@ In-process and pipe-free (:mod:`dual_retrieval_env.vector.vector_env` runs one :
 per worker process; tests run it directly). Results come back per env, in env order,
 exactly as each env returned them.
 
-**Scene prefetch.** In geometric mode a reset costs ~5 steps of CPU, almost all of it
+**Scene prefetch.** In geometric mode a reset costs several steps of CPU, most of it
 sampling the scene (:meth:`DualRetrievalEnv.sample_scene`). A lockstep worker that
 resets holds the others back, while a worker that has replied waits for them with
 nothing to do. :meth:`EnvBatch.prefetch` uses that wait: it samples the scene an env's
@@ -12,7 +12,7 @@ next unseeded reset would sample, from the env's own ``np_random``, and keeps it
 the generator's state from before the draw and the env's
 :meth:`~DualRetrievalEnv.sample_settings`. The reset then starts from that scene
 (``options={"scene": ...}``, the same episode). A draw runs in the sampler's stages
-(:meth:`~DualRetrievalEnv.sample_scene_stages`, each at most about a millisecond), so
+(:meth:`~DualRetrievalEnv.sample_scene_stages`, each a small part of a draw), so
 a worker answers a command between two stages instead of after a whole draw; a reset
 of the env being drawn for finishes the draw first. Asked for more than one scene per env
 (``depth``; a worker asks in a long pause, such as a learner's update), it samples the
@@ -100,7 +100,7 @@ class EnvBatch:
 
     # -- prefetching ------------------------------------------------------------------
     def prefetch(self, depth: int = 1) -> bool:
-        """Take the prefetch one stage further (at most about a millisecond); False when
+        """Take the prefetch one stage further (a small part of a draw); False when
         every queue holds ``depth`` scenes and no draw is under way.
 
         A draw starts for the env with the shortest queue below ``depth`` (the first

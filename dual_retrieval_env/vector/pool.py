@@ -26,7 +26,8 @@ from dual_retrieval_env.vector.env_batch import READ_ONLY, EnvBatch
 from dual_retrieval_env.world.checks import check_choice, check_int
 
 #: Seconds without a command after which a worker prefetches more than one scene per env.
-#: Between a learner's vector steps a worker waits ~2-3 ms; its updates last ~1 s.
+#: Between a learner's vector steps a worker waits only for its forward pass; a PPO
+#: update is a far longer pause.
 PAUSE = 0.02
 #: Scenes a worker keeps prefetched in all, in a pause. The T-graph caches each
 #: sampled geometry's tables (256 geometries, about one per sampled scene): a queue
