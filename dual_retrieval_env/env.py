@@ -288,7 +288,7 @@ class DualRetrievalEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
         self.grasp = grasp
-        self._bank = None if scene_bank is None else BankSource(scene_bank, self._bank_settings())
+        self._bank = None if scene_bank is None else BankSource(scene_bank, self.sample_settings())
         self._executor: Executor | None = None
         self.scene: Scene | None = None
         #: Where the last reset's scene came from: "sampled", "bank" or "given" (``options["scene"]``).
@@ -326,26 +326,16 @@ class DualRetrievalEnv(gym.Env):
         Run to its end, it draws what :meth:`sample_scene` draws; a batched vector env's
         worker pauses it between stages to answer a command.
         """
-        return scene_stages(
-            self.n_objects,
-            self.np_random,
-            shelf=self.shelf,
-            robots=DEFAULT_ROBOTS,
-            max_attempts=DEFAULT_MAX_ATTEMPTS,
-            **self.sample_kwargs,
-        )
+        settings = self.sample_settings()
+        return scene_stages(settings.n_objects, self.np_random, **settings.sample_kwargs(DEFAULT_MAX_ATTEMPTS))
 
-    def sample_settings(self) -> tuple:
-        """What :meth:`sample_scene` draws with besides ``np_random``: ``(n_objects, shelf, sampler kwargs)``.
+    def sample_settings(self) -> BankSettings:
+        """What :meth:`sample_scene` draws with besides ``np_random`` (the settings a scene bank is keyed by).
 
         Equal settings and an equal generator state give the same scene, so a scene
         sampled ahead of time is still the one a reset would sample while these are
         unchanged (a wrapper may change ``n_objects`` between episodes).
         """
-        return self.n_objects, self.shelf, dict(self.sample_kwargs)
-
-    def _bank_settings(self) -> BankSettings:
-        """The settings :meth:`sample_scene` samples with, as a scene bank keys them."""
         return BankSettings(self.n_objects, self.shelf, DEFAULT_ROBOTS, **self.sample_kwargs)
 
     # -- gym API -------------------------------------------------------------------
@@ -355,7 +345,7 @@ class DualRetrievalEnv(gym.Env):
         scene, self.scene_source = None, "given"
         if options and options.get("scene") is not None:
             scene = _scene_from_options(options)
-        elif seed is not None and self._bank is not None and self._bank.settings == self._bank_settings():
+        elif seed is not None and self._bank is not None and self._bank.settings == self.sample_settings():
             # (a wrapper may have changed n_objects since: then the bank is not this env's)
             scene, self.scene_source = self._bank.lookup(seed, self.np_random), "bank"
         if scene is None:
