@@ -76,7 +76,7 @@ def measure(
     """One row per configuration (those numbered ``rows``, from 1; all by default): median
     steps/s of this tree, and of the baseline's tree if given."""
     chosen = ROWS if rows is None else [ROWS[i - 1] for i in rows]
-    rows = []
+    out = []
     for label, flags in chosen:
         ours: list[float] = []
         theirs: list[float | None] = []
@@ -88,7 +88,7 @@ def measure(
                 f"  {label} (rep {rep + 1}/{reps}): {ours[-1]} steps/s" + (f", baseline {theirs[-1]}" if theirs else "")
             )
         known = [t for t in theirs if t is not None]
-        rows.append(
+        out.append(
             {
                 "config": label,
                 "flags": " ".join(flags),
@@ -96,7 +96,7 @@ def measure(
                 "baseline_steps_per_s": statistics.median(known) if known else None,
             }
         )
-    return rows
+    return out
 
 
 def speed_table(rows: list[dict], baseline: str | None = None):
@@ -105,7 +105,8 @@ def speed_table(rows: list[dict], baseline: str | None = None):
     if baseline:
         head += [f"steps/s at {baseline}", "ratio"]
     body = []
-    default = rows[0]["baseline_steps_per_s"] if rows else None
+    # The defaults' row (no extra flags), which --rows may leave out.
+    default = next((r["baseline_steps_per_s"] for r in rows if not r["flags"]), None)
     for r in rows:
         line = [r["config"], f"`{r['flags']}`" if r["flags"] else "", f"{r['steps_per_s']:.0f}"]
         if baseline:
