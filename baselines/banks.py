@@ -62,11 +62,14 @@ def build(
     directory: Path,
     workers: int = 1,
     progress: bool = True,
+    with_tables: bool = False,
 ) -> list[Built]:
     """Add the scenes of ``seeds`` to the bank of each settings in ``directory``.
 
     Seeds a bank already holds are skipped. A damaged bank file is replaced. On an
     interruption the scenes sampled so far are written before the exception goes on.
+    ``with_tables`` keeps each scene's T-graph tables too (:mod:`dual_retrieval_env.bank.store`);
+    a bank that keeps them keeps them for the seeds added later as well.
 
     Returns:
         One :class:`Built` per settings, in order.
@@ -88,12 +91,12 @@ def build(
     total = sum(len(todo) for _, _, todo in plans)
     try:
         with _bar(total, progress) as bar:
-            for i, (bank, lost) in _sample(chunks, [p[0] for p in plans], max_attempts, workers):
+            for i, (bank, lost) in _sample(chunks, [p[0] for p in plans], max_attempts, workers, with_tables):
                 parts[i].append(bank)
                 failed[i] += lost
                 bar.update(len(bank) + len(lost))
     finally:
-        written = [_write(path, parts[i]) for i, (_, path, _) in enumerate(plans)]
+        written = [_write(path, parts[i], with_tables) for i, (_, path, _) in enumerate(plans)]
     return [
         Built(path, len(bank) if bank is not None else 0, sum(len(b) for b in parts[i]), tuple(sorted(failed[i])))
         for i, ((_, path, _), bank) in enumerate(zip(plans, written))
@@ -120,19 +123,15 @@ def _chunk_size(n: int, workers: int) -> int:
     return max(1, min(MAX_CHUNK, math.ceil(n / (8 * workers))))
 
 
-def _task(settings: BankSettings, seeds: list[int], max_attempts: int) -> tuple[SceneBank, list[int]]:
-    return sample_bank(settings, seeds, max_attempts)
-
-
-def _sample(chunks, settings, max_attempts, workers) -> Iterator[tuple[int, tuple[SceneBank, list[int]]]]:
+def _sample(chunks, settings, max_attempts, workers, with_tables) -> Iterator[tuple[int, tuple[SceneBank, list[int]]]]:
     """Each chunk's (index of its settings, (bank, failed seeds)), in completion order."""
     if workers <= 1:
         for i, seeds in chunks:
-            yield i, _task(settings[i], seeds, max_attempts)
+            yield i, sample_bank(settings[i], seeds, max_attempts, with_tables)
         return
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(_task, settings[i], seeds, max_attempts): i for i, seeds in chunks}
+        futures = {pool.submit(sample_bank, settings[i], seeds, max_attempts, with_tables): i for i, seeds in chunks}
         try:
             for fut in as_completed(futures):
                 yield futures[fut], fut.result()
@@ -141,10 +140,16 @@ def _sample(chunks, settings, max_attempts, workers) -> Iterator[tuple[int, tupl
             raise
 
 
-def _write(path: Path, parts: list[SceneBank]) -> SceneBank | None:
+def _write(path: Path, parts: list[SceneBank], with_tables: bool) -> SceneBank | None:
     """Merge the new parts into the bank at ``path``; returns the bank there now (None: none)."""
     if not parts:
-        return SceneBank.load(path) if path.exists() else None
+        if not path.exists():
+            return None
+        bank = SceneBank.load(path)
+        if with_tables and bank.tables is None:  # every seed held already, but not its tables
+            bank = bank.with_tables()
+            bank.save(path)
+        return bank
     bank = parts[0]
     for part in parts[1:]:
         bank = bank.merged(part)

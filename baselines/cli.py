@@ -172,6 +172,11 @@ def _add_bank_parser(sub: Any) -> None:
         help=f"draws per seed before giving up (the env allows {DEFAULT_MAX_ATTEMPTS})",
     )
     build.add_argument("--workers", type=_count, default=1, help="parallel processes (default 1)")
+    build.add_argument(
+        "--tables",
+        action="store_true",
+        help="keep each scene's T-graph tables too: resets from the bank sweep nothing (a larger file)",
+    )
     build.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     info = actions.add_parser("info", help="list the banks: settings, seeds, size, whether this code uses them")
     clear = actions.add_parser("clear", help="delete the banks")
@@ -389,7 +394,9 @@ def cmd_bank(args: argparse.Namespace) -> int:
             ]
         _prepare_out(directory, scenes=False, flag="--dir")
         try:
-            built = banks.build(settings, seeds, args.max_attempts, directory, args.workers, not args.no_progress)
+            built = banks.build(
+                settings, seeds, args.max_attempts, directory, args.workers, not args.no_progress, args.tables
+            )
         except KeyboardInterrupt:
             raise _Stopped(f"interrupted; the scenes sampled so far are in {directory}", 130) from None
         for b in built:
@@ -415,6 +422,7 @@ def _describe(f: Any) -> str:
     bank = f.bank
     seeds = f"seeds {bank.seeds[0]}..{bank.seeds[-1]} ({len(bank)})" if len(bank) else "no seeds"
     status = "current" if f.current else "stale (other code or maps: not used)"
+    status += ", with tables" if bank.tables is not None else ""
     s, default = bank.settings.to_dict(), type(bank.settings)(bank.settings.n_objects).to_dict()
     other = " ".join(f"{k}={v}" for k, v in s.items() if v != default[k])
     return f"  {f.path.name}  N={bank.settings.n_objects}  {seeds}  {size}  {status}{'  ' + other if other else ''}"

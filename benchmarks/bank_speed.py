@@ -4,18 +4,19 @@
 
 One env in this process plays whole episodes with random masked actions, each
 episode reset with a new seed (``benchmarks/throughput.py``'s one-env row: seeds 1..E
-after a warm-up reset of seed 0), once with every reset sampling its scene and once
-with a bank of seeds 0..E built beforehand into a temporary directory (``dual-retrieval
-bank build``'s code, ``baselines/banks.py``). The two runs alternate ``--reps``
-times; the T-graph caches are cleared before each run, so neither inherits the
-other's scenes. Steps/s counts the resets in the wall time, steps/CPU s in the
+after a warm-up reset of seed 0), from three sources of scenes (:data:`SOURCES`):
+every reset sampling its scene; a bank of seeds 0..E built beforehand into a
+temporary directory (``dual-retrieval bank build``'s code, ``baselines/banks.py``);
+and such a bank keeping the scenes' T-graph tables (``bank build --tables``). The
+runs alternate ``--reps`` times; the T-graph caches are cleared before each run, so
+none inherits another's scenes. Steps/s counts the resets in the wall time, steps/CPU s in the
 process's CPU time (``time.process_time``, which other jobs on a shared machine
 inflate less); reset and step are mean CPU ms. The
 lookup is the bank's part of a reset alone
 (:meth:`dual_retrieval_env.bank.source.BankSource.lookup`: the file's cached arrays,
 the scene, the generator's state), mean over the bank's seeds; build is the wall
-time of building the bank (pool start-up included) per scene. Both runs' episodes
-are checked to be the same (steps counted alike).
+time of building the bank (pool start-up included) per scene, file its size per
+scene. The runs' episodes are checked to be the same (steps counted alike).
 """
 
 from __future__ import annotations
@@ -60,51 +61,58 @@ def lookup_us(settings: BankSettings, path: Path, seeds: range) -> float:
     return 1e6 * total / len(seeds)
 
 
+#: The scene sources a run compares: every reset samples; a bank; a bank keeping the T-graph tables.
+SOURCES = ("sampled", "bank", "bank + tables")
+
+
 def measure(ns: list[int], episodes: int, reps: int, workers: int, log=print) -> list[dict]:
-    """One row per (N, with or without a bank), the figures summed over the repetitions."""
+    """One row per (N, scene source of :data:`SOURCES`), the figures summed over the repetitions."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="bank-speed-") as tmp:
         seeds = range(episodes + 1)
         for n in ns:
             settings = BankSettings(n)
-            t0 = time.perf_counter()
-            [built] = banks.build([settings], seeds, DEFAULT_MAX_ATTEMPTS, Path(tmp), workers, progress=False)
-            build_s = time.perf_counter() - t0
-            log(f"  N = {n}: bank of {built.seeds} scenes built in {build_s:.1f} s ({workers} workers)")
-            runs: dict[bool, list[dict]] = {False: [], True: []}
+            built, build_s = {}, {}
+            for source, with_tables in (("bank", False), ("bank + tables", True)):
+                folder = Path(tmp) / source.replace(" + ", "-")
+                t0 = time.perf_counter()
+                [built[source]] = banks.build(
+                    [settings], seeds, DEFAULT_MAX_ATTEMPTS, folder, workers, progress=False, with_tables=with_tables
+                )
+                build_s[source] = time.perf_counter() - t0
+                log(f"  N = {n}: {source} of {built[source].seeds} scenes built in {build_s[source]:.1f} s")
+            runs: dict[str, list[dict]] = {source: [] for source in SOURCES}
             for rep in range(reps):
-                for with_bank in (False, True):
-                    r = _run(n, episodes, built.path if with_bank else None)
-                    runs[with_bank].append(r)
-                    log(
-                        f"  N = {n}, bank {with_bank} (rep {rep + 1}/{reps}): {r['steps']} steps in {r['seconds']:.1f} s"
-                    )
-            if {r["steps"] for r in runs[False] + runs[True]} != {runs[False][0]["steps"]}:
-                raise AssertionError(f"N = {n}: the episodes with and without the bank differ")
-            lookup = lookup_us(settings, built.path, seeds)
-            for with_bank, rs in runs.items():
+                for source in SOURCES:
+                    r = _run(n, episodes, built[source].path if source in built else None)
+                    runs[source].append(r)
+                    log(f"  N = {n}, {source} (rep {rep + 1}/{reps}): {r['steps']} steps in {r['seconds']:.1f} s")
+            if len({r["steps"] for rs in runs.values() for r in rs}) != 1:
+                raise AssertionError(f"N = {n}: the episodes of the scene sources differ")
+            for source, rs in runs.items():
                 steps, seconds = sum(r["steps"] for r in rs), sum(r["seconds"] for r in rs)
                 cpu = sum(r["cpu_seconds"] for r in rs)
+                b = built.get(source)
                 rows.append(
                     {
                         "n": n,
-                        "bank": with_bank,
+                        "source": source,
                         "steps_per_s": steps / seconds,
                         "steps_per_cpu_s": steps / cpu,
                         "episodes_per_s": sum(r["episodes"] for r in rs) / seconds,
                         "reset_ms": float(np.mean([r["reset_ms"] for r in rs])),
                         "step_ms": float(np.mean([r["step_ms"] for r in rs])),
-                        "lookup_us": lookup if with_bank else None,
-                        "build_ms_per_scene": 1e3 * build_s / built.seeds if with_bank else None,
-                        "bank_kb": built.path.stat().st_size / 1e3 if with_bank else None,
+                        "lookup_us": lookup_us(settings, b.path, seeds) if b else None,
+                        "build_ms_per_scene": 1e3 * build_s[source] / b.seeds if b else None,
+                        "kb_per_scene": b.path.stat().st_size / 1e3 / b.seeds if b else None,
                     }
                 )
     return rows
 
 
 def speed_table(rows: list[dict]):
-    """The Markdown table: steps/s, speed-up, reset and step CPU, the bank's lookup and build cost."""
-    base = {r["n"]: r for r in rows if not r["bank"]}
+    """The Markdown table: steps/s, speed-up, reset and step CPU, the bank's lookup, build cost and size."""
+    base = {r["n"]: r for r in rows if r["source"] == "sampled"}
     head = [
         "N",
         "scenes",
@@ -117,11 +125,12 @@ def speed_table(rows: list[dict]):
         "step (ms)",
         "lookup (µs)",
         "build (ms/scene)",
+        "file (kB/scene)",
     ]
     body = [
         [
             r["n"],
-            "bank" if r["bank"] else "sampled",
+            r["source"],
             f"{r['steps_per_s']:.0f}",
             f"{r['steps_per_s'] / base[r['n']]['steps_per_s']:.2f}x",
             f"{r['steps_per_cpu_s']:.0f}",
@@ -129,8 +138,10 @@ def speed_table(rows: list[dict]):
             f"{r['episodes_per_s']:.1f}",
             f"{r['reset_ms']:.2f}",
             f"{r['step_ms']:.2f}",
-            f"{r['lookup_us']:.0f}" if r["lookup_us"] is not None else "",
-            f"{r['build_ms_per_scene']:.1f}" if r["build_ms_per_scene"] is not None else "",
+            *(
+                f"{r[k]:{fmt}}" if r[k] is not None else ""
+                for k, fmt in (("lookup_us", ".0f"), ("build_ms_per_scene", ".1f"), ("kb_per_scene", ".2f"))
+            ),
         ]
         for r in rows
     ]
@@ -141,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n-objects", nargs="+", type=int, default=[12, 20])
     ap.add_argument("--episodes", type=int, default=200, help="episodes per run (the bank holds seeds 0..E)")
-    ap.add_argument("--reps", type=int, default=2, help="alternating runs with and without the bank")
+    ap.add_argument("--reps", type=int, default=2, help="alternating runs of the three scene sources")
     ap.add_argument("--workers", type=int, default=2, help="processes building the bank")
     args = ap.parse_args(argv)
     rows = measure(args.n_objects, args.episodes, args.reps, args.workers)

@@ -12,7 +12,7 @@ motion, TAMP, floor), ``benchmarks/throughput.py`` (steps/s, episodes/s, RSS),
 ``benchmarks/backends.py`` (bench episodes/s: serial, process pool, Ray),
 ``benchmarks/profile_task.py`` (cProfile split of a planned task) and
 ``benchmarks/physics_speed.py`` (the real-time factor of ``motion="physics"`` at N = 20),
-``benchmarks/bank_speed.py`` (one geometric env with and without a scene bank),
+``benchmarks/bank_speed.py`` (one geometric env with and without scene banks),
 ``benchmarks/training_speed.py`` (``dual-retrieval train`` steps/s) and
 ``benchmarks/learning.py`` (the shipped learned allocator against the planners). The
 last two need the ``rl`` extra and are skipped without it.
@@ -259,8 +259,9 @@ def main(argv=None) -> int:
         emit(
             "Scene banks: one geometric env with and without a bank",
             "Random masked actions, each episode reset with a new seed (`benchmarks/bank_speed.py`): a bank of "
-            "the seeds built in a temporary directory against sampling every scene; the episodes are checked equal. "
-            "Reset and step are mean CPU ms; lookup is the bank's part of a reset alone.",
+            "the seeds built in a temporary directory, and one keeping the scenes' T-graph tables "
+            "(`dual-retrieval bank build --tables`), against sampling every scene; the episodes are checked equal. "
+            "Reset and step are mean CPU ms; lookup is the bank's part of a reset alone; file is the bank's size.",
             bank_speed.speed_table(rows),
         )
 

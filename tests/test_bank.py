@@ -7,6 +7,8 @@ never into the user cache.
 from __future__ import annotations
 
 import ast
+import dataclasses
+import json
 import warnings
 from pathlib import Path
 
@@ -18,11 +20,15 @@ from gymnasium.utils.env_checker import data_equivalence
 import dual_retrieval_env
 from baselines import banks
 from baselines.cli import main
+from dual_retrieval_env import tgraph
 from dual_retrieval_env.bank import settings as bank_settings
 from dual_retrieval_env.bank.build import sample_bank, sample_entry, update
 from dual_retrieval_env.bank.settings import BANKS_ENV, SAMPLING_CODE, BankSettings, bank_dir
 from dual_retrieval_env.bank.source import BankWarning
 from dual_retrieval_env.bank.store import BankError, SceneBank, read
+from dual_retrieval_env.tgraph import graph as tgraph_graph
+from dual_retrieval_env.tgraph import tables as tgraph_tables
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY
 from dual_retrieval_env.world.scene import DEFAULT_MAX_ATTEMPTS
 
 N = 6
@@ -287,3 +293,119 @@ def test_a_damaged_bank_is_rebuilt_and_listed_as_damaged(tmp_path, capsys):
     assert "2 scenes (2 new)" in capsys.readouterr().out
     [f] = banks.listing(tmp_path)
     assert f.current
+
+
+# -- banks that keep the scenes' T-graph tables ---------------------------------------
+
+
+def _same_tables(a, b, where: str = "tables") -> None:
+    """Field for field, array for array (dtype, shape, layout and values), the memo aside."""
+    if isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray) and (a.dtype, a.shape) == (b.dtype, b.shape), where
+        assert a.flags.c_contiguous == b.flags.c_contiguous and np.array_equal(a, b), where
+    elif isinstance(a, tuple):
+        assert isinstance(b, tuple) and len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b)):
+            _same_tables(x, y, f"{where}[{k}]")
+    elif dataclasses.is_dataclass(a):
+        for f in dataclasses.fields(a):
+            if f.name != "_memo":
+                _same_tables(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    else:
+        assert a == b, where
+
+
+@pytest.mark.parametrize(
+    "n, shelf",
+    [(6, None), (12, None), (20, None), (70, {"width": 2.2})],  # 70 objects: two words per set
+)
+def test_provided_tables_are_those_the_tgraph_builds(n, shelf):
+    env = gym.make("DualRetrieval-v0", n_objects=n, max_objects=n, motion="geometric", shelf=shelf)
+    for seed in range(3):
+        env.reset(seed=seed)
+        base = env.unwrapped.scene.base
+        built_tables = tgraph_tables.view(base, DEFAULT_GEOMETRY)[0]
+        arrays = tgraph_tables.tables_arrays(built_tables)
+        shapes = tgraph_tables.array_shapes(n, base.num_robots, DEFAULT_GEOMETRY)
+        assert {k: (a.shape, a.dtype) for k, a in arrays.items()} == shapes
+        tgraph.clear_caches()
+        tgraph_tables.provide(base, DEFAULT_GEOMETRY, {k: a.copy() for k, a in arrays.items()})
+        given = tgraph_tables.view(base, DEFAULT_GEOMETRY)[0]
+        assert given is not built_tables
+        _same_tables(given, built_tables)
+
+
+@pytest.fixture
+def built_with_tables(built):
+    return update(bank_dir() / BankSettings(N).filename(), built.with_tables())
+
+
+def test_a_bank_with_tables_gives_the_episodes_of_sampling_and_sweeps_nothing(built_with_tables, monkeypatch):
+    assert read(bank_dir() / BankSettings(N).filename()).tables is not None
+    sweeps, counted = tgraph_graph.sweeps, []
+    monkeypatch.setattr(tgraph_graph, "sweeps", lambda *a: counted.append(a) or sweeps(*a))
+    with_bank, without = make(), make(None)
+    for seed in SEEDS:
+        tgraph.clear_caches()
+        a = episode(with_bank, seed)
+        assert a[0] == "bank" and counted == [], f"seed {seed}: the bank's reset swept its geometry"
+        tgraph.clear_caches()
+        b = episode(without, seed)
+        assert counted, "sampling sweeps (the count works)"
+        counted.clear()
+        assert a[1] == b[1] and data_equivalence(a[2], b[2]), f"seed {seed}: the episodes differ"
+
+
+def test_merging_keeps_tables_and_computes_the_missing_ones(built):
+    s = BankSettings(N)
+    more, _ = sample_bank(s, [7, 5], DEFAULT_MAX_ATTEMPTS, with_tables=True)
+    assert more.tables is not None and built.tables is None
+    for merged in (built.merged(more), more.merged(built)):
+        assert merged.seeds.tolist() == [0, 1, 2, 3, 5, 7]
+        whole = _tampered(merged).with_tables()  # every row's tables computed afresh
+        for name, a in merged.tables.items():
+            assert np.array_equal(a, whole.tables[name]), name
+
+
+def test_a_bank_missing_or_misshaping_a_table_array_is_refused(built_with_tables, tmp_path):
+    path = tmp_path / "bank.npz"
+    built_with_tables.save(path)
+    assert SceneBank.load(path).tables.keys() == set(tgraph_tables.ARRAYS)
+    with np.load(path) as f:
+        arrays = dict(f)
+    tampered = {**arrays, "tables_dev": arrays["tables_dev"] + 1e-9}
+    np.savez(path, **tampered)
+    with pytest.raises(BankError, match="checksum"):
+        SceneBank.load(path)
+    np.savez(path, **{k: a for k, a in arrays.items() if k != "tables_hop"})
+    with pytest.raises(BankError, match="checksum"):  # the checksum covers the tables
+        SceneBank.load(path)
+    # A record that promises tables the file lacks (its checksum otherwise right).
+    plain = _tampered(built_with_tables)
+    meta = {**plain.meta(), "tables": True}
+    np.savez(path, meta=np.array(json.dumps(meta)), **plain.arrays())
+    with pytest.raises(BankError, match="0 of 11 table arrays"):
+        SceneBank.load(path)
+    bad = dataclasses.replace(built_with_tables, tables={**built_with_tables.tables, "back": np.zeros((4, 1))})
+    bad.save(path)
+    with pytest.raises(BankError, match="tables back has shape"):
+        SceneBank.load(path)
+
+
+def test_cli_builds_a_bank_with_tables_and_keeps_them(tmp_path, capsys):
+    d = ["--dir", str(tmp_path), "--no-progress"]
+    assert main(["bank", "build", "--n-objects", "6", "--seeds", "2", *d]) == 0
+    [f] = banks.listing(tmp_path)
+    assert f.bank.tables is None
+    # Every seed held: --tables adds the tables alone.
+    assert main(["bank", "build", "--n-objects", "6", "--seeds", "2", "--tables", *d]) == 0
+    assert "2 scenes (0 new)" in capsys.readouterr().out
+    [f] = banks.listing(tmp_path)
+    assert f.bank.tables is not None and len(f.bank.tables["walls"]) == 2
+    # Seeds added without --tables get theirs too.
+    assert main(["bank", "build", "--n-objects", "6", "--seeds", "4", *d]) == 0
+    [f] = banks.listing(tmp_path)
+    assert len(f.bank) == 4 and len(f.bank.tables["walls"]) == 4
+    assert main(["bank", "info", "--dir", str(tmp_path)]) == 0
+    assert "current, with tables" in capsys.readouterr().out
+    assert episode(make(tmp_path), 3)[0] == "bank"

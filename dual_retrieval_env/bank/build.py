@@ -30,8 +30,11 @@ def sample_entry(settings: BankSettings, seed: int, max_attempts: int) -> BankEn
     return BankEntry(int(seed), scene, attempts, before, rng.bit_generator.state)
 
 
-def sample_bank(settings: BankSettings, seeds: Iterable[int], max_attempts: int) -> tuple[SceneBank, list[int]]:
-    """A bank of these seeds' scenes, and the seeds for which every draw failed (not in the bank)."""
+def sample_bank(
+    settings: BankSettings, seeds: Iterable[int], max_attempts: int, with_tables: bool = False
+) -> tuple[SceneBank, list[int]]:
+    """A bank of these seeds' scenes (and their T-graph tables, ``with_tables``), and the
+    seeds for which every draw failed (not in the bank)."""
     entries, failed = [], []
     for seed in seeds:
         entry = sample_entry(settings, seed, max_attempts)
@@ -39,7 +42,8 @@ def sample_bank(settings: BankSettings, seeds: Iterable[int], max_attempts: int)
             failed.append(int(seed))
         else:
             entries.append(entry)
-    return SceneBank.from_entries(settings, settings.key(), settings.fingerprint(), entries), failed
+    bank = SceneBank.from_entries(settings, settings.key(), settings.fingerprint(), entries)
+    return (bank.with_tables() if with_tables else bank), failed
 
 
 def update(path: Path, bank: SceneBank) -> SceneBank:

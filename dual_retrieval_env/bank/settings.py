@@ -36,7 +36,7 @@ from dual_retrieval_env.world.scene import (
 __all__ = ["BANKS_ENV", "FORMAT_VERSION", "SAMPLING_CODE", "BankSettings", "bank_dir", "code_digest"]
 
 #: Version of the bank file format; part of every key.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 #: Environment variable naming the directory of banks (default: :func:`bank_dir`).
 BANKS_ENV = "DUAL_RETRIEVAL_BANKS"
 #: The package's files and folders whose code decides which scene a seed gives.

@@ -4,7 +4,8 @@ A bank serves ``reset(seed=k)`` only when it holds seed k, was built with the en
 settings by this code (its key, :meth:`~dual_retrieval_env.bank.settings.BankSettings.key`),
 the scene took no more draws than the env allows, and a fresh ``np_random(k)`` starts
 where the bank's did. Then the scene and the generator's state afterwards are exactly
-those of sampling. Otherwise the env samples, and a bank that cannot be used for a
+those of sampling, and a bank that keeps the scenes' T-graph tables hands the scene's
+to the T-graph, so the reset sweeps nothing. Otherwise the env samples, and a bank that cannot be used for a
 reason other than a missing file or seed says why in a :class:`BankWarning`.
 """
 
@@ -17,6 +18,8 @@ import numpy as np
 
 from dual_retrieval_env.bank import store
 from dual_retrieval_env.bank.settings import BankSettings, bank_dir
+from dual_retrieval_env.tgraph import tables
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY
 from dual_retrieval_env.world.scene import DEFAULT_MAX_ATTEMPTS, Scene
 
 __all__ = ["AUTO", "BankSource", "BankWarning"]
@@ -88,6 +91,9 @@ class BankSource:
     def lookup(self, seed: int, rng: np.random.Generator) -> Scene | None:
         """The bank's scene of ``seed``, leaving ``rng`` as sampling it would; None (``rng`` untouched) if none.
 
+        A bank that keeps T-graph tables provides the scene's
+        (:func:`~dual_retrieval_env.tgraph.tables.provide`).
+
         Args:
             seed: The reset's seed.
             rng: The env's ``np_random``, freshly seeded with ``seed``.
@@ -114,6 +120,8 @@ class BankSource:
         except ValueError as e:
             return _refuse(f"scene bank {path} holds an invalid scene for seed {seed} ({e}); sampling instead")
         rng.bit_generator.state = bank.after(i)
+        if bank.tables is not None:
+            tables.provide(scene, DEFAULT_GEOMETRY, bank.scene_tables(i))
         return scene
 
 

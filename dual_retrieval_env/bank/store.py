@@ -16,6 +16,16 @@ read without pickle:
 | ``target`` | (K,), int64 | the target's index |
 | ``attempts`` | (K,), int64 | draws the scene took (>= 1) |
 | ``rng`` | (K, 8), uint64 | :data:`RNG_COLUMNS`: PCG64 state before and after sampling |
+| ``tables_<name>`` | (K, ...) | optional (``meta["tables"]``): each scene's T-graph tables |
+
+With ``tables`` (``dual-retrieval bank build --tables``), the bank also keeps each
+scene's T-graph tables, one array per name of
+:data:`dual_retrieval_env.tgraph.tables.ARRAYS` (shapes:
+:func:`~dual_retrieval_env.tgraph.tables.array_shapes`), so a reset from it sweeps no
+corridor: it hands them to the T-graph (:func:`~dual_retrieval_env.tgraph.tables.provide`).
+They are what the T-graph computes for the scene, float for float, so the episodes
+are the same either way. They make the file 30-40 times larger (16 kB a scene at
+N = 12 against 0.5 kB: ``python -m benchmarks.bank_speed`` prints each bank's size).
 
 ``checksum`` hashes the other arrays, so a damaged file is refused, never read as
 other scenes.
@@ -23,6 +33,7 @@ other scenes.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -37,15 +48,19 @@ from typing import Any
 import numpy as np
 
 from dual_retrieval_env.bank.settings import FORMAT_VERSION, BankSettings
+from dual_retrieval_env.tgraph import tables
+from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY
 from dual_retrieval_env.world.scene import Scene, SceneObject
 
-__all__ = ["ARRAYS", "RNG_COLUMNS", "BankEntry", "BankError", "SceneBank", "read"]
+__all__ = ["ARRAYS", "RNG_COLUMNS", "TABLES_PREFIX", "BankEntry", "BankError", "SceneBank", "read"]
 
 #: The arrays of a bank file besides ``meta``, in checksum order.
 ARRAYS = ("seeds", "objects", "target", "attempts", "rng")
 #: The columns of ``rng``: the 128-bit PCG64 ``state`` and ``inc`` as high and low
 #: 64 bits, before sampling, then after it with the buffered 32 bits.
 RNG_COLUMNS = ("state_hi", "state_lo", "inc_hi", "inc_lo", "after_hi", "after_lo", "has_uint32", "uinteger")
+#: The file names of the table arrays: this prefix and a name of ``tgraph.tables.ARRAYS``.
+TABLES_PREFIX = "tables_"
 _MASK = (1 << 64) - 1
 
 
@@ -72,7 +87,7 @@ def _rng_row(before: dict[str, Any], after: dict[str, Any]) -> list[int]:
 
 def _checksum(arrays: dict[str, np.ndarray]) -> str:
     h = hashlib.blake2b(digest_size=16)
-    for name in ARRAYS:
+    for name in (*ARRAYS, *(TABLES_PREFIX + t for t in tables.ARRAYS if TABLES_PREFIX + t in arrays)):
         a = np.ascontiguousarray(arrays[name])
         h.update(f"{name}{a.dtype.str}{a.shape}".encode() + a.tobytes())
     return h.hexdigest()
@@ -87,6 +102,8 @@ class SceneBank:
         key: :meth:`BankSettings.key` of the code that sampled them.
         fingerprint: :meth:`BankSettings.fingerprint` of that code (for ``bank info``).
         seeds, objects, target, attempts, rng: The arrays of the module docs.
+        tables: Each scene's T-graph tables by name of ``tgraph.tables.ARRAYS``,
+            scene first, or None when the bank keeps none.
     """
 
     settings: BankSettings
@@ -97,6 +114,7 @@ class SceneBank:
     target: np.ndarray
     attempts: np.ndarray
     rng: np.ndarray
+    tables: dict[str, np.ndarray] | None = None
 
     @classmethod
     def from_entries(
@@ -136,6 +154,23 @@ class SceneBank:
         objects = tuple(SceneObject(*row) for row in self.objects[i].tolist())
         return Scene(self.settings.shelf, self.settings.robots, objects, int(self.target[i]))
 
+    def with_tables(self) -> SceneBank:
+        """This bank keeping each scene's T-graph tables too (itself if it does already)."""
+        if self.tables is not None:
+            return self
+        n, r = self.settings.n_objects, len(self.settings.robots)
+        shapes = tables.array_shapes(n, r, DEFAULT_GEOMETRY)
+        out = {name: np.empty((len(self), *shape), dtype) for name, (shape, dtype) in shapes.items()}
+        for i in range(len(self)):
+            # A scene sampled just now has its tables cached: the sampler's acceptance test built them.
+            for name, a in tables.tables_arrays(tables.view(self.scene(i), DEFAULT_GEOMETRY)[0]).items():
+                out[name][i] = a
+        return dataclasses.replace(self, tables=out)
+
+    def scene_tables(self, i: int) -> dict[str, np.ndarray] | None:
+        """The T-graph tables of row ``i``'s scene (:func:`tgraph.tables.provide` takes them), or None."""
+        return None if self.tables is None else {name: a[i] for name, a in self.tables.items()}
+
     def before(self, i: int) -> tuple[int, int]:
         """The generator's (state, inc) before sampling row ``i``: that of a fresh ``np_random(seed)``."""
         r = self.rng[i].tolist()
@@ -150,15 +185,32 @@ class SceneBank:
     def merged(self, other: SceneBank) -> SceneBank:
         """This bank with the seeds of ``other`` it lacks (both of one key).
 
+        If either keeps tables, so does the result: the other's are computed.
+
         Raises:
             ValueError: If the banks have different keys.
         """
         if other.key != self.key:
             raise ValueError(f"cannot merge banks of keys {self.key} and {other.key}")
-        new = ~np.isin(other.seeds, self.seeds)
-        order = np.argsort(np.concatenate([self.seeds, other.seeds[new]]), kind="stable")
-        arrays = {name: np.concatenate([getattr(self, name), getattr(other, name)[new]])[order] for name in ARRAYS}
-        return SceneBank(self.settings, self.key, self.fingerprint, **arrays)
+        a, b = self, other
+        if (a.tables is None) != (b.tables is None):
+            a, b = a.with_tables(), b.with_tables()
+        new = ~np.isin(b.seeds, a.seeds)
+        order = np.argsort(np.concatenate([a.seeds, b.seeds[new]]), kind="stable")
+
+        def joined(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            return np.concatenate([x, y[new]])[order]
+
+        plain = {name: joined(getattr(a, name), getattr(b, name)) for name in ARRAYS}
+        held = None if a.tables is None else {name: joined(x, b.tables[name]) for name, x in a.tables.items()}
+        return SceneBank(self.settings, self.key, self.fingerprint, **plain, tables=held)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The file's arrays besides ``meta`` by file name (the tables' with :data:`TABLES_PREFIX`)."""
+        out = {name: getattr(self, name) for name in ARRAYS}
+        for name, a in (self.tables or {}).items():
+            out[TABLES_PREFIX + name] = a
+        return out
 
     def meta(self) -> dict[str, Any]:
         """The file's ``meta`` record."""
@@ -167,7 +219,8 @@ class SceneBank:
             "key": self.key,
             "settings": self.settings.to_dict(),
             "fingerprint": self.fingerprint,
-            "checksum": _checksum({name: getattr(self, name) for name in ARRAYS}),
+            "tables": self.tables is not None,
+            "checksum": _checksum(self.arrays()),
         }
 
     def save(self, path: str | Path) -> None:
@@ -178,7 +231,7 @@ class SceneBank:
         try:
             os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide a shared cache's banks from other users
             with os.fdopen(fd, "wb") as f:
-                np.savez(f, meta=np.array(json.dumps(self.meta())), **{name: getattr(self, name) for name in ARRAYS})
+                np.savez(f, meta=np.array(json.dumps(self.meta())), **self.arrays())
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -195,6 +248,8 @@ class SceneBank:
         try:
             with np.load(path, allow_pickle=False) as f:
                 arrays = {name: f[name] for name in ("meta", *ARRAYS)}
+                table_names = [TABLES_PREFIX + t for t in tables.ARRAYS]
+                arrays |= {name: f[name] for name in table_names if name in f.files}
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
             raise BankError(f"scene bank {path} cannot be read: {e}") from None
         try:
@@ -203,13 +258,17 @@ class SceneBank:
                 raise BankError(f"scene bank {path} has format {meta.get('format')!r}, not {FORMAT_VERSION}")
             settings = BankSettings.from_dict(meta["settings"])
             key, fingerprint, checksum = str(meta["key"]), dict(meta["fingerprint"]), meta["checksum"]
+            with_tables = bool(meta["tables"])
         except (ValueError, KeyError, TypeError, AttributeError) as e:
             if isinstance(e, BankError):
                 raise
             raise BankError(f"scene bank {path} has a malformed meta record: {e}") from None
         if checksum != _checksum(arrays):
             raise BankError(f"scene bank {path} is damaged: its arrays do not match their checksum")
-        bank = cls(settings, key, fingerprint, **arrays)
+        held = {name[len(TABLES_PREFIX) :]: arrays.pop(name) for name in table_names if name in arrays}
+        if len(held) != (len(tables.ARRAYS) if with_tables else 0):
+            raise BankError(f"scene bank {path} is damaged: it holds {len(held)} of {len(tables.ARRAYS)} table arrays")
+        bank = cls(settings, key, fingerprint, **arrays, tables=held or None)
         bank._check(path)
         return bank
 
@@ -222,6 +281,13 @@ class SceneBank:
             a = getattr(self, name)
             if a.shape != shape or a.dtype.kind != kinds[name]:
                 raise BankError(f"scene bank {path}: {name} has shape {a.shape} ({a.dtype}), expected {shape}")
+        if self.tables is not None:
+            for name, (shape, dtype) in tables.array_shapes(n, len(self.settings.robots), DEFAULT_GEOMETRY).items():
+                a = self.tables[name]
+                if a.shape != (k, *shape) or a.dtype != dtype:
+                    raise BankError(
+                        f"scene bank {path}: tables {name} has shape {a.shape} ({a.dtype}), expected {(k, *shape)}"
+                    )
         if k and (np.any(np.diff(self.seeds) <= 0) or self.seeds[0] < 0):
             raise BankError(f"scene bank {path}: seeds are not strictly increasing non-negative integers")
 

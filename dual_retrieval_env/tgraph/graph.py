@@ -27,6 +27,7 @@ __all__ = [
     "OBJECT_COST",
     "build",
     "entry_points",
+    "pair_indices",
     "robot_node",
     "sweeps",
     "wall_clear_pairs",
@@ -66,7 +67,7 @@ def geometry_of(scene: Scene) -> Scene:
 
 def _pair_sweep(scene: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
     """(i, j, length, hits, walls) of every object-object corridor of ``scene`` (uncached)."""
-    i, j = _pairs(scene.n_objects)
+    i, j = pair_indices(scene.n_objects)
     pos, r = scene.positions, scene.radii
     gz = corridor.grasp_heights(scene, geometry)
     p, q = pos[i], pos[j]
@@ -78,7 +79,7 @@ def _pair_sweep(scene: Scene, geometry: ArmGeometry) -> tuple[np.ndarray, ...]:
 
 
 @functools.lru_cache(maxsize=128)
-def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+def pair_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
     """``np.triu_indices(n, k=1)``, read-only: every pair i < j of n objects (built once per n)."""
     i, j = np.triu_indices(n, k=1)
     i.flags.writeable = j.flags.writeable = False

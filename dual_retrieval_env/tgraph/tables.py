@@ -12,6 +12,11 @@ just two sets, the present objects and each robot's failed ones (:class:`State`)
 and the answers of the queries on it are memoised here, keyed by those sets
 (:meth:`Tables.memo`): every state of an episode, of a plan's replay and of a
 policy's search tree shares one :class:`Tables`.
+
+A geometry's tables can also be stored and handed back: :func:`tables_arrays` gives
+them as fixed-shape arrays (:func:`array_shapes`), and :func:`provide` hands such
+arrays in, so that the geometry's next view assembles them instead of sweeping (a
+scene bank built with ``--tables`` does this for every scene it gives).
 """
 
 from __future__ import annotations
@@ -22,12 +27,23 @@ from types import ModuleType
 
 import numpy as np
 
-from dual_retrieval_env.tgraph import graph, hops, sets
+from dual_retrieval_env.tgraph import entry_fan, graph, hops, sets
 from dual_retrieval_env.tgraph.corridor import ArmGeometry, in_reach
 from dual_retrieval_env.world.memo import scene_cache
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["RobotTables", "State", "Tables", "state_kernels", "view"]
+__all__ = [
+    "ARRAYS",
+    "PROVIDED_LIMIT",
+    "RobotTables",
+    "State",
+    "Tables",
+    "array_shapes",
+    "provide",
+    "state_kernels",
+    "tables_arrays",
+    "view",
+]
 
 #: Answers memoised per query kind and geometry before the memo starts afresh.
 MEMO_LIMIT = 8192
@@ -137,29 +153,111 @@ def _state(scene: Scene) -> State:
     return State(((1 << scene.n_objects) - 1) ^ sets.from_indices(scene.removed), tuple(failed))
 
 
+#: The arrays of :meth:`Tables.arrays`, each of one shape for every geometry of N
+#: objects and R robots (:func:`array_shapes`).
+ARRAYS = ("walls", "pair_blk", "pair_len", "reach", "usable", "hits", "dev", "hop", "grasp", "entries", "back")
+#: Tables handed in ready-made (:func:`provide`), taken by their geometry's next build.
+_PROVIDED: dict[tuple[Scene, ArmGeometry], dict[str, np.ndarray]] = {}
+#: Provided tables kept at most (a reset provides one and views it at once).
+PROVIDED_LIMIT = 8
+
+
+def array_shapes(n: int, num_robots: int, geometry: ArmGeometry) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The shape and dtype of each of :data:`ARRAYS` for ``n`` objects and ``num_robots`` robots.
+
+    P = n (n - 1) / 2 object pairs (``np.triu_indices(n, 1)`` order), W words per set,
+    F entry directions of ``geometry``'s fan.
+    """
+    p, w, f, r = n * (n - 1) // 2, sets.words(n), len(entry_fan.directions(geometry)[0]), num_robots
+    u8, b, f8 = np.dtype(np.uint64), np.dtype(bool), np.dtype(np.float64)
+    return {
+        "walls": ((p,), b),
+        "pair_blk": ((p, w), u8),
+        "pair_len": ((p,), f8),
+        "reach": ((r, w), u8),
+        "usable": ((r, n, f), b),
+        "hits": ((r, n, f, w), u8),
+        "dev": ((r, n, f), f8),
+        "hop": ((r, n, n), b),
+        "grasp": ((r, n, n, w), u8),
+        "entries": ((n, f, 2), f8),
+        "back": ((n, f), f8),
+    }
+
+
+def tables_arrays(t: Tables) -> dict[str, np.ndarray]:
+    """A geometry's tables as the fixed-shape arrays of :func:`array_shapes` (a scene bank
+    stores them; :func:`provide` takes them back). Pairs off the walls get empty rows."""
+    (reach, _, usable, hits, dev, hop, grasp), (a, b, _, blk, length), (entries, back) = t.compiled
+    p, n = t.n * (t.n - 1) // 2, t.n
+    k = a * n - a * (a + 1) // 2 + (b - a - 1)  # each pair's position in np.triu_indices order
+    walls, pair_blk, pair_len = np.zeros(p, dtype=bool), np.zeros((p, t.w), dtype=np.uint64), np.zeros(p)
+    walls[k], pair_blk[k], pair_len[k] = True, blk, length
+    out = {"walls": walls, "pair_blk": pair_blk, "pair_len": pair_len, "reach": reach, "usable": usable}
+    return {**out, "hits": hits, "dev": dev, "hop": hop, "grasp": grasp, "entries": entries, "back": back}
+
+
+def provide(base: Scene, geometry: ArmGeometry, arrays: dict[str, np.ndarray]) -> None:
+    """Hand in the tables of ``base``'s geometry, computed elsewhere (:func:`tables_arrays`).
+
+    Its next view then assembles them instead of sweeping the geometry (unless it is
+    cached already). A scene bank provides the tables it stored for a scene it gives.
+    The arrays must be those :func:`tables_arrays` gave for this very geometry: they are
+    trusted, not checked.
+    """
+    while len(_PROVIDED) >= PROVIDED_LIMIT:
+        del _PROVIDED[next(iter(_PROVIDED))]
+    _PROVIDED[base, geometry] = arrays
+
+
 @scene_cache(maxsize=256)
 def _tables(base: Scene, geometry: ArmGeometry) -> Tables:
+    given = _PROVIDED.pop((base, geometry), None)
+    if given is not None:
+        return _from_arrays(base, given)
     swept = graph.sweeps(base, geometry)
-    n, w, fan, robots = base.n_objects, sets.words(base.n_objects), swept.fan, range(base.num_robots)
+    fan, robots = swept.fan, range(base.num_robots)
     ok = np.flatnonzero(swept.walls)
-    pair_a, pair_b = (np.ascontiguousarray(a, dtype=np.int64) for a in (swept.i[ok], swept.j[ok]))
-    pair_row = np.full((n, n), -1, dtype=np.int64)
-    pair_row[pair_a, pair_b] = pair_row[pair_b, pair_a] = np.arange(len(ok))
-    pairs = (pair_a, pair_b, pair_row, sets.pack(swept.hits[ok]), np.ascontiguousarray(swept.length[ok]))
-    reach = [sets.from_bools(in_reach(base, r, geometry)) for r in robots]
-    reach_any = 0
-    for mask in reach:
-        reach_any |= mask
-    # Every robot's tables stacked (robot first), as the plan kernels take them.
-    stack = (
-        np.array([sets.to_words(mask, w) for mask in reach]),
+    w = sets.words(base.n_objects)
+    return _assemble(
+        base,
+        swept.i[ok],
+        swept.j[ok],
+        sets.pack(swept.hits[ok]),
+        swept.length[ok],
+        # Every robot's tables stacked (robot first), as the plan kernels take them.
+        np.array([sets.to_words(sets.from_bools(in_reach(base, r, geometry)), w) for r in robots]),
         np.array([fan.by_robot[r] & fan.walls for r in robots]),
         sets.pack(np.array([fan.robot_hits(r) for r in robots])),
         np.array([graph.yaw_devs(base, r, geometry) for r in robots]),
         np.array([hops.hop_table(base, r, geometry) for r in robots]),
         np.array([hops.hop_grasp_hits(base, r, geometry) for r in robots]),
+        fan.entries,
+        fan.back,
     )
-    back = np.ascontiguousarray(fan.back)
+
+
+def _from_arrays(base: Scene, a: dict[str, np.ndarray]) -> Tables:
+    """The tables of :func:`tables_arrays`' arrays."""
+    i, j = graph.pair_indices(base.n_objects)
+    ok = np.flatnonzero(a["walls"])
+    rest = (a[name] for name in ARRAYS[3:])
+    return _assemble(base, i[ok], j[ok], a["pair_blk"][ok], a["pair_len"][ok], *rest)
+
+
+def _assemble(base: Scene, pair_a, pair_b, pair_blk, pair_len, reach, usable, hits, dev, hop, grasp, entries, back):
+    """The :class:`Tables` of a geometry's wall-clear pairs (a < b, index order) and its stacked robot tables."""
+    n, w = base.n_objects, sets.words(base.n_objects)
+    pair_a, pair_b = (np.ascontiguousarray(x, dtype=np.int64) for x in (pair_a, pair_b))
+    pair_row = np.full((n, n), -1, dtype=np.int64)
+    pair_row[pair_a, pair_b] = pair_row[pair_b, pair_a] = np.arange(len(pair_a))
+    pairs = (pair_a, pair_b, pair_row, np.ascontiguousarray(pair_blk), np.ascontiguousarray(pair_len))
+    stack = tuple(np.ascontiguousarray(x) for x in (reach, usable, hits, dev, hop, grasp))
+    reach_sets = [sets.from_words(words) for words in stack[0]]
+    reach_any = 0
+    for mask in reach_sets:
+        reach_any |= mask
+    back = np.ascontiguousarray(back)
     return Tables(
         n=n,
         num_robots=base.num_robots,
@@ -169,8 +267,8 @@ def _tables(base: Scene, geometry: ArmGeometry) -> Tables:
         pair_len=pairs[4],
         pair_blk=pairs[3],
         pair_row=pair_row,
-        entries=fan.entries,
+        entries=entries,
         back=back,
-        robots=tuple(RobotTables(reach[r], *(a[r] for a in stack)) for r in robots),
-        compiled=((stack[0], sets.to_words(reach_any, w), *stack[1:]), pairs, (fan.entries, back)),
+        robots=tuple(RobotTables(reach_sets[r], *(x[r] for x in stack)) for r in range(base.num_robots)),
+        compiled=((stack[0], sets.to_words(reach_any, w), *stack[1:]), pairs, (entries, back)),
     )
