@@ -91,7 +91,7 @@ def _full(n, w):
     return out
 
 
-@jit
+@inline
 def _first_edges(n, present, keep, failed, usable, hits):
     """Objects in ``keep`` and not ``failed`` with some usable entry clear of ``present``."""
     out = np.zeros(present.shape[0], np.uint64)
@@ -105,7 +105,7 @@ def _first_edges(n, present, keep, failed, usable, hits):
     return out
 
 
-@jit
+@inline
 def _hop_row(u, n, present, keep, pair_row, pair_blk, hop, grasp, out):
     """The hops out of vacated spot u: a clear corridor, a wrist that holds the hop, and a
     clear forearm at the grasp of a present object."""
@@ -197,7 +197,7 @@ def strict_entries(n, present, usable, hits, dev):
     return out
 
 
-@jit
+@inline
 def _entry_choice(o, present, in_state, usable, hits, dev):
     """The entry direction into ``o`` of a robot edge: the lexicographic minimum over its
     usable directions of (blockers left, yaw deviation, the state's blockers, index);
@@ -213,13 +213,13 @@ def _entry_choice(o, present, in_state, usable, hits, dev):
     return best_k, best_left
 
 
-@jit
-def _clearable(blockers, present, removable, goal, target, left):
+@inline
+def _clearable(blockers, present, fixed, goal, target, left):
     """Fill ``left`` with the blockers still present; whether the corridor can be cleared
-    (nobody's blocker, the goal or the target left makes it not)."""
+    (a ``fixed`` object, nobody's to remove, the goal or the target left makes it not)."""
     for i in range(left.shape[0]):
         left[i] = blockers[i] & present[i]
-    return _disjoint(left, ~removable) and not _has(left, goal) and not _has(left, target)
+    return _disjoint(left, fixed) and not _has(left, goal) and not _has(left, target)
 
 
 @jit
@@ -255,17 +255,18 @@ def search_costs(
     costs = np.full((n + num_robots, n + num_robots), np.inf)
     entries = np.full(n, -1, np.int64)
     left = np.empty(present.shape[0], np.uint64)
+    fixed = ~removable  # once here, not per corridor: a numpy expression allocates
     for o in range(n):
         k, count = _entry_choice(o, present, in_state, usable, hits, dev)
         if k < 0 or _has(stuck, o) or _has(failed, o):
             continue
-        if _clearable(hits[o, k], present, removable, goal, target, left):
+        if _clearable(hits[o, k], present, fixed, goal, target, left):
             entries[o] = k
             cost = 1.0 if _has(present, o) else 0.0
             costs[src, o] = back[o, k] + object_cost * (0.5 * cost + count)
     for e in range(pair_a.shape[0]):
         a, b = pair_a[e], pair_b[e]
-        if _has(stuck, a) or _has(stuck, b) or not _clearable(pair_blk[e], present, removable, goal, target, left):
+        if _has(stuck, a) or _has(stuck, b) or not _clearable(pair_blk[e], present, fixed, goal, target, left):
             continue
         cost_a = 1.0 if _has(present, a) else 0.0
         cost_b = 1.0 if _has(present, b) else 0.0
@@ -506,6 +507,36 @@ def _team_access(present, failed, arms, pairs, n):
     return out
 
 
+@inline
+def _picks_directly(o, present, failed, arms):
+    """Whether some robot can pick present object ``o`` along an entry direction of its fan
+    (a first edge of :func:`access`): then ``o`` is in the team's access."""
+    reach, _, usable, hits, _, _, _ = arms
+    if not _has(present, o):
+        return False
+    for r in range(reach.shape[0]):
+        if not _has(reach[r], o) or _has(failed[r], o):
+            continue
+        for k in range(usable.shape[2]):
+            if usable[r, o, k] and _disjoint(hits[r, o, k], present):
+                return True
+    return False
+
+
+@inline
+def _first_accessible(remaining, left, present, failed, arms, pairs, n):
+    """The index of the first of ``remaining[:left]`` some robot can pick (-1: none) and the
+    team's access, which the lookahead needs when none can be picked (when the first one
+    is picked along its entry fan, the access is not computed: ``present`` stands in)."""
+    if left and _picks_directly(remaining[0], present, failed, arms):
+        return 0, present  # the first in order is accessible: no need to know who else is
+    acc = _team_access(present, failed, arms, pairs, n)
+    for i in range(left):
+        if _has(acc, remaining[i]):
+            return i, acc
+    return -1, acc
+
+
 @jit
 def _replay(robot, state, failed, order, arms, pairs, fan, positions, target, object_cost):
     """Replay ``order`` by accessibility (:func:`dual_retrieval_env.tgraph.blockers.relocation_plan`'s
@@ -519,12 +550,7 @@ def _replay(robot, state, failed, order, arms, pairs, fan, positions, target, ob
     while _has(present, target):
         if count >= limit:
             return plan[:count], False
-        acc = _team_access(present, failed, arms, pairs, n)
-        pick = -1
-        for i in range(left):
-            if _has(acc, remaining[i]):
-                pick = i
-                break
+        pick, acc = _first_accessible(remaining, left, present, failed, arms, pairs, n)
         if pick >= 0:
             nxt = remaining[pick]
             for i in range(pick, left - 1):
