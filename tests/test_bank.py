@@ -409,3 +409,15 @@ def test_cli_builds_a_bank_with_tables_and_keeps_them(tmp_path, capsys):
     assert main(["bank", "info", "--dir", str(tmp_path)]) == 0
     assert "current, with tables" in capsys.readouterr().out
     assert episode(make(tmp_path), 3)[0] == "bank"
+
+
+def test_a_bank_row_that_is_no_valid_scene_warns_and_that_seed_samples(built, banks_dir):
+    objects = built.objects.copy()
+    objects[1, 1, :2] = objects[1, 0, :2]  # seed 1: two objects on one spot
+    tampered = _tampered(built, objects=objects)
+    assert tampered.valid.tolist() == [True, False, True, True]
+    tampered.save(banks_dir / BankSettings(N).filename())
+    env = make()
+    assert episode(env, 0)[0] == "bank"
+    with pytest.warns(BankWarning, match="invalid scene for seed 1 .*overlap"):
+        assert episode(env, 1)[0] == "sampled"

@@ -10,7 +10,7 @@ import pytest
 
 from dual_retrieval_env import tgraph
 from dual_retrieval_env.sampling import sample_scene_with_attempts
-from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, Shelf, check_scene
+from dual_retrieval_env.world.scene import DEFAULT_ROBOTS, Scene, SceneObject, Shelf, check_scene, valid_scenes
 
 GOOD = {
     "shelf": {"width": 1.1, "depth": 0.5, "height": 0.85},
@@ -159,3 +159,44 @@ def test_pickle_keeps_the_fields_and_drops_the_caches():
     assert (back.removed, back.failed, back.objects) == (scene.removed, scene.failed, scene.objects)
     assert "base" not in back.__dict__ and (back.positions == scene.positions).all()
     assert len(pickle.dumps(scene)) < 1200
+
+
+def test_scenes_checked_at_once_are_those_scene_accepts():
+    rng = np.random.default_rng(0)
+    shelf = Shelf()
+    rows, targets = [], []
+    for k in range(60):
+        scene = Scene.sample(8, rng)
+        a = np.array([(o.x, o.y, o.radius, o.height) for o in scene.objects])
+        t = scene.target
+        # One fault a row at most (every fifth row stays valid), each a rule of check_scene.
+        fault = k % 10
+        if fault == 1:
+            a[1, :2] = a[0, :2] + [a[0, 2], 0.0]  # overlaps object 0
+        elif fault == 2:
+            a[2, 0] = shelf.width / 2  # sticks out of the side
+        elif fault == 3:
+            a[3, 1] = -0.001 + a[3, 2]  # out of the front
+        elif fault == 4:
+            a[0, 2] = -a[0, 2]
+        elif fault == 5:
+            a[4, 3] = shelf.height + 0.01
+        elif fault == 6:
+            a[5, 0] = np.nan
+        elif fault == 7:
+            t = 8
+        elif fault == 8:
+            a[6, 3] = 0.0
+        rows.append(a)
+        targets.append(t)
+    objects, target = np.array(rows), np.array(targets)
+    expected = []
+    for a, t in zip(objects, target):
+        try:
+            Scene(shelf, DEFAULT_ROBOTS, tuple(SceneObject(*row) for row in a.tolist()), int(t))
+            expected.append(True)
+        except ValueError:
+            expected.append(False)
+    assert expected.count(True) >= 12 and expected.count(False) >= 40  # both kinds are exercised
+    assert valid_scenes(shelf, DEFAULT_ROBOTS, objects, target).tolist() == expected
+    assert not valid_scenes(shelf, ((0.0, 0.1),), objects, target).any()  # a base inside the shelf

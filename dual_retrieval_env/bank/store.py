@@ -41,7 +41,7 @@ import tempfile
 import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +50,7 @@ import numpy as np
 from dual_retrieval_env.bank.settings import FORMAT_VERSION, BankSettings
 from dual_retrieval_env.tgraph import tables
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY
-from dual_retrieval_env.world.scene import Scene, SceneObject
+from dual_retrieval_env.world.scene import Scene, SceneObject, valid_scenes
 
 __all__ = ["ARRAYS", "RNG_COLUMNS", "TABLES_PREFIX", "BankEntry", "BankError", "SceneBank", "read"]
 
@@ -146,13 +146,21 @@ class SceneBank:
         return i if i < len(self.seeds) and self.seeds[i] == seed else None
 
     def scene(self, i: int) -> Scene:
-        """The scene of row ``i`` (validated as every scene is).
+        """The scene of row ``i`` (validated as every scene is: :attr:`valid`).
 
         Raises:
-            ValueError: If the stored scene is not a valid scene.
+            ValueError: If the stored scene is not a valid scene (naming what is wrong).
         """
         objects = tuple(SceneObject(*row) for row in self.objects[i].tolist())
-        return Scene(self.settings.shelf, self.settings.robots, objects, int(self.target[i]))
+        if self.valid[i]:
+            return Scene.drawn(self.settings.shelf, self.settings.robots, objects, int(self.target[i]))
+        return Scene(self.settings.shelf, self.settings.robots, objects, int(self.target[i]))  # raises
+
+    @cached_property
+    def valid(self) -> np.ndarray:
+        """(K,) bool: which rows hold a scene ``Scene(...)`` accepts, checked for every row
+        at once on first use (:func:`~dual_retrieval_env.world.scene.valid_scenes`)."""
+        return valid_scenes(self.settings.shelf, self.settings.robots, self.objects, self.target)
 
     def with_tables(self) -> SceneBank:
         """This bank keeping each scene's T-graph tables too (itself if it does already)."""

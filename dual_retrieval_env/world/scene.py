@@ -66,10 +66,48 @@ def _plain_objects(objects: Any, hw: float, depth: float, height: float) -> np.n
     except AttributeError:
         return None
     a = np.array(values, dtype=float)
-    x, y, r, h = a.T
+    return a if _cylinders_ok(a, hw, depth, height) else None
+
+
+def _cylinders_ok(a: np.ndarray, hw: float, depth: float, height: float) -> np.ndarray:
+    """(...,) bool: whether every row of (..., N, 4) x, y, radius, height is a finite
+    cylinder standing inside the shelf."""
+    x, y, r, h = np.moveaxis(a, -1, 0)
     inside = (x - r >= -hw) & (x + r <= hw) & (y - r >= 0) & (y + r <= depth)
-    ok = np.isfinite(a).all() and (r > 0).all() and (h > 0).all() and (h <= height).all() and inside.all()
-    return a if ok else None
+    return np.isfinite(a).all(axis=(-2, -1)) & ((r > 0) & (h > 0) & (h <= height) & inside).all(axis=-1)
+
+
+def _overlaps(pos: np.ndarray, rad: np.ndarray, gone: list[int]) -> np.ndarray:
+    """(..., N, N) bool: which pairs of the (..., N, 2) cylinders of radii (..., N)
+    overlap, the ``gone`` ones aside (the diagonal is False)."""
+    d = np.linalg.norm(pos[..., :, None, :] - pos[..., None, :, :], axis=-1)
+    d[..., gone, :] = np.inf
+    d[..., :, gone] = np.inf
+    overlap = d < (rad[..., :, None] + rad[..., None, :]) - 1e-9
+    diagonal = np.arange(pos.shape[-2])
+    overlap[..., diagonal, diagonal] = False
+    return overlap
+
+
+def valid_scenes(shelf: Shelf, robots: Any, objects: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(K,) bool: which of K scenes (every object present, no failed pair) ``Scene(...)``
+    accepts, all checked at once.
+
+    Args:
+        shelf, robots: The scenes' layout.
+        objects: (K, N, 4) x, y, radius, height of each plain cylinder.
+        target: (K,) the targets' indices.
+    """
+    try:
+        check_layout(shelf, robots)
+    except ValueError:
+        return np.zeros(len(objects), dtype=bool)
+    ok = _cylinders_ok(objects, shelf.width / 2, shelf.depth, shelf.height) & (target >= 0)
+    ok &= target < objects.shape[1]
+    for start in range(0, len(objects), 1024):  # in chunks: (1024, N, N) distances at most
+        rows = objects[start : start + 1024]
+        ok[start : start + 1024] &= ~_overlaps(rows[..., :2], rows[..., 2], []).any(axis=(-2, -1))
+    return ok
 
 
 def _check_objects(objects: Any, hw: float, depth: float, height: float) -> None:
@@ -125,12 +163,8 @@ def check_scene(s: Any) -> None:
         _check_objects(s.objects, hw, depth, s.shelf.height)  # names the first offending field
         a = np.array([[o.x, o.y, o.radius] for o in s.objects], dtype=float)
     # Only present cylinders must not overlap (in physics a pushed one may stand on a vacated spot).
-    pos, rad = a[:, :2], a[:, 2]
-    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
     gone = [i for i in s.removed if isinstance(i, (int, np.integer)) and 0 <= i < len(s.objects)]
-    d[gone, :] = d[:, gone] = np.inf
-    overlap = d < (rad[:, None] + rad[None]) - 1e-9
-    np.fill_diagonal(overlap, False)
+    overlap = _overlaps(a[:, :2], a[:, 2], gone)
     if overlap.any():
         i, j = np.argwhere(overlap)[0]
         raise ValueError(f"objects[{i}] and objects[{j}] overlap")
