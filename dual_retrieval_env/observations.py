@@ -84,7 +84,8 @@ def encode(
         plan_member=plan_member,
         plan_length=np.array([len(p) for p in plans], f32),
         last_robot=last,
-        ee_positions=np.minimum(np.maximum(np.asarray(ee_positions, f32), -_COORD), _COORD),
+        # Clipped before the cast: a far-off robot base would overflow float32 first.
+        ee_positions=np.minimum(np.maximum(np.asarray(ee_positions, float), -_COORD), _COORD).astype(f32),
         failed=failed,
     )
     return obs  # in the order of the geometry block, then of these entries
