@@ -153,7 +153,7 @@ def _state(scene: Scene) -> State:
     return State(((1 << scene.n_objects) - 1) ^ sets.from_indices(scene.removed), tuple(failed))
 
 
-#: The arrays of :meth:`Tables.arrays`, each of one shape for every geometry of N
+#: The arrays of :func:`tables_arrays`, each of one shape for every geometry of N
 #: objects and R robots (:func:`array_shapes`).
 ARRAYS = ("walls", "pair_blk", "pair_len", "reach", "usable", "hits", "dev", "hop", "grasp", "entries", "back")
 #: Tables handed in ready-made (:func:`provide`), taken by their geometry's next build.
@@ -245,7 +245,21 @@ def _from_arrays(base: Scene, a: dict[str, np.ndarray]) -> Tables:
     return _assemble(base, i[ok], j[ok], a["pair_blk"][ok], a["pair_len"][ok], *rest)
 
 
-def _assemble(base: Scene, pair_a, pair_b, pair_blk, pair_len, reach, usable, hits, dev, hop, grasp, entries, back):
+def _assemble(
+    base: Scene,
+    pair_a: np.ndarray,
+    pair_b: np.ndarray,
+    pair_blk: np.ndarray,
+    pair_len: np.ndarray,
+    reach: np.ndarray,
+    usable: np.ndarray,
+    hits: np.ndarray,
+    dev: np.ndarray,
+    hop: np.ndarray,
+    grasp: np.ndarray,
+    entries: np.ndarray,
+    back: np.ndarray,
+) -> Tables:
     """The :class:`Tables` of a geometry's wall-clear pairs (a < b, index order) and its stacked robot tables."""
     n, w = base.n_objects, sets.words(base.n_objects)
     pair_a, pair_b = (np.ascontiguousarray(x, dtype=np.int64) for x in (pair_a, pair_b))
