@@ -150,21 +150,6 @@ def test_accessible_matches_the_robot_view():
             assert access.accessible(state, r) == reference_tgraph.accessible(state, r)
 
 
-def test_plans_and_access_in_one_call_are_the_separate_queries():
-    wide = Scene.sample(70, np.random.default_rng(0), shelf=Shelf(width=3.3), max_attempts=400)  # two words
-    for state in [s for s in STATES if s.target_present] + [wide]:
-        robots = range(state.num_robots)
-        tgraph.clear_caches()
-        together = blockers.plans_and_access(state)
-        paths = [access.access_path(state, r, o) for r in robots for o in range(state.n_objects)]
-        tgraph.clear_caches()
-        assert together == (blockers.plans(state), [access.accessible(state, r) for r in robots])
-        for path, alone in zip(
-            paths, (access.access_path(state, r, o) for r in robots for o in range(state.n_objects))
-        ):
-            assert (path is None and alone is None) or np.array_equal(path, alone)
-
-
 def test_blocker_search_matches_networkx():
     for state in STATES:
         if not state.target_present:

@@ -36,7 +36,6 @@ __all__ = [
     "approach_points",
     "entry_access",
     "rank_approaches",
-    "remember_access",
     "state_access",
 ]
 
@@ -68,18 +67,7 @@ def state_access(t: Tables, robot: int, present: int, failed: int) -> Access:
         acc, reached, first, rows = tables.state_kernels().access(
             t.n, *state, rt.reach_words, rt.usable, rt.hits, t.pair_row, t.pair_blk, rt.hop, rt.grasp
         )
-        out = remember_access(t, robot, present, failed, acc, reached, first, rows)
-    return out
-
-
-def remember_access(
-    t: Tables, robot: int, present: int, failed: int, acc: np.ndarray, reached: np.ndarray, first, rows
-) -> Access:
-    """Memoise the compiled access (:func:`~dual_retrieval_env.tgraph.state_kernels.access`'s
-    outputs) of one robot and state as :func:`state_access` answers it."""
-    out = t.memo("access")[robot, present, failed] = Access(
-        sets.from_words(acc), sets.from_words(reached), sets.from_words(first), rows
-    )
+        out = memo[key] = Access(sets.from_words(acc), sets.from_words(reached), sets.from_words(first), rows)
     return out
 
 

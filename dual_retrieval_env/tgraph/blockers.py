@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from dual_retrieval_env.tgraph import access, sets, tables
+from dual_retrieval_env.tgraph import sets, tables
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry
 from dual_retrieval_env.tgraph.graph import OBJECT_COST
 from dual_retrieval_env.tgraph.tables import State, Tables
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["blocker_order", "plans", "plans_and_access", "relocation_plan", "search_order", "strict_plan"]
+__all__ = ["blocker_order", "plans", "relocation_plan", "search_order", "strict_plan"]
 
 
 def _state_words(t: Tables, state: State) -> tuple[np.ndarray, np.ndarray]:
@@ -128,26 +128,3 @@ def plans(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[list[i
     """Every robot's relocation plan, robot 0 first."""
     t, state = tables.view(scene, geometry)
     return [list(_plan(t, r, state)) for r in range(t.num_robots)]
-
-
-def plans_and_access(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> tuple[list[list[int]], list[set[int]]]:
-    """:func:`plans` and every robot's :func:`~dual_retrieval_env.tgraph.access.accessible`,
-    robot 0 first: what the env asks after every step, in one compiled call
-    (:func:`~dual_retrieval_env.tgraph.state_kernels.state_answers`) when the state is new.
-
-    Both are memoised as :func:`plans` and ``accessible`` memoise them, so later queries
-    of the state (a policy's, the time model's access paths) find them.
-    """
-    t, state = tables.view(scene, geometry)
-    robots = range(t.num_robots)
-    known = t.memo("plan")
-    if not all((r, state) in known for r in robots):
-        present, failed = _state_words(t, state)
-        plans_, lengths, acc, reached, first, rows = tables.state_kernels().state_answers(
-            present, failed, *_geometry(t)
-        )
-        for r in robots:
-            t.memo("plan")[r, state] = tuple(plans_[r, : lengths[r]].tolist())
-            access.remember_access(t, r, state.present, state.failed[r], acc[r], reached[r], first[r], rows[r])
-    answers = [access.state_access(t, r, state.present, state.failed[r]) for r in robots]
-    return [list(_plan(t, r, state)) for r in robots], [set(sets.members(a.accessible)) for a in answers]

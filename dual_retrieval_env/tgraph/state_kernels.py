@@ -24,7 +24,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["access", "access_costs", "search_costs", "shortest", "state_answers", "view_costs"]
+__all__ = ["access", "access_costs", "search_costs", "shortest", "view_costs"]
 
 jit = numba.njit(cache=True)
 #: Small functions are inlined into their callers (numba IR), so set operations pay no calls.
@@ -636,34 +636,6 @@ def relocation_plan(robot, state, failed, arms, pairs, fan, positions, target, o
         if done:
             return plan
     return strict_plan(robot, state, failed, *geometry)
-
-
-@jit
-def state_answers(state, failed, arms, pairs, fan, positions, target, object_cost):
-    """Every robot's relocation plan (:func:`relocation_plan`) and access (:func:`access`)
-    in one state, in one call: what the env asks after every step.
-
-    Returns:
-        ``(plans, lengths, acc, reached, first, rows)``: plans (R, N), each robot's plan
-        in its first ``lengths[r]`` entries; acc, reached, first (R, W) and rows (R, N, W),
-        each robot's :func:`access`.
-    """
-    reach, _, usable, hits, _, hop, grasp = arms
-    _, _, pair_row, pair_blk, _ = pairs
-    n, w, num_robots = positions.shape[0], state.shape[0], reach.shape[0]
-    plans = np.full((num_robots, n), -1, np.int64)
-    lengths = np.zeros(num_robots, np.int64)
-    acc = np.zeros((num_robots, w), np.uint64)
-    reached = np.zeros((num_robots, w), np.uint64)
-    first = np.zeros((num_robots, w), np.uint64)
-    rows = np.zeros((num_robots, n, w), np.uint64)
-    for r in range(num_robots):
-        plan = relocation_plan(r, state, failed, arms, pairs, fan, positions, target, object_cost)
-        lengths[r] = plan.shape[0]
-        plans[r, : plan.shape[0]] = plan
-        a, s, f, h = access(n, state, failed[r], reach[r], usable[r], hits[r], pair_row, pair_blk, hop[r], grasp[r])
-        acc[r], reached[r], first[r], rows[r] = a, s, f, h
-    return plans, lengths, acc, reached, first, rows
 
 
 @jit
