@@ -421,3 +421,16 @@ def test_a_bank_row_that_is_no_valid_scene_warns_and_that_seed_samples(built, ba
     assert episode(env, 0)[0] == "bank"
     with pytest.warns(BankWarning, match="invalid scene for seed 1 .*overlap"):
         assert episode(env, 1)[0] == "sampled"
+
+
+def test_bank_speed_measures_the_three_sources_and_prints_their_table(banks_dir):
+    from benchmarks import bank_speed  # importable through pyproject's pytest `pythonpath`
+
+    rows = bank_speed.measure([N], episodes=3, reps=1, workers=1, log=lambda *a: None)
+    assert [r["source"] for r in rows] == list(bank_speed.SOURCES)
+    sampled, bank, with_tables = rows
+    assert sampled["lookup_us"] is None and bank["lookup_us"] > 0 and with_tables["lookup_us"] > 0
+    assert with_tables["kb_per_scene"] > 5 * bank["kb_per_scene"] > 0  # the tables dominate the file
+    head, body = bank_speed.speed_table(rows)
+    assert len(head) == len(body[0]) and [line[1] for line in body] == list(bank_speed.SOURCES)
+    assert body[0][3] == "1.00x" and body[0][-1] == ""
