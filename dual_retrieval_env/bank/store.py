@@ -25,7 +25,8 @@ scene's T-graph tables, one array per name of
 corridor: it hands them to the T-graph (:func:`~dual_retrieval_env.tgraph.tables.provide`).
 They are what the T-graph computes for the scene, float for float, so the episodes
 are the same either way. They make the file 30-40 times larger (16 kB a scene at
-N = 12 against 0.5 kB: ``python -m benchmarks.bank_speed`` prints each bank's size).
+N = 12 against 0.5 kB: ``python -m benchmarks.bank_speed`` prints each bank's size), and
+a process holds the whole file in memory once it reads it (:func:`read`).
 
 ``checksum`` hashes the other arrays, so a damaged file is refused, never read as
 other scenes.
