@@ -354,6 +354,13 @@ def test_a_bank_with_tables_gives_the_episodes_of_sampling_and_sweeps_nothing(bu
         assert counted, "sampling sweeps (the count works)"
         counted.clear()
         assert a[1] == b[1] and data_equivalence(a[2], b[2]), f"seed {seed}: the episodes differ"
+    # Tables provided but not yet viewed are forgotten with the caches: a view then sweeps.
+    bank = read(bank_dir() / BankSettings(N).filename())
+    tgraph.clear_caches()
+    tgraph_tables.provide(bank.scene(0), DEFAULT_GEOMETRY, bank.scene_tables(0))
+    tgraph.clear_caches()
+    tgraph_tables.view(bank.scene(0), DEFAULT_GEOMETRY)
+    assert counted, "tables provided before clear_caches() were still taken"
 
 
 def test_merging_keeps_tables_and_computes_the_missing_ones(built):

@@ -73,6 +73,7 @@ Modules, each importing only those above it in this list:
 
 from __future__ import annotations
 
+from dual_retrieval_env.tgraph import tables
 from dual_retrieval_env.tgraph.access import access_path, accessible, approach_paths, approach_points, entry_access
 from dual_retrieval_env.tgraph.blockers import plans, relocation_plan
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
@@ -99,5 +100,7 @@ __all__ = [
 
 
 def clear_caches() -> None:
-    """Forget every cached sweep, graph, view and plan (benchmarks time cold builds)."""
+    """Forget every cached sweep, graph, view and plan, and the tables handed in and not
+    yet taken (:func:`~dual_retrieval_env.tgraph.tables.provide`): benchmarks time cold builds."""
     memo.clear()
+    tables.forget_provided()

@@ -39,6 +39,7 @@ __all__ = [
     "State",
     "Tables",
     "array_shapes",
+    "forget_provided",
     "provide",
     "state_kernels",
     "tables_arrays",
@@ -208,6 +209,11 @@ def provide(base: Scene, geometry: ArmGeometry, arrays: dict[str, np.ndarray]) -
     while len(_PROVIDED) >= PROVIDED_LIMIT:
         del _PROVIDED[next(iter(_PROVIDED))]
     _PROVIDED[base, geometry] = arrays
+
+
+def forget_provided() -> None:
+    """Drop the tables handed in by :func:`provide` that no view has taken yet."""
+    _PROVIDED.clear()
 
 
 @scene_cache(maxsize=256)
