@@ -471,11 +471,7 @@ class DualRetrievalEnv(gym.Env):
         s = self.scene
         self._plans = tgraph.plans(s) if s.target_present else [[] for _ in range(self.num_robots)]
         self._access = [tgraph.accessible(s, r) if s.target_present else set() for r in range(self.num_robots)]
-        mask = np.zeros(self.action_space.n, dtype=bool)
-        for r, acc in enumerate(self._access):
-            for o in acc:
-                mask[self.codec.encode(o, r)] = True
-        self._mask = mask
+        self._mask = self.codec.mask(self._access)
 
     def _observe(self) -> dict[str, np.ndarray]:
         return observations.encode(

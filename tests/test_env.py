@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import inspect
 import json
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -67,6 +68,19 @@ def test_encode_decode_and_mask_match_tgraph():
         assert bool(env.action_masks()[a]) == expect
     assert obs["valid"].sum() == 10 and obs["target"].sum() == 1
     assert env.observation_space.contains(obs)
+
+
+def test_codec_mask_sets_each_robots_objects_and_rejects_outsiders():
+    from dual_retrieval_env.world.pairs import ActionCodec
+
+    codec = ActionCodec(4, 2)
+    assert codec.mask([{0, 3}, {1}]).tolist() == [
+        a in (codec.encode(0, 0), codec.encode(3, 0), codec.encode(1, 1)) for a in range(8)
+    ]
+    assert not codec.mask([set(), set()]).any()
+    for bad, says in (([{4}, set()], "obj=4, robot=0"), ([{0}, {-1, 2}], "obj=-1, robot=1"), ([{0}], "1 sets")):
+        with pytest.raises(ValueError, match=re.escape(says)):
+            codec.mask(bad)
 
 
 def test_every_unmasked_accepted_every_masked_noop():

@@ -228,8 +228,46 @@ def test_fitted_geometry_is_the_fitted_part_of_geometry() -> None:
             full, fitted = time_model.geometry(scene, robot, o, 2), time_model.fitted_geometry(scene, robot, o, 2)
             assert set(fitted) == time_model.FITTED_FEATURES | {"drop", "radius"}
             assert all(fitted[k] == full[k] for k in fitted)  # the same arithmetic, bit for bit
-    assert time_model.TimeModel()._fitted_features_only
-    assert not time_model.TimeModel(coefficients=None)._fitted_features_only
+    assert time_model.TimeModel()._terms is not None
+    assert time_model.TimeModel(coefficients=None)._terms is None
+
+
+def test_compiled_fits_are_the_python_fits_float_for_float() -> None:
+    """The fitted models' sums, compiled with their features, are those of
+    :meth:`TimeModel.movement` and the exit model over :func:`geometry` in Python: a model
+    with one more feature outside the compiled ones (its coefficient 0, so the sums are
+    the same) takes the Python way."""
+    from dual_retrieval_env.mmas import time_model_kernel
+
+    assert len(time_model._VECTOR) == time_model_kernel.N_FEATURES
+    compiled = TimeModel()
+    python = TimeModel(
+        coefficients={k: {**c, "path": 0.0} for k, c in DEFAULT_COEFFICIENTS.items()},
+        exit_coefficients={**time_model.DEFAULT_EXIT_COEFFICIENTS, "path": 0.0},
+    )
+    assert compiled._terms is not None and python._terms is None
+    rng, checked = np.random.default_rng(3), 0
+    for scene in _scenes(4, 20):
+        while scene.target_present:
+            movable = [(r, o) for r in range(scene.num_robots) for o in sorted(tgraph.accessible(scene, r))]
+            if not movable:
+                break
+            for r, o in movable:
+                slot, speed = int(rng.integers(0, 9)), float(rng.choice([0.5, 1.0, 1.7]))
+                assert compiled.task_timing(scene, r, o, slot, speed) == python.task_timing(scene, r, o, slot, speed)
+                checked += 1
+            scene = scene.after_relocation(movable[int(rng.integers(len(movable)))][1])
+    assert checked > 100
+
+
+def test_pairwise_sum_is_numpys_sum() -> None:
+    """The compiled path length sums its legs as ``np.sum`` does, past 8 and 128 terms too."""
+    from dual_retrieval_env.mmas.time_model_kernel import pairwise_sum
+
+    rng = np.random.default_rng(0)
+    for n in [*range(0, 300), 1000, 1031, 4099]:
+        a = rng.standard_normal(n) * 10 ** rng.uniform(-3, 3, n)
+        assert pairwise_sum(a, 0, n) == float(np.sum(a)), n
 
 
 def test_geometry_is_the_numpy_reference_float_for_float():

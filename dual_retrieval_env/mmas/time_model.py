@@ -121,6 +121,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Mapping, NamedTuple
 
 import numpy as np
@@ -261,65 +262,26 @@ def geometry(scene: Scene, robot: int, obj: int, slot: int) -> dict[str, float]:
 
 
 def _geometry(scene: Scene, robot: int, obj: int, slot: int, full: bool) -> dict[str, float]:
-    # In Python floats: it runs once per task of geometric mode, where numpy's per-call
-    # cost on 2- and 3-vectors was most of the time. The operations (and their order)
-    # are those of the numpy form numpy evaluates, so every feature is the same float
-    # (``tests/reference_time_model.py`` keeps that form; a test compares them).
-    path = tgraph.access_path(scene, robot, obj)
-    if path is None:
-        raise ValueError(f"object {obj} is not accessible to robot {robot}")
-    h = float(scene.heights[obj])
-    z = max(h - tgraph.DEFAULT_GEOMETRY.grasp_below_top, 0.5 * h)
-    sx, sy, sz = _standby(scene, robot)
-    pts = path.tolist()
-    bx, by = (float(c) for c in scene.robots[robot])
-    tx, ty = pts[-1]
-    rx, ry = tx - bx, ty - by  # radial: base to object
-    ax, ay = tx - pts[-2][0], ty - pts[-2][1]  # approach: the last hop
-    scale = max(math.sqrt(ax * ax + ay * ay), 1e-9)
-    ax, ay = ax / scale, ay / scale
-    # The motion layer joins standby and the entry point just outside the opening in
-    # joint space, then brings the hand in level along the access path.
-    (x0, y0), (x1, y1) = pts[0], pts[1]
-    fx, fy = x1 - x0, y1 - y0
-    if abs(fy) > 1e-9:
-        k = (ENTRY_Y - y0) / fy
-        ex, ey = x0 + k * fx, y0 + k * fy
-    else:
-        ex, ey = x0, y0
-    dx, dy, dz = ex - sx, ey - sy, z - sz
-    # The hand stays at height z inside: each leg's z difference is 0.
-    legs = [(ex, ey), *(tuple(p) for p in pts[1:])]
-    inside = _sum([math.sqrt((u - x) * (u - x) + (v - y) * (v - y) + 0.0) for (x, y), (u, v) in zip(legs, legs[1:])])
-    drop, radius = sz - z, float(scene.radii[obj])
-    in_slot = [float(slot % places.N_SLOTS == k) for k in range(places.N_SLOTS)]  # one-hot
-    g = {
-        "const": 1.0,
-        "entry": math.sqrt(dx * dx + dy * dy + dz * dz),
-        "inside": inside,
-        "bearing": _angle(rx * 1.0 - ry * 0.0, rx * 0.0 + ry * 1.0),  # against +y
-        "yaw": _angle(ax * ry - ay * rx, ax * rx + ay * ry),
-        "drop": drop,
-        "radius": radius,
-        **{f"slot{k}": v for k, v in enumerate(in_slot)},
-        # Per-slot slopes: each slot's place is its own joint motion (module docs).
-        **{f"drop{k}": v * drop for k, v in enumerate(in_slot)},
-        **{f"radius{k}": v * radius for k, v in enumerate(in_slot)},
-    }
+    g = _task_vector(scene, robot, obj, slot, _NO_TERMS)
+    features = dict(zip(_VECTOR, g))
     if not full:
-        return g
-    standby, target = np.array([sx, sy, sz]), np.array([tx, ty])
+        return features
+    # The rest in numpy: only the calibration and the studies of the time model ask.
+    z, ax, ay = g[len(_VECTOR) : len(_VECTOR) + 3]
+    path = tgraph.access_path(scene, robot, obj)
+    standby, target = np.array(_standby(scene, robot)), path[-1]
+    rx, ry = (float(c) for c in target - np.asarray(scene.robots[robot], dtype=float))
     pts3 = np.column_stack([path, np.full(len(path), z)])
     pre = np.r_[target - PRE_GRASP * np.array([ax, ay]), z]
     side = places.outer_side(scene, robot)
     slot_pt = slot_point(scene, robot, slot, obj)
     return {
-        **g,
+        **features,
         "path": float(np.linalg.norm(pts3[0] - standby) + np.linalg.norm(np.diff(pts3, axis=0), axis=1).sum()),
         "reach": float(np.linalg.norm(pre - standby)),
         "outward": math.atan2(side * rx, ry),  # signed bearing, + towards the outer side
-        "depth": ty,
-        "lateral": abs(tx - bx),
+        "depth": float(target[1]),
+        "lateral": abs(float(target[0]) - float(scene.robots[robot][0])),
         "radius_xy": math.sqrt(rx * rx + ry * ry),
         "hops": float(len(path) - 1),
         "slot": math.radians(places.SLOT_ANGLES[slot % places.N_SLOTS]),
@@ -327,14 +289,61 @@ def _geometry(scene: Scene, robot: int, obj: int, slot: int, full: bool) -> dict
     }
 
 
-def _sum(values: list[float]) -> float:
-    """``np.sum`` of a 1-D float array: in order up to 8 terms, numpy's pairwise sum beyond."""
-    if len(values) >= 8:
-        return float(np.sum(np.array(values)))
-    total = 0.0
-    for v in values:
-        total += v
-    return total
+#: The features of :func:`_task_vector`'s result, in its order (the kernel's layout), and
+#: of the fitted models' coefficients; the grasp height and the approach's x and y follow.
+_VECTOR: tuple[str, ...] = (
+    "const",
+    "entry",
+    "inside",
+    "bearing",
+    "yaw",
+    "drop",
+    "radius",
+    *(f"{name}{k}" for name in ("slot", "drop", "radius") for k in range(places.N_SLOTS)),
+)
+#: Linear-model terms (:func:`_task_vector`'s ``terms``) of no model: the features alone.
+_NO_TERMS = (np.zeros((0, 0), np.int64), np.zeros((0, 0)), np.zeros(0, np.int64))
+
+
+def _task_vector(scene: Scene, robot: int, obj: int, slot: int, terms: tuple) -> list[float]:
+    """:func:`~dual_retrieval_env.mmas.time_model_kernel.task_geometry` of task (robot, obj):
+    the fitted features, the grasp height and approach, then the sums of ``terms``.
+
+    Raises:
+        ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
+    """
+    path = tgraph.access_path(scene, robot, obj)
+    if path is None:
+        raise ValueError(f"object {obj} is not accessible to robot {robot}")
+    sx, sy, sz = _standby(scene, robot)
+    bx, by = scene.robots[robot]
+    return (
+        _kernel()
+        .task_geometry(
+            path,
+            sx,
+            sy,
+            sz,
+            float(bx),
+            float(by),
+            float(scene.heights[obj]),
+            float(scene.radii[obj]),
+            slot,
+            tgraph.DEFAULT_GEOMETRY.grasp_below_top,
+            ENTRY_Y,
+            *terms,
+        )
+        .tolist()
+    )
+
+
+@functools.cache
+def _kernel() -> ModuleType:
+    """:mod:`~dual_retrieval_env.mmas.time_model_kernel`, imported on the first task (numba
+    takes about 0.5 s to load, and importing the package stays light)."""
+    from dual_retrieval_env.mmas import time_model_kernel as compiled
+
+    return compiled
 
 
 #: Each layout's standby points as floats, by (robot bases, robot).
@@ -569,24 +578,46 @@ class TimeModel:
         Raises:
             ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
         """
-        g = (fitted_geometry if self._fitted_features_only else geometry)(scene, robot, obj, slot)
-        if self.coefficients is None:  # the old distance model
-            v = self.ee_speed * speed
-            reach, out = g["path"], g["place_dist"]
-            return (reach / v + self.grasp_time, reach / v, out / v + self.grasp_time, out / v), None
+        if self._terms is not None:  # the fitted models, compiled with their features
+            sums = _task_vector(scene, robot, obj, slot, self._terms)[len(_VECTOR) + 3 :]
+            movement, exit_sum = sums[: len(KINDS)], sums[len(KINDS) :]
+        else:
+            g = geometry(scene, robot, obj, slot)
+            if self.coefficients is None:  # the old distance model
+                v = self.ee_speed * speed
+                reach, out = g["path"], g["place_dist"]
+                return (reach / v + self.grasp_time, reach / v, out / v + self.grasp_time, out / v), None
+            movement = self.movement(g)
+            exits = [] if self.exit_coefficients is None else [self.exit_coefficients]
+            exit_sum = [sum(v * g[f] for f, v in m.items()) for m in exits]
         r = float(scene.radii[obj])
         grip = (close_time(r), 0.0, open_time(r), 0.0)
         # A fit is linear, so clamp far outside the data: never below the gripper time.
-        durations = tuple(gt + max(m, 0.0) / speed for gt, m in zip(grip, self.movement(g)))
-        return durations, self._exit(g, durations[1], speed)
+        durations = tuple(gt + max(m, 0.0) / speed for gt, m in zip(grip, movement))
+        # The exit model's time, clamped to the carry-out (None without one).
+        out = min(max(exit_sum[0] / speed, 0.0), durations[1]) if exit_sum else None
+        return durations, out
 
     @functools.cached_property
-    def _fitted_features_only(self) -> bool:
-        """Whether the coefficients use only :data:`FITTED_FEATURES` (then :func:`fitted_geometry` serves)."""
+    def _terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The fitted models as :func:`_task_vector`'s terms: per kind (:data:`KINDS`), then the
+        exit model, its features' indices and coefficients in the mapping's order.
+
+        None when a model uses a feature outside :data:`FITTED_FEATURES` (or for the old
+        distance model): then the full :func:`geometry` serves, in Python.
+        """
         if self.coefficients is None:
-            return False
-        used = {f for kind in self.coefficients.values() for f in kind} | set(self.exit_coefficients or ())
-        return used <= FITTED_FEATURES
+            return None
+        exits = [] if self.exit_coefficients is None else [self.exit_coefficients]
+        models = [self.coefficients[k] for k in KINDS] + exits
+        if not {f for m in models for f in m} <= FITTED_FEATURES:
+            return None
+        width = max(len(m) for m in models)
+        idx, coef = np.zeros((len(models), width), np.int64), np.zeros((len(models), width))
+        for i, m in enumerate(models):
+            idx[i, : len(m)] = [_VECTOR.index(f) for f in m]
+            coef[i, : len(m)] = [float(v) for v in m.values()]
+        return idx, coef, np.array([len(m) for m in models], np.int64)
 
     def shelf_exit(self, scene: Scene, robot: int, obj: int, slot: int, speed: float) -> float | None:
         """When the carried object has left the shelf, in seconds into the carry-out.
@@ -598,9 +629,3 @@ class TimeModel:
             ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.
         """
         return self.task_timing(scene, robot, obj, slot, speed)[1]
-
-    def _exit(self, g: Mapping[str, float], carry_out: float, speed: float) -> float | None:
-        if self.exit_coefficients is None:
-            return None
-        t = sum(v * g[f] for f, v in self.exit_coefficients.items()) / speed
-        return min(max(t, 0.0), carry_out)

@@ -9,8 +9,11 @@ robot)``, so :class:`ActionCodec` offers both that form and the :class:`Pair` fo
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
+
+import numpy as np
 
 
 class Pair(NamedTuple):
@@ -55,8 +58,28 @@ class ActionCodec:
             ValueError: If the pair is outside the env's slots.
         """
         if not 0 <= obj < self.max_objects or not 0 <= robot < self.num_robots:
-            raise ValueError(f"(obj={obj}, robot={robot}) outside [0, {self.max_objects}) x [0, {self.num_robots})")
+            self._outside(obj, robot)
         return int(robot) * self.max_objects + int(obj)
+
+    def mask(self, objects: Sequence[Iterable[int]]) -> np.ndarray:
+        """(n,) bool: the actions of robot r relocating each of ``objects[r]`` (one set per robot).
+
+        Raises:
+            ValueError: If an object is outside the env's slots, or the sets are not one per robot.
+        """
+        if len(objects) != self.num_robots:
+            raise ValueError(f"{len(objects)} sets of objects for {self.num_robots} robots")
+        out = np.zeros(self.n, dtype=bool)
+        for robot, objs in enumerate(objects):
+            if objs and not 0 <= min(objs) <= max(objs) < self.max_objects:
+                self._outside(next(o for o in objs if not 0 <= o < self.max_objects), robot)
+            first = robot * self.max_objects  # the action of (robot, object 0)
+            for o in objs:
+                out[first + o] = True
+        return out
+
+    def _outside(self, obj: int, robot: int) -> None:
+        raise ValueError(f"(obj={obj}, robot={robot}) outside [0, {self.max_objects}) x [0, {self.num_robots})")
 
     def decode(self, action: Any) -> tuple[int, int]:
         """``(obj, robot)`` of an action (the public contract's order).
