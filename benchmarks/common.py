@@ -174,9 +174,20 @@ def vector_masks(infos: dict) -> np.ndarray:
     return infos["action_mask"] & infos["_action_mask"][:, None]
 
 
+def random_action(mask: np.ndarray, rng: np.random.Generator) -> int:
+    """A uniformly random legal action of one env's ``mask``: ``rng.choice(np.flatnonzero(mask))``.
+
+    Drawn as ``Generator.choice`` draws it (one ``integers(0, k)``, the same number), at a
+    quarter of its cost: the throughput benchmarks time the env, not the harness.
+    ``tests/test_bank.py`` checks that the two draw alike.
+    """
+    legal = np.flatnonzero(mask)
+    return int(legal[rng.integers(len(legal))])
+
+
 def random_legal(masks: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One uniformly random legal action per row of ``masks`` (0 for an empty row)."""
-    return np.array([rng.choice(np.flatnonzero(m)) if m.any() else 0 for m in masks])
+    return np.array([random_action(m, rng) if m.any() else 0 for m in masks])
 
 
 def play_vector(envs, infos: dict, rng: np.random.Generator, seconds: float) -> tuple[int, float]:

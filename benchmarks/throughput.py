@@ -48,7 +48,7 @@ import numpy as np
 
 import dual_retrieval_env  # noqa: F401
 from benchmarks import vector_bench
-from benchmarks.common import quiet_stdout, rss_mb
+from benchmarks.common import quiet_stdout, random_action, rss_mb
 from benchmarks.vector_bench import vector
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,7 +97,7 @@ def single(
             c_last = time.process_time()
             reset_cost = c_last - c_reset
             while True:
-                a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+                a = random_action(info["action_mask"], rng)
                 _, _, term, trunc, info = env.step(a)
                 steps += 1
                 if record:

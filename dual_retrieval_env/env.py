@@ -288,6 +288,7 @@ class DualRetrievalEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(self.codec.n)
         self.observation_space = observations.space(max_objects, num_robots)
         self.grasp = grasp
+        self._settings: tuple[tuple, BankSettings] | None = None  # sample_settings(), with what it was made of
         self._bank = None if scene_bank is None else BankSource(scene_bank, self.sample_settings())
         self._executor: Executor | None = None
         self.scene: Scene | None = None
@@ -336,7 +337,12 @@ class DualRetrievalEnv(gym.Env):
         sampled ahead of time is still the one a reset would sample while these are
         unchanged (a wrapper may change ``n_objects`` between episodes).
         """
-        return BankSettings(self.n_objects, self.shelf, DEFAULT_ROBOTS, **self.sample_kwargs)
+        # Made again only when they changed: every reset from a bank compares them.
+        args = (self.n_objects, self.shelf, self.sample_kwargs)
+        if self._settings is None or self._settings[0] != args:
+            made = BankSettings(self.n_objects, self.shelf, DEFAULT_ROBOTS, **self.sample_kwargs)
+            self._settings = ((self.n_objects, self.shelf, dict(self.sample_kwargs)), made)
+        return self._settings[1]
 
     # -- gym API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

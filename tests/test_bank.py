@@ -100,6 +100,11 @@ def test_an_env_whose_object_count_changed_samples(built):
     env.unwrapped.n_objects = N + 2
     obs, info = env.reset(seed=0)
     assert env.unwrapped.scene_source == "sampled" and info["scene"].n_objects == N + 2
+    env.unwrapped.n_objects = N  # back: the bank is this env's again
+    assert env.reset(seed=0)[1]["scene"].n_objects == N and env.unwrapped.scene_source == "bank"
+    env.unwrapped.sample_kwargs["min_gap"] += 0.001  # other sampling settings, changed in place
+    env.reset(seed=0)
+    assert env.unwrapped.scene_source == "sampled"
 
 
 def test_no_bank_samples_and_a_directory_or_file_can_be_named(built, tmp_path):
@@ -441,3 +446,16 @@ def test_bank_speed_measures_the_three_sources_and_prints_their_table(banks_dir)
     head, body = bank_speed.speed_table(rows)
     assert len(head) == len(body[0]) and [line[1] for line in body] == list(bank_speed.SOURCES)
     assert body[0][3] == "1.00x" and body[0][-1] == ""
+
+
+def test_the_benchmarks_random_action_draws_as_generator_choice():
+    """The throughput harness's cheaper draw gives ``rng.choice(np.flatnonzero(mask))``'s
+    actions and leaves the generator where it does, so its episodes are the same."""
+    from benchmarks.common import random_action
+
+    masks = np.random.default_rng(1).random((3000, 40)) < np.linspace(0.02, 0.9, 3000)[:, None]
+    masks[:, 0] |= ~masks.any(axis=1)  # every mask has a legal action
+    mine, theirs = np.random.default_rng(9), np.random.default_rng(9)
+    for m in masks:
+        assert random_action(m, mine) == int(theirs.choice(np.flatnonzero(m)))
+    assert mine.bit_generator.state == theirs.bit_generator.state

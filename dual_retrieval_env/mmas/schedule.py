@@ -205,6 +205,8 @@ class Schedule:
         if self.conflict is None:
             return True
         for k in range(1, len(actions)):
+            if steps[k] == steps[k - 1] + 1:
+                continue  # no wait between these two actions
             wait = hold_action(actions[k - 1], actions[k])
             for step in range(steps[k - 1] + 1, steps[k]):
                 if any(self._conflicts(wait, b) for b in self._others(step, wait.robot)):
