@@ -197,3 +197,21 @@ def test_conflict_delay_is_the_replay_with_or_without_a_conflict():
     assert never.conflict_delay() == replayed(never) == 0.0
     assert picks.conflict_delay() == replayed(picks) > 0.0
     assert picks.copy().conflict_delay() == picks.conflict_delay()
+
+
+def test_unchecked_makespan_is_the_replay_in_a_schedule_without_conflicts():
+    """The closed-form placement gives, float for float, the makespan of the same tasks
+    (robots, durations, abandoned ones) added to ``Schedule(num_robots)``."""
+    from dual_retrieval_env.mmas.schedule import Schedule, unchecked_makespan
+
+    rng = np.random.default_rng(11)
+    for case in range(300):
+        num_robots = int(rng.integers(1, 4))
+        replay, abandoned = Schedule(num_robots), set()
+        for k in range(int(rng.integers(0, 14))):
+            replay.add_task(int(rng.integers(num_robots)), k, rng.uniform(0.0, 3.0, size=4) * (rng.random(4) > 0.1))
+            if rng.random() < 0.15:
+                replay.abandon_last()
+                abandoned.add(k)
+        got = unchecked_makespan(num_robots, replay.tasks, replay._durations, abandoned)
+        assert got == replay.makespan, case

@@ -305,12 +305,7 @@ class Schedule:
         """
         if not self._conflicted:
             return 0.0
-        unchecked = Schedule(self.num_robots)
-        for k, ((robot, obj), durations) in enumerate(zip(self.tasks, self._durations)):
-            unchecked.add_task(robot, obj, durations)
-            if k in self.abandoned:
-                unchecked.abandon_last()
-        return self.makespan - unchecked.makespan
+        return self.makespan - unchecked_makespan(self.num_robots, self.tasks, self._durations, self.abandoned)
 
     def lower_bound(self) -> float:
         """:func:`makespan_lower_bound` of these tasks: no schedule of them is shorter."""
@@ -322,6 +317,40 @@ class Schedule:
     def parallel_steps(self) -> int:
         """Number of steps in which more than one robot acts."""
         return sum(len(s.actions) > 1 for s in self.steps)
+
+
+def unchecked_makespan(
+    num_robots: int, tasks: Sequence[Pair], durations: Sequence[Sequence[float]], abandoned: set[int]
+) -> float:
+    """The makespan of ``Schedule(num_robots)`` (no ``conflict``) after these tasks, in this order.
+
+    Without a conflict predicate nothing pushes an action back: a robot is idle in every
+    step from its ``_robot_free`` on, so each task's four actions take the four steps
+    from where both its robot and the shelf are free. This is that placement, step
+    durations only (the same floats, summed in step order as :attr:`Schedule.makespan`
+    sums them); ``tests/test_schedule.py`` checks it against replaying the tasks in a
+    :class:`Schedule`.
+
+    Args:
+        num_robots: Number of robots.
+        tasks: (robot, obj) pairs in execution order.
+        durations: Per task, the durations of pick, standby, place, standby (s).
+        abandoned: Indices of tasks abandoned after their carry-out (:meth:`Schedule.abandon_last`).
+    """
+    spans: list[float] = []
+    robot_free, shelf_free = [0] * num_robots, 0
+    for k, ((robot, _), task) in enumerate(zip(tasks, durations)):
+        start = max(robot_free[robot], shelf_free)
+        if len(spans) < start + len(task):
+            spans += [0.0] * (start + len(task) - len(spans))
+        for step, d in enumerate(task, start):
+            if d > spans[step]:  # the step lasts as long as its longest action
+                spans[step] = d
+        shelf_free, robot_free[robot] = start + 2, start + len(task)
+        if k in abandoned:  # only its pick and carry-out stay
+            del spans[shelf_free:]
+            robot_free[robot] = shelf_free
+    return sum(spans)
 
 
 def makespan_lower_bound(
