@@ -337,6 +337,13 @@ def _task_vector(scene: Scene, robot: int, obj: int, slot: int, terms: tuple) ->
     )
 
 
+@functools.lru_cache(maxsize=4096)
+def _grip(radius: float) -> tuple[float, float, float, float]:
+    """The gripper's part of each action of a task on an object of ``radius``: close at the
+    pick, open at the place (cached: a scene's radii recur in every task on them)."""
+    return (close_time(radius), 0.0, open_time(radius), 0.0)
+
+
 @functools.cache
 def _kernel() -> ModuleType:
     """:mod:`~dual_retrieval_env.mmas.time_model_kernel`, imported on the first task (numba
@@ -590,8 +597,7 @@ class TimeModel:
             movement = self.movement(g)
             exits = [] if self.exit_coefficients is None else [self.exit_coefficients]
             exit_sum = [sum(v * g[f] for f, v in m.items()) for m in exits]
-        r = float(scene.radii[obj])
-        grip = (close_time(r), 0.0, open_time(r), 0.0)
+        grip = _grip(float(scene.radii[obj]))
         # A fit is linear, so clamp far outside the data: never below the gripper time.
         durations = tuple(gt + max(m, 0.0) / speed for gt, m in zip(grip, movement))
         # The exit model's time, clamped to the carry-out (None without one).
