@@ -1,6 +1,6 @@
 """Steps/s of one geometric env with and without a scene bank, and what a reset costs.
 
-    python -m benchmarks.bank_speed [--n-objects 12 20] [--episodes 200] [--reps 2] [--workers 2]
+    python -m benchmarks.bank_speed [--n-objects 12 20] [--episodes 600] [--reps 3] [--workers 2]
 
 One env in this process plays whole episodes with random masked actions, each
 episode reset with a new seed (``benchmarks/throughput.py``'s one-env row: seeds 1..E
@@ -151,8 +151,10 @@ def speed_table(rows: list[dict]):
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n-objects", nargs="+", type=int, default=[12, 20])
-    ap.add_argument("--episodes", type=int, default=200, help="episodes per run (the bank holds seeds 0..E)")
-    ap.add_argument("--reps", type=int, default=2, help="alternating runs of the three scene sources")
+    # Runs of a few seconds each: a full garbage collection of the process (tens of ms)
+    # landing in a run of under a second moved its figure by a tenth.
+    ap.add_argument("--episodes", type=int, default=600, help="episodes per run (the bank holds seeds 0..E)")
+    ap.add_argument("--reps", type=int, default=3, help="alternating runs of the three scene sources")
     ap.add_argument("--workers", type=int, default=2, help="processes building the bank")
     args = ap.parse_args(argv)
     rows = measure(args.n_objects, args.episodes, args.reps, args.workers)

@@ -255,7 +255,7 @@ def main(argv=None) -> int:
 
     if "bank" not in args.skip:
         log("scene banks ...")
-        rows = bank_speed.measure([12, 20], 50 if args.quick else 200, 1 if args.quick else 2, 2, log=log)
+        rows = bank_speed.measure([12, 20], 50 if args.quick else 600, 1 if args.quick else 3, 2, log=log)
         emit(
             "Scene banks: one geometric env with and without a bank",
             "Random masked actions, each episode reset with a new seed (`benchmarks/bank_speed.py`): a bank of "
