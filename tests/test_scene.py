@@ -200,3 +200,24 @@ def test_scenes_checked_at_once_are_those_scene_accepts():
     assert expected.count(True) >= 12 and expected.count(False) >= 40  # both kinds are exercised
     assert valid_scenes(shelf, DEFAULT_ROBOTS, objects, target).tolist() == expected
     assert not valid_scenes(shelf, ((0.0, 0.1),), objects, target).any()  # a base inside the shelf
+
+
+def test_a_states_hash_is_the_hash_of_its_fields():
+    """States share their objects' hash (computed once per geometry); the hash is still the
+    dataclass's: that of the field tuple."""
+    rng = np.random.default_rng(4)
+    for k in range(40):
+        scene = Scene.sample(12, np.random.default_rng(k))
+        states = [scene]
+        for _ in range(4):
+            s = states[-1]
+            states.append(s.after_relocation(int(rng.choice(sorted(set(range(12)) - s.removed)))))
+        states += [states[2].with_failed(1, min(set(range(12)) - states[2].removed)), states[3].base]
+        for s in states:
+            assert hash(s) == hash((s.shelf, s.robots, s.objects, s.target, s.removed, s.failed))
+
+
+def test_a_drawn_scene_object_is_the_constructed_one():
+    for values in ((0.1, 0.2, 0.03, 0.1), (0.0, 0.5, 0.04, 0.2, 0.3, 0.6)):
+        made, drawn = SceneObject(*values), SceneObject.drawn(*values)
+        assert made == drawn and hash(made) == hash(drawn) and vars(made) == vars(drawn)

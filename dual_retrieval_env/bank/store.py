@@ -152,7 +152,7 @@ class SceneBank:
         Raises:
             ValueError: If the stored scene is not a valid scene (naming what is wrong).
         """
-        objects = tuple(SceneObject(*row) for row in self.objects[i].tolist())
+        objects = tuple(SceneObject.drawn(*row) for row in self.objects[i].tolist())
         if self.valid[i]:
             return Scene.drawn(self.settings.shelf, self.settings.robots, objects, int(self.target[i]))
         return Scene(self.settings.shelf, self.settings.robots, objects, int(self.target[i]))  # raises

@@ -194,8 +194,10 @@ class GeometricExecutor(ExecutorBase):
     def reset(self, scene: Scene) -> None:
         """Start a new episode on ``scene``."""
         self._slots = [0] * scene.num_robots
+        # The standby points are fixed by the layout: made again only when it changed.
+        if self._scene is None or scene.robots != self._scene.robots or scene.shelf != self._scene.shelf:
+            self._standby = np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
         self._scene = scene  # the bases, for the conflict rule
-        self._standby = np.array([self.time_model.standby_point(scene, r) for r in range(scene.num_robots)])
         if self._view is not None:
             self._view.reset(scene)
 

@@ -48,6 +48,20 @@ MIN_BASE_SEPARATION = 0.30
 
 #: Cached views of a scene that depend on its objects alone: a derived state shares them.
 _GEOMETRY_VIEWS = ("positions", "radii", "heights")
+#: What a scene's states share with it: the geometry views and the objects' hash.
+_SHARED = (*_GEOMETRY_VIEWS, "_objects_hash")
+
+
+class _Hashed:
+    """A stand-in with a given hash (a tuple's hash combines its items' hashes alone)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value: int) -> None:
+        self.value = value
+
+    def __hash__(self) -> int:
+        return self.value
 
 
 def _plain_objects(objects: Any, hw: float, depth: float, height: float) -> np.ndarray | None:
@@ -236,6 +250,16 @@ class SceneObject:
     mass: float | None = None
     friction: float | None = None
 
+    @classmethod
+    def drawn(
+        cls, x: float, y: float, radius: float, height: float, mass: float | None = None, friction: float | None = None
+    ) -> SceneObject:
+        """``SceneObject(...)`` without the frozen dataclass's per-field setattr: for many
+        objects at once (a scene bank's row, an unpickled scene)."""
+        o = object.__new__(cls)
+        o.__dict__.update(x=x, y=y, radius=radius, height=height, mass=mass, friction=friction)
+        return o
+
 
 @dataclass(frozen=True)
 class Scene:
@@ -280,8 +304,13 @@ class Scene:
         # planners key their caches on scenes and hash each state many times.
         h = self.__dict__.get("_hash")
         if h is None:
+            # The objects' hash is computed once per geometry (its states share it, see
+            # ``_with_state``) and stands in for them: a tuple hashes its items' hashes.
+            objects = self.__dict__.get("_objects_hash")
+            if objects is None:
+                objects = self.__dict__["_objects_hash"] = hash(self.objects)
             h = self.__dict__["_hash"] = hash(
-                (self.shelf, self.robots, self.objects, self.target, self.removed, self.failed)
+                (self.shelf, self.robots, _Hashed(objects), self.target, self.removed, self.failed)
             )
         return h
 
@@ -377,7 +406,7 @@ class Scene:
             new.__dict__["base"] = self.__dict__["base"]
         elif not self.removed and not self.failed:
             new.__dict__["base"] = self
-        for name in _GEOMETRY_VIEWS:  # arrays of the objects alone, read-only by convention
+        for name in _SHARED:  # views of the objects alone (arrays read-only by convention)
             if name in self.__dict__:
                 new.__dict__[name] = self.__dict__[name]
         return new
@@ -547,7 +576,5 @@ def _unpickle(
 
 
 def _unpickle_object(values: tuple) -> SceneObject:
-    """A :class:`SceneObject` from its field values, without the frozen dataclass's per-field setattr."""
-    o = object.__new__(SceneObject)
-    o.__dict__.update(zip(_OBJECT_FIELDS, values))
-    return o
+    """A :class:`SceneObject` from its field values (:meth:`SceneObject.drawn`)."""
+    return SceneObject.drawn(*values)
