@@ -268,3 +268,53 @@ def test_approach_points_are_clear_entries_best_first():
             assert devs == sorted(devs), "the most arm-friendly approach first"
     blocked = next(o for o in scene.present if o not in tgraph.accessible(scene, 0))
     assert tgraph.approach_points(scene, 0, blocked) == []
+
+
+def test_the_kernels_never_write_the_set_words_they_are_given(monkeypatch):
+    """``Tables.words`` hands the same arrays to every query of a state, so the kernels must
+    only read them: with read-only words numba refuses to compile a kernel that writes one
+    (this compiles the read-only variants once, about half a minute, then they are cached)."""
+    from dual_retrieval_env.tgraph import sets
+
+    real = sets.to_words
+
+    def read_only(mask: int, w: int) -> np.ndarray:
+        out = real(mask, w)
+        out.flags.writeable = False
+        return out
+
+    monkeypatch.setattr(sets, "to_words", read_only)
+    tgraph.clear_caches()
+    rng, paths = np.random.default_rng(5), 0
+    try:
+        for k in range(3):
+            scene = Scene.sample(12, np.random.default_rng(70 + k))
+            while scene.target_present:
+                acc = [sorted(tgraph.accessible(scene, r)) for r in range(scene.num_robots)]
+                tgraph.plans(scene)
+                movable = [(r, o) for r, objs in enumerate(acc) for o in objs]
+                if not movable:
+                    break
+                r, o = movable[int(rng.integers(len(movable)))]
+                paths += tgraph.access_path(scene, r, o) is not None
+                scene = scene.after_relocation(o)
+    finally:
+        tgraph.clear_caches()  # no read-only words left in the caches
+    assert paths > 10
+
+
+def test_the_last_view_answers_again_until_the_caches_are_cleared():
+    from dual_retrieval_env.tgraph import tables
+    from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY
+
+    a, b = (Scene.sample(10, np.random.default_rng(k)) for k in (1, 2))
+    first = tables.view(a, DEFAULT_GEOMETRY)
+    assert tables.view(a, DEFAULT_GEOMETRY) == first  # the same objects
+    tables.view(b, DEFAULT_GEOMETRY)
+    again = tables.view(a, DEFAULT_GEOMETRY)
+    assert again[0] is first[0] and again[1] == first[1]  # from the caches
+    later = a.after_relocation(min(tgraph.accessible(a, 0)))
+    assert tables.view(later, DEFAULT_GEOMETRY)[0] is first[0]  # a state of the same geometry
+    tgraph.clear_caches()
+    cold = tables.view(a, DEFAULT_GEOMETRY)
+    assert cold[0] is not first[0] and cold[1] == first[1]

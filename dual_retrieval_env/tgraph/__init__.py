@@ -101,6 +101,7 @@ __all__ = [
 
 def clear_caches() -> None:
     """Forget every cached sweep, graph, view and plan, and the tables handed in and not
-    yet taken (:func:`~dual_retrieval_env.tgraph.tables.provide`): benchmarks time cold builds."""
+    yet taken (:func:`~dual_retrieval_env.tgraph.tables.provide`): benchmarks time cold builds.
+    Scenes, tables and memoised answers held elsewhere (a policy's, the env's) stay valid."""
     memo.clear()
-    tables.forget_provided()
+    tables.forget()

@@ -39,7 +39,7 @@ __all__ = [
     "State",
     "Tables",
     "array_shapes",
-    "forget_provided",
+    "forget",
     "provide",
     "state_kernels",
     "tables_arrays",
@@ -128,8 +128,13 @@ class Tables:
     _memo: dict = field(default_factory=dict, repr=False)
 
     def words(self, mask: int) -> np.ndarray:
-        """A set as the kernels take it."""
-        return sets.to_words(mask, self.w)
+        """A set as the kernels take it (memoised: a state's sets recur in every query of the
+        state, and the kernels never write their inputs)."""
+        memo = self.memo("set_words")
+        out = memo.get(mask)
+        if out is None:
+            out = memo[mask] = sets.to_words(mask, self.w)
+        return out
 
     def memo(self, kind: str) -> dict:
         """The memoised answers of one query kind (afresh every ``MEMO_LIMIT`` entries)."""
@@ -139,10 +144,20 @@ class Tables:
         return d
 
 
+#: The last :func:`view`: scene, geometry, tables, state. The env, the time model and a
+#: policy view one state several times in a row; this answers them without hashing it.
+_LAST_VIEW: list = [None] * 4
+
+
 def view(scene: Scene, geometry: ArmGeometry) -> tuple[Tables, State]:
     """A scene as the core sees it: its geometry's tables (cached per geometry: every state
     shares them) and its state (cached per scene)."""
-    return _tables(scene.base, geometry), _state(scene)
+    last = _LAST_VIEW
+    if scene is last[0] and geometry is last[1]:
+        return last[2], last[3]
+    t, state = _tables(scene.base, geometry), _state(scene)
+    last[:] = scene, geometry, t, state
+    return t, state
 
 
 @scene_cache(maxsize=4096)
@@ -211,9 +226,11 @@ def provide(base: Scene, geometry: ArmGeometry, arrays: dict[str, np.ndarray]) -
     _PROVIDED[base, geometry] = arrays
 
 
-def forget_provided() -> None:
-    """Drop the tables handed in by :func:`provide` that no view has taken yet."""
+def forget() -> None:
+    """Drop what this module holds besides its scene caches: the tables handed in by
+    :func:`provide` that no view has taken yet, and the last view."""
     _PROVIDED.clear()
+    _LAST_VIEW[:] = [None] * 4
 
 
 @scene_cache(maxsize=256)
