@@ -35,6 +35,7 @@ benchmarks.throughput --memory MODE COUNTS``) so earlier benchmarks do not pollu
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import subprocess
@@ -83,6 +84,10 @@ def single(
     with quiet_stdout():
         env = gym.make("DualRetrieval-v0", n_objects=n, motion=motion, scene_bank=scene_bank)
         env.reset(seed=seed)  # connect / warm up outside the timer
+    # The warm-up's garbage is collected before the timer starts (as timeit and pyperf keep
+    # it out): loading the compiled kernels leaves some 10^5 objects, and the full
+    # collection they bring on (about 0.1 s) would otherwise land in the first second.
+    gc.collect()
     if ready is not None:
         ready()
     rng = np.random.default_rng(seed)

@@ -475,8 +475,10 @@ class DualRetrievalEnv(gym.Env):
     def _refresh(self) -> None:
         """Recompute plans and access after every change (the paper's replanning)."""
         s = self.scene
-        self._plans = tgraph.plans(s) if s.target_present else [[] for _ in range(self.num_robots)]
-        self._access = [tgraph.accessible(s, r) if s.target_present else set() for r in range(self.num_robots)]
+        if s.target_present:
+            self._plans, self._access = tgraph.plans_and_access(s)
+        else:
+            self._plans, self._access = [[] for _ in range(self.num_robots)], [set() for _ in range(self.num_robots)]
         self._mask = self.codec.mask(self._access)
 
     def _observe(self) -> dict[str, np.ndarray]:

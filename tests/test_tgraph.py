@@ -318,3 +318,46 @@ def test_the_last_view_answers_again_until_the_caches_are_cleared():
     tgraph.clear_caches()
     cold = tables.view(a, DEFAULT_GEOMETRY)
     assert cold[0] is not first[0] and cold[1] == first[1]
+
+
+def test_plans_and_access_answer_as_the_separate_queries():
+    """The env's one compiled call per state gives every robot's plan and access as
+    ``plans`` and ``accessible`` do, and leaves memos from which access paths come out the
+    same; one word per set (N = 12) and two (N = 70)."""
+    rng = np.random.default_rng(8)
+    checked = 0
+    for n, seeds in ((12, range(6)), (70, range(1))):
+        for k in seeds:
+            wide = {"shelf": Shelf(width=3.3), "max_attempts": 400} if n > 64 else {}
+            scene = Scene.sample(n, np.random.default_rng(300 + k), **wide)
+            while scene.target_present:
+                tgraph.clear_caches()
+                plans, access = tgraph.plans_and_access(scene)
+                paths = {(r, o): tgraph.access_path(scene, r, o) for r in range(2) for o in access[r]}
+                tgraph.clear_caches()
+                assert plans == tgraph.plans(scene)
+                assert access == [tgraph.accessible(scene, r) for r in range(2)]
+                for (r, o), path in paths.items():
+                    assert np.array_equal(path, tgraph.access_path(scene, r, o))
+                assert tgraph.plans_and_access(scene) == (plans, access)  # from the separate queries' memos
+                checked += 1
+                movable = [o for a in access for o in a]
+                if not movable:
+                    break
+                scene = scene.after_relocation(int(rng.choice(sorted(set(movable)))))
+                if rng.random() < 0.3 and movable:  # a failed pair now and then
+                    r = int(rng.integers(2))
+                    left = sorted(set(range(n)) - scene.removed - {scene.target})
+                    if left:
+                        scene = scene.with_failed(r, int(rng.choice(left)))
+    tgraph.clear_caches()
+    assert checked > 30
+
+
+def test_stack_words_are_the_sets_words_row_by_row():
+    from dual_retrieval_env.tgraph import sets
+
+    for w, masks in ((1, (0, 5, 2**63 + 7)), (2, (0, 2**70 + 3, 5)), (1, ())):
+        got = sets.stack_words(masks, w)
+        assert got.dtype == np.uint64 and got.shape == (len(masks), w)
+        assert [sets.from_words(row) for row in got] == list(masks)

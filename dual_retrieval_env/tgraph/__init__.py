@@ -75,7 +75,7 @@ from __future__ import annotations
 
 from dual_retrieval_env.tgraph import tables
 from dual_retrieval_env.tgraph.access import access_path, accessible, approach_paths, approach_points, entry_access
-from dual_retrieval_env.tgraph.blockers import plans, relocation_plan
+from dual_retrieval_env.tgraph.blockers import plans, plans_and_access, relocation_plan
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry, in_reach
 from dual_retrieval_env.tgraph.graph import OBJECT_COST, build, entry_points, robot_node
 from dual_retrieval_env.world import memo
@@ -94,6 +94,7 @@ __all__ = [
     "entry_points",
     "in_reach",
     "plans",
+    "plans_and_access",
     "relocation_plan",
     "robot_node",
 ]

@@ -36,6 +36,7 @@ __all__ = [
     "approach_points",
     "entry_access",
     "rank_approaches",
+    "remember_access",
     "state_access",
 ]
 
@@ -68,6 +69,18 @@ def state_access(t: Tables, robot: int, present: int, failed: int) -> Access:
             t.n, *state, rt.reach_words, rt.usable, rt.hits, t.pair_row, t.pair_blk, rt.hop, rt.grasp
         )
         out = memo[key] = Access(sets.from_words(acc), sets.from_words(reached), sets.from_words(first), rows)
+    return out
+
+
+def remember_access(t: Tables, robot: int, present: int, failed: int, words: np.ndarray) -> Access:
+    """Memoise one robot's access in one state, computed elsewhere, as :func:`state_access`
+    answers it: ``words`` (3 + N, W) are the compiled access's accessible, reached and first
+    sets, then its rows (:func:`~dual_retrieval_env.tgraph.state_kernels.state_answers`)."""
+    if words.shape[1] == 1:  # each set is its one word
+        acc, reached, first = words[:3, 0].tolist()
+    else:
+        acc, reached, first = (sets.from_words(x) for x in words[:3])
+    out = t.memo("access")[robot, present, failed] = Access(acc, reached, first, words[3:])
     return out
 
 

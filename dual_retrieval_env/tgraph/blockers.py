@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from dual_retrieval_env.tgraph import sets, tables
+from dual_retrieval_env.tgraph import access, sets, tables
 from dual_retrieval_env.tgraph.corridor import DEFAULT_GEOMETRY, ArmGeometry
 from dual_retrieval_env.tgraph.graph import OBJECT_COST
 from dual_retrieval_env.tgraph.tables import State, Tables
 from dual_retrieval_env.world.scene import Scene
 
-__all__ = ["blocker_order", "plans", "relocation_plan", "search_order", "strict_plan"]
+__all__ = ["blocker_order", "plans", "plans_and_access", "relocation_plan", "search_order", "strict_plan"]
 
 
 def _state_words(t: Tables, state: State) -> tuple[np.ndarray, np.ndarray]:
@@ -34,7 +34,7 @@ def _state_words(t: Tables, state: State) -> tuple[np.ndarray, np.ndarray]:
     memo = t.memo("words")
     out = memo.get(state)
     if out is None:
-        out = memo[state] = (t.words(state.present), np.array([t.words(f) for f in state.failed]))
+        out = memo[state] = (t.words(state.present), sets.stack_words(state.failed, t.w))
     return out
 
 
@@ -128,3 +128,40 @@ def plans(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> list[list[i
     """Every robot's relocation plan, robot 0 first."""
     t, state = tables.view(scene, geometry)
     return [list(_plan(t, r, state)) for r in range(t.num_robots)]
+
+
+def plans_and_access(scene: Scene, geometry: ArmGeometry = DEFAULT_GEOMETRY) -> tuple[list[list[int]], list[set[int]]]:
+    """:func:`plans` and every robot's :func:`~dual_retrieval_env.tgraph.access.accessible`,
+    robot 0 first: what the env asks after every step.
+
+    A state whose answers are not memoised yet gets them all from one compiled call
+    (:func:`~dual_retrieval_env.tgraph.state_kernels.state_answers`, the same kernels),
+    memoised where :func:`plans` and ``accessible`` keep theirs, so later queries of the
+    state (a policy's, the time model's access paths) find them.
+    """
+    t, state = tables.view(scene, geometry)
+    memo = t.memo("answers")
+    out = memo.get(state)
+    if out is None:
+        out = memo[state] = _answers(t, state)
+    plans_, accessible = out
+    return [list(p) for p in plans_], [set(a) for a in accessible]
+
+
+def _answers(t: Tables, state: State) -> tuple[tuple[tuple[int, ...], ...], tuple[tuple[int, ...], ...]]:
+    """Every robot's plan and accessible objects in ``state``, from the memos if all are there."""
+    robots = range(t.num_robots)
+    known, answered = t.memo("plan"), t.memo("access")
+    keys = [(r, state.present, state.failed[r]) for r in robots]
+    # (A policy may have asked for them all already; the env's random or greedy play has not.)
+    if (0, state) in known and all((r, state) in known for r in robots) and all(k in answered for k in keys):
+        plans_, found = [known[r, state] for r in robots], [answered[k] for k in keys]
+    else:
+        present, failed = _state_words(t, state)
+        lists, words = tables.state_kernels().state_answers(present, failed, *_geometry(t))
+        plans_, found = [], []
+        for r in robots:
+            plans_.append(tuple(lists[r, 1 : 1 + lists[r, 0]].tolist()))
+            known[r, state] = plans_[-1]
+            found.append(access.remember_access(t, r, state.present, state.failed[r], words[r]))
+    return tuple(plans_), tuple(tuple(sets.members(a.accessible)) for a in found)

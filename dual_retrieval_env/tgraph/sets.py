@@ -8,7 +8,7 @@ the compiled kernels (:mod:`~dual_retrieval_env.tgraph.kernels`) take it as
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -62,6 +62,13 @@ def to_words(mask: int, w: int) -> np.ndarray:
     if w == 1:
         return np.array([mask], dtype=np.uint64)
     return np.frombuffer(mask.to_bytes(8 * w, "little"), dtype="<u8").astype(np.uint64)
+
+
+def stack_words(masks: Sequence[int], w: int) -> np.ndarray:
+    """(len(masks), w) uint64: several sets as the kernels take them, one row each."""
+    if w == 1:  # each set is its one word
+        return np.array(masks, dtype=np.uint64).reshape(len(masks), 1)
+    return np.array([to_words(m, w) for m in masks]).reshape(len(masks), w)
 
 
 def from_words(packed: np.ndarray) -> int:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["access", "access_costs", "search_costs", "shortest", "view_costs"]
+__all__ = ["access", "access_costs", "search_costs", "shortest", "state_answers", "view_costs"]
 
 jit = numba.njit(cache=True)
 #: Small functions are inlined into their callers (numba IR), so set operations pay no calls.
@@ -636,6 +636,32 @@ def relocation_plan(robot, state, failed, arms, pairs, fan, positions, target, o
         if done:
             return plan
     return strict_plan(robot, state, failed, *geometry)
+
+
+@jit
+def state_answers(state, failed, arms, pairs, fan, positions, target, object_cost):
+    """Every robot's relocation plan (:func:`relocation_plan`) and access (:func:`access`)
+    in one state, in one call: what the env asks after every step.
+
+    Returns:
+        ``(plans, sets)``: plans (R, N + 1) int64, each robot's plan length then its plan;
+        sets (R, 3 + N, W) uint64, each robot's :func:`access` (accessible, reached,
+        first, then the N rows).
+    """
+    reach, _, usable, hits, _, hop, grasp = arms
+    _, _, pair_row, pair_blk, _ = pairs
+    n, w, num_robots = positions.shape[0], state.shape[0], reach.shape[0]
+    plans = np.zeros((num_robots, n + 1), np.int64)
+    out = np.empty((num_robots, 3 + n, w), np.uint64)
+    for r in range(num_robots):
+        plan = relocation_plan(r, state, failed, arms, pairs, fan, positions, target, object_cost)
+        plans[r, 0] = plan.shape[0]
+        plans[r, 1 : 1 + plan.shape[0]] = plan
+        acc, reached, first, rows = access(
+            n, state, failed[r], reach[r], usable[r], hits[r], pair_row, pair_blk, hop[r], grasp[r]
+        )
+        out[r, 0], out[r, 1], out[r, 2], out[r, 3:] = acc, reached, first, rows
+    return plans, out
 
 
 @jit

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cache
 from types import ModuleType
+from typing import NamedTuple
 
 import numpy as np
 
@@ -84,9 +85,12 @@ class RobotTables:
     grasp: np.ndarray
 
 
-@dataclass(frozen=True)
-class State:
-    """A state of a geometry as sets: the present objects and each robot's failed ones."""
+class State(NamedTuple):
+    """A state of a geometry as sets: the present objects and each robot's failed ones.
+
+    A tuple (not a dataclass): every memo of the state's answers is keyed by it, and a
+    tuple of ints hashes in C and is no work for the garbage collector.
+    """
 
     present: int
     failed: tuple[int, ...]
