@@ -1,5 +1,5 @@
 """The time model's task geometry in numpy, as the package computed it before it moved to
-Python floats (:func:`dual_retrieval_env.mmas.time_model.geometry`): the reference its
+Python floats and then to compiled code (:func:`dual_retrieval_env.mmas.time_model.geometry`): the reference its
 test compares with, feature by feature, float for float."""
 
 from __future__ import annotations

@@ -243,8 +243,9 @@ FITTED_FEATURES: frozenset[str] = frozenset(f for names in FEATURES.values() for
 def fitted_geometry(scene: Scene, robot: int, obj: int, slot: int) -> dict[str, float]:
     """The quantities of :func:`geometry` that the fitted models use (:data:`FITTED_FEATURES`).
 
-    The same arithmetic as :func:`geometry`, without the rest: it runs once per task
-    in geometric mode, where it is a large part of a step.
+    The compiled features (:mod:`~dual_retrieval_env.mmas.time_model_kernel`) that
+    :meth:`TimeModel.task_timing` sums with the fits' coefficients in the same call, here
+    by name; :func:`geometry` adds the rest.
 
     Raises:
         ValueError: If ``obj`` is not accessible to ``robot`` under the T-graph.

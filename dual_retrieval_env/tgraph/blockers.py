@@ -154,7 +154,7 @@ def _answers(t: Tables, state: State) -> tuple[tuple[tuple[int, ...], ...], tupl
     known, answered = t.memo("plan"), t.memo("access")
     keys = [(r, state.present, state.failed[r]) for r in robots]
     # (A policy may have asked for them all already; the env's random or greedy play has not.)
-    if (0, state) in known and all((r, state) in known for r in robots) and all(k in answered for k in keys):
+    if all((r, state) in known for r in robots) and all(k in answered for k in keys):
         plans_, found = [known[r, state] for r in robots], [answered[k] for k in keys]
     else:
         present, failed = _state_words(t, state)

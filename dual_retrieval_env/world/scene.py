@@ -572,9 +572,4 @@ def _unpickle(
     cls: type[Scene], shelf: tuple, robots: tuple, objects: tuple, target: int, removed: frozenset, failed: frozenset
 ) -> Scene:
     """A pickled :class:`Scene` (:meth:`Scene.__reduce__`)."""
-    return cls.drawn(Shelf(*shelf), robots, tuple(map(_unpickle_object, objects)), target, removed, failed)
-
-
-def _unpickle_object(values: tuple) -> SceneObject:
-    """A :class:`SceneObject` from its field values (:meth:`SceneObject.drawn`)."""
-    return SceneObject.drawn(*values)
+    return cls.drawn(Shelf(*shelf), robots, tuple(SceneObject.drawn(*o) for o in objects), target, removed, failed)
